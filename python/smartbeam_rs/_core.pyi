@@ -1,0 +1,29 @@
+"""Type stubs of the Rust extension module ``smartbeam_rs._core``."""
+
+import numpy as np
+import numpy.typing as npt
+
+class InputError(ValueError): ...
+class NumericalError(ArithmeticError): ...
+
+_F = npt.NDArray[np.float64]
+_U = npt.NDArray[np.uintp]
+_Coo = tuple[_U, _U, _F]
+
+def assemble_beam(
+    *,
+    length: float,
+    width: float,
+    thickness: float,
+    density: float,
+    youngs_modulus: float,
+    piezo_d31: float,
+    piezo_g31: float,
+    piezo_youngs_modulus: float,
+    piezo_width: float,
+    piezo_thickness: float,
+    piezo_density: float,
+    n_elements: int,
+    patches: list[int],
+) -> tuple[_F, _F, _Coo, _Coo]:
+    """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""

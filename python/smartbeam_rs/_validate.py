@@ -1,0 +1,81 @@
+"""Argument checks shared by every public function.
+
+Each helper takes the argument's public name so that the message of the
+:class:`~smartbeam_rs.errors.InputError` it raises starts with that name.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .errors import InputError
+
+
+def real_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """Return ``value`` as a finite 2-D float array, checking its shape.
+
+    ``shape`` entries that are ``None`` are not checked. A 1-D input is rejected
+    (ambiguous between a row and a column) unless ``shape`` fixes one side to 1.
+    """
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: cannot be read as a real matrix ({exc})") from None
+    if array.ndim == 1 and shape is not None:
+        if shape[1] == 1:
+            array = array[:, None]
+        elif shape[0] == 1:
+            array = array[None, :]
+    if array.ndim != 2:
+        raise InputError(f"{name}: must be a 2-D matrix, got an array of shape {array.shape}")
+    if shape is not None:
+        for axis, expected in enumerate(shape):
+            if expected is not None and array.shape[axis] != expected:
+                raise InputError(
+                    f"{name}: expected shape {_shape_text(shape)}, got {array.shape}"
+                )
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{name}: contains NaN or infinite entries")
+    return array
+
+
+def real_vector(name: str, value, length: int | None = None) -> np.ndarray:
+    """Return ``value`` as a finite 1-D float array of the given length."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: cannot be read as a real vector ({exc})") from None
+    if array.ndim != 1:
+        raise InputError(f"{name}: must be 1-D, got an array of shape {array.shape}")
+    if length is not None and array.shape[0] != length:
+        raise InputError(f"{name}: expected length {length}, got {array.shape[0]}")
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{name}: contains NaN or infinite entries")
+    return array
+
+
+def positive_number(name: str, value, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float, checking that it is finite and > 0 (or ≥ 0)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name}: must be a real number, got {type(value).__name__}")
+    number = float(value)
+    if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InputError(f"{name}: must be finite and {bound}, got {value!r}")
+    return number
+
+
+def integer(name: str, value, *, minimum: int | None = None) -> int:
+    """Return ``value`` as an int, checking its type and lower bound."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{name}: must be an integer, got {type(value).__name__}")
+    number = int(value)
+    if minimum is not None and number < minimum:
+        raise InputError(f"{name}: must be >= {minimum}, got {number}")
+    return number
+
+
+def _shape_text(shape: tuple[int | None, int | None]) -> str:
+    return "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"

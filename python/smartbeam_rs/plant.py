@@ -1,0 +1,341 @@
+r"""The state-space plant of the beam (paper eqs. 6–7).
+
+With :math:`x = [q; \dot q]`,
+
+.. math::
+
+    \dot x = \underbrace{\begin{bmatrix} 0 & I \\ -M^{-1}K & -M^{-1}D \end{bmatrix}}_{A} x
+      + \underbrace{\begin{bmatrix} 0 \\ M^{-1}F \end{bmatrix}}_{B} u
+      + \underbrace{\begin{bmatrix} 0 \\ M^{-1} \end{bmatrix}}_{G} d,
+    \qquad y = C x,
+
+where :math:`u` are the actuator voltages, :math:`d` the nodal forces and moments and
+:math:`y` the nodal displacements (eq. 7) or the piezo-sensor voltages. A modal
+plant keeps the first :math:`r` mass-normalised modes, :math:`q \approx \Phi\eta`,
+:math:`x = [\eta; \dot\eta]`, with :math:`A = [0, I; -\Omega^2, -2Z\Omega]`,
+:math:`B = [0; \Phi^T F]`, :math:`G = [0; \Phi^T]`, and outputs mapped back to the nodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg
+
+from ._validate import real_matrix
+from .errors import InputError
+
+#: Largest number of DOFs for which a full nodal (non-modal) plant is built.
+NODAL_PLANT_LIMIT = 2000
+
+_OUTPUTS = ("displacement", "sensor")
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """Linear model :math:`\\dot x = Ax + Bu + Gd`, :math:`y = Cx`.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+        Actuator voltages to state derivatives.
+    G : ndarray, shape (n, q)
+        Disturbance (nodal forces/moments) to state derivatives.
+    C : ndarray, shape (p, n)
+        Measured outputs.
+    displacement_map, rotation_map : ndarray, shape (n_nodes, n), optional
+        Nodal displacements and rotations from the state (used by the simulator
+        to report the beam's motion). Default: none (0 rows).
+    node_positions : ndarray, shape (n_nodes,), optional
+        Abscissae of the nodes of the maps (m).
+    output_kind : str
+        ``"displacement"``, ``"sensor"`` or ``"custom"``.
+
+    Raises
+    ------
+    InputError
+        Inconsistent shapes or non-finite entries.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    displacement_map: np.ndarray | None = None
+    rotation_map: np.ndarray | None = None
+    node_positions: np.ndarray | None = None
+    output_kind: str = "custom"
+
+    def __post_init__(self):
+        A = real_matrix("A", self.A)
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise InputError(f"A: must be square, got shape {A.shape}")
+        set_ = object.__setattr__
+        set_(self, "A", A)
+        set_(self, "B", real_matrix("B", self.B, (n, None)))
+        set_(self, "G", real_matrix("G", self.G, (n, None)))
+        set_(self, "C", real_matrix("C", self.C, (None, n)))
+        for name in ("displacement_map", "rotation_map"):
+            value = getattr(self, name)
+            set_(self, name, np.zeros((0, n)) if value is None else real_matrix(name, value, (None, n)))
+        if self.displacement_map.shape[0] != self.rotation_map.shape[0]:
+            raise InputError(
+                "rotation_map: must have as many rows as displacement_map "
+                f"({self.displacement_map.shape[0]}), got {self.rotation_map.shape[0]}"
+            )
+        n_nodes = self.displacement_map.shape[0]
+        positions = np.arange(1, n_nodes + 1, dtype=float) if self.node_positions is None else (
+            np.asarray(self.node_positions, dtype=float)
+        )
+        if positions.shape != (n_nodes,):
+            raise InputError(f"node_positions: expected shape ({n_nodes},), got {positions.shape}")
+        set_(self, "node_positions", positions)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of control inputs (actuator voltages)."""
+        return self.B.shape[1]
+
+    @property
+    def n_disturbances(self) -> int:
+        """Number of disturbance inputs (nodal forces and moments)."""
+        return self.G.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of measured outputs."""
+        return self.C.shape[0]
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of nodes reported by the displacement/rotation maps."""
+        return self.displacement_map.shape[0]
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``A``."""
+        return np.linalg.eigvals(self.A)
+
+    def to_control(self, disturbance: bool = False) -> control.StateSpace:
+        """The plant as a ``control.StateSpace``: ``u → y``, or ``[u; d] → y``."""
+        B = np.hstack([self.B, self.G]) if disturbance else self.B
+        return control.ss(self.A, B, self.C, np.zeros((self.n_outputs, B.shape[1])))
+
+    def __repr__(self) -> str:
+        return (
+            f"Plant(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_disturbances={self.n_disturbances}, n_outputs={self.n_outputs}, "
+            f"output_kind={self.output_kind!r})"
+        )
+
+
+def plant_from_fe(fe, n_modes: int | None = None, outputs: str = "displacement") -> Plant:
+    """Build the state-space plant of an assembled beam.
+
+    Parameters
+    ----------
+    fe : FEModel
+    n_modes : int, optional
+        Keep only the first ``n_modes`` modes (modal coordinates). Default: the full
+        nodal model (eqs. 6–7), allowed up to :data:`NODAL_PLANT_LIMIT` DOFs.
+    outputs : {"displacement", "sensor"}
+        Measure the nodal displacements (eq. 7) or the piezo-sensor voltages.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    InputError
+        Unknown ``outputs``, sensor outputs without patches, a model too large for
+        a nodal plant, or a bad ``n_modes``.
+    """
+    if outputs not in _OUTPUTS:
+        raise InputError(f"outputs: must be one of {_OUTPUTS}, got {outputs!r}")
+    if outputs == "sensor" and fe.n_actuators == 0:
+        raise InputError("outputs: 'sensor' needs at least one patch on the beam")
+    n = fe.n_dof
+    w, psi = fe.displacement_dofs, fe.rotation_dofs
+    if n_modes is None:
+        if n > NODAL_PLANT_LIMIT:
+            raise InputError(
+                f"n_modes: a nodal plant of {n} DOFs is too large (limit {NODAL_PLANT_LIMIT}); "
+                "pass n_modes=r for a modal-truncated plant"
+            )
+        M, K, D = np.asarray(fe.M), np.asarray(fe.K), np.asarray(fe.D)
+        F = np.asarray(fe.F)
+        chol = scipy.linalg.cho_factor(M)
+        minv = scipy.linalg.cho_solve(chol, np.eye(n))
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ D]])
+        B = np.vstack([np.zeros((n, F.shape[1])), minv @ F])
+        G = np.vstack([np.zeros((n, n)), minv])
+        basis = np.eye(n)
+    else:
+        omega, basis = fe.modes(n_modes)
+        zeta = fe.beam.damping.modal_ratios(omega)
+        r = omega.size
+        A = np.block([[np.zeros((r, r)), np.eye(r)], [-np.diag(omega**2), -np.diag(2 * zeta * omega)]])
+        B = np.vstack([np.zeros((r, fe.n_actuators)), np.asarray(fe.F_sparse.T @ basis).T])
+        G = np.vstack([np.zeros((r, n)), basis.T])
+    zeros = np.zeros((fe.n_nodes, basis.shape[1]))
+    displacement_map = np.hstack([basis[w], zeros])
+    rotation_map = np.hstack([basis[psi], zeros])
+    if outputs == "displacement":
+        C = displacement_map
+    else:
+        C = np.hstack([np.asarray(fe.S_sparse @ basis), np.zeros((fe.n_actuators, basis.shape[1]))])
+    return Plant(A, B, G, C, displacement_map, rotation_map, fe.node_positions, outputs)
+
+
+@dataclass(frozen=True, eq=False)
+class GeneralizedPlant:
+    r"""Two-port plant (eq. 27): exogenous ``w`` and control ``u`` in, ``z`` and ``y`` out.
+
+    .. math::
+
+        \dot x = A x + B_1 w + B_2 u, \quad z = C_1 x + D_{11} w + D_{12} u, \quad
+        y = C_2 x + D_{21} w + D_{22} u .
+
+    Build one with :meth:`from_matrices` (any user plant) or
+    :func:`smartbeam_rs.generalized_plant` (the beam with its weights).
+    """
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+
+    def __post_init__(self):
+        A = real_matrix("A", self.A)
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise InputError(f"A: must be square, got shape {A.shape}")
+        B1 = real_matrix("B1", self.B1, (n, None))
+        B2 = real_matrix("B2", self.B2, (n, None))
+        C1 = real_matrix("C1", self.C1, (None, n))
+        C2 = real_matrix("C2", self.C2, (None, n))
+        nw, nu, nz, ny = B1.shape[1], B2.shape[1], C1.shape[0], C2.shape[0]
+        if min(nw, nu, nz, ny) == 0:
+            raise InputError(
+                f"B1, B2, C1, C2: every channel must be nonempty, got nw={nw}, nu={nu}, nz={nz}, ny={ny}"
+            )
+        values = {
+            "A": A, "B1": B1, "B2": B2, "C1": C1, "C2": C2,
+            "D11": real_matrix("D11", self.D11, (nz, nw)),
+            "D12": real_matrix("D12", self.D12, (nz, nu)),
+            "D21": real_matrix("D21", self.D21, (ny, nw)),
+            "D22": real_matrix("D22", self.D22, (ny, nu)),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_matrices(cls, A, B1, B2, C1, C2, D11, D12, D21, D22=None) -> GeneralizedPlant:
+        """Any plant given by its nine matrices (``D22`` defaults to zero)."""
+        if D22 is None:
+            D22 = np.zeros((np.shape(C2)[0], np.shape(B2)[1]))
+        return cls(A, B1, B2, C1, C2, D11, D12, D21, D22)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def nw(self) -> int:
+        """Number of exogenous inputs ``w``."""
+        return self.B1.shape[1]
+
+    @property
+    def nu(self) -> int:
+        """Number of control inputs ``u``."""
+        return self.B2.shape[1]
+
+    @property
+    def nz(self) -> int:
+        """Number of performance outputs ``z``."""
+        return self.C1.shape[0]
+
+    @property
+    def ny(self) -> int:
+        """Number of measurements ``y``."""
+        return self.C2.shape[0]
+
+    @property
+    def sys(self) -> control.StateSpace:
+        """The whole plant ``[w; u] → [z; y]`` as a ``control.StateSpace``."""
+        B = np.hstack([self.B1, self.B2])
+        C = np.vstack([self.C1, self.C2])
+        D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
+        return control.ss(self.A, B, C, D)
+
+    def lft(self, controller) -> control.StateSpace:
+        """The closed loop ``w → z`` with ``u = K(s) y`` (lower LFT, eq. 25); see :func:`lft`."""
+        return lft(self, controller)
+
+    def __repr__(self) -> str:
+        return (
+            f"GeneralizedPlant(n_states={self.n_states}, nw={self.nw}, nz={self.nz}, "
+            f"ny={self.ny}, nu={self.nu})"
+        )
+
+
+def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Closed-loop matrices of the lower LFT :math:`F_l(P, K)`, ``D22`` included.
+
+    With :math:`R = (I - D_K D_{22})^{-1}` and :math:`S = (I - D_{22} D_K)^{-1}`:
+
+    .. math::
+
+        A_{cl} = \begin{bmatrix} A + B_2 R D_K C_2 & B_2 R C_K \\ B_K S C_2 & A_K + B_K S D_{22} C_K
+        \end{bmatrix}, \quad
+        B_{cl} = \begin{bmatrix} B_1 + B_2 R D_K D_{21} \\ B_K S D_{21} \end{bmatrix},
+
+        C_{cl} = [C_1 + D_{12} R D_K C_2,\; D_{12} R C_K], \quad
+        D_{cl} = D_{11} + D_{12} R D_K D_{21}.
+
+    Raises
+    ------
+    InputError
+        The controller's sizes do not match ``(nu, ny)``, or the loop is ill-posed
+        (:math:`I - D_K D_{22}` singular).
+    """
+    from .controller import as_controller
+
+    K = as_controller(K)
+    if (K.n_outputs, K.n_inputs) != (P.nu, P.ny):
+        raise InputError(
+            f"controller: must map {P.ny} measurements to {P.nu} inputs, "
+            f"got {K.n_inputs} → {K.n_outputs}"
+        )
+    loop = np.eye(P.nu) - K.D @ P.D22
+    if np.linalg.cond(loop) > 1e12:
+        raise InputError("controller: the feedback loop is ill-posed (I - D_K D22 is singular)")
+    R = np.linalg.inv(loop)
+    S = np.eye(P.ny) + P.D22 @ R @ K.D
+    A = np.block(
+        [[P.A + P.B2 @ R @ K.D @ P.C2, P.B2 @ R @ K.C], [K.B @ S @ P.C2, K.A + K.B @ S @ P.D22 @ K.C]]
+    )
+    B = np.vstack([P.B1 + P.B2 @ R @ K.D @ P.D21, K.B @ S @ P.D21])
+    C = np.hstack([P.C1 + P.D12 @ R @ K.D @ P.C2, P.D12 @ R @ K.C])
+    D = P.D11 + P.D12 @ R @ K.D @ P.D21
+    return A, B, C, D
+
+
+def lft(P: GeneralizedPlant, K) -> control.StateSpace:
+    """The closed loop ``w → z`` as a ``control.StateSpace`` (see :func:`lft_matrices`)."""
+    return control.ss(*lft_matrices(P, K))

@@ -1,0 +1,28 @@
+//! # smartbeam — the numerical core of `smartbeam_rs`
+//!
+//! Active vibration control of a piezoelectric smart cantilever beam
+//! (Moutsopoulou, Stavroulakis, Pouliezos 2014). The beam obeys
+//!
+//! ```text
+//!   M q̈ + D q̇ + K q = f_m(t) + F u(t),        x = [q; q̇],
+//!   ẋ = A x + B u + G d,    y = C x,
+//! ```
+//!
+//! with `q` the free nodal displacements and rotations of an Euler–Bernoulli
+//! finite-element model, `u` the actuator voltages and `d = f_m` the nodal loads.
+//!
+//! The crate is pure Rust; the PyO3 bindings live behind the `python` feature
+//! (turned on by maturin) so that `cargo test` and `cargo bench` need no Python.
+//!
+//! | module | owns |
+//! | --- | --- |
+//! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
+//! | [`error`] | the typed error enum every kernel returns |
+
+pub mod error;
+pub mod fem;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use error::{Error, Result};

@@ -1,0 +1,36 @@
+//! PyO3 bindings: the `smartbeam_rs._core` extension module.
+//!
+//! Thin wrappers over the pure kernels: convert NumPy arrays in, release the
+//! interpreter for the work, convert results out. Kernel errors become
+//! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
+
+mod fem;
+
+use crate::error::Error;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyArithmeticError, PyValueError};
+use pyo3::PyErr;
+
+create_exception!(_core, InputError, PyValueError, "An argument is malformed (shape, value, range).");
+create_exception!(_core, NumericalError, PyArithmeticError, "A computation could not be carried out reliably.");
+
+impl From<Error> for PyErr {
+    fn from(err: Error) -> PyErr {
+        match err {
+            Error::InvalidInput { .. } => InputError::new_err(err.to_string()),
+            Error::Numerical(_) => NumericalError::new_err(err.to_string()),
+        }
+    }
+}
+
+/// The extension module `smartbeam_rs._core`.
+#[pyo3::pymodule]
+mod _core {
+    #[pymodule_export]
+    use super::InputError;
+    #[pymodule_export]
+    use super::NumericalError;
+
+    #[pymodule_export]
+    use super::fem::assemble_beam;
+}
