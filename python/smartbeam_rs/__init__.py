@@ -11,6 +11,18 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .hinf import HinfDesign
+from .lqr import (
+    LQRDesign,
+    Observer,
+    bryson_weights,
+    default_observer_poles,
+    kalman_observer,
+    lqr_design,
+    observer_controller,
+    paper_noise_intensities,
+    reduced_order_observer,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 
 __all__ = [
@@ -19,15 +31,25 @@ __all__ = [
     "Controller",
     "FEModel",
     "GeneralizedPlant",
+    "HinfDesign",
     "InputError",
+    "LQRDesign",
     "ModalDamping",
     "NumericalError",
+    "Observer",
     "Plant",
     "RayleighDamping",
     "as_controller",
+    "bryson_weights",
+    "default_observer_poles",
+    "kalman_observer",
     "lft",
     "lft_matrices",
+    "lqr_design",
+    "observer_controller",
+    "paper_noise_intensities",
     "plant_from_fe",
+    "reduced_order_observer",
 ]
 
 __version__ = "0.1.0"
