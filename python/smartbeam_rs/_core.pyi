@@ -27,3 +27,22 @@ def assemble_beam(
     patches: list[int],
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
+
+def solve_stiffness(
+    rhs: _F,
+    *,
+    length: float,
+    width: float,
+    thickness: float,
+    density: float,
+    youngs_modulus: float,
+    piezo_d31: float,
+    piezo_g31: float,
+    piezo_youngs_modulus: float,
+    piezo_width: float,
+    piezo_thickness: float,
+    piezo_density: float,
+    n_elements: int,
+    patches: list[int],
+) -> _F:
+    """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""

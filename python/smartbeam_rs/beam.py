@@ -29,7 +29,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from . import _core
-from ._validate import integer, positive_number, real_vector
+from ._validate import integer, positive_number, real_matrix, real_vector
 from .errors import InputError
 
 #: Models with at most this many free DOFs expose dense ``M``, ``K``, ``D``, ``F``.
@@ -210,12 +210,13 @@ class Beam:
         ei, rho_a = self.bare_section
         return beta_l**2 / (2.0 * math.pi * self.length**2) * math.sqrt(ei / rho_a)
 
+    def _kernel_arguments(self) -> dict:
+        arguments = {name: getattr(self, name) for name in _POSITIVE_FIELDS}
+        return {**arguments, "n_elements": self.n_elements, "patches": list(self.patches)}
+
     def assemble(self) -> FEModel:
         """Assemble the finite-element model (in Rust)."""
-        kwargs = {name: getattr(self, name) for name in _POSITIVE_FIELDS}
-        mass, stiffness, actuator, sensor = _core.assemble_beam(
-            **kwargs, n_elements=self.n_elements, patches=list(self.patches)
-        )
+        mass, stiffness, actuator, sensor = _core.assemble_beam(**self._kernel_arguments())
         return FEModel(self, mass, stiffness, actuator, sensor)
 
 
@@ -235,7 +236,7 @@ def band_to_sparse(band: np.ndarray) -> scipy.sparse.csr_array:
     """Symmetric sparse matrix from its lower band ``band[j, k] = A[j + k, j]``."""
     n, width = band.shape
     rows, cols, vals = [], [], []
-    for k in range(width):
+    for k in range(min(width, n)):
         j = np.arange(n - k)
         rows.append(j + k)
         cols.append(j)
@@ -386,11 +387,18 @@ class FEModel:
             select = None if n_modes is None else (0, n_modes - 1)
             lam, phi = scipy.linalg.eigh(self.K, self.M, subset_by_index=select)
         else:
+            # Shift-invert Lanczos about 0 with K⁻¹ applied by the flexibility sweeps:
+            # a factorisation of the assembled K would lose every digit on fine meshes.
             k = 10 if n_modes is None else n_modes
             if k >= self.n_dof - 1:
                 raise InputError(f"n_modes: at most {self.n_dof - 2} for a sparse model, got {k}")
+            inverse = scipy.sparse.linalg.LinearOperator(
+                (self.n_dof, self.n_dof),
+                matvec=lambda v: self.solve_stiffness(np.reshape(v, (-1, 1)))[:, 0],
+                dtype=float,
+            )
             lam, phi = scipy.sparse.linalg.eigsh(
-                self.K_sparse.tocsc(), k=k, M=self.M_sparse.tocsc(), sigma=0.0, which="LM"
+                self.K_sparse, k=k, M=self.M_sparse, sigma=0.0, which="LM", OPinv=inverse
             )
             order = np.argsort(lam)
             lam, phi = lam[order], phi[:, order]
@@ -402,10 +410,20 @@ class FEModel:
         omega, _ = self.modes(n_modes)
         return omega / (2.0 * math.pi)
 
+    def solve_stiffness(self, rhs) -> np.ndarray:
+        r"""Solve :math:`K X = F` for a matrix of loads ``rhs`` (n_dof × k), in Rust.
+
+        Uses the exact deformation-mode factorisation :math:`K = G^T W G` of the clamped
+        beam (three O(n) sweeps, see ``rust/src/fem.rs``), which stays accurate on
+        meshes where the assembled :math:`K` (condition number ~ n³) cannot be factored.
+        """
+        matrix = real_matrix("rhs", rhs, (self.n_dof, None))
+        return _core.solve_stiffness(np.ascontiguousarray(matrix), **self.beam._kernel_arguments())
+
     def static_deflection(self, force) -> np.ndarray:
         """Static DOFs :math:`q = K^{-1} f` under the nodal load ``force`` (length n_dof)."""
         f = real_vector("force", force, self.n_dof)
-        return scipy.sparse.linalg.spsolve(self.K_sparse.tocsc(), f)
+        return self.solve_stiffness(f[:, None])[:, 0]
 
     def plant(self, n_modes: int | None = None, outputs: str = "displacement"):
         """The state-space plant (eqs. 6–7); see :func:`smartbeam_rs.plant.plant_from_fe`."""

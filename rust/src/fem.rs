@@ -228,14 +228,9 @@ fn rotation_dof(node: usize) -> Option<usize> {
     (node > 0).then(|| 2 * node - 1)
 }
 
-/// Assembles the cantilever of `n_elements` equal elements with a sensor/actuator
-/// pair on each element listed in `patches` (in that order: patch `k` is actuator
-/// and sensor number `k`).
-///
-/// # Errors
-/// [`Error::InvalidInput`] for non-positive or non-finite properties, zero
-/// elements, a patch index outside `0..n_elements` or the same element twice.
-pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) -> Result<Assembly> {
+/// Checks the properties, the element count and the patch layout; returns which
+/// elements carry a patch.
+fn validate_layout(props: &BeamProperties, n_elements: usize, patches: &[usize]) -> Result<Vec<bool>> {
     props.validate()?;
     if n_elements == 0 {
         return Err(Error::input("n_elements", "must be at least 1"));
@@ -253,7 +248,18 @@ pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) ->
         }
         has_patch[e] = true;
     }
+    Ok(has_patch)
+}
 
+/// Assembles the cantilever of `n_elements` equal elements with a sensor/actuator
+/// pair on each element listed in `patches` (in that order: patch `k` is actuator
+/// and sensor number `k`).
+///
+/// # Errors
+/// [`Error::InvalidInput`] for non-positive or non-finite properties, zero
+/// elements, a patch index outside `0..n_elements` or the same element twice.
+pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) -> Result<Assembly> {
+    let has_patch = validate_layout(props, n_elements, patches)?;
     let l = props.length / n_elements as f64;
     let n_dof = 2 * n_elements;
     let bare = props.bare_section();
@@ -285,11 +291,81 @@ pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) ->
             actuator.push(d, k, -moment);
             sensor.push(k, d, -gain);
         }
-        let d = rotation_dof(e + 1).expect("node e+1 is never the clamp");
+        let d = 2 * e + 1; // rotation of node e + 1, never the clamp
         actuator.push(d, k, moment);
         sensor.push(k, d, gain);
     }
     Ok(Assembly { n_dof, mass, stiffness, actuator, sensor })
+}
+
+/// Solves `K x = f` for each column of `rhs` (row-major `n_dof × n_rhs`, overwritten by `x`).
+///
+/// The assembled `K` of a fine mesh is too ill-conditioned to factor (`κ(K) ~ n³`,
+/// so at 10⁵ elements a banded Cholesky keeps no correct digit). Instead this uses
+/// the exact factorisation of the clamped beam in deformation modes,
+///
+/// ```text
+///   K = Gᵀ W G,   θ_e = [ψ₁ − (w₂ − w₁)/l,  ψ₂ − (w₂ − w₁)/l]ᵀ = G_e q_e,   W_e = EI_e/l [4 2; 2 4],
+/// ```
+///
+/// where `G` is square and block lower-bidiagonal. `Gᵀ z = f` is the equilibrium of
+/// the element end moments swept from the tip, `W⁻¹` the element flexibilities and
+/// `G x = W⁻¹ z` the integration of the rotations from the clamp: three O(n) sweeps
+/// whose rounding errors stay at the level of the solution itself.
+///
+/// # Errors
+/// As [`assemble`], plus a `rhs` whose length is not a multiple of `n_dof`.
+pub fn solve_stiffness(
+    props: &BeamProperties,
+    n_elements: usize,
+    patches: &[usize],
+    rhs: &mut [f64],
+) -> Result<()> {
+    let has_patch = validate_layout(props, n_elements, patches)?;
+    let n_dof = 2 * n_elements;
+    if rhs.len() % n_dof != 0 {
+        return Err(Error::input(
+            "rhs",
+            format!("{} values do not form columns of length n_dof = {n_dof}", rhs.len()),
+        ));
+    }
+    crate::error::ensure_finite("rhs", rhs)?;
+    let n_rhs = rhs.len() / n_dof;
+    let l = props.length / n_elements as f64;
+    let (bare, laminate) = (props.bare_section().ei, props.laminate_section().ei);
+    let ei: Vec<f64> = has_patch.iter().map(|&p| if p { laminate } else { bare }).collect();
+    let at = |node: usize, k: usize, c: usize| (2 * (node - 1) + k) * n_rhs + c;
+    let mut z = vec![0.0; 2 * n_elements];
+    for c in 0..n_rhs {
+        // Gᵀ z = f, from the tip: D_ᵀ z_{j−1} = f_j − E_ᵀ z_j with
+        // D = [−1/l 0; −1/l 1] (node e+1 of element e), E = [1/l 1; 1/l 0] (node e).
+        for j in (1..=n_elements).rev() {
+            let (mut fw, mut fpsi) = (rhs[at(j, 0, c)], rhs[at(j, 1, c)]);
+            if j < n_elements {
+                let (za, zb) = (z[2 * j], z[2 * j + 1]);
+                fw -= (za + zb) / l;
+                fpsi -= za;
+            }
+            // z_{j−1} = D⁻ᵀ [fw; fpsi],  D⁻ᵀ = [−l −1; 0 1].
+            z[2 * (j - 1)] = -l * fw - fpsi;
+            z[2 * (j - 1) + 1] = fpsi;
+        }
+        // m = W⁻¹ z,  W_e⁻¹ = l/(12 EI_e) [4 −2; −2 4]; then G x = m from the clamp:
+        // x_{e+1} = D⁻¹ (m_e − E x_e),  D⁻¹ = [−l 0; −1 1].
+        let (mut w, mut psi) = (0.0, 0.0);
+        for (e, &ei_e) in ei.iter().enumerate() {
+            let f = l / (12.0 * ei_e);
+            let (za, zb) = (z[2 * e], z[2 * e + 1]);
+            let ma = f * (4.0 * za - 2.0 * zb) - (w / l + psi);
+            let mb = f * (-2.0 * za + 4.0 * zb) - w / l;
+            let (w_next, psi_next) = (-l * ma, -ma + mb);
+            w = w_next;
+            psi = psi_next;
+            rhs[at(e + 1, 0, c)] = w;
+            rhs[at(e + 1, 1, c)] = psi;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -350,10 +426,39 @@ mod tests {
         }
         let mut f = faer::Mat::<f64>::zeros(nd, 1);
         f[(nd - 2, 0)] = 1.0;
-        let x = a.full_piv_lu().solve(&f);
+        let x = faer::linalg::solvers::Solve::solve(&a.full_piv_lu(), &f);
         let ei = props.bare_section().ei;
         let exact = props.length.powi(3) / (3.0 * ei);
         assert!((x[(nd - 2, 0)] - exact).abs() <= 1e-10 * exact);
+    }
+
+    #[test]
+    fn flexibility_solve_inverts_the_assembled_stiffness() {
+        let props = paper();
+        let n = 7;
+        let patches = [0, 3, 6];
+        let asm = assemble(&props, n, &patches).unwrap();
+        let nd = asm.n_dof;
+        // Seeded pseudo-random right-hand sides (two columns, row-major).
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut f: Vec<f64> = (0..2 * nd)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        let f0 = f.clone();
+        solve_stiffness(&props, n, &patches, &mut f).unwrap();
+        for c in 0..2 {
+            for i in 0..nd {
+                let kx: f64 = (0..nd).map(|j| asm.stiffness.get(i, j) * f[j * 2 + c]).sum();
+                let scale: f64 = (0..nd).map(|j| (asm.stiffness.get(i, j) * f[j * 2 + c]).abs()).sum();
+                assert!((kx - f0[i * 2 + c]).abs() <= 1e-12 * scale, "row {i} col {c}");
+            }
+        }
+        assert!(solve_stiffness(&props, n, &patches, &mut [0.0; 3]).is_err());
     }
 
     #[test]

@@ -33,4 +33,6 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+    #[pymodule_export]
+    use super::fem::solve_stiffness;
 }

@@ -83,3 +83,31 @@ def assemble_beam(beam):
         return (np.array(t[0], dtype=np.uintp), np.array(t[1], dtype=np.uintp), np.array(t[2]))
 
     return mass, stiffness, coo(act), coo(sen)
+
+
+def solve_stiffness(beam, rhs: np.ndarray) -> np.ndarray:
+    """Twin of the Rust flexibility solve: ``K x = f`` with ``K = Gᵀ W G``.
+
+    Builds the square deformation map ``G`` (θ_a = ψ₁ − (w₂ − w₁)/l,
+    θ_b = ψ₂ − (w₂ − w₁)/l per element) and the element flexibilities explicitly
+    and solves the three systems with dense NumPy solves.
+    """
+    ne = beam.n_elements
+    n = 2 * ne
+    l = beam.length / ne
+    h, hp, b = beam.thickness, beam.piezo_thickness, beam.piezo_width
+    ei_bare = beam.youngs_modulus * beam.width * h**3 / 12
+    ei_lam = ei_bare + 2 * beam.piezo_youngs_modulus * b * (hp**3 / 12 + hp * ((h + hp) / 2) ** 2)
+    G = np.zeros((n, n))
+    W = np.zeros((n, n))
+    for e in range(ne):
+        rows = slice(2 * e, 2 * e + 2)
+        local = np.array([[1 / l, 1, -1 / l, 0], [1 / l, 0, -1 / l, 1]])
+        for a in range(4):
+            g = 2 * e + a - 2
+            if g >= 0:
+                G[rows, g] += local[:, a]
+        ei = ei_lam if e in beam.patches else ei_bare
+        W[rows, rows] = ei / l * np.array([[4.0, 2.0], [2.0, 4.0]])
+    z = np.linalg.solve(G.T, rhs)
+    return np.linalg.solve(G, np.linalg.solve(W, z))
