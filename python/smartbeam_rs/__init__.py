@@ -11,7 +11,7 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
-from .hinf import HinfDesign
+from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
 from .lqr import (
     LQRDesign,
     Observer,
@@ -24,11 +24,13 @@ from .lqr import (
     reduced_order_observer,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .weights import DiagonalWeight, Weights, generalized_plant
 
 __all__ = [
     "DENSE_LIMIT",
     "Beam",
     "Controller",
+    "DiagonalWeight",
     "FEModel",
     "GeneralizedPlant",
     "HinfDesign",
@@ -39,9 +41,13 @@ __all__ = [
     "Observer",
     "Plant",
     "RayleighDamping",
+    "Weights",
     "as_controller",
     "bryson_weights",
     "default_observer_poles",
+    "generalized_plant",
+    "hankel_singular_values",
+    "hinfsyn",
     "kalman_observer",
     "lft",
     "lft_matrices",
@@ -49,6 +55,7 @@ __all__ = [
     "observer_controller",
     "paper_noise_intensities",
     "plant_from_fe",
+    "reduce",
     "reduced_order_observer",
 ]
 

@@ -1,0 +1,285 @@
+r"""H∞ weights and the two-port generalized plant of the beam (paper §7, eqs. 17–18, 30–32).
+
+Each weight is diagonal with biproper first-order elements
+
+.. math::
+
+    w_i(s) = \frac{h_i s + \ell_i \omega_i}{s + \omega_i}, \qquad
+    w_i(0) = \ell_i, \quad w_i(\infty) = h_i,
+
+realised as :math:`\dot x_i = -\omega_i x_i + \omega_i v_i`, :math:`w_i = (\ell_i - h_i) x_i
++ h_i v_i`. The generalized plant (Figure 9) is
+
+.. math::
+
+    \dot x_F = A x_F + G\, d_w + B u, \quad d_w = W_d d, \quad u_w = W_u u, \quad
+    y_{Fw} = W_y J x_F, \quad y_n = C x_F + W_n n,
+
+with :math:`z = [u_w; y_{Fw}]`, :math:`w = [d; n]`, :math:`y = y_n`, :math:`u = u_K`
+(eq. 21) and states :math:`[x_F; x_u; x_{yF}; x_n; x_d]` (eq. 31); :math:`J` picks the
+nodal displacements. Its matrices are those of eq. 32:
+:math:`D_{11} = 0`, :math:`D_{12} = [D_u; 0]`, :math:`D_{21} = [0, D_n]`, :math:`D_{22} = 0`.
+
+The paper does not print its weights (Figure 10 shows their Bode plots only), so
+:meth:`Weights.paper` is our own choice, made in the same spirit and documented there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ._validate import positive_number, real_matrix, real_vector
+from .errors import InputError
+from .plant import GeneralizedPlant
+
+
+@dataclass(frozen=True, eq=False)
+class DiagonalWeight:
+    r"""Diagonal weight with biproper first-order elements :math:`(h s + \ell\omega)/(s + \omega)`.
+
+    Parameters
+    ----------
+    low : array_like, shape (k,)
+        Gains at zero frequency :math:`\ell_i` (> 0).
+    high : array_like, shape (k,)
+        Gains at infinite frequency :math:`h_i` (> 0: biproper, so that ``D12``/``D21``
+        keep full rank).
+    corner : array_like, shape (k,)
+        Pole frequencies :math:`\omega_i` in rad/s (> 0).
+
+    Raises
+    ------
+    InputError
+        Mismatched lengths or non-positive values.
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    corner: np.ndarray
+
+    def __post_init__(self):
+        low = real_vector("low", np.atleast_1d(self.low))
+        k = low.size
+        high = real_vector("high", np.broadcast_to(np.atleast_1d(self.high), (k,)).copy(), k)
+        corner = real_vector("corner", np.broadcast_to(np.atleast_1d(self.corner), (k,)).copy(), k)
+        for name, value in (("low", low), ("high", high), ("corner", corner)):
+            if np.any(value <= 0):
+                raise InputError(f"{name}: every entry must be > 0, got {value}")
+        object.__setattr__(self, "low", low)
+        object.__setattr__(self, "high", high)
+        object.__setattr__(self, "corner", corner)
+
+    @classmethod
+    def uniform(cls, size: int, low: float, high: float, corner: float) -> DiagonalWeight:
+        """The same element on ``size`` channels."""
+        if not isinstance(size, int) or size < 1:
+            raise InputError(f"size: must be a positive integer, got {size!r}")
+        return cls(np.full(size, float(low)), np.full(size, float(high)), np.full(size, float(corner)))
+
+    @property
+    def size(self) -> int:
+        """Number of channels (and of states)."""
+        return self.low.size
+
+    @property
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B, C, D)`` of the diagonal realisation."""
+        return (
+            np.diag(-self.corner),
+            np.diag(self.corner),
+            np.diag(self.low - self.high),
+            np.diag(self.high),
+        )
+
+    def response(self, omega) -> np.ndarray:
+        """Complex frequency response of each element, shape ``(len(omega), k)``."""
+        s = 1j * real_vector("omega", np.atleast_1d(omega))[:, None]
+        return (self.high * s + self.low * self.corner) / (s + self.corner)
+
+
+@dataclass(frozen=True, eq=False)
+class Weights:
+    r"""The four H∞ weights of Figure 7: :math:`W_d` (disturbances), :math:`W_u` (control),
+    :math:`W_n` (noise), :math:`W_y` (outputs).
+
+    Attributes
+    ----------
+    W_d : DiagonalWeight
+        One element per disturbance channel (nodal force or moment): the load spectrum.
+    W_u : DiagonalWeight
+        One per actuator: the price of voltage.
+    W_n : DiagonalWeight
+        One per measurement: the sensor-noise level.
+    W_y : DiagonalWeight
+        One per nodal displacement: the performance requirement.
+    """
+
+    W_d: DiagonalWeight
+    W_u: DiagonalWeight
+    W_n: DiagonalWeight
+    W_y: DiagonalWeight
+
+    def __post_init__(self):
+        for name in ("W_d", "W_u", "W_n", "W_y"):
+            if not isinstance(getattr(self, name), DiagonalWeight):
+                raise InputError(
+                    f"{name}: expected a DiagonalWeight, got {type(getattr(self, name)).__name__}"
+                )
+
+    @classmethod
+    def paper(cls, n_disturbances: int = 8, n_inputs: int = 4, n_outputs: int = 4,
+              n_performance: int = 4, moment_scale: float = 0.01) -> Weights:
+        r"""Our weights for the paper's beam (the paper prints only their Bode plots).
+
+        Signals are normalised so that γ < 1 means every requirement is met:
+
+        * :math:`W_d` — the load spectrum: 1 N on the force channels up to 2 kHz, rolling
+          off to 5 % at high frequency, so the wind's quasi-static gusts and the
+          resonances up to the second mode (1 kHz) are in band. The disturbance channels
+          follow the FE DOF order ``[w₁, ψ₁, w₂, ψ₂, …]``; the moment channels get
+          ``moment_scale`` (0.01 N·m, the order of the couple a pressure load puts on a
+          node of a 75 mm element) — a 1 N·m moment would dwarf the wind on this beam.
+        * :math:`W_u` — voltage: :math:`1/500` V⁻¹ at low frequency (the actuator limit),
+          growing ×20 beyond 3 kHz, so the controller rolls off above the modes it damps.
+        * :math:`W_n` — sensor noise: 5e−5 m (the §5 noise amplitude) flat below 5 kHz,
+          rising ×10 at high frequency where the FE model (4 elements) is unreliable.
+        * :math:`W_y` — performance: :math:`1/(100\,\mu m)` on each nodal displacement up to
+          about the first mode (corner 300 Hz), rolling off to 1 % of that. (The wind's
+          quasi-static deflection is ~10 µm; at the 1 %-damped first resonance the open
+          loop reaches 50× more, so this asks mainly for damping.)
+
+        With these the full-order optimum on the paper's beam is γ ≈ 0.6 (the paper,
+        with its unpublished weights, reports 0.074); the closed loop's first modes end
+        up damped with ζ ≈ 0.3–0.9 and the controller's peak gain is ≈ 1.6e6 V/m, so the
+        §5 sensor noise (5e−5 m) drives well under 500 V.
+
+        Each has one state per channel, so the generalized plant of the 16-state beam
+        has order 16 + 8 + 4 + 4 + 4 = 36, like the paper's.
+
+        Parameters
+        ----------
+        n_disturbances, n_inputs, n_outputs, n_performance : int
+            Channel counts (the paper's beam: 8, 4, 4, 4).
+        moment_scale : float
+            Size of the moment channels (every second disturbance) relative to the forces.
+        """
+        two_pi = 2.0 * np.pi
+        load = np.ones(n_disturbances)
+        load[1::2] = positive_number("moment_scale", moment_scale)
+        return cls(
+            W_d=DiagonalWeight(low=load, high=0.05 * load, corner=two_pi * 2000.0),
+            W_u=DiagonalWeight.uniform(n_inputs, low=1.0 / 500.0, high=20.0 / 500.0,
+                                       corner=two_pi * 3000.0),
+            W_n=DiagonalWeight.uniform(n_outputs, low=5e-5, high=5e-4, corner=two_pi * 5000.0),
+            W_y=DiagonalWeight.uniform(n_performance, low=1e4, high=1e2, corner=two_pi * 300.0),
+        )
+
+    @property
+    def n_states(self) -> int:
+        """Total number of weight states."""
+        return self.W_d.size + self.W_u.size + self.W_n.size + self.W_y.size
+
+    def bode(self, omega) -> dict[str, np.ndarray]:
+        """Magnitudes of the diagonal elements (Figure 10).
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        dict
+            ``{"W_d": |W_d(jω)|, "W_u": …, "W_n": …, "W_y": …}``, each of shape
+            ``(len(omega), channels)``.
+        """
+        return {name: np.abs(getattr(self, name).response(omega))
+                for name in ("W_d", "W_u", "W_n", "W_y")}
+
+
+def generalized_plant(plant, weights: Weights | None = None, performance=None) -> GeneralizedPlant:
+    r"""The two-port generalized plant of the weighted beam (eqs. 30–32).
+
+    Parameters
+    ----------
+    plant : Plant
+        The beam (``A``, ``B``, ``G``, ``C``).
+    weights : Weights, optional
+        Default: :meth:`Weights.paper` sized for the plant.
+    performance : ndarray, shape (r, n), optional
+        The matrix :math:`J` of the performance outputs :math:`J x_F`. Default: the
+        plant's displacement map (its measured outputs ``C`` if it has none).
+
+    Returns
+    -------
+    GeneralizedPlant
+        ``w = [d; n]`` (``n_disturbances + n_outputs``), ``u`` the voltages,
+        ``z = [u_w; y_Fw]``, ``y`` the noisy measurements; states
+        ``[x_F; x_u; x_yF; x_n; x_d]``.
+
+    Raises
+    ------
+    InputError
+        The weights' channel counts do not match the plant.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> P = sb.generalized_plant(sb.Beam.paper().assemble().plant())
+    >>> P.n_states, P.nw, P.nz, P.ny, P.nu
+    (36, 12, 8, 4, 4)
+    """
+    A = np.asarray(plant.A, dtype=float)
+    B = np.asarray(plant.B, dtype=float)
+    G = np.asarray(plant.G, dtype=float)
+    C = np.asarray(plant.C, dtype=float)
+    n = A.shape[0]
+    if performance is None:
+        J = getattr(plant, "displacement_map", None)
+        J = C if J is None or np.shape(J)[0] == 0 else np.asarray(J, dtype=float)
+    else:
+        J = real_matrix("performance", performance, (None, n))
+    if weights is None:
+        weights = Weights.paper(G.shape[1], B.shape[1], C.shape[0], J.shape[0])
+    if not isinstance(weights, Weights):
+        raise InputError(f"weights: expected a Weights, got {type(weights).__name__}")
+    for name, size, what in (
+        ("W_d", G.shape[1], "disturbance inputs"),
+        ("W_u", B.shape[1], "actuators"),
+        ("W_n", C.shape[0], "measurements"),
+        ("W_y", J.shape[0], "performance outputs"),
+    ):
+        got = getattr(weights, name).size
+        if got != size:
+            raise InputError(f"weights: {name} has {got} channels but the plant has {size} {what}")
+    Ad, Bd, Cd, Dd = weights.W_d.matrices
+    Au, Bu, Cu, Du = weights.W_u.matrices
+    An, Bn, Cn, Dn = weights.W_n.matrices
+    Ay, By, Cy, Dy = weights.W_y.matrices
+    nd, nu, nn, ny_ = Ad.shape[0], Au.shape[0], An.shape[0], Ay.shape[0]
+    nq, p, r = G.shape[1], C.shape[0], J.shape[0]
+    Z = np.zeros
+    # states [x_F; x_u; x_yF; x_n; x_d]
+    A1 = scipy.linalg.block_diag(A, Au, Ay, An, Ad)
+    A1[:n, n + nu + ny_ + nn:] = G @ Cd
+    A1[n + nu:n + nu + ny_, :n] = By @ J
+    B1 = np.vstack([
+        np.hstack([G @ Dd, Z((n, nn))]),
+        Z((nu, nq + nn)),
+        Z((ny_, nq + nn)),
+        np.hstack([Z((nn, nq)), Bn]),
+        np.hstack([Bd, Z((nd, nn))]),
+    ])
+    B2 = np.vstack([B, Bu, Z((ny_ + nn + nd, nu))])
+    C1 = np.vstack([
+        np.hstack([Z((nu, n)), Cu, Z((nu, ny_ + nn + nd))]),
+        np.hstack([Dy @ J, Z((r, nu)), Cy, Z((r, nn + nd))]),
+    ])
+    C2 = np.hstack([C, Z((p, nu + ny_)), Cn, Z((p, nd))])
+    D11 = Z((nu + r, nq + nn))
+    D12 = np.vstack([Du, Z((r, nu))])
+    D21 = np.hstack([Z((p, nq)), Dn])
+    return GeneralizedPlant.from_matrices(A1, B1, B2, C1, C2, D11, D12, D21, Z((p, nu)))
