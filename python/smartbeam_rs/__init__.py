@@ -24,11 +24,12 @@ from .lqr import (
     reduced_order_observer,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
-from .weights import DiagonalWeight, Weights, generalized_plant
+from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
     "DENSE_LIMIT",
     "Beam",
+    "ClosedLoopMaps",
     "Controller",
     "DiagonalWeight",
     "FEModel",
@@ -44,6 +45,7 @@ __all__ = [
     "Weights",
     "as_controller",
     "bryson_weights",
+    "closed_loop_maps",
     "default_observer_poles",
     "generalized_plant",
     "hankel_singular_values",

@@ -1,0 +1,146 @@
+"""H∞ weights, the generalized plant of eqs. 17–18 / 30–32, and the closed-loop maps."""
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+
+import smartbeam_rs as sb
+
+
+@pytest.fixture(scope="module")
+def paper_plant():
+    return sb.Beam.paper().assemble().plant()
+
+
+def freq(sys, omega):
+    """Complex response, shape (len(omega), p, m), computed on the balanced realisation.
+
+    (python-control's own frequency response loses 4-5 digits on the unbalanced beam.)
+    """
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    t = np.ones(A.shape[0])
+    if A.size:
+        _, (t, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    As, Bs, Cs = A * t[None, :] / t[:, None], B / t[:, None], C * t[None, :]
+    eye = np.eye(A.shape[0])
+    return np.array([Cs @ np.linalg.solve(1j * w * eye - As, Bs) + D for w in np.atleast_1d(omega)])
+
+
+def test_diagonal_weight_realisation_matches_formula():
+    w = sb.DiagonalWeight(low=[1.0, 2.0], high=[0.1, 5.0], corner=[10.0, 1e3])
+    omega = np.logspace(-1, 5, 13)
+    expected = w.response(omega)
+    sys = control.ss(*w.matrices)
+    H = freq(sys, omega)
+    assert np.allclose(H[:, [0, 1], [0, 1]], expected, rtol=1e-12)
+    assert np.allclose(H[:, 0, 1], 0) and np.allclose(H[:, 1, 0], 0)
+    assert np.allclose(w.response([0.0])[0], [1.0, 2.0])
+    assert np.allclose(np.abs(w.response([1e12])[0]), [0.1, 5.0], rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"low": [1.0, 0.0], "high": [1.0, 1.0], "corner": [1.0, 1.0]}, "low: every entry"),
+        ({"low": [1.0], "high": [0.0], "corner": [1.0]}, "high: every entry"),
+        ({"low": [1.0], "high": [1.0], "corner": [-1.0]}, "corner: every entry"),
+        ({"low": [1.0, 2.0], "high": [1.0, 1.0, 1.0], "corner": [1.0]}, "high"),
+    ],
+)
+def test_diagonal_weight_bad_input(kwargs, match):
+    with pytest.raises(sb.InputError, match=match):
+        sb.DiagonalWeight(**kwargs)
+
+
+def test_paper_weights_sizes_and_bode():
+    w = sb.Weights.paper()
+    assert (w.W_d.size, w.W_u.size, w.W_n.size, w.W_y.size) == (8, 4, 4, 4)
+    assert w.n_states == 20
+    omega = np.logspace(1, 6, 50)
+    bode = w.bode(omega)
+    assert set(bode) == {"W_d", "W_u", "W_n", "W_y"}
+    assert bode["W_d"].shape == (50, 8)
+    # shapes of Figure 10: W_y low-pass, W_u and W_n rising, W_d low-pass
+    assert bode["W_y"][0, 0] > 50 * bode["W_y"][-1, 0]
+    assert bode["W_u"][-1, 0] > 10 * bode["W_u"][0, 0]
+    assert bode["W_n"][-1, 0] > 5 * bode["W_n"][0, 0]
+    assert bode["W_d"][0, 0] > 10 * bode["W_d"][-1, 0]
+    # moment channels are smaller than force channels
+    assert bode["W_d"][0, 1] == pytest.approx(0.01 * bode["W_d"][0, 0])
+
+
+def test_generalized_plant_structure(paper_plant):
+    P = sb.generalized_plant(paper_plant)
+    assert isinstance(P, sb.GeneralizedPlant)
+    assert (P.n_states, P.nw, P.nz, P.ny, P.nu) == (36, 12, 8, 4, 4)
+    w = sb.Weights.paper()
+    assert np.array_equal(P.D11, np.zeros((8, 12)))
+    assert np.array_equal(P.D22, np.zeros((4, 4)))
+    assert np.allclose(P.D12, np.vstack([w.W_u.matrices[3], np.zeros((4, 4))]))
+    assert np.allclose(P.D21, np.hstack([np.zeros((4, 8)), w.W_n.matrices[3]]))
+    assert np.linalg.matrix_rank(P.D12) == 4 and np.linalg.matrix_rank(P.D21) == 4
+
+
+def test_generalized_plant_equals_eq18_transfer_matrix(paper_plant):
+    """P(s) = [[0, 0, W_u], [W_y J F G W_d, 0, W_y J F B], [C F G W_d, W_n, C F B]]."""
+    w = sb.Weights.paper()
+    P = sb.generalized_plant(paper_plant, w)
+    p = paper_plant
+    J = p.displacement_map
+    omega = np.array([30.0, 1e3, 1.02e4, 4e4, 2e5])
+    H = freq(P.sys, omega)
+    for k, om in enumerate(omega):
+        s = 1j * om
+        F = np.linalg.inv(s * np.eye(p.n_states) - p.A)
+        Wd, Wu = np.diag(w.W_d.response([om])[0]), np.diag(w.W_u.response([om])[0])
+        Wn, Wy = np.diag(w.W_n.response([om])[0]), np.diag(w.W_y.response([om])[0])
+        top = np.hstack([np.zeros((4, 8)), np.zeros((4, 4)), Wu])
+        mid = np.hstack([Wy @ J @ F @ p.G @ Wd, np.zeros((4, 4)), Wy @ J @ F @ p.B])
+        bot = np.hstack([p.C @ F @ p.G @ Wd, Wn, p.C @ F @ p.B])
+        expected = np.vstack([top, mid, bot])
+        scale = np.abs(expected).max(axis=1, keepdims=True)
+        assert np.allclose(H[k] / scale, expected / scale, atol=1e-9)
+
+
+def test_generalized_plant_channel_mismatch(paper_plant):
+    w = sb.Weights.paper(n_inputs=3)
+    with pytest.raises(sb.InputError, match="W_u has 3 channels but the plant has 4 actuators"):
+        sb.generalized_plant(paper_plant, w)
+    with pytest.raises(sb.InputError, match="weights: expected a Weights"):
+        sb.generalized_plant(paper_plant, "paper")
+    with pytest.raises(sb.InputError, match="performance"):
+        sb.generalized_plant(paper_plant, performance=np.eye(3))
+
+
+def test_closed_loop_maps_open_loop_and_formula(paper_plant):
+    p = paper_plant
+    zero = sb.closed_loop_maps(p, np.zeros((4, 4)))
+    omega = np.array([1e3, 5e3])
+    assert np.allclose(freq(zero.disturbance_to_error, omega),
+                       freq(zero.open_loop_disturbance_to_error, omega))
+    # a static output feedback u = Kd y: check every map against the explicit formulas
+    Kd = -2e5 * np.eye(4)
+    maps = sb.closed_loop_maps(p, Kd)
+    for om in omega:
+        F = np.linalg.inv(1j * om * np.eye(p.n_states) - p.A)
+        S = np.linalg.inv(np.eye(4) - Kd @ p.C @ F @ p.B)  # u = S Kd (C F G d + n)
+        u_d = S @ Kd @ p.C @ F @ p.G
+        u_n = S @ Kd
+        e_d = p.displacement_map @ F @ (p.G + p.B @ u_d)
+        e_n = p.displacement_map @ F @ p.B @ u_n
+        for sys, want in ((maps.disturbance_to_control, u_d), (maps.noise_to_control, u_n),
+                          (maps.disturbance_to_error, e_d), (maps.noise_to_error, e_n)):
+            got = freq(sys, [om])[0]
+            assert np.allclose(got, want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
+    assert maps.weighted is None
+    assert "weighted" not in maps.maps()
+
+
+def test_closed_loop_maps_weighted_is_lft(paper_plant):
+    w = sb.Weights.paper()
+    K = -2e5 * np.eye(4)
+    maps = sb.closed_loop_maps(paper_plant, K, weights=w)
+    direct = sb.lft(sb.generalized_plant(paper_plant, w), K)
+    omega = [2e3]
+    assert np.allclose(freq(maps.weighted, omega), freq(direct, omega))
