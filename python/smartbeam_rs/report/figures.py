@@ -1,0 +1,116 @@
+"""Matplotlib figures of a run, drawn off-screen (Agg) and saved as PNG.
+
+Every function takes plain arrays and a destination path, so the figures do not
+depend on how the data were produced.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+_OPEN_STYLE = {"color": "0.6", "lw": 0.9, "label": "without control"}
+_DPI = 110
+
+
+def _save(fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_load(t, speed, tip_force, path, title: str = "Wind load") -> Path:
+    """Figure 3: wind speed (m/s) and the resulting free-end force (N) against time."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    top.plot(t, speed, lw=0.8)
+    top.set_ylabel("wind speed (m/s)")
+    top.set_title(title)
+    bottom.plot(t, tip_force, lw=0.8, color="tab:red")
+    bottom.set_ylabel("free-end force (N)")
+    bottom.set_xlabel("time (s)")
+    return _save(fig, path)
+
+
+def plot_nodal_response(t, open_loop, closed_loop, node_positions, quantity: str, controller: str,
+                        path) -> Path:
+    """Figures 4, 5, 15, 16: one panel per node, response with and without control.
+
+    ``open_loop`` and ``closed_loop`` are ``(nt, n_nodes)`` arrays.
+    """
+    n_nodes = open_loop.shape[1]
+    fig, axes = plt.subplots(n_nodes, 1, figsize=(7, 1.6 * n_nodes + 0.8), sharex=True, squeeze=False)
+    for k, ax in enumerate(axes[:, 0]):
+        ax.plot(t, open_loop[:, k], **_OPEN_STYLE)
+        ax.plot(t, closed_loop[:, k], lw=0.9, color="tab:blue", label=f"with {controller}")
+        ax.set_ylabel(f"x = {node_positions[k]:.3g} m", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].set_title(f"{quantity} at the beam nodes, with and without {controller}")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    return _save(fig, path)
+
+
+def plot_voltages(t, voltage, v_max: float, controller: str, path) -> Path:
+    """Figures 6, 17, 19: actuator voltages against time, with the ±v_max limits."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k in range(voltage.shape[1]):
+        ax.plot(t, voltage[:, k], lw=0.8, label=f"actuator {k + 1}")
+    peak = float(np.max(np.abs(voltage))) if voltage.size else 0.0
+    if peak > 0.2 * v_max:
+        for sign in (-1, 1):
+            ax.axhline(sign * v_max, color="k", ls="--", lw=0.8)
+    ax.set_title(f"Actuator voltages with {controller} (peak {peak:.3g} V, limit ±{v_max:g} V)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("voltage (V)")
+    ax.legend(fontsize=7, ncol=4)
+    return _save(fig, path)
+
+
+def plot_bode_magnitudes(curves: dict[str, tuple[np.ndarray, np.ndarray]], path,
+                         title: str = "Weights (diagonal elements)") -> Path:
+    """Figure 10: magnitude (dB) against frequency (Hz) of each named filter."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, (omega, magnitude) in curves.items():
+        ax.semilogx(omega / (2 * np.pi), 20 * np.log10(np.maximum(magnitude, 1e-300)), label=label)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("magnitude (dB)")
+    ax.set_title(title)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_sigma(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str,
+               gamma: float | None = None) -> Path:
+    """Figures 11–14: maximum singular value (dB) against frequency (Hz)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, (omega, sigma) in curves.items():
+        ax.semilogx(omega / (2 * np.pi), 20 * np.log10(np.maximum(sigma, 1e-300)), label=label)
+    if gamma is not None:
+        ax.axhline(20 * np.log10(gamma), color="k", ls="--", lw=0.8, label=f"γ = {gamma:.4g}")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("σ_max (dB)")
+    ax.set_title(title)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_free_end(t, open_loop, closed: dict[str, np.ndarray], path,
+                  title: str = "Free-end displacement") -> Path:
+    """Figure 18: free-end displacement without control and with each controller."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, open_loop, **_OPEN_STYLE)
+    for label, values in closed.items():
+        ax.plot(t, values, lw=0.9, label=f"with {label}")
+    ax.set_title(title)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("displacement (m)")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
