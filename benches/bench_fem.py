@@ -18,8 +18,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import smartbeam_rs as sb  # noqa: E402
 from _timing import best_time  # noqa: E402
+
+import smartbeam_rs as sb  # noqa: E402
 from smartbeam_rs import _core  # noqa: E402
 from smartbeam_rs.reference import fem as ref_fem  # noqa: E402
 

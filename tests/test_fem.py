@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 import smartbeam_rs as sb
 from smartbeam_rs.reference import fem as ref_fem
 
