@@ -39,7 +39,7 @@ import scipy.linalg
 from .errors import InputError, NumericalError
 
 #: Hamiltonian eigenvalues with ``|Re λ| <= IMAG_AXIS_TOL · ‖H‖`` count as imaginary.
-IMAG_AXIS_TOL = 1e-11
+IMAG_AXIS_TOL = 10 * np.finfo(float).eps
 #: Largest accepted condition number of ``U11`` in ``X = U21 U11⁻¹``.
 U11_COND_LIMIT = 1e12
 

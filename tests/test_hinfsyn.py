@@ -1,0 +1,211 @@
+"""Full-order H∞ synthesis: parity with slycot, certification, the paper plant, errors, reduction."""
+
+import control
+import numpy as np
+import pytest
+from slycot import ab13dd
+
+import smartbeam_rs as sb
+
+
+def reference_norm(sys):
+    """‖sys‖∞ by SLICOT AB13DD (test-only peer), inf when unstable."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    if A.size and np.linalg.eigvals(A).real.max() >= 0:
+        return np.inf
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    value, _ = ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, 1e-10)
+    return float(value)
+
+
+def random_plant(seed, n=5, nw=3, nu=2, nz=3, ny=2, d11=False, d22=False):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    if seed % 2:  # half of them stable, half (generically) unstable
+        A -= (np.linalg.eigvals(A).real.max() + 0.5) * np.eye(n)
+    return sb.GeneralizedPlant.from_matrices(
+        A, rng.standard_normal((n, nw)), rng.standard_normal((n, nu)),
+        rng.standard_normal((nz, n)), rng.standard_normal((ny, n)),
+        0.3 * rng.standard_normal((nz, nw)) if d11 else np.zeros((nz, nw)),
+        rng.standard_normal((nz, nu)), rng.standard_normal((ny, nw)),
+        0.5 * rng.standard_normal((ny, nu)) if d22 else None,
+    )
+
+
+def assert_certified(P, design):
+    K = design.controller
+    assert isinstance(K, control.StateSpace)
+    assert design.order == K.nstates == P.n_states
+    closed = sb.lft(P, K)
+    assert np.linalg.eigvals(closed.A).real.max() < 0
+    independent = reference_norm(closed)
+    assert independent <= design.gamma * (1 + 1e-3)
+    assert design.closed_loop_norm == pytest.approx(independent, rel=1e-6)
+
+
+def check_against_slycot(P, ours):
+    """γ within 1 % of SB10AD's where SB10AD's own controller achieves its γ; otherwise
+    (SB10AD's closed loop exceeds the γ it reports) ours must beat its achieved norm."""
+    _, closed_slycot, gamma_slycot, _ = control.hinfsyn(P.sys, P.ny, P.nu)
+    achieved_slycot = reference_norm(closed_slycot)
+    if achieved_slycot <= gamma_slycot * (1 + 1e-3):
+        assert ours.gamma == pytest.approx(gamma_slycot, rel=1e-2)
+        return True
+    assert ours.closed_loop_norm <= achieved_slycot
+    return False
+
+
+# slycot takes seconds per call here, so the sample is small
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("d11", [False, True])
+def test_parity_with_slycot_random(seed, d11):
+    P = random_plant(seed, d11=d11)
+    ours = sb.hinfsyn(P)
+    assert_certified(P, ours)
+    assert check_against_slycot(P, ours)  # these seeds are all regular cases for SB10AD
+
+
+def test_slycot_gamma_not_achieved_ours_is():
+    """Seed 7 with D11: SB10AD reports 3.15 but its controller gives 3.39; the X∞
+    Hamiltonian has imaginary-axis eigenvalues below 3.34, so that γ is not achievable."""
+    P = random_plant(7, d11=True)
+    ours = sb.hinfsyn(P)
+    assert_certified(P, ours)
+    assert not check_against_slycot(P, ours)
+    with pytest.raises(sb.InputError, match="below the optimum"):
+        sb.hinfsyn(P, gamma=3.2)
+
+
+def test_parity_with_slycot_d22_loop_shift():
+    P = random_plant(20, n=4, d22=True)
+    ours = sb.hinfsyn(P)
+    assert_certified(P, ours)
+    check_against_slycot(P, ours)
+
+
+def test_mixed_sensitivity_textbook():
+    """Skogestad & Postlethwaite Example 2.11: G = 200/((10s+1)(0.05s+1)²), W1, W2, W3."""
+    G = control.tf([200], [0.025, 1.01, 10.1, 1])  # (10s+1)(0.05s+1)^2 expanded
+    M, wb, A_ = 1.5, 10.0, 1e-4
+    W1 = control.tf([1 / M, wb], [1, wb * A_])
+    W2 = control.tf([0.1], [1])
+    W3 = control.tf([1, 0.1 * wb], [0.01, wb])  # biproper, rises at high frequency
+    aug = control.augw(control.ss(G), W1, W2, W3)
+    n = aug.nstates
+    P = sb.GeneralizedPlant.from_matrices(
+        aug.A, aug.B[:, :1], aug.B[:, 1:], aug.C[:-1], aug.C[-1:],
+        aug.D[:-1, :1], aug.D[:-1, 1:], aug.D[-1:, :1], aug.D[-1:, 1:],
+    )
+    assert P.n_states == n
+    ours = sb.hinfsyn(P)
+    assert_certified(P, ours)
+    assert check_against_slycot(P, ours)
+
+
+@pytest.fixture(scope="module")
+def paper_problem():
+    plant = sb.Beam.paper().assemble().plant()
+    return plant, sb.generalized_plant(plant)
+
+
+def test_paper_plant_slycot_refuses_ours_certifies(paper_problem):
+    plant, P = paper_problem
+    with pytest.raises(Exception, match="full row rank|rank"):
+        control.hinfsyn(P.sys, P.ny, P.nu)
+    design = sb.hinfsyn(P)
+    assert design.order == 36
+    assert design.closed_loop_norm <= design.gamma * (1 + 1e-3)
+    # the history brackets the optimum: a feasible γ within tol of an infeasible one
+    feasible = [g for g, ok in design.history if ok]
+    infeasible = [g for g, ok in design.history if not ok]
+    assert min(feasible) == pytest.approx(design.gamma)
+    assert max(g for g in infeasible if g < design.gamma) >= design.gamma * (1 - 2e-4)
+    # closed loop stable with the beam itself
+    K = design.controller
+    A = np.block([[plant.A + plant.B @ K.D @ plant.C, plant.B @ K.C], [K.B @ plant.C, K.A]])
+    assert np.linalg.eigvals(A).real.max() < 0
+    assert design.info["riccati_residuals"][0] < 1e-10
+    assert design.design_time > 0
+
+
+def test_given_gamma_above_and_below_optimum():
+    P = random_plant(3)
+    opt = sb.hinfsyn(P)
+    relaxed = sb.hinfsyn(P, gamma=1.5 * opt.gamma)
+    assert relaxed.gamma == pytest.approx(1.5 * opt.gamma)
+    assert relaxed.closed_loop_norm < relaxed.gamma
+    assert_certified(P, relaxed)
+    with pytest.raises(sb.InputError, match="gamma: .* below the optimum"):
+        sb.hinfsyn(P, gamma=0.9 * opt.gamma)
+
+
+def test_bad_input():
+    P = random_plant(0)
+    with pytest.raises(sb.InputError, match="P: expected a GeneralizedPlant"):
+        sb.hinfsyn(P.sys)
+    with pytest.raises(sb.InputError, match="tol"):
+        sb.hinfsyn(P, tol=0.0)
+    with pytest.raises(sb.InputError, match="gamma"):
+        sb.hinfsyn(P, gamma=-1.0)
+    bad_d12 = sb.GeneralizedPlant.from_matrices(P.A, P.B1, P.B2, P.C1, P.C2, P.D11,
+                                                np.array([[1.0, 2.0], [2.0, 4.0], [0.0, 0.0]]),
+                                                P.D21)
+    with pytest.raises(sb.InputError, match="P.D12: must have full column rank"):
+        sb.hinfsyn(bad_d12)
+    bad_d21 = sb.GeneralizedPlant.from_matrices(P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12,
+                                                np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    with pytest.raises(sb.InputError, match="P.D21: must have full row rank"):
+        sb.hinfsyn(bad_d21)
+    wide = random_plant(1, nu=4, nz=3)
+    with pytest.raises(sb.InputError, match="nu=4 > nz=3"):
+        sb.hinfsyn(wide)
+
+
+def test_unstabilisable_and_undetectable():
+    A = np.diag([1.0, -1.0])
+    kw = dict(B1=np.eye(2), C1=np.eye(2), D11=np.zeros((2, 2)), D12=np.array([[0.0], [1.0]]),
+              D21=np.array([[0.0, 1.0]]))
+    unreachable = sb.GeneralizedPlant.from_matrices(A, B2=np.array([[0.0], [1.0]]),
+                                                    C2=np.array([[1.0, 1.0]]), **kw)
+    with pytest.raises(sb.InputError, match="not stabilisable"):
+        sb.hinfsyn(unreachable)
+    unseen = sb.GeneralizedPlant.from_matrices(A, B2=np.array([[1.0], [1.0]]),
+                                               C2=np.array([[0.0, 1.0]]), **kw)
+    with pytest.raises(sb.InputError, match="not detectable"):
+        sb.hinfsyn(unseen)
+
+
+# ----------------------------------------------------------------------- reduction
+
+
+def test_reduce_stable_controller_error_bound():
+    P = random_plant(5, n=8, nw=3, nz=3)
+    design = sb.hinfsyn(P)
+    K = sb.as_controller(design)
+    hsv = sb.hankel_singular_values(design)
+    n_unstable = int(np.sum(np.linalg.eigvals(K.A).real >= 0))
+    for order in (n_unstable + 2, n_unstable + 4):
+        Kr = sb.reduce(design, order)
+        assert Kr.order == order
+        kept = order - n_unstable
+        bound = 2 * hsv[kept:].sum()
+        err = sb.Controller(
+            np.block([[K.A, np.zeros((K.order, Kr.order))], [np.zeros((Kr.order, K.order)), Kr.A]]),
+            np.vstack([K.B, Kr.B]), np.hstack([K.C, -Kr.C]), K.D - Kr.D,
+        )
+        assert reference_norm(err.to_control()) <= bound * (1 + 1e-6) + 1e-12
+
+
+def test_reduce_keeps_unstable_part():
+    A = np.diag([2.0, -1.0, -50.0, -300.0])
+    B = np.array([[1.0], [1.0], [1.0], [1e-3]])
+    C = np.array([[1.0, 1.0, 1.0, 1e-3]])
+    K = sb.Controller(A, B, C, np.zeros((1, 1)))
+    Kr = sb.reduce(K, 2)
+    poles = np.sort(np.linalg.eigvals(Kr.A).real)
+    assert poles[-1] == pytest.approx(2.0)
+    assert poles[0] == pytest.approx(-1.0, rel=0.2)
+    with pytest.raises(sb.InputError, match="unstable poles"):
+        sb.reduce(K, 0)
+    with pytest.raises(sb.InputError, match="order: must be <="):
+        sb.reduce(K, 5)
