@@ -181,7 +181,7 @@ def _newton_refine(A, G, Q, X, steps: int = 3):
     """Newton–Kleinman refinement: ``(A − GX)ᵀ ΔX + ΔX (A − GX) = −Res(X)`` while it helps."""
     best, best_res = X, care_residual(A, G, Q, X)
     for _ in range(steps):
-        if best_res < 1e-14:
+        if best_res < 1e-13:
             break
         Ac = A - G @ best
         if np.max(np.linalg.eigvals(Ac).real) >= 0:
@@ -200,19 +200,20 @@ def _newton_refine(A, G, Q, X, steps: int = 3):
 
 
 def _real_schur_eigenvalues(S: np.ndarray) -> np.ndarray:
-    """Eigenvalues read off a real quasi-triangular Schur factor."""
+    """Eigenvalues read off a real quasi-triangular Schur factor (2×2 blocks in closed form)."""
     n = S.shape[0]
-    values = np.empty(n, dtype=complex)
-    i = 0
-    while i < n:
-        if i + 1 < n and S[i + 1, i] != 0.0:
-            block = S[i:i + 2, i:i + 2]
-            values[i:i + 2] = np.linalg.eigvals(block)
-            i += 2
-        else:
-            values[i] = S[i, i]
-            i += 1
-    return values
+    diag = np.diag(S).astype(complex)
+    sub = np.zeros(n, dtype=bool)
+    if n > 1:
+        sub[:-1] = np.diag(S, -1) != 0.0
+    first = np.flatnonzero(sub)
+    if first.size:
+        a, d = S[first, first], S[first + 1, first + 1]
+        b, c = S[first, first + 1], S[first + 1, first]
+        mean = 0.5 * (a + d)
+        root = np.sqrt(complex(1) * (0.25 * (a - d) ** 2 + b * c))
+        diag[first], diag[first + 1] = mean + root, mean - root
+    return diag
 
 
 def balancing_scaling(A: np.ndarray) -> np.ndarray:
