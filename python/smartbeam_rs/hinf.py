@@ -226,39 +226,26 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
     history: list[tuple[float, bool]] = []
 
     if gamma is not None:
-        try:
-            sol = _solve(plant, gamma)
-        except _Infeasible as why:
-            raise InputError(
-                f"gamma: {gamma:.6g} is below the optimum (not achievable: {why})"
-            ) from None
-        history.append((gamma, True))
-        K, norm = _certified_controller(P, plant, sol)
-        if K is None:
-            raise NumericalError(
-                f"hinfsyn: the controller at gamma={gamma:.6g} fails certification "
-                f"(closed-loop norm {norm:.6g}); try a slightly larger gamma"
-            )
+        sol, why = _attempt(plant, gamma, history)
+        if sol is None:
+            raise InputError(f"gamma: {gamma:.6g} is below the optimum (not achievable: {why})")
     else:
         sol = _iterate(plant, tol, history)
-        # near the optimum the central controller can be ill-conditioned: back off a little
-        K, norm = _certified_controller(P, plant, sol)
-        backoff = 0
-        while K is None and backoff < 8:
-            backoff += 1
-            g = sol.gamma * (1.0 + 4.0**backoff * tol)
-            try:
-                sol = _solve(plant, g)
-            except _Infeasible:
-                history.append((g, False))
-                continue
-            history.append((g, True))
+    K, norm = _certified_controller(P, plant, sol)
+    # near the optimum the central controller can be ill-conditioned: back off a little
+    backoff = 0
+    while K is None and gamma is None and backoff < 8:
+        backoff += 1
+        candidate, _ = _attempt(plant, sol.gamma * (1.0 + 4.0**backoff * tol), history)
+        if candidate is not None:
+            sol = candidate
             K, norm = _certified_controller(P, plant, sol)
-        if K is None:
-            raise NumericalError(
-                f"hinfsyn: no certified controller near gamma={sol.gamma:.6g} "
-                f"(closed-loop norm {norm:.6g})"
-            )
+    if K is None:
+        hint = "; try a slightly larger gamma" if gamma is not None else ""
+        raise NumericalError(
+            f"hinfsyn: no certified controller at gamma={sol.gamma:.6g} "
+            f"(closed-loop norm {norm:.6g}){hint}"
+        )
     return HinfDesign(
         controller=K,
         gamma=float(sol.gamma),
@@ -374,17 +361,22 @@ def _solve(p: _Normalized, gamma: float) -> _Solution:
     return _Solution(gamma, X, Y, F, L, rho, (xs.residual, ys.residual))
 
 
+def _attempt(p: _Normalized, gamma: float, history: list):
+    """``(solution, None)`` if γ is feasible, else ``(None, reason)``; logs to ``history``."""
+    try:
+        solution = _solve(p, gamma)
+    except _Infeasible as why:
+        history.append((gamma, False))
+        return None, str(why)
+    history.append((gamma, True))
+    return solution, None
+
+
 def _iterate(p: _Normalized, tol: float, history: list) -> _Solution:
     """Bracket then bisect (geometrically) the optimal γ."""
 
     def attempt(g):
-        try:
-            s = _solve(p, g)
-        except _Infeasible:
-            history.append((g, False))
-            return None
-        history.append((g, True))
-        return s
+        return _attempt(p, g, history)[0]
 
     lo = p.gamma_min
     g = max(2.0 * lo, 1.0)
