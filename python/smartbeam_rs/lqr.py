@@ -185,8 +185,8 @@ def bryson_weights(plant, max_displacement: float = PAPER_MAX_DISPLACEMENT,
     --------
     >>> import smartbeam_rs as sb
     >>> Q, R = sb.bryson_weights(sb.Beam.paper().assemble().plant())
-    >>> float(Q[0, 0]), float(R[0, 0])
-    (100000.0..., 0.0001)
+    >>> round(float(Q[0, 0])), float(R[0, 0])
+    (100000, 0.0001)
     """
     A, B, _ = _plant_matrices(plant)
     x_max = positive_number("max_displacement", max_displacement)
