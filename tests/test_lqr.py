@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+
 import smartbeam_rs as sb
 from smartbeam_rs.lqr import _pole_mismatch
 
