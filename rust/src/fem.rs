@@ -350,7 +350,7 @@ mod tests {
         }
         let mut f = faer::Mat::<f64>::zeros(nd, 1);
         f[(nd - 2, 0)] = 1.0;
-        let x = a.full_piv_lu().solve(&f);
+        let x = faer::linalg::solvers::Solve::solve(&a.full_piv_lu(), &f);
         let ei = props.bare_section().ei;
         let exact = props.length.powi(3) / (3.0 * ei);
         assert!((x[(nd - 2, 0)] - exact).abs() <= 1e-10 * exact);

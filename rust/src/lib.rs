@@ -17,10 +17,16 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
+//! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
+//! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
+//! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
 //! | [`error`] | the typed error enum every kernel returns |
 
+pub mod balance;
 pub mod error;
 pub mod fem;
+pub mod freq;
+pub mod hinf;
 
 #[cfg(feature = "python")]
 mod python;

@@ -1,0 +1,922 @@
+//! H∞ norm of a continuous-time model, its peak frequency and its gradient.
+//!
+//! For a strictly stable `G(s) = C (sI − A)⁻¹ B + D`,
+//! `‖G‖∞ = sup_ω σ_max(G(jω))`. With `R = γ²I − DᵀD` (γ > σ_max(D)) the Hamiltonian
+//!
+//! ```text
+//!   H(γ) = ⎡ A + B R⁻¹ Dᵀ C              γ B R⁻¹ Bᵀ          ⎤
+//!          ⎣ −γ⁻¹ Cᵀ (I + D R⁻¹ Dᵀ) C    −(A + B R⁻¹ Dᵀ C)ᵀ ⎦
+//! ```
+//!
+//! (similar to the form of DESIGN.md §4 through `diag(I, γI)`) has the eigenvalue
+//! `jω` exactly when γ is a singular value of `G(jω)`, so it has imaginary-axis
+//! eigenvalues iff `γ < ‖G‖∞` (Boyd–Balakrishnan–Bruinsma–Steinbuch).
+//!
+//! **Level-set method** ([`NormMethod::LevelSet`]): a lower bound `γ_lb` from the test
+//! frequencies `0`, `∞`, each pole's `|λ|` (and `Im λ` for well-damped poles) and the
+//! warm-start frequency, each candidate peak polished by a safeguarded secant search on
+//! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
+//! is tested: no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
+//! σ_max is evaluated at the midpoints of the crossing frequencies, the best one is
+//! polished and becomes the new `γ_lb` (quadratic convergence). Near-imaginary
+//! eigenvalues are accepted with a relative tolerance on `|Re λ|` and confirmed by
+//! σ_max evaluations, so spurious candidates only cost evaluations and can never
+//! raise the bound: the returned value is always an attained σ_max.
+//!
+//! **Bisection** ([`NormMethod::Bisection`]): the same confirmed Hamiltonian test on
+//! `γ = (γ_lo + γ_hi)/2` until `γ_hi − γ_lo ≤ 2 tol γ_lo`.
+//!
+//! All frequency evaluations use one balanced Hessenberg form of `A`
+//! ([`crate::freq::HessenbergSystem`]); the Hamiltonian is built from the balanced
+//! model with `B` and `C` scaled by `β, 1/β` so that its off-diagonal blocks have
+//! comparable norms (both leave `G` unchanged).
+//!
+//! **Gradient** at the peak `ω`, with `Z = jωI − A` and `u`, `v` the top singular
+//! vectors of `G(jω)`:
+//! `∂σ/∂A = Re((CZ⁻¹)ᴴ u vᴴ (Z⁻¹B)ᴴ)`, `∂σ/∂B = Re((CZ⁻¹)ᴴ u vᴴ)`,
+//! `∂σ/∂C = Re(u vᴴ (Z⁻¹B)ᴴ)`, `∂σ/∂D = Re(u vᴴ)` (only the last at `ω = ∞`).
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use crate::balance::balance;
+use crate::error::{ensure_positive, Error, Result};
+use crate::freq::{check_system, FreqWorkspace, HessenbergSystem};
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self, ComputeEigenvectors};
+use faer::linalg::solvers::Solve;
+use faer::{c64, Mat, MatRef, Par, Side};
+
+/// How [`hinf_norm`] searches for the norm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NormMethod {
+    /// Level-set iteration (quadratic convergence, a few Hamiltonian tests).
+    #[default]
+    LevelSet,
+    /// Plain bisection on the Hamiltonian test (linear convergence).
+    Bisection,
+}
+
+/// Options of [`hinf_norm`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormOptions {
+    /// Relative tolerance on the norm (default `1e-10`).
+    pub tol: f64,
+    /// Search method (default level set).
+    pub method: NormMethod,
+    /// A previous peak frequency (rad/s) added to the test frequencies, e.g. the last
+    /// iterate's peak inside an optimisation loop.
+    pub warm_frequency: Option<f64>,
+}
+
+impl Default for NormOptions {
+    fn default() -> Self {
+        NormOptions {
+            tol: 1e-10,
+            method: NormMethod::LevelSet,
+            warm_frequency: None,
+        }
+    }
+}
+
+/// The H∞ norm and where it is attained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormResult {
+    /// `‖G‖∞` (`f64::INFINITY` when `A` is not strictly stable).
+    pub value: f64,
+    /// The frequency (rad/s) where σ_max(G(jω)) = `value`; `f64::INFINITY` if the
+    /// supremum is at `ω = ∞`. For an unstable `A`, `|Im λ|` of its rightmost pole.
+    pub peak_frequency: f64,
+    /// Number of Hamiltonian eigenvalue problems solved.
+    pub iterations: usize,
+}
+
+/// Gradient of σ_max(G(jω)) with respect to the four model matrices.
+#[derive(Debug, Clone)]
+pub struct NormGradient {
+    /// `∂σ/∂A` (n×n).
+    pub a: Mat<f64>,
+    /// `∂σ/∂B` (n×m).
+    pub b: Mat<f64>,
+    /// `∂σ/∂C` (p×n).
+    pub c: Mat<f64>,
+    /// `∂σ/∂D` (p×m).
+    pub d: Mat<f64>,
+}
+
+const MAX_ITERATIONS: usize = 100;
+
+/// Eigenvalues of a real square matrix with a reusable workspace.
+struct EigenSolver {
+    re: Diag<f64>,
+    im: Diag<f64>,
+    buf: MemBuffer,
+}
+
+impl EigenSolver {
+    fn new(n: usize) -> Self {
+        let req = evd::evd_scratch::<f64>(
+            n,
+            ComputeEigenvectors::No,
+            ComputeEigenvectors::No,
+            Par::Seq,
+            Default::default(),
+        );
+        EigenSolver {
+            re: Diag::zeros(n),
+            im: Diag::zeros(n),
+            buf: MemBuffer::new(req),
+        }
+    }
+
+    fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
+        evd::evd_real(
+            a,
+            self.re.as_mut(),
+            self.im.as_mut(),
+            None,
+            None,
+            Par::Seq,
+            MemStack::new(&mut self.buf),
+            Default::default(),
+        )
+        .map_err(|e| Error::Numerical(format!("eigenvalues did not converge: {e:?}")))
+    }
+
+    fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.re
+            .column_vector()
+            .iter()
+            .copied()
+            .zip(self.im.column_vector().iter().copied())
+    }
+}
+
+/// σ_max evaluations (with slopes) on the Hessenberg form.
+struct Evaluator {
+    sys: HessenbergSystem,
+    ws: FreqWorkspace,
+    g: Mat<c64>,
+    y: Vec<c64>,
+}
+
+impl Evaluator {
+    fn new(sys: HessenbergSystem) -> Self {
+        let ws = sys.workspace();
+        let g = Mat::zeros(sys.n_outputs(), sys.n_inputs());
+        let y = vec![c64::new(0.0, 0.0); sys.n_states()];
+        Evaluator { sys, ws, g, y }
+    }
+
+    fn sigma(&mut self, omega: f64) -> Result<f64> {
+        self.sys
+            .response_into(omega, &mut self.ws, self.g.as_mut())?;
+        crate::freq::largest_singular_value(self.g.as_ref())
+    }
+
+    /// σ_max(G(jω)) and dσ/dω.
+    fn sigma_and_slope(&mut self, omega: f64) -> Result<(f64, f64)> {
+        self.sys
+            .response_into(omega, &mut self.ws, self.g.as_mut())?;
+        let (u, s, v) = top_singular_triplet(self.g.as_ref())?;
+        let (n, m, p) = (
+            self.sys.n_states(),
+            self.sys.n_inputs(),
+            self.sys.n_outputs(),
+        );
+        // y = Z⁻¹ (X v), X = Z⁻¹ B̃.
+        for i in 0..n {
+            let xi = self.ws.solution_row(i);
+            let mut acc = c64::new(0.0, 0.0);
+            for q in 0..m {
+                acc += xi[q] * v[q];
+            }
+            self.y[i] = acc;
+        }
+        self.ws.solve_vector(&mut self.y);
+        // dσ/dω = Re(−j uᴴ C̃ y) = Im(uᴴ C̃ y).
+        let mut acc = c64::new(0.0, 0.0);
+        for r in 0..p {
+            let mut cy = c64::new(0.0, 0.0);
+            for i in 0..n {
+                cy += self.y[i] * self.sys.c[(r, i)];
+            }
+            acc += u[r].conj() * cy;
+        }
+        Ok((s, acc.im))
+    }
+
+    /// Polishes a local maximum of σ_max near `omega` (safeguarded secant on dσ/dω).
+    fn refine(&mut self, omega: f64) -> Result<(f64, f64)> {
+        if omega == 0.0 || !omega.is_finite() || self.sys.n_states() == 0 {
+            return Ok((omega, self.sigma(omega)?));
+        }
+        let (mut w0, (mut f0, mut d0)) = (omega, self.sigma_and_slope(omega)?);
+        if d0 == 0.0 || !d0.is_finite() {
+            return Ok((w0, f0));
+        }
+        let mut w1 = w0 * (1.0 + 1e-6 * d0.signum());
+        let (mut f1, mut d1) = self.sigma_and_slope(w1)?;
+        if f1 < f0 {
+            std::mem::swap(&mut w0, &mut w1);
+            std::mem::swap(&mut f0, &mut f1);
+            std::mem::swap(&mut d0, &mut d1);
+        }
+        for _ in 0..60 {
+            let curvature = (d1 - d0) / (w1 - w0);
+            let mut step = if curvature < 0.0 {
+                -d1 / curvature
+            } else {
+                4.0 * (w1 - w0).abs() * d1.signum()
+            };
+            if !step.is_finite() {
+                break;
+            }
+            step = step.clamp(-0.5 * w1, w1);
+            if step.abs() <= 1e-14 * w1 {
+                break;
+            }
+            let mut accepted = None;
+            for _ in 0..8 {
+                let w2 = w1 + step;
+                let (f2, d2) = self.sigma_and_slope(w2)?;
+                if f2 >= f1 {
+                    accepted = Some((w2, f2, d2));
+                    break;
+                }
+                step *= 0.5;
+                if step.abs() <= 1e-14 * w1 {
+                    break;
+                }
+            }
+            let Some((w2, f2, d2)) = accepted else { break };
+            (w0, d0) = (w1, d1);
+            (w1, f1, d1) = (w2, f2, d2);
+            if d1 == 0.0 {
+                break;
+            }
+        }
+        Ok((w1, f1))
+    }
+}
+
+/// Top singular value and vectors `(u, σ, v)` of a complex matrix.
+fn top_singular_triplet(g: MatRef<'_, c64>) -> Result<(Vec<c64>, f64, Vec<c64>)> {
+    let (p, m) = (g.nrows(), g.ncols());
+    let svd = g
+        .svd()
+        .map_err(|e| Error::Numerical(format!("SVD did not converge: {e:?}")))?;
+    let s = svd.S().column_vector();
+    let mut k = 0;
+    for i in 1..s.nrows() {
+        if s[i].re > s[k].re {
+            k = i;
+        }
+    }
+    let u = (0..p).map(|i| svd.U()[(i, k)]).collect();
+    let v = (0..m).map(|i| svd.V()[(i, k)]).collect();
+    Ok((u, s[k].re, v))
+}
+
+/// The Hamiltonian test on a balanced model.
+struct Hamiltonian {
+    a: Mat<f64>,
+    b: Mat<f64>,
+    /// `B Bᵀ`, `Cᵀ C`, `Dᵀ C`, `Dᵀ D`.
+    bbt: Mat<f64>,
+    ctc: Mat<f64>,
+    dtc: Mat<f64>,
+    dtd: Mat<f64>,
+    h: Mat<f64>,
+    eig: EigenSolver,
+    d_is_zero: bool,
+}
+
+impl Hamiltonian {
+    fn new(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: MatRef<'_, f64>) -> Self {
+        let n = a.nrows();
+        let d_is_zero = (0..d.ncols()).all(|j| (0..d.nrows()).all(|i| d[(i, j)] == 0.0));
+        Hamiltonian {
+            bbt: &b * b.transpose(),
+            ctc: c.transpose() * &c,
+            dtc: d.transpose() * &c,
+            dtd: d.transpose() * d,
+            a,
+            b,
+            h: Mat::zeros(2 * n, 2 * n),
+            eig: EigenSolver::new(2 * n),
+            d_is_zero,
+        }
+    }
+
+    /// Sorted frequencies `ω ≥ 0` of the (near-)imaginary eigenvalues `jω` of `H(γ)`.
+    fn crossings(&mut self, gamma: f64) -> Result<Vec<f64>> {
+        let n = self.a.nrows();
+        let m = self.b.ncols();
+        let (mut h11, mut h12, mut h21) = (
+            self.a.clone(),
+            &self.bbt * faer::Scale(1.0 / gamma),
+            &self.ctc * faer::Scale(-1.0 / gamma),
+        );
+        if !self.d_is_zero {
+            let r = Mat::<f64>::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 })
+                - &self.dtd;
+            let llt = r.llt(Side::Lower).map_err(|_| {
+                Error::Numerical(format!(
+                    "γ = {gamma} is not above σ_max(d): γ²I − dᵀd is not positive definite"
+                ))
+            })?;
+            let w = llt.solve(&self.dtc); // R⁻¹ Dᵀ C
+            let v = llt.solve(self.b.transpose()); // R⁻¹ Bᵀ
+            h11 += &self.b * &w;
+            h12 = &self.b * &v * faer::Scale(gamma);
+            h21 = (&self.ctc + self.dtc.transpose() * &w) * faer::Scale(-1.0 / gamma);
+        }
+        let h = &mut self.h;
+        for j in 0..n {
+            for i in 0..n {
+                h[(i, j)] = h11[(i, j)];
+                h[(n + i, n + j)] = -h11[(j, i)];
+                h[(i, n + j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
+                h[(n + i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
+            }
+        }
+        let hnorm = self.h.norm_l2();
+        self.eig.solve(self.h.as_ref())?;
+        let abs_tol = 1e4 * f64::EPSILON * hnorm;
+        let mut omegas: Vec<f64> = self
+            .eig
+            .pairs()
+            .filter(|&(re, im)| im >= 0.0 && re.abs() <= 1e-6 * re.hypot(im) + abs_tol)
+            .map(|(_, im)| im)
+            .collect();
+        omegas.sort_by(f64::total_cmp);
+        omegas.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(*y));
+        Ok(omegas)
+    }
+}
+
+fn check_options(opts: &NormOptions) -> Result<()> {
+    ensure_positive("tol", opts.tol)?;
+    if opts.tol >= 1.0 {
+        return Err(Error::input(
+            "tol",
+            format!("must be < 1, got {}", opts.tol),
+        ));
+    }
+    if let Some(w) = opts.warm_frequency {
+        if w.is_nan() || w < 0.0 {
+            return Err(Error::input(
+                "warm_frequency",
+                format!("must be ≥ 0, got {w}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn is_zero(m: MatRef<'_, f64>) -> bool {
+    (0..m.ncols()).all(|j| (0..m.nrows()).all(|i| m[(i, j)] == 0.0))
+}
+
+/// `‖G‖∞` of `(A, B, C, D)` to the relative tolerance `opts.tol`, with its peak frequency.
+///
+/// Returns `value = f64::INFINITY` (not an error) when `A` has an eigenvalue with
+/// `Re λ ≥ 0`. Errors: [`Error::InvalidInput`] for bad shapes, non-finite entries or
+/// options; [`Error::Numerical`] if an eigenvalue problem fails.
+pub fn hinf_norm(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    opts: &NormOptions,
+) -> Result<NormResult> {
+    let (n, m, p) = check_system(a, b, c, d)?;
+    check_options(opts)?;
+    if m == 0 || p == 0 {
+        return Ok(NormResult {
+            value: 0.0,
+            peak_frequency: 0.0,
+            iterations: 0,
+        });
+    }
+    let sigma_d = crate::freq::largest_singular_value(
+        d.to_owned().as_ref().map(|&x| c64::new(x, 0.0)).as_ref(),
+    )?;
+    if n == 0 {
+        return Ok(NormResult {
+            value: sigma_d,
+            peak_frequency: 0.0,
+            iterations: 0,
+        });
+    }
+    let bal = balance(a, b, c);
+    let mut poles = EigenSolver::new(n);
+    poles.solve(bal.a.as_ref())?;
+    let rightmost = poles
+        .pairs()
+        .fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| {
+            if re > acc.0 {
+                (re, im.abs())
+            } else {
+                acc
+            }
+        });
+    if rightmost.0 >= 0.0 {
+        return Ok(NormResult {
+            value: f64::INFINITY,
+            peak_frequency: rightmost.1,
+            iterations: 0,
+        });
+    }
+    if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
+        return Ok(NormResult {
+            value: 0.0,
+            peak_frequency: 0.0,
+            iterations: 0,
+        });
+    }
+
+    // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
+    let mut tests = vec![0.0];
+    for (re, im) in poles.pairs() {
+        if im >= 0.0 {
+            let modulus = re.hypot(im);
+            tests.push(modulus);
+            if im > 0.0 && im < 0.99 * modulus {
+                tests.push(im);
+            }
+        }
+    }
+    if let Some(w) = opts.warm_frequency {
+        tests.push(w);
+    }
+    tests.sort_by(f64::total_cmp);
+    tests.dedup_by(|x, y| (*x - *y).abs() <= 1e-9 * x.abs().max(*y));
+
+    // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
+    let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
+    let beta = if nb > 0.0 && nc > 0.0 {
+        (nc / nb).sqrt()
+    } else {
+        1.0
+    };
+    let bb = &bal.b * faer::Scale(beta);
+    let cc = &bal.c * faer::Scale(1.0 / beta);
+    let mut ev = Evaluator::new(HessenbergSystem::from_balanced(
+        bal.a.clone(),
+        bb.clone(),
+        cc.clone(),
+        d.to_owned(),
+    ));
+
+    let mut samples = Vec::with_capacity(tests.len() + 1);
+    for &w in &tests {
+        samples.push((ev.sigma(w)?, w));
+    }
+    samples.push((sigma_d, f64::INFINITY));
+    samples.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let (mut lower, mut peak) = samples[0];
+    if lower == 0.0 {
+        return Err(Error::Numerical(
+            "σ_max(G(jω)) vanished at every test frequency".into(),
+        ));
+    }
+    let mut ham = Hamiltonian::new(bal.a, bb, cc, d);
+    let mut iterations = 0;
+
+    match opts.method {
+        NormMethod::LevelSet => {
+            let mut starts: Vec<f64> = samples.iter().take(2).map(|s| s.1).collect();
+            if let Some(w) = opts.warm_frequency {
+                starts.push(w);
+            }
+            for w in starts {
+                let (wr, sr) = ev.refine(w)?;
+                if sr > lower {
+                    (lower, peak) = (sr, wr);
+                }
+            }
+            while iterations < MAX_ITERATIONS {
+                let gamma = lower * (1.0 + 2.0 * opts.tol);
+                let crossings = ham.crossings(gamma)?;
+                iterations += 1;
+                let Some((s_mid, w_mid)) = best_midpoint(&mut ev, &crossings)? else {
+                    break;
+                };
+                if s_mid <= lower {
+                    break;
+                }
+                let (wr, sr) = ev.refine(w_mid)?;
+                (lower, peak) = if sr > s_mid { (sr, wr) } else { (s_mid, w_mid) };
+            }
+        }
+        NormMethod::Bisection => {
+            // Bracket: double γ until the test fails.
+            let mut upper = 2.0 * lower;
+            while iterations < MAX_ITERATIONS {
+                let crossings = ham.crossings(upper)?;
+                iterations += 1;
+                match best_midpoint(&mut ev, &crossings)? {
+                    Some((s, w)) if s >= upper => {
+                        (lower, peak) = (s, w);
+                        upper = 2.0 * s;
+                    }
+                    _ => break,
+                }
+            }
+            while upper - lower > 2.0 * opts.tol * lower && iterations < MAX_ITERATIONS {
+                let gamma = 0.5 * (lower + upper);
+                let crossings = ham.crossings(gamma)?;
+                iterations += 1;
+                match best_midpoint(&mut ev, &crossings)? {
+                    Some((s, w)) if s >= gamma => (lower, peak) = (s, w),
+                    _ => upper = gamma,
+                }
+            }
+        }
+    }
+    Ok(NormResult {
+        value: lower,
+        peak_frequency: peak,
+        iterations,
+    })
+}
+
+/// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0 prepended).
+fn best_midpoint(ev: &mut Evaluator, crossings: &[f64]) -> Result<Option<(f64, f64)>> {
+    if crossings.is_empty() {
+        return Ok(None);
+    }
+    let mut best: Option<(f64, f64)> = None;
+    let mut left = 0.0;
+    for &w in crossings {
+        if w > left {
+            let mid = 0.5 * (left + w);
+            let s = ev.sigma(mid)?;
+            if best.is_none_or(|b| s > b.0) {
+                best = Some((s, mid));
+            }
+        }
+        left = w;
+    }
+    Ok(best)
+}
+
+/// Gradient of σ_max(G(jω)) at `ω = peak_frequency` with respect to `(A, B, C, D)`.
+///
+/// Meaningful where the top singular value is simple (then σ_max is differentiable);
+/// at `ω = ∞` only `∂/∂D = Re(u vᴴ)` is nonzero.
+pub fn hinf_gradient(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    peak_frequency: f64,
+) -> Result<NormGradient> {
+    let (n, m, p) = check_system(a, b, c, d)?;
+    if peak_frequency.is_nan() || peak_frequency < 0.0 {
+        return Err(Error::input(
+            "peak_frequency",
+            format!("must be ≥ 0 (∞ allowed), got {peak_frequency}"),
+        ));
+    }
+    let mut grad = NormGradient {
+        a: Mat::zeros(n, n),
+        b: Mat::zeros(n, m),
+        c: Mat::zeros(p, n),
+        d: Mat::zeros(p, m),
+    };
+    if m == 0 || p == 0 {
+        return Ok(grad);
+    }
+    let to_c = |x: &f64| c64::new(*x, 0.0);
+    if peak_frequency.is_infinite() || n == 0 {
+        let (u, _, v) = top_singular_triplet(d.map(to_c).as_ref())?;
+        grad.d = Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re);
+        return Ok(grad);
+    }
+    let bal = balance(a, b, c);
+    let z = Mat::<c64>::from_fn(n, n, |i, j| {
+        let x = c64::new(-bal.a[(i, j)], 0.0);
+        if i == j {
+            x + c64::new(0.0, peak_frequency)
+        } else {
+            x
+        }
+    });
+    let lu = z.partial_piv_lu();
+    let x = lu.solve(bal.b.map(to_c)); // Z_b⁻¹ B_b
+    let g = bal.c.map(to_c) * &x + d.map(to_c);
+    let (u, _, v) = top_singular_triplet(g.as_ref())?;
+    let vcol = Mat::<c64>::from_fn(m, 1, |i, _| v[i]);
+    let ucol = Mat::<c64>::from_fn(p, 1, |i, _| u[i]);
+    let fb = &x * &vcol; // Z_b⁻¹ B_b v
+    let gb = lu.solve_adjoint(bal.c.map(to_c).transpose() * &ucol); // Z_b⁻ᴴ C_bᵀ u
+    let f: Vec<c64> = (0..n).map(|i| fb[(i, 0)] * bal.t[i]).collect();
+    let gv: Vec<c64> = (0..n).map(|i| gb[(i, 0)] / bal.t[i]).collect();
+    if f.iter()
+        .chain(gv.iter())
+        .any(|z| !z.re.is_finite() || !z.im.is_finite())
+    {
+        return Err(Error::Numerical(format!(
+            "jω = {peak_frequency}j is (numerically) an eigenvalue of a"
+        )));
+    }
+    grad.a = Mat::from_fn(n, n, |k, l| (gv[k].conj() * f[l]).re);
+    grad.b = Mat::from_fn(n, m, |k, j| (gv[k].conj() * v[j]).re);
+    grad.c = Mat::from_fn(p, n, |i, l| (u[i] * f[l].conj()).re);
+    grad.d = Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re);
+    Ok(grad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::freq::sigma_max;
+    use crate::freq::tests::{random_stable, Rng};
+
+    fn norm(sys: &[Mat<f64>; 4], method: NormMethod) -> NormResult {
+        let opts = NormOptions {
+            method,
+            ..Default::default()
+        };
+        hinf_norm(
+            sys[0].as_ref(),
+            sys[1].as_ref(),
+            sys[2].as_ref(),
+            sys[3].as_ref(),
+            &opts,
+        )
+        .unwrap()
+    }
+
+    fn siso(a: &[&[f64]], b: &[f64], c: &[f64], d: f64) -> [Mat<f64>; 4] {
+        let n = b.len();
+        [
+            Mat::from_fn(n, n, |i, j| a[i][j]),
+            Mat::from_fn(n, 1, |i, _| b[i]),
+            Mat::from_fn(1, n, |_, j| c[j]),
+            Mat::from_fn(1, 1, |_, _| d),
+        ]
+    }
+
+    #[test]
+    fn first_and_second_order_closed_forms() {
+        let sys = siso(&[&[-2.0]], &[1.0], &[1.0], 0.0);
+        let r = norm(&sys, NormMethod::LevelSet);
+        assert!(
+            (r.value - 0.5).abs() < 1e-14 && r.peak_frequency == 0.0,
+            "{r:?}"
+        );
+        for &zeta in &[0.3, 1e-2, 1e-4] {
+            let wn: f64 = 150.0;
+            let sys = siso(
+                &[&[0.0, 1.0], &[-wn * wn, -2.0 * zeta * wn]],
+                &[0.0, wn * wn],
+                &[1.0, 0.0],
+                0.0,
+            );
+            let want = 1.0 / (2.0 * zeta * (1.0 - zeta * zeta).sqrt());
+            let w_peak = wn * (1.0 - 2.0 * zeta * zeta).sqrt();
+            for method in [NormMethod::LevelSet, NormMethod::Bisection] {
+                let r = norm(&sys, method);
+                assert!(
+                    (r.value - want).abs() <= 2e-10 * want,
+                    "ζ={zeta} {method:?}: {r:?} vs {want}"
+                );
+                assert!(
+                    (r.peak_frequency - w_peak).abs() <= 1e-4 * zeta * wn,
+                    "ζ={zeta} {method:?}: {r:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn supremum_at_infinity_and_static_gain() {
+        // G = 1 − 0.5/(s + 1): |G(0)| = 0.5 < |G(∞)| = 1.
+        let sys = siso(&[&[-1.0]], &[1.0], &[-0.5], 1.0);
+        let r = norm(&sys, NormMethod::LevelSet);
+        assert!(
+            (r.value - 1.0).abs() < 1e-12 && r.peak_frequency.is_infinite(),
+            "{r:?}"
+        );
+        let d = Mat::from_fn(2, 2, |i, j| [[3.0, 0.0], [4.0, 5.0]][i][j]);
+        let e = Mat::<f64>::zeros(0, 0);
+        let r = hinf_norm(
+            e.as_ref(),
+            Mat::zeros(0, 2).as_ref(),
+            Mat::zeros(2, 0).as_ref(),
+            d.as_ref(),
+            &NormOptions::default(),
+        )
+        .unwrap();
+        assert!((r.value - 45f64.sqrt()).abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn unstable_models_have_infinite_norm() {
+        let sys = siso(&[&[0.1, 2.0], &[-2.0, 0.1]], &[1.0, 0.0], &[1.0, 0.0], 0.0);
+        let r = norm(&sys, NormMethod::LevelSet);
+        assert!(
+            r.value.is_infinite() && (r.peak_frequency - 2.0).abs() < 1e-12,
+            "{r:?}"
+        );
+        let sys = siso(&[&[0.0]], &[1.0], &[1.0], 0.0);
+        assert!(norm(&sys, NormMethod::Bisection).value.is_infinite());
+    }
+
+    #[test]
+    fn level_set_bisection_and_dense_grid_agree_on_random_models() {
+        let mut rng = Rng(2024);
+        for trial in 0..40 {
+            let n = 1 + (trial * 7) % 30;
+            let (m, p) = (1 + trial % 4, 1 + (trial / 2) % 3);
+            let mut sys = random_stable(&mut rng, n, m, p, 1e-3);
+            if trial % 2 == 0 {
+                sys[3] = Mat::zeros(p, m);
+            }
+            let ls = norm(&sys, NormMethod::LevelSet);
+            let bi = norm(&sys, NormMethod::Bisection);
+            assert!(
+                (ls.value - bi.value).abs() <= 3e-10 * ls.value,
+                "trial {trial}: {ls:?} vs {bi:?}"
+            );
+            assert!(bi.value <= ls.value * (1.0 + 1e-12), "trial {trial}");
+            assert!(
+                ls.iterations <= 10 && bi.iterations >= ls.iterations,
+                "trial {trial}: {ls:?} {bi:?}"
+            );
+            // The value is attained at the peak frequency and bounds a dense grid.
+            let [a, b, c, d] = &sys;
+            let at_peak = sigma_max(
+                a.as_ref(),
+                b.as_ref(),
+                c.as_ref(),
+                d.as_ref(),
+                &[ls.peak_frequency],
+            )
+            .unwrap()[0];
+            assert!(
+                (at_peak - ls.value).abs() <= 1e-12 * ls.value,
+                "trial {trial}"
+            );
+            let grid: Vec<f64> = (0..4000)
+                .map(|k| 10f64.powf(-2.0 + 5.0 * k as f64 / 3999.0))
+                .collect();
+            let s = sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &grid).unwrap();
+            let top = s.iter().copied().fold(0.0, f64::max);
+            assert!(
+                top <= ls.value * (1.0 + 1e-12),
+                "trial {trial}: grid {top} > {}",
+                ls.value
+            );
+        }
+    }
+
+    #[test]
+    fn warm_start_reproduces_the_norm() {
+        let mut rng = Rng(5);
+        let sys = random_stable(&mut rng, 24, 3, 2, 1e-4);
+        let cold = norm(&sys, NormMethod::LevelSet);
+        let opts = NormOptions {
+            warm_frequency: Some(cold.peak_frequency),
+            ..Default::default()
+        };
+        let warm = hinf_norm(
+            sys[0].as_ref(),
+            sys[1].as_ref(),
+            sys[2].as_ref(),
+            sys[3].as_ref(),
+            &opts,
+        )
+        .unwrap();
+        assert!(
+            (warm.value - cold.value).abs() <= 1e-12 * cold.value && warm.iterations == 1,
+            "{warm:?}"
+        );
+    }
+
+    #[test]
+    fn gradient_matches_central_differences() {
+        let mut rng = Rng(11);
+        for trial in 0..6 {
+            let (n, m, p) = (3 + 2 * trial, 1 + trial % 3, 1 + (trial + 1) % 3);
+            let sys = random_stable(&mut rng, n, m, p, 5e-2);
+            let r = norm(&sys, NormMethod::LevelSet);
+            let g = hinf_gradient(
+                sys[0].as_ref(),
+                sys[1].as_ref(),
+                sys[2].as_ref(),
+                sys[3].as_ref(),
+                r.peak_frequency,
+            )
+            .unwrap();
+            let grads = [&g.a, &g.b, &g.c, &g.d];
+            for (k, grad) in grads.iter().enumerate() {
+                for i in 0..grad.nrows() {
+                    for j in 0..grad.ncols() {
+                        let h = 1e-6 * sys[k][(i, j)].abs().max(1e-2);
+                        let mut plus = sys.clone();
+                        plus[k][(i, j)] += h;
+                        let mut minus = sys.clone();
+                        minus[k][(i, j)] -= h;
+                        let fd = (norm(&plus, NormMethod::LevelSet).value
+                            - norm(&minus, NormMethod::LevelSet).value)
+                            / (2.0 * h);
+                        let tol = 1e-5 * (1.0 + r.value + grad[(i, j)].abs());
+                        assert!(
+                            (fd - grad[(i, j)]).abs() <= tol,
+                            "trial {trial} matrix {k} ({i},{j}): fd {fd} vs {}",
+                            grad[(i, j)]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_at_infinity_is_only_in_d() {
+        let sys = siso(&[&[-1.0]], &[1.0], &[-0.5], 1.0);
+        let g = hinf_gradient(
+            sys[0].as_ref(),
+            sys[1].as_ref(),
+            sys[2].as_ref(),
+            sys[3].as_ref(),
+            f64::INFINITY,
+        )
+        .unwrap();
+        assert_eq!(g.a[(0, 0)], 0.0);
+        assert!((g.d[(0, 0)] - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn bad_options_and_inputs_name_the_argument() {
+        let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
+        let [a, b, c, d] = &sys;
+        for (opts, name) in [
+            (
+                NormOptions {
+                    tol: 0.0,
+                    ..Default::default()
+                },
+                "tol",
+            ),
+            (
+                NormOptions {
+                    tol: f64::NAN,
+                    ..Default::default()
+                },
+                "tol",
+            ),
+            (
+                NormOptions {
+                    warm_frequency: Some(-1.0),
+                    ..Default::default()
+                },
+                "warm_frequency",
+            ),
+        ] {
+            let e = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts).unwrap_err();
+            assert!(
+                matches!(e, Error::InvalidInput { argument, .. } if argument == name),
+                "{e}"
+            );
+        }
+        let e = hinf_norm(
+            a.as_ref(),
+            b.as_ref(),
+            b.as_ref(),
+            c.as_ref(),
+            &NormOptions::default(),
+        );
+        assert!(e.is_ok(), "1×1 shapes are consistent");
+        let bad = Mat::<f64>::zeros(1, 2);
+        let e = hinf_norm(
+            a.as_ref(),
+            bad.as_ref(),
+            c.as_ref(),
+            d.as_ref(),
+            &NormOptions::default(),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, Error::InvalidInput { argument: "d", .. }),
+            "{e}"
+        );
+        let e =
+            hinf_gradient(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), f64::NAN).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                Error::InvalidInput {
+                    argument: "peak_frequency",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+}
