@@ -11,6 +11,15 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .norms import (
+    NormGradient,
+    NormResult,
+    frequency_response,
+    hinf_norm,
+    hinf_norm_gradient,
+    sigma,
+    state_space_matrices,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 
 __all__ = [
@@ -21,13 +30,20 @@ __all__ = [
     "GeneralizedPlant",
     "InputError",
     "ModalDamping",
+    "NormGradient",
+    "NormResult",
     "NumericalError",
     "Plant",
     "RayleighDamping",
     "as_controller",
+    "frequency_response",
+    "hinf_norm",
+    "hinf_norm_gradient",
     "lft",
     "lft_matrices",
     "plant_from_fe",
+    "sigma",
+    "state_space_matrices",
 ]
 
 __version__ = "0.1.0"

@@ -5,6 +5,7 @@
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
 mod fem;
+mod hinf;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -33,4 +34,13 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+
+    #[pymodule_export]
+    use super::hinf::frequency_response;
+    #[pymodule_export]
+    use super::hinf::hinf_gradient;
+    #[pymodule_export]
+    use super::hinf::hinf_norm;
+    #[pymodule_export]
+    use super::hinf::sigma_max;
 }

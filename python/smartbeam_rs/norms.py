@@ -1,0 +1,306 @@
+r"""H∞ norms, peak frequencies, norm gradients and batched frequency responses.
+
+For a continuous-time model :math:`G(s) = C (sI - A)^{-1} B + D`,
+
+.. math::
+
+    \|G\|_\infty = \sup_{\omega \ge 0} \sigma_{\max}\bigl(G(j\omega)\bigr)
+    \quad (= \infty \text{ if } A \text{ is not strictly stable}).
+
+The Rust kernel (``smartbeam_rs._core``) uses the level-set method of Boyd–Balakrishnan /
+Bruinsma–Steinbuch on the Hamiltonian
+
+.. math::
+
+    H(\gamma) = \begin{bmatrix} A + B R^{-1} D^T C & \gamma B R^{-1} B^T \\
+    -\gamma^{-1} C^T (I + D R^{-1} D^T) C & -(A + B R^{-1} D^T C)^T \end{bmatrix},
+    \qquad R = \gamma^2 I - D^T D,
+
+which has imaginary-axis eigenvalues iff :math:`\gamma < \|G\|_\infty`, or plain bisection
+on the same test. Models are balanced internally (diagonal similarity), so badly scaled
+structural models (:math:`\|A\| \approx 10^{12}`) are handled. Frequency responses use one
+Hessenberg reduction of :math:`A` for all frequencies.
+
+The gradient of :math:`\sigma_{\max}(G(j\omega))` at the peak, with :math:`Z = j\omega I - A`
+and :math:`u, v` the top singular vectors of :math:`G(j\omega)`:
+
+.. math::
+
+    \partial_A = \mathrm{Re}\bigl((CZ^{-1})^H u v^H (Z^{-1}B)^H\bigr),\;
+    \partial_B = \mathrm{Re}\bigl((CZ^{-1})^H u v^H\bigr),\;
+    \partial_C = \mathrm{Re}\bigl(u v^H (Z^{-1}B)^H\bigr),\;
+    \partial_D = \mathrm{Re}(u v^H).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from . import _core
+from ._validate import positive_number, real_matrix
+from .errors import InputError
+
+_METHODS = ("levelset", "bisection")
+
+@dataclass(frozen=True)
+class NormResult:
+    """Result of :func:`hinf_norm`.
+
+    Attributes
+    ----------
+    value : float
+        :math:`\\|G\\|_\\infty` (``inf`` when ``A`` is not strictly stable).
+    peak_frequency : float
+        Frequency (rad/s) where :math:`\\sigma_{\\max}(G(j\\omega))` equals ``value``;
+        ``inf`` when the supremum is at :math:`\\omega = \\infty`. For an unstable ``A``,
+        :math:`|\\mathrm{Im}\\,\\lambda|` of its rightmost pole.
+    iterations : int
+        Number of Hamiltonian eigenvalue problems solved.
+    """
+
+    value: float
+    peak_frequency: float
+    iterations: int
+
+@dataclass(frozen=True, eq=False)
+class NormGradient:
+    """Gradient of :math:`\\sigma_{\\max}(G(j\\omega))` at ``peak_frequency``.
+
+    Unpacks as ``dA, dB, dC, dD = hinf_norm_gradient(sys)``.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        :math:`\\partial\\sigma/\\partial A` (n×n), ``∂/∂B`` (n×m), ``∂/∂C`` (p×n), ``∂/∂D`` (p×m).
+    peak_frequency : float
+        The frequency (rad/s) at which the gradient was taken.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    peak_frequency: float
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return iter((self.A, self.B, self.C, self.D))
+
+def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(A, B, C, D)`` of a continuous-time model as validated float arrays.
+
+    Parameters
+    ----------
+    sys : control.StateSpace, tuple (A, B, C, D), or object with ``A, B, C, D`` attributes
+        The model (e.g. a :class:`smartbeam_rs.Controller`).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``A`` (n×n), ``B`` (n×m), ``C`` (p×n), ``D`` (p×m).
+
+    Raises
+    ------
+    InputError
+        If ``sys`` is discrete-time or of another type, or a matrix is malformed; the
+        message names the offending matrix (``sys.A`` …).
+    """
+    if isinstance(sys, control.StateSpace):
+        if sys.dt not in (0, None):
+            raise InputError(f"sys: must be continuous-time, got dt={sys.dt}")
+        mats = (sys.A, sys.B, sys.C, sys.D)
+    elif isinstance(sys, tuple | list):
+        if len(sys) != 4:
+            raise InputError(f"sys: expected a tuple (A, B, C, D), got {len(sys)} items")
+        mats = tuple(sys)
+    elif all(hasattr(sys, name) for name in "ABCD"):
+        mats = (sys.A, sys.B, sys.C, sys.D)
+    else:
+        raise InputError(
+            f"sys: expected control.StateSpace or (A, B, C, D), got {type(sys).__name__}"
+        )
+    A = real_matrix("sys.A", mats[0])
+    n = A.shape[0]
+    if A.shape[1] != n:
+        raise InputError(f"sys.A: must be square, got shape {A.shape}")
+    B = real_matrix("sys.B", mats[1], (n, None))
+    C = real_matrix("sys.C", mats[2], (None, n))
+    D = real_matrix("sys.D", mats[3], (C.shape[0], B.shape[1]))
+    return A, B, C, D
+
+def hinf_norm(sys, tol: float = 1e-10, method: str = "levelset",
+              warm_frequency: float | None = None) -> NormResult:
+    """H∞ norm of a continuous-time model, with its peak frequency.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or tuple (A, B, C, D)
+        The model; ``D`` may be nonzero.
+    tol : float, default 1e-10
+        Relative tolerance: the true norm lies in ``[value, value·(1 + 2 tol)]``.
+    method : {"levelset", "bisection"}
+        Level-set iteration (fast, quadratic) or plain bisection on the Hamiltonian test.
+    warm_frequency : float, optional
+        A previous peak frequency (rad/s) added to the test frequencies, to speed up
+        repeated calls on slowly changing models (optimisation loops).
+
+    Returns
+    -------
+    NormResult
+        ``value``, ``peak_frequency`` (rad/s) and ``iterations``; ``value = inf`` when
+        ``A`` has an eigenvalue with nonnegative real part.
+
+    Raises
+    ------
+    InputError
+        For a malformed model or option (the message names it).
+    NumericalError
+        If an eigenvalue problem fails to converge.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> r = sb.hinf_norm(([[-1.0]], [[1.0]], [[2.0]], [[0.0]]))
+    >>> round(r.value, 12), r.peak_frequency
+    (2.0, 0.0)
+    """
+    A, B, C, D = state_space_matrices(sys)
+    tol = positive_number("tol", tol)
+    if method not in _METHODS:
+        raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
+    if warm_frequency is not None:
+        warm_frequency = positive_number("warm_frequency", warm_frequency, allow_zero=True)
+    value, peak, iterations = _core.hinf_norm(
+        A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency
+    )
+    return NormResult(value=value, peak_frequency=peak, iterations=iterations)
+
+def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient:
+    """Gradient of the H∞ norm with respect to ``A, B, C, D``.
+
+    The gradient of :math:`\\sigma_{\\max}(G(j\\omega))` at ``ω = peak_frequency``: where the
+    peak is unique and its singular value simple, this is the gradient of
+    :math:`\\|G\\|_\\infty` (the formulas are in the module docstring).
+
+    Parameters
+    ----------
+    sys : control.StateSpace or tuple (A, B, C, D)
+        The model.
+    peak_frequency : float, optional
+        Where to differentiate (rad/s, ``inf`` allowed); by default the peak found by
+        :func:`hinf_norm`.
+
+    Returns
+    -------
+    NormGradient
+        ``A, B, C, D`` partial derivatives (unpackable as a 4-tuple) and the frequency.
+
+    Raises
+    ------
+    InputError
+        For a malformed model or frequency, or an unstable model without an explicit
+        ``peak_frequency``.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> dA, dB, dC, dD = sb.hinf_norm_gradient(([[-1.0]], [[1.0]], [[2.0]], [[0.0]]))
+    >>> float(dC[0, 0])   # ‖G‖∞ = |c b / a| = c at ω = 0
+    1.0
+    """
+    A, B, C, D = state_space_matrices(sys)
+    if peak_frequency is None:
+        result = hinf_norm((A, B, C, D))
+        if not np.isfinite(result.value):
+            raise InputError("sys: the model is unstable, its H∞ norm has no gradient")
+        peak_frequency = result.peak_frequency
+    else:
+        if isinstance(peak_frequency, bool) or not isinstance(peak_frequency, int | float):
+            raise InputError(f"peak_frequency: must be a real number, got {peak_frequency!r}")
+        peak_frequency = float(peak_frequency)
+        if np.isnan(peak_frequency) or peak_frequency < 0:
+            raise InputError(f"peak_frequency: must be >= 0 (inf allowed), got {peak_frequency}")
+    dA, dB, dC, dD = _core.hinf_gradient(A, B, C, D, peak_frequency)
+    return NormGradient(A=dA, B=dB, C=dC, D=dD, peak_frequency=peak_frequency)
+
+def _omega(omega) -> np.ndarray:
+    try:
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"omega: cannot be read as real frequencies ({exc})") from None
+    if w.ndim != 1:
+        raise InputError(f"omega: must be 1-D, got shape {w.shape}")
+    if np.any(np.isnan(w)) or np.any(w < 0):
+        raise InputError("omega: frequencies must be >= 0 (rad/s; inf allowed)")
+    return np.ascontiguousarray(w)
+
+def frequency_response(sys, omega) -> np.ndarray:
+    """Frequency response :math:`G(j\\omega_k)` at many frequencies.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or tuple (A, B, C, D)
+        The model.
+    omega : array_like, shape (k,)
+        Frequencies in rad/s (``>= 0``; ``inf`` gives ``D``).
+
+    Returns
+    -------
+    ndarray of complex, shape (k, p, m)
+
+    Raises
+    ------
+    InputError
+        For a malformed model or frequency vector.
+    NumericalError
+        If some :math:`j\\omega_k` is an eigenvalue of ``A``.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> sb.frequency_response(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [1.0])[0, 0, 0]
+    np.complex128(0.5-0.5j)
+    """
+    A, B, C, D = state_space_matrices(sys)
+    return _core.frequency_response(A, B, C, D, _omega(omega))
+
+def sigma(sys, omega) -> np.ndarray:
+    """Largest singular value :math:`\\sigma_{\\max}(G(j\\omega_k))` at many frequencies.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or tuple (A, B, C, D)
+        The model.
+    omega : array_like, shape (k,)
+        Frequencies in rad/s (``>= 0``; ``inf`` gives :math:`\\sigma_{\\max}(D)`).
+
+    Returns
+    -------
+    ndarray, shape (k,)
+
+    Raises
+    ------
+    InputError
+        For a malformed model or frequency vector.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> float(sb.sigma(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [0.0])[0])
+    1.0
+    """
+    A, B, C, D = state_space_matrices(sys)
+    return _core.sigma_max(A, B, C, D, _omega(omega))
+
+__all__ = [
+    "NormGradient",
+    "NormResult",
+    "frequency_response",
+    "hinf_norm",
+    "hinf_norm_gradient",
+    "sigma",
+    "state_space_matrices",
+]

@@ -1,0 +1,118 @@
+r"""Twin of ``rust/src/hinf.rs`` and ``rust/src/freq.rs`` in plain NumPy/SciPy.
+
+* :func:`frequency_response` / :func:`sigma`: one dense complex solve of
+  :math:`(j\omega I - A) X = B` per frequency, :math:`G = C X + D`.
+* :func:`hinf_norm_bisection`: bisection on the Hamiltonian test of DESIGN.md §4,
+
+  .. math::
+
+      H(\gamma) = \begin{bmatrix} A + B R^{-1} D^T C & B R^{-1} B^T \\
+      -C^T (I + D R^{-1} D^T) C & -(A + B R^{-1} D^T C)^T \end{bmatrix},
+      \quad R = \gamma^2 I - D^T D,
+
+  which has an eigenvalue :math:`j\omega` iff γ is a singular value of :math:`G(j\omega)`.
+  The lower bound starts from a dense logarithmic σ sweep; a test counts as "γ is below the
+  norm" only when σ_max at the midpoint of two consecutive crossing frequencies reaches γ.
+  The state matrix is balanced first (``scipy.linalg.matrix_balance``), as structural models
+  are badly scaled. Shares no code with the Rust kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+
+def frequency_response(A, B, C, D, omega) -> np.ndarray:
+    """``G(jω_k)`` for every ``ω_k``, shape ``(len(omega), p, m)``, by dense solves."""
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (A, B, C, D))
+    n = A.shape[0]
+    out = np.empty((len(omega), C.shape[0], B.shape[1]), dtype=complex)
+    for k, w in enumerate(omega):
+        if np.isinf(w):
+            out[k] = D
+        else:
+            out[k] = C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D
+    return out
+
+
+def sigma(A, B, C, D, omega) -> np.ndarray:
+    """Largest singular value of ``G(jω_k)`` for every ``ω_k``."""
+    G = frequency_response(A, B, C, D, omega)
+    return np.array([np.linalg.svd(g, compute_uv=False)[0] if g.size else 0.0 for g in G])
+
+
+def hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:
+    """``H(γ)`` in the form of DESIGN.md §4 (requires ``γ > σ_max(D)``)."""
+    m, p = B.shape[1], C.shape[0]
+    R = gamma**2 * np.eye(m) - D.T @ D
+    Ri = np.linalg.inv(R)
+    F = A + B @ Ri @ D.T @ C
+    return np.block(
+        [[F, B @ Ri @ B.T], [-C.T @ (np.eye(p) + D @ Ri @ D.T) @ C, -F.T]]
+    )
+
+
+def _balanced(A, B, C):
+    Ab, T = scipy.linalg.matrix_balance(A, permute=False)
+    t = np.diag(T)
+    return Ab, B / t[:, None], C * t[None, :]
+
+
+def hinf_norm_bisection(A, B, C, D, tol: float = 1e-10, n_grid: int = 400):
+    """``(value, peak_frequency, iterations)`` of ``‖G‖∞`` by bisection.
+
+    ``value`` is an attained σ_max within a relative ``2·tol`` of the norm; ``inf`` for an
+    unstable ``A``. ``iterations`` counts Hamiltonian eigenvalue problems.
+    """
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (A, B, C, D))
+    n = A.shape[0]
+    sigma_d = np.linalg.svd(D, compute_uv=False)[0] if D.size else 0.0
+    if n == 0:
+        return sigma_d, 0.0, 0
+    poles = np.linalg.eigvals(A)
+    if np.max(poles.real) >= 0:
+        return np.inf, float(abs(poles[np.argmax(poles.real)].imag)), 0
+    A, B, C = _balanced(A, B, C)
+    scale = np.abs(poles)
+    lo_w, hi_w = max(scale.min(), 1e-12) / 100, scale.max() * 100
+    grid = np.concatenate([[0.0], np.geomspace(lo_w, hi_w, n_grid), np.abs(poles)])
+    values = sigma(A, B, C, D, grid)
+    k = int(np.argmax(values))
+    lower, peak = float(values[k]), float(grid[k])
+    if sigma_d >= lower:
+        lower, peak = sigma_d, np.inf
+    if lower == 0.0:
+        return 0.0, 0.0, 0
+
+    def witness(gamma):
+        """Best (σ, ω) at the midpoints of the crossings of H(γ), or None."""
+        lam = np.linalg.eigvals(hamiltonian(A, B, C, D, gamma))
+        size = np.abs(lam)
+        axis = np.abs(lam.real) <= 1e-6 * size + 1e4 * np.finfo(float).eps * np.abs(lam).max()
+        w = np.sort(np.abs(lam[axis & (lam.imag >= 0)].imag))
+        if w.size == 0:
+            return None
+        mids = 0.5 * (np.concatenate([[0.0], w[:-1]]) + w)
+        s = sigma(A, B, C, D, mids)
+        j = int(np.argmax(s))
+        return float(s[j]), float(mids[j])
+
+    iterations = 0
+    upper = 2.0 * lower
+    while True:
+        iterations += 1
+        found = witness(upper)
+        if found is None or found[0] < upper:
+            break
+        lower, peak = found
+        upper = 2.0 * lower
+    while upper - lower > 2 * tol * lower:
+        gamma = 0.5 * (lower + upper)
+        iterations += 1
+        found = witness(gamma)
+        if found is not None and found[0] >= gamma:
+            lower, peak = found
+        else:
+            upper = gamma
+    return lower, peak, iterations

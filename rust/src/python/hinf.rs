@@ -1,0 +1,129 @@
+//! Bindings of [`crate::hinf`] and [`crate::freq`].
+
+use crate::freq::{frequency_response as freq_response, sigma_max as freq_sigma_max};
+use crate::hinf::{
+    hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions,
+};
+use crate::Error;
+use faer::Mat;
+use numpy::ndarray::{Array2, Array3};
+use numpy::{
+    Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+};
+use pyo3::prelude::*;
+
+fn to_mat(x: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
+    let v = x.as_array();
+    Mat::from_fn(v.nrows(), v.ncols(), |i, j| v[(i, j)])
+}
+
+fn to_array<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞`; `value = inf` for unstable `a`.
+#[pyfunction]
+#[pyo3(signature = (a, b, c, d, *, tol=1e-10, method="levelset", warm_frequency=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn hinf_norm(
+    py: Python<'_>,
+    a: PyReadonlyArray2<'_, f64>,
+    b: PyReadonlyArray2<'_, f64>,
+    c: PyReadonlyArray2<'_, f64>,
+    d: PyReadonlyArray2<'_, f64>,
+    tol: f64,
+    method: &str,
+    warm_frequency: Option<f64>,
+) -> PyResult<(f64, f64, usize)> {
+    let method = match method {
+        "levelset" => NormMethod::LevelSet,
+        "bisection" => NormMethod::Bisection,
+        other => {
+            return Err(Error::input(
+                "method",
+                format!("must be 'levelset' or 'bisection', got {other:?}"),
+            )
+            .into())
+        }
+    };
+    let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
+    let opts = NormOptions {
+        tol,
+        method,
+        warm_frequency,
+    };
+    let r = py.detach(|| norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts))?;
+    Ok((r.value, r.peak_frequency, r.iterations))
+}
+
+/// `(dA, dB, dC, dD)`: the gradient of σ_max(G(jω)) at `ω = peak_frequency`.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+pub fn hinf_gradient<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    d: PyReadonlyArray2<'py, f64>,
+    peak_frequency: f64,
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+)> {
+    let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
+    let g = py.detach(|| {
+        grad_kernel(
+            a.as_ref(),
+            b.as_ref(),
+            c.as_ref(),
+            d.as_ref(),
+            peak_frequency,
+        )
+    })?;
+    Ok((
+        to_array(py, &g.a),
+        to_array(py, &g.b),
+        to_array(py, &g.c),
+        to_array(py, &g.d),
+    ))
+}
+
+/// `G(jω_k)` as a complex array of shape `(len(omega), p, m)`.
+#[pyfunction]
+pub fn frequency_response<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    d: PyReadonlyArray2<'py, f64>,
+    omega: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray3<Complex64>>> {
+    let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
+    let (p, m) = (d.nrows(), d.ncols());
+    let omega = omega.as_array().to_vec();
+    let out = py.detach(|| -> crate::Result<Array3<Complex64>> {
+        let g = freq_response(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega)?;
+        Ok(Array3::from_shape_fn((omega.len(), p, m), |(k, i, j)| {
+            g[k][(i, j)]
+        }))
+    })?;
+    Ok(out.into_pyarray(py))
+}
+
+/// σ_max(G(jω_k)) for every `ω_k`, shape `(len(omega),)`.
+#[pyfunction]
+pub fn sigma_max<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    d: PyReadonlyArray2<'py, f64>,
+    omega: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
+    let omega = omega.as_array().to_vec();
+    let s = py.detach(|| freq_sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega))?;
+    Ok(s.into_pyarray(py))
+}

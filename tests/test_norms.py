@@ -1,0 +1,248 @@
+"""H∞ norms, peak frequencies, gradients and frequency responses (smartbeam_rs.norms).
+
+Parity against SLICOT AB13DD (slycot, test-only peer) and the NumPy twin
+``smartbeam_rs.reference.norms``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+import slycot
+import smartbeam_rs as sb
+from smartbeam_rs.reference import norms as ref
+
+
+def random_modal_system(rng, n, m, p, with_d, zeta_min=1e-4):
+    """Stable model: block-diagonal modal form (pairs with ζ down to ``zeta_min``) + similarity."""
+    blocks = []
+    size = 0
+    while size < n:
+        w = 10 ** rng.uniform(-1, 3)
+        if size + 1 < n and rng.uniform() < 0.8:
+            zeta = zeta_min * (0.5 / zeta_min) ** rng.uniform()
+            re, im = -zeta * w, w * np.sqrt(1 - zeta**2)
+            blocks.append(np.array([[re, im], [-im, re]]))
+            size += 2
+        else:
+            blocks.append(np.array([[-w]]))
+            size += 1
+    modal = scipy.linalg.block_diag(*blocks)
+    T = np.eye(n) + rng.standard_normal((n, n)) * 0.3 / np.sqrt(n)
+    A = np.linalg.solve(T, modal @ T)
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, m)) if with_d else np.zeros((p, m))
+    return A, B, C, D
+
+
+def ab13dd(A, B, C, D):
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    jobd = "D" if np.any(D) else "Z"
+    gpeak, fpeak = slycot.ab13dd("C", "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=1e-10)
+    return float(gpeak), float(fpeak)
+
+
+def balanced(A, B, C):
+    Ab, T = scipy.linalg.matrix_balance(A, permute=False)
+    t = np.diag(T)
+    return Ab, B / t[:, None], C * t[None, :]
+
+
+def _sizes(count=200, seed=1):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(count):
+        if k < 6:
+            n = [72, 100, 120, 150, 90, 64][k]
+        else:
+            n = int(rng.integers(2, 31))
+        out.append((k, n, int(rng.integers(1, 11)), int(rng.integers(1, 11)), k % 2 == 0))
+    return out
+
+
+def test_matches_ab13dd_on_200_random_systems():
+    rng = np.random.default_rng(12345)
+    peaks_checked = 0
+    for k, n, m, p, with_d in _sizes():
+        A, B, C, D = random_modal_system(rng, n, m, p, with_d)
+        ours = sb.hinf_norm((A, B, C, D))
+        gpeak, fpeak = ab13dd(A, B, C, D)
+        rel = abs(ours.value - gpeak) / gpeak
+        assert rel <= 1e-8, (k, n, m, p, with_d, ours, gpeak, fpeak)
+        assert ours.iterations <= 10
+        # Peak frequencies agree unless another peak is (numerically) as high.
+        same = np.isclose(ours.peak_frequency, fpeak, rtol=1e-4) or (
+            np.isinf(ours.peak_frequency) and np.isinf(fpeak)
+        )
+        if not same:
+            other = sb.sigma((A, B, C, D), [fpeak])[0]
+            assert other >= ours.value * (1 - 1e-8), (k, ours, fpeak, other)
+        else:
+            peaks_checked += 1
+    assert peaks_checked >= 190
+
+
+@pytest.mark.parametrize("disturbance", [False, True], ids=["u->y", "[u;d]->y"])
+def test_paper_open_loop_matches_ab13dd_and_reference(disturbance):
+    plant = sb.Beam.paper().assemble().plant()
+    sys = plant.to_control(disturbance=disturbance)
+    A, B, C, D = sys.A, sys.B, sys.C, sys.D
+    assert np.linalg.norm(A) > 1e11  # the badly scaled case this is about
+    ours = sb.hinf_norm(sys)
+    # AB13DD works unbalanced and is off by ~1e-6 on this plant (σ at its own peak is below
+    # the value it reports); the well-posed comparison is AB13DD on the balanced model.
+    gpeak, fpeak = ab13dd(*balanced(A, B, C), D)
+    assert abs(ours.value - gpeak) <= 1e-8 * gpeak
+    assert ours.peak_frequency == pytest.approx(fpeak, rel=1e-6)
+    value, peak, _ = ref.hinf_norm_bisection(A, B, C, D)
+    assert abs(ours.value - value) <= 1e-8 * value
+    assert sb.sigma(sys, [ours.peak_frequency])[0] == pytest.approx(ours.value, rel=1e-12)
+    # The first mode (162 Hz) carries the peak.
+    assert ours.peak_frequency / (2 * np.pi) == pytest.approx(162, rel=0.02)
+
+
+def test_levelset_bisection_and_reference_agree():
+    rng = np.random.default_rng(7)
+    for k in range(12):
+        A, B, C, D = random_modal_system(rng, 2 + 3 * k, 1 + k % 3, 1 + k % 4, k % 2 == 1)
+        ls = sb.hinf_norm((A, B, C, D), method="levelset")
+        bi = sb.hinf_norm((A, B, C, D), method="bisection")
+        value, _, iterations = ref.hinf_norm_bisection(A, B, C, D)
+        assert bi.value <= ls.value * (1 + 1e-12)
+        assert abs(ls.value - bi.value) <= 3e-10 * ls.value
+        assert abs(ls.value - value) <= 3e-10 * ls.value
+        assert bi.iterations > ls.iterations
+
+
+def test_norm_bounds_a_dense_sigma_grid_and_is_attained():
+    rng = np.random.default_rng(3)
+    omega = np.concatenate([[0.0], np.geomspace(1e-2, 1e4, 20000)])
+    for k in range(10):
+        sys = random_modal_system(rng, 4 + 4 * k, 2, 3, k % 2 == 0, zeta_min=1e-3)
+        r = sb.hinf_norm(sys)
+        assert np.max(sb.sigma(sys, omega)) <= r.value * (1 + 1e-12)
+        assert sb.sigma(sys, [r.peak_frequency])[0] == pytest.approx(r.value, rel=1e-12)
+
+
+def test_closed_forms():
+    # 1/(s + 2): peak 1/2 at DC.
+    r = sb.hinf_norm(control.ss([[-2.0]], [[1.0]], [[1.0]], 0))
+    assert r.value == pytest.approx(0.5, rel=1e-14) and r.peak_frequency == 0.0
+    # Lightly damped second order: 1/(2ζ√(1−ζ²)) at ωn√(1−2ζ²).
+    zeta, wn = 1e-4, 300.0
+    sys = control.ss(control.tf([wn**2], [1, 2 * zeta * wn, wn**2]))
+    r = sb.hinf_norm(sys)
+    assert r.value == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2)), rel=1e-10)
+    assert r.peak_frequency == pytest.approx(wn * np.sqrt(1 - 2 * zeta**2), rel=1e-9)
+    # Supremum at infinity.
+    r = sb.hinf_norm(([[-1.0]], [[1.0]], [[-0.5]], [[1.0]]))
+    assert r.value == pytest.approx(1.0) and np.isinf(r.peak_frequency)
+
+
+def test_unstable_model_gives_inf():
+    r = sb.hinf_norm(([[0.5, 3.0], [-3.0, 0.5]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]]))
+    assert np.isinf(r.value)
+    assert r.peak_frequency == pytest.approx(3.0)
+    value, _, _ = ref.hinf_norm_bisection(np.array([[1.0]]), [[1.0]], [[1.0]], [[0.0]])
+    assert np.isinf(value)
+
+
+def test_gradient_matches_central_differences():
+    rng = np.random.default_rng(11)
+    for k in range(4):
+        A, B, C, D = random_modal_system(rng, 4 + 2 * k, 2, 2, k % 2 == 0, zeta_min=0.05)
+        grad = sb.hinf_norm_gradient((A, B, C, D))
+        mats = [A, B, C, D]
+        for which, g in enumerate(grad):
+            for idx in np.ndindex(g.shape):
+                h = 1e-6 * max(abs(mats[which][idx]), 1e-2)
+                plus = [x.copy() for x in mats]
+                minus = [x.copy() for x in mats]
+                plus[which][idx] += h
+                minus[which][idx] -= h
+                up = sb.hinf_norm(tuple(plus), tol=1e-13).value
+                down = sb.hinf_norm(tuple(minus), tol=1e-13).value
+                fd = (up - down) / (2 * h)
+                assert fd == pytest.approx(g[idx], rel=1e-4, abs=1e-6 * (1 + abs(fd)))
+
+
+def test_gradient_at_infinity_is_only_in_d():
+    dA, dB, dC, dD = sb.hinf_norm_gradient(([[-1.0]], [[1.0]], [[-0.5]], [[1.0]]))
+    assert dA[0, 0] == 0 and dB[0, 0] == 0 and dC[0, 0] == 0 and dD[0, 0] == pytest.approx(1.0)
+
+
+def test_frequency_response_and_sigma_match_reference():
+    rng = np.random.default_rng(5)
+    A, B, C, D = random_modal_system(rng, 30, 3, 2, True)
+    omega = np.concatenate([[0.0], np.geomspace(0.05, 5e3, 300), [np.inf]])
+    G = sb.frequency_response((A, B, C, D), omega)
+    assert G.shape == (len(omega), 2, 3) and G.dtype == complex
+    want = ref.frequency_response(A, B, C, D, omega)
+    assert np.allclose(G, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    assert np.allclose(sb.sigma((A, B, C, D), omega), ref.sigma(A, B, C, D, omega), rtol=1e-9)
+    plant = sb.Beam.paper().assemble().plant()
+    w = np.geomspace(100, 1e5, 200)
+    got = sb.sigma(plant.to_control(), w)
+    assert np.allclose(got, ref.sigma(plant.A, plant.B, plant.C, np.zeros((4, 4)), w), rtol=1e-7)
+
+
+def test_warm_start_and_result_types():
+    rng = np.random.default_rng(9)
+    sys = random_modal_system(rng, 20, 2, 2, False)
+    cold = sb.hinf_norm(sys)
+    warm = sb.hinf_norm(sys, warm_frequency=cold.peak_frequency)
+    assert warm.value == pytest.approx(cold.value, rel=1e-12) and warm.iterations == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cold.value = 0.0
+    ss = control.ss(*sys)
+    assert sb.hinf_norm(ss).value == pytest.approx(cold.value, rel=1e-12)
+    K = sb.Controller(*sys)
+    assert sb.hinf_norm(K).value == pytest.approx(cold.value, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("sys", "name"),
+    [
+        (([[1.0, 2.0]], [[1.0]], [[1.0]], [[0.0]]), "sys.A"),
+        (([[-1.0]], [[1.0], [2.0]], [[1.0]], [[0.0]]), "sys.B"),
+        (([[-1.0]], [[1.0]], [[1.0, 2.0]], [[0.0]]), "sys.C"),
+        (([[-1.0]], [[1.0]], [[1.0]], [[0.0, 1.0]]), "sys.D"),
+        (([[np.nan]], [[1.0]], [[1.0]], [[0.0]]), "sys.A"),
+        (([[-1.0]], [[np.inf]], [[1.0]], [[0.0]]), "sys.B"),
+        (([[-1.0]], [[1.0]], [[1.0]]), "sys"),
+        ("not a model", "sys"),
+    ],
+)
+def test_bad_input_names_the_argument(sys, name):
+    with pytest.raises(sb.InputError, match=f"^{name}"):
+        sb.hinf_norm(sys)
+    with pytest.raises(sb.InputError, match=f"^{name}"):
+        sb.sigma(sys, [1.0])
+
+
+def test_bad_options_name_the_argument():
+    sys = ([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    for kwargs, name in [
+        ({"tol": 0.0}, "tol"),
+        ({"tol": np.nan}, "tol"),
+        ({"method": "newton"}, "method"),
+        ({"warm_frequency": -1.0}, "warm_frequency"),
+    ]:
+        with pytest.raises(sb.InputError, match=f"^{name}"):
+            sb.hinf_norm(sys, **kwargs)
+    with pytest.raises(sb.InputError, match="^omega"):
+        sb.frequency_response(sys, [-1.0])
+    with pytest.raises(sb.InputError, match="^omega"):
+        sb.sigma(sys, [[1.0, 2.0]])
+    with pytest.raises(sb.InputError, match="^peak_frequency"):
+        sb.hinf_norm_gradient(sys, peak_frequency=np.nan)
+    with pytest.raises(sb.InputError, match="^sys"):
+        sb.hinf_norm(control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 0.1))
+    # The Rust kernels check shapes themselves too.
+    with pytest.raises(sb.InputError, match="^a"):
+        sb._core.hinf_norm(np.zeros((2, 3)), np.zeros((2, 1)), np.zeros((1, 2)), np.zeros((1, 1)))
