@@ -90,16 +90,21 @@ pub struct HessenbergSystem {
 }
 
 /// Scratch space for [`HessenbergSystem::response_into`]; reuse it across frequencies.
+///
+/// Complex numbers are stored as separate real and imaginary arrays (so the inner loops
+/// vectorise), matrices column-major.
 #[derive(Debug, Clone)]
 pub struct FreqWorkspace {
     n: usize,
-    m: usize,
-    /// Row-major LU factors of `jωI − H` (multipliers below the diagonal).
-    lu: Vec<c64>,
+    /// LU factors of `jωI − H`: `U` on and above the diagonal, the multiplier of step
+    /// `k` at `(k + 1, k)`.
+    ur: Vec<f64>,
+    ui: Vec<f64>,
     /// Whether rows `k` and `k + 1` were swapped at step `k`.
     swapped: Vec<bool>,
-    /// Row-major `n × m` solution `(jωI − H)⁻¹ B̃`.
-    x: Vec<c64>,
+    /// The `n × m` solution `(jωI − H)⁻¹ B̃`.
+    xr: Vec<f64>,
+    xi: Vec<f64>,
 }
 
 impl FreqWorkspace {
@@ -107,38 +112,108 @@ impl FreqWorkspace {
     pub fn new(n: usize, m: usize) -> Self {
         FreqWorkspace {
             n,
-            m,
-            lu: vec![c64::new(0.0, 0.0); n * n],
+            ur: vec![0.0; n * n],
+            ui: vec![0.0; n * n],
             swapped: vec![false; n],
-            x: vec![c64::new(0.0, 0.0); n * m],
+            xr: vec![0.0; n * m],
+            xi: vec![0.0; n * m],
         }
     }
 
-    /// Row `i` of the last solution `X = (jωI − H)⁻¹ B̃` (length m).
-    pub fn solution_row(&self, i: usize) -> &[c64] {
-        &self.x[i * self.m..(i + 1) * self.m]
+    /// Entry `(i, q)` of the last solution `X = (jωI − H)⁻¹ B̃`.
+    pub fn solution(&self, i: usize, q: usize) -> c64 {
+        c64::new(self.xr[q * self.n + i], self.xi[q * self.n + i])
     }
 
     /// Solves `(jωI − H) y = rhs` in place with the factors of the last
     /// [`HessenbergSystem::response_into`] call.
     pub fn solve_vector(&self, y: &mut [c64]) {
         let n = self.n;
+        let u = |r: usize, c: usize| c64::new(self.ur[c * n + r], self.ui[c * n + r]);
         for k in 0..n.saturating_sub(1) {
             if self.swapped[k] {
                 y.swap(k, k + 1);
             }
-            let l = self.lu[(k + 1) * n + k];
             let yk = y[k];
-            y[k + 1] -= l * yk;
+            y[k + 1] -= u(k + 1, k) * yk;
         }
         for i in (0..n).rev() {
-            let row = &self.lu[i * n..(i + 1) * n];
             let mut s = y[i];
             for j in i + 1..n {
-                s -= row[j] * y[j];
+                s -= u(i, j) * y[j];
             }
-            y[i] = s / row[i];
+            y[i] = s / u(i, i);
         }
+    }
+
+    /// Factors `jωI − H` and overwrites `X` (holding `B̃`) with `(jωI − H)⁻¹ B̃`.
+    fn factor_and_solve(&mut self, h: MatRef<'_, f64>, omega: f64, m: usize) -> Result<()> {
+        let n = self.n;
+        let (ur, ui) = (&mut self.ur, &mut self.ui);
+        for c in 0..n {
+            let col = h.col(c);
+            for r in 0..(c + 2).min(n) {
+                ur[c * n + r] = -col[r];
+                ui[c * n + r] = 0.0;
+            }
+            ui[c * n + c] = omega;
+        }
+        let singular = || Error::Numerical(format!("jω = {omega}j is an eigenvalue of a"));
+        // Hessenberg LU with partial pivoting between rows k and k + 1.
+        for k in 0..n - 1 {
+            let (akr, aki) = (ur[k * n + k], ui[k * n + k]);
+            let (skr, ski) = (ur[k * n + k + 1], ui[k * n + k + 1]);
+            let swap = skr * skr + ski * ski > akr * akr + aki * aki;
+            self.swapped[k] = swap;
+            if swap {
+                for c in k..n {
+                    ur.swap(c * n + k, c * n + k + 1);
+                    ui.swap(c * n + k, c * n + k + 1);
+                }
+                for q in 0..m {
+                    self.xr.swap(q * n + k, q * n + k + 1);
+                    self.xi.swap(q * n + k, q * n + k + 1);
+                }
+            }
+            let pivot = c64::new(ur[k * n + k], ui[k * n + k]);
+            if pivot == c64::new(0.0, 0.0) {
+                return Err(singular());
+            }
+            let l = c64::new(ur[k * n + k + 1], ui[k * n + k + 1]) / pivot;
+            ur[k * n + k + 1] = l.re;
+            ui[k * n + k + 1] = l.im;
+            for c in k + 1..n {
+                let (vr, vi) = (ur[c * n + k], ui[c * n + k]);
+                ur[c * n + k + 1] -= l.re * vr - l.im * vi;
+                ui[c * n + k + 1] -= l.re * vi + l.im * vr;
+            }
+            for q in 0..m {
+                let (vr, vi) = (self.xr[q * n + k], self.xi[q * n + k]);
+                self.xr[q * n + k + 1] -= l.re * vr - l.im * vi;
+                self.xi[q * n + k + 1] -= l.re * vi + l.im * vr;
+            }
+        }
+        if ur[n * n - 1] == 0.0 && ui[n * n - 1] == 0.0 {
+            return Err(singular());
+        }
+        // Column-oriented back substitution: contiguous axpys on the columns of U.
+        for q in 0..m {
+            let xr = &mut self.xr[q * n..(q + 1) * n];
+            let xi = &mut self.xi[q * n..(q + 1) * n];
+            for i in (0..n).rev() {
+                let v = c64::new(xr[i], xi[i]) / c64::new(ur[i * n + i], ui[i * n + i]);
+                xr[i] = v.re;
+                xi[i] = v.im;
+                let (cr, ci) = (&ur[i * n..i * n + i], &ui[i * n..i * n + i]);
+                for (((yr, yi), &a), &b) in
+                    xr[..i].iter_mut().zip(xi[..i].iter_mut()).zip(cr).zip(ci)
+                {
+                    *yr -= a * v.re - b * v.im;
+                    *yi -= a * v.im + b * v.re;
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -252,76 +327,23 @@ impl HessenbergSystem {
         if omega.is_infinite() || n == 0 {
             return Ok(());
         }
-        let (lu, x) = (&mut ws.lu, &mut ws.x);
-        for i in 0..n {
-            let row = &mut lu[i * n..(i + 1) * n];
-            for j in i.saturating_sub(1)..n {
-                row[j] = c64::new(-self.h[(i, j)], 0.0);
-            }
-            row[i].im += omega;
-            for k in 0..m {
-                x[i * m + k] = c64::new(self.b[(i, k)], 0.0);
+        for q in 0..m {
+            for i in 0..n {
+                ws.xr[q * n + i] = self.b[(i, q)];
+                ws.xi[q * n + i] = 0.0;
             }
         }
-        // Hessenberg LU with partial pivoting between rows k and k + 1.
-        for k in 0..n - 1 {
-            let swap = lu[(k + 1) * n + k].norm_sqr() > lu[k * n + k].norm_sqr();
-            ws.swapped[k] = swap;
-            let (top, bottom) = lu.split_at_mut((k + 1) * n);
-            let rk = &mut top[k * n..];
-            let rk1 = &mut bottom[..n];
-            if swap {
-                rk[k..].swap_with_slice(&mut rk1[k..]);
-                let (xt, xb) = x.split_at_mut((k + 1) * m);
-                xt[k * m..].swap_with_slice(&mut xb[..m]);
-            }
-            if rk[k] == c64::new(0.0, 0.0) {
-                return Err(Error::Numerical(format!(
-                    "jω = {omega}j is an eigenvalue of a"
-                )));
-            }
-            let l = rk1[k] / rk[k];
-            rk1[k] = l;
-            for j in k + 1..n {
-                let v = rk[j];
-                rk1[j] -= l * v;
-            }
-            let (xt, xb) = x.split_at_mut((k + 1) * m);
-            for q in 0..m {
-                let v = xt[k * m + q];
-                xb[q] -= l * v;
-            }
-        }
-        if lu[(n - 1) * n + n - 1] == c64::new(0.0, 0.0) {
-            return Err(Error::Numerical(format!(
-                "jω = {omega}j is an eigenvalue of a"
-            )));
-        }
-        for i in (0..n).rev() {
-            let (head, tail) = x.split_at_mut((i + 1) * m);
-            let xi = &mut head[i * m..];
-            let row = &lu[i * n..(i + 1) * n];
-            for j in i + 1..n {
-                let r = row[j];
-                let xj = &tail[(j - i - 1) * m..(j - i) * m];
-                for q in 0..m {
-                    xi[q] -= r * xj[q];
-                }
-            }
-            let inv = row[i].inv();
-            for v in xi.iter_mut() {
-                *v *= inv;
-            }
-        }
-        for i in 0..n {
-            let xi = &x[i * m..(i + 1) * m];
+        ws.factor_and_solve(self.h.as_ref(), omega, m)?;
+        for q in 0..m {
+            let (xr, xi) = (&ws.xr[q * n..(q + 1) * n], &ws.xi[q * n..(q + 1) * n]);
             for r in 0..p {
-                let cri = self.c[(r, i)];
-                if cri != 0.0 {
-                    for q in 0..m {
-                        g[(r, q)] += xi[q] * cri;
-                    }
+                let (mut sr, mut si) = (0.0, 0.0);
+                for i in 0..n {
+                    let cri = self.c[(r, i)];
+                    sr += cri * xr[i];
+                    si += cri * xi[i];
                 }
+                g[(r, q)] += c64::new(sr, si);
             }
         }
         Ok(())
@@ -526,7 +548,7 @@ pub(crate) mod tests {
         let mut y: Vec<c64> = (0..12).map(|i| c64::new(sys.b[(i, 1)], 0.0)).collect();
         ws.solve_vector(&mut y);
         for (i, yi) in y.iter().enumerate() {
-            assert!((yi - ws.solution_row(i)[1]).norm() <= 1e-12 * yi.norm().max(1.0));
+            assert!((yi - ws.solution(i, 1)).norm() <= 1e-12 * yi.norm().max(1.0));
         }
     }
 

@@ -186,10 +186,9 @@ impl Evaluator {
         );
         // y = Z⁻¹ (X v), X = Z⁻¹ B̃.
         for i in 0..n {
-            let xi = self.ws.solution_row(i);
             let mut acc = c64::new(0.0, 0.0);
             for q in 0..m {
-                acc += xi[q] * v[q];
+                acc += self.ws.solution(i, q) * v[q];
             }
             self.y[i] = acc;
         }

@@ -1,0 +1,93 @@
+"""Benchmark: H∞ norm and σ sweeps, Rust vs SLICOT AB13DD (slycot) vs the NumPy twin.
+
+Run after a release build (``maturin develop -r``)::
+
+    python benches/bench_hinf.py
+
+Same systems, same run; prints times and ratios (< 1 means Rust is faster). Random systems
+are block-diagonal modal forms (ζ down to 1e-4) behind a random similarity, 4 inputs and
+4 outputs; the paper's open loop is ``[u; d] → y`` of ``sb.Beam.paper().assemble().plant()``
+(AB13DD gets the balanced model: unbalanced it is off by ~1e-6 on this plant).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg
+import slycot
+import smartbeam_rs as sb
+from smartbeam_rs.reference import norms as ref
+
+
+def modal_system(rng, n, m=4, p=4):
+    blocks, size = [], 0
+    while size < n:
+        w = 10 ** rng.uniform(-1, 3)
+        if size + 1 < n:
+            zeta = 1e-4 * (0.5 / 1e-4) ** rng.uniform()
+            re, im = -zeta * w, w * np.sqrt(1 - zeta**2)
+            blocks.append(np.array([[re, im], [-im, re]]))
+            size += 2
+        else:
+            blocks.append(np.array([[-w]]))
+            size += 1
+    T = np.eye(n) + rng.standard_normal((n, n)) * 0.3 / np.sqrt(n)
+    A = np.linalg.solve(T, scipy.linalg.block_diag(*blocks) @ T)
+    return A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), np.zeros((p, m))
+
+
+def best_time(fn, repeat):
+    """Best wall time of ``repeat`` calls (seconds) and the last result."""
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def ab13dd(A, B, C, D):
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    return slycot.ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C,
+                         D, tol=1e-10)[0]
+
+
+def main():
+    rng = np.random.default_rng(0)
+    cases = [(f"random n={n}", modal_system(rng, n)) for n in (10, 36, 72, 150)]
+    plant = sb.Beam.paper().assemble().plant()
+    sysp = plant.to_control(disturbance=True)
+    Ab, T = scipy.linalg.matrix_balance(sysp.A, permute=False)
+    t = np.diag(T)
+    cases.append(("paper open loop [u;d]->y (n=16)", (sysp.A, sysp.B, sysp.C, sysp.D)))
+    balanced = {len(cases) - 1: (Ab, sysp.B / t[:, None], sysp.C * t[None, :], sysp.D)}
+    print(f"{'system':34s} {'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} "
+          f"{'numpy ms':>10s} {'speed-up':>9s} {'rel. diff':>10s} {'iters':>5s}")
+    for k, (name, (A, B, C, D)) in enumerate(cases):
+        n = A.shape[0]
+        repeat = 30 if n <= 72 else 8
+        t_rs, res = best_time(lambda: sb.hinf_norm((A, B, C, D)), repeat)  # noqa: B023
+        peer = balanced.get(k, (A, B, C, D))
+        t_ab, gpeak = best_time(lambda: ab13dd(*peer), repeat)  # noqa: B023
+        t_np, (v_np, _, _) = best_time(lambda: ref.hinf_norm_bisection(A, B, C, D), 1)  # noqa: B023
+        rel = abs(res.value - gpeak) / gpeak
+        print(f"{name:34s} {t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f} "
+              f"{t_np * 1e3:10.1f} {t_np / t_rs:8.0f}x {rel:10.1e} {res.iterations:5d}")
+        assert abs(v_np - res.value) <= 1e-8 * res.value
+    A, B, C, D = modal_system(np.random.default_rng(1), 72)
+    omega = np.geomspace(1e-2, 1e4, 2000)
+    t_rs, s_rs = best_time(lambda: sb.sigma((A, B, C, D), omega), 10)
+    t_np, s_np = best_time(lambda: ref.sigma(A, B, C, D, omega), 2)
+    assert np.allclose(s_rs, s_np, rtol=1e-8)
+    print(f"2000-point sigma sweep, n=72: rust {t_rs * 1e3:.2f} ms, numpy loop {t_np * 1e3:.1f} ms,"
+          f" speed-up {t_np / t_rs:.0f}x")
+    if hasattr(sb, "hinfsyn"):
+        print("closed loop: sb.hinfsyn is available; add the paper closed loop here")
+    else:
+        print("paper closed loop: not benchmarked (sb.hinfsyn has not landed yet)")
+
+
+if __name__ == "__main__":
+    main()
