@@ -23,6 +23,15 @@ from .lqr import (
     paper_noise_intensities,
     reduced_order_observer,
 )
+from .norms import (
+    NormGradient,
+    NormResult,
+    frequency_response,
+    hinf_norm,
+    hinf_norm_gradient,
+    sigma,
+    state_space_matrices,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
@@ -38,6 +47,8 @@ __all__ = [
     "InputError",
     "LQRDesign",
     "ModalDamping",
+    "NormGradient",
+    "NormResult",
     "NumericalError",
     "Observer",
     "Plant",
@@ -51,6 +62,9 @@ __all__ = [
     "hankel_singular_values",
     "hinfsyn",
     "kalman_observer",
+    "frequency_response",
+    "hinf_norm",
+    "hinf_norm_gradient",
     "lft",
     "lft_matrices",
     "lqr_design",
@@ -59,6 +73,8 @@ __all__ = [
     "plant_from_fe",
     "reduce",
     "reduced_order_observer",
+    "sigma",
+    "state_space_matrices",
 ]
 
 __version__ = "0.1.0"

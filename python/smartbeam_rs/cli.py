@@ -1,0 +1,78 @@
+"""The ``smartbeam`` command line.
+
+Subcommands
+-----------
+``reproduce``
+    The paper end to end (see :mod:`smartbeam_rs.reproduce`).
+``modes``
+    Natural frequencies of the configured beam, with the analytical bare-beam values.
+``design``
+    Design the three controllers and print their certified closed-loop norms.
+``simulate``
+    Simulate the open loop and each controller under the configured loads and
+    print the free-end peak/RMS reductions and peak voltages.
+
+Every subcommand accepts ``--config FILE`` (TOML overrides of the paper's case).
+Errors in the input are reported in one line with exit status 2; Ctrl-C stops
+with exit status 130 and leaves no partial output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import InputError, NumericalError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="smartbeam",
+        description="Active vibration control of a piezoelectric smart cantilever beam.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, help_text: str) -> argparse.ArgumentParser:
+        command = commands.add_parser(name, help=help_text, description=help_text)
+        command.add_argument("--config", metavar="FILE", help="TOML file overriding the paper's case")
+        command.add_argument("--quick", action="store_true", help="short run for a smoke test")
+        return command
+
+    reproduce = add("reproduce", "run the paper end to end and write figures, table and report")
+    reproduce.add_argument("--out", metavar="DIR", default="reproduce-out", help="output folder")
+    reproduce.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    add("modes", "print the natural frequencies of the beam")
+    add("design", "design LQR + observer, full-order H∞ and fixed-order H∞ controllers")
+    add("simulate", "simulate the open and closed loops under the configured loads")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``smartbeam`` console script; returns the exit status."""
+    args = _parser().parse_args(argv)
+    from . import reproduce as pipeline
+    from .config import load_config
+
+    try:
+        config = load_config(args.config, quick=args.quick)
+        if args.command == "reproduce":
+            summary = pipeline.reproduce(args.out, config=config, force=args.force)
+            print(summary["markdown"], end="")
+            print(f"wrote {summary['out']}")
+        elif args.command == "modes":
+            print(pipeline.modes_table(config), end="")
+        elif args.command == "design":
+            print(pipeline.design_table(config), end="")
+        else:
+            print(pipeline.simulation_table(config), end="")
+    except (InputError, NumericalError) as exc:
+        print(f"smartbeam {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\nsmartbeam {args.command}: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
