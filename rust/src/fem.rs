@@ -295,6 +295,7 @@ pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::linalg::solvers::Solve;
 
     /// Table 1 of the paper, with the documented PZT density assumption.
     pub(crate) fn paper() -> BeamProperties {

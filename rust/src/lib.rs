@@ -17,10 +17,12 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
+//! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod error;
 pub mod fem;
+pub mod sim;
 
 #[cfg(feature = "python")]
 mod python;

@@ -5,6 +5,7 @@
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
 mod fem;
+mod sim;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -33,4 +34,7 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+
+    #[pymodule_export]
+    use super::sim::{discretize, expm, noise_stream, ClosedLoop};
 }

@@ -1,0 +1,65 @@
+//! Criterion bench of the closed-loop step: a 16-state plant (paper sizes: 4 voltages,
+//! 8 nodal loads, 4 measurements) with a 36-state controller, 52 states in all,
+//! 10⁵ and 10⁶ steps with saturation and noise.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use faer::Mat;
+use smartbeam::sim::{simulate, Load, LoopSpec, Method, NoiseModel, OutputSpec, Xoshiro256};
+
+fn random(rng: &mut Xoshiro256, rows: usize, cols: usize, scale: f64, shift: f64) -> Mat<f64> {
+    Mat::from_fn(rows, cols, |i, j| scale * rng.uniform_pm1() - if i == j { shift } else { 0.0 })
+}
+
+fn bench_loop(c: &mut Criterion) {
+    let (n, m, q, p, k) = (16, 4, 8, 4, 36);
+    let mut rng = Xoshiro256::from_seed(1);
+    let a = random(&mut rng, n, n, 1.0, 3.0);
+    let b = random(&mut rng, n, m, 1.0, 0.0);
+    let g = random(&mut rng, n, q, 1.0, 0.0);
+    let cm = random(&mut rng, p, n, 1.0, 0.0);
+    let ak = random(&mut rng, k, k, 1.0, 8.0);
+    let bk = random(&mut rng, k, p, 0.3, 0.0);
+    let ck = random(&mut rng, m, k, 0.3, 0.0);
+    let dk = random(&mut rng, m, p, 0.1, 0.0);
+    let v_max = [0.5; 4];
+    let dt = 1e-3;
+    let spec = LoopSpec {
+        a: a.as_ref(),
+        b: b.as_ref(),
+        g: g.as_ref(),
+        c: cm.as_ref(),
+        ak: ak.as_ref(),
+        bk: bk.as_ref(),
+        ck: ck.as_ref(),
+        dk: dk.as_ref(),
+        v_max: &v_max,
+        noise: Some(NoiseModel { relative: 0.01, absolute: 5e-5, seed: 0 }),
+        dt,
+        method: Method::Zoh,
+    };
+    let maps = Mat::from_fn(4, n, |i, j| f64::from(u8::from(j == 2 * i)));
+    let outputs = OutputSpec {
+        displacement_map: maps.as_ref(),
+        rotation_map: maps.as_ref(),
+        voltage: true,
+        measured: true,
+        state: false,
+        decimate: 10,
+    };
+    let mut group = c.benchmark_group("closed_loop_52_states");
+    group.sample_size(10);
+    for steps in [100_000u64, 1_000_000] {
+        // A load sampled every 10 steps (1 ms wind record at dt = 0.1 ms).
+        let nt = (steps / 10 + 1) as usize;
+        let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
+        let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
+        let load = Load::new(t, forces, q).expect("valid load");
+        group.bench_with_input(BenchmarkId::from_parameter(steps), &steps, |bench, &steps| {
+            bench.iter(|| simulate(&spec, load.clone(), &outputs, steps, None).expect("stable loop"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_loop);
+criterion_main!(benches);

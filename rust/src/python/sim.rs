@@ -1,0 +1,220 @@
+//! Bindings of [`crate::sim`].
+
+use crate::error::Error;
+use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, Xoshiro256};
+use faer::Mat;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+fn to_mat(a: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
+    let v = a.as_array();
+    Mat::from_fn(v.nrows(), v.ncols(), |i, j| v[[i, j]])
+}
+
+fn from_mat<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+fn rows<'py>(py: Python<'py>, count: usize, width: usize, data: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let array = Array2::from_shape_vec((count, width), data)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(array.into_pyarray(py))
+}
+
+fn method(name: &str) -> Result<Method, Error> {
+    match name {
+        "zoh" => Ok(Method::Zoh),
+        "rk4" => Ok(Method::Rk4),
+        other => Err(Error::input("method", format!("must be 'zoh' or 'rk4', got {other:?}"))),
+    }
+}
+
+type Chunk<'py> = (
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
+/// A discretised closed loop that runs in chunks, carrying its state (and noise stream).
+///
+/// Every argument is checked (and RK4 stability verified) in the constructor, before
+/// any work. ``run(max_steps)`` advances at most that many steps with the GIL
+/// released and returns the kept samples of the chunk as ``(steps, displacement,
+/// rotation, voltage, measured, state)``; ``finish()`` returns the final sample.
+#[pyclass(module = "smartbeam_rs._core")]
+pub struct ClosedLoop {
+    inner: Simulator,
+}
+
+impl ClosedLoop {
+    fn chunk<'py>(&self, py: Python<'py>, out: Samples) -> PyResult<Chunk<'py>> {
+        let (wd, wr, wv, wy, ws) = self.inner.widths();
+        let c = out.count;
+        Ok((
+            out.steps.into_pyarray(py),
+            rows(py, c, wd, out.displacement)?,
+            rows(py, c, wr, out.rotation)?,
+            rows(py, c, wv, out.voltage)?,
+            rows(py, c, wy, out.measured)?,
+            rows(py, c, ws, out.state)?,
+        ))
+    }
+}
+
+#[pymethods]
+impl ClosedLoop {
+    #[new]
+    #[pyo3(signature = (*, a, b, g, c, ak, bk, ck, dk, v_max, dt, method, noise, load_t, load_forces,
+        displacement_map, rotation_map, voltage, measured, state, decimate, n_steps, x0=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        a: PyReadonlyArray2<'_, f64>,
+        b: PyReadonlyArray2<'_, f64>,
+        g: PyReadonlyArray2<'_, f64>,
+        c: PyReadonlyArray2<'_, f64>,
+        ak: PyReadonlyArray2<'_, f64>,
+        bk: PyReadonlyArray2<'_, f64>,
+        ck: PyReadonlyArray2<'_, f64>,
+        dk: PyReadonlyArray2<'_, f64>,
+        v_max: PyReadonlyArray1<'_, f64>,
+        dt: f64,
+        method: &str,
+        noise: Option<(f64, f64, u64)>,
+        load_t: PyReadonlyArray1<'_, f64>,
+        load_forces: PyReadonlyArray2<'_, f64>,
+        displacement_map: PyReadonlyArray2<'_, f64>,
+        rotation_map: PyReadonlyArray2<'_, f64>,
+        voltage: bool,
+        measured: bool,
+        state: bool,
+        decimate: usize,
+        n_steps: u64,
+        x0: Option<PyReadonlyArray1<'_, f64>>,
+    ) -> PyResult<Self> {
+        let method = self::method(method)?;
+        let mats = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map].map(to_mat);
+        let v_max = v_max.as_array().to_vec();
+        let x0 = x0.map(|v| v.as_array().to_vec());
+        let forces = load_forces.as_array();
+        let q = forces.ncols();
+        let load_t = load_t.as_array().to_vec();
+        if forces.nrows() != load_t.len() {
+            return Err(Error::input(
+                "load",
+                format!("{} force rows for {} sample times", forces.nrows(), load_t.len()),
+            )
+            .into());
+        }
+        let forces: Vec<f64> = forces.iter().copied().collect();
+        let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
+        let inner = py.detach(|| {
+            let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = &mats;
+            let spec = LoopSpec {
+                a: a.as_ref(),
+                b: b.as_ref(),
+                g: g.as_ref(),
+                c: c.as_ref(),
+                ak: ak.as_ref(),
+                bk: bk.as_ref(),
+                ck: ck.as_ref(),
+                dk: dk.as_ref(),
+                v_max: &v_max,
+                noise,
+                dt,
+                method,
+            };
+            let outputs = OutputSpec {
+                displacement_map: dmap.as_ref(),
+                rotation_map: rmap.as_ref(),
+                voltage,
+                measured,
+                state,
+                decimate,
+            };
+            let load = Load::new(load_t, forces, q)?;
+            Simulator::new(&spec, load, &outputs, n_steps, x0.as_deref(), None)
+        })?;
+        Ok(ClosedLoop { inner })
+    }
+
+    /// Total number of steps.
+    #[getter]
+    fn n_steps(&self) -> u64 {
+        self.inner.n_steps()
+    }
+
+    /// Steps done so far.
+    #[getter]
+    fn steps_done(&self) -> u64 {
+        self.inner.steps_done()
+    }
+
+    /// Samples kept by the whole run.
+    #[getter]
+    fn n_samples(&self) -> usize {
+        self.inner.n_samples()
+    }
+
+    /// Advance at most ``max_steps`` steps; the chunk's kept samples.
+    fn run<'py>(&mut self, py: Python<'py>, max_steps: u64) -> PyResult<Chunk<'py>> {
+        let inner = &mut self.inner;
+        let out = py.detach(|| {
+            let mut out = Samples::default();
+            inner.run(max_steps, &mut out).map(|_| out)
+        })?;
+        self.chunk(py, out)
+    }
+
+    /// The final sample (at ``n_steps``, when on the decimation grid).
+    fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Chunk<'py>> {
+        let mut out = Samples::default();
+        self.inner.finish(&mut out)?;
+        self.chunk(py, out)
+    }
+}
+
+/// ``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant.
+#[pyfunction]
+pub fn expm<'py>(py: Python<'py>, a: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let a = to_mat(&a);
+    let e = py.detach(|| sim::expm(a.as_ref()))?;
+    Ok(from_mat(py, &e))
+}
+
+/// One-step maps ``(Phi, Gamma)`` of ``x' = A x + B w`` with ``w`` held over ``dt``.
+#[pyfunction]
+#[pyo3(signature = (a, b, dt, method="zoh"))]
+#[allow(clippy::type_complexity)]
+pub fn discretize<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    dt: f64,
+    method: &str,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let exact = self::method(method)? == Method::Zoh;
+    let (a, b) = (to_mat(&a), to_mat(&b));
+    if a.nrows() != a.ncols() || b.nrows() != a.nrows() {
+        return Err(Error::input(
+            "b",
+            format!("A is {}×{}, B is {}×{}: need A square and B with A's rows", a.nrows(), a.ncols(), b.nrows(), b.ncols()),
+        )
+        .into());
+    }
+    crate::error::ensure_positive("dt", dt)?;
+    let (phi, gamma) = py.detach(|| sim::discretize(a.as_ref(), b.as_ref(), dt, exact))?;
+    Ok((from_mat(py, &phi), from_mat(py, &gamma)))
+}
+
+/// The first ``count`` uniform draws in ``[-1, 1)`` of the noise stream of ``seed``.
+#[pyfunction]
+pub fn noise_stream<'py>(py: Python<'py>, seed: u64, count: usize) -> Bound<'py, PyArray1<f64>> {
+    let mut rng = Xoshiro256::from_seed(seed);
+    let draws: Vec<f64> = (0..count).map(|_| rng.uniform_pm1()).collect();
+    draws.into_pyarray(py)
+}

@@ -1,0 +1,657 @@
+//! Fixed-step closed-loop simulation of the beam with a state-space controller,
+//! actuator saturation, measurement noise and a sampled load.
+//!
+//! ```text
+//!   plant        ẋ   = A x + B u + G d,
+//!   controller   ẋ_K = A_K x_K + B_K y,       u = sat(C_K x_K + D_K y)   (LFT sign convention)
+//!   saturation   sat(v)ᵢ = min(max(vᵢ, −v_maxᵢ), v_maxᵢ)
+//!   noise        yₖ = C xₖ + nₖ,   nₖ,ᵢ = (ρ·|(C xₖ)ᵢ| + α)·rₖ,ᵢ,   rₖ,ᵢ ~ U[−1, 1)   (see [`rng`])
+//! ```
+//!
+//! Step `k` (time `tₖ = k·h`) of the sampled-data loop:
+//!
+//! ```text
+//!   1. yₖ = C xₖ + nₖ
+//!   2. uₖ = sat(C_K x_{K,k} + D_K yₖ)
+//!   3. dₖ = the load sample j with t_j ≤ tₖ (held between samples; the load may be coarser than h)
+//!   4. xₖ₊₁ = Φ xₖ + Γ_u uₖ + Γ_d dₖ,    x_{K,k+1} = Φ_K x_{K,k} + Γ_K yₖ
+//! ```
+//!
+//! with `(Φ, [Γ_u Γ_d])` and `(Φ_K, Γ_K)` the one-step maps of the plant and of the
+//! controller with their inputs held over the step: the exact zero-order hold
+//! (default, exact at any `h` for the held inputs) or classical RK4 (see [`expm`]).
+//! RK4 is refused up front when the spectral radius of its closed-loop step matrix
+//!
+//! ```text
+//!   M = ⎡Φ + Γ_u D_K C   Γ_u C_K⎤
+//!       ⎣Γ_K C           Φ_K    ⎦
+//! ```
+//!
+//! exceeds both 1 and that of the exact step (i.e. the integrator, not the loop, is unstable).
+//!
+//! The loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
+//! so every dot product is a whole number of SIMD-width blocks; AVX2+FMA is used
+//! when the CPU has it) and allocates nothing per step. Only the requested outputs
+//! are kept, every `decimate`-th sample; the run can be advanced in chunks
+//! ([`Simulator::run`]) so that a caller can report progress or stop between them.
+
+pub mod expm;
+pub mod rng;
+
+pub use expm::{discretize, expm};
+pub use rng::Xoshiro256;
+
+use crate::error::{ensure_finite, ensure_positive, Error, Result};
+use faer::{Mat, MatRef};
+
+/// Integration method of the one-step maps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Exact zero-order hold (matrix exponential of the augmented system).
+    Zoh,
+    /// Classical fourth-order Runge–Kutta with the inputs held over the step.
+    Rk4,
+}
+
+/// Uniform measurement noise `n = (relative·|y| + absolute)·r`, `r ~ U[−1, 1)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Share of the noise-free signal, e.g. 0.01 for ±1 %.
+    pub relative: f64,
+    /// Absolute amplitude (output units).
+    pub absolute: f64,
+    /// Seed of the [`Xoshiro256`] stream.
+    pub seed: u64,
+}
+
+/// The loop to simulate. The controller may have order 0 (`ak` 0×0, a static gain `dk`).
+#[derive(Debug, Clone, Copy)]
+pub struct LoopSpec<'a> {
+    /// Plant `A` (n×n).
+    pub a: MatRef<'a, f64>,
+    /// Plant `B` (n×m), actuator voltages.
+    pub b: MatRef<'a, f64>,
+    /// Plant `G` (n×q), nodal loads.
+    pub g: MatRef<'a, f64>,
+    /// Plant `C` (p×n), measured outputs.
+    pub c: MatRef<'a, f64>,
+    /// Controller `A_K` (k×k).
+    pub ak: MatRef<'a, f64>,
+    /// Controller `B_K` (k×p).
+    pub bk: MatRef<'a, f64>,
+    /// Controller `C_K` (m×k).
+    pub ck: MatRef<'a, f64>,
+    /// Controller `D_K` (m×p).
+    pub dk: MatRef<'a, f64>,
+    /// Saturation limits, one per actuator (`f64::INFINITY` for none).
+    pub v_max: &'a [f64],
+    /// Measurement noise, if any.
+    pub noise: Option<NoiseModel>,
+    /// Step `h` (s).
+    pub dt: f64,
+    /// Integration method.
+    pub method: Method,
+}
+
+/// What to keep of a run. Maps are `rows × n` (0 rows: not kept).
+#[derive(Debug, Clone, Copy)]
+pub struct OutputSpec<'a> {
+    /// Nodal displacements from the plant state.
+    pub displacement_map: MatRef<'a, f64>,
+    /// Nodal rotations from the plant state.
+    pub rotation_map: MatRef<'a, f64>,
+    /// Keep the voltages `u`.
+    pub voltage: bool,
+    /// Keep the measurements `y` (with noise).
+    pub measured: bool,
+    /// Keep the full state `[x; x_K]`.
+    pub state: bool,
+    /// Keep every `decimate`-th sample (samples `k = 0, decimate, 2·decimate, …`).
+    pub decimate: usize,
+}
+
+/// A load held constant between its samples: times `t` (strictly increasing) and
+/// forces, row-major `t.len() × q`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Load {
+    t: Vec<f64>,
+    forces: Vec<f64>,
+}
+
+impl Load {
+    /// A validated load with `q` force channels.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] (argument `load`) for an empty or non-increasing time
+    /// vector, non-finite values, or a force array of the wrong size.
+    pub fn new(t: Vec<f64>, forces: Vec<f64>, q: usize) -> Result<Self> {
+        if t.is_empty() {
+            return Err(Error::input("load", "needs at least one sample"));
+        }
+        ensure_finite("load", &t)?;
+        if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(Error::input(
+                "load",
+                format!("times must be strictly increasing; t[{}] = {} ≥ t[{}] = {}", i, t[i], i + 1, t[i + 1]),
+            ));
+        }
+        if forces.len() != t.len() * q {
+            return Err(Error::input(
+                "load",
+                format!("expected {}×{q} forces for {} samples, got {} values", t.len(), t.len(), forces.len()),
+            ));
+        }
+        ensure_finite("load", &forces)?;
+        Ok(Load { t, forces })
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether the load has no samples (never, for a validated load).
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
+/// Samples kept by a run, row-major (`count × width` for each kept quantity).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Samples {
+    /// Number of samples.
+    pub count: usize,
+    /// Step index of each sample.
+    pub steps: Vec<u64>,
+    /// Nodal displacements.
+    pub displacement: Vec<f64>,
+    /// Nodal rotations.
+    pub rotation: Vec<f64>,
+    /// Voltages `u`.
+    pub voltage: Vec<f64>,
+    /// Measurements `y`.
+    pub measured: Vec<f64>,
+    /// States `[x; x_K]`.
+    pub state: Vec<f64>,
+}
+
+/// Width of a SIMD block; every padded row is a multiple of it.
+const LANES: usize = 8;
+
+fn pad(n: usize) -> usize {
+    n.div_ceil(LANES) * LANES
+}
+
+/// A row-major matrix whose rows are zero-padded to `stride = pad(cols)`.
+#[derive(Debug, Clone)]
+struct Padded {
+    rows: usize,
+    stride: usize,
+    data: Vec<f64>,
+}
+
+impl Padded {
+    /// `[blocks₀ blocks₁ …]` side by side (all with the same number of rows).
+    fn hstack(rows: usize, blocks: &[MatRef<'_, f64>]) -> Self {
+        let cols: usize = blocks.iter().map(|b| b.ncols()).sum();
+        let stride = pad(cols);
+        let mut data = vec![0.0; rows * stride];
+        let mut offset = 0;
+        for b in blocks {
+            for i in 0..rows {
+                for j in 0..b.ncols() {
+                    data[i * stride + offset + j] = b[(i, j)];
+                }
+            }
+            offset += b.ncols();
+        }
+        Padded { rows, stride, data }
+    }
+
+    #[inline(always)]
+    fn row(&self, i: usize) -> &[f64] {
+        &self.data[i * self.stride..(i + 1) * self.stride]
+    }
+}
+
+/// `a·x` for slices of equal length, a multiple of [`LANES`], with eight independent sums.
+#[inline(always)]
+fn dot<const FMA: bool>(a: &[f64], x: &[f64]) -> f64 {
+    let mut acc = [0.0f64; LANES];
+    for (ca, cx) in a.chunks_exact(LANES).zip(x.chunks_exact(LANES)) {
+        for l in 0..LANES {
+            acc[l] = if FMA { ca[l].mul_add(cx[l], acc[l]) } else { acc[l] + ca[l] * cx[l] };
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+/// A closed loop ready to run, carrying its state between [`Simulator::run`] calls.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    n: usize,
+    m: usize,
+    p: usize,
+    q: usize,
+    k: usize,
+    /// Start of the controller segment `[x_K; y]` in the work vectors (the plant
+    /// segment `[x; u]` starts at 0).
+    k0: usize,
+    dt: f64,
+    n_steps: u64,
+    step: u64,
+    finished: bool,
+    /// `[Φ Γ_u]`, `Γ_d`, `C`, `[C_K D_K]`, `[Φ_K Γ_K]`, output maps.
+    plant_step: Padded,
+    load_map: Padded,
+    output: Padded,
+    control: Padded,
+    controller_step: Padded,
+    displacement_map: Padded,
+    rotation_map: Padded,
+    keep_voltage: bool,
+    keep_measured: bool,
+    keep_state: bool,
+    decimate: u64,
+    v_max: Vec<f64>,
+    noise: Option<(Xoshiro256, f64, f64)>,
+    load: Load,
+    load_index: usize,
+    /// `Γ_d d_j` for the current load sample (padded to a multiple of [`LANES`]).
+    load_term: Vec<f64>,
+    /// The current load sample, zero-padded to the stride of `Γ_d`.
+    load_sample: Vec<f64>,
+    work: Vec<f64>,
+    next: Vec<f64>,
+}
+
+fn check_shape(name: &'static str, m: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
+    if m.nrows() != rows || m.ncols() != cols {
+        return Err(Error::input(name, format!("expected shape ({rows}, {cols}), got ({}, {})", m.nrows(), m.ncols())));
+    }
+    if (0..cols).any(|j| (0..rows).any(|i| !m[(i, j)].is_finite())) {
+        return Err(Error::input(name, "contains NaN or infinite entries"));
+    }
+    Ok(())
+}
+
+/// Largest eigenvalue modulus.
+fn spectral_radius(m: MatRef<'_, f64>) -> Result<f64> {
+    if m.nrows() == 0 {
+        return Ok(0.0);
+    }
+    let eig = m.eigenvalues().map_err(|e| Error::Numerical(format!("eigenvalues of the step matrix: {e:?}")))?;
+    Ok(eig.iter().map(|z| z.re.hypot(z.im)).fold(0.0, f64::max))
+}
+
+/// The linear (unsaturated, noise-free) closed-loop step matrix of the module docs.
+fn closed_loop_step(
+    phi: &Mat<f64>,
+    gamma_u: MatRef<'_, f64>,
+    phi_k: &Mat<f64>,
+    gamma_k: &Mat<f64>,
+    spec: &LoopSpec<'_>,
+) -> Mat<f64> {
+    let (n, k) = (phi.nrows(), phi_k.nrows());
+    let mut m = Mat::<f64>::zeros(n + k, n + k);
+    let top_left = phi + gamma_u * spec.dk * spec.c;
+    let top_right = gamma_u * spec.ck;
+    let bottom_left = gamma_k * spec.c;
+    m.as_mut().submatrix_mut(0, 0, n, n).copy_from(&top_left);
+    m.as_mut().submatrix_mut(0, n, n, k).copy_from(&top_right);
+    m.as_mut().submatrix_mut(n, 0, k, n).copy_from(&bottom_left);
+    m.as_mut().submatrix_mut(n, n, k, k).copy_from(phi_k);
+    m
+}
+
+impl Simulator {
+    /// Discretises the loop and checks every argument before any work.
+    ///
+    /// `n_steps` steps are run in total (samples at `k = 0..=n_steps`); the load must
+    /// start at `t ≤ 0` and reach the last step's start `(n_steps − 1)·h`. `x0` and
+    /// `xk0` are the initial plant and controller states (zero when `None`).
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] naming the argument for mismatched shapes, non-finite
+    /// entries, `dt ≤ 0`, a bad limit or noise level, a load that does not cover the
+    /// run, `decimate = 0`, or RK4 unstable at this `dt`; [`Error::Numerical`] if the
+    /// discretisation fails.
+    pub fn new(
+        spec: &LoopSpec<'_>,
+        load: Load,
+        outputs: &OutputSpec<'_>,
+        n_steps: u64,
+        x0: Option<&[f64]>,
+        xk0: Option<&[f64]>,
+    ) -> Result<Self> {
+        let n = spec.a.nrows();
+        let (m, q, p, k) = (spec.b.ncols(), spec.g.ncols(), spec.c.nrows(), spec.ak.nrows());
+        check_shape("A", spec.a, n, n)?;
+        check_shape("B", spec.b, n, m)?;
+        check_shape("G", spec.g, n, q)?;
+        check_shape("C", spec.c, p, n)?;
+        check_shape("A_K", spec.ak, k, k)?;
+        check_shape("B_K", spec.bk, k, p)?;
+        check_shape("C_K", spec.ck, m, k)?;
+        check_shape("D_K", spec.dk, m, p)?;
+        ensure_positive("dt", spec.dt)?;
+        if spec.v_max.len() != m {
+            return Err(Error::input("v_max", format!("expected {m} limits, got {}", spec.v_max.len())));
+        }
+        if let Some(v) = spec.v_max.iter().find(|v| v.is_nan() || **v <= 0.0) {
+            return Err(Error::input("v_max", format!("limits must be > 0 (inf for none), got {v}")));
+        }
+        if let Some(noise) = spec.noise {
+            for (name, value) in [("noise", noise.relative), ("noise", noise.absolute)] {
+                if !(value.is_finite() && value >= 0.0) {
+                    return Err(Error::input(name, format!("levels must be finite and >= 0, got {value}")));
+                }
+            }
+        }
+        if n_steps == 0 {
+            return Err(Error::input("t_final", "the run must have at least one step"));
+        }
+        if outputs.decimate == 0 {
+            return Err(Error::input("decimate", "must be >= 1"));
+        }
+        let (rows_d, rows_r) = (outputs.displacement_map.nrows(), outputs.rotation_map.nrows());
+        check_shape("displacement_map", outputs.displacement_map, rows_d, n)?;
+        check_shape("rotation_map", outputs.rotation_map, rows_r, n)?;
+        if load.forces.len() != load.t.len() * q {
+            return Err(Error::input("load", format!("expected {q} force channels (columns of G)")));
+        }
+        let margin = 1e-6 * spec.dt;
+        if load.t[0] > margin {
+            return Err(Error::input("load", format!("must start at t <= 0, starts at {}", load.t[0])));
+        }
+        let last_start = (n_steps - 1) as f64 * spec.dt;
+        let t_end = load.t[load.t.len() - 1];
+        if t_end < last_start - margin {
+            return Err(Error::input(
+                "load",
+                format!("ends at t = {t_end} s, before the run's last step at t = {last_start} s"),
+            ));
+        }
+        for (name, init, len) in [("x0", x0, n), ("xk0", xk0, k)] {
+            if let Some(v) = init {
+                if v.len() != len {
+                    return Err(Error::input(name, format!("expected length {len}, got {}", v.len())));
+                }
+                ensure_finite(name, v)?;
+            }
+        }
+
+        let exact = spec.method == Method::Zoh;
+        let inputs = Mat::from_fn(n, m + q, |i, j| if j < m { spec.b[(i, j)] } else { spec.g[(i, j - m)] });
+        let (phi, gamma) = discretize(spec.a, inputs.as_ref(), spec.dt, exact)?;
+        let (phi_k, gamma_k) = discretize(spec.ak, spec.bk, spec.dt, exact)?;
+        let gamma_u = gamma.as_ref().submatrix(0, 0, n, m);
+        let gamma_d = gamma.as_ref().submatrix(0, m, n, q);
+        if spec.method == Method::Rk4 {
+            let rho = spectral_radius(closed_loop_step(&phi, gamma_u, &phi_k, &gamma_k, spec).as_ref())?;
+            let (phi_e, gamma_e) = discretize(spec.a, inputs.as_ref(), spec.dt, true)?;
+            let (phi_ke, gamma_ke) = discretize(spec.ak, spec.bk, spec.dt, true)?;
+            let exact_step = closed_loop_step(&phi_e, gamma_e.as_ref().submatrix(0, 0, n, m), &phi_ke, &gamma_ke, spec);
+            let rho_exact = spectral_radius(exact_step.as_ref())?;
+            if rho > rho_exact.max(1.0) * (1.0 + 1e-9) {
+                let fastest = spectral_radius(spec.a)?.max(spectral_radius(spec.ak)?);
+                return Err(Error::input(
+                    "dt",
+                    format!(
+                        "RK4 is unstable at dt = {:e} s: its closed-loop step matrix has spectral radius {rho:.6} \
+                         (the exact step has {rho_exact:.6}); the fastest mode is {fastest:.4e} rad/s, so use \
+                         dt below about {:.2e} s or method='zoh'",
+                        spec.dt,
+                        2.7 / fastest
+                    ),
+                ));
+            }
+        }
+
+        let k0 = pad(n + m);
+        let work_len = k0 + pad(k + p);
+        let mut work = vec![0.0; work_len];
+        if let Some(v) = x0 {
+            work[..n].copy_from_slice(v);
+        }
+        if let Some(v) = xk0 {
+            work[k0..k0 + k].copy_from_slice(v);
+        }
+        let noise = spec.noise.map(|nm| (Xoshiro256::from_seed(nm.seed), nm.relative, nm.absolute));
+        let mut sim = Simulator {
+            n,
+            m,
+            p,
+            q,
+            k,
+            k0,
+            dt: spec.dt,
+            n_steps,
+            step: 0,
+            finished: false,
+            plant_step: Padded::hstack(n, &[phi.as_ref(), gamma_u]),
+            load_map: Padded::hstack(n, &[gamma_d]),
+            output: Padded::hstack(p, &[spec.c]),
+            control: Padded::hstack(m, &[spec.ck, spec.dk]),
+            controller_step: Padded::hstack(k, &[phi_k.as_ref(), gamma_k.as_ref()]),
+            displacement_map: Padded::hstack(rows_d, &[outputs.displacement_map]),
+            rotation_map: Padded::hstack(rows_r, &[outputs.rotation_map]),
+            keep_voltage: outputs.voltage,
+            keep_measured: outputs.measured,
+            keep_state: outputs.state,
+            decimate: outputs.decimate as u64,
+            v_max: spec.v_max.to_vec(),
+            noise,
+            load,
+            load_index: 0,
+            load_term: vec![0.0; n],
+            load_sample: vec![0.0; pad(q)],
+            next: vec![0.0; work_len],
+            work,
+        };
+        sim.seek_load(0);
+        sim.update_load_term();
+        Ok(sim)
+    }
+
+    /// Total number of steps of the run.
+    pub fn n_steps(&self) -> u64 {
+        self.n_steps
+    }
+
+    /// Steps done so far.
+    pub fn steps_done(&self) -> u64 {
+        self.step
+    }
+
+    /// Number of samples the whole run keeps: `⌊n_steps / decimate⌋ + 1`.
+    pub fn n_samples(&self) -> usize {
+        (self.n_steps / self.decimate) as usize + 1
+    }
+
+    /// Widths of the kept quantities: (displacement, rotation, voltage, measured, state).
+    pub fn widths(&self) -> (usize, usize, usize, usize, usize) {
+        (
+            self.displacement_map.rows,
+            self.rotation_map.rows,
+            if self.keep_voltage { self.m } else { 0 },
+            if self.keep_measured { self.p } else { 0 },
+            if self.keep_state { self.n + self.k } else { 0 },
+        )
+    }
+
+    /// Moves the load pointer to the sample in force at step `step`; whether it moved.
+    fn seek_load(&mut self, step: u64) -> bool {
+        let t = step as f64 * self.dt + 1e-6 * self.dt;
+        let start = self.load_index;
+        while self.load_index + 1 < self.load.t.len() && self.load.t[self.load_index + 1] <= t {
+            self.load_index += 1;
+        }
+        self.load_index != start
+    }
+
+    fn update_load_term(&mut self) {
+        let (q, start) = (self.q, self.load_index * self.q);
+        self.load_sample[..q].copy_from_slice(&self.load.forces[start..start + q]);
+        for i in 0..self.n {
+            self.load_term[i] = dot::<false>(self.load_map.row(i), &self.load_sample);
+        }
+    }
+
+    /// Steps 1–2 of the module docs: measurements and saturated voltages at the current step.
+    #[inline(always)]
+    fn evaluate<const FMA: bool>(&mut self) {
+        let (n, k0, k) = (self.n, self.k0, self.k);
+        let out_len = self.output.stride;
+        for i in 0..self.p {
+            let clean = dot::<FMA>(self.output.row(i), &self.work[..out_len]);
+            let y = match &mut self.noise {
+                Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
+                None => clean,
+            };
+            self.work[k0 + k + i] = y;
+        }
+        let ctrl_len = self.control.stride;
+        for j in 0..self.m {
+            let v = dot::<FMA>(self.control.row(j), &self.work[k0..k0 + ctrl_len]);
+            self.work[n + j] = v.clamp(-self.v_max[j], self.v_max[j]);
+        }
+    }
+
+    fn record(&self, out: &mut Samples) {
+        let (n, k0) = (self.n, self.k0);
+        out.count += 1;
+        out.steps.push(self.step);
+        let x = &self.work[..self.displacement_map.stride.max(self.rotation_map.stride)];
+        for i in 0..self.displacement_map.rows {
+            out.displacement.push(dot::<false>(self.displacement_map.row(i), &x[..self.displacement_map.stride]));
+        }
+        for i in 0..self.rotation_map.rows {
+            out.rotation.push(dot::<false>(self.rotation_map.row(i), &x[..self.rotation_map.stride]));
+        }
+        if self.keep_voltage {
+            out.voltage.extend_from_slice(&self.work[n..n + self.m]);
+        }
+        if self.keep_measured {
+            out.measured.extend_from_slice(&self.work[k0 + self.k..k0 + self.k + self.p]);
+        }
+        if self.keep_state {
+            out.state.extend_from_slice(&self.work[..n]);
+            out.state.extend_from_slice(&self.work[k0..k0 + self.k]);
+        }
+    }
+
+    /// Step 4: advance plant and controller with `u`, `d`, `y` held.
+    #[inline(always)]
+    fn advance<const FMA: bool>(&mut self) {
+        let (n, k0) = (self.n, self.k0);
+        let plant_len = self.plant_step.stride;
+        for i in 0..n {
+            self.next[i] = dot::<FMA>(self.plant_step.row(i), &self.work[..plant_len]) + self.load_term[i];
+        }
+        let ctrl_len = self.controller_step.stride;
+        for i in 0..self.k {
+            self.next[k0 + i] = dot::<FMA>(self.controller_step.row(i), &self.work[k0..k0 + ctrl_len]);
+        }
+        std::mem::swap(&mut self.work, &mut self.next);
+    }
+
+    #[inline(always)]
+    fn run_steps<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
+        for _ in 0..steps {
+            if self.seek_load(self.step) {
+                self.update_load_term();
+            }
+            self.evaluate::<FMA>();
+            if self.step % self.decimate == 0 {
+                self.record(out);
+            }
+            self.advance::<FMA>();
+            self.step += 1;
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn run_steps_avx2(&mut self, steps: u64, out: &mut Samples) {
+        self.run_steps::<true>(steps, out);
+    }
+
+    /// Runs up to `max_steps` more steps, appending the kept samples to `out`;
+    /// returns the number of steps done. After the last step, call [`Simulator::finish`]
+    /// for the final sample.
+    ///
+    /// # Errors
+    /// [`Error::Numerical`] when the state stops being finite (a diverging loop).
+    pub fn run(&mut self, max_steps: u64, out: &mut Samples) -> Result<u64> {
+        let steps = max_steps.min(self.n_steps - self.step);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU supports the features enabled on `run_steps_avx2`.
+                unsafe { self.run_steps_avx2(steps, out) };
+            } else {
+                self.run_steps::<false>(steps, out);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.run_steps::<false>(steps, out);
+        self.check_finite()?;
+        Ok(steps)
+    }
+
+    fn check_finite(&self) -> Result<()> {
+        let plant = &self.work[..self.n];
+        let ctrl = &self.work[self.k0..self.k0 + self.k];
+        if plant.iter().chain(ctrl).all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Error::Numerical(format!(
+                "the closed loop diverged: the state is not finite at t = {} s",
+                self.step as f64 * self.dt
+            )))
+        }
+    }
+
+    /// Evaluates and keeps the final sample (`k = n_steps`, if on the decimation grid).
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] (argument `t_final`) if steps remain or it was already called.
+    pub fn finish(&mut self, out: &mut Samples) -> Result<()> {
+        if self.step != self.n_steps || self.finished {
+            return Err(Error::input("t_final", "finish() needs a completed run, called once"));
+        }
+        self.finished = true;
+        self.evaluate::<false>();
+        if self.step % self.decimate == 0 {
+            self.record(out);
+        }
+        Ok(())
+    }
+
+    /// The current plant and controller states.
+    pub fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.work[..self.n].to_vec(), self.work[self.k0..self.k0 + self.k].to_vec())
+    }
+}
+
+/// Runs a whole loop in one call (see [`Simulator::new`]).
+///
+/// # Errors
+/// As [`Simulator::new`] and [`Simulator::run`].
+pub fn simulate(
+    spec: &LoopSpec<'_>,
+    load: Load,
+    outputs: &OutputSpec<'_>,
+    n_steps: u64,
+    x0: Option<&[f64]>,
+) -> Result<Samples> {
+    let mut sim = Simulator::new(spec, load, outputs, n_steps, x0, None)?;
+    let mut out = Samples::default();
+    sim.run(n_steps, &mut out)?;
+    sim.finish(&mut out)?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests;

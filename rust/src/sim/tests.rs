@@ -1,0 +1,298 @@
+//! Unit tests of the closed-loop simulator on seeded random and analytic loops.
+
+use super::*;
+
+struct Rand(Xoshiro256);
+
+impl Rand {
+    fn mat(&mut self, rows: usize, cols: usize, scale: f64) -> Mat<f64> {
+        Mat::from_fn(rows, cols, |_, _| scale * self.0.uniform_pm1())
+    }
+}
+
+/// A random, well-scaled plant and controller with a stable closed loop.
+struct Case {
+    a: Mat<f64>,
+    b: Mat<f64>,
+    g: Mat<f64>,
+    c: Mat<f64>,
+    ak: Mat<f64>,
+    bk: Mat<f64>,
+    ck: Mat<f64>,
+    dk: Mat<f64>,
+}
+
+impl Case {
+    fn new(seed: u64, n: usize, m: usize, q: usize, p: usize, k: usize) -> Self {
+        let mut r = Rand(Xoshiro256::from_seed(seed));
+        let shift = |a: Mat<f64>, s: f64| &a - s * Mat::<f64>::identity(a.nrows(), a.nrows());
+        Case {
+            a: shift(r.mat(n, n, 1.0), 2.5),
+            b: r.mat(n, m, 1.0),
+            g: r.mat(n, q, 1.0),
+            c: r.mat(p, n, 1.0),
+            ak: shift(r.mat(k, k, 1.0), 3.0),
+            bk: r.mat(k, p, 0.3),
+            ck: r.mat(m, k, 0.3),
+            dk: r.mat(m, p, 0.1),
+        }
+    }
+
+    /// The plant alone (an order-0 controller with `D_K = 0`).
+    fn uncontrolled(a: Mat<f64>, b: Mat<f64>, g: Mat<f64>, c: Mat<f64>) -> Self {
+        let (m, p) = (b.ncols(), c.nrows());
+        Case { a, b, g, c, ak: Mat::zeros(0, 0), bk: Mat::zeros(0, p), ck: Mat::zeros(m, 0), dk: Mat::zeros(m, p) }
+    }
+
+    fn spec<'a>(&'a self, v_max: &'a [f64], dt: f64, method: Method, noise: Option<NoiseModel>) -> LoopSpec<'a> {
+        LoopSpec {
+            a: self.a.as_ref(),
+            b: self.b.as_ref(),
+            g: self.g.as_ref(),
+            c: self.c.as_ref(),
+            ak: self.ak.as_ref(),
+            bk: self.bk.as_ref(),
+            ck: self.ck.as_ref(),
+            dk: self.dk.as_ref(),
+            v_max,
+            noise,
+            dt,
+            method,
+        }
+    }
+}
+
+fn no_maps(n: usize) -> Mat<f64> {
+    Mat::zeros(0, n)
+}
+
+fn keep_all(maps: &Mat<f64>) -> OutputSpec<'_> {
+    OutputSpec {
+        displacement_map: maps.as_ref(),
+        rotation_map: maps.as_ref(),
+        voltage: true,
+        measured: true,
+        state: true,
+        decimate: 1,
+    }
+}
+
+/// A load with a fresh random sample every `every` steps of length `dt`, covering `steps` steps.
+fn random_load(seed: u64, q: usize, steps: usize, every: usize, dt: f64) -> Load {
+    let mut r = Rand(Xoshiro256::from_seed(seed));
+    let nt = steps / every + 1;
+    let t: Vec<f64> = (0..nt).map(|j| (j * every) as f64 * dt).collect();
+    let f = r.mat(nt, q, 1.0);
+    let forces = (0..nt).flat_map(|i| (0..q).map(move |j| (i, j))).map(|(i, j)| f[(i, j)]).collect();
+    Load::new(t, forces, q).unwrap()
+}
+
+fn row(v: &[f64], width: usize, i: usize) -> &[f64] {
+    &v[i * width..(i + 1) * width]
+}
+
+/// The step order of the module docs with plain faer products (independent of the padded kernel).
+#[allow(clippy::too_many_arguments)]
+fn naive(case: &Case, load: &Load, v_max: &[f64], dt: f64, steps: usize, exact: bool) -> (Vec<Mat<f64>>, Vec<Mat<f64>>) {
+    let (n, m, q, k) = (case.a.nrows(), case.b.ncols(), case.g.ncols(), case.ak.nrows());
+    let bg = Mat::from_fn(n, m + q, |i, j| if j < m { case.b[(i, j)] } else { case.g[(i, j - m)] });
+    let (phi, gamma) = discretize(case.a.as_ref(), bg.as_ref(), dt, exact).unwrap();
+    let (phik, gammak) = discretize(case.ak.as_ref(), case.bk.as_ref(), dt, exact).unwrap();
+    let mut x = Mat::<f64>::zeros(n, 1);
+    let mut xk = Mat::<f64>::zeros(k, 1);
+    let (mut xs, mut us) = (vec![], vec![]);
+    for step in 0..=steps {
+        let y = &case.c * &x;
+        let mut u = &case.ck * &xk + &case.dk * &y;
+        for j in 0..m {
+            u[(j, 0)] = u[(j, 0)].clamp(-v_max[j], v_max[j]);
+        }
+        xs.push(x.clone());
+        us.push(u.clone());
+        let t = step as f64 * dt;
+        let j = load.t.iter().rposition(|&tj| tj <= t + 1e-6 * dt).unwrap();
+        let d = Mat::from_fn(q, 1, |i, _| load.forces[j * q + i]);
+        let w = Mat::from_fn(m + q, 1, |i, _| if i < m { u[(i, 0)] } else { d[(i - m, 0)] });
+        x = &phi * &x + &gamma * &w;
+        xk = &phik * &xk + &gammak * &y;
+    }
+    (xs, us)
+}
+
+#[test]
+fn scalar_step_response_is_exact_under_zoh() {
+    // ẋ = −a x + b d, d = 1: x(t) = (b/a)(1 − e^{−at}) at every sample, whatever dt.
+    let (a, b) = (3.0, 2.0);
+    let am = Mat::from_fn(1, 1, |_, _| -a);
+    let bm = Mat::<f64>::zeros(1, 1);
+    let gm = Mat::from_fn(1, 1, |_, _| b);
+    let cm = Mat::from_fn(1, 1, |_, _| 1.0);
+    let case = Case::uncontrolled(am, bm, gm, cm);
+    let spec = case.spec(&[f64::INFINITY], 0.37, Method::Zoh, None);
+    let maps = no_maps(1);
+    let load = Load::new(vec![0.0, 100.0], vec![1.0, 1.0], 1).unwrap();
+    let out = simulate(&spec, load, &keep_all(&maps), 20, None).unwrap();
+    assert_eq!(out.count, 21);
+    for (i, y) in out.measured.iter().enumerate() {
+        let exact = b / a * (1.0 - (-a * 0.37 * i as f64).exp());
+        assert!((y - exact).abs() < 1e-15, "{i}: {y} vs {exact}");
+    }
+}
+
+#[test]
+fn kernel_matches_plain_products_with_saturation_and_coarse_load() {
+    let (n, m, q, p, k) = (13, 3, 5, 4, 9);
+    let case = Case::new(1, n, m, q, p, k);
+    let (dt, steps) = (0.01, 400);
+    let load = random_load(2, q, steps, 7, dt);
+    let v_max = [0.02, 0.03, f64::INFINITY];
+    for (method, exact) in [(Method::Zoh, true), (Method::Rk4, false)] {
+        let spec = case.spec(&v_max, dt, method, None);
+        let maps = no_maps(n);
+        let out = simulate(&spec, load.clone(), &keep_all(&maps), steps as u64, None).unwrap();
+        let (xs, us) = naive(&case, &load, &v_max, dt, steps, exact);
+        let mut saturated = 0;
+        for i in 0..=steps {
+            let state = row(&out.state, n + k, i);
+            let scale = 1.0 + (0..n).map(|r| xs[i][(r, 0)].abs()).fold(0.0, f64::max);
+            for r in 0..n {
+                assert!((state[r] - xs[i][(r, 0)]).abs() < 1e-12 * scale, "{method:?} step {i}");
+            }
+            let u = row(&out.voltage, m, i);
+            for j in 0..m {
+                assert!(u[j].abs() <= v_max[j], "limit {j} exceeded at step {i}");
+                assert!((u[j] - us[i][(j, 0)]).abs() < 1e-12);
+                saturated += usize::from(u[j].abs() == v_max[j]);
+            }
+        }
+        assert!(saturated > 50, "the test must exercise the limits ({saturated})");
+    }
+}
+
+#[test]
+fn chunked_runs_equal_one_run_bit_for_bit() {
+    let (n, m, q, p, k) = (6, 2, 3, 2, 4);
+    let case = Case::new(4, n, m, q, p, k);
+    let noise = Some(NoiseModel { relative: 0.01, absolute: 1e-3, seed: 9 });
+    let spec = case.spec(&[0.1, 0.1], 0.02, Method::Zoh, noise);
+    let load = random_load(5, q, 1000, 3, 0.02);
+    let maps = Mat::from_fn(2, n, |i, j| f64::from(u8::from(i == j)));
+    let outputs = OutputSpec { decimate: 3, ..keep_all(&maps) };
+    let whole = simulate(&spec, load.clone(), &outputs, 1000, None).unwrap();
+    let mut sim = Simulator::new(&spec, load, &outputs, 1000, None, None).unwrap();
+    let mut parts = Samples::default();
+    for chunk in [1, 7, 300, 5000] {
+        sim.run(chunk, &mut parts).unwrap();
+    }
+    sim.finish(&mut parts).unwrap();
+    assert_eq!(whole, parts);
+    assert_eq!(whole.count, sim.n_samples());
+    assert_eq!(whole.steps.last(), Some(&999));
+    assert!(sim.finish(&mut parts).is_err());
+}
+
+#[test]
+fn noise_is_the_documented_uniform_law_from_the_seed() {
+    let (n, m, q, p, k) = (5, 2, 2, 3, 0);
+    let case = Case::new(6, n, m, q, p, k);
+    let (rel, abs) = (0.05, 0.01);
+    let spec = case.spec(&[1.0, 1.0], 0.05, Method::Zoh, Some(NoiseModel { relative: rel, absolute: abs, seed: 42 }));
+    let load = random_load(7, q, 50, 1, 0.05);
+    let maps = no_maps(n);
+    let out = simulate(&spec, load, &keep_all(&maps), 50, None).unwrap();
+    let mut rng = Xoshiro256::from_seed(42);
+    for i in 0..out.count {
+        let x = row(&out.state, n, i);
+        for r in 0..p {
+            let clean: f64 = (0..n).map(|j| case.c[(r, j)] * x[j]).sum();
+            let expected = clean + (rel * clean.abs() + abs) * rng.uniform_pm1();
+            assert!((out.measured[i * p + r] - expected).abs() < 1e-14, "sample {i}, output {r}");
+        }
+    }
+}
+
+#[test]
+fn rk4_converges_to_zoh_at_fourth_order() {
+    let (n, m, q, p, k) = (8, 2, 2, 2, 4);
+    let case = Case::new(8, n, m, q, p, k);
+    let inf = [f64::INFINITY; 2];
+    let mut errors = vec![];
+    for h in [0.04f64, 0.02, 0.01] {
+        let steps = (2.0 / h).round() as u64;
+        let load = Load::new(vec![0.0, 10.0], vec![1.0, -0.5, 1.0, -0.5], q).unwrap();
+        let maps = no_maps(n);
+        let run = |method| simulate(&case.spec(&inf, h, method, None), load.clone(), &keep_all(&maps), steps, None).unwrap();
+        let (zoh, rk4) = (run(Method::Zoh), run(Method::Rk4));
+        let err = zoh.state.iter().zip(&rk4.state).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        errors.push(err);
+    }
+    for w in errors.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!((3.7..4.4).contains(&order), "observed order {order} ({errors:?})");
+    }
+}
+
+#[test]
+fn rk4_beyond_its_stability_limit_is_refused() {
+    // A lightly damped 1000 rad/s oscillator: RK4 needs ω·dt below about 2.8.
+    let am = Mat::from_fn(2, 2, |i, j| match (i, j) {
+        (0, 1) => 1.0,
+        (1, 0) => -1e6,
+        (1, 1) => -2.0,
+        _ => 0.0,
+    });
+    let bm = Mat::<f64>::zeros(2, 1);
+    let gm = Mat::from_fn(2, 1, |i, _| f64::from(u8::from(i == 1)));
+    let cm = Mat::from_fn(1, 2, |_, j| f64::from(u8::from(j == 0)));
+    let case = Case::uncontrolled(am, bm, gm, cm);
+    let maps = no_maps(2);
+    let load = Load::new(vec![0.0, 1.0], vec![0.0, 0.0], 1).unwrap();
+    let try_dt = |dt: f64, method| {
+        Simulator::new(&case.spec(&[1.0], dt, method, None), load.clone(), &keep_all(&maps), 10, None, None).map(|_| ())
+    };
+    assert!(try_dt(2.5e-3, Method::Rk4).is_ok());
+    let err = try_dt(3.0e-3, Method::Rk4).unwrap_err();
+    assert!(matches!(err, Error::InvalidInput { argument: "dt", .. }), "{err}");
+    assert!(err.to_string().contains("RK4 is unstable"));
+    assert!(try_dt(3.0e-3, Method::Zoh).is_ok());
+}
+
+#[test]
+fn bad_arguments_are_rejected_before_any_work() {
+    let (n, m, q, p, k) = (4, 1, 2, 1, 2);
+    let case = Case::new(10, n, m, q, p, k);
+    let maps = no_maps(n);
+    let load = random_load(11, q, 10, 1, 0.1);
+    let argument = |r: Result<Simulator>| match r {
+        Err(Error::InvalidInput { argument, .. }) => argument,
+        other => panic!("expected an input error, got {other:?}"),
+    };
+    let ok = case.spec(&[1.0], 0.1, Method::Zoh, None);
+    assert!(Simulator::new(&ok, load.clone(), &keep_all(&maps), 10, None, None).is_ok());
+    let bad_dt = case.spec(&[1.0], 0.0, Method::Zoh, None);
+    assert_eq!(argument(Simulator::new(&bad_dt, load.clone(), &keep_all(&maps), 10, None, None)), "dt");
+    let bad_limit = case.spec(&[-1.0], 0.1, Method::Zoh, None);
+    assert_eq!(argument(Simulator::new(&bad_limit, load.clone(), &keep_all(&maps), 10, None, None)), "v_max");
+    assert_eq!(argument(Simulator::new(&ok, load.clone(), &keep_all(&maps), 12, None, None)), "load");
+    let bk = Mat::<f64>::zeros(k, p + 1);
+    let mismatched = LoopSpec { bk: bk.as_ref(), ..ok };
+    assert_eq!(argument(Simulator::new(&mismatched, load.clone(), &keep_all(&maps), 10, None, None)), "B_K");
+    assert_eq!(argument(Simulator::new(&ok, load.clone(), &keep_all(&maps), 10, Some(&[0.0; 3]), None)), "x0");
+    let zero_dec = OutputSpec { decimate: 0, ..keep_all(&maps) };
+    assert_eq!(argument(Simulator::new(&ok, load.clone(), &zero_dec, 10, None, None)), "decimate");
+    assert!(matches!(Load::new(vec![0.0, f64::NAN], vec![0.0; 4], 2), Err(Error::InvalidInput { argument: "load", .. })));
+    assert!(matches!(Load::new(vec![0.0, 0.0], vec![0.0; 4], 2), Err(Error::InvalidInput { argument: "load", .. })));
+    assert!(matches!(Load::new(vec![0.0, 1.0], vec![0.0; 3], 2), Err(Error::InvalidInput { argument: "load", .. })));
+}
+
+#[test]
+fn a_diverging_loop_is_reported() {
+    let am = Mat::from_fn(1, 1, |_, _| 800.0);
+    let (bm, gm, cm) = (Mat::<f64>::zeros(1, 1), Mat::from_fn(1, 1, |_, _| 1.0), Mat::from_fn(1, 1, |_, _| 1.0));
+    let case = Case::uncontrolled(am, bm, gm, cm);
+    let spec = case.spec(&[1.0], 0.1, Method::Zoh, None);
+    let maps = no_maps(1);
+    let load = Load::new(vec![0.0, 10.0], vec![1.0, 1.0], 1).unwrap();
+    let err = simulate(&spec, load, &keep_all(&maps), 100, None).unwrap_err();
+    assert!(matches!(err, Error::Numerical(_)), "{err}");
+}
