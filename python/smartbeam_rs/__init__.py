@@ -10,8 +10,11 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
+from . import loads
 from .errors import InputError, NumericalError
+from .loads import Load, Noise
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .simulate import SimResult, reduction, simulate
 
 __all__ = [
     "DENSE_LIMIT",
@@ -20,14 +23,20 @@ __all__ = [
     "FEModel",
     "GeneralizedPlant",
     "InputError",
+    "Load",
     "ModalDamping",
+    "Noise",
     "NumericalError",
     "Plant",
     "RayleighDamping",
+    "SimResult",
     "as_controller",
     "lft",
     "lft_matrices",
+    "loads",
     "plant_from_fe",
+    "reduction",
+    "simulate",
 ]
 
 __version__ = "0.1.0"

@@ -27,3 +27,54 @@ def assemble_beam(
     patches: list[int],
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
+
+_Chunk = tuple[npt.NDArray[np.uint64], _F, _F, _F, _F, _F]
+
+class ClosedLoop:
+    """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
+
+    def __init__(
+        self,
+        *,
+        a: _F,
+        b: _F,
+        g: _F,
+        c: _F,
+        ak: _F,
+        bk: _F,
+        ck: _F,
+        dk: _F,
+        v_max: _F,
+        dt: float,
+        method: str,
+        noise: tuple[float, float, int] | None,
+        load_t: _F,
+        load_forces: _F,
+        displacement_map: _F,
+        rotation_map: _F,
+        voltage: bool,
+        measured: bool,
+        state: bool,
+        decimate: int,
+        n_steps: int,
+        x0: _F | None = None,
+    ) -> None: ...
+    @property
+    def n_steps(self) -> int: ...
+    @property
+    def steps_done(self) -> int: ...
+    @property
+    def n_samples(self) -> int: ...
+    def run(self, max_steps: int) -> _Chunk:
+        """Advance at most ``max_steps``: (steps, displacement, rotation, voltage, measured, state)."""
+    def finish(self) -> _Chunk:
+        """The final sample (at ``n_steps``, when on the decimation grid)."""
+
+def expm(a: _F) -> _F:
+    """``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant."""
+
+def discretize(a: _F, b: _F, dt: float, method: str = "zoh") -> tuple[_F, _F]:
+    """One-step maps ``(Phi, Gamma)`` of ``x' = A x + B w`` with ``w`` held over ``dt``."""
+
+def noise_stream(seed: int, count: int) -> _F:
+    """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""

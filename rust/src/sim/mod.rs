@@ -220,10 +220,63 @@ fn dot<const FMA: bool>(a: &[f64], x: &[f64]) -> f64 {
     let mut acc = [0.0f64; LANES];
     for (ca, cx) in a.chunks_exact(LANES).zip(x.chunks_exact(LANES)) {
         for l in 0..LANES {
-            acc[l] = if FMA { ca[l].mul_add(cx[l], acc[l]) } else { acc[l] + ca[l] * cx[l] };
+            acc[l] = fma::<FMA>(ca[l], cx[l], acc[l]);
         }
     }
+    lane_sum(&acc)
+}
+
+#[inline(always)]
+fn fma<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        c + a * b
+    }
+}
+
+#[inline(always)]
+fn lane_sum(acc: &[f64; LANES]) -> f64 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+/// Rows of `m` applied to `x` (length `m.stride`), into `out[..m.rows]`.
+///
+/// Four rows at a time share the loads of `x` and keep 32 independent sums in
+/// flight, so the loop is bound by FMA throughput rather than latency. Each row's
+/// sum is formed exactly as in [`dot`].
+#[inline(always)]
+fn gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut [f64]) {
+    const BLOCK: usize = 4;
+    let x = &x[..m.stride];
+    let full = m.rows / BLOCK * BLOCK;
+    for i in (0..full).step_by(BLOCK) {
+        let rows = &m.data[i * m.stride..(i + BLOCK) * m.stride];
+        let (r0, rest) = rows.split_at(m.stride);
+        let (r1, rest) = rest.split_at(m.stride);
+        let (r2, r3) = rest.split_at(m.stride);
+        let mut acc = [[0.0f64; LANES]; BLOCK];
+        let chunks = x
+            .chunks_exact(LANES)
+            .zip(r0.chunks_exact(LANES))
+            .zip(r1.chunks_exact(LANES))
+            .zip(r2.chunks_exact(LANES))
+            .zip(r3.chunks_exact(LANES));
+        for ((((cx, c0), c1), c2), c3) in chunks {
+            for l in 0..LANES {
+                acc[0][l] = fma::<FMA>(c0[l], cx[l], acc[0][l]);
+                acc[1][l] = fma::<FMA>(c1[l], cx[l], acc[1][l]);
+                acc[2][l] = fma::<FMA>(c2[l], cx[l], acc[2][l]);
+                acc[3][l] = fma::<FMA>(c3[l], cx[l], acc[3][l]);
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            out[i + r] = lane_sum(a);
+        }
+    }
+    for (i, o) in out.iter_mut().enumerate().take(m.rows).skip(full) {
+        *o = dot::<FMA>(m.row(i), x);
+    }
 }
 
 /// A closed loop ready to run, carrying its state between [`Simulator::run`] calls.
@@ -261,6 +314,8 @@ pub struct Simulator {
     load_term: Vec<f64>,
     /// The current load sample, zero-padded to the stride of `Γ_d`.
     load_sample: Vec<f64>,
+    /// Room for `y` or the unsaturated `u` of a step.
+    scratch: Vec<f64>,
     work: Vec<f64>,
     next: Vec<f64>,
 }
@@ -446,6 +501,7 @@ impl Simulator {
             load_index: 0,
             load_term: vec![0.0; n],
             load_sample: vec![0.0; pad(q)],
+            scratch: vec![0.0; m.max(p)],
             next: vec![0.0; work_len],
             work,
         };
@@ -501,20 +557,17 @@ impl Simulator {
     /// Steps 1–2 of the module docs: measurements and saturated voltages at the current step.
     #[inline(always)]
     fn evaluate<const FMA: bool>(&mut self) {
-        let (n, k0, k) = (self.n, self.k0, self.k);
-        let out_len = self.output.stride;
-        for i in 0..self.p {
-            let clean = dot::<FMA>(self.output.row(i), &self.work[..out_len]);
-            let y = match &mut self.noise {
+        let (n, m, p, k0, k) = (self.n, self.m, self.p, self.k0, self.k);
+        gemv::<FMA>(&self.output, &self.work, &mut self.scratch[..p]);
+        for (i, &clean) in self.scratch[..p].iter().enumerate() {
+            self.work[k0 + k + i] = match &mut self.noise {
                 Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
                 None => clean,
             };
-            self.work[k0 + k + i] = y;
         }
-        let ctrl_len = self.control.stride;
-        for j in 0..self.m {
-            let v = dot::<FMA>(self.control.row(j), &self.work[k0..k0 + ctrl_len]);
-            self.work[n + j] = v.clamp(-self.v_max[j], self.v_max[j]);
+        gemv::<FMA>(&self.control, &self.work[k0..], &mut self.scratch[..m]);
+        for j in 0..m {
+            self.work[n + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
         }
     }
 
@@ -544,15 +597,12 @@ impl Simulator {
     /// Step 4: advance plant and controller with `u`, `d`, `y` held.
     #[inline(always)]
     fn advance<const FMA: bool>(&mut self) {
-        let (n, k0) = (self.n, self.k0);
-        let plant_len = self.plant_step.stride;
-        for i in 0..n {
-            self.next[i] = dot::<FMA>(self.plant_step.row(i), &self.work[..plant_len]) + self.load_term[i];
+        let (n, k0, k) = (self.n, self.k0, self.k);
+        gemv::<FMA>(&self.plant_step, &self.work, &mut self.next[..n]);
+        for (x, d) in self.next[..n].iter_mut().zip(&self.load_term) {
+            *x += d;
         }
-        let ctrl_len = self.controller_step.stride;
-        for i in 0..self.k {
-            self.next[k0 + i] = dot::<FMA>(self.controller_step.row(i), &self.work[k0..k0 + ctrl_len]);
-        }
+        gemv::<FMA>(&self.controller_step, &self.work[k0..], &mut self.next[k0..k0 + k]);
         std::mem::swap(&mut self.work, &mut self.next);
     }
 

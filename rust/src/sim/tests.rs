@@ -296,3 +296,4 @@ fn a_diverging_loop_is_reported() {
     let err = simulate(&spec, load, &keep_all(&maps), 100, None).unwrap_err();
     assert!(matches!(err, Error::Numerical(_)), "{err}");
 }
+

@@ -1,0 +1,138 @@
+"""Twin of ``rust/src/sim``: the closed-loop step loop in plain NumPy.
+
+Same algorithm as the Rust kernel (see its module docs and
+:func:`smartbeam_rs.simulate`), independent code:
+
+* ZOH maps from ``scipy.linalg.expm`` of the augmented matrix ``h[[A, B], [0, 0]]``;
+  RK4 by its four stages, evaluated every step;
+* the load sample of step ``k`` is the last ``j`` with ``t_j <= k·h + 1e-6·h``;
+* noise ``n = (relative·|Cx| + absolute)·r`` with ``r`` from xoshiro256** seeded by
+  splitmix64, reimplemented here with Python integers (bit for bit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+_MASK = (1 << 64) - 1
+
+
+def _rotl(x: int, k: int) -> int:
+    return ((x << k) | (x >> (64 - k))) & _MASK
+
+
+class Xoshiro256:
+    """xoshiro256** (Blackman & Vigna), state from four splitmix64 outputs of the seed."""
+
+    def __init__(self, seed: int):
+        z = seed & _MASK
+        state = []
+        for _ in range(4):
+            z = (z + 0x9E3779B97F4A7C15) & _MASK
+            x = z
+            x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+            x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _MASK
+            state.append(x ^ (x >> 31))
+        self.s = state
+
+    def next_u64(self) -> int:
+        s = self.s
+        result = (_rotl((s[1] * 5) & _MASK, 7) * 9) & _MASK
+        t = (s[1] << 17) & _MASK
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = _rotl(s[3], 45)
+        return result
+
+    def uniform_pm1(self) -> float:
+        """A draw in [-1, 1): ``2·(next >> 11)·2⁻⁵³ − 1``."""
+        return 2.0 * ((self.next_u64() >> 11) * (1.0 / 9007199254740992.0)) - 1.0
+
+
+def uniform_stream(seed: int, count: int) -> np.ndarray:
+    """The first ``count`` draws of the stream of ``seed``."""
+    rng = Xoshiro256(seed)
+    return np.array([rng.uniform_pm1() for _ in range(count)])
+
+
+def zoh(A, B, dt):
+    """``(Φ, Γ)`` with ``expm(dt·[[A, B], [0, 0]]) = [[Φ, Γ], [0, I]]``."""
+    n, r = B.shape
+    aug = np.zeros((n + r, n + r))
+    aug[:n, :n] = A * dt
+    aug[:n, n:] = B * dt
+    e = scipy.linalg.expm(aug)
+    return e[:n, :n], e[:n, n:]
+
+
+def simulate(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt, v_max,
+             method="zoh", noise=None, x0=None):
+    """Run the loop for ``n_steps`` steps; every sample ``k = 0..n_steps``.
+
+    Parameters
+    ----------
+    A, B, G, C : ndarray
+        Plant.
+    AK, BK, CK, DK : ndarray
+        Controller (``AK`` 0×0 for a static gain).
+    load_t, load_forces : ndarray
+        Load samples, held.
+    n_steps : int
+    dt : float
+    v_max : ndarray, shape (m,)
+        Saturation limits (``inf`` for none).
+    method : {"zoh", "rk4"}
+    noise : (relative, absolute, seed), optional
+    x0 : ndarray, optional
+
+    Returns
+    -------
+    dict
+        ``x`` (n_steps+1, n), ``xk`` (n_steps+1, k), ``u`` (n_steps+1, m),
+        ``y`` (n_steps+1, p).
+    """
+    A, B, G, C = (np.asarray(a, dtype=float) for a in (A, B, G, C))
+    AK, BK, CK, DK = (np.asarray(a, dtype=float) for a in (AK, BK, CK, DK))
+    n, m, k, p = A.shape[0], B.shape[1], AK.shape[0], C.shape[0]
+    load_t = np.asarray(load_t, dtype=float)
+    load_forces = np.asarray(load_forces, dtype=float)
+    if method == "zoh":
+        phi, gamma = zoh(A, np.hstack([B, G]), dt)
+        phik, gammak = zoh(AK, BK, dt) if k else (np.zeros((0, 0)), np.zeros((0, p)))
+    rng = Xoshiro256(noise[2]) if noise is not None else None
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
+    xk = np.zeros(k)
+    out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
+    j = 0
+    for step in range(n_steps + 1):
+        t = step * dt + 1e-6 * dt
+        while j + 1 < load_t.size and load_t[j + 1] <= t:
+            j += 1
+        d = load_forces[j]
+        y = C @ x
+        if rng is not None:
+            y = np.array([yi + (noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+        u = np.clip(CK @ xk + DK @ y, -v_max, v_max)
+        out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = x, xk, u, y
+        if step == n_steps:
+            break
+        if method == "zoh":
+            x = phi @ x + gamma @ np.concatenate([u, d])
+            xk = phik @ xk + gammak @ y
+        else:
+            x = _rk4(A, B @ u + G @ d, x, dt)
+            xk = _rk4(AK, BK @ y, xk, dt)
+    return out
+
+
+def _rk4(M, w, z, h):
+    """One classical RK4 step of ``z' = M z + w`` (``w`` held)."""
+    k1 = M @ z + w
+    k2 = M @ (z + h / 2 * k1) + w
+    k3 = M @ (z + h / 2 * k2) + w
+    k4 = M @ (z + h * k3) + w
+    return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)

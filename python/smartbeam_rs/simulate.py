@@ -1,0 +1,302 @@
+r"""Closed-loop time simulation of the beam (paper §5–§7, Figures 4–6, 15–19).
+
+The loop is run as a sampled-data system with step :math:`h`: at :math:`t_k = kh`,
+
+.. math::
+
+    y_k = C x_k + n_k, \qquad u_k = \operatorname{sat}(C_K x_{K,k} + D_K y_k), \qquad
+    |u_{k,i}| \le v_{max,i},
+
+then plant and controller advance one step with :math:`u_k`, :math:`d_k` (the load
+sample in force at :math:`t_k`) and :math:`y_k` held:
+
+.. math::
+
+    x_{k+1} = \Phi x_k + \Gamma_u u_k + \Gamma_d d_k, \qquad
+    x_{K,k+1} = \Phi_K x_{K,k} + \Gamma_K y_k .
+
+``method="zoh"`` takes the exact maps of the held-input step
+(:math:`\Phi = e^{Ah}`, :math:`\Gamma = \int_0^h e^{As}ds\,[B\ G]`; exact at any :math:`h`
+for piecewise-constant inputs — the paper plant's fastest mode, ≈ 44 kHz, does not
+limit the step); ``method="rk4"`` takes one classical Runge–Kutta step (stable for
+the paper plant only below :math:`h \approx 10^{-5}` s; refused up front when its
+closed-loop step matrix is unstable). The core runs in Rust
+(:class:`smartbeam_rs._core.ClosedLoop`) in chunks, so long runs can show progress
+and be interrupted with Ctrl-C between chunks; the NumPy twin is
+:func:`smartbeam_rs.reference.sim.simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core
+from ._validate import integer, positive_number, real_vector
+from .controller import Controller, as_controller
+from .errors import InputError
+from .loads import Load, Noise
+from .plant import Plant
+
+_METHODS = ("zoh", "rk4")
+_QUANTITIES = ("displacement", "rotation", "voltage", "y")
+#: Steps per call into the Rust core (≈ 10–50 ms for the paper loop).
+CHUNK_STEPS = 1 << 17
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """The kept samples of a run, at times ``t``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (nt,)
+        Sample times (s): ``k·dt`` for ``k = 0, decimate, 2·decimate, …``.
+    displacement, rotation : ndarray, shape (nt, n_nodes)
+        Nodal displacements (m) and rotations (rad), from ``plant.displacement_map``
+        and ``plant.rotation_map``.
+    voltage : ndarray, shape (nt, n_actuators)
+        Actuator voltages :math:`u_k` after saturation (V).
+    y : ndarray, shape (nt, n_outputs)
+        Measurements :math:`y_k`, noise included.
+    state : ndarray, shape (nt, n_states + controller order), optional
+        ``[x; x_K]``, only with ``store_state=True``.
+    node_positions : ndarray, shape (n_nodes,)
+        Abscissae of the nodes (m).
+    dt : float
+        Integration step (s).
+    method : str
+    controller : str
+        Name of the controller (``"open loop"`` without one).
+    """
+
+    t: np.ndarray
+    displacement: np.ndarray
+    rotation: np.ndarray
+    voltage: np.ndarray
+    y: np.ndarray
+    state: np.ndarray | None
+    node_positions: np.ndarray
+    dt: float
+    method: str
+    controller: str
+
+    def _column(self, quantity: str, node: int | None) -> np.ndarray:
+        if quantity not in _QUANTITIES:
+            raise InputError(f"quantity: must be one of {_QUANTITIES}, got {quantity!r}")
+        data = getattr(self, quantity)
+        if data.shape[1] == 0:
+            raise InputError(f"quantity: this run has no {quantity} channels")
+        if node is None:
+            return data
+        node = integer("node", node)
+        if not -data.shape[1] <= node < data.shape[1]:
+            raise InputError(f"node: {quantity} has {data.shape[1]} channels, got index {node}")
+        return data[:, node]
+
+    def peak(self, node: int | None = -1, quantity: str = "displacement") -> float:
+        """Largest :math:`|\\cdot|` over time of one channel (``node=None``: over all).
+
+        Parameters
+        ----------
+        node : int or None
+            Node index for displacement/rotation (``-1`` is the tip), actuator index
+            for voltage, output index for y.
+        quantity : {"displacement", "rotation", "voltage", "y"}
+        """
+        return float(np.max(np.abs(self._column(quantity, node))))
+
+    def rms(self, node: int | None = -1, quantity: str = "displacement") -> float:
+        """Root mean square over the samples of one channel (``node=None``: over all)."""
+        return float(np.sqrt(np.mean(self._column(quantity, node) ** 2)))
+
+    def __repr__(self) -> str:
+        return (
+            f"SimResult(controller={self.controller!r}, method={self.method!r}, dt={self.dt:g}, "
+            f"samples={self.t.size}, t_end={self.t[-1]:g} s)"
+        )
+
+
+def reduction(open_loop: SimResult, closed_loop: SimResult, node: int | None = -1,
+              metric: str = "peak", quantity: str = "displacement") -> float:
+    """Vibration reduction in percent, :math:`100\\,(1 - m_{closed}/m_{open})`.
+
+    Parameters
+    ----------
+    open_loop, closed_loop : SimResult
+        The same load without and with control.
+    node : int or None
+        As in :meth:`SimResult.peak`.
+    metric : {"peak", "rms"}
+    quantity : {"displacement", "rotation", "y"}
+
+    Returns
+    -------
+    float
+        Percent (100 = vibration removed, negative = amplified).
+    """
+    if metric not in ("peak", "rms"):
+        raise InputError(f"metric: must be 'peak' or 'rms', got {metric!r}")
+    reference = getattr(open_loop, metric)(node=node, quantity=quantity)
+    if reference == 0:
+        raise InputError("open_loop: the uncontrolled response is identically zero")
+    return 100.0 * (1.0 - getattr(closed_loop, metric)(node=node, quantity=quantity) / reference)
+
+
+def _limits(v_max, m: int) -> np.ndarray:
+    if v_max is None:
+        return np.full(m, np.inf)
+    values = np.asarray(v_max, dtype=float)
+    if values.ndim == 0:
+        values = np.full(m, float(values))
+    values = values.reshape(-1)
+    if values.size != m:
+        raise InputError(f"v_max: expected a scalar or {m} limits, got {values.size}")
+    if np.any(np.isnan(values)) or np.any(values <= 0):
+        raise InputError(f"v_max: limits must be > 0 (inf for none), got {values}")
+    return values
+
+
+def _progress_printer() -> Callable[[int, int], None]:
+    def show(done: int, total: int) -> None:
+        width = 30
+        filled = int(width * done / total)
+        end = "\n" if done == total else ""
+        sys.stderr.write(f"\rsimulate [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f} %{end}")
+        sys.stderr.flush()
+
+    return show
+
+
+def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
+             noise: Noise | None = None, v_max=500.0, method: str = "zoh", decimate: int = 1,
+             store_state: bool = False, progress=None, x0=None) -> SimResult:
+    r"""Simulate the beam under ``load`` with ``controller`` in the loop.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller, control.StateSpace, (A, B, C, D), gain matrix, or None
+        Coerced by :func:`smartbeam_rs.controller.as_controller`; ``u = K(s)·y`` (LFT
+        sign, no implicit minus). ``None`` is the uncontrolled beam (``u = 0``).
+    load : Load
+        Nodal forces, ``load.n_dof == plant.n_disturbances``; must start at
+        ``t <= 0`` and have samples up to the last step.
+    t_final : float
+        End time (s); the run has :math:`N = \lceil t_{final}/h \rceil` steps.
+    dt : float
+        Step :math:`h` (s).
+    noise : Noise, optional
+        Measurement noise (``Noise.paper()`` for §5's).
+    v_max : float, array_like or None
+        Actuator limit(s) (V), elementwise; ``None``/``inf`` for none. Default 500 V.
+    method : {"zoh", "rk4"}
+    decimate : int
+        Keep every ``decimate``-th sample (memory: a 10⁷-step run of the paper loop
+        keeps 16 numbers per sample).
+    store_state : bool
+        Also keep ``[x; x_K]`` (large for long runs).
+    progress : bool or callable, optional
+        ``True`` draws a bar on stderr; a callable gets ``(steps_done, n_steps)``
+        after each chunk.
+    x0 : array_like, optional
+        Initial plant state (default zero).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    InputError
+        Mismatched dimensions, ``dt <= 0``, a load that is NaN or shorter than the
+        run, an unknown method, RK4 unstable at this ``dt`` — all before any work.
+    NumericalError
+        The loop diverged (non-finite state).
+
+    Examples
+    --------
+    >>> fe = Beam.paper().assemble()  # doctest: +SKIP
+    >>> plant = fe.plant()  # doctest: +SKIP
+    >>> load = loads.wind(fe, duration=1.0)  # doctest: +SKIP
+    >>> open_loop = simulate(plant, None, load, t_final=1.0, dt=1e-4)  # doctest: +SKIP
+    >>> open_loop.peak(node=-1)  # doctest: +SKIP
+    """
+    if not isinstance(plant, Plant):
+        raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")
+    m, p = plant.n_inputs, plant.n_outputs
+    if controller is None:
+        controller = Controller.static(np.zeros((m, p)), name="open loop")
+    controller = as_controller(controller)
+    if controller.n_inputs != p or controller.n_outputs != m:
+        raise InputError(
+            f"controller: maps {controller.n_inputs} measurements to {controller.n_outputs} voltages, "
+            f"but the plant has {p} outputs and {m} actuators"
+        )
+    if not isinstance(load, Load):
+        raise InputError(f"load: expected a smartbeam_rs.Load, got {type(load).__name__}")
+    if load.n_dof != plant.n_disturbances:
+        raise InputError(
+            f"load: has {load.n_dof} force channels, the plant takes {plant.n_disturbances} (its G)"
+        )
+    t_final = positive_number("t_final", t_final)
+    dt = positive_number("dt", dt)
+    if noise is not None and not isinstance(noise, Noise):
+        raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
+    if method not in _METHODS:
+        raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
+    decimate = integer("decimate", decimate, minimum=1)
+    limits = _limits(v_max, m)
+    n_steps = max(1, math.ceil(t_final / dt - 1e-9))
+    if x0 is not None:
+        x0 = real_vector("x0", x0, plant.n_states)
+    if progress is True:
+        progress = _progress_printer()
+    elif progress is not None and progress is not False and not callable(progress):
+        raise InputError(f"progress: expected None, a bool or a callable, got {type(progress).__name__}")
+
+    loop = _core.ClosedLoop(
+        a=plant.A, b=plant.B, g=plant.G, c=plant.C,
+        ak=controller.A, bk=controller.B, ck=controller.C, dk=controller.D,
+        v_max=limits, dt=dt, method=method,
+        noise=None if noise is None else (noise.relative, noise.absolute, noise.seed),
+        load_t=load.t, load_forces=load.forces,
+        displacement_map=plant.displacement_map, rotation_map=plant.rotation_map,
+        voltage=True, measured=True, state=bool(store_state), decimate=decimate,
+        n_steps=n_steps, x0=x0,
+    )
+    nt = loop.n_samples
+    n_nodes = plant.n_nodes
+    widths = (n_nodes, n_nodes, m, p, plant.n_states + controller.order if store_state else 0)
+    buffers = [np.empty((nt, w)) for w in widths]
+    filled = 0
+    while loop.steps_done < n_steps:
+        chunk = loop.run(CHUNK_STEPS)
+        filled = _store(buffers, chunk, filled)
+        if progress:
+            progress(loop.steps_done, n_steps)
+    filled = _store(buffers, loop.finish(), filled)
+    displacement, rotation, voltage, y, state = buffers
+    return SimResult(
+        t=dt * (decimate * np.arange(nt)),
+        displacement=displacement,
+        rotation=rotation,
+        voltage=voltage,
+        y=y,
+        state=state if store_state else None,
+        node_positions=plant.node_positions,
+        dt=dt,
+        method=method,
+        controller=controller.name,
+    )
+
+
+def _store(buffers, chunk, filled: int) -> int:
+    count = chunk[0].size
+    for buffer, part in zip(buffers, chunk[1:], strict=True):
+        buffer[filled:filled + count] = part
+    return filled + count
