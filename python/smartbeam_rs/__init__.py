@@ -8,9 +8,9 @@ figures. Numerical kernels run in Rust (``smartbeam_rs._core``); each has a
 pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
+from . import loads
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
-from . import loads
 from .errors import InputError, NumericalError
 from .loads import Load, Noise
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe

@@ -66,7 +66,10 @@ class ClosedLoop:
     @property
     def n_samples(self) -> int: ...
     def run(self, max_steps: int) -> _Chunk:
-        """Advance at most ``max_steps``: (steps, displacement, rotation, voltage, measured, state)."""
+        """Advance at most ``max_steps``; returns the chunk's kept samples.
+
+        As ``(steps, displacement, rotation, voltage, measured, state)``.
+        """
     def finish(self) -> _Chunk:
         """The final sample (at ``n_steps``, when on the decimation grid)."""
 

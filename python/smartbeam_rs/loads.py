@@ -7,7 +7,8 @@ held constant from each sample to the next.
 Wind (eq. 13)
     A wind speed record :math:`V(t)` becomes the pressure
 
-    .. math:: p(t) = \tfrac12 \rho_{air} C_u V(t)\,|V(t)|, \qquad C_u = 1.5,\ \rho_{air} = 1.225\ \mathrm{kg/m^3}
+    .. math:: p(t) = \tfrac12 \rho_{air} C_u V(t)\,|V(t)|,
+              \qquad C_u = 1.5,\ \rho_{air} = 1.225\ \mathrm{kg/m^3}
 
     (:math:`\tfrac12\rho C_u V^2` for :math:`V \ge 0`, the sign kept if a gust reverses), and
     node :math:`i` (abscissa :math:`x_i`) receives the transverse force
@@ -23,7 +24,7 @@ Wind (eq. 13)
 Synthetic gusts (:func:`wind`)
     The turbulent part :math:`u = V - \bar V` is synthesised by the spectral representation
 
-    .. math:: u(t) = \sum_{k=1}^{N} \sqrt{2 S(\omega_k)\,\Delta\omega}\,\cos(\omega_k t + \varphi_k),
+    .. math:: u(t) = \sum_{k=1}^{N} \sqrt{2 S(\omega_k)\Delta\omega}\,\cos(\omega_k t + \varphi_k),
               \qquad \varphi_k \sim U[0, 2\pi)\ \text{(seeded)},
 
     where :math:`S(\omega)` is the one-sided spectrum per rad/s
@@ -124,7 +125,9 @@ class Load:
         steps = np.diff(t)
         if np.any(steps <= 0):
             i = int(np.argmax(steps <= 0))
-            raise InputError(f"t: must be strictly increasing, but t[{i}] = {t[i]} >= t[{i + 1}] = {t[i + 1]}")
+            raise InputError(
+                f"t: must be strictly increasing, but t[{i}] = {t[i]} >= t[{i + 1}] = {t[i + 1]}"
+            )
         forces = real_matrix("forces", self.forces, (t.size, None))
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "forces", forces)
@@ -184,8 +187,12 @@ class Noise:
     seed: int = 0
 
     def __post_init__(self):
-        object.__setattr__(self, "relative", positive_number("relative", self.relative, allow_zero=True))
-        object.__setattr__(self, "absolute", positive_number("absolute", self.absolute, allow_zero=True))
+        object.__setattr__(
+            self, "relative", positive_number("relative", self.relative, allow_zero=True)
+        )
+        object.__setattr__(
+            self, "absolute", positive_number("absolute", self.absolute, allow_zero=True)
+        )
         seed = integer("seed", self.seed, minimum=0)
         if seed >= 2**64:
             raise InputError(f"seed: must be below 2**64, got {seed}")
@@ -220,7 +227,8 @@ def _shares(fe, distribution, default_name: str) -> np.ndarray:
         if distribution == "tip":
             return np.eye(x.size)[-1]
         raise InputError(
-            f"distribution: must be 'linear', 'uniform', 'tip' or per-node weights, got {distribution!r}"
+            "distribution: must be 'linear', 'uniform', 'tip' or per-node weights, "
+            f"got {distribution!r}"
         )
     return real_vector("distribution", distribution, x.size)
 
@@ -255,8 +263,13 @@ def _length_scale(spectrum: str, height: float) -> float:
     return 8.1 * lam if spectrum == "kaimal" else 3.5 * lam
 
 
-def wind_spectrum(frequency, mean_speed: float, turbulence_intensity: float, spectrum: str = "kaimal",
-                  length_scale: float = 56.7) -> np.ndarray:
+def wind_spectrum(
+    frequency,
+    mean_speed: float,
+    turbulence_intensity: float,
+    spectrum: str = "kaimal",
+    length_scale: float = 56.7,
+) -> np.ndarray:
     """One-sided gust spectrum per Hz, :math:`S_f(f)` in (m/s)²/Hz (see the module docs).
 
     Parameters
@@ -285,10 +298,20 @@ def wind_spectrum(frequency, mean_speed: float, turbulence_intensity: float, spe
     return sigma**2 * 4 * scale / (1 + 70.8 * (f * scale) ** 2) ** (5 / 6)
 
 
-def wind(fe, mean_speed: float = 10.0, turbulence_intensity: float = 0.15, duration: float = 5.0,
-         dt: float = 1e-3, spectrum: str = "kaimal", seed: int = 0, height: float = 10.0,
-         length_scale: float | None = None, distribution="linear",
-         drag_coefficient: float = DRAG_COEFFICIENT, air_density: float = AIR_DENSITY) -> Load:
+def wind(
+    fe,
+    mean_speed: float = 10.0,
+    turbulence_intensity: float = 0.15,
+    duration: float = 5.0,
+    dt: float = 1e-3,
+    spectrum: str = "kaimal",
+    seed: int = 0,
+    height: float = 10.0,
+    length_scale: float | None = None,
+    distribution="linear",
+    drag_coefficient: float = DRAG_COEFFICIENT,
+    air_density: float = AIR_DENSITY,
+) -> Load:
     r"""Seeded synthetic gusts converted to nodal wind forces (eq. 13).
 
     Parameters
@@ -336,8 +359,10 @@ def wind(fe, mean_speed: float = 10.0, turbulence_intensity: float = 0.15, durat
     height = positive_number("height", height)
     if spectrum not in _SPECTRA:
         raise InputError(f"spectrum: must be one of {_SPECTRA}, got {spectrum!r}")
-    scale = _length_scale(spectrum, height) if length_scale is None else positive_number(
-        "length_scale", length_scale
+    scale = (
+        _length_scale(spectrum, height)
+        if length_scale is None
+        else positive_number("length_scale", length_scale)
     )
     n = int(math.floor(duration / dt + 1e-9)) + 1
     t = dt * np.arange(n)
@@ -352,7 +377,9 @@ def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
     dw = 2 * math.pi / (n * dt)
     k = np.arange(1, (n - 1) // 2 + 1)
     omega = k * dw
-    s_omega = wind_spectrum(omega / (2 * math.pi), mean_speed, intensity, spectrum, scale) / (2 * math.pi)
+    s_omega = wind_spectrum(omega / (2 * math.pi), mean_speed, intensity, spectrum, scale) / (
+        2 * math.pi
+    )
     amplitude = np.sqrt(2 * s_omega * dw)
     phase = np.random.default_rng(seed).uniform(0.0, 2 * math.pi, k.size)
     coefficients = np.zeros(n, dtype=complex)
@@ -361,8 +388,15 @@ def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
     return n * np.fft.ifft(coefficients).real
 
 
-def sine(fe, amplitude: float = 1.0, frequency: float | None = None, duration: float = 1.0,
-         dt: float = 1e-4, phase: float = 0.0, distribution="tip") -> Load:
+def sine(
+    fe,
+    amplitude: float = 1.0,
+    frequency: float | None = None,
+    duration: float = 1.0,
+    dt: float = 1e-4,
+    phase: float = 0.0,
+    distribution="tip",
+) -> Load:
     r"""Harmonic nodal forces :math:`f_i(t) = w_i\,F_0 \sin(2\pi f t + \phi)`.
 
     Parameters
@@ -384,18 +418,25 @@ def sine(fe, amplitude: float = 1.0, frequency: float | None = None, duration: f
     Load
     """
     amplitude = _real("amplitude", amplitude)
-    frequency = fe.natural_frequencies(1)[0] if frequency is None else positive_number("frequency", frequency)
+    frequency = (
+        fe.natural_frequencies(1)[0]
+        if frequency is None
+        else positive_number("frequency", frequency)
+    )
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
     n = int(math.floor(duration / dt + 1e-9)) + 1
     t = dt * np.arange(n)
     history = amplitude * np.sin(2 * math.pi * frequency * t + _real("phase", phase))
     weights = _shares(fe, distribution, "tip")
-    return Load(t=t, forces=_nodal(fe, weights, history), name=f"sine {frequency:g} Hz, {amplitude:g} N")
+    return Load(
+        t=t, forces=_nodal(fe, weights, history), name=f"sine {frequency:g} Hz, {amplitude:g} N"
+    )
 
 
-def step(fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0,
-         distribution="tip") -> Load:
+def step(
+    fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0, distribution="tip"
+) -> Load:
     """A constant force switched on at ``start``: :math:`f_i(t) = w_i F_0` for ``t >= start``.
 
     Parameters
@@ -427,8 +468,14 @@ def step(fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0,
     return Load(t=t, forces=_nodal(fe, weights, history), name=f"step {amplitude:g} N")
 
 
-def impulse(fe, impulse: float = 1e-3, duration: float = 1.0, start: float = 0.0,
-            width: float = 1e-4, distribution="tip") -> Load:
+def impulse(
+    fe,
+    impulse: float = 1e-3,
+    duration: float = 1.0,
+    start: float = 0.0,
+    width: float = 1e-4,
+    distribution="tip",
+) -> Load:
     """A rectangular force pulse of area ``impulse`` (N·s) and length ``width`` (s).
 
     The pulse force is ``impulse / width`` from ``start`` to ``start + width``. A
@@ -466,9 +513,17 @@ def impulse(fe, impulse: float = 1e-3, duration: float = 1.0, start: float = 0.0
     return Load(t=t, forces=_nodal(fe, weights, history), name=f"impulse {area:g} N·s")
 
 
-def from_csv(fe, path, time_column: int = 0, speed_column: int = 1, speed_unit: str = "m/s",
-             delimiter: str | None = None, distribution="linear",
-             drag_coefficient: float = DRAG_COEFFICIENT, air_density: float = AIR_DENSITY) -> Load:
+def from_csv(
+    fe,
+    path,
+    time_column: int = 0,
+    speed_column: int = 1,
+    speed_unit: str = "m/s",
+    delimiter: str | None = None,
+    distribution="linear",
+    drag_coefficient: float = DRAG_COEFFICIENT,
+    air_density: float = AIR_DENSITY,
+) -> Load:
     """A measured wind record, converted to nodal forces like :func:`wind`.
 
     The file has one sample per line: time in seconds and wind speed (in
@@ -512,7 +567,9 @@ def from_csv(fe, path, time_column: int = 0, speed_column: int = 1, speed_unit: 
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
-        fields = line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
+        fields = (
+            line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
+        )
         try:
             rows.append([float(fields[time_column]), float(fields[speed_column])])
         except (ValueError, IndexError):
@@ -531,7 +588,9 @@ def from_csv(fe, path, time_column: int = 0, speed_column: int = 1, speed_unit: 
         i = int(np.argmax(np.diff(t) <= 0))
         raise InputError(f"path: time must increase, but sample {i + 1} of {file.name} does not")
     speed = data[:, 1] * _SPEED_UNITS[speed_unit]
-    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}")
+    return _wind_load(
+        fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}"
+    )
 
 
 def _real(name: str, value) -> float:

@@ -121,8 +121,13 @@ class SimResult:
         )
 
 
-def reduction(open_loop: SimResult, closed_loop: SimResult, node: int | None = -1,
-              metric: str = "peak", quantity: str = "displacement") -> float:
+def reduction(
+    open_loop: SimResult,
+    closed_loop: SimResult,
+    node: int | None = -1,
+    metric: str = "peak",
+    quantity: str = "displacement",
+) -> float:
     """Vibration reduction in percent, :math:`100\\,(1 - m_{closed}/m_{open})`.
 
     Parameters
@@ -166,15 +171,28 @@ def _progress_printer() -> Callable[[int, int], None]:
         width = 30
         filled = int(width * done / total)
         end = "\n" if done == total else ""
-        sys.stderr.write(f"\rsimulate [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f} %{end}")
+        sys.stderr.write(
+            f"\rsimulate [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f} %{end}"
+        )
         sys.stderr.flush()
 
     return show
 
 
-def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
-             noise: Noise | None = None, v_max=500.0, method: str = "zoh", decimate: int = 1,
-             store_state: bool = False, progress=None, x0=None) -> SimResult:
+def simulate(
+    plant: Plant,
+    controller,
+    load: Load,
+    t_final: float,
+    dt: float,
+    noise: Noise | None = None,
+    v_max=500.0,
+    method: str = "zoh",
+    decimate: int = 1,
+    store_state: bool = False,
+    progress=None,
+    x0=None,
+) -> SimResult:
     r"""Simulate the beam under ``load`` with ``controller`` in the loop.
 
     Parameters
@@ -234,7 +252,8 @@ def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
     controller = as_controller(controller)
     if controller.n_inputs != p or controller.n_outputs != m:
         raise InputError(
-            f"controller: maps {controller.n_inputs} measurements to {controller.n_outputs} voltages, "
+            f"controller: maps {controller.n_inputs} measurements to "
+            f"{controller.n_outputs} voltages, "
             f"but the plant has {p} outputs and {m} actuators"
         )
     if not isinstance(load, Load):
@@ -246,7 +265,9 @@ def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
     t_final = positive_number("t_final", t_final)
     dt = positive_number("dt", dt)
     if noise is not None and not isinstance(noise, Noise):
-        raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
+        raise InputError(
+            f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}"
+        )
     if method not in _METHODS:
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     decimate = integer("decimate", decimate, minimum=1)
@@ -257,17 +278,33 @@ def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
     if progress is True:
         progress = _progress_printer()
     elif progress is not None and progress is not False and not callable(progress):
-        raise InputError(f"progress: expected None, a bool or a callable, got {type(progress).__name__}")
+        raise InputError(
+            f"progress: expected None, a bool or a callable, got {type(progress).__name__}"
+        )
 
     loop = _core.ClosedLoop(
-        a=plant.A, b=plant.B, g=plant.G, c=plant.C,
-        ak=controller.A, bk=controller.B, ck=controller.C, dk=controller.D,
-        v_max=limits, dt=dt, method=method,
+        a=plant.A,
+        b=plant.B,
+        g=plant.G,
+        c=plant.C,
+        ak=controller.A,
+        bk=controller.B,
+        ck=controller.C,
+        dk=controller.D,
+        v_max=limits,
+        dt=dt,
+        method=method,
         noise=None if noise is None else (noise.relative, noise.absolute, noise.seed),
-        load_t=load.t, load_forces=load.forces,
-        displacement_map=plant.displacement_map, rotation_map=plant.rotation_map,
-        voltage=True, measured=True, state=bool(store_state), decimate=decimate,
-        n_steps=n_steps, x0=x0,
+        load_t=load.t,
+        load_forces=load.forces,
+        displacement_map=plant.displacement_map,
+        rotation_map=plant.rotation_map,
+        voltage=True,
+        measured=True,
+        state=bool(store_state),
+        decimate=decimate,
+        n_steps=n_steps,
+        x0=x0,
     )
     nt = loop.n_samples
     n_nodes = plant.n_nodes
@@ -298,5 +335,5 @@ def simulate(plant: Plant, controller, load: Load, t_final: float, dt: float,
 def _store(buffers, chunk, filled: int) -> int:
     count = chunk[0].size
     for buffer, part in zip(buffers, chunk[1:], strict=True):
-        buffer[filled:filled + count] = part
+        buffer[filled : filled + count] = part
     return filled + count

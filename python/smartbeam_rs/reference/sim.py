@@ -69,8 +69,24 @@ def zoh(A, B, dt):
     return e[:n, :n], e[:n, n:]
 
 
-def simulate(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt, v_max,
-             method="zoh", noise=None, x0=None):
+def simulate(
+    A,
+    B,
+    G,
+    C,
+    AK,
+    BK,
+    CK,
+    DK,
+    load_t,
+    load_forces,
+    n_steps,
+    dt,
+    v_max,
+    method="zoh",
+    noise=None,
+    x0=None,
+):
     """Run the loop for ``n_steps`` steps; every sample ``k = 0..n_steps``.
 
     Parameters
@@ -106,7 +122,9 @@ def simulate(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt, v_max
     rng = Xoshiro256(noise[2]) if noise is not None else None
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
     xk = np.zeros(k)
-    out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
+    out = {
+        name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))
+    }
     j = 0
     for step in range(n_steps + 1):
         t = step * dt + 1e-6 * dt

@@ -27,7 +27,8 @@
 //!       ⎣Γ_K C           Φ_K    ⎦
 //! ```
 //!
-//! exceeds both 1 and that of the exact step (i.e. the integrator, not the loop, is unstable).
+//! exceeds 1 while the exact step's does not, or grows more than twice as fast as an
+//! unstable exact loop (i.e. the integrator, not the loop, is unstable).
 //!
 //! The loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
 //! so every dot product is a whole number of SIMD-width blocks; AVX2+FMA is used
@@ -448,7 +449,9 @@ impl Simulator {
             let (phi_ke, gamma_ke) = discretize(spec.ak, spec.bk, spec.dt, true)?;
             let exact_step = closed_loop_step(&phi_e, gamma_e.as_ref().submatrix(0, 0, n, m), &phi_ke, &gamma_ke, spec);
             let rho_exact = spectral_radius(exact_step.as_ref())?;
-            if rho > rho_exact.max(1.0) * (1.0 + 1e-9) {
+            // Unstable integration: RK4 grows where the exact step does not, or grows more
+            // than twice as fast as an (unstable) exact loop.
+            if rho > 1.0 + 1e-12 && (rho_exact <= 1.0 || rho - 1.0 > 2.0 * (rho_exact - 1.0)) {
                 let fastest = spectral_radius(spec.a)?.max(spectral_radius(spec.ak)?);
                 return Err(Error::input(
                     "dt",
