@@ -81,3 +81,22 @@ def discretize(a: _F, b: _F, dt: float, method: str = "zoh") -> tuple[_F, _F]:
 
 def noise_stream(seed: int, count: int) -> _F:
     """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""
+
+def solve_stiffness(
+    rhs: _F,
+    *,
+    length: float,
+    width: float,
+    thickness: float,
+    density: float,
+    youngs_modulus: float,
+    piezo_d31: float,
+    piezo_g31: float,
+    piezo_youngs_modulus: float,
+    piezo_width: float,
+    piezo_thickness: float,
+    piezo_density: float,
+    n_elements: int,
+    patches: list[int],
+) -> _F:
+    """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""

@@ -37,4 +37,7 @@ mod _core {
 
     #[pymodule_export]
     use super::sim::{discretize, expm, noise_stream, ClosedLoop};
+
+    #[pymodule_export]
+    use super::fem::solve_stiffness;
 }
