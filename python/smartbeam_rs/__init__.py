@@ -8,10 +8,12 @@ figures. Numerical kernels run in Rust (``smartbeam_rs._core``); each has a
 pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
+from . import loads
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
 from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
+from .loads import Load, Noise
 from .lqr import (
     LQRDesign,
     Observer,
@@ -33,26 +35,30 @@ from .norms import (
     state_space_matrices,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .simulate import SimResult, reduction, simulate
 from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
-    "DENSE_LIMIT",
     "Beam",
     "ClosedLoopMaps",
     "Controller",
+    "DENSE_LIMIT",
     "DiagonalWeight",
     "FEModel",
     "GeneralizedPlant",
     "HinfDesign",
     "InputError",
     "LQRDesign",
+    "Load",
     "ModalDamping",
     "NormGradient",
     "NormResult",
+    "Noise",
     "NumericalError",
     "Observer",
     "Plant",
     "RayleighDamping",
+    "SimResult",
     "Weights",
     "as_controller",
     "bryson_weights",
@@ -67,6 +73,7 @@ __all__ = [
     "hinf_norm_gradient",
     "lft",
     "lft_matrices",
+    "loads",
     "lqr_design",
     "observer_controller",
     "paper_noise_intensities",
@@ -75,6 +82,8 @@ __all__ = [
     "reduced_order_observer",
     "sigma",
     "state_space_matrices",
+    "reduction",
+    "simulate",
 ]
 
 __version__ = "0.1.0"

@@ -20,6 +20,7 @@
 //! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
 //! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
+//! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod balance;
@@ -27,6 +28,7 @@ pub mod error;
 pub mod fem;
 pub mod freq;
 pub mod hinf;
+pub mod sim;
 
 #[cfg(feature = "python")]
 mod python;

@@ -6,6 +6,7 @@
 
 mod fem;
 mod hinf;
+mod sim;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -34,6 +35,10 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+
+    #[pymodule_export]
+    use super::sim::{discretize, expm, noise_stream, ClosedLoop};
+
     #[pymodule_export]
     use super::fem::solve_stiffness;
 
