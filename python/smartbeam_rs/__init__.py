@@ -11,6 +11,18 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
+from .lqr import (
+    LQRDesign,
+    Observer,
+    bryson_weights,
+    default_observer_poles,
+    kalman_observer,
+    lqr_design,
+    observer_controller,
+    paper_noise_intensities,
+    reduced_order_observer,
+)
 from .norms import (
     NormGradient,
     NormResult,
@@ -21,29 +33,48 @@ from .norms import (
     state_space_matrices,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
     "DENSE_LIMIT",
     "Beam",
+    "ClosedLoopMaps",
     "Controller",
+    "DiagonalWeight",
     "FEModel",
     "GeneralizedPlant",
+    "HinfDesign",
     "InputError",
+    "LQRDesign",
     "ModalDamping",
     "NormGradient",
     "NormResult",
     "NumericalError",
+    "Observer",
     "Plant",
     "RayleighDamping",
+    "Weights",
     "as_controller",
     "frequency_response",
     "hinf_norm",
     "hinf_norm_gradient",
+    "bryson_weights",
+    "closed_loop_maps",
+    "default_observer_poles",
+    "generalized_plant",
+    "hankel_singular_values",
+    "hinfsyn",
+    "kalman_observer",
     "lft",
     "lft_matrices",
+    "lqr_design",
+    "observer_controller",
+    "paper_noise_intensities",
     "plant_from_fe",
     "sigma",
     "state_space_matrices",
+    "reduce",
+    "reduced_order_observer",
 ]
 
 __version__ = "0.1.0"

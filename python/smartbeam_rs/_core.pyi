@@ -49,3 +49,21 @@ def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _C:
 
 def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _F:
     """σ_max(G(jω_k)), shape (len(omega),)."""
+def solve_stiffness(
+    rhs: _F,
+    *,
+    length: float,
+    width: float,
+    thickness: float,
+    density: float,
+    youngs_modulus: float,
+    piezo_d31: float,
+    piezo_g31: float,
+    piezo_youngs_modulus: float,
+    piezo_width: float,
+    piezo_thickness: float,
+    piezo_density: float,
+    n_elements: int,
+    patches: list[int],
+) -> _F:
+    """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""

@@ -43,4 +43,6 @@ mod _core {
     use super::hinf::hinf_norm;
     #[pymodule_export]
     use super::hinf::sigma_max;
+    #[pymodule_export]
+    use super::fem::solve_stiffness;
 }
