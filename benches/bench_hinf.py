@@ -7,7 +7,8 @@ Run after a release build (``maturin develop -r``)::
 Same systems, same run; prints times and ratios (< 1 means Rust is faster). Random systems
 are block-diagonal modal forms (ζ down to 1e-4) behind a random similarity, 4 inputs and
 4 outputs; the paper's open loop is ``[u; d] → y`` of ``sb.Beam.paper().assemble().plant()``
-(AB13DD gets the balanced model: unbalanced it is off by ~1e-6 on this plant).
+and its closed loop ``T_zw`` with the full-order ``sb.hinfsyn`` controller (AB13DD gets the
+balanced paper models: unbalanced it is off by ~1e-6 on the open loop).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import time
 import numpy as np
 import scipy.linalg
 import slycot
+
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
 
@@ -63,6 +65,13 @@ def main():
     t = np.diag(T)
     cases.append(("paper open loop [u;d]->y (n=16)", (sysp.A, sysp.B, sysp.C, sysp.D)))
     balanced = {len(cases) - 1: (Ab, sysp.B / t[:, None], sysp.C * t[None, :], sysp.D)}
+    P = sb.generalized_plant(plant, sb.Weights.paper())
+    closed = P.lft(sb.hinfsyn(P).controller)
+    A, B, C, D = closed.A, closed.B, closed.C, closed.D
+    Ab, T = scipy.linalg.matrix_balance(A, permute=False)
+    t = np.diag(T)
+    cases.append((f"paper closed loop T_zw (n={A.shape[0]})", (A, B, C, D)))
+    balanced[len(cases) - 1] = (Ab, B / t[:, None], C * t[None, :], D)
     print(f"{'system':34s} {'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} "
           f"{'numpy ms':>10s} {'speed-up':>9s} {'rel. diff':>10s} {'iters':>5s}")
     for k, (name, (A, B, C, D)) in enumerate(cases):
@@ -83,10 +92,6 @@ def main():
     assert np.allclose(s_rs, s_np, rtol=1e-8)
     print(f"2000-point sigma sweep, n=72: rust {t_rs * 1e3:.2f} ms, numpy loop {t_np * 1e3:.1f} ms,"
           f" speed-up {t_np / t_rs:.0f}x")
-    if hasattr(sb, "hinfsyn"):
-        print("closed loop: sb.hinfsyn is available; add the paper closed loop here")
-    else:
-        print("paper closed loop: not benchmarked (sb.hinfsyn has not landed yet)")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import slycot
+
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
 
