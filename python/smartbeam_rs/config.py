@@ -16,6 +16,9 @@ Example override file::
 
     [hifoo]
     starts = 2
+
+``loads.sine_frequency = 0`` (the default) drives the beam at its first natural
+frequency.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ DEFAULTS: dict = {
     "loads": {
         "step_amplitude": 1.0,
         "sine_amplitude": 1.0,
-        "sine_frequency": 50.0,
+        "sine_frequency": 0.0,
         "wind_mean_speed": 10.0,
         "wind_turbulence_intensity": 0.2,
         "wind_spectrum": "kaimal",
@@ -80,7 +83,7 @@ _LOWER_BOUNDS = {
     "simulation.t_final": (0.0, False),
     "simulation.dt": (0.0, False),
     "simulation.v_max": (0.0, False),
-    "loads.sine_frequency": (0.0, False),
+    "loads.sine_frequency": (0.0, True),
     "loads.wind_mean_speed": (0.0, True),
     "loads.wind_turbulence_intensity": (0.0, True),
     "noise.relative": (0.0, True),

@@ -1,0 +1,394 @@
+"""The paper end to end: model, loads, three controllers, simulations, figures, table.
+
+:func:`reproduce` runs every stage of the pipeline on a configuration (the paper's
+case by default, see :mod:`smartbeam_rs.config`) and writes, all or nothing, into
+one output folder:
+
+* ``figNN_*.png`` — figures analogous to the paper's Figures 3–19;
+* ``comparison.md`` and ``report.html`` — the comparison table (free-end peak and
+  RMS reduction against the open loop, peak voltage, closed-loop H∞ norm on the
+  weighted plant, γ, controller order, design time) and, in the HTML, the figures;
+* ``results.json`` — every number of the table plus the run's metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from .beam import Beam, FEModel
+from .config import load_config
+from .errors import InputError
+from .output import atomic_output_dir, check_output_dir, write_text_atomic
+from .plant import Plant
+from .progress import Stages
+from .report import comparison_markdown, html_report
+
+#: The free end is the last node; its displacement is the figure of merit.
+FREE_END = -1
+
+
+@dataclass
+class DesignRecord:
+    """A designed controller with what the table reports about it."""
+
+    name: str
+    controller: object
+    order: int
+    design_time: float
+    closed_loop_norm: float
+    gamma: float | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def build_model(config: dict) -> tuple[Beam, FEModel, Plant]:
+    """The beam of ``config['beam']``, its FE model and its plant (eqs. 6–7)."""
+    try:
+        beam = Beam(**config["beam"])
+    except InputError as exc:
+        raise InputError(f"config: beam.{exc}") from None
+    fe = beam.assemble()
+    if fe.n_actuators == 0:
+        raise InputError("config: beam has no sensor/actuator patches to control with")
+    return beam, fe, fe.plant()
+
+
+def build_loads(fe: FEModel, config: dict) -> dict:
+    """The paper's three inputs (§5): constant, sinusoidal and wind, on the configured horizon."""
+    from . import loads
+
+    cfg, sim = config["loads"], config["simulation"]
+    duration, dt = sim["t_final"], sim["dt"]
+    frequency = cfg["sine_frequency"] or None  # 0 selects the first natural frequency
+    return {
+        "constant": loads.step(fe, amplitude=cfg["step_amplitude"], duration=duration),
+        "sinusoidal": loads.sine(
+            fe, amplitude=cfg["sine_amplitude"], frequency=frequency, duration=duration, dt=dt
+        ),
+        "wind": loads.wind(
+            fe,
+            mean_speed=cfg["wind_mean_speed"],
+            turbulence_intensity=cfg["wind_turbulence_intensity"],
+            spectrum=cfg["wind_spectrum"],
+            duration=duration,
+            dt=max(dt, 1e-4),
+            seed=cfg["wind_seed"],
+        ),
+    }
+
+
+def closed_loop_norm(P, controller) -> float:
+    """``‖F_l(P, K)‖∞`` recomputed with :func:`smartbeam_rs.hinf_norm` (inf if unstable)."""
+    from .norms import hinf_norm
+    from .plant import lft_matrices
+
+    return float(hinf_norm(lft_matrices(P, controller)).value)
+
+
+def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[object, object, list]:
+    """LQR + reduced-order observer, full-order H∞ and fixed-order H∞ designs.
+
+    Returns the weights, the generalized plant and the :class:`DesignRecord` list.
+    """
+    from .fixed_order import hifoo
+    from .hinf import hinfsyn
+    from .lqr import bryson_weights, lqr_design, observer_controller, reduced_order_observer
+    from .weights import Weights, generalized_plant
+
+    records = []
+    with stages.stage("weights and generalized plant"):
+        weights = Weights.paper()
+        P = generalized_plant(plant, weights)
+    with stages.stage("LQR with a reduced-order observer"):
+        start = time.perf_counter()
+        Q, R = bryson_weights(plant, config["lqr"]["max_displacement"], config["lqr"]["max_voltage"])
+        lq = lqr_design(plant, Q, R)
+        controller = observer_controller(lq, reduced_order_observer(plant))
+        elapsed = time.perf_counter() - start
+        norm = closed_loop_norm(P, controller)
+        records.append(DesignRecord("LQR + observer", controller, controller.order, elapsed, norm))
+    with stages.stage("full-order H∞ synthesis"):
+        full = hinfsyn(P)
+        records.append(
+            DesignRecord("H∞ full order", full.controller, full.order, full.design_time,
+                         full.closed_loop_norm, full.gamma)
+        )
+    with stages.stage(f"fixed-order H∞ (order {config['hifoo']['order']})"):
+        cfg = config["hifoo"]
+        fixed = hifoo(P, order=cfg["order"], seed=cfg["seed"], starts=cfg["starts"],
+                      max_time=cfg["max_time"], progress=stages.progress("fixed-order search"))
+        records.append(
+            DesignRecord(f"H∞ order {fixed.order} (HIFOO-style)", fixed.controller, fixed.order,
+                         fixed.design_time, fixed.closed_loop_norm, fixed.gamma)
+        )
+    return weights, P, records
+
+
+def run_simulations(plant: Plant, records: list, load_set: dict, config: dict, stages: Stages) -> dict:
+    """Open loop and every controller under every load: ``{load: {name: SimResult}}``."""
+    from .loads import Noise
+    from .simulate import simulate
+
+    sim, ncfg = config["simulation"], config["noise"]
+    noise = Noise(relative=ncfg["relative"], absolute=ncfg["absolute"], seed=ncfg["seed"])
+    runs: dict = {}
+    for load_name, load in load_set.items():
+        runs[load_name] = {}
+        for name, controller in [("open loop", None)] + [(r.name, r.controller) for r in records]:
+            runs[load_name][name] = simulate(
+                plant, controller, load, t_final=sim["t_final"], dt=sim["dt"], noise=noise,
+                v_max=sim["v_max"], method=sim["method"],
+                progress=stages.progress(f"{load_name}: {name}"),
+            )
+    return runs
+
+
+def comparison_rows(records: list, runs: dict) -> list[dict]:
+    """One row per controller and load: the numbers of the comparison table."""
+    from .simulate import reduction
+
+    rows = []
+    for record in records:
+        for load_name, by_controller in runs.items():
+            open_loop, closed = by_controller["open loop"], by_controller[record.name]
+            rows.append(
+                {
+                    "controller": record.name,
+                    "order": record.order,
+                    "closed_loop_norm": record.closed_loop_norm,
+                    "gamma": record.gamma,
+                    "design_time_s": record.design_time,
+                    "load": load_name,
+                    "peak_reduction_pct": reduction(open_loop, closed, node=FREE_END, metric="peak"),
+                    "rms_reduction_pct": reduction(open_loop, closed, node=FREE_END, metric="rms"),
+                    "max_voltage_v": float(np.max(np.abs(closed.voltage))),
+                }
+            )
+    return rows
+
+
+def write_figures(folder: Path, plant: Plant, weights, P, records: list, runs: dict, load_set: dict,
+                  config: dict) -> list[tuple[str, Path]]:
+    """Every figure of the run, as ``(caption, path)`` pairs in the report's order."""
+    from . import report
+    from .norms import sigma
+    from .plant import lft_matrices
+    from .weights import closed_loop_maps
+
+    v_max = config["simulation"]["v_max"]
+    wind = load_set["wind"]
+    wind_runs = runs["wind"]
+    open_wind = wind_runs["open loop"]
+    figures: list[tuple[str, Path]] = []
+
+    def add(caption: str, path: Path) -> None:
+        figures.append((caption, path))
+
+    add("Figure 3 — wind load: gust speed and free-end force",
+        report.plot_load(wind.t, wind.speed, wind.forces[:, -2], folder / "fig03_wind_load.png"))
+    by_name = {record.name: record for record in records}
+    lqr_name, full_name, fixed_name = (record.name for record in records)
+    numbered = ((lqr_name, 4, 5, 6), (full_name, 15, 16, 17))
+    for name, fig_w, fig_psi, fig_v in numbered:
+        run = wind_runs[name]
+        add(f"Figure {fig_w} — nodal displacements under wind, with and without {name}",
+            report.plot_nodal_response(run.t, open_wind.displacement, run.displacement,
+                                       plant.node_positions, "Displacement (m)", name,
+                                       folder / f"fig{fig_w:02d}_displacement_{_slug(name)}.png"))
+        add(f"Figure {fig_psi} — nodal rotations under wind, with and without {name}",
+            report.plot_nodal_response(run.t, open_wind.rotation, run.rotation, plant.node_positions,
+                                       "Rotation (rad)", name,
+                                       folder / f"fig{fig_psi:02d}_rotation_{_slug(name)}.png"))
+        add(f"Figure {fig_v} — actuator voltages under wind with {name}",
+            report.plot_voltages(run.t, run.voltage, v_max, name,
+                                 folder / f"fig{fig_v:02d}_voltage_{_slug(name)}.png"))
+
+    omega = np.logspace(1, 6.5, 800)
+    bode = weights.bode(omega)
+    curves = {}
+    for label, magnitude in bode.items():
+        for k in range(magnitude.shape[1]):
+            if k == 0 or not np.allclose(magnitude[:, k], magnitude[:, 0]):
+                curves[f"{label}[{k}]"] = (omega, magnitude[:, k])
+    add("Figure 10 — Bode magnitudes of the diagonal weight elements",
+        report.plot_bode_magnitudes(curves, folder / "fig10_weights_bode.png"))
+
+    weighted = {record.name: (omega, np.asarray(sigma(lft_matrices(P, record.controller), omega)))
+                for record in records}
+    full = by_name[full_name]
+    add("Figure 11 — σ_max of the weighted closed loop of each design, with γ of the full-order design",
+        report.plot_sigma(weighted, folder / "fig11_sigma_weighted.png",
+                          "Weighted closed loop T_zw", gamma=full.gamma))
+    maps = {record.name: closed_loop_maps(plant, record.controller).sigma(omega) for record in records}
+    open_curve = ("without control", (omega, next(iter(maps.values()))["open_loop_disturbance_to_error"]))
+    for number, key, title in (
+        (12, "disturbance_to_error", "Disturbance → error (nodal displacements)"),
+        (13, "noise_to_error", "Noise → error"),
+        (14, "disturbance_to_control", "Disturbance → control (voltages)"),
+    ):
+        curves = {name: (omega, values[key]) for name, values in maps.items()}
+        if key == "disturbance_to_error":
+            curves = dict([open_curve, *curves.items()])
+        add(f"Figure {number} — σ_max, {title.lower()}, unweighted closed loops",
+            report.plot_sigma(curves, folder / f"fig{number}_sigma_{key}.png", title))
+
+    fixed = wind_runs[fixed_name]
+    add(f"Figure 18 — free-end displacement under wind, without control, with {full_name} "
+        f"and with {fixed_name}",
+        report.plot_free_end(fixed.t, open_wind.displacement[:, FREE_END],
+                             {full_name: wind_runs[full_name].displacement[:, FREE_END],
+                              fixed_name: fixed.displacement[:, FREE_END]},
+                             folder / "fig18_free_end_fixed_order.png"))
+    add(f"Figure 19 — actuator voltages under wind with {fixed_name}",
+        report.plot_voltages(fixed.t, fixed.voltage, v_max, fixed_name,
+                             folder / "fig19_voltage_fixed_order.png"))
+    for load_name, by_controller in runs.items():
+        base = by_controller["open loop"]
+        add(f"Free-end displacement under the {load_name} load, every controller",
+            report.plot_free_end(base.t, base.displacement[:, FREE_END],
+                                 {name: run.displacement[:, FREE_END]
+                                  for name, run in by_controller.items() if name != "open loop"},
+                                 folder / f"free_end_{load_name}.png",
+                                 title=f"Free-end displacement, {load_name} load"))
+    return figures
+
+
+def _slug(name: str) -> str:
+    keep = [c.lower() if c.isalnum() else "_" for c in name.replace("∞", "inf")]
+    return "_".join(filter(None, "".join(keep).split("_")))
+
+
+def reproduce(out: str | Path, config: dict | None = None, force: bool = False,
+              stream: TextIO | None = None) -> dict:
+    """Run the paper end to end and write every output into ``out``, all or nothing.
+
+    Parameters
+    ----------
+    out : path-like
+        Output folder; must be absent or empty unless ``force``.
+    config : dict, optional
+        As returned by :func:`smartbeam_rs.config.load_config` (default: the paper).
+    force : bool
+        Replace a non-empty ``out``.
+    stream : file-like, optional
+        Where the stage timings and progress go (default: standard error).
+
+    Returns
+    -------
+    dict
+        ``{"out": Path, "rows": [...], "markdown": str, "stage_times": {...}}``.
+
+    Raises
+    ------
+    InputError
+        Occupied output folder (checked before any work) or an invalid configuration.
+    """
+    config = load_config() if config is None else config
+    check_output_dir(out, force)
+    stages = Stages(total=9, stream=stream)
+    start = time.perf_counter()
+    with stages.stage("beam model and plant"):
+        beam, fe, plant = build_model(config)
+    with stages.stage("loads (constant, sinusoidal, wind)"):
+        load_set = build_loads(fe, config)
+    weights, P, records = design_controllers(plant, config, stages)
+    with stages.stage("closed-loop simulations"):
+        runs = run_simulations(plant, records, load_set, config, stages)
+    rows = comparison_rows(records, runs)
+    markdown = comparison_markdown(rows)
+    with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
+        figures = write_figures(staging, plant, weights, P, records, runs, load_set, config)
+        notes = run_notes(beam, fe, P, records, config)
+        results = {
+            "title": TITLE,
+            "notes": notes,
+            "natural_frequencies_hz": fe.natural_frequencies().tolist(),
+            "designs": [
+                {"controller": r.name, "order": r.order, "closed_loop_norm": r.closed_loop_norm,
+                 "gamma": r.gamma, "design_time_s": r.design_time}
+                for r in records
+            ],
+            "rows": rows,
+            "config": config,
+            "stage_times_s": dict(stages.times),
+            "environment": {"python": platform.python_version(), "machine": platform.machine()},
+        }
+        write_text_atomic(staging / "comparison.md", f"# {TITLE}\n\n" + markdown)
+        write_text_atomic(staging / "report.html", html_report(TITLE, rows, figures, notes))
+        results["stage_times_s"]["total"] = time.perf_counter() - start
+        write_text_atomic(staging / "results.json", json.dumps(results, indent=2, default=_json_value))
+    total = time.perf_counter() - start
+    print(f"total: {total:.1f} s", file=stages.stream)
+    return {"out": Path(out), "rows": rows, "markdown": markdown, "stage_times": stages.times}
+
+
+TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilever"
+
+
+def run_notes(beam: Beam, fe: FEModel, P, records: list, config: dict) -> list[str]:
+    """Short facts about the run shown on top of the report."""
+    sim = config["simulation"]
+    freqs = ", ".join(f"{f:.1f}" for f in fe.natural_frequencies()[:4])
+    notes = [
+        f"Beam: {beam.n_elements} elements, {len(beam.patches)} sensor/actuator pairs, "
+        f"{fe.n_dof} DOF, first natural frequencies {freqs} Hz.",
+        f"Generalized plant: order {P.n_states}, w = {P.nw}, z = {P.nz}, y = {P.ny}, u = {P.nu}.",
+        f"Simulations: {sim['t_final']} s at dt = {sim['dt']} s ({sim['method']}), "
+        f"actuators saturated at ±{sim['v_max']} V, §5 sensor noise.",
+        "Reductions compare the free-end displacement with and without control; "
+        "the norms are ‖F_l(P, K)‖∞ recomputed on the weighted plant for every design.",
+    ]
+    return notes
+
+
+def _json_value(value):
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot serialise {type(value).__name__}")
+
+
+def modes_table(config: dict) -> str:
+    """``smartbeam modes``: FE natural frequencies beside the bare-beam analytical values."""
+    beam, fe, _ = build_model(config)
+    freqs = fe.natural_frequencies()
+    exact = beam.replace(patches=()).analytical_frequencies(min(5, freqs.size))
+    lines = [f"{beam.n_elements} elements, {len(beam.patches)} patch pairs, {fe.n_dof} DOF",
+             f"{'mode':>4} {'FE (Hz)':>12} {'bare beam, exact (Hz)':>22}"]
+    for k, f in enumerate(freqs):
+        reference = f"{exact[k]:22.2f}" if k < exact.size else f"{'':>22}"
+        lines.append(f"{k + 1:>4} {f:12.2f} {reference}")
+    return "\n".join(lines) + "\n"
+
+
+def design_table(config: dict, stream: TextIO | None = None) -> str:
+    """``smartbeam design``: the three designs with their certified closed-loop norms."""
+    _, _, plant = build_model(config)
+    _, P, records = design_controllers(plant, config, Stages(total=4, stream=stream))
+    lines = [f"generalized plant: order {P.n_states}, nw={P.nw}, nz={P.nz}, ny={P.ny}, nu={P.nu}",
+             f"{'controller':<28} {'order':>5} {'‖F_l(P,K)‖∞':>12} {'γ':>10} {'time (s)':>9}"]
+    for r in records:
+        gamma = "—" if r.gamma is None else f"{r.gamma:.4g}"
+        lines.append(f"{r.name:<28} {r.order:>5} {r.closed_loop_norm:>12.4g} {gamma:>10} "
+                     f"{r.design_time:>9.2f}")
+    return "\n".join(lines) + "\n"
+
+
+def simulation_table(config: dict, stream: TextIO | None = None) -> str:
+    """``smartbeam simulate``: reductions and peak voltages of every design and load."""
+    _, fe, plant = build_model(config)
+    stages = Stages(total=6, stream=stream)
+    load_set = build_loads(fe, config)
+    _, _, records = design_controllers(plant, config, stages)
+    with stages.stage("closed-loop simulations"):
+        runs = run_simulations(plant, records, load_set, config, stages)
+    return comparison_markdown(comparison_rows(records, runs))

@@ -1,0 +1,139 @@
+"""End to end: ``smartbeam reproduce --quick`` and the other subcommands."""
+
+from __future__ import annotations
+
+import json
+from html.parser import HTMLParser
+
+import pytest
+from PIL import Image
+
+from smartbeam_rs.cli import main
+from smartbeam_rs.report.document import TABLE_COLUMNS, format_cell
+
+EXPECTED_FIGURES = [
+    "fig03_wind_load.png",
+    "fig04_displacement_lqr_observer.png",
+    "fig05_rotation_lqr_observer.png",
+    "fig06_voltage_lqr_observer.png",
+    "fig10_weights_bode.png",
+    "fig11_sigma_weighted.png",
+    "fig12_sigma_disturbance_to_error.png",
+    "fig13_sigma_noise_to_error.png",
+    "fig14_sigma_disturbance_to_control.png",
+    "fig15_displacement_hinf_full_order.png",
+    "fig16_rotation_hinf_full_order.png",
+    "fig17_voltage_hinf_full_order.png",
+    "fig18_free_end_fixed_order.png",
+    "fig19_voltage_fixed_order.png",
+    "free_end_constant.png",
+    "free_end_sinusoidal.png",
+    "free_end_wind.png",
+]
+
+
+class _TableCells(HTMLParser):
+    """Collects the cell texts of ``<table id="comparison">``, row by row."""
+
+    def __init__(self):
+        super().__init__()
+        self.rows: list[list[str]] = []
+        self._inside = False
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "table" and ("id", "comparison") in attrs:
+            self._inside = True
+        elif self._inside and tag == "tr":
+            self.rows.append([])
+        elif self._inside and tag in ("td", "th"):
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._inside = False
+        elif self._inside and tag in ("td", "th") and self._cell is not None:
+            self.rows[-1].append("".join(self._cell))
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "out"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+def test_every_promised_file_exists_and_pngs_are_images(quick_run):
+    names = {p.name for p in quick_run.iterdir()}
+    assert {"comparison.md", "report.html", "results.json"} <= names
+    for figure in EXPECTED_FIGURES:
+        assert figure in names
+        with Image.open(quick_run / figure) as image:
+            image.verify()
+            assert image.format == "PNG"
+    assert not [p for p in quick_run.parent.iterdir() if p.name.startswith(".")]  # no staging left
+
+
+def test_report_table_equals_json(quick_run):
+    results = json.loads((quick_run / "results.json").read_text())
+    rows = results["rows"]
+    assert len(rows) == 9  # three controllers × three loads
+    assert {row["controller"] for row in rows} == {d["controller"] for d in results["designs"]}
+    expected = [[format_cell(row.get(key), fmt) for key, _, fmt in TABLE_COLUMNS] for row in rows]
+    parser = _TableCells()
+    parser.feed((quick_run / "report.html").read_text())
+    header, *body = parser.rows
+    assert header == [h for _, h, _ in TABLE_COLUMNS]
+    assert body == expected
+    markdown = (quick_run / "comparison.md").read_text()
+    for cells in expected:
+        assert "| " + " | ".join(cells) + " |" in markdown
+
+
+def test_designs_are_certified_and_sized_like_the_paper(quick_run):
+    results = json.loads((quick_run / "results.json").read_text())
+    orders = [d["order"] for d in results["designs"]]
+    assert orders == [12, 36, 2]
+    for design in results["designs"]:
+        assert 0 < design["closed_loop_norm"] < float("inf")
+    full = results["designs"][1]
+    assert full["closed_loop_norm"] <= full["gamma"] * (1 + 1e-3)
+    assert all(row["max_voltage_v"] <= 500.0 for row in results["rows"])
+    assert set(results["stage_times_s"]) >= {"beam model and plant", "total"}
+
+
+def test_occupied_output_folder_is_refused_and_untouched(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 2
+    assert "not empty; pass --force" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[beam]\nthickness = -0.01\n", "config: beam.thickness"),
+        ("[beam]\ncolour = 'red'\n", "unknown key 'beam.colour'"),
+        ("[simulation]\ndt = 'small'\n", "'simulation.dt' must be float"),
+    ],
+)
+def test_config_errors_are_reported_and_nothing_is_written(tmp_path, capsys, text, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    out = tmp_path / "out"
+    assert main(["reproduce", "--quick", "--config", str(config), "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_modes_subcommand(capsys):
+    assert main(["modes"]) == 0
+    text = capsys.readouterr().out
+    assert "4 elements" in text and "166.84" in text
