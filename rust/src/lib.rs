@@ -17,10 +17,12 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
+//! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod error;
 pub mod fem;
+pub mod fixed_order;
 
 #[cfg(feature = "python")]
 mod python;
