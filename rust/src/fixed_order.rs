@@ -38,6 +38,7 @@
 //! `K̃ = K (I − D22 K)⁻¹` (done by the Python driver); the kernel rejects it.
 
 use crate::error::{ensure_finite, Error, Result};
+use crate::hinf::{hinf_gradient, hinf_norm, NormOptions};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
 use faer::diag::Diag;
@@ -282,9 +283,9 @@ pub fn chain_gradient(
         let gb2 = g_b.submatrix(n, 0, order, g_b.ncols());
         let gc1 = g_c.submatrix(0, 0, g_c.nrows(), n);
         let gc2 = g_c.submatrix(0, n, g_c.nrows(), order);
-        dd = dd + b2t * (gb1 * d21t) + d12t * (gc1 * c2t + g_d * d21t);
-        dc = dc + d12t * gc2;
-        db = db + gb2 * d21t;
+        dd += b2t * (gb1 * d21t) + d12t * (gc1 * c2t + g_d * d21t);
+        dc += d12t * gc2;
+        db += gb2 * d21t;
     }
     ControllerMatrices { a: g22.to_owned(), b: db, c: dc, d: dd }
 }
@@ -394,16 +395,21 @@ pub struct Evaluation {
     pub peak_frequency: f64,
 }
 
-fn zero_gradient(order: usize, nu: usize, ny: usize) -> Vec<f64> {
-    vec![0.0; (order + nu) * (order + ny)]
-}
-
-/// Phase-1 objective `max(α(A_cl), α(A_K))` and its gradient.
-pub fn stability_objective(plant: &FixedOrderPlant, k: &ControllerMatrices) -> Result<Evaluation> {
+/// Phase-1 objective `max(α(A_cl), α(A_K))` (just `α(A_cl)` when `stable_controller` is
+/// false) and its gradient.
+pub fn stability_objective(
+    plant: &FixedOrderPlant,
+    k: &ControllerMatrices,
+    stable_controller: bool,
+) -> Result<Evaluation> {
     let order = k.order();
     let cl = closed_loop(plant, k)?;
     let sa_cl = spectral_abscissa(cl.a.as_ref())?;
-    let sa_k = spectral_abscissa(k.a.as_ref())?;
+    let sa_k = if stable_controller {
+        spectral_abscissa(k.a.as_ref())?
+    } else {
+        SpectralAbscissa { value: f64::NEG_INFINITY, gradient: Mat::zeros(order, order) }
+    };
     let gradient = if order > 0 && sa_k.value > sa_cl.value {
         ControllerMatrices {
             a: sa_k.gradient,
@@ -414,33 +420,125 @@ pub fn stability_objective(plant: &FixedOrderPlant, k: &ControllerMatrices) -> R
     } else {
         chain_gradient(plant, order, sa_cl.gradient.as_ref(), None)
     };
-    Ok(Evaluation {
-        value: sa_cl.value.max(sa_k.value),
-        gradient: gradient.to_vector(),
-        peak_frequency: f64::NAN,
-    })
+    Ok(Evaluation { value: sa_cl.value.max(sa_k.value), gradient: gradient.to_vector(), peak_frequency: f64::NAN })
 }
 
-/// Evaluates the objective of `phase` at the packed controller `x`.
-pub fn evaluate(plant: &FixedOrderPlant, order: usize, x: &[f64], phase: Phase) -> Result<Evaluation> {
-    let k = ControllerMatrices::from_vector(order, plant.nu(), plant.ny(), x)?;
-    match phase {
-        Phase::Stabilize => stability_objective(plant, &k),
-        Phase::Hinf => Err(Error::input("phase", "not available")),
+/// Options of the performance objective.
+#[derive(Debug, Clone)]
+pub struct HinfOptions {
+    /// Weight `ε ≥ 0` of the controller's own norm.
+    pub eps: f64,
+    /// Relative tolerance of the H∞ norms.
+    pub tol: f64,
+    /// Last peak frequency of the closed loop (warm start), if known.
+    pub warm_frequency: Option<f64>,
+    /// Require a stable controller: `A_K` enters both objectives (phase 2 is `+∞` when `A_K`
+    /// is not stable). Without it only the closed loop must be stable.
+    pub stable_controller: bool,
+    /// Diagonal scalings `(s_u, s_y)` under which `‖K‖∞` is measured: the norm is that of
+    /// `diag(s_u) K diag(s_y)` (the physical controller of a normalised plant). Empty: none.
+    pub controller_scaling: (Vec<f64>, Vec<f64>),
+}
+
+impl Default for HinfOptions {
+    fn default() -> Self {
+        Self {
+            eps: 0.0,
+            tol: 1e-10,
+            warm_frequency: None,
+            stable_controller: true,
+            controller_scaling: (Vec::new(), Vec::new()),
+        }
     }
 }
 
-/// Evaluates the objective at every row of `xs`.
+fn scale_rows(m: &Mat<f64>, s: &[f64]) -> Mat<f64> {
+    if s.is_empty() {
+        return m.clone();
+    }
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| s[i] * m[(i, j)])
+}
+
+fn scale_cols(m: &Mat<f64>, s: &[f64]) -> Mat<f64> {
+    if s.is_empty() {
+        return m.clone();
+    }
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * s[j])
+}
+
+fn controller_norm(k: &ControllerMatrices, opts: &HinfOptions) -> Result<(f64, ControllerMatrices)> {
+    let (su, sy) = (&opts.controller_scaling.0, &opts.controller_scaling.1);
+    let b = scale_cols(&k.b, sy);
+    let c = scale_rows(&k.c, su);
+    let d = scale_cols(&scale_rows(&k.d, su), sy);
+    let nopts = NormOptions { tol: opts.tol, ..NormOptions::default() };
+    let res = hinf_norm(k.a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &nopts)?;
+    if !res.value.is_finite() {
+        return Ok((res.value, k.clone()));
+    }
+    let g = hinf_gradient(k.a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), res.peak_frequency)?;
+    let grad = ControllerMatrices {
+        a: g.a,
+        b: scale_cols(&g.b, sy),
+        c: scale_rows(&g.c, su),
+        d: scale_cols(&scale_rows(&g.d, su), sy),
+    };
+    Ok((res.value, grad))
+}
+
+/// Phase-2 objective `max(‖T_zw‖∞, ε‖K‖∞)` and its gradient (`+∞` when unstable).
+pub fn hinf_objective(plant: &FixedOrderPlant, k: &ControllerMatrices, opts: &HinfOptions) -> Result<Evaluation> {
+    let order = k.order();
+    let (nu, ny) = (plant.nu(), plant.ny());
+    let unstable = Evaluation { value: f64::INFINITY, gradient: vec![0.0; (order + nu) * (order + ny)], peak_frequency: f64::NAN };
+    if opts.stable_controller && order > 0 && spectral_abscissa(k.a.as_ref())?.value >= 0.0 {
+        return Ok(unstable);
+    }
+    let cl = closed_loop(plant, k)?;
+    let nopts = NormOptions { tol: opts.tol, warm_frequency: opts.warm_frequency, ..NormOptions::default() };
+    let res = hinf_norm(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), &nopts)?;
+    if !res.value.is_finite() {
+        return Ok(unstable);
+    }
+    if opts.eps > 0.0 {
+        let (k_norm, k_grad) = controller_norm(k, opts)?;
+        if opts.eps * k_norm > res.value {
+            let gradient = k_grad.to_vector().into_iter().map(|g| opts.eps * g).collect();
+            return Ok(Evaluation { value: opts.eps * k_norm, gradient, peak_frequency: res.peak_frequency });
+        }
+    }
+    let g = hinf_gradient(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), res.peak_frequency)?;
+    let grad = chain_gradient(plant, order, g.a.as_ref(), Some((g.b.as_ref(), g.c.as_ref(), g.d.as_ref())));
+    Ok(Evaluation { value: res.value, gradient: grad.to_vector(), peak_frequency: res.peak_frequency })
+}
+
+/// Evaluates the objective of `phase` at the packed controller `x`.
+pub fn evaluate(
+    plant: &FixedOrderPlant,
+    order: usize,
+    x: &[f64],
+    phase: Phase,
+    opts: &HinfOptions,
+) -> Result<Evaluation> {
+    let k = ControllerMatrices::from_vector(order, plant.nu(), plant.ny(), x)?;
+    match phase {
+        Phase::Stabilize => stability_objective(plant, &k, opts.stable_controller),
+        Phase::Hinf => hinf_objective(plant, &k, opts),
+    }
+}
+
+/// Evaluates the objective at every row of `xs` (all warm-started from `opts.warm_frequency`).
 pub fn evaluate_batch(
     plant: &FixedOrderPlant,
     order: usize,
     xs: MatRef<'_, f64>,
     phase: Phase,
+    opts: &HinfOptions,
 ) -> Result<Vec<Evaluation>> {
     (0..xs.nrows())
         .map(|i| {
             let x: Vec<f64> = (0..xs.ncols()).map(|j| xs[(i, j)]).collect();
-            evaluate(plant, order, &x, phase)
+            evaluate(plant, order, &x, phase, opts)
         })
         .collect()
 }
@@ -567,14 +665,14 @@ mod tests {
             let p = random_plant(&mut rng, 4, 2, 2, 2, 3);
             let nv = p.n_variables(order);
             let x: Vec<f64> = (0..nv).map(|_| 0.5 * rng.normal()).collect();
-            let e = evaluate(&p, order, &x, Phase::Stabilize).unwrap();
+            let e = evaluate(&p, order, &x, Phase::Stabilize, &HinfOptions::default()).unwrap();
             let h = 1e-6;
             for i in 0..nv {
                 let (mut xp, mut xm) = (x.clone(), x.clone());
                 xp[i] += h;
                 xm[i] -= h;
-                let fd = (evaluate(&p, order, &xp, Phase::Stabilize).unwrap().value
-                    - evaluate(&p, order, &xm, Phase::Stabilize).unwrap().value)
+                let fd = (evaluate(&p, order, &xp, Phase::Stabilize, &HinfOptions::default()).unwrap().value
+                    - evaluate(&p, order, &xm, Phase::Stabilize, &HinfOptions::default()).unwrap().value)
                     / (2.0 * h);
                 assert!(
                     (fd - e.gradient[i]).abs() < 1e-5 * (1.0 + fd.abs()),
@@ -583,5 +681,82 @@ mod tests {
                 );
             }
         }
+    }
+
+    fn stable_plant(rng: &mut Rng) -> FixedOrderPlant {
+        let p = random_plant(rng, 4, 2, 2, 2, 3);
+        let shift = spectral_abscissa(p.a.as_ref()).unwrap().value + 1.0;
+        let mut p = p;
+        for i in 0..4 {
+            p.a[(i, i)] -= shift;
+        }
+        p
+    }
+
+    fn check_gradient(p: &FixedOrderPlant, order: usize, x: &[f64], opts: &HinfOptions, tag: &str) {
+        let e = evaluate(p, order, x, Phase::Hinf, opts).unwrap();
+        assert!(e.value.is_finite(), "{tag}: unstable point");
+        let h = 1e-6;
+        for i in 0..x.len() {
+            let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+            xp[i] += h;
+            xm[i] -= h;
+            let fd = (evaluate(p, order, &xp, Phase::Hinf, opts).unwrap().value
+                - evaluate(p, order, &xm, Phase::Hinf, opts).unwrap().value)
+                / (2.0 * h);
+            assert!(
+                (fd - e.gradient[i]).abs() < 1e-4 * (1.0 + fd.abs()),
+                "{tag} var {i}: fd {fd} vs {}",
+                e.gradient[i]
+            );
+        }
+    }
+
+    #[test]
+    fn hinf_objective_gradient_matches_finite_differences() {
+        for seed in 0..12 {
+            let mut rng = Rng(200 + seed);
+            let order = seed as usize % 3;
+            let p = stable_plant(&mut rng);
+            let nv = p.n_variables(order);
+            let mut x: Vec<f64> = (0..nv).map(|_| 0.1 * rng.normal()).collect();
+            for i in 0..order {
+                x[i * order + i] -= 2.0; // stable A_K
+            }
+            if !evaluate(&p, order, &x, Phase::Hinf, &HinfOptions::default()).unwrap().value.is_finite() {
+                continue;
+            }
+            check_gradient(&p, order, &x, &HinfOptions::default(), &format!("seed {seed}"));
+        }
+    }
+
+    #[test]
+    fn controller_norm_term_and_its_gradient() {
+        let mut rng = Rng(300);
+        let p = stable_plant(&mut rng);
+        let order = 1;
+        let nv = p.n_variables(order);
+        let mut x: Vec<f64> = (0..nv).map(|_| 0.1 * rng.normal()).collect();
+        x[0] = -1.5;
+        let opts = HinfOptions { eps: 1e3, controller_scaling: (vec![2.0, 0.5], vec![1.0, 3.0, 0.2]), ..Default::default() };
+        let e = evaluate(&p, order, &x, Phase::Hinf, &opts).unwrap();
+        let k = ControllerMatrices::from_vector(order, 2, 3, &x).unwrap();
+        let b = scale_cols(&k.b, &opts.controller_scaling.1);
+        let c = scale_rows(&k.c, &opts.controller_scaling.0);
+        let d = scale_cols(&scale_rows(&k.d, &opts.controller_scaling.0), &opts.controller_scaling.1);
+        let kn = hinf_norm(k.a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &NormOptions::default()).unwrap().value;
+        assert!((e.value - 1e3 * kn).abs() < 1e-8 * e.value);
+        check_gradient(&p, order, &x, &opts, "eps");
+    }
+
+    #[test]
+    fn unstable_points_are_infinite() {
+        let mut rng = Rng(400);
+        let p = stable_plant(&mut rng);
+        let x = vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let e = evaluate(&p, 1, &x, Phase::Hinf, &HinfOptions::default()).unwrap();
+        assert!(e.value.is_infinite());
+        let s = evaluate(&p, 1, &x, Phase::Stabilize, &HinfOptions::default()).unwrap();
+        assert!((s.value - 1.0).abs() < 1e-12);
     }
 }

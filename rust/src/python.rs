@@ -5,6 +5,7 @@
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
 mod fem;
+mod fixed_order;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -33,6 +34,8 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+    #[pymodule_export]
+    use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
     #[pymodule_export]
     use super::fem::solve_stiffness;
 }

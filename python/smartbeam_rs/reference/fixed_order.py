@@ -80,7 +80,10 @@ def hinf_norm(A, B, C, D, tol: float = 1e-10) -> tuple[float, float]:
         lo, peak = d_norm, np.inf
     lo = max(lo, 1e-300)
     hi = 2.0 * lo
-    while _has_imaginary_eigenvalues(A, B, C, D, hi):
+    while True:
+        crossing = _has_imaginary_eigenvalues(A, B, C, D, hi)
+        if crossing is None or crossing.size == 0:
+            break
         hi *= 2.0
     frequencies = None
     while hi - lo > tol * lo:
@@ -122,9 +125,14 @@ def _has_imaginary_eigenvalues(A, B, C, D, gamma):
         ]
     )
     lam = np.linalg.eigvals(H)
-    scale = max(1.0, np.max(np.abs(lam)))
-    imag = lam[np.abs(lam.real) < 1e-8 * scale]
-    return np.abs(imag.imag)
+    # Loose test (eigenvalues of a badly scaled H carry errors ~ eps·‖H‖), then confirm:
+    # σ_max(G(jω)) ≥ γ at a candidate or between two of them iff level γ is crossed.
+    loose = 1e-6 * (1.0 + np.abs(lam)) + 1e-13 * np.linalg.norm(H)
+    candidates = np.unique(np.abs(lam[np.abs(lam.real) < loose].imag))
+    points = np.concatenate([candidates, 0.5 * (candidates[1:] + candidates[:-1])])
+    if any(_sigma(A, B, C, D, w) >= gamma for w in points):
+        return candidates
+    return np.zeros(0)
 
 
 def hinf_gradient(A, B, C, D, omega):
@@ -159,7 +167,8 @@ class Objective:
         Weight of ``‖K‖∞`` in phase 2.
     """
 
-    def __init__(self, A, B1, B2, C1, C2, D11, D12, D21, D22, order, eps=0.0):
+    def __init__(self, A, B1, B2, C1, C2, D11, D12, D21, D22, order, eps=0.0,
+                 stable_controller=True, controller_scaling=None):
         if np.any(np.asarray(D22) != 0):
             raise ValueError("D22: must be zero")
         self.plant = {
@@ -169,8 +178,11 @@ class Objective:
             "D21": np.asarray(D21, float),
         }
         self.order, self.eps = int(order), float(eps)
+        self.stable_controller = bool(stable_controller)
         self.nu, self.ny = self.plant["B2"].shape[1], self.plant["C2"].shape[0]
         self.n_variables = (self.order + self.nu) * (self.order + self.ny)
+        su, sy = controller_scaling if controller_scaling else (np.ones(self.nu), np.ones(self.ny))
+        self.su, self.sy = np.asarray(su, float), np.asarray(sy, float)
 
     def _chain(self, grads):
         """Gradient w.r.t. x of ``Σ ⟨G_M, M(x)⟩`` for the closed-loop maps (they are affine in x)."""
@@ -194,7 +206,7 @@ class Objective:
         AK, BK, CK, DK = unpack(x, self.order, self.nu, self.ny)
         Acl, Bcl, Ccl, Dcl = closed_loop(self.plant, AK, BK, CK, DK)
         a_cl, g_cl = spectral_abscissa(Acl)
-        a_k, g_k = spectral_abscissa(AK)
+        a_k, g_k = spectral_abscissa(AK) if self.stable_controller else (-np.inf, None)
         if phase == "stabilize":
             if self.order > 0 and a_k > a_cl:
                 grad = np.concatenate([g_k.ravel(), np.zeros(self.n_variables - g_k.size)])
@@ -204,10 +216,13 @@ class Objective:
             return np.inf, np.zeros(self.n_variables), np.nan
         value, peak = hinf_norm(Acl, Bcl, Ccl, Dcl)
         if self.eps > 0:
-            k_norm, k_peak = hinf_norm(AK, BK, CK, DK)
+            su, sy = self.su[:, None], self.sy[None, :]
+            Ks = (AK, BK * sy, su * CK, su * DK * sy)
+            k_norm, k_peak = hinf_norm(*Ks)
             if self.eps * k_norm > value:
-                gA, gB, gC, gD = hinf_gradient(AK, BK, CK, DK, k_peak)
-                grad = self.eps * np.concatenate([g.ravel() for g in (gA, gB, gC, gD)])
+                gA, gB, gC, gD = hinf_gradient(*Ks, k_peak)
+                grads = (gA, gB * sy, su * gC, su * gD * sy)
+                grad = self.eps * np.concatenate([g.ravel() for g in grads])
                 return self.eps * k_norm, grad, peak
         grads = hinf_gradient(Acl, Bcl, Ccl, Dcl, peak)
         return value, self._chain(list(grads)), peak

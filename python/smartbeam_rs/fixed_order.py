@@ -1,0 +1,734 @@
+r"""Fixed-order H∞ synthesis in the style of HIFOO (paper §7.2–7.3).
+
+The variables are the entries of an order-:math:`k` controller
+:math:`\dot x_K = A_K x_K + B_K y,\ u = C_K x_K + D_K y` — :math:`(k + n_u)(k + n_y)` numbers;
+:math:`k = 0` is static output feedback. Two nonsmooth, nonconvex objectives are minimised in
+turn (Burke, Henrion, Lewis, Overton 2006):
+
+1. stabilisation, :math:`f_1 = \max(\alpha(A_{cl}), \alpha(A_K))` (spectral abscissae), until
+   it is below a small negative margin;
+2. performance, :math:`f_2 = \max(\|T_{zw}\|_\infty, \varepsilon \|K\|_\infty)`, :math:`+\infty`
+   while :math:`A_{cl}` or :math:`A_K` is unstable.
+
+Both are minimised by BFGS with the weak Wolfe line search of Lewis & Overton (2013)
+(:math:`c_1 = 0`, :math:`c_2 = 1/2`, bracketing and bisection, infinite values treated as
+failures of the sufficient-decrease test), from several starts; the best point is then polished
+by gradient sampling (Burke, Lewis, Overton 2005), whose stopping test is HIFOO's optimality
+measure: the norm of the smallest vector in the convex hull of the gradients sampled within
+``evaldist`` of the point, at most ``normtol``.
+
+The objective and its gradient come from the Rust kernel ``smartbeam_rs._core.FixedOrderObjective``
+(closed-loop assembly, eigenvectors of the active eigenvalue, H∞ norm with the gradient at its
+peak frequency, warm-started from the last peak).
+
+**Scaling decides success.** Structural plants are badly scaled: in SI units the useful gains of
+the beam are ~1e7 V/m, where O(1) random starts make no progress at all. Before optimising, the
+plant is brought to a normalised form that leaves the closed-loop norm unchanged — the states
+balanced (a diagonal similarity), time rescaled by the plant's characteristic frequency
+:math:`\omega_0` (:math:`\tilde A = T^{-1} A T / \omega_0`, an H∞ norm is invariant under
+:math:`s \to s/\omega_0`), the controls and measurements scaled by diagonal :math:`S_u, S_y`
+chosen so that the low-frequency gains :math:`|G_{yu}(s)|` seen by the controller are O(1) —
+so that good controller entries are O(1). The controller found is mapped back,
+:math:`A_K = \omega_0 \tilde A_K,\ B_K = \omega_0 \tilde B_K S_y,\ C_K = S_u \tilde C_K,\
+D_K = S_u \tilde D_K S_y`. A plant with :math:`D_{22} \ne 0` is first reduced to
+:math:`D_{22} = 0` by the loop transformation :math:`\tilde K = (I - K D_{22})^{-1} K`.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import wait as wait_futures
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.linalg
+
+from ._validate import integer, positive_number
+from .controller import Controller, as_controller
+from .errors import InputError
+from .plant import GeneralizedPlant
+
+#: Optimality tolerance on the min-norm element of the sampled gradients (HIFOO's normtol).
+NORMTOL = 1e-3
+#: Sampling radius of the optimality measure (HIFOO's evaldist).
+EVALDIST = 1e-3
+#: Weak Wolfe constants (Lewis–Overton): sufficient decrease and curvature.
+WOLFE_C1, WOLFE_C2 = 0.0, 0.5
+#: Iteration limits of BFGS (per phase and start) and of gradient sampling.
+BFGS_MAXIT, GS_MAXIT = 1000, 100
+BFGS_NORMTOL = 1e-6
+#: Phase 1 ends when the spectral abscissa (in normalised time) is below ``-STABILITY_MARGIN``.
+STABILITY_MARGIN = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class HinfDesign:
+    """Placeholder until :mod:`smartbeam_rs.hinf` lands (same fields)."""
+
+    controller: control.StateSpace
+    gamma: float
+    closed_loop_norm: float
+    order: int
+    history: tuple = ()
+    design_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+
+class _Stopped(Exception):
+    """The time budget ran out or the user interrupted the search."""
+
+
+class _Budget:
+    """Shared deadline and stop flag of one :func:`hifoo` call."""
+
+    def __init__(self, max_time: float | None):
+        self.start = time.perf_counter()
+        self.deadline = np.inf if max_time is None else self.start + max_time
+        self.stop = threading.Event()
+        self.reason = ""
+
+    def check(self) -> None:
+        if self.stop.is_set():
+            raise _Stopped
+        if time.perf_counter() > self.deadline:
+            self.reason = self.reason or "max_time"
+            self.stop.set()
+            raise _Stopped
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+
+class _Function:
+    """One phase's objective ``x ↦ (f, ∇f)``: warm peak frequency, counter, best point."""
+
+    def __init__(self, backend, phase: str, budget: _Budget):
+        self.backend, self.phase, self.budget = backend, phase, budget
+        self.warm = None
+        self.evaluations = 0
+        self.best = (np.inf, None, None)
+
+    def _note(self, f, x, g, peak):
+        if np.isfinite(peak):
+            self.warm = float(peak)
+        if f < self.best[0]:
+            self.best = (f, x.copy(), g.copy())
+
+    def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self.budget.check()
+        f, g, peak = self.backend.evaluate(x, self.phase, self.warm)
+        self.evaluations += 1
+        self._note(f, x, g, peak)
+        return f, g
+
+    def batch(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.budget.check()
+        fs, gs, peaks = self.backend.evaluate_batch(xs, self.phase, self.warm)
+        self.evaluations += xs.shape[0]
+        for f, x, g, peak in zip(fs, xs, gs, peaks, strict=True):
+            self._note(f, x, g, peak)
+        return fs, gs
+
+
+def min_norm_element(G: np.ndarray) -> np.ndarray:
+    """Smallest-norm vector of the convex hull of the rows of ``G`` (Wolfe's algorithm).
+
+    Parameters
+    ----------
+    G : ndarray, shape (m, n)
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        :math:`\\arg\\min \\{\\|G^T\\lambda\\| : \\lambda \\ge 0, \\sum\\lambda = 1\\}`.
+    """
+    G = np.asarray(G, dtype=float)
+    m = G.shape[0]
+    Q = G @ G.T
+    scale = max(1.0, float(np.max(np.diag(Q))))
+    tol = 1e-12 * scale
+    S = [int(np.argmin(np.diag(Q)))]
+    lam = np.ones(1)
+    for _ in range(5 * m + 20):
+        x = lam @ G[S]
+        proj = G @ x
+        j = int(np.argmin(proj))
+        if proj[j] >= x @ x - tol or j in S:
+            break
+        S.append(j)
+        lam = np.append(lam, 0.0)
+        for _ in range(len(S) + 1):
+            k = len(S)
+            kkt = np.zeros((k + 1, k + 1))
+            kkt[:k, :k] = Q[np.ix_(S, S)]
+            kkt[:k, k] = kkt[k, :k] = 1.0
+            rhs = np.zeros(k + 1)
+            rhs[k] = 1.0
+            mu = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:k]
+            if np.all(mu > 1e-14):
+                lam = mu
+                break
+            mask = mu <= 1e-14
+            ratio = lam[mask] / np.maximum(lam[mask] - mu[mask], 1e-300)
+            theta = min(1.0, float(np.min(ratio)))
+            lam = lam + theta * (mu - lam)
+            keep = lam > 1e-14
+            S = [s for s, kp in zip(S, keep, strict=True) if kp]
+            lam = lam[keep] / np.sum(lam[keep])
+    return lam @ G[S]
+
+
+def _weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
+    """Weak Wolfe line search for nonsmooth functions (Lewis & Overton, 2013).
+
+    Finds ``t`` with ``f(x0 + t d) < f0 + c1 t g0ᵀd`` and ``g(x0 + t d)ᵀd ≥ c2 g0ᵀd`` by
+    doubling until bracketed, then bisection; ``inf`` values fail the first test.
+    Returns ``(t, x, f, g, status)``: 0 both conditions hold, 1 only sufficient decrease
+    (the last such point), 2 no decrease found.
+    """
+    alpha, beta, t = 0.0, np.inf, 1.0
+    g0d = float(g0 @ d)
+    best = None
+    n_bisect = n_expand = 0
+    while True:
+        x = x0 + t * d
+        f, g = fun(x)
+        if not np.isfinite(f) or f >= f0 + c1 * t * g0d:
+            beta = t
+        else:
+            best = (t, x, f, g)
+            if g @ d < c2 * g0d:
+                alpha = t
+            else:
+                return t, x, f, g, 0
+        if beta < np.inf:
+            if n_bisect >= max_bisect:
+                break
+            t = 0.5 * (alpha + beta)
+            n_bisect += 1
+        else:
+            if n_expand >= max_expand:
+                break
+            t = 2.0 * alpha
+            n_expand += 1
+    if best is not None:
+        return (*best, 1)
+    return 0.0, x0, f0, g0, 2
+
+
+@dataclass
+class _Result:
+    """Where one optimisation run ended."""
+
+    x: np.ndarray
+    f: float
+    g: np.ndarray
+    measure: float
+    reason: str
+    iterations: int
+    history: list
+
+
+def _bfgs(fun, x, f, g, *, maxit, target=-np.inf, normtol=NORMTOL, evaldist=EVALDIST,
+          tick=None):
+    """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test.
+
+    Stops when ``f < target``, when the min-norm element of the gradients at the recent
+    iterates within ``evaldist`` of ``x`` has norm ≤ ``normtol·|f|`` (relative, so that
+    objectives whose infimum is 0 are still driven down), when the line search finds no
+    decrease, or after ``maxit`` iterations.
+    """
+    n = x.size
+    H = np.eye(n)
+    ngrad = max(1, min(100, 2 * n, n + 10))
+    bundle_x, bundle_g = [x], [g]
+    measure = float(np.linalg.norm(g))
+    history = [f]
+    reason = "maxit"
+    it = 0
+    for it in range(1, maxit + 1):
+        if f < target:
+            reason = "target"
+            break
+        if measure <= BFGS_NORMTOL * abs(f):
+            reason = "converged"
+            break
+        p = -H @ g
+        if not g @ p < 0:
+            H = np.eye(n)
+            p = -g
+        _, xn, fn, gn, status = _weak_wolfe(fun, x, f, g, p)
+        if status == 2:
+            reason = "linesearch"
+            break
+        s, y = xn - x, gn - g
+        x, f, g = xn, fn, gn
+        history.append(f)
+        sty = float(s @ y)
+        if sty > 0:
+            if it == 1:
+                H = (sty / float(y @ y)) * np.eye(n)
+            rho = 1.0 / sty
+            Hy = H @ y
+            H = H - rho * (np.outer(s, Hy) + np.outer(Hy, s)) + (
+                rho * rho * float(y @ Hy) + rho
+            ) * np.outer(s, s)
+        bundle_x.append(x)
+        bundle_g.append(g)
+        near = [
+            i for i in range(len(bundle_x))
+            if np.linalg.norm(bundle_x[i] - x) <= evaldist
+        ][-ngrad:]
+        bundle_x = [bundle_x[i] for i in near]
+        bundle_g = [bundle_g[i] for i in near]
+        measure = float(np.linalg.norm(min_norm_element(np.array(bundle_g))))
+        if tick is not None:
+            tick(it / maxit)
+    return _Result(x, f, g, measure, reason, it, history)
+
+
+def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
+                       maxit=GS_MAXIT):
+    """Gradient sampling (Burke, Lewis, Overton 2005) with a fixed sampling radius.
+
+    Each iteration samples ``2n`` points uniformly in the ball of ``radius`` around ``x``,
+    takes the min-norm element ``d`` of the convex hull of their gradients and ``∇f(x)``;
+    stops when ``‖d‖ ≤ normtol`` (the optimality measure), else backtracks along ``−d``.
+    """
+    n = x.size
+    m = 2 * n
+    history = [f]
+    measure = float(np.linalg.norm(g))
+    reason = "maxit"
+    it = 0
+    for it in range(1, maxit + 1):
+        u = rng.standard_normal((m, n))
+        u *= (rng.uniform(size=(m, 1)) ** (1.0 / n)) / np.linalg.norm(u, axis=1, keepdims=True)
+        fs, gs = fun.batch(x + radius * u)
+        finite = np.isfinite(fs)
+        d = min_norm_element(np.vstack([g[None, :], gs[finite]]))
+        measure = float(np.linalg.norm(d))
+        if measure <= normtol:
+            reason = "converged"
+            break
+        t = 1.0
+        for _ in range(40):
+            fn, gn = fun(x - t * d)
+            if fn < f - 1e-8 * t * measure**2:
+                break
+            t *= 0.5
+        else:
+            reason = "linesearch"
+            break
+        x, f, g = x - t * d, fn, gn
+        history.append(f)
+    return _Result(x, f, g, measure, reason, it, history)
+
+
+@dataclass(frozen=True, eq=False)
+class _Normalisation:
+    """The normalised plant (``D22 = 0``) and the map back to physical controllers."""
+
+    plant: GeneralizedPlant
+    state_scale: np.ndarray
+    omega0: float
+    su: np.ndarray
+    sy: np.ndarray
+    d22: np.ndarray
+    reference_gain: np.ndarray
+
+    @classmethod
+    def of(cls, P: GeneralizedPlant) -> _Normalisation:
+        A = P.A
+        _, (t, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+        Ab = A * t[None, :] / t[:, None]
+        lam = np.linalg.eigvals(Ab)
+        mags = np.abs(lam)
+        nonzero = mags[mags > 1e-9 * max(1.0, float(np.max(mags)))]
+        omega0 = float(np.exp(np.mean(np.log(nonzero)))) if nonzero.size else 1.0
+        A_n = Ab / omega0
+        B1 = P.B1 / t[:, None] / omega0
+        B2 = P.B2 / t[:, None] / omega0
+        C1 = P.C1 * t[None, :]
+        C2 = P.C2 * t[None, :]
+        # Low-frequency gains |G_yu(s)| at real s = |λ| (above any unstable pole).
+        alpha = max(0.0, float(np.max(lam.real)) / omega0)
+        points = np.unique(nonzero / omega0)
+        points = points[points > 2 * alpha]
+        if points.size == 0:
+            points = np.array([1.0 + 2 * alpha])
+        n = A_n.shape[0]
+        gains = [C2 @ np.linalg.solve(s * np.eye(n) - A_n, B2) for s in points]
+        M = np.max(np.abs(np.array(gains)), axis=0)
+        col = np.max(M, axis=0)
+        su = np.where(col > 0, 1.0 / np.sqrt(np.where(col > 0, col, 1.0)), 1.0)
+        row = np.max(M * su[None, :], axis=1)
+        sy = np.where(row > 0, 1.0 / np.where(row > 0, row, 1.0), 1.0)
+        plant = GeneralizedPlant.from_matrices(
+            A_n, B1, B2 * su[None, :], C1, sy[:, None] * C2,
+            P.D11, P.D12 * su[None, :], sy[:, None] * P.D21,
+        )
+        reference = sy[:, None] * gains[0] * su[None, :]
+        return cls(plant, t, omega0, su, sy, P.D22, reference)
+
+    def to_physical(self, x: np.ndarray, order: int) -> Controller:
+        nu, ny = self.su.size, self.sy.size
+        Ak, Bk, Ck, Dk = _unpack(x, order, nu, ny)
+        K = Controller(
+            self.omega0 * Ak,
+            self.omega0 * Bk * self.sy[None, :],
+            self.su[:, None] * Ck,
+            self.su[:, None] * Dk * self.sy[None, :],
+            name=f"hifoo order {order}",
+        )
+        return _feedback(K, -self.d22) if np.any(self.d22) else K
+
+    def to_normalised(self, K: Controller) -> np.ndarray:
+        if np.any(self.d22):
+            K = _feedback(K, self.d22)
+        parts = (
+            K.A / self.omega0,
+            K.B / self.sy[None, :] / self.omega0,
+            K.C / self.su[:, None],
+            K.D / self.su[:, None] / self.sy[None, :],
+        )
+        return np.concatenate([p.ravel() for p in parts])
+
+
+def _unpack(x, order, nu, ny):
+    sizes = ((order, order), (order, ny), (nu, order), (nu, ny))
+    out, offset = [], 0
+    for r, c in sizes:
+        out.append(np.asarray(x[offset:offset + r * c]).reshape(r, c))
+        offset += r * c
+    return out
+
+
+def _feedback(K: Controller, F: np.ndarray) -> Controller:
+    """The controller ``v ↦ u`` of ``u = K(v + F u)``.
+
+    With ``F = D22`` it maps a controller of the plant to one of the plant with ``D22 = 0``;
+    ``F = −D22`` maps back.
+    """
+    loop = np.eye(K.n_outputs) - K.D @ F
+    if np.linalg.cond(loop) > 1e12:
+        raise InputError("P: the loop transformation for D22 ≠ 0 is ill-posed for this controller")
+    R = np.linalg.inv(loop)
+    A = K.A + K.B @ F @ R @ K.C
+    B = K.B @ (np.eye(K.n_inputs) + F @ R @ K.D)
+    return Controller(A, B, R @ K.C, R @ K.D, name=K.name)
+
+
+@dataclass
+class _Outcome:
+    """The end of one start: its best point, in normalised coordinates."""
+
+    label: str
+    stable: bool
+    x: np.ndarray
+    value: float
+    g: np.ndarray | None
+    measure: float
+    reason: str
+    evaluations: int
+    history: dict
+
+
+def _run_start(label, backend, x0, budget, tick) -> _Outcome:
+    """Phase 1 (stabilise) then phase 2 (minimise the H∞ norm) by BFGS from ``x0``."""
+    stab = _Function(backend, "stabilize", budget)
+    perf = _Function(backend, "hinf", budget)
+    history = {"stabilize": [], "hinf": []}
+
+    def count():
+        return stab.evaluations + perf.evaluations
+
+    try:
+        f, g = stab(x0)
+        x = x0
+        history["stabilize"] = [f]
+        if f >= -STABILITY_MARGIN:
+            r = _bfgs(stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN, normtol=0.0)
+            history["stabilize"] = r.history
+            x, f = r.x, r.f
+            if f >= -STABILITY_MARGIN:
+                return _Outcome(label, False, x, f, None, np.nan, "not stabilised", count(), history)
+        f, g = perf(x)
+        r = _bfgs(perf, x, f, g, maxit=BFGS_MAXIT, tick=tick)
+        history["hinf"] = r.history
+        return _Outcome(label, True, r.x, r.f, r.g, r.measure, r.reason, count(), history)
+    except _Stopped:
+        reason = budget.reason or "stopped"
+        if perf.best[1] is not None and np.isfinite(perf.best[0]):
+            f, x, g = perf.best
+            return _Outcome(label, True, x, f, g, np.nan, reason, count(), history)
+        f, x, _ = stab.best
+        x = x0 if x is None else x
+        return _Outcome(label, False, x, f, None, np.nan, reason, count(), history)
+
+
+def _embed(D: np.ndarray, order: int, rng: np.random.Generator) -> np.ndarray:
+    """A start of order ``order`` around the static gain ``D``: stable A_K = −I, small B_K, C_K."""
+    nu, ny = D.shape
+    parts = (
+        -np.eye(order),
+        0.1 * rng.standard_normal((order, ny)),
+        0.1 * rng.standard_normal((nu, order)),
+        D,
+    )
+    return np.concatenate([p.ravel() for p in parts])
+
+
+def _static_start(norm: _Normalisation, order: int, backend, rng, budget) -> np.ndarray:
+    """The best of scaled static gains ``t·D₀``, ``D₀ = −G_yu(s₀)⁺`` (normalised), ``t`` on a grid."""
+    D0 = -np.linalg.pinv(norm.reference_gain)
+    D0 /= max(float(np.max(np.abs(D0))), 1e-300)
+    tail = _embed(np.zeros_like(D0), order, rng)[: -D0.size]
+    best_key, best_x = None, None
+    for t in np.concatenate([np.logspace(-2, 2, 9), -np.logspace(-2, 2, 9)]):
+        budget.check()
+        x = np.concatenate([tail, (t * D0).ravel()])
+        alpha, _, _ = backend.evaluate(x, "stabilize", None)
+        if alpha < -STABILITY_MARGIN:
+            value, _, _ = backend.evaluate(x, "hinf", None)
+            key = (0, value)
+        else:
+            key = (1, alpha)
+        if best_key is None or key < best_key:
+            best_key, best_x = key, x
+    return best_x
+
+
+def _progress_callback(progress, order):
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        from .progress import Progress
+
+        return Progress(f"hifoo order {order}", sys.stderr)
+    if not callable(progress):
+        raise InputError(f"progress: must be None, True or a callable(done, total), got {progress!r}")
+    return progress
+
+
+def hifoo(
+    P: GeneralizedPlant,
+    order: int = 2,
+    seed: int = 0,
+    starts: int = 3,
+    init=None,
+    eps: float = 0.0,
+    max_time: float | None = None,
+    progress=None,
+    stable_controller: bool = True,
+):
+    r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO).
+
+    Minimises :math:`\max(\|F_l(P, K)\|_\infty, \varepsilon\|K\|_\infty)` over the controllers
+    :math:`K` of the given order, :math:`u = C_K x_K + D_K y`,
+    :math:`\dot x_K = A_K x_K + B_K y`, requiring the closed loop and :math:`A_K` stable.
+    Works on any plant, including those where Riccati synthesis cannot run
+    (:math:`D_{12}` or :math:`D_{21}` rank deficient).
+
+    Starts: ``starts`` seeded random controllers, the best of a sweep of scaled static gains
+    (embedded with a stable :math:`A_K`), ``init`` if given, and the balanced truncation of the
+    full-order H∞ controller when :func:`smartbeam_rs.hinfsyn` applies. Each start runs BFGS
+    on the stabilisation objective, then on the H∞ objective (in parallel threads); the best
+    end point is polished by gradient sampling. The plant is normalised first (see the
+    module notes) so that good controller entries are O(1).
+
+    Parameters
+    ----------
+    P : GeneralizedPlant
+    order : int
+        Controller order :math:`k \ge 0` (0: static output feedback).
+    seed : int
+        Seed of the random starts and of gradient sampling; a fixed seed gives the same
+        controller (unless ``max_time`` cuts the search).
+    starts : int
+        Number of random starts (HIFOO's default 3).
+    init : Controller, control.StateSpace, (A, B, C, D) or gain matrix, optional
+        An additional start of the same order.
+    eps : float
+        Weight of the controller's own norm, :math:`\varepsilon \ge 0`.
+    max_time : float, optional
+        Wall-clock budget in seconds; when it runs out the best controller found so far
+        is returned (``info["stopped"]`` says so). Ctrl-C does the same.
+    progress : None, True or callable(done, total)
+        ``True`` draws a progress bar on standard error; a callable is called with the
+        number of finished runs (fractional) and the total.
+    stable_controller : bool
+        Require :math:`A_K` stable (the default). ``False`` constrains only the closed loop,
+        which is what HIFOO 3.5 does by default (its COMPleib results need unstable
+        controllers, e.g. HE1 at orders 1–2).
+
+    Returns
+    -------
+    HinfDesign
+        ``controller`` (``control.StateSpace``), ``gamma`` (the objective reached),
+        ``closed_loop_norm`` (recomputed independently on ``lft(P, K)``), ``order``,
+        ``history`` (``(value, stable)`` per iterate of the best start: spectral abscissa
+        while unstable, then H∞ norm) and ``info``: ``optimality`` (the min-norm element of
+        the sampled gradients), ``evaluations``, ``stable``, ``start`` (which start won),
+        ``starts`` (value reached by each), ``phase_history``, ``stopped``, ``message``.
+
+    Raises
+    ------
+    InputError
+        ``P`` is not a GeneralizedPlant, ``order < 0``, bad ``starts``/``eps``/``max_time``,
+        or ``init`` of the wrong size.
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> design = sb.hifoo(P, order=2, seed=0)  # doctest: +SKIP
+    >>> design.closed_loop_norm  # doctest: +SKIP
+    """
+    if not isinstance(P, GeneralizedPlant):
+        raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
+    order = integer("order", order, minimum=0)
+    seed = integer("seed", seed, minimum=0)
+    starts = integer("starts", starts, minimum=0)
+    eps = positive_number("eps", eps, allow_zero=True)
+    if max_time is not None:
+        max_time = positive_number("max_time", max_time)
+    report = _progress_callback(progress, order)
+    budget = _Budget(max_time)
+    norm = _Normalisation.of(P)
+    if not isinstance(stable_controller, bool):
+        raise InputError(f"stable_controller: must be a bool, got {stable_controller!r}")
+    backend = _backend(norm, order, eps, stable_controller)
+    rng = np.random.default_rng(seed)
+    nv = (order + P.nu) * (order + P.ny)
+
+    candidates: list[tuple[str, np.ndarray]] = []
+    if init is not None:
+        K0 = as_controller(init, "init")
+        if (K0.order, K0.n_outputs, K0.n_inputs) != (order, P.nu, P.ny):
+            raise InputError(
+                f"init: expected an order-{order} controller mapping {P.ny} measurements to "
+                f"{P.nu} inputs, got order {K0.order}, {K0.n_inputs} → {K0.n_outputs}"
+            )
+        candidates.append(("init", norm.to_normalised(K0)))
+    try:
+        candidates.append(("static gain", _static_start(norm, order, backend, rng, budget)))
+    except _Stopped:
+        pass
+    candidates += [(f"random {i}", rng.standard_normal(nv)) for i in range(starts)]
+    gs_rng = np.random.default_rng([seed, 1])
+
+    total = len(candidates) + 1
+    done = [0.0] * len(candidates)
+
+    def ticker(i):
+        if report is None:
+            return None
+
+        def tick(fraction):
+            done[i] = fraction
+            report(sum(done), total)
+
+        return tick
+
+    outcomes = _run_starts(candidates, backend, budget, ticker)
+    stable = [o for o in outcomes if o.stable]
+    measure = np.nan
+    evaluations = sum(o.evaluations for o in outcomes)
+    if stable:
+        best = min(stable, key=lambda o: o.value)
+        x, value, measure = best.x, best.value, best.measure
+        gs_history: list = []
+        if not budget.stop.is_set():
+            fun = _Function(backend, "hinf", budget)
+            try:
+                f, g = fun(x)
+                r = _gradient_sampling(fun, x, f, g, rng=gs_rng)
+                x, value, measure, gs_history = r.x, r.f, r.measure, r.history
+            except (_Stopped, KeyboardInterrupt):
+                budget.reason = budget.reason or "interrupted"
+                f, xb, _ = fun.best
+                if xb is not None and f <= value:
+                    x, value = xb, f
+            evaluations += fun.evaluations
+        best.history["gradient_sampling"] = gs_history
+    else:
+        best = min(outcomes, key=lambda o: o.value)
+        x, value = best.x, np.inf
+        best.history["gradient_sampling"] = []
+    if report is not None:
+        report(total, total)
+    K = norm.to_physical(x, order)
+    closed = _certified_norm(P, K) if stable else np.inf
+    ok = bool(stable) and np.isfinite(closed)
+    message = (
+        f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}"
+        if ok
+        else f"no stabilising order-{order} controller found (best spectral abscissa "
+        f"{best.value:.3g} in normalised time)"
+    )
+    history = tuple((float(v), False) for v in best.history["stabilize"]) + tuple(
+        (float(v), True) for v in best.history["hinf"] + best.history["gradient_sampling"]
+    )
+    info = {
+        "optimality": measure,
+        "evaluations": evaluations,
+        "stable": ok,
+        "start": best.label,
+        "starts": {o.label: (o.value if o.stable else np.inf) for o in outcomes},
+        "phase_history": best.history,
+        "stopped": budget.reason,
+        "message": message,
+        "normalisation": {"omega0": norm.omega0, "su": norm.su, "sy": norm.sy},
+    }
+    return HinfDesign(
+        controller=K.to_control(),
+        gamma=float(value),
+        closed_loop_norm=float(closed),
+        order=order,
+        history=history,
+        design_time=budget.elapsed(),
+        info=info,
+    )
+
+
+def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
+    """Runs every start, in parallel threads (the Rust objective releases the GIL)."""
+    import os
+
+    workers = max(1, min(os.cpu_count() or 1, len(candidates)))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [
+            pool.submit(_run_start, label, backend, x0, budget, ticker(i))
+            for i, (label, x0) in enumerate(candidates)
+        ]
+        pending = set(futures)
+        while pending:
+            try:
+                _, pending = wait_futures(pending, timeout=0.1)
+            except KeyboardInterrupt:
+                budget.reason = "interrupted"
+                budget.stop.set()
+        return [f.result() for f in futures]
+
+
+def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bool):
+    """The Rust objective of the normalised plant."""
+    from ._core import FixedOrderObjective
+
+    p = norm.plant
+    return FixedOrderObjective(
+        p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21, p.D22,
+        order=order, eps=eps, stable_controller=stable_controller, controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
+    )
+
+
+def _certified_norm(P: GeneralizedPlant, K: Controller) -> float:
+    """``‖F_l(P, K)‖∞`` recomputed on the physical plant, independently of the optimiser."""
+    from .plant import lft_matrices
+    from .reference.fixed_order import hinf_norm
+
+    return hinf_norm(*lft_matrices(P, K))[0]
