@@ -11,23 +11,54 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
+from .lqr import (
+    LQRDesign,
+    Observer,
+    bryson_weights,
+    default_observer_poles,
+    kalman_observer,
+    lqr_design,
+    observer_controller,
+    paper_noise_intensities,
+    reduced_order_observer,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
     "DENSE_LIMIT",
     "Beam",
+    "ClosedLoopMaps",
     "Controller",
+    "DiagonalWeight",
     "FEModel",
     "GeneralizedPlant",
+    "HinfDesign",
     "InputError",
+    "LQRDesign",
     "ModalDamping",
     "NumericalError",
+    "Observer",
     "Plant",
     "RayleighDamping",
+    "Weights",
     "as_controller",
+    "bryson_weights",
+    "closed_loop_maps",
+    "default_observer_poles",
+    "generalized_plant",
+    "hankel_singular_values",
+    "hinfsyn",
+    "kalman_observer",
     "lft",
     "lft_matrices",
+    "lqr_design",
+    "observer_controller",
+    "paper_noise_intensities",
     "plant_from_fe",
+    "reduce",
+    "reduced_order_observer",
 ]
 
 __version__ = "0.1.0"
