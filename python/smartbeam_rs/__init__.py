@@ -11,6 +11,7 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .fixed_order import hifoo
 from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
 from .lqr import (
     LQRDesign,
@@ -49,6 +50,7 @@ __all__ = [
     "default_observer_poles",
     "generalized_plant",
     "hankel_singular_values",
+    "hifoo",
     "hinfsyn",
     "kalman_observer",
     "lft",

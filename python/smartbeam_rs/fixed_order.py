@@ -39,18 +39,19 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-import control
 import numpy as np
 import scipy.linalg
 
 from ._validate import integer, positive_number
 from .controller import Controller, as_controller
 from .errors import InputError
-from .plant import GeneralizedPlant
+from .hinf import HinfDesign
+from .plant import GeneralizedPlant, lft
 
 #: Optimality tolerance on the min-norm element of the sampled gradients (HIFOO's normtol).
 NORMTOL = 1e-3
@@ -63,19 +64,6 @@ BFGS_MAXIT, GS_MAXIT = 1000, 100
 BFGS_NORMTOL = 1e-6
 #: Phase 1 ends when the spectral abscissa (in normalised time) is below ``-STABILITY_MARGIN``.
 STABILITY_MARGIN = 1e-6
-
-
-@dataclass(frozen=True, eq=False)
-class HinfDesign:
-    """Placeholder until :mod:`smartbeam_rs.hinf` lands (same fields)."""
-
-    controller: control.StateSpace
-    gamma: float
-    closed_loop_norm: float
-    order: int
-    history: tuple = ()
-    design_time: float = 0.0
-    info: dict = field(default_factory=dict)
 
 
 class _Stopped(Exception):
@@ -305,7 +293,8 @@ def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
     measure = float(np.linalg.norm(g))
     reason = "maxit"
     it = 0
-    for it in range(1, maxit + 1):
+    while it < maxit:
+        it += 1
         u = rng.standard_normal((m, n))
         u *= (rng.uniform(size=(m, 1)) ** (1.0 / n)) / np.linalg.norm(u, axis=1, keepdims=True)
         fs, gs = fun.batch(x + radius * u)
@@ -503,6 +492,28 @@ def _static_start(norm: _Normalisation, order: int, backend, rng, budget) -> np.
     return best_x
 
 
+def _riccati_start(P: GeneralizedPlant, norm: _Normalisation, order: int):
+    """The balanced truncation of the full-order H∞ controller, when Riccati synthesis applies.
+
+    Returns ``(x, full_norm)`` (normalised variables, the full-order closed-loop norm), or
+    ``None`` when ``D12`` is not of full column rank or ``D21`` not of full row rank, or
+    the synthesis or the truncation to ``order`` states fails.
+    """
+    from .errors import NumericalError
+    from .hinf import hinfsyn, reduce
+
+    if np.linalg.matrix_rank(P.D12) < P.nu or np.linalg.matrix_rank(P.D21) < P.ny:
+        return None
+    try:
+        full = hinfsyn(P)
+        Kr = reduce(full.controller, order)
+    except (InputError, NumericalError, np.linalg.LinAlgError):
+        return None
+    if Kr.order != order:
+        return None
+    return norm.to_normalised(Kr), float(full.closed_loop_norm)
+
+
 def _progress_callback(progress, order):
     if progress is None or progress is False:
         return None
@@ -536,7 +547,8 @@ def hifoo(
 
     Starts: ``starts`` seeded random controllers, the best of a sweep of scaled static gains
     (embedded with a stable :math:`A_K`), ``init`` if given, and the balanced truncation of the
-    full-order H∞ controller when :func:`smartbeam_rs.hinfsyn` applies. Each start runs BFGS
+    full-order H∞ controller when :func:`smartbeam_rs.hinfsyn` applies (``D12`` of full column
+    rank, ``D21`` of full row rank). Each start runs BFGS
     on the stabilisation objective, then on the H∞ objective (in parallel threads); the best
     end point is polished by gradient sampling. The plant is normalised first (see the
     module notes) so that good controller entries are O(1).
@@ -551,8 +563,10 @@ def hifoo(
         controller (unless ``max_time`` cuts the search).
     starts : int
         Number of random starts (HIFOO's default 3).
-    init : Controller, control.StateSpace, (A, B, C, D) or gain matrix, optional
-        An additional start of the same order.
+    init : Controller, control.StateSpace, HinfDesign, (A, B, C, D) or gain matrix, optional
+        An additional start. A higher-order controller (e.g. ``sb.hinfsyn(P)``) is reduced to
+        ``order`` by balanced truncation and replaces the internal full-order start (saves
+        the Riccati synthesis when designing several orders).
     eps : float
         Weight of the controller's own norm, :math:`\varepsilon \ge 0`.
     max_time : float, optional
@@ -606,19 +620,36 @@ def hifoo(
     nv = (order + P.nu) * (order + P.ny)
 
     candidates: list[tuple[str, np.ndarray]] = []
+    riccati = None
     if init is not None:
         K0 = as_controller(init, "init")
-        if (K0.order, K0.n_outputs, K0.n_inputs) != (order, P.nu, P.ny):
+        if (K0.n_outputs, K0.n_inputs) != (P.nu, P.ny) or K0.order < order:
             raise InputError(
-                f"init: expected an order-{order} controller mapping {P.ny} measurements to "
-                f"{P.nu} inputs, got order {K0.order}, {K0.n_inputs} → {K0.n_outputs}"
+                f"init: expected a controller of order >= {order} mapping {P.ny} measurements "
+                f"to {P.nu} inputs, got order {K0.order}, {K0.n_inputs} → {K0.n_outputs}"
             )
+        if K0.order > order:
+            from .hinf import reduce
+
+            K0 = reduce(K0, order)
+            if K0.order != order:
+                raise InputError(f"init: balanced truncation to order {order} gave {K0.order}")
+            riccati = (None, getattr(init, "closed_loop_norm", np.nan))
         candidates.append(("init", norm.to_normalised(K0)))
+    if riccati is None:
+        riccati = _riccati_start(P, norm, order)
+    full_norm = np.nan
+    if riccati is not None:
+        if riccati[0] is not None:
+            candidates.append(("balanced truncation", riccati[0]))
+        full_norm = riccati[1]
     try:
         candidates.append(("static gain", _static_start(norm, order, backend, rng, budget)))
     except _Stopped:
         pass
     candidates += [(f"random {i}", rng.standard_normal(nv)) for i in range(starts)]
+    if not candidates:
+        candidates.append(("zero", _embed(np.zeros((P.nu, P.ny)), order, rng)))
     gs_rng = np.random.default_rng([seed, 1])
 
     total = len(candidates) + 1
@@ -670,6 +701,8 @@ def hifoo(
         else f"no stabilising order-{order} controller found (best spectral abscissa "
         f"{best.value:.3g} in normalised time)"
     )
+    if not ok:
+        warnings.warn(message, RuntimeWarning, stacklevel=2)
     history = tuple((float(v), False) for v in best.history["stabilize"]) + tuple(
         (float(v), True) for v in best.history["hinf"] + best.history["gradient_sampling"]
     )
@@ -683,6 +716,7 @@ def hifoo(
         "stopped": budget.reason,
         "message": message,
         "normalisation": {"omega0": norm.omega0, "su": norm.su, "sy": norm.sy},
+        "full_order_norm": full_norm,
     }
     return HinfDesign(
         controller=K.to_control(),
@@ -722,13 +756,13 @@ def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bo
     p = norm.plant
     return FixedOrderObjective(
         p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21, p.D22,
-        order=order, eps=eps, stable_controller=stable_controller, controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
+        order=order, eps=eps, stable_controller=stable_controller,
+        controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
     )
 
 
 def _certified_norm(P: GeneralizedPlant, K: Controller) -> float:
     """``‖F_l(P, K)‖∞`` recomputed on the physical plant, independently of the optimiser."""
-    from .plant import lft_matrices
-    from .reference.fixed_order import hinf_norm
+    from .norms import hinf_norm
 
-    return hinf_norm(*lft_matrices(P, K))[0]
+    return float(hinf_norm(lft(P, K)).value)

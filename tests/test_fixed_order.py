@@ -1,0 +1,312 @@
+"""Fixed-order H∞ synthesis (HIFOO style): objective parity, gradients, benchmarks, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+import smartbeam_rs as sb
+from smartbeam_rs import _core
+from smartbeam_rs import fixed_order as fo
+from smartbeam_rs.reference import fixed_order as ref
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+COMPLEIB = SHARED / "benchmarks" / "compleib"
+KEYS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
+
+
+def load(name: str):
+    data = json.loads((COMPLEIB / f"{name}.json").read_text())
+    return sb.GeneralizedPlant.from_matrices(*[np.array(data[k]) for k in KEYS]), data
+
+
+def random_plant(rng, n=4, nw=2, nu=2, nz=2, ny=3):
+    A = rng.standard_normal((n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 1.0) * np.eye(n)
+    mats = [A] + [rng.standard_normal(s) for s in
+                  [(n, nw), (n, nu), (nz, n), (ny, n), (nz, nw), (nz, nu), (ny, nw)]]
+    return sb.GeneralizedPlant.from_matrices(*mats)
+
+
+def objectives(P, order, **kw):
+    args = [getattr(P, k) for k in KEYS]
+    return (
+        _core.FixedOrderObjective(*args, order=order, **kw),
+        ref.Objective(*args, order=order, **kw),
+    )
+
+
+def stabilising_point(rng, rust, order, scale=0.1):
+    for _ in range(100):
+        x = scale * rng.standard_normal(rust.n_variables)
+        for i in range(order):
+            x[i * order + i] -= 2.0
+        if np.isfinite(rust.evaluate(x, "hinf")[0]):
+            return x
+    raise AssertionError("no stabilising point found")
+
+
+def central_difference(fun, x, h=1e-6):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        out[i] = (fun(x + e) - fun(x - e)) / (2 * h)
+    return out
+
+
+# --------------------------------------------------------------------- objective and gradients
+
+
+def test_spectral_abscissa_matches_reference_and_finite_differences():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 5, 8):
+        M = rng.standard_normal((n, n))
+        value, grad = _core.spectral_abscissa(M)
+        v_ref, g_ref = ref.spectral_abscissa(M)
+        assert value == pytest.approx(v_ref, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(grad, g_ref, rtol=1e-8, atol=1e-10)
+        fd = central_difference(
+            lambda m, n=n: _core.spectral_abscissa(m.reshape(n, n))[0], M.ravel()
+        ).reshape(n, n)
+        np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("order", [0, 1, 2])
+@pytest.mark.parametrize("phase", ["stabilize", "hinf"])
+def test_rust_objective_equals_numpy_twin(order, phase):
+    rng = np.random.default_rng(10 + order)
+    P = random_plant(rng)
+    rust, twin = objectives(P, order)
+    for _ in range(3):
+        x = stabilising_point(rng, rust, order)
+        f, g, w = rust.evaluate(x, phase)
+        f_ref, g_ref, w_ref = twin.evaluate(x, phase)
+        assert f == pytest.approx(f_ref, rel=1e-8)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-5, atol=1e-7 * np.max(np.abs(g_ref)))
+        if phase == "hinf" and np.isfinite(w_ref):
+            assert w == pytest.approx(w_ref, rel=1e-4, abs=1e-6)
+
+
+@pytest.mark.parametrize("order", [0, 1, 2])
+def test_gradients_match_central_differences(order):
+    rng = np.random.default_rng(20 + order)
+    P = random_plant(rng)
+    rust, _ = objectives(P, order)
+    for _ in range(3):
+        x = stabilising_point(rng, rust, order)
+        for phase in ("stabilize", "hinf"):
+            _, g, _ = rust.evaluate(x, phase)
+            fd = central_difference(lambda y, ph=phase: rust.evaluate(y, ph)[0], x)
+            np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6 * (1 + np.max(np.abs(fd))))
+
+
+def test_controller_norm_term_parity_and_gradient():
+    rng = np.random.default_rng(5)
+    P = random_plant(rng)
+    scaling = ([2.0, 0.5], [1.0, 3.0, 0.2])
+    rust, twin = objectives(P, 1, eps=1e3, controller_scaling=scaling)
+    x = stabilising_point(rng, rust, 1)
+    f, g, _ = rust.evaluate(x, "hinf")
+    f_ref, g_ref, _ = twin.evaluate(x, "hinf")
+    assert f == pytest.approx(f_ref, rel=1e-8)
+    np.testing.assert_allclose(g, g_ref, rtol=1e-5, atol=1e-8 * np.max(np.abs(g_ref)))
+    fd = central_difference(lambda y: rust.evaluate(y, "hinf")[0], x)
+    np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_unstable_controller_allowed_only_when_asked():
+    rng = np.random.default_rng(6)
+    P = random_plant(rng)
+    strict, _ = objectives(P, 1)
+    loose, twin = objectives(P, 1, stable_controller=False)
+    for _ in range(2000):  # a stable loop around an unstable controller
+        x = rng.standard_normal(strict.n_variables)
+        x[0] = abs(x[0])
+        if np.max(np.linalg.eigvals(strict.closed_loop(x)[0]).real) < 0:
+            break
+    else:
+        raise AssertionError("no stable loop with an unstable controller found")
+    assert strict.evaluate(x, "hinf")[0] == np.inf
+    assert strict.evaluate(x, "stabilize")[0] == pytest.approx(x[0])
+    f, _, _ = loose.evaluate(x, "hinf")
+    assert np.isfinite(f) and f == pytest.approx(twin.evaluate(x, "hinf")[0], rel=1e-8)
+    assert loose.evaluate(x, "stabilize")[0] < 0
+
+
+def test_batch_equals_single_evaluations():
+    rng = np.random.default_rng(7)
+    P = random_plant(rng)
+    rust, _ = objectives(P, 2)
+    xs = np.array([stabilising_point(rng, rust, 2) for _ in range(4)])
+    fs, gs, ws = rust.evaluate_batch(xs, "hinf")
+    for x, f, g, w in zip(xs, fs, gs, ws, strict=True):
+        f1, g1, w1 = rust.evaluate(x, "hinf")
+        assert f == pytest.approx(f1, rel=1e-12)
+        np.testing.assert_allclose(g, g1, rtol=1e-9, atol=1e-12)
+
+
+def test_closed_loop_matches_lft():
+    rng = np.random.default_rng(8)
+    P = random_plant(rng)
+    rust, _ = objectives(P, 2)
+    x = rng.standard_normal(rust.n_variables)
+    Ak, Bk, Ck, Dk = fo._unpack(x, 2, P.nu, P.ny)
+    for got, want in zip(rust.closed_loop(x), sb.lft_matrices(P, sb.Controller(Ak, Bk, Ck, Dk)),
+                         strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_min_norm_element_matches_a_qp_solver():
+    rng = np.random.default_rng(9)
+    for m, n in ((1, 3), (4, 3), (10, 5), (30, 8)):
+        G = rng.standard_normal((m, n)) + 0.5
+        d = fo.min_norm_element(G)
+        res = scipy.optimize.minimize(
+            lambda lam, G=G: np.sum((lam @ G) ** 2), np.full(m, 1 / m), method="SLSQP",
+            bounds=[(0, 1)] * m, constraints={"type": "eq", "fun": lambda lam: np.sum(lam) - 1},
+            options={"ftol": 1e-14, "maxiter": 500},
+        )
+        assert np.linalg.norm(d) <= np.linalg.norm(res.x @ G) + 1e-7
+
+
+def test_normalisation_preserves_the_closed_loop_norm():
+    P, _ = load("HE1")
+    norm = fo._Normalisation.of(P)
+    rng = np.random.default_rng(3)
+    K = sb.Controller(-np.eye(1), rng.standard_normal((1, P.ny)), rng.standard_normal((P.nu, 1)),
+                      np.zeros((P.nu, P.ny)))
+    x = norm.to_normalised(K)
+    back = norm.to_physical(x, 1)
+    np.testing.assert_allclose(back.D, K.D, atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.eigvals(sb.lft_matrices(P, back)[0]).real.max(),
+        np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real.max(), rtol=1e-9)
+    rust = fo._backend(norm, 1, 0.0, False)
+    f_norm = rust.evaluate(x, "hinf")[0]
+    f_phys = ref.hinf_norm(*sb.lft_matrices(P, K))[0]
+    assert f_norm == pytest.approx(f_phys, rel=1e-7)
+
+
+def test_nonzero_d22_is_handled_by_the_loop_transformation():
+    rng = np.random.default_rng(11)
+    P0 = random_plant(rng)
+    P = sb.GeneralizedPlant.from_matrices(
+        P0.A, P0.B1, P0.B2, P0.C1, P0.C2, P0.D11, P0.D12, P0.D21, 0.1 * rng.standard_normal((3, 2))
+    )
+    with pytest.raises(sb.InputError, match="D22"):
+        _core.FixedOrderObjective(*[getattr(P, k) for k in KEYS], order=0)
+    design = sb.hifoo(P, order=1, seed=0, starts=1)
+    assert design.info["stable"]
+    # The certified norm is computed on the original plant (D22 included).
+    K = sb.Controller.from_control(design.controller)
+    assert ref.hinf_norm(*sb.lft_matrices(P, K))[0] == pytest.approx(design.gamma, rel=1e-6)
+
+
+# ------------------------------------------------------------------------ COMPleib benchmarks
+
+
+@pytest.mark.parametrize("name", ["AC1", "HE1", "REA1"])
+@pytest.mark.parametrize("order", [0, 1, 2])
+def test_compleib_no_worse_than_hifoo(name, order):
+    P, data = load(name)
+    recorded = data["hifoo_3_5_octave"][str(order)]["hinf"]
+    # HIFOO 3.5 does not constrain the controller's own stability; compare like with like.
+    design = sb.hifoo(P, order=order, seed=0, starts=3, stable_controller=False)
+    assert design.info["stable"]
+    assert design.order == order and design.controller.nstates == order
+    assert design.closed_loop_norm <= 1.01 * recorded
+    assert design.closed_loop_norm == pytest.approx(design.gamma, rel=1e-6, abs=1e-15)
+    assert design.info["evaluations"] > 0
+    assert design.history and design.history[-1][1]
+
+
+# ------------------------------------------------------------------------------- paper plant
+
+
+@pytest.fixture(scope="module")
+def paper():
+    plant = sb.Beam.paper().assemble().plant()
+    P = sb.generalized_plant(plant, sb.Weights.paper())
+    return P, sb.hinfsyn(P)
+
+
+def test_paper_order_2_close_to_full_order(paper):
+    P, full = paper
+    design = sb.hifoo(P, order=2, seed=0, starts=0, init=full)
+    assert isinstance(design, sb.HinfDesign)
+    assert design.info["stable"]
+    K = sb.Controller.from_control(design.controller)
+    assert np.max(np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real) < 0
+    ratio = design.closed_loop_norm / full.closed_loop_norm
+    assert 1.0 - 1e-6 <= ratio <= 1.25, ratio
+    assert np.max(np.linalg.eigvals(K.A).real) < 0  # stable controller by default
+
+
+@pytest.mark.parametrize("order", [0, 1])
+def test_paper_low_orders_stabilise(paper, order):
+    P, full = paper
+    design = sb.hifoo(P, order=order, seed=0, starts=0, init=full, max_time=6.0)
+    assert design.info["stable"] and np.isfinite(design.closed_loop_norm)
+    assert design.closed_loop_norm >= full.closed_loop_norm * (1 - 1e-6)
+
+
+def test_same_seed_same_controller(paper):
+    P, full = paper
+    runs = [sb.hifoo(P, order=0, seed=3, starts=2, init=full) for _ in range(2)]
+    a, b = (r.controller for r in runs)
+    for m in ("A", "B", "C", "D"):
+        np.testing.assert_array_equal(getattr(a, m), getattr(b, m))
+    assert runs[0].closed_loop_norm == runs[1].closed_loop_norm
+
+
+# -------------------------------------------------------------------------------- bad input
+
+
+def test_bad_input_is_rejected():
+    P, _ = load("HE1")
+    with pytest.raises(sb.InputError, match="^order"):
+        sb.hifoo(P, order=-1)
+    with pytest.raises(sb.InputError, match="^P"):
+        sb.hifoo("plant")
+    with pytest.raises(sb.InputError, match="^eps"):
+        sb.hifoo(P, eps=-1.0)
+    with pytest.raises(sb.InputError, match="^max_time"):
+        sb.hifoo(P, max_time=0)
+    with pytest.raises(sb.InputError, match="^init"):
+        sb.hifoo(P, order=2, init=np.zeros((P.nu, P.ny)))
+    with pytest.raises(sb.InputError, match="^progress"):
+        sb.hifoo(P, progress="yes")
+    rust, _ = objectives(P, 0)
+    with pytest.raises(sb.InputError, match="^phase"):
+        rust.evaluate(np.zeros(rust.n_variables), "fast")
+    with pytest.raises(sb.InputError, match="^x"):
+        rust.evaluate(np.zeros(rust.n_variables + 1), "hinf")
+
+
+def test_unstabilisable_plant_says_so():
+    # ẋ = x + 0·u: no controller can move the unstable pole.
+    P = sb.GeneralizedPlant.from_matrices(
+        [[1.0]], [[1.0]], [[0.0]], [[1.0]], [[1.0]], [[0.0]], [[1.0]], [[0.0]]
+    )
+    with pytest.warns(RuntimeWarning, match="no stabilising"):
+        design = sb.hifoo(P, order=1, seed=0, starts=1)
+    assert not design.info["stable"]
+    assert design.closed_loop_norm == np.inf
+    assert "no stabilising" in design.info["message"]
+
+
+def test_max_time_returns_best_so_far_and_progress_is_reported():
+    P, _ = load("HE1")
+    calls = []
+    design = sb.hifoo(P, order=2, seed=0, starts=3, max_time=0.05,
+                      progress=lambda done, total: calls.append((done, total)))
+    assert design.info["stopped"] == "max_time"
+    assert design.design_time < 5.0
+    assert calls and calls[-1][0] == calls[-1][1]
+    if design.info["stable"]:
+        assert np.isfinite(design.closed_loop_norm)
