@@ -147,6 +147,7 @@ def test_batch_equals_single_evaluations():
     for x, f, g, w in zip(xs, fs, gs, ws, strict=True):
         f1, g1, w1 = rust.evaluate(x, "hinf")
         assert f == pytest.approx(f1, rel=1e-12)
+        assert w == pytest.approx(w1, rel=1e-9)
         np.testing.assert_allclose(g, g1, rtol=1e-9, atol=1e-12)
 
 
