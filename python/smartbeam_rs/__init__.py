@@ -8,11 +8,13 @@ figures. Numerical kernels run in Rust (``smartbeam_rs._core``); each has a
 pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
+from . import loads
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
 from .fixed_order import hifoo
 from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
+from .loads import Load, Noise
 from .lqr import (
     LQRDesign,
     Observer,
@@ -24,25 +26,40 @@ from .lqr import (
     paper_noise_intensities,
     reduced_order_observer,
 )
+from .norms import (
+    NormGradient,
+    NormResult,
+    frequency_response,
+    hinf_norm,
+    hinf_norm_gradient,
+    sigma,
+    state_space_matrices,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .simulate import SimResult, reduction, simulate
 from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
-    "DENSE_LIMIT",
     "Beam",
     "ClosedLoopMaps",
     "Controller",
+    "DENSE_LIMIT",
     "DiagonalWeight",
     "FEModel",
     "GeneralizedPlant",
     "HinfDesign",
     "InputError",
     "LQRDesign",
+    "Load",
     "ModalDamping",
+    "NormGradient",
+    "NormResult",
+    "Noise",
     "NumericalError",
     "Observer",
     "Plant",
     "RayleighDamping",
+    "SimResult",
     "Weights",
     "as_controller",
     "bryson_weights",
@@ -53,14 +70,22 @@ __all__ = [
     "hifoo",
     "hinfsyn",
     "kalman_observer",
+    "frequency_response",
+    "hinf_norm",
+    "hinf_norm_gradient",
     "lft",
     "lft_matrices",
+    "loads",
     "lqr_design",
     "observer_controller",
     "paper_noise_intensities",
     "plant_from_fe",
     "reduce",
     "reduced_order_observer",
+    "sigma",
+    "state_space_matrices",
+    "reduction",
+    "simulate",
 ]
 
 __version__ = "0.1.0"

@@ -7,6 +7,7 @@ class InputError(ValueError): ...
 class NumericalError(ArithmeticError): ...
 
 _F = npt.NDArray[np.float64]
+_C = npt.NDArray[np.complex128]
 _U = npt.NDArray[np.uintp]
 _Coo = tuple[_U, _U, _F]
 
@@ -28,6 +29,60 @@ def assemble_beam(
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
 
+_Chunk = tuple[npt.NDArray[np.uint64], _F, _F, _F, _F, _F]
+
+class ClosedLoop:
+    """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
+
+    def __init__(
+        self,
+        *,
+        a: _F,
+        b: _F,
+        g: _F,
+        c: _F,
+        ak: _F,
+        bk: _F,
+        ck: _F,
+        dk: _F,
+        v_max: _F,
+        dt: float,
+        method: str,
+        noise: tuple[float, float, int] | None,
+        load_t: _F,
+        load_forces: _F,
+        displacement_map: _F,
+        rotation_map: _F,
+        voltage: bool,
+        measured: bool,
+        state: bool,
+        decimate: int,
+        n_steps: int,
+        x0: _F | None = None,
+    ) -> None: ...
+    @property
+    def n_steps(self) -> int: ...
+    @property
+    def steps_done(self) -> int: ...
+    @property
+    def n_samples(self) -> int: ...
+    def run(self, max_steps: int) -> _Chunk:
+        """Advance at most ``max_steps``; returns the chunk's kept samples.
+
+        As ``(steps, displacement, rotation, voltage, measured, state)``.
+        """
+    def finish(self) -> _Chunk:
+        """The final sample (at ``n_steps``, when on the decimation grid)."""
+
+def expm(a: _F) -> _F:
+    """``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant."""
+
+def discretize(a: _F, b: _F, dt: float, method: str = "zoh") -> tuple[_F, _F]:
+    """One-step maps ``(Phi, Gamma)`` of ``x' = A x + B w`` with ``w`` held over ``dt``."""
+
+def noise_stream(seed: int, count: int) -> _F:
+    """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""
+
 def solve_stiffness(
     rhs: _F,
     *,
@@ -46,6 +101,26 @@ def solve_stiffness(
     patches: list[int],
 ) -> _F:
     """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""
+def hinf_norm(
+    a: _F,
+    b: _F,
+    c: _F,
+    d: _F,
+    *,
+    tol: float = 1e-10,
+    method: str = "levelset",
+    warm_frequency: float | None = None,
+) -> tuple[float, float, int]:
+    """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞; value = inf for unstable a."""
+
+def hinf_gradient(a: _F, b: _F, c: _F, d: _F, peak_frequency: float) -> tuple[_F, _F, _F, _F]:
+    """(dA, dB, dC, dD): gradient of σ_max(G(jω)) at ω = peak_frequency."""
+
+def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _C:
+    """G(jω_k), complex array of shape (len(omega), p, m)."""
+
+def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _F:
+    """σ_max(G(jω_k)), shape (len(omega),)."""
 
 class FixedOrderObjective:
     """HIFOO objective of a generalized plant (D22 = 0) for one controller order.

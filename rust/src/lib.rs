@@ -17,11 +17,19 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
+//! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
+//! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
+//! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
+//! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`error`] | the typed error enum every kernel returns |
 
+pub mod balance;
 pub mod error;
 pub mod fem;
+pub mod freq;
+pub mod hinf;
+pub mod sim;
 pub mod fixed_order;
 
 #[cfg(feature = "python")]

@@ -5,6 +5,8 @@
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
 mod fem;
+mod hinf;
+mod sim;
 mod fixed_order;
 
 use crate::error::Error;
@@ -34,8 +36,21 @@ mod _core {
 
     #[pymodule_export]
     use super::fem::assemble_beam;
+
+    #[pymodule_export]
+    use super::sim::{discretize, expm, noise_stream, ClosedLoop};
+
     #[pymodule_export]
     use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
     #[pymodule_export]
     use super::fem::solve_stiffness;
+
+    #[pymodule_export]
+    use super::hinf::frequency_response;
+    #[pymodule_export]
+    use super::hinf::hinf_gradient;
+    #[pymodule_export]
+    use super::hinf::hinf_norm;
+    #[pymodule_export]
+    use super::hinf::sigma_max;
 }
