@@ -1,0 +1,98 @@
+"""Fixed-order H∞ (HIFOO style): objective speed, COMPleib vs HIFOO 3.5, the paper plant.
+
+Run after ``maturin develop -r``::
+
+    python benches/bench_hifoo.py
+
+1. objective + gradient evaluations per second, Rust vs the NumPy twin, same points;
+2. the COMPleib table (AC1, HE1, REA1; orders 0–2): our norm and wall time against HIFOO 3.5's
+   recorded ones (seed 0, 3 random starts, unconstrained controller stability as HIFOO);
+3. the order-2 design of the paper plant with 3 random starts (wall time, norm vs full order).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import smartbeam_rs as sb
+from smartbeam_rs import fixed_order as fo
+from smartbeam_rs.reference import fixed_order as ref
+
+COMPLEIB = Path(__file__).resolve().parents[1].parent / "shared" / "benchmarks" / "compleib"
+KEYS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
+
+
+def load(name):
+    data = json.loads((COMPLEIB / f"{name}.json").read_text())
+    return sb.GeneralizedPlant.from_matrices(*[np.array(data[k]) for k in KEYS]), data
+
+
+def rate(evaluate, xs, min_time=1.0):
+    count, start = 0, time.perf_counter()
+    while True:
+        for x in xs:
+            evaluate(x)
+        count += len(xs)
+        elapsed = time.perf_counter() - start
+        if elapsed >= min_time:
+            return count / elapsed
+
+
+def objective_speed(label, P, design):
+    norm = fo._Normalisation.of(P)
+    order = design.order
+    rust = fo._backend(norm, order, 0.0, False)
+    p = norm.plant
+    twin = ref.Objective(*[getattr(p, k) for k in KEYS], order=order, stable_controller=False)
+    x0 = norm.to_normalised(sb.Controller.from_control(design.controller))
+    rng = np.random.default_rng(0)
+    xs = [x0 + 1e-6 * rng.standard_normal(x0.size) for _ in range(8)]
+    xs = [x for x in xs if np.isfinite(rust.evaluate(x, "hinf")[0])] or [x0]
+    _, _, warm = rust.evaluate(x0, "hinf")
+    assert np.isfinite(twin.evaluate(xs[0], "hinf")[0]), "benchmark points must be stabilising"
+    r = rate(lambda x: rust.evaluate(x, "hinf", warm), xs)
+    t = rate(lambda x: twin.evaluate(x, "hinf"), xs[:2], min_time=2.0)
+    print(f"  {label:<28} Rust {r:10.0f}/s   NumPy twin {t:8.1f}/s   ratio {r / t:7.1f}x")
+
+
+def main():
+    print("Fixed-order H∞ (HIFOO style)")
+    designs = {}
+    print("\nCOMPleib vs HIFOO 3.5 (seed 0, starts=3, stable_controller=False)")
+    print(f"  {'plant':<5} {'k':>2} {'ours':>12} {'HIFOO':>12} {'ratio':>8} "
+          f"{'ours s':>8} {'HIFOO s':>8} {'speed-up':>9}")
+    for name in ("AC1", "HE1", "REA1"):
+        P, data = load(name)
+        for order in (0, 1, 2):
+            start = time.perf_counter()
+            d = sb.hifoo(P, order=order, seed=0, starts=3, stable_controller=False)
+            wall = time.perf_counter() - start
+            rec = data["hifoo_3_5_octave"][str(order)]
+            designs[(name, order)] = (P, d)
+            print(f"  {name:<5} {order:>2} {d.closed_loop_norm:12.6g} {rec['hinf']:12.6g} "
+                  f"{d.closed_loop_norm / rec['hinf']:8.4f} {wall:8.2f} {rec['wall_s']:8.2f} "
+                  f"{rec['wall_s'] / wall:8.1f}x")
+
+    plant = sb.Beam.paper().assemble().plant()
+    P = sb.generalized_plant(plant, sb.Weights.paper())
+    print("\nPaper plant (36 states, 4 in, 4 out), order 2, seed 0, starts=3 (2 cores)")
+    start = time.perf_counter()
+    d = sb.hifoo(P, order=2, seed=0, starts=3)
+    wall = time.perf_counter() - start
+    full = d.info["full_order_norm"]
+    print(f"  wall {wall:.1f} s (incl. hinfsyn start), ‖T_zw‖∞ = {d.closed_loop_norm:.6g}, "
+          f"full order {full:.6g}, ratio {d.closed_loop_norm / full:.3f}, "
+          f"{d.info['evaluations']} evaluations, winning start {d.info['start']!r}")
+
+    print("\nObjective + gradient evaluations (H∞ phase), same points")
+    objective_speed("HE1 order 2 (6 states)", *designs[("HE1", 2)])
+    objective_speed("AC1 order 2 (7 states)", *designs[("AC1", 2)])
+    objective_speed("paper order 2 (38 states)", P, d)
+
+
+if __name__ == "__main__":
+    main()
