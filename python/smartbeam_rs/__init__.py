@@ -12,6 +12,7 @@ from . import loads
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
+from .fixed_order import hifoo
 from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
 from .loads import Load, Noise
 from .lqr import (
@@ -66,6 +67,7 @@ __all__ = [
     "default_observer_poles",
     "generalized_plant",
     "hankel_singular_values",
+    "hifoo",
     "hinfsyn",
     "kalman_observer",
     "frequency_response",

@@ -21,6 +21,7 @@
 //! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
 //! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
+//! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod balance;
@@ -29,6 +30,7 @@ pub mod fem;
 pub mod freq;
 pub mod hinf;
 pub mod sim;
+pub mod fixed_order;
 
 #[cfg(feature = "python")]
 mod python;

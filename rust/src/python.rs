@@ -7,6 +7,7 @@
 mod fem;
 mod hinf;
 mod sim;
+mod fixed_order;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -39,6 +40,8 @@ mod _core {
     #[pymodule_export]
     use super::sim::{discretize, expm, noise_stream, ClosedLoop};
 
+    #[pymodule_export]
+    use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
     #[pymodule_export]
     use super::fem::solve_stiffness;
 
