@@ -371,7 +371,6 @@ pub fn solve_stiffness(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use faer::linalg::solvers::Solve;
 
     /// Table 1 of the paper, with the documented PZT density assumption.
     pub(crate) fn paper() -> BeamProperties {

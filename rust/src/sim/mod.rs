@@ -31,8 +31,9 @@
 //! unstable exact loop (i.e. the integrator, not the loop, is unstable).
 //!
 //! The loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
-//! so every dot product is a whole number of SIMD-width blocks; AVX2+FMA is used
-//! when the CPU has it) and allocates nothing per step. Only the requested outputs
+//! so every dot product is a whole number of SIMD-width blocks; an explicit AVX2+FMA
+//! kernel, four rows at a time, is used when the CPU has it) and allocates nothing
+//! per step. Only the requested outputs
 //! are kept, every `decimate`-th sample; the run can be advanced in chunks
 //! ([`Simulator::run`]) so that a caller can report progress or stop between them.
 
@@ -243,40 +244,79 @@ fn lane_sum(acc: &[f64; LANES]) -> f64 {
 
 /// Rows of `m` applied to `x` (length `m.stride`), into `out[..m.rows]`.
 ///
-/// Four rows at a time share the loads of `x` and keep 32 independent sums in
-/// flight, so the loop is bound by FMA throughput rather than latency. Each row's
-/// sum is formed exactly as in [`dot`].
+/// The `FMA = true` instance (only reached through [`Simulator::run`] on a CPU with
+/// AVX2 and FMA) uses the explicit AVX2 kernel [`avx2::gemv`]; the portable one takes
+/// one [`dot`] per row.
 #[inline(always)]
 fn gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut [f64]) {
-    const BLOCK: usize = 4;
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA = true` is only instantiated by `Simulator::run_steps_avx2`, which
+        // `Simulator::run` calls after detecting AVX2 and FMA.
+        unsafe { avx2::gemv(m, x, out) };
+        return;
+    }
     let x = &x[..m.stride];
-    let full = m.rows / BLOCK * BLOCK;
-    for i in (0..full).step_by(BLOCK) {
-        let rows = &m.data[i * m.stride..(i + BLOCK) * m.stride];
-        let (r0, rest) = rows.split_at(m.stride);
-        let (r1, rest) = rest.split_at(m.stride);
-        let (r2, r3) = rest.split_at(m.stride);
-        let mut acc = [[0.0f64; LANES]; BLOCK];
-        let chunks = x
-            .chunks_exact(LANES)
-            .zip(r0.chunks_exact(LANES))
-            .zip(r1.chunks_exact(LANES))
-            .zip(r2.chunks_exact(LANES))
-            .zip(r3.chunks_exact(LANES));
-        for ((((cx, c0), c1), c2), c3) in chunks {
-            for l in 0..LANES {
-                acc[0][l] = fma::<FMA>(c0[l], cx[l], acc[0][l]);
-                acc[1][l] = fma::<FMA>(c1[l], cx[l], acc[1][l]);
-                acc[2][l] = fma::<FMA>(c2[l], cx[l], acc[2][l]);
-                acc[3][l] = fma::<FMA>(c3[l], cx[l], acc[3][l]);
+    for (i, o) in out[..m.rows].iter_mut().enumerate() {
+        *o = dot::<FMA>(m.row(i), x);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{dot, Padded, LANES};
+    use std::arch::x86_64::{
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_hadd_pd, _mm256_loadu_pd, _mm256_permute2f128_pd,
+        _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+
+    /// `out[i] = m.row(i)·x`: four rows at a time, each with two 4-wide partial sums
+    /// (eight independent FMA chains sharing the loads of `x`), reduced and stored
+    /// four at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA. (Bounds are checked: `x` must hold
+    /// `m.stride` values and `out` `m.rows`, else this panics.)
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn gemv(m: &Padded, x: &[f64], out: &mut [f64]) {
+        let stride = m.stride;
+        let x = &x[..stride];
+        let out = &mut out[..m.rows];
+        let full = m.rows / 4 * 4;
+        for i in (0..full).step_by(4) {
+            let block = &m.data[i * stride..(i + 4) * stride];
+            let (p, xp) = (block.as_ptr(), x.as_ptr());
+            let mut acc = [_mm256_setzero_pd(); 8];
+            let mut j = 0;
+            // SAFETY: j + 8 ≤ stride (a multiple of LANES = 8), so every load stays inside
+            // `x` (stride values) and `block` (4·stride values); the store writes out[i..i+4].
+            unsafe {
+                while j < stride {
+                    let x0 = _mm256_loadu_pd(xp.add(j));
+                    let x1 = _mm256_loadu_pd(xp.add(j + 4));
+                    for r in 0..4 {
+                        let row = p.add(r * stride + j);
+                        acc[2 * r] = _mm256_fmadd_pd(_mm256_loadu_pd(row), x0, acc[2 * r]);
+                        acc[2 * r + 1] = _mm256_fmadd_pd(_mm256_loadu_pd(row.add(4)), x1, acc[2 * r + 1]);
+                    }
+                    j += LANES;
+                }
+                let s0 = _mm256_add_pd(acc[0], acc[1]);
+                let s1 = _mm256_add_pd(acc[2], acc[3]);
+                let s2 = _mm256_add_pd(acc[4], acc[5]);
+                let s3 = _mm256_add_pd(acc[6], acc[7]);
+                // hadd: [a₀+a₁, b₀+b₁, a₂+a₃, b₂+b₃]; the lane swaps gather row r in lane r.
+                let t0 = _mm256_hadd_pd(s0, s1);
+                let t1 = _mm256_hadd_pd(s2, s3);
+                let lo = _mm256_permute2f128_pd::<0x20>(t0, t1);
+                let hi = _mm256_permute2f128_pd::<0x31>(t0, t1);
+                _mm256_storeu_pd(out.as_mut_ptr().add(i), _mm256_add_pd(lo, hi));
             }
         }
-        for (r, a) in acc.iter().enumerate() {
-            out[i + r] = lane_sum(a);
+        for (i, o) in out.iter_mut().enumerate().skip(full) {
+            *o = dot::<true>(m.row(i), x);
         }
-    }
-    for (i, o) in out.iter_mut().enumerate().take(m.rows).skip(full) {
-        *o = dot::<FMA>(m.row(i), x);
     }
 }
 
