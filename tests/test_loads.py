@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.signal
+
 import smartbeam_rs as sb
 from smartbeam_rs import loads
 

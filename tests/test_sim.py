@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+
 import smartbeam_rs as sb
 from smartbeam_rs import _core
 from smartbeam_rs.reference import sim as twin

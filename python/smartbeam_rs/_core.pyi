@@ -65,13 +65,11 @@ class ClosedLoop:
     def steps_done(self) -> int: ...
     @property
     def n_samples(self) -> int: ...
-    def run(self, max_steps: int) -> _Chunk:
-        """Advance at most ``max_steps``; returns the chunk's kept samples.
-
-        As ``(steps, displacement, rotation, voltage, measured, state)``.
-        """
+    def run(self, max_steps: int) -> int:
+        """Advance at most ``max_steps`` (GIL released); the number of steps done."""
     def finish(self) -> _Chunk:
-        """The final sample (at ``n_steps``, when on the decimation grid)."""
+        """Add the final sample; every kept sample as
+        ``(steps, displacement, rotation, voltage, measured, state)``."""
 
 def expm(a: _F) -> _F:
     """``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant."""

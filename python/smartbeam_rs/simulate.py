@@ -306,20 +306,13 @@ def simulate(
         n_steps=n_steps,
         x0=x0,
     )
-    nt = loop.n_samples
-    n_nodes = plant.n_nodes
-    widths = (n_nodes, n_nodes, m, p, plant.n_states + controller.order if store_state else 0)
-    buffers = [np.empty((nt, w)) for w in widths]
-    filled = 0
     while loop.steps_done < n_steps:
-        chunk = loop.run(CHUNK_STEPS)
-        filled = _store(buffers, chunk, filled)
+        loop.run(CHUNK_STEPS)
         if progress:
             progress(loop.steps_done, n_steps)
-    filled = _store(buffers, loop.finish(), filled)
-    displacement, rotation, voltage, y, state = buffers
+    _, displacement, rotation, voltage, y, state = loop.finish()
     return SimResult(
-        t=dt * (decimate * np.arange(nt)),
+        t=dt * (decimate * np.arange(loop.n_samples)),
         displacement=displacement,
         rotation=rotation,
         voltage=voltage,
@@ -330,10 +323,3 @@ def simulate(
         method=method,
         controller=controller.name,
     )
-
-
-def _store(buffers, chunk, filled: int) -> int:
-    count = chunk[0].size
-    for buffer, part in zip(buffers, chunk[1:], strict=True):
-        buffer[filled : filled + count] = part
-    return filled + count

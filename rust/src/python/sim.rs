@@ -30,7 +30,7 @@ fn method(name: &str) -> Result<Method, Error> {
     }
 }
 
-type Chunk<'py> = (
+type Kept<'py> = (
     Bound<'py, PyArray1<u64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -42,27 +42,14 @@ type Chunk<'py> = (
 /// A discretised closed loop that runs in chunks, carrying its state (and noise stream).
 ///
 /// Every argument is checked (and RK4 stability verified) in the constructor, before
-/// any work. ``run(max_steps)`` advances at most that many steps with the GIL
-/// released and returns the kept samples of the chunk as ``(steps, displacement,
-/// rotation, voltage, measured, state)``; ``finish()`` returns the final sample.
+/// any work. ``run(max_steps)`` advances at most that many steps with the GIL released
+/// and returns the number done; the kept samples accumulate in buffers reserved up
+/// front, and ``finish()`` adds the final sample and hands them over (without a copy) as
+/// ``(steps, displacement, rotation, voltage, measured, state)``.
 #[pyclass(module = "smartbeam_rs._core")]
 pub struct ClosedLoop {
     inner: Simulator,
-}
-
-impl ClosedLoop {
-    fn chunk<'py>(&self, py: Python<'py>, out: Samples) -> PyResult<Chunk<'py>> {
-        let (wd, wr, wv, wy, ws) = self.inner.widths();
-        let c = out.count;
-        Ok((
-            out.steps.into_pyarray(py),
-            rows(py, c, wd, out.displacement)?,
-            rows(py, c, wr, out.rotation)?,
-            rows(py, c, wv, out.voltage)?,
-            rows(py, c, wy, out.measured)?,
-            rows(py, c, ws, out.state)?,
-        ))
-    }
+    samples: Samples,
 }
 
 #[pymethods]
@@ -139,7 +126,8 @@ impl ClosedLoop {
             let load = Load::new(load_t, forces, q)?;
             Simulator::new(&spec, load, &outputs, n_steps, x0.as_deref(), None)
         })?;
-        Ok(ClosedLoop { inner })
+        let samples = Samples::with_capacity(inner.n_samples(), inner.widths());
+        Ok(ClosedLoop { inner, samples })
     }
 
     /// Total number of steps.
@@ -160,21 +148,27 @@ impl ClosedLoop {
         self.inner.n_samples()
     }
 
-    /// Advance at most ``max_steps`` steps; the chunk's kept samples.
-    fn run<'py>(&mut self, py: Python<'py>, max_steps: u64) -> PyResult<Chunk<'py>> {
-        let inner = &mut self.inner;
-        let out = py.detach(|| {
-            let mut out = Samples::default();
-            inner.run(max_steps, &mut out).map(|_| out)
-        })?;
-        self.chunk(py, out)
+    /// Advance at most ``max_steps`` steps; the number done.
+    fn run(&mut self, py: Python<'_>, max_steps: u64) -> PyResult<u64> {
+        let (inner, samples) = (&mut self.inner, &mut self.samples);
+        Ok(py.detach(|| inner.run(max_steps, samples))?)
     }
 
-    /// The final sample (at ``n_steps``, when on the decimation grid).
-    fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Chunk<'py>> {
-        let mut out = Samples::default();
-        self.inner.finish(&mut out)?;
-        self.chunk(py, out)
+    /// Add the final sample (at ``n_steps``, when on the decimation grid) and return
+    /// every kept sample.
+    fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Kept<'py>> {
+        self.inner.finish(&mut self.samples)?;
+        let out = std::mem::take(&mut self.samples);
+        let (wd, wr, wv, wy, ws) = self.inner.widths();
+        let c = out.count;
+        Ok((
+            out.steps.into_pyarray(py),
+            rows(py, c, wd, out.displacement)?,
+            rows(py, c, wr, out.rotation)?,
+            rows(py, c, wv, out.voltage)?,
+            rows(py, c, wy, out.measured)?,
+            rows(py, c, ws, out.state)?,
+        ))
     }
 }
 

@@ -177,6 +177,23 @@ pub struct Samples {
     pub state: Vec<f64>,
 }
 
+impl Samples {
+    /// Empty samples with room for `count` samples of the given widths
+    /// (displacement, rotation, voltage, measured, state), so a run never reallocates.
+    pub fn with_capacity(count: usize, widths: (usize, usize, usize, usize, usize)) -> Self {
+        let (d, r, v, y, x) = widths;
+        Samples {
+            count: 0,
+            steps: Vec::with_capacity(count),
+            displacement: Vec::with_capacity(count * d),
+            rotation: Vec::with_capacity(count * r),
+            voltage: Vec::with_capacity(count * v),
+            measured: Vec::with_capacity(count * y),
+            state: Vec::with_capacity(count * x),
+        }
+    }
+}
+
 /// Width of a SIMD block; every padded row is a multiple of it.
 const LANES: usize = 8;
 
@@ -740,7 +757,7 @@ pub fn simulate(
     x0: Option<&[f64]>,
 ) -> Result<Samples> {
     let mut sim = Simulator::new(spec, load, outputs, n_steps, x0, None)?;
-    let mut out = Samples::default();
+    let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
     sim.run(n_steps, &mut out)?;
     sim.finish(&mut out)?;
     Ok(out)
