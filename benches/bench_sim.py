@@ -84,7 +84,7 @@ def main() -> None:
         diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
         print(f"{steps:>9} {rust:>10.3f} {base:>10.3f} {base / rust:>7.1f}x {diff:>13.1e}")
 
-    print("\nsaturated loop (±5 V, paper noise)")
+    print("\nsaturated loop (±1 V, paper noise)")
     noise = sb.Noise.paper()
     v_max = 1.0
     n = args.twin_steps
