@@ -74,7 +74,7 @@ DEFAULTS: dict = {
         "order": 2,
         "starts": 3,
         "seed": 0,
-        "max_time": 60.0,
+        "max_time": 25.0,
     },
 }
 
