@@ -216,18 +216,14 @@ def test_bad_layout_is_rejected(kwargs, message):
 
 
 def test_rust_kernel_validates_on_its_own():
+    arguments = sb.Beam.paper()._kernel_arguments()
     with pytest.raises(sb.InputError, match="^patches:"):
-        sb._core.assemble_beam(
-            length=0.3, width=0.04, thickness=0.0096, density=1600.0, youngs_modulus=1.5e11,
-            piezo_d31=254e-12, piezo_g31=11.5e-3, piezo_youngs_modulus=1.5e11, piezo_width=0.04,
-            piezo_thickness=2e-4, piezo_density=7600.0, n_elements=4, patches=[9],
-        )
+        sb._core.assemble_beam(**{**arguments, "patches": [9]})
+    bad = {**arguments["properties"], "length": -0.3}
     with pytest.raises(sb.InputError, match="^length:"):
-        sb._core.assemble_beam(
-            length=-0.3, width=0.04, thickness=0.0096, density=1600.0, youngs_modulus=1.5e11,
-            piezo_d31=254e-12, piezo_g31=11.5e-3, piezo_youngs_modulus=1.5e11, piezo_width=0.04,
-            piezo_thickness=2e-4, piezo_density=7600.0, n_elements=4, patches=[],
-        )
+        sb._core.assemble_beam(**{**arguments, "properties": bad})
+    with pytest.raises(sb.InputError, match="^rhs:"):
+        sb._core.solve_stiffness(np.ones((3, 1)), **arguments)
 
 
 def test_beam_is_frozen_and_replace_validates():

@@ -12,20 +12,7 @@ _U = npt.NDArray[np.uintp]
 _Coo = tuple[_U, _U, _F]
 
 def assemble_beam(
-    *,
-    length: float,
-    width: float,
-    thickness: float,
-    density: float,
-    youngs_modulus: float,
-    piezo_d31: float,
-    piezo_g31: float,
-    piezo_youngs_modulus: float,
-    piezo_width: float,
-    piezo_thickness: float,
-    piezo_density: float,
-    n_elements: int,
-    patches: list[int],
+    properties: dict[str, float], n_elements: int, patches: list[int]
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
 
@@ -82,21 +69,7 @@ def noise_stream(seed: int, count: int) -> _F:
     """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""
 
 def solve_stiffness(
-    rhs: _F,
-    *,
-    length: float,
-    width: float,
-    thickness: float,
-    density: float,
-    youngs_modulus: float,
-    piezo_d31: float,
-    piezo_g31: float,
-    piezo_youngs_modulus: float,
-    piezo_width: float,
-    piezo_thickness: float,
-    piezo_density: float,
-    n_elements: int,
-    patches: list[int],
+    rhs: _F, properties: dict[str, float], n_elements: int, patches: list[int]
 ) -> _F:
     """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""
 def hinf_norm(

@@ -211,8 +211,9 @@ class Beam:
         return beta_l**2 / (2.0 * math.pi * self.length**2) * math.sqrt(ei / rho_a)
 
     def _kernel_arguments(self) -> dict:
-        arguments = {name: getattr(self, name) for name in _POSITIVE_FIELDS}
-        return {**arguments, "n_elements": self.n_elements, "patches": list(self.patches)}
+        """The keyword arguments of the Rust FE kernels for this beam."""
+        properties = {name: getattr(self, name) for name in _POSITIVE_FIELDS}
+        return {"properties": properties, "n_elements": self.n_elements, "patches": list(self.patches)}
 
     def assemble(self) -> FEModel:
         """Assemble the finite-element model (in Rust)."""

@@ -70,6 +70,23 @@ pub struct Section {
 }
 
 impl BeamProperties {
+    /// Table 1 of the paper, with the PZT density assumption of 7600 kg/m³.
+    pub fn paper() -> Self {
+        BeamProperties {
+            length: 0.3,
+            width: 0.04,
+            thickness: 0.0096,
+            density: 1600.0,
+            youngs_modulus: 1.5e11,
+            piezo_d31: 254e-12,
+            piezo_g31: 11.5e-3,
+            piezo_youngs_modulus: 1.5e11,
+            piezo_width: 0.04,
+            piezo_thickness: 0.0002,
+            piezo_density: 7600.0,
+        }
+    }
+
     /// Checks that every property is finite and strictly positive.
     pub fn validate(&self) -> Result<()> {
         let fields = [
@@ -372,22 +389,10 @@ pub fn solve_stiffness(
 mod tests {
     use super::*;
 
-    /// Table 1 of the paper, with the documented PZT density assumption.
-    pub(crate) fn paper() -> BeamProperties {
-        BeamProperties {
-            length: 0.3,
-            width: 0.04,
-            thickness: 0.0096,
-            density: 1600.0,
-            youngs_modulus: 1.5e11,
-            piezo_d31: 254e-12,
-            piezo_g31: 11.5e-3,
-            piezo_youngs_modulus: 1.5e11,
-            piezo_width: 0.04,
-            piezo_thickness: 0.0002,
-            piezo_density: 7600.0,
-        }
+    fn paper() -> BeamProperties {
+        BeamProperties::paper()
     }
+
 
     #[test]
     fn actuator_moment_matches_design_value() {

@@ -4,6 +4,7 @@
 //! interpreter for the work, convert results out. Kernel errors become
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
+mod convert;
 mod fem;
 mod hinf;
 mod sim;

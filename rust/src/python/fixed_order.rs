@@ -5,19 +5,11 @@ use crate::fixed_order::{
     closed_loop, evaluate, evaluate_batch, spectral_abscissa as sa_kernel, ControllerMatrices, FixedOrderPlant,
     HinfOptions, Phase,
 };
-use faer::Mat;
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-fn to_mat(m: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
-    let v = m.as_array();
-    Mat::from_fn(v.nrows(), v.ncols(), |i, j| v[(i, j)])
-}
-
-fn to_array(m: &Mat<f64>) -> Array2<f64> {
-    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)])
-}
+use super::convert::{to_array, to_mat};
 
 fn phase_of(phase: &str) -> Result<Phase, Error> {
     match phase {

@@ -2,25 +2,10 @@
 
 use crate::error::Error;
 use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, Xoshiro256};
-use faer::Mat;
-use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-fn to_mat(a: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
-    let v = a.as_array();
-    Mat::from_fn(v.nrows(), v.ncols(), |i, j| v[[i, j]])
-}
-
-fn from_mat<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
-}
-
-fn rows<'py>(py: Python<'py>, count: usize, width: usize, data: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let array = Array2::from_shape_vec((count, width), data)
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    Ok(array.into_pyarray(py))
-}
+use super::convert::{rows_to_pyarray as rows, to_mat, to_pyarray as from_mat};
 
 fn method(name: &str) -> Result<Method, Error> {
     match name {
