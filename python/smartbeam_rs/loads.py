@@ -43,10 +43,26 @@ Synthetic gusts (:func:`wind`)
 
 Noise (:class:`Noise`)
     Each measurement gets :math:`n_{k,i} = (\rho\,|y_{k,i}| + \alpha)\,r_{k,i}`,
-    :math:`r_{k,i} \sim U[-1, 1)`: the paper's "±1 % of the signal" (:math:`\rho = 0.01`)
-    plus an amplitude "of the order of 5·10⁻⁵" (:math:`\alpha`). The draws come from
-    xoshiro256** seeded by splitmix64 (see :mod:`smartbeam_rs.reference.sim`), in the
-    order step by step, output by output, so a run is reproducible from its seed.
+    :math:`r_{k,i} \sim U[-1, 1)`. The draws come from xoshiro256** seeded by splitmix64
+    (see :mod:`smartbeam_rs.reference.sim`), in the order step by step, output by output,
+    so a run is reproducible from its seed.
+
+Reading of the paper's noise (§5)
+    §5 says the noise is "within a probability interval of ±1 %" and that, "due to small
+    displacements of system nodal points, noise amplitude is taken to be small, of the
+    order of 5×10⁻⁵". Read literally as an absolute ±5·10⁻⁵ m, the noise would exceed
+    every response the paper reports (nodal displacements "of order of 10⁻⁵" under
+    wind; here 12 µm at the tip, 35 µm under the 1 N step). With 50 µm of white sensor
+    noise and actuators that move the tip by only 0.67 µm per volt (all four patches
+    together), no feedback law comes near the reported 90 %: LQR with any observer we
+    tried amplifies the wind response, and an H∞ design for that noise level reduces the
+    step peak by ≈30 % at best and amplifies the wind peak. The self-consistent reading,
+    and the default :meth:`Noise.paper`, is "±1 % of the signal" (:math:`\rho = 0.01`)
+    on top of a floor of ±1 % of the 5·10⁻⁵ m reference amplitude,
+    :math:`\alpha = 0.01 \cdot 5\cdot10^{-5} = 5\cdot10^{-7}` m (half a micrometre, a
+    good displacement sensor's resolution), so that a zero signal is still noisy. The
+    literal reading stays available as
+    ``Noise(relative=0.01, absolute=5e-5)`` (:data:`PAPER_NOISE_REFERENCE`).
 """
 
 from __future__ import annotations
@@ -66,6 +82,12 @@ from .errors import InputError
 DRAG_COEFFICIENT = 1.5
 #: Air density (kg/m³).
 AIR_DENSITY = 1.225
+#: §5 noise: "within ±1 %" — the share of the signal (and of the reference amplitude).
+PAPER_NOISE_RELATIVE = 0.01
+#: §5 noise amplitude "of the order of 5·10⁻⁵" (m), the reference the ±1 % floor is taken of.
+PAPER_NOISE_REFERENCE = 5e-5
+#: Absolute noise floor of :meth:`Noise.paper`: ±1 % of the reference, 5·10⁻⁷ m.
+PAPER_NOISE_FLOOR = 5e-7  # PAPER_NOISE_RELATIVE · PAPER_NOISE_REFERENCE, rounded
 
 _SPECTRA = ("kaimal", "von_karman")
 _SPEED_UNITS = {"m/s": 1.0, "km/h": 1.0 / 3.6, "knots": 1852.0 / 3600.0}
@@ -73,6 +95,9 @@ _SPEED_UNITS = {"m/s": 1.0, "km/h": 1.0 / 3.6, "knots": 1852.0 / 3600.0}
 __all__ = [
     "AIR_DENSITY",
     "DRAG_COEFFICIENT",
+    "PAPER_NOISE_FLOOR",
+    "PAPER_NOISE_REFERENCE",
+    "PAPER_NOISE_RELATIVE",
     "Load",
     "Noise",
     "from_csv",
@@ -167,6 +192,9 @@ class Load:
 class Noise:
     """Uniform measurement noise ``n = (relative·|y| + absolute)·r``, ``r ~ U[-1, 1)``.
 
+    The defaults are :meth:`Noise.paper` (see "Reading of the paper's noise" in the
+    module docs); ``Noise(relative=0.01, absolute=5e-5)`` is the literal reading of §5.
+
     Parameters
     ----------
     relative : float
@@ -179,11 +207,11 @@ class Noise:
     Examples
     --------
     >>> Noise.paper()
-    Noise(relative=0.01, absolute=5e-05, seed=0)
+    Noise(relative=0.01, absolute=5e-07, seed=0)
     """
 
-    relative: float = 0.01
-    absolute: float = 5e-5
+    relative: float = PAPER_NOISE_RELATIVE
+    absolute: float = PAPER_NOISE_FLOOR
     seed: int = 0
 
     def __post_init__(self):
@@ -200,8 +228,13 @@ class Noise:
 
     @classmethod
     def paper(cls, seed: int = 0) -> Noise:
-        """The paper's noise (§5): ±1 % of the signal plus amplitude 5·10⁻⁵."""
-        return cls(relative=0.01, absolute=5e-5, seed=seed)
+        """The paper's noise (§5) as we read it: ±1 % of the signal, floor ±5·10⁻⁷ m.
+
+        The floor is ±1 % of the §5 amplitude 5·10⁻⁵ m (:data:`PAPER_NOISE_FLOOR`); the
+        module docs argue why the literal absolute ±5·10⁻⁵ m cannot be what the paper
+        simulated. Use ``Noise(relative=0.01, absolute=5e-5)`` for that reading.
+        """
+        return cls(relative=PAPER_NOISE_RELATIVE, absolute=PAPER_NOISE_FLOOR, seed=seed)
 
     def draws(self, count: int) -> np.ndarray:
         """The first ``count`` uniform draws ``r`` of the stream (in simulation order)."""

@@ -61,12 +61,11 @@ from ._riccati import balancing_scaling, hidden_modes, solve_care
 from ._validate import integer, positive_number, real_matrix
 from .controller import Controller
 from .errors import InputError, NumericalError
+from .loads import PAPER_NOISE_FLOOR
 
 #: Bryson's-rule maxima used by the paper (eqs. 14–15): displacement (m) and voltage (V).
 PAPER_MAX_DISPLACEMENT = 0.00316228
 PAPER_MAX_VOLTAGE = 100.0
-#: §5 measurement noise: uniform, amplitude 5e-5 (m).
-PAPER_NOISE_AMPLITUDE = 5e-5
 #: Sample time (s) over which white noise is held when converting variances to intensities.
 NOISE_SAMPLE_TIME = 1e-4
 #: Standard deviation (N) of the nodal load fluctuations assumed by the default Kalman filter.
@@ -273,6 +272,13 @@ def default_observer_poles(plant, count: int, speed: float = 2.0,
     :math:`\mathrm{speed}\cdot\omega_i\,(-\zeta_i \pm j\sqrt{1-\zeta_i^2})` with
     :math:`\zeta_i = \max(\zeta_{\text{plant},i}, \text{min\_damping})`.
 
+    On the paper's beam with :meth:`~smartbeam_rs.Noise.paper` (±1 % of the signal, floor
+    ±5e−7 m) the resulting observer passes the noise on harmlessly (< 1 V) and the LQR loop
+    keeps its noise-free reductions. Slower poles for the stiff modes (saturating the speed
+    at 0.3–3 kHz) were tried and buy nothing there; under the literal ±5e−5 m reading of
+    §5 no observer speed keeps the loop better than the open loop (see
+    :mod:`smartbeam_rs.loads`), so the paper's plain rule is kept.
+
     Parameters
     ----------
     plant : Plant
@@ -411,17 +417,19 @@ def reduced_order_observer(plant, poles=None) -> Observer:
 def paper_noise_intensities(plant) -> tuple[np.ndarray, np.ndarray]:
     r"""Default Kalman-filter intensities ``(W, V)`` from the noise levels of §5.
 
-    Measurement noise: uniform on ±5e−5 m (variance :math:`a^2/3`), white over a hold of
-    :data:`NOISE_SAMPLE_TIME`, so :math:`V = (a^2/3)\,\Delta t\, I`. Disturbance: nodal
-    load fluctuations of :data:`NOMINAL_FORCE_STD` (0.1 N, about a third of the mean wind
-    force on a node of the paper's beam) on every disturbance channel,
-    :math:`W = \sigma_d^2 \Delta t\, I`. Only the ratio of the two shapes the filter.
+    Measurement noise: the floor of :meth:`~smartbeam_rs.Noise.paper`, uniform on
+    :math:`\pm a = \pm 5\cdot10^{-7}` m (variance :math:`a^2/3`; :mod:`smartbeam_rs.loads`
+    argues this reading of §5), white over a hold of :data:`NOISE_SAMPLE_TIME`, so
+    :math:`V = (a^2/3)\,\Delta t\, I`. Disturbance: nodal load fluctuations of
+    :data:`NOMINAL_FORCE_STD` (0.1 N, about a third of the mean wind force on a node of the
+    paper's beam) on every disturbance channel, :math:`W = \sigma_d^2 \Delta t\, I`. Only the
+    ratio of the two shapes the filter.
     """
     A, _, C = _plant_matrices(plant, need_c=True)
     G = _disturbance_matrix(plant, A.shape[0])
     dt = NOISE_SAMPLE_TIME
     W = NOMINAL_FORCE_STD**2 * dt * np.eye(G.shape[1])
-    V = PAPER_NOISE_AMPLITUDE**2 / 3.0 * dt * np.eye(C.shape[0])
+    V = PAPER_NOISE_FLOOR**2 / 3.0 * dt * np.eye(C.shape[0])
     return W, V
 
 

@@ -34,6 +34,7 @@ import scipy.linalg
 
 from ._validate import positive_number, real_matrix, real_vector
 from .errors import InputError
+from .loads import PAPER_NOISE_FLOOR
 from .plant import GeneralizedPlant
 
 
@@ -152,17 +153,32 @@ class Weights:
           node of a 75 mm element) — a 1 N·m moment would dwarf the wind on this beam.
         * :math:`W_u` — voltage: :math:`1/500` V⁻¹ at low frequency (the actuator limit),
           growing ×20 beyond 3 kHz, so the controller rolls off above the modes it damps.
-        * :math:`W_n` — sensor noise: 5e−5 m (the §5 noise amplitude) flat below 5 kHz,
-          rising ×10 at high frequency where the FE model (4 elements) is unreliable.
-        * :math:`W_y` — performance: :math:`1/(100\,\mu m)` on each nodal displacement up to
-          about the first mode (corner 300 Hz), rolling off to 1 % of that. (The wind's
-          quasi-static deflection is ~10 µm; at the 1 %-damped first resonance the open
-          loop reaches 50× more, so this asks mainly for damping.)
+        * :math:`W_n` — sensor noise: 5e−7 m flat below 5 kHz (the floor of
+          :meth:`~smartbeam_rs.Noise.paper`, ±1 % of the §5 amplitude 5e−5 m), rising ×10
+          at high frequency where the FE model (4 elements) is unreliable.
+        * :math:`W_y` — performance: :math:`1/(5\,\mu m)` on each nodal displacement
+          from DC up to just below the first mode (corner 150 Hz; the mode is at
+          162 Hz), rolling off to 1/(1 cm) at high frequency. The loads of §5 are mostly
+          quasi-static — the constant load, and the wind's gusts, whose spectrum lies
+          far below 162 Hz — so the requirement must hold at DC: a tip load of 1 N
+          deflects the free end by 17 µm statically, so γ ≈ 1 asks for roughly a
+          tenfold cut of the quasi-static response and, through the same weight, for
+          heavy damping of the first resonance (50× the static gain at 1 % damping).
 
-        With these the full-order optimum on the paper's beam is γ ≈ 0.6 (the paper,
-        with its unpublished weights, reports 0.074); the closed loop's first modes end
-        up damped with ζ ≈ 0.3–0.9 and the controller's peak gain is ≈ 1.6e6 V/m, so the
-        §5 sensor noise (5e−5 m) drives well under 500 V.
+        Why the low-frequency band decides: a :math:`W_y` that only asks for damping
+        (e.g. 1/(100 µm), which the open loop already meets at DC) leaves the controller
+        free to trade quasi-static performance for noise rejection, and the optimum then
+        *increases* the static deflection (by ≈ 55 % with such weights) while damping the
+        resonance — a 96 % cut of the resonant sine response but a worse step and wind
+        response. Requiring the cut at DC against a sensor-noise level that makes it
+        affordable (the noise → error channel :math:`W_y W_n \approx 0.1`) gives large
+        reductions under all three loads.
+
+        With these the full-order optimum on the paper's beam is γ ≈ 0.78 (the paper,
+        with its unpublished weights, reports 0.074). Under the three loads of
+        :mod:`smartbeam_rs.loads` and :meth:`~smartbeam_rs.Noise.paper` the free-end
+        peak and RMS drop by ≈ 90 % or more, with at most ≈ 55 V on the actuators
+        (``benches/paper_results.py``).
 
         Each has one state per channel, so the generalized plant of the 16-state beam
         has order 16 + 8 + 4 + 4 + 4 = 36, like the paper's.
@@ -181,8 +197,10 @@ class Weights:
             W_d=DiagonalWeight(low=load, high=0.05 * load, corner=two_pi * 2000.0),
             W_u=DiagonalWeight.uniform(n_inputs, low=1.0 / 500.0, high=20.0 / 500.0,
                                        corner=two_pi * 3000.0),
-            W_n=DiagonalWeight.uniform(n_outputs, low=5e-5, high=5e-4, corner=two_pi * 5000.0),
-            W_y=DiagonalWeight.uniform(n_performance, low=1e4, high=1e2, corner=two_pi * 300.0),
+            W_n=DiagonalWeight.uniform(n_outputs, low=PAPER_NOISE_FLOOR,
+                                       high=10.0 * PAPER_NOISE_FLOOR, corner=two_pi * 5000.0),
+            W_y=DiagonalWeight.uniform(n_performance, low=1.0 / 5e-6, high=1e2,
+                                       corner=two_pi * 150.0),
         )
 
     @property
