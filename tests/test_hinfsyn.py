@@ -128,6 +128,19 @@ def test_paper_plant_slycot_refuses_ours_certifies(paper_problem):
     assert design.design_time > 0
 
 
+def test_paper_design_cuts_the_quasi_static_response(paper_problem):
+    """With Weights.paper() γ < 1 and the loop cuts the DC and resonant gains tenfold."""
+    plant, P = paper_problem
+    design = sb.hinfsyn(P)
+    assert 0.5 < design.gamma < 1.0
+    maps = sb.closed_loop_maps(plant, design)
+    first = 2 * np.pi * sb.Beam.paper().assemble().natural_frequencies(1)[0]
+    omega = np.array([1e-2, 2 * np.pi * 10.0, first])
+    closed = np.abs(maps.disturbance_to_error(1j * omega))[-1, 6]  # tip force -> tip
+    opened = np.abs(maps.open_loop_disturbance_to_error(1j * omega))[-1, 6]
+    assert np.all(closed < 0.12 * opened), closed / opened
+
+
 def test_given_gamma_above_and_below_optimum():
     P = random_plant(3)
     opt = sb.hinfsyn(P)

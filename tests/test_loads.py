@@ -167,7 +167,13 @@ def test_csv_record_is_read_validated_and_converted(fe, tmp_path):
 
 
 def test_noise_parameters():
-    assert sb.Noise.paper() == sb.Noise(relative=0.01, absolute=5e-5, seed=0)
+    # §5 read as ±1 % of the signal plus ±1 % of the 5e-5 m reference amplitude
+    assert sb.Noise.paper() == sb.Noise(relative=0.01, absolute=5e-7, seed=0) == sb.Noise()
+    assert sb.Noise.paper(seed=4).seed == 4
+    assert loads.PAPER_NOISE_FLOOR == pytest.approx(
+        loads.PAPER_NOISE_RELATIVE * loads.PAPER_NOISE_REFERENCE, rel=1e-12
+    )
+    assert loads.PAPER_NOISE_REFERENCE == 5e-5
     draws = sb.Noise(seed=3).draws(100_000)
     assert np.all((draws >= -1) & (draws < 1))
     assert abs(draws.mean()) < 0.01 and abs(draws.var() - 1 / 3) < 0.01

@@ -239,8 +239,9 @@ def test_kalman_paper_plant_defaults(paper_plant):
     assert obs.order == 16
     assert np.linalg.eigvals(obs.A).real.max() < 0
     W, V = sb.paper_noise_intensities(paper_plant)
-    assert V[0, 0] == pytest.approx((5e-5) ** 2 / 3 * 1e-4)
-    assert W.shape == (8, 8)
+    # the Noise.paper() floor ±5e-7 m, uniform (variance a²/3), held over 1e-4 s
+    assert V == pytest.approx((5e-7) ** 2 / 3 * 1e-4 * np.eye(4), rel=1e-12, abs=0)
+    assert W == pytest.approx(0.1**2 * 1e-4 * np.eye(8), rel=1e-12, abs=0)
 
 
 def test_kalman_bad_noise(paper_plant):

@@ -70,6 +70,23 @@ def test_paper_weights_sizes_and_bode():
     assert bode["W_d"][0, 1] == pytest.approx(0.01 * bode["W_d"][0, 0])
 
 
+def test_paper_weights_ask_for_the_quasi_static_cut(paper_plant):
+    """W_y must bind at DC (the loads are quasi-static) and W_n sits at the sensor floor."""
+    w = sb.Weights.paper()
+    fe = sb.Beam.paper().assemble()
+    tip = np.zeros(fe.n_dof)
+    tip[fe.displacement_dofs[-1]] = 1.0
+    static_tip = fe.static_deflection(tip)[fe.displacement_dofs[-1]]  # ≈ 17 µm for 1 N
+    # the open loop violates the requirement at DC by several times: a cut is demanded
+    assert w.W_y.response([0.0])[0, -1].real * static_tip > 3
+    # flat through the quasi-static band, still high at the first mode (162 Hz)
+    first = 2 * np.pi * fe.natural_frequencies(1)[0]
+    assert abs(w.W_y.response([first])[0, -1]) > 0.6 * w.W_y.low[-1]
+    np.testing.assert_array_equal(w.W_n.low, sb.Noise.paper().absolute)
+    # the voltage price at DC is the actuator limit
+    np.testing.assert_allclose(w.W_u.low, 1 / 500)
+
+
 def test_generalized_plant_structure(paper_plant):
     P = sb.generalized_plant(paper_plant)
     assert isinstance(P, sb.GeneralizedPlant)
