@@ -66,13 +66,11 @@ class ClosedLoop:
     def steps_done(self) -> int: ...
     @property
     def n_samples(self) -> int: ...
-    def run(self, max_steps: int) -> _Chunk:
-        """Advance at most ``max_steps``; returns the chunk's kept samples.
-
-        As ``(steps, displacement, rotation, voltage, measured, state)``.
-        """
+    def run(self, max_steps: int) -> int:
+        """Advance at most ``max_steps`` (GIL released); the number of steps done."""
     def finish(self) -> _Chunk:
-        """The final sample (at ``n_steps``, when on the decimation grid)."""
+        """Add the final sample; every kept sample as
+        ``(steps, displacement, rotation, voltage, measured, state)``."""
 
 def expm(a: _F) -> _F:
     """``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant."""
@@ -121,3 +119,38 @@ def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _C:
 
 def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _F:
     """σ_max(G(jω_k)), shape (len(omega),)."""
+
+class FixedOrderObjective:
+    """HIFOO objective of a generalized plant (D22 = 0) for one controller order.
+
+    x = [vec(A_K), vec(B_K), vec(C_K), vec(D_K)] (row-major blocks); phase "stabilize"
+    (max(α(A_cl), α(A_K))) or "hinf" (max(‖T_zw‖∞, ε‖K‖∞), inf when unstable).
+    """
+
+    def __init__(
+        self,
+        a: _F, b1: _F, b2: _F, c1: _F, c2: _F, d11: _F, d12: _F, d21: _F, d22: _F,
+        *,
+        order: int,
+        eps: float = 0.0,
+        tol: float = 1e-10,
+        stable_controller: bool = True,
+        controller_scaling: tuple[list[float], list[float]] | None = None,
+    ) -> None: ...
+    @property
+    def n_variables(self) -> int: ...
+    @property
+    def order(self) -> int: ...
+    def evaluate(
+        self, x: _F, phase: str, warm_frequency: float | None = None
+    ) -> tuple[float, _F, float]:
+        """(value, gradient, peak_frequency); peak is nan in phase "stabilize"."""
+    def evaluate_batch(
+        self, xs: _F, phase: str, warm_frequency: float | None = None
+    ) -> tuple[_F, _F, _F]:
+        """(values, gradients (one row per point), peak_frequencies)."""
+    def closed_loop(self, x: _F) -> tuple[_F, _F, _F, _F]:
+        """Closed-loop (A, B, C, D) at x."""
+
+def spectral_abscissa(a: _F) -> tuple[float, _F]:
+    """(max Re λ(a), its gradient Re(ū vᵀ / uᴴv))."""
