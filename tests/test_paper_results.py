@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 import smartbeam_rs as sb
 
 T_FINAL, DT, V_MAX = 0.1, 1e-5, 500.0

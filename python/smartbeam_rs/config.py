@@ -63,7 +63,7 @@ DEFAULTS: dict = {
     },
     "noise": {
         "relative": 0.01,
-        "absolute": 5e-5,
+        "absolute": 5e-7,  # Noise.paper(): ±1 % of the 5e-5 m amplitude (see loads.py)
         "seed": 0,
     },
     "lqr": {
