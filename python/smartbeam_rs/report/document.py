@@ -36,7 +36,7 @@ def format_cell(value, fmt: str) -> str:
 
 def comparison_markdown(rows: list[dict]) -> str:
     """The comparison table in GitHub Markdown."""
-    headers = [header for _, header, _ in TABLE_COLUMNS]
+    headers = [header.replace("|", "\\|") for _, header, _ in TABLE_COLUMNS]
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in rows:
         cells = [format_cell(row.get(key), fmt) for key, _, fmt in TABLE_COLUMNS]
