@@ -123,6 +123,9 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
         cfg = config["hifoo"]
         fixed = hifoo(P, order=cfg["order"], seed=cfg["seed"], starts=cfg["starts"],
                       max_time=cfg["max_time"], progress=stages.progress("fixed-order search"))
+        if fixed.info.get("stopped") == "interrupted":
+            # hifoo hands back its best point on Ctrl-C; the pipeline stops instead.
+            raise KeyboardInterrupt
         records.append(
             DesignRecord(f"H∞ order {fixed.order} (HIFOO-style)", fixed.controller, fixed.order,
                          fixed.design_time, fixed.closed_loop_norm, fixed.gamma)
