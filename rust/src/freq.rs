@@ -77,6 +77,10 @@ pub fn check_system(
 }
 
 /// A model in balanced upper Hessenberg coordinates, ready for fast frequency sweeps.
+///
+/// The fields are read-only results of [`HessenbergSystem::new`] /
+/// [`HessenbergSystem::from_balanced`] (row-major copies of `H` and `C̃` are kept
+/// for the per-frequency kernel).
 #[derive(Debug, Clone)]
 pub struct HessenbergSystem {
     /// `H = S⁻¹ A S`, upper Hessenberg (entries below the subdiagonal are zero).
@@ -87,24 +91,173 @@ pub struct HessenbergSystem {
     pub c: Mat<f64>,
     /// `D`.
     pub d: Mat<f64>,
+    /// `−H`, row-major (`n × n`).
+    neg_h_rows: Vec<f64>,
+    /// `C̃`, row-major (`p × n`).
+    c_rows: Vec<f64>,
 }
 
 /// Scratch space for [`HessenbergSystem::response_into`]; reuse it across frequencies.
 ///
-/// Complex numbers are stored as separate real and imaginary arrays (so the inner loops
-/// vectorise), matrices column-major.
+/// Complex numbers are stored as separate real and imaginary arrays so that the inner
+/// loops (contiguous row updates and dot products) vectorise; `U` is row-major, the
+/// solution column-major.
 #[derive(Debug, Clone)]
 pub struct FreqWorkspace {
     n: usize,
-    /// LU factors of `jωI − H`: `U` on and above the diagonal, the multiplier of step
-    /// `k` at `(k + 1, k)`.
+    /// `U` of the LU factors of `jωI − H`, row-major (on and above the diagonal).
     ur: Vec<f64>,
     ui: Vec<f64>,
+    /// The multiplier of elimination step `k`.
+    lr: Vec<f64>,
+    li: Vec<f64>,
+    /// `1 / U_kk`.
+    dr: Vec<f64>,
+    di: Vec<f64>,
     /// Whether rows `k` and `k + 1` were swapped at step `k`.
     swapped: Vec<bool>,
-    /// The `n × m` solution `(jωI − H)⁻¹ B̃`.
+    /// The `n × m` solution `(jωI − H)⁻¹ B̃`, column-major.
     xr: Vec<f64>,
     xi: Vec<f64>,
+    /// `C̃ X` (`p × m`, column-major), grown on first use.
+    gr: Vec<f64>,
+    gi: Vec<f64>,
+}
+
+/// Lane count of the unrolled loops (one AVX2 register of `f64`).
+const LANES: usize = 4;
+
+/// `Σ a_k x_k` for real `a` and complex `x = xr + j xi` (equal lengths).
+#[inline(always)]
+fn dot_real_complex(a: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
+    let (ac, xrc, xic) = (
+        a.chunks_exact(LANES),
+        xr.chunks_exact(LANES),
+        xi.chunks_exact(LANES),
+    );
+    let (ta, tr, ti) = (ac.remainder(), xrc.remainder(), xic.remainder());
+    let (mut sr, mut si) = ([0.0; LANES], [0.0; LANES]);
+    for ((a, xr), xi) in ac.zip(xrc).zip(xic) {
+        for l in 0..LANES {
+            sr[l] += a[l] * xr[l];
+            si[l] += a[l] * xi[l];
+        }
+    }
+    let (mut r, mut i) = (sr.iter().sum::<f64>(), si.iter().sum::<f64>());
+    for ((a, xr), xi) in ta.iter().zip(tr).zip(ti) {
+        r += a * xr;
+        i += a * xi;
+    }
+    (r, i)
+}
+
+/// `Σ a_k x_k` for complex `a = ar + j ai` and `x = xr + j xi` (equal lengths).
+#[inline(always)]
+fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
+    let (arc, aic, xrc, xic) = (
+        ar.chunks_exact(LANES),
+        ai.chunks_exact(LANES),
+        xr.chunks_exact(LANES),
+        xi.chunks_exact(LANES),
+    );
+    let (tar, tai, txr, txi) = (
+        arc.remainder(),
+        aic.remainder(),
+        xrc.remainder(),
+        xic.remainder(),
+    );
+    // Four independent lane-wise products keep the loop free of shuffles.
+    let (mut rr, mut ii, mut ri, mut ir) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    for (((ar, ai), xr), xi) in arc.zip(aic).zip(xrc).zip(xic) {
+        for l in 0..LANES {
+            rr[l] += ar[l] * xr[l];
+            ii[l] += ai[l] * xi[l];
+            ri[l] += ar[l] * xi[l];
+            ir[l] += ai[l] * xr[l];
+        }
+    }
+    let (mut r, mut i) = (0.0, 0.0);
+    for l in 0..LANES {
+        r += rr[l] - ii[l];
+        i += ri[l] + ir[l];
+    }
+    for (((ar, ai), xr), xi) in tar.iter().zip(tai).zip(txr).zip(txi) {
+        r += ar * xr - ai * xi;
+        i += ar * xi + ai * xr;
+    }
+    (r, i)
+}
+
+/// [`dot_complex`] with explicit AVX2/FMA registers (LLVM's auto-vectoriser picks
+/// 128-bit shuffles for the lane-wise loop).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd, _mm256_sub_pd,
+    };
+    let (arc, aic, xrc, xic) = (
+        ar.chunks_exact(LANES),
+        ai.chunks_exact(LANES),
+        xr.chunks_exact(LANES),
+        xi.chunks_exact(LANES),
+    );
+    let (tar, tai, txr, txi) = (
+        arc.remainder(),
+        aic.remainder(),
+        xrc.remainder(),
+        xic.remainder(),
+    );
+    let load = |x: &[f64]| -> __m256d {
+        debug_assert_eq!(x.len(), LANES);
+        // SAFETY: `x` is a chunk of exactly four readable f64 (unaligned load).
+        unsafe { _mm256_loadu_pd(x.as_ptr()) }
+    };
+    let (mut rr, mut ii, mut ri, mut ir) = (
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+    );
+    for (((ar, ai), xr), xi) in arc.zip(aic).zip(xrc).zip(xic) {
+        let (ar, ai, xr, xi) = (load(ar), load(ai), load(xr), load(xi));
+        rr = _mm256_fmadd_pd(ar, xr, rr);
+        ii = _mm256_fmadd_pd(ai, xi, ii);
+        ri = _mm256_fmadd_pd(ar, xi, ri);
+        ir = _mm256_fmadd_pd(ai, xr, ir);
+    }
+    let (mut re, mut im) = ([0.0; LANES], [0.0; LANES]);
+    // SAFETY: `re` and `im` are writable arrays of four f64 (unaligned store).
+    unsafe {
+        _mm256_storeu_pd(re.as_mut_ptr(), _mm256_sub_pd(rr, ii));
+        _mm256_storeu_pd(im.as_mut_ptr(), _mm256_add_pd(ri, ir));
+    }
+    let (mut r, mut i) = (re.iter().sum::<f64>(), im.iter().sum::<f64>());
+    for (((ar, ai), xr), xi) in tar.iter().zip(tai).zip(txr).zip(txi) {
+        r += ar * xr - ai * xi;
+        i += ar * xi + ai * xr;
+    }
+    (r, i)
+}
+
+/// `1 / z` (no overflow protection: the entries of a balanced `jωI − H` are moderate).
+#[inline(always)]
+fn recip(re: f64, im: f64) -> c64 {
+    let d = 1.0 / (re * re + im * im);
+    c64::new(re * d, -im * d)
+}
+
+/// `y ← y − l x` for complex vectors in split storage.
+#[inline(always)]
+fn sub_scaled(yr: &mut [f64], yi: &mut [f64], xr: &[f64], xi: &[f64], l: c64) {
+    for (((yr, yi), xr), xi) in yr.iter_mut().zip(yi.iter_mut()).zip(xr).zip(xi) {
+        *yr -= l.re * xr - l.im * xi;
+        *yi -= l.re * xi + l.im * xr;
+    }
 }
 
 impl FreqWorkspace {
@@ -114,9 +267,15 @@ impl FreqWorkspace {
             n,
             ur: vec![0.0; n * n],
             ui: vec![0.0; n * n],
+            lr: vec![0.0; n],
+            li: vec![0.0; n],
+            dr: vec![0.0; n],
+            di: vec![0.0; n],
             swapped: vec![false; n],
             xr: vec![0.0; n * m],
             xi: vec![0.0; n * m],
+            gr: Vec::new(),
+            gi: Vec::new(),
         }
     }
 
@@ -129,64 +288,103 @@ impl FreqWorkspace {
     /// [`HessenbergSystem::response_into`] call.
     pub fn solve_vector(&self, y: &mut [c64]) {
         let n = self.n;
-        let u = |r: usize, c: usize| c64::new(self.ur[c * n + r], self.ui[c * n + r]);
         for k in 0..n.saturating_sub(1) {
             if self.swapped[k] {
                 y.swap(k, k + 1);
             }
             let yk = y[k];
-            y[k + 1] -= u(k + 1, k) * yk;
+            y[k + 1] -= c64::new(self.lr[k], self.li[k]) * yk;
         }
         for i in (0..n).rev() {
             let mut s = y[i];
+            let (ur, ui) = (&self.ur[i * n..(i + 1) * n], &self.ui[i * n..(i + 1) * n]);
             for j in i + 1..n {
-                s -= u(i, j) * y[j];
+                s -= c64::new(ur[j], ui[j]) * y[j];
             }
-            y[i] = s / u(i, i);
+            y[i] = s * c64::new(self.dr[i], self.di[i]);
         }
     }
 
-    /// Factors `jωI − H` and overwrites `X` (holding `B̃`) with `(jωI − H)⁻¹ B̃`.
-    fn factor_and_solve(&mut self, h: MatRef<'_, f64>, omega: f64, m: usize) -> Result<()> {
+    /// Factors `jωI − H`, overwrites `X` (holding `B̃`) with `(jωI − H)⁻¹ B̃` and
+    /// writes `C̃ X` (`c_rows`: `C̃` row-major, `p` rows) into `gr, gi`.
+    ///
+    /// Dispatches to an AVX2 build of [`Self::factor_and_solve_generic`] when the CPU
+    /// has it (same operations, wider registers).
+    fn factor_and_solve(
+        &mut self,
+        neg_h_rows: &[f64],
+        c_rows: &[f64],
+        omega: f64,
+        m: usize,
+    ) -> Result<()> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+            return unsafe { self.factor_and_solve_avx2(neg_h_rows, c_rows, omega, m) };
+        }
+        self.factor_and_solve_generic::<false>(neg_h_rows, c_rows, omega, m)
+    }
+
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn factor_and_solve_avx2(
+        &mut self,
+        neg_h_rows: &[f64],
+        c_rows: &[f64],
+        omega: f64,
+        m: usize,
+    ) -> Result<()> {
+        self.factor_and_solve_generic::<true>(neg_h_rows, c_rows, omega, m)
+    }
+
+    /// The kernel; `AVX` selects [`dot_complex_avx2`] (only instantiated as `true` inside
+    /// [`Self::factor_and_solve_avx2`], i.e. after the CPU check).
+    #[inline(always)]
+    fn factor_and_solve_generic<const AVX: bool>(
+        &mut self,
+        neg_h_rows: &[f64],
+        c_rows: &[f64],
+        omega: f64,
+        m: usize,
+    ) -> Result<()> {
         let n = self.n;
-        let (ur, ui) = (&mut self.ur, &mut self.ui);
-        for c in 0..n {
-            let col = h.col(c);
-            for r in 0..(c + 2).min(n) {
-                ur[c * n + r] = -col[r];
-                ui[c * n + r] = 0.0;
-            }
-            ui[c * n + c] = omega;
+        let (ur, ui) = (&mut self.ur[..n * n], &mut self.ui[..n * n]);
+        for r in 0..n {
+            let lo = r.saturating_sub(1);
+            ur[r * n + lo..(r + 1) * n].copy_from_slice(&neg_h_rows[r * n + lo..(r + 1) * n]);
+            ui[r * n + lo..(r + 1) * n].fill(0.0);
+            ui[r * n + r] = omega;
         }
         let singular = || Error::Numerical(format!("jω = {omega}j is an eigenvalue of a"));
-        // Hessenberg LU with partial pivoting between rows k and k + 1.
+        // Hessenberg LU with partial pivoting between rows k and k + 1: contiguous row
+        // operations on the row-major U.
         for k in 0..n - 1 {
-            let (akr, aki) = (ur[k * n + k], ui[k * n + k]);
-            let (skr, ski) = (ur[k * n + k + 1], ui[k * n + k + 1]);
-            let swap = skr * skr + ski * ski > akr * akr + aki * aki;
+            let (top_r, bot_r) = ur.split_at_mut((k + 1) * n);
+            let (top_i, bot_i) = ui.split_at_mut((k + 1) * n);
+            let (rk_r, rk_i) = (&mut top_r[k * n + k..], &mut top_i[k * n + k..]);
+            let (rn_r, rn_i) = (&mut bot_r[k..n], &mut bot_i[k..n]);
+            let swap =
+                rn_r[0] * rn_r[0] + rn_i[0] * rn_i[0] > rk_r[0] * rk_r[0] + rk_i[0] * rk_i[0];
             self.swapped[k] = swap;
             if swap {
-                for c in k..n {
-                    ur.swap(c * n + k, c * n + k + 1);
-                    ui.swap(c * n + k, c * n + k + 1);
-                }
+                rk_r.swap_with_slice(rn_r);
+                rk_i.swap_with_slice(rn_i);
                 for q in 0..m {
                     self.xr.swap(q * n + k, q * n + k + 1);
                     self.xi.swap(q * n + k, q * n + k + 1);
                 }
             }
-            let pivot = c64::new(ur[k * n + k], ui[k * n + k]);
+            let pivot = c64::new(rk_r[0], rk_i[0]);
             if pivot == c64::new(0.0, 0.0) {
                 return Err(singular());
             }
-            let l = c64::new(ur[k * n + k + 1], ui[k * n + k + 1]) / pivot;
-            ur[k * n + k + 1] = l.re;
-            ui[k * n + k + 1] = l.im;
-            for c in k + 1..n {
-                let (vr, vi) = (ur[c * n + k], ui[c * n + k]);
-                ur[c * n + k + 1] -= l.re * vr - l.im * vi;
-                ui[c * n + k + 1] -= l.re * vi + l.im * vr;
-            }
+            let l = c64::new(rn_r[0], rn_i[0]) / pivot;
+            self.lr[k] = l.re;
+            self.li[k] = l.im;
+            sub_scaled(&mut rn_r[1..], &mut rn_i[1..], &rk_r[1..], &rk_i[1..], l);
             for q in 0..m {
                 let (vr, vi) = (self.xr[q * n + k], self.xi[q * n + k]);
                 self.xr[q * n + k + 1] -= l.re * vr - l.im * vi;
@@ -196,21 +394,41 @@ impl FreqWorkspace {
         if ur[n * n - 1] == 0.0 && ui[n * n - 1] == 0.0 {
             return Err(singular());
         }
-        // Column-oriented back substitution: contiguous axpys on the columns of U.
+        // Back substitution: x_i = (x_i − Σ_{j>i} U_ij x_j) / U_ii, row-wise dot products.
+        for i in 0..n {
+            let r = recip(ur[i * n + i], ui[i * n + i]);
+            (self.dr[i], self.di[i]) = (r.re, r.im);
+        }
         for q in 0..m {
             let xr = &mut self.xr[q * n..(q + 1) * n];
             let xi = &mut self.xi[q * n..(q + 1) * n];
             for i in (0..n).rev() {
-                let v = c64::new(xr[i], xi[i]) / c64::new(ur[i * n + i], ui[i * n + i]);
+                let (row_r, row_i) = (&ur[i * n..(i + 1) * n], &ui[i * n..(i + 1) * n]);
+                let (ar, ai) = (&row_r[i + 1..], &row_i[i + 1..]);
+                let (br, bi) = (&xr[i + 1..], &xi[i + 1..]);
+                #[cfg(target_arch = "x86_64")]
+                let (sr, si) = if AVX {
+                    // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
+                    unsafe { dot_complex_avx2(ar, ai, br, bi) }
+                } else {
+                    dot_complex(ar, ai, br, bi)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
+                let (sr, si) = dot_complex(ar, ai, br, bi);
+                let v = c64::new(xr[i] - sr, xi[i] - si) * c64::new(self.dr[i], self.di[i]);
                 xr[i] = v.re;
                 xi[i] = v.im;
-                let (cr, ci) = (&ur[i * n..i * n + i], &ui[i * n..i * n + i]);
-                for (((yr, yi), &a), &b) in
-                    xr[..i].iter_mut().zip(xi[..i].iter_mut()).zip(cr).zip(ci)
-                {
-                    *yr -= a * v.re - b * v.im;
-                    *yi -= a * v.im + b * v.re;
-                }
+            }
+        }
+        let p = c_rows.len() / n;
+        self.gr.resize(p * m, 0.0);
+        self.gi.resize(p * m, 0.0);
+        for q in 0..m {
+            let (xr, xi) = (&self.xr[q * n..(q + 1) * n], &self.xi[q * n..(q + 1) * n]);
+            for r in 0..p {
+                let (sr, si) = dot_real_complex(&c_rows[r * n..(r + 1) * n], xr, xi);
+                self.gr[q * p + r] = sr;
+                self.gi[q * p + r] = si;
             }
         }
         Ok(())
@@ -286,7 +504,16 @@ impl HessenbergSystem {
                 }
             }
         }
-        HessenbergSystem { h, b, c, d }
+        let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
+        let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
+        HessenbergSystem {
+            h,
+            b,
+            c,
+            d,
+            neg_h_rows,
+            c_rows,
+        }
     }
 
     /// Number of states.
@@ -333,41 +560,178 @@ impl HessenbergSystem {
                 ws.xi[q * n + i] = 0.0;
             }
         }
-        ws.factor_and_solve(self.h.as_ref(), omega, m)?;
+        ws.factor_and_solve(&self.neg_h_rows, &self.c_rows, omega, m)?;
         for q in 0..m {
-            let (xr, xi) = (&ws.xr[q * n..(q + 1) * n], &ws.xi[q * n..(q + 1) * n]);
             for r in 0..p {
-                let (mut sr, mut si) = (0.0, 0.0);
-                for i in 0..n {
-                    let cri = self.c[(r, i)];
-                    sr += cri * xr[i];
-                    si += cri * xi[i];
-                }
-                g[(r, q)] += c64::new(sr, si);
+                g[(r, q)] += c64::new(ws.gr[q * p + r], ws.gi[q * p + r]);
             }
         }
         Ok(())
     }
 }
 
-/// Largest singular value of a complex matrix (vector norm for a single row or column).
-pub fn largest_singular_value(g: MatRef<'_, c64>) -> Result<f64> {
-    if g.nrows() == 0 || g.ncols() == 0 {
-        return Ok(0.0);
-    }
-    if g.nrows() == 1 || g.ncols() == 1 {
-        let mut s = 0.0;
-        for j in 0..g.ncols() {
-            for i in 0..g.nrows() {
-                s += g[(i, j)].norm_sqr();
+/// Largest singular value (and optionally its vectors) of small complex matrices.
+///
+/// With `k = min(p, m)`, the `k × k` Gram matrix `M = GᴴG` (or `GGᴴ`) is diagonalised
+/// by cyclic complex Jacobi rotations; `σ_max = √λ_max(M)` has a relative error of a
+/// few ulps (Weyl: the perturbation of `λ_max` is at most `ε‖M‖ = ε σ_max²`). The
+/// vectors satisfy `G v = σ u`. The scratch space is reused across calls.
+#[derive(Debug, Clone, Default)]
+pub struct TopSingular {
+    gram: Vec<c64>,
+    q: Vec<c64>,
+    /// Left singular vector of the last [`TopSingular::compute`] with `vectors = true`.
+    pub u: Vec<c64>,
+    /// Right singular vector (`G v = σ u`).
+    pub v: Vec<c64>,
+}
+
+impl TopSingular {
+    /// `σ_max(g)`; with `vectors`, also fills [`Self::u`] and [`Self::v`].
+    pub fn compute(&mut self, g: MatRef<'_, c64>, vectors: bool) -> f64 {
+        let (p, m) = (g.nrows(), g.ncols());
+        let mut scale = 0.0f64;
+        for j in 0..m {
+            for i in 0..p {
+                scale = scale.max(g[(i, j)].re.abs()).max(g[(i, j)].im.abs());
             }
         }
-        return Ok(s.sqrt());
+        if vectors {
+            self.u.clear();
+            self.u.resize(p, c64::new(0.0, 0.0));
+            self.v.clear();
+            self.v.resize(m, c64::new(0.0, 0.0));
+        }
+        if scale == 0.0 || !scale.is_finite() {
+            return if scale == 0.0 { 0.0 } else { f64::INFINITY };
+        }
+        let tall = m <= p;
+        let k = m.min(p);
+        let inv = 1.0 / scale;
+        // M = GᴴG (tall) or GGᴴ, of the scaled G, row-major.
+        self.gram.clear();
+        self.gram.resize(k * k, c64::new(0.0, 0.0));
+        for i in 0..k {
+            for j in i..k {
+                let mut acc = c64::new(0.0, 0.0);
+                if tall {
+                    for r in 0..p {
+                        acc += g[(r, i)].conj() * g[(r, j)];
+                    }
+                } else {
+                    for c in 0..m {
+                        acc += g[(i, c)] * g[(j, c)].conj();
+                    }
+                }
+                acc *= inv * inv;
+                self.gram[i * k + j] = acc;
+                self.gram[j * k + i] = acc.conj();
+            }
+        }
+        if vectors {
+            self.q.clear();
+            self.q.resize(k * k, c64::new(0.0, 0.0));
+            for i in 0..k {
+                self.q[i * k + i] = c64::new(1.0, 0.0);
+            }
+        }
+        let a = &mut self.gram;
+        for _sweep in 0..60 {
+            let (mut off, mut total) = (0.0, 0.0);
+            for i in 0..k {
+                for j in 0..k {
+                    let x = a[i * k + j].norm_sqr();
+                    total += x;
+                    if i != j {
+                        off += x;
+                    }
+                }
+            }
+            if off <= (0.25 * f64::EPSILON * f64::EPSILON) * total {
+                break;
+            }
+            for ip in 0..k {
+                for iq in ip + 1..k {
+                    let apq = a[ip * k + iq];
+                    let b = apq.norm_sqr().sqrt();
+                    if b == 0.0 {
+                        continue;
+                    }
+                    let e = apq / b;
+                    let tau = (a[iq * k + iq].re - a[ip * k + ip].re) / (2.0 * b);
+                    let t = if tau >= 0.0 { 1.0 } else { -1.0 }
+                        / (tau.abs() + (1.0 + tau * tau).sqrt());
+                    let c = 1.0 / (1.0 + t * t).sqrt();
+                    let s = t * c;
+                    let (se, sec) = (e * s, e.conj() * s);
+                    let (ce, cec) = (e * c, e.conj() * c);
+                    // M ← Vᴴ M V with V = [[c, s], [−s ē, c ē]] on (p, q).
+                    for r in 0..k {
+                        let (x, y) = (a[r * k + ip], a[r * k + iq]);
+                        a[r * k + ip] = x * c - y * sec;
+                        a[r * k + iq] = x * s + y * cec;
+                    }
+                    for r in 0..k {
+                        let (x, y) = (a[ip * k + r], a[iq * k + r]);
+                        a[ip * k + r] = x * c - y * se;
+                        a[iq * k + r] = x * s + y * ce;
+                    }
+                    a[ip * k + iq] = c64::new(0.0, 0.0);
+                    a[iq * k + ip] = c64::new(0.0, 0.0);
+                    a[ip * k + ip].im = 0.0;
+                    a[iq * k + iq].im = 0.0;
+                    if vectors {
+                        let q = &mut self.q;
+                        for r in 0..k {
+                            let (x, y) = (q[r * k + ip], q[r * k + iq]);
+                            q[r * k + ip] = x * c - y * sec;
+                            q[r * k + iq] = x * s + y * cec;
+                        }
+                    }
+                }
+            }
+        }
+        let mut top = 0;
+        for i in 1..k {
+            if a[i * k + i].re > a[top * k + top].re {
+                top = i;
+            }
+        }
+        let sigma_scaled = a[top * k + top].re.max(0.0).sqrt();
+        let sigma = sigma_scaled * scale;
+        if vectors && sigma_scaled > 0.0 {
+            let w = 1.0 / sigma_scaled;
+            if tall {
+                for i in 0..m {
+                    self.v[i] = self.q[i * k + top];
+                }
+                for r in 0..p {
+                    let mut acc = c64::new(0.0, 0.0);
+                    for c in 0..m {
+                        acc += g[(r, c)] * self.v[c];
+                    }
+                    self.u[r] = acc * (w * inv);
+                }
+            } else {
+                for i in 0..p {
+                    self.u[i] = self.q[i * k + top];
+                }
+                for c in 0..m {
+                    let mut acc = c64::new(0.0, 0.0);
+                    for r in 0..p {
+                        acc += g[(r, c)].conj() * self.u[r];
+                    }
+                    self.v[c] = acc * (w * inv);
+                }
+            }
+        }
+        sigma
     }
-    let sv = g
-        .singular_values()
-        .map_err(|e| Error::Numerical(format!("singular values did not converge: {e:?}")))?;
-    Ok(sv.into_iter().fold(0.0, f64::max))
+}
+
+/// Largest singular value of a complex matrix (see [`TopSingular`]).
+pub fn largest_singular_value(g: MatRef<'_, c64>) -> Result<f64> {
+    Ok(TopSingular::default().compute(g, false))
 }
 
 fn check_omega(omega: &[f64]) -> Result<()> {
@@ -412,12 +776,13 @@ pub fn sigma_max(
     check_omega(omega)?;
     let sys = HessenbergSystem::new(a, b, c, d)?;
     let mut ws = sys.workspace();
+    let mut top = TopSingular::default();
     let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
     omega
         .iter()
         .map(|&w| {
             sys.response_into(w, &mut ws, g.as_mut())?;
-            largest_singular_value(g.as_ref())
+            Ok(top.compute(g.as_ref(), false))
         })
         .collect()
 }

@@ -40,7 +40,7 @@
 
 use crate::balance::balance;
 use crate::error::{ensure_positive, Error, Result};
-use crate::freq::{check_system, FreqWorkspace, HessenbergSystem};
+use crate::freq::{check_system, FreqWorkspace, HessenbergSystem, TopSingular};
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self, ComputeEigenvectors};
@@ -158,6 +158,7 @@ struct Evaluator {
     ws: FreqWorkspace,
     g: Mat<c64>,
     y: Vec<c64>,
+    top: TopSingular,
 }
 
 impl Evaluator {
@@ -165,20 +166,27 @@ impl Evaluator {
         let ws = sys.workspace();
         let g = Mat::zeros(sys.n_outputs(), sys.n_inputs());
         let y = vec![c64::new(0.0, 0.0); sys.n_states()];
-        Evaluator { sys, ws, g, y }
+        Evaluator {
+            sys,
+            ws,
+            g,
+            y,
+            top: TopSingular::default(),
+        }
     }
 
     fn sigma(&mut self, omega: f64) -> Result<f64> {
         self.sys
             .response_into(omega, &mut self.ws, self.g.as_mut())?;
-        crate::freq::largest_singular_value(self.g.as_ref())
+        Ok(self.top.compute(self.g.as_ref(), false))
     }
 
     /// σ_max(G(jω)) and dσ/dω.
     fn sigma_and_slope(&mut self, omega: f64) -> Result<(f64, f64)> {
         self.sys
             .response_into(omega, &mut self.ws, self.g.as_mut())?;
-        let (u, s, v) = top_singular_triplet(self.g.as_ref())?;
+        let s = self.top.compute(self.g.as_ref(), true);
+        let (u, v) = (&self.top.u, &self.top.v);
         let (n, m, p) = (
             self.sys.n_states(),
             self.sys.n_inputs(),
@@ -261,20 +269,14 @@ impl Evaluator {
 
 /// Top singular value and vectors `(u, σ, v)` of a complex matrix.
 fn top_singular_triplet(g: MatRef<'_, c64>) -> Result<(Vec<c64>, f64, Vec<c64>)> {
-    let (p, m) = (g.nrows(), g.ncols());
-    let svd = g
-        .svd()
-        .map_err(|e| Error::Numerical(format!("SVD did not converge: {e:?}")))?;
-    let s = svd.S().column_vector();
-    let mut k = 0;
-    for i in 1..s.nrows() {
-        if s[i].re > s[k].re {
-            k = i;
-        }
+    let mut top = TopSingular::default();
+    let s = top.compute(g, true);
+    if !s.is_finite() {
+        return Err(Error::Numerical(
+            "the frequency response is not finite".into(),
+        ));
     }
-    let u = (0..p).map(|i| svd.U()[(i, k)]).collect();
-    let v = (0..m).map(|i| svd.V()[(i, k)]).collect();
-    Ok((u, s[k].re, v))
+    Ok((top.u, s, top.v))
 }
 
 /// The Hamiltonian test on a balanced model.
@@ -508,6 +510,11 @@ pub fn hinf_norm(
                 }
                 let (wr, sr) = ev.refine(w_mid)?;
                 (lower, peak) = if sr > s_mid { (sr, wr) } else { (s_mid, w_mid) };
+                if lower < gamma {
+                    // No midpoint (nor its polished peak) reached γ: the crossings are
+                    // not confirmed, so ‖G‖∞ ≤ γ ≤ lower (1 + 2 tol), as in bisection.
+                    break;
+                }
             }
         }
         NormMethod::Bisection => {
