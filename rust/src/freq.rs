@@ -12,7 +12,11 @@
 //! so that each frequency costs one `O(n²)` LU factorisation of the Hessenberg matrix
 //! `jωI − H` (Gaussian elimination with partial pivoting between neighbouring rows;
 //! `U` stays upper triangular) and `O(n² m)` triangular solves, instead of the
-//! `O(n³)` of a dense solve. σ_max(G(jω)) is the largest singular value.
+//! `O(n³)` of a dense solve. `U` is stored row-major in split real/imaginary arrays, so
+//! the elimination (row updates) and the back substitution (row dot products, explicit
+//! AVX2/FMA registers when the CPU has them) run on contiguous memory.
+//! σ_max(G(jω)) is `√λ_max` of the small Gram matrix `GᴴG` or `GGᴴ` (cyclic Jacobi,
+//! [`TopSingular`]).
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
