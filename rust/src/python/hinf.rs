@@ -5,21 +5,13 @@ use crate::hinf::{
     hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions,
 };
 use crate::Error;
-use faer::Mat;
-use numpy::ndarray::{Array2, Array3};
+use numpy::ndarray::Array3;
 use numpy::{
     Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
 };
 use pyo3::prelude::*;
 
-fn to_mat(x: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
-    let v = x.as_array();
-    Mat::from_fn(v.nrows(), v.ncols(), |i, j| v[(i, j)])
-}
-
-fn to_array<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
-}
+use super::convert::{to_mat, to_pyarray as to_array};
 
 /// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞`; `value = inf` for unstable `a`.
 #[pyfunction]
