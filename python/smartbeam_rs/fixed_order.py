@@ -62,6 +62,13 @@ WOLFE_C1, WOLFE_C2 = 0.0, 0.5
 #: Iteration limits of BFGS (per phase and start) and of gradient sampling.
 BFGS_MAXIT, GS_MAXIT = 1000, 100
 BFGS_NORMTOL = 1e-6
+#: Gradient sampling stops when its last ``GS_WINDOW`` iterations gained less than
+#: ``GS_STALL`` (relative) in all.
+GS_WINDOW, GS_STALL = 5, 1e-4
+#: Race of the starts: every start runs this many phase-2 BFGS iterations, then only the
+#: best ``RACE_SURVIVORS`` continue (the others rarely catch up: on the paper plant the
+#: ranking after 100 iterations already holds the eventual winner).
+RACE_ITERATIONS, RACE_SURVIVORS = 100, 2
 #: Phase 1 ends when the spectral abscissa (in normalised time) is below ``-STABILITY_MARGIN``.
 STABILITY_MARGIN = 1e-6
 
@@ -221,62 +228,85 @@ class _Result:
     history: list
 
 
-def _bfgs(fun, x, f, g, *, maxit, target=-np.inf, normtol=NORMTOL, evaldist=EVALDIST,
-          tick=None):
-    """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test.
+class _BFGS:
+    """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test; resumable.
 
     Stops when ``f < target``, when the min-norm element of the gradients at the recent
-    iterates within ``evaldist`` of ``x`` has norm ≤ ``normtol·|f|`` (relative, so that
+    iterates within ``evaldist`` of ``x`` has norm ≤ ``BFGS_NORMTOL·|f|`` (relative, so that
     objectives whose infimum is 0 are still driven down), when the line search finds no
-    decrease, or after ``maxit`` iterations.
+    decrease, or after ``maxit`` iterations. :meth:`run` advances it up to a given
+    iteration count, so that several starts can be raced and only the promising ones
+    continued.
     """
-    n = x.size
-    H = np.eye(n)
-    ngrad = max(1, min(100, 2 * n, n + 10))
-    bundle_x, bundle_g = [x], [g]
-    measure = float(np.linalg.norm(g))
-    history = [f]
-    reason = "maxit"
-    it = 0
-    for it in range(1, maxit + 1):
-        if f < target:
-            reason = "target"
-            break
-        if measure <= BFGS_NORMTOL * abs(f):
-            reason = "converged"
-            break
-        p = -H @ g
-        if not g @ p < 0:
-            H = np.eye(n)
-            p = -g
-        _, xn, fn, gn, status = _weak_wolfe(fun, x, f, g, p)
-        if status == 2:
-            reason = "linesearch"
-            break
-        s, y = xn - x, gn - g
-        x, f, g = xn, fn, gn
-        history.append(f)
-        sty = float(s @ y)
-        if sty > 0:
-            if it == 1:
-                H = (sty / float(y @ y)) * np.eye(n)
-            rho = 1.0 / sty
-            Hy = H @ y
-            H = H - rho * (np.outer(s, Hy) + np.outer(Hy, s)) + (
-                rho * rho * float(y @ Hy) + rho
-            ) * np.outer(s, s)
-        bundle_x.append(x)
-        bundle_g.append(g)
-        near = [
-            i for i in range(len(bundle_x))
-            if np.linalg.norm(bundle_x[i] - x) <= evaldist
-        ][-ngrad:]
-        bundle_x = [bundle_x[i] for i in near]
-        bundle_g = [bundle_g[i] for i in near]
-        measure = float(np.linalg.norm(min_norm_element(np.array(bundle_g))))
-        if tick is not None:
-            tick(it / maxit)
-    return _Result(x, f, g, measure, reason, it, history)
+
+    def __init__(self, fun, x, f, g, *, maxit, target=-np.inf, evaldist=EVALDIST, tick=None):
+        self.fun, self.maxit, self.target, self.evaldist, self.tick = fun, maxit, target, evaldist, tick
+        n = x.size
+        self.x, self.f, self.g = x, f, g
+        self.H = np.eye(n)
+        self.ngrad = max(1, min(100, 2 * n, n + 10))
+        self.bundle_x, self.bundle_g = [x], [g]
+        self.measure = float(np.linalg.norm(g))
+        self.history = [f]
+        self.reason = ""
+        self.it = 0
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.reason)
+
+    def result(self) -> _Result:
+        return _Result(self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it,
+                       self.history)
+
+    def run(self, until: int) -> _Result:
+        """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
+        n = self.x.size
+        x, f, g, H = self.x, self.f, self.g, self.H
+        while not self.reason and self.it < min(until, self.maxit):
+            if f < self.target:
+                self.reason = "target"
+                break
+            if self.measure <= BFGS_NORMTOL * abs(f):
+                self.reason = "converged"
+                break
+            self.it += 1
+            p = -H @ g
+            if not g @ p < 0:
+                H = np.eye(n)
+                p = -g
+            _, xn, fn, gn, status = _weak_wolfe(self.fun, x, f, g, p)
+            if status == 2:
+                self.reason = "linesearch"
+                break
+            s, y = xn - x, gn - g
+            x, f, g = xn, fn, gn
+            self.x, self.f, self.g = x, f, g
+            self.history.append(f)
+            sty = float(s @ y)
+            if sty > 0:
+                if self.it == 1:
+                    H = (sty / float(y @ y)) * np.eye(n)
+                rho = 1.0 / sty
+                Hy = H @ y
+                H = H - rho * (np.outer(s, Hy) + np.outer(Hy, s)) + (
+                    rho * rho * float(y @ Hy) + rho
+                ) * np.outer(s, s)
+            self.H = H
+            self.bundle_x.append(x)
+            self.bundle_g.append(g)
+            near = [
+                i for i in range(len(self.bundle_x))
+                if np.linalg.norm(self.bundle_x[i] - x) <= self.evaldist
+            ][-self.ngrad:]
+            self.bundle_x = [self.bundle_x[i] for i in near]
+            self.bundle_g = [self.bundle_g[i] for i in near]
+            self.measure = float(np.linalg.norm(min_norm_element(np.array(self.bundle_g))))
+            if self.tick is not None:
+                self.tick(self.it / self.maxit)
+        if self.it >= self.maxit:
+            self.reason = self.reason or "maxit"
+        return self.result()
 
 
 def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
@@ -285,7 +315,9 @@ def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
 
     Each iteration samples ``2n`` points uniformly in the ball of ``radius`` around ``x``,
     takes the min-norm element ``d`` of the convex hull of their gradients and ``∇f(x)``;
-    stops when ``‖d‖ ≤ normtol`` (the optimality measure), else backtracks along ``−d``.
+    stops when ``‖d‖ ≤ normtol`` (the optimality measure), else backtracks along ``−d``;
+    also stops when the last ``GS_WINDOW`` iterations decreased ``f`` by less than
+    ``GS_STALL·|f|`` in all (each iteration costs ``2n`` evaluations).
     """
     n = x.size
     m = 2 * n
@@ -315,6 +347,9 @@ def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
             break
         x, f, g = x - t * d, fn, gn
         history.append(f)
+        if len(history) > GS_WINDOW and history[-1 - GS_WINDOW] - f <= GS_STALL * abs(f):
+            reason = "stalled"
+            break
     return _Result(x, f, g, measure, reason, it, history)
 
 
@@ -427,37 +462,85 @@ class _Outcome:
     history: dict
 
 
-def _run_start(label, backend, x0, budget, tick) -> _Outcome:
-    """Phase 1 (stabilise) then phase 2 (minimise the H∞ norm) by BFGS from ``x0``."""
-    stab = _Function(backend, "stabilize", budget)
-    perf = _Function(backend, "hinf", budget)
-    history = {"stabilize": [], "hinf": []}
+class _Start:
+    """One start: phase 1 (stabilise) then phase 2 (minimise the H∞ norm) by BFGS from ``x0``.
 
-    def count():
-        return stab.evaluations + perf.evaluations
+    :meth:`advance` runs it up to a number of phase-2 iterations and can be called again
+    to continue where it stopped; :meth:`outcome` is its best point so far.
+    """
 
-    try:
-        f, g = stab(x0)
+    def __init__(self, label, backend, x0, budget, tick):
+        self.label, self.x0, self.budget, self.tick = label, x0, budget, tick
+        self.stab = _Function(backend, "stabilize", budget)
+        self.perf = _Function(backend, "hinf", budget)
+        self.history = {"stabilize": [], "hinf": []}
+        self.bfgs: _BFGS | None = None
+        self.unstable: _Outcome | None = None
+        self.stopped = False
+
+    @property
+    def finished(self) -> bool:
+        return self.stopped or self.unstable is not None or (
+            self.bfgs is not None and self.bfgs.finished
+        )
+
+    def evaluations(self) -> int:
+        return self.stab.evaluations + self.perf.evaluations
+
+    def _phase1(self) -> None:
+        x0 = self.x0
+        f, g = self.stab(x0)
         x = x0
-        history["stabilize"] = [f]
+        self.history["stabilize"] = [f]
         if f >= -STABILITY_MARGIN:
-            r = _bfgs(stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN, normtol=0.0)
-            history["stabilize"] = r.history
+            r = _BFGS(self.stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN).run(
+                BFGS_MAXIT
+            )
+            self.history["stabilize"] = r.history
             x, f = r.x, r.f
             if f >= -STABILITY_MARGIN:
-                return _Outcome(label, False, x, f, None, np.nan, "not stabilised", count(), history)
-        f, g = perf(x)
-        r = _bfgs(perf, x, f, g, maxit=BFGS_MAXIT, tick=tick)
-        history["hinf"] = r.history
-        return _Outcome(label, True, r.x, r.f, r.g, r.measure, r.reason, count(), history)
-    except _Stopped:
-        reason = budget.reason or "stopped"
-        if perf.best[1] is not None and np.isfinite(perf.best[0]):
-            f, x, g = perf.best
-            return _Outcome(label, True, x, f, g, np.nan, reason, count(), history)
-        f, x, _ = stab.best
-        x = x0 if x is None else x
-        return _Outcome(label, False, x, f, None, np.nan, reason, count(), history)
+                self.unstable = _Outcome(self.label, False, x, f, None, np.nan, "not stabilised",
+                                         self.evaluations(), self.history)
+                return
+        f, g = self.perf(x)
+        self.bfgs = _BFGS(self.perf, x, f, g, maxit=BFGS_MAXIT, tick=self.tick)
+
+    def advance(self, iterations: int) -> None:
+        """Runs up to phase-2 iteration ``iterations`` (phase 1 first, if not done yet)."""
+        if self.finished:
+            return
+        try:
+            if self.bfgs is None:
+                self._phase1()
+                if self.unstable is not None:
+                    return
+            self.history["hinf"] = self.bfgs.run(iterations).history
+        except _Stopped:
+            self.stopped = True
+            if self.bfgs is not None:
+                self.history["hinf"] = self.bfgs.history
+
+    def value(self) -> float:
+        """Best phase-2 value so far (``inf`` before phase 2 or when not stabilised)."""
+        return self.perf.best[0] if self.perf.best[1] is not None else np.inf
+
+    def outcome(self) -> _Outcome:
+        if self.unstable is not None:
+            return self.unstable
+        if self.bfgs is not None and not self.stopped:
+            r = self.bfgs.result()
+            return _Outcome(self.label, True, r.x, r.f, r.g, r.measure,
+                            r.reason if self.bfgs.finished else "pruned", self.evaluations(),
+                            self.history)
+        reason = self.budget.reason or "stopped"
+        if self.perf.best[1] is not None and np.isfinite(self.perf.best[0]):
+            f, x, g = self.perf.best
+            return _Outcome(self.label, True, x, f, g, np.nan, reason, self.evaluations(),
+                            self.history)
+        f, x, _ = self.stab.best
+        x = self.x0 if x is None else x
+        return _Outcome(self.label, False, x, f, None, np.nan, reason, self.evaluations(),
+                        self.history)
 
 
 def _embed(D: np.ndarray, order: int, rng: np.random.Generator) -> np.ndarray:
@@ -730,23 +813,34 @@ def hifoo(
 
 
 def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
-    """Runs every start, in parallel threads (the Rust objective releases the GIL)."""
+    """Races the starts, in parallel threads (the Rust objective releases the GIL).
+
+    Every start runs ``RACE_ITERATIONS`` phase-2 BFGS iterations; then only the
+    ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue, up to ``BFGS_MAXIT``. The
+    choice depends only on the values reached, so a fixed seed still gives a fixed result.
+    """
     import os
 
-    workers = max(1, min(os.cpu_count() or 1, len(candidates)))
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [
-            pool.submit(_run_start, label, backend, x0, budget, ticker(i))
-            for i, (label, x0) in enumerate(candidates)
-        ]
-        pending = set(futures)
+    starts = [
+        _Start(label, backend, x0, budget, ticker(i))
+        for i, (label, x0) in enumerate(candidates)
+    ]
+    workers = max(1, min(os.cpu_count() or 1, len(starts)))
+
+    def race(group, iterations):
+        pending = {pool.submit(s.advance, iterations) for s in group}
         while pending:
             try:
                 _, pending = wait_futures(pending, timeout=0.1)
             except KeyboardInterrupt:
                 budget.reason = "interrupted"
                 budget.stop.set()
-        return [f.result() for f in futures]
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        race(starts, RACE_ITERATIONS)
+        ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
+        race(ranked[:RACE_SURVIVORS], BFGS_MAXIT)
+    return [s.outcome() for s in starts]
 
 
 def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bool):
