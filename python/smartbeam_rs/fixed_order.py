@@ -62,6 +62,9 @@ WOLFE_C1, WOLFE_C2 = 0.0, 0.5
 #: Iteration limits of BFGS (per phase and start) and of gradient sampling.
 BFGS_MAXIT, GS_MAXIT = 1000, 100
 BFGS_NORMTOL = 1e-6
+#: BFGS stops when its last ``BFGS_WINDOW`` iterations gained less than ``BFGS_STALL``
+#: (relative) in all.
+BFGS_WINDOW, BFGS_STALL = 50, 1e-4
 #: Gradient sampling stops when its last ``GS_WINDOW`` iterations gained less than
 #: ``GS_STALL`` (relative) in all.
 GS_WINDOW, GS_STALL = 5, 1e-4
@@ -234,7 +237,8 @@ class _BFGS:
     Stops when ``f < target``, when the min-norm element of the gradients at the recent
     iterates within ``evaldist`` of ``x`` has norm ≤ ``BFGS_NORMTOL·|f|`` (relative, so that
     objectives whose infimum is 0 are still driven down), when the line search finds no
-    decrease, or after ``maxit`` iterations. :meth:`run` advances it up to a given
+    decrease, when the last ``BFGS_WINDOW`` iterations decreased ``f`` by less than
+    ``BFGS_STALL·|f|`` in all, or after ``maxit`` iterations. :meth:`run` advances it up to a given
     iteration count, so that several starts can be raced and only the promising ones
     continued.
     """
@@ -283,6 +287,9 @@ class _BFGS:
             x, f, g = xn, fn, gn
             self.x, self.f, self.g = x, f, g
             self.history.append(f)
+            h = self.history
+            if len(h) > BFGS_WINDOW and h[-1 - BFGS_WINDOW] - f <= BFGS_STALL * abs(f):
+                self.reason = "stalled"
             sty = float(s @ y)
             if sty > 0:
                 if self.it == 1:
