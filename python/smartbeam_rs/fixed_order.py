@@ -639,8 +639,9 @@ def hifoo(
     (embedded with a stable :math:`A_K`), ``init`` if given, and the balanced truncation of the
     full-order H∞ controller when :func:`smartbeam_rs.hinfsyn` applies (``D12`` of full column
     rank, ``D21`` of full row rank). Each start runs BFGS
-    on the stabilisation objective, then on the H∞ objective (in parallel threads); the best
-    end point is polished by gradient sampling. The plant is normalised first (see the
+    on the stabilisation objective, then on the H∞ objective (in parallel threads), raced:
+    after ``RACE_ITERATIONS`` H∞ iterations only the ``RACE_SURVIVORS`` best continue; the
+    best end point is polished by gradient sampling. The plant is normalised first (see the
     module notes) so that good controller entries are O(1).
 
     Parameters
