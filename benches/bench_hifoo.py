@@ -6,8 +6,9 @@ Run after ``maturin develop -r``::
 
 1. objective + gradient evaluations per second, Rust vs the NumPy twin, same points;
 2. the COMPleib table (AC1, HE1, REA1; orders 0–2): our norm and wall time against HIFOO 3.5's
-   recorded ones (seed 0, 3 random starts, unconstrained controller stability as HIFOO);
-3. the order-2 design of the paper plant with 3 random starts (wall time, norm vs full order).
+   recorded ones (seed 0, 3 random starts plus the static-gain and balanced-truncation
+   candidates, unconstrained controller stability as HIFOO);
+3. the order-2 design of the paper plant, same candidates (wall time, norm vs full order).
 """
 
 from __future__ import annotations
