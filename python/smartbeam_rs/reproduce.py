@@ -303,7 +303,7 @@ def reproduce(out: str | Path, config: dict | None = None, force: bool = False,
     weights, P, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
         runs = run_simulations(plant, records, load_set, config, stages)
-    rows = comparison_rows(records, runs)
+    rows = _finite(comparison_rows(records, runs))
     markdown = comparison_markdown(rows)
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
         figures = write_figures(staging, plant, weights, P, records, runs, load_set, config)
@@ -325,7 +325,8 @@ def reproduce(out: str | Path, config: dict | None = None, force: bool = False,
         write_text_atomic(staging / "comparison.md", f"# {TITLE}\n\n" + markdown)
         write_text_atomic(staging / "report.html", html_report(TITLE, rows, figures, notes))
         results["stage_times_s"]["total"] = time.perf_counter() - start
-        write_text_atomic(staging / "results.json", json.dumps(results, indent=2, default=_json_value))
+        text = json.dumps(_finite(results), indent=2, default=_json_value, allow_nan=False)
+        write_text_atomic(staging / "results.json", text)
     total = time.perf_counter() - start
     print(f"total: {total:.1f} s", file=stages.stream)
     return {"out": Path(out), "rows": rows, "markdown": markdown, "stage_times": stages.times}
@@ -348,6 +349,17 @@ def run_notes(beam: Beam, fe: FEModel, P, records: list, config: dict) -> list[s
         "the norms are ‖F_l(P, K)‖∞ recomputed on the weighted plant for every design.",
     ]
     return notes
+
+
+def _finite(value):
+    """``value`` with every non-finite float replaced by ``"inf"``, ``"-inf"`` or ``"nan"`` (strict JSON)."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return "nan" if np.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(item) for item in value]
+    return value
 
 
 def _json_value(value):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import html
+import math
 from pathlib import Path
 
 #: Columns of the comparison table: ``(key in a row dict, header, format)``.
@@ -29,8 +30,10 @@ def format_cell(value, fmt: str) -> str:
     """A table cell: ``—`` for missing values, ``fmt`` otherwise."""
     if value is None:
         return "—"
-    if isinstance(value, float) and value != value:
-        return "—"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, float) and not math.isfinite(value):
+        return "—" if math.isnan(value) else "∞"
     return fmt.format(value)
 
 
