@@ -21,23 +21,7 @@ import slycot
 
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
-
-
-def modal_system(rng, n, m=4, p=4):
-    blocks, size = [], 0
-    while size < n:
-        w = 10 ** rng.uniform(-1, 3)
-        if size + 1 < n:
-            zeta = 1e-4 * (0.5 / 1e-4) ** rng.uniform()
-            re, im = -zeta * w, w * np.sqrt(1 - zeta**2)
-            blocks.append(np.array([[re, im], [-im, re]]))
-            size += 2
-        else:
-            blocks.append(np.array([[-w]]))
-            size += 1
-    T = np.eye(n) + rng.standard_normal((n, n)) * 0.3 / np.sqrt(n)
-    A = np.linalg.solve(T, scipy.linalg.block_diag(*blocks) @ T)
-    return A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), np.zeros((p, m))
+from smartbeam_rs.reference.systems import random_modal_system
 
 
 def best_time(fn, repeat):
@@ -58,7 +42,7 @@ def ab13dd(A, B, C, D):
 
 def main():
     rng = np.random.default_rng(0)
-    cases = [(f"random n={n}", modal_system(rng, n)) for n in (10, 36, 72, 150)]
+    cases = [(f"random n={n}", random_modal_system(rng, n, 4, 4)) for n in (10, 36, 72, 150)]
     plant = sb.Beam.paper().assemble().plant()
     sysp = plant.to_control(disturbance=True)
     Ab, T = scipy.linalg.matrix_balance(sysp.A, permute=False)
@@ -85,7 +69,7 @@ def main():
         print(f"{name:34s} {t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f} "
               f"{t_np * 1e3:10.1f} {t_np / t_rs:8.0f}x {rel:10.1e} {res.iterations:5d}")
         assert abs(v_np - res.value) <= 1e-8 * res.value
-    A, B, C, D = modal_system(np.random.default_rng(1), 72)
+    A, B, C, D = random_modal_system(np.random.default_rng(1), 72, 4, 4)
     omega = np.geomspace(1e-2, 1e4, 2000)
     t_rs, s_rs = best_time(lambda: sb.sigma((A, B, C, D), omega), 10)
     t_np, s_np = best_time(lambda: ref.sigma(A, B, C, D, omega), 2)

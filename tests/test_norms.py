@@ -16,29 +16,7 @@ import slycot
 
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
-
-
-def random_modal_system(rng, n, m, p, with_d, zeta_min=1e-4):
-    """Stable model: block-diagonal modal form (pairs with ζ down to ``zeta_min``) + similarity."""
-    blocks = []
-    size = 0
-    while size < n:
-        w = 10 ** rng.uniform(-1, 3)
-        if size + 1 < n and rng.uniform() < 0.8:
-            zeta = zeta_min * (0.5 / zeta_min) ** rng.uniform()
-            re, im = -zeta * w, w * np.sqrt(1 - zeta**2)
-            blocks.append(np.array([[re, im], [-im, re]]))
-            size += 2
-        else:
-            blocks.append(np.array([[-w]]))
-            size += 1
-    modal = scipy.linalg.block_diag(*blocks)
-    T = np.eye(n) + rng.standard_normal((n, n)) * 0.3 / np.sqrt(n)
-    A = np.linalg.solve(T, modal @ T)
-    B = rng.standard_normal((n, m))
-    C = rng.standard_normal((p, n))
-    D = rng.standard_normal((p, m)) if with_d else np.zeros((p, m))
-    return A, B, C, D
+from smartbeam_rs.reference.systems import random_modal_system
 
 
 def ab13dd(A, B, C, D):
