@@ -72,34 +72,33 @@ def plot_voltages(t, voltage, v_max: float, controller: str, path) -> Path:
     return _save(fig, path)
 
 
-def plot_bode_magnitudes(curves: dict[str, tuple[np.ndarray, np.ndarray]], path,
-                         title: str = "Weights (diagonal elements)") -> Path:
-    """Figure 10: magnitude (dB) against frequency (Hz) of each named filter."""
+def _db_figure(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str, ylabel: str,
+               level: float | None = None, level_label: str = "") -> Path:
+    """Gains in dB against frequency (Hz) on a log axis, with an optional horizontal level."""
     fig, ax = plt.subplots(figsize=(7, 4))
-    for label, (omega, magnitude) in curves.items():
-        ax.semilogx(omega / (2 * np.pi), 20 * np.log10(np.maximum(magnitude, 1e-300)), label=label)
+    for label, (omega, gain) in curves.items():
+        ax.semilogx(omega / (2 * np.pi), 20 * np.log10(np.maximum(gain, 1e-300)), label=label)
+    if level is not None:
+        ax.axhline(20 * np.log10(level), color="k", ls="--", lw=0.8, label=level_label)
     ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("magnitude (dB)")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_bode_magnitudes(curves: dict[str, tuple[np.ndarray, np.ndarray]], path,
+                         title: str = "Weights (diagonal elements)") -> Path:
+    """Figure 10: magnitude (dB) against frequency (Hz) of each named filter."""
+    return _db_figure(curves, path, title, "magnitude (dB)")
 
 
 def plot_sigma(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str,
                gamma: float | None = None) -> Path:
-    """Figures 11–14: maximum singular value (dB) against frequency (Hz)."""
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for label, (omega, sigma) in curves.items():
-        ax.semilogx(omega / (2 * np.pi), 20 * np.log10(np.maximum(sigma, 1e-300)), label=label)
-    if gamma is not None:
-        ax.axhline(20 * np.log10(gamma), color="k", ls="--", lw=0.8, label=f"γ = {gamma:.4g}")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("σ_max (dB)")
-    ax.set_title(title)
-    ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    """Figures 11–14: maximum singular value (dB) against frequency (Hz), with γ if given."""
+    label = "" if gamma is None else f"γ = {gamma:.4g}"
+    return _db_figure(curves, path, title, "σ_max (dB)", level=gamma, level_label=label)
 
 
 def plot_free_end(t, open_loop, closed: dict[str, np.ndarray], path,
