@@ -97,6 +97,8 @@ pub struct HessenbergSystem {
     pub d: Mat<f64>,
     /// `−H`, row-major (`n × n`).
     neg_h_rows: Vec<f64>,
+    /// `B̃`, row-major with the zero-padded stride [`row_stride`]`(m)`.
+    b_rows: Vec<f64>,
     /// `C̃`, row-major (`p × n`).
     c_rows: Vec<f64>,
 }
@@ -104,11 +106,15 @@ pub struct HessenbergSystem {
 /// Scratch space for [`HessenbergSystem::response_into`]; reuse it across frequencies.
 ///
 /// Complex numbers are stored as separate real and imaginary arrays so that the inner
-/// loops (contiguous row updates and dot products) vectorise; `U` is row-major, the
-/// solution column-major.
+/// loops vectorise: `U` is row-major; the solution `X` is row-major too (`n × s` with
+/// the row stride `s` = `m` rounded up to a multiple of 4, or 1 for a single input), so
+/// that every right-hand side is updated from one load of each `U_ij`.
 #[derive(Debug, Clone)]
 pub struct FreqWorkspace {
     n: usize,
+    m: usize,
+    /// Row stride of `X` and `C̃X` ([`row_stride`]`(m)`); padding columns stay zero.
+    s: usize,
     /// `U` of the LU factors of `jωI − H`, row-major (on and above the diagonal).
     ur: Vec<f64>,
     ui: Vec<f64>,
@@ -120,16 +126,26 @@ pub struct FreqWorkspace {
     di: Vec<f64>,
     /// Whether rows `k` and `k + 1` were swapped at step `k`.
     swapped: Vec<bool>,
-    /// The `n × m` solution `(jωI − H)⁻¹ B̃`, column-major.
+    /// The `n × m` solution `(jωI − H)⁻¹ B̃`, row-major with stride `s`.
     xr: Vec<f64>,
     xi: Vec<f64>,
-    /// `C̃ X` (`p × m`, column-major), grown on first use.
+    /// `C̃ X` (`p × m`, row-major with stride `s`), grown on first use.
     gr: Vec<f64>,
     gi: Vec<f64>,
 }
 
 /// Lane count of the unrolled loops (one AVX2 register of `f64`).
 const LANES: usize = 4;
+
+/// Row stride of the right-hand sides for `m` inputs: 1, or `m` rounded up to whole
+/// [`LANES`] blocks (zero padding costs less than a scalar remainder loop).
+fn row_stride(m: usize) -> usize {
+    if m <= 1 {
+        m
+    } else {
+        m.div_ceil(LANES) * LANES
+    }
+}
 
 /// `Σ a_k x_k` for real `a` and complex `x = xr + j xi` (equal lengths).
 #[inline(always)]
@@ -255,20 +271,181 @@ fn recip(re: f64, im: f64) -> c64 {
     c64::new(re * d, -im * d)
 }
 
-/// `y ← y − l x` for complex vectors in split storage.
+/// `y ← f − l x` for real `f` and complex `l`, `x`, `y` in split storage (equal lengths).
 #[inline(always)]
-fn sub_scaled(yr: &mut [f64], yi: &mut [f64], xr: &[f64], xi: &[f64], l: c64) {
-    for (((yr, yi), xr), xi) in yr.iter_mut().zip(yi.iter_mut()).zip(xr).zip(xi) {
-        *yr -= l.re * xr - l.im * xi;
-        *yi -= l.re * xi + l.im * xr;
+fn real_minus_scaled(yr: &mut [f64], yi: &mut [f64], f: &[f64], xr: &[f64], xi: &[f64], l: c64) {
+    for ((((yr, yi), f), xr), xi) in yr.iter_mut().zip(yi.iter_mut()).zip(f).zip(xr).zip(xi) {
+        *yr = f - (l.re * xr - l.im * xi);
+        *yi = -(l.re * xi + l.im * xr);
+    }
+}
+
+/// `y ← x − l f`, then `x ← f`, for real `f` and complex `l`, `x`, `y` (the swapped
+/// elimination step: the fresh row `f` becomes the pivot row).
+#[inline(always)]
+fn swap_minus_scaled(
+    yr: &mut [f64],
+    yi: &mut [f64],
+    xr: &mut [f64],
+    xi: &mut [f64],
+    f: &[f64],
+    l: c64,
+) {
+    for ((((yr, yi), xr), xi), f) in yr
+        .iter_mut()
+        .zip(yi.iter_mut())
+        .zip(xr.iter_mut())
+        .zip(xi.iter_mut())
+        .zip(f)
+    {
+        *yr = *xr - l.re * f;
+        *yi = *xi - l.im * f;
+        *xr = *f;
+        *xi = 0.0;
+    }
+}
+
+/// Back substitution `x_i ← (x_i − Σ_{j>i} U_ij x_j) / U_ii` for `X` with row stride
+/// `s` (a multiple of [`LANES`]): one pass over `U`, each `U_ij` loaded once per block
+/// of four right-hand sides.
+#[inline(always)]
+fn back_substitute_blocks(
+    n: usize,
+    s: usize,
+    (ur, ui): (&[f64], &[f64]),
+    (dr, di): (&[f64], &[f64]),
+    xr: &mut [f64],
+    xi: &mut [f64],
+) {
+    for i in (0..n).rev() {
+        let (row_r, row_i) = (&ur[i * n..(i + 1) * n], &ui[i * n..(i + 1) * n]);
+        let (lo, hi) = (i * s, (i + 1) * s);
+        let (xr_i, xr_below) = xr[lo..].split_at_mut(s);
+        let (xi_i, xi_below) = xi[lo..].split_at_mut(s);
+        debug_assert_eq!(hi - lo, s);
+        for q0 in (0..s).step_by(LANES) {
+            let (mut sr, mut si) = ([0.0; LANES], [0.0; LANES]);
+            for (t, j) in (i + 1..n).enumerate() {
+                let (a, b) = (row_r[j], row_i[j]);
+                let (yr, yi) = (
+                    &xr_below[t * s + q0..t * s + q0 + LANES],
+                    &xi_below[t * s + q0..t * s + q0 + LANES],
+                );
+                for l in 0..LANES {
+                    sr[l] += a * yr[l] - b * yi[l];
+                    si[l] += a * yi[l] + b * yr[l];
+                }
+            }
+            let d = c64::new(dr[i], di[i]);
+            for l in 0..LANES {
+                let (vr, vi) = (xr_i[q0 + l] - sr[l], xi_i[q0 + l] - si[l]);
+                xr_i[q0 + l] = vr * d.re - vi * d.im;
+                xi_i[q0 + l] = vr * d.im + vi * d.re;
+            }
+        }
+    }
+}
+
+/// [`back_substitute_blocks`] with explicit AVX2/FMA registers: per `U_ij` two
+/// broadcasts, two loads and four FMAs into two alternating sets of accumulators
+/// (eight independent chains hide the FMA latency).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn back_substitute_blocks_avx2(
+    n: usize,
+    s: usize,
+    (ur, ui): (&[f64], &[f64]),
+    (dr, di): (&[f64], &[f64]),
+    xr: &mut [f64],
+    xi: &mut [f64],
+) {
+    use std::arch::x86_64::{
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_fmsub_pd, _mm256_loadu_pd, _mm256_mul_pd,
+        _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+    };
+    assert!(s % LANES == 0 && ur.len() >= n * n && ui.len() >= n * n);
+    assert!(dr.len() >= n && di.len() >= n && xr.len() >= n * s && xi.len() >= n * s);
+    let (ur, ui, xr, xi) = (ur.as_ptr(), ui.as_ptr(), xr.as_mut_ptr(), xi.as_mut_ptr());
+    for i in (0..n).rev() {
+        for q0 in (0..s).step_by(LANES) {
+            // SAFETY: all offsets are below n·n (U) and n·s (X), checked by the asserts:
+            // j < n, q0 + LANES ≤ s.
+            unsafe {
+                let (mut rr0, mut ii0, mut ri0, mut ir0) = (
+                    _mm256_setzero_pd(),
+                    _mm256_setzero_pd(),
+                    _mm256_setzero_pd(),
+                    _mm256_setzero_pd(),
+                );
+                let (mut rr1, mut ii1, mut ri1, mut ir1) = (rr0, ii0, ri0, ir0);
+                let mut j = i + 1;
+                while j + 1 < n {
+                    let (a0, b0) = (
+                        _mm256_set1_pd(*ur.add(i * n + j)),
+                        _mm256_set1_pd(*ui.add(i * n + j)),
+                    );
+                    let (y0r, y0i) = (
+                        _mm256_loadu_pd(xr.add(j * s + q0)),
+                        _mm256_loadu_pd(xi.add(j * s + q0)),
+                    );
+                    let (a1, b1) = (
+                        _mm256_set1_pd(*ur.add(i * n + j + 1)),
+                        _mm256_set1_pd(*ui.add(i * n + j + 1)),
+                    );
+                    let (y1r, y1i) = (
+                        _mm256_loadu_pd(xr.add((j + 1) * s + q0)),
+                        _mm256_loadu_pd(xi.add((j + 1) * s + q0)),
+                    );
+                    rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
+                    ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
+                    ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
+                    ir0 = _mm256_fmadd_pd(b0, y0r, ir0);
+                    rr1 = _mm256_fmadd_pd(a1, y1r, rr1);
+                    ii1 = _mm256_fmadd_pd(b1, y1i, ii1);
+                    ri1 = _mm256_fmadd_pd(a1, y1i, ri1);
+                    ir1 = _mm256_fmadd_pd(b1, y1r, ir1);
+                    j += 2;
+                }
+                if j < n {
+                    let (a0, b0) = (
+                        _mm256_set1_pd(*ur.add(i * n + j)),
+                        _mm256_set1_pd(*ui.add(i * n + j)),
+                    );
+                    let (y0r, y0i) = (
+                        _mm256_loadu_pd(xr.add(j * s + q0)),
+                        _mm256_loadu_pd(xi.add(j * s + q0)),
+                    );
+                    rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
+                    ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
+                    ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
+                    ir0 = _mm256_fmadd_pd(b0, y0r, ir0);
+                }
+                // Σ U_ij x_j = (rr − ii) + j (ri + ir), summed over both sets.
+                let sr = _mm256_sub_pd(_mm256_add_pd(rr0, rr1), _mm256_add_pd(ii0, ii1));
+                let si = _mm256_add_pd(_mm256_add_pd(ri0, ri1), _mm256_add_pd(ir0, ir1));
+                let (pr, pi) = (xr.add(i * s + q0), xi.add(i * s + q0));
+                let vr = _mm256_sub_pd(_mm256_loadu_pd(pr), sr);
+                let vi = _mm256_sub_pd(_mm256_loadu_pd(pi), si);
+                let (d_re, d_im) = (_mm256_set1_pd(dr[i]), _mm256_set1_pd(di[i]));
+                // (vr + j vi)(d_re + j d_im)
+                _mm256_storeu_pd(pr, _mm256_fmsub_pd(vr, d_re, _mm256_mul_pd(vi, d_im)));
+                _mm256_storeu_pd(pi, _mm256_fmadd_pd(vr, d_im, _mm256_mul_pd(vi, d_re)));
+            }
+        }
     }
 }
 
 impl FreqWorkspace {
     /// Workspace for a model of order `n` with `m` inputs.
     pub fn new(n: usize, m: usize) -> Self {
+        let s = row_stride(m);
         FreqWorkspace {
             n,
+            m,
+            s,
             ur: vec![0.0; n * n],
             ui: vec![0.0; n * n],
             lr: vec![0.0; n],
@@ -276,8 +453,8 @@ impl FreqWorkspace {
             dr: vec![0.0; n],
             di: vec![0.0; n],
             swapped: vec![false; n],
-            xr: vec![0.0; n * m],
-            xi: vec![0.0; n * m],
+            xr: vec![0.0; n * s],
+            xi: vec![0.0; n * s],
             gr: Vec::new(),
             gi: Vec::new(),
         }
@@ -285,7 +462,8 @@ impl FreqWorkspace {
 
     /// Entry `(i, q)` of the last solution `X = (jωI − H)⁻¹ B̃`.
     pub fn solution(&self, i: usize, q: usize) -> c64 {
-        c64::new(self.xr[q * self.n + i], self.xi[q * self.n + i])
+        debug_assert!(q < self.m);
+        c64::new(self.xr[i * self.s + q], self.xi[i * self.s + q])
     }
 
     /// Solves `(jωI − H) y = rhs` in place with the factors of the last
@@ -309,25 +487,26 @@ impl FreqWorkspace {
         }
     }
 
-    /// Factors `jωI − H`, overwrites `X` (holding `B̃`) with `(jωI − H)⁻¹ B̃` and
-    /// writes `C̃ X` (`c_rows`: `C̃` row-major, `p` rows) into `gr, gi`.
+    /// Factors `jωI − H`, computes `X = (jωI − H)⁻¹ B̃` and writes `C̃ X` into `gr, gi`
+    /// (`neg_h_rows`: `−H` row-major; `b_rows`: `B̃` row-major with stride `s`;
+    /// `c_rows`: `C̃` row-major, `p` rows).
     ///
     /// Dispatches to an AVX2 build of [`Self::factor_and_solve_generic`] when the CPU
     /// has it (same operations, wider registers).
     fn factor_and_solve(
         &mut self,
         neg_h_rows: &[f64],
+        b_rows: &[f64],
         c_rows: &[f64],
         omega: f64,
-        m: usize,
     ) -> Result<()> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-            return unsafe { self.factor_and_solve_avx2(neg_h_rows, c_rows, omega, m) };
+            return unsafe { self.factor_and_solve_avx2(neg_h_rows, b_rows, c_rows, omega) };
         }
-        self.factor_and_solve_generic::<false>(neg_h_rows, c_rows, omega, m)
+        self.factor_and_solve_generic::<false>(neg_h_rows, b_rows, c_rows, omega)
     }
 
     /// # Safety
@@ -337,105 +516,166 @@ impl FreqWorkspace {
     unsafe fn factor_and_solve_avx2(
         &mut self,
         neg_h_rows: &[f64],
+        b_rows: &[f64],
         c_rows: &[f64],
         omega: f64,
-        m: usize,
     ) -> Result<()> {
-        self.factor_and_solve_generic::<true>(neg_h_rows, c_rows, omega, m)
+        self.factor_and_solve_generic::<true>(neg_h_rows, b_rows, c_rows, omega)
     }
 
-    /// The kernel; `AVX` selects [`dot_complex_avx2`] (only instantiated as `true` inside
-    /// [`Self::factor_and_solve_avx2`], i.e. after the CPU check).
+    /// The kernel; `AVX` selects the explicit AVX2 loops (only instantiated as `true`
+    /// inside [`Self::factor_and_solve_avx2`], i.e. after the CPU check).
     #[inline(always)]
     fn factor_and_solve_generic<const AVX: bool>(
         &mut self,
         neg_h_rows: &[f64],
+        b_rows: &[f64],
         c_rows: &[f64],
         omega: f64,
-        m: usize,
     ) -> Result<()> {
-        let n = self.n;
+        self.factor(neg_h_rows, b_rows, omega)?;
+        self.back_substitute::<AVX>();
+        self.output(c_rows);
+        Ok(())
+    }
+
+    /// Hessenberg LU of `jωI − H` with partial pivoting between rows `k` and `k + 1`,
+    /// applied to `B̃` on the fly (`X ← L⁻¹ P B̃`).
+    ///
+    /// Row `k + 1` of `jωI − H` is read from `−H` when step `k` needs it, so the
+    /// elimination is a single streaming pass: without a swap, row `k` (already in
+    /// `U`) is the pivot and `row_{k+1} ← f − l row_k`; with a swap the fresh row `f`
+    /// becomes row `k` of `U` and `row_{k+1} ← row_k − l f`.
+    #[inline(always)]
+    fn factor(&mut self, neg_h_rows: &[f64], b_rows: &[f64], omega: f64) -> Result<()> {
+        let (n, s) = (self.n, self.s);
         let (ur, ui) = (&mut self.ur[..n * n], &mut self.ui[..n * n]);
-        for r in 0..n {
-            let lo = r.saturating_sub(1);
-            ur[r * n + lo..(r + 1) * n].copy_from_slice(&neg_h_rows[r * n + lo..(r + 1) * n]);
-            ui[r * n + lo..(r + 1) * n].fill(0.0);
-            ui[r * n + r] = omega;
-        }
+        let (xr, xi) = (&mut self.xr[..n * s], &mut self.xi[..n * s]);
+        ur[..n].copy_from_slice(&neg_h_rows[..n]);
+        ui[..n].fill(0.0);
+        ui[0] = omega;
+        xr[..s].copy_from_slice(&b_rows[..s]);
+        xi[..s].fill(0.0);
         let singular = || Error::Numerical(format!("jω = {omega}j is an eigenvalue of a"));
-        // Hessenberg LU with partial pivoting between rows k and k + 1: contiguous row
-        // operations on the row-major U.
         for k in 0..n - 1 {
+            // The fresh row k + 1 of jωI − H: f_k = −H_{k+1,k} (real), then columns k + 1...
+            let f_k = neg_h_rows[(k + 1) * n + k];
+            let f = &neg_h_rows[(k + 1) * n + k + 1..(k + 2) * n];
+            let fb = &b_rows[(k + 1) * s..(k + 2) * s];
             let (top_r, bot_r) = ur.split_at_mut((k + 1) * n);
             let (top_i, bot_i) = ui.split_at_mut((k + 1) * n);
             let (rk_r, rk_i) = (&mut top_r[k * n + k..], &mut top_i[k * n + k..]);
-            let (rn_r, rn_i) = (&mut bot_r[k..n], &mut bot_i[k..n]);
-            let swap =
-                rn_r[0] * rn_r[0] + rn_i[0] * rn_i[0] > rk_r[0] * rk_r[0] + rk_i[0] * rk_i[0];
+            let (rn_r, rn_i) = (&mut bot_r[k + 1..n], &mut bot_i[k + 1..n]);
+            let (xk_r, xn_r) = xr[k * s..(k + 2) * s].split_at_mut(s);
+            let (xk_i, xn_i) = xi[k * s..(k + 2) * s].split_at_mut(s);
+            let c_k = c64::new(rk_r[0], rk_i[0]);
+            let swap = f_k * f_k > c_k.re * c_k.re + c_k.im * c_k.im;
             self.swapped[k] = swap;
-            if swap {
-                rk_r.swap_with_slice(rn_r);
-                rk_i.swap_with_slice(rn_i);
-                for q in 0..m {
-                    self.xr.swap(q * n + k, q * n + k + 1);
-                    self.xi.swap(q * n + k, q * n + k + 1);
+            let l = if swap {
+                // f_k ≠ 0 here (it is larger than |c_k|).
+                let l = c_k * (1.0 / f_k);
+                swap_minus_scaled(rn_r, rn_i, &mut rk_r[1..], &mut rk_i[1..], f, l);
+                // The jω of column k + 1 of f: row_{k+1} −= l jω, row_k gains jω.
+                rn_r[0] += l.im * omega;
+                rn_i[0] -= l.re * omega;
+                rk_i[1] = omega;
+                (rk_r[0], rk_i[0]) = (f_k, 0.0);
+                swap_minus_scaled(xn_r, xn_i, xk_r, xk_i, fb, l);
+                l
+            } else {
+                if c_k == c64::new(0.0, 0.0) {
+                    return Err(singular());
                 }
-            }
-            let pivot = c64::new(rk_r[0], rk_i[0]);
-            if pivot == c64::new(0.0, 0.0) {
-                return Err(singular());
-            }
-            let l = c64::new(rn_r[0], rn_i[0]) / pivot;
-            self.lr[k] = l.re;
-            self.li[k] = l.im;
-            sub_scaled(&mut rn_r[1..], &mut rn_i[1..], &rk_r[1..], &rk_i[1..], l);
-            for q in 0..m {
-                let (vr, vi) = (self.xr[q * n + k], self.xi[q * n + k]);
-                self.xr[q * n + k + 1] -= l.re * vr - l.im * vi;
-                self.xi[q * n + k + 1] -= l.re * vi + l.im * vr;
-            }
+                let l = recip(c_k.re, c_k.im) * f_k;
+                real_minus_scaled(rn_r, rn_i, f, &rk_r[1..], &rk_i[1..], l);
+                rn_i[0] += omega;
+                real_minus_scaled(xn_r, xn_i, fb, xk_r, xk_i, l);
+                l
+            };
+            (self.lr[k], self.li[k]) = (l.re, l.im);
         }
-        if ur[n * n - 1] == 0.0 && ui[n * n - 1] == 0.0 {
+        let last = n * n - 1;
+        if ur[last] == 0.0 && ui[last] == 0.0 {
             return Err(singular());
         }
-        // Back substitution: x_i = (x_i − Σ_{j>i} U_ij x_j) / U_ii, row-wise dot products.
-        for i in 0..n {
-            let r = recip(ur[i * n + i], ui[i * n + i]);
-            (self.dr[i], self.di[i]) = (r.re, r.im);
-        }
-        for q in 0..m {
-            let xr = &mut self.xr[q * n..(q + 1) * n];
-            let xi = &mut self.xi[q * n..(q + 1) * n];
-            for i in (0..n).rev() {
-                let (row_r, row_i) = (&ur[i * n..(i + 1) * n], &ui[i * n..(i + 1) * n]);
-                let (ar, ai) = (&row_r[i + 1..], &row_i[i + 1..]);
-                let (br, bi) = (&xr[i + 1..], &xi[i + 1..]);
-                #[cfg(target_arch = "x86_64")]
-                let (sr, si) = if AVX {
-                    // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
-                    unsafe { dot_complex_avx2(ar, ai, br, bi) }
-                } else {
-                    dot_complex(ar, ai, br, bi)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                let (sr, si) = dot_complex(ar, ai, br, bi);
-                let v = c64::new(xr[i] - sr, xi[i] - si) * c64::new(self.dr[i], self.di[i]);
-                xr[i] = v.re;
-                xi[i] = v.im;
-            }
-        }
-        let p = c_rows.len() / n;
-        self.gr.resize(p * m, 0.0);
-        self.gi.resize(p * m, 0.0);
-        for q in 0..m {
-            let (xr, xi) = (&self.xr[q * n..(q + 1) * n], &self.xi[q * n..(q + 1) * n]);
-            for r in 0..p {
-                let (sr, si) = dot_real_complex(&c_rows[r * n..(r + 1) * n], xr, xi);
-                self.gr[q * p + r] = sr;
-                self.gi[q * p + r] = si;
-            }
-        }
         Ok(())
+    }
+
+    /// `X ← U⁻¹ X` (all right-hand sides in one pass over `U`) and `d_i = 1 / U_ii`.
+    #[inline(always)]
+    fn back_substitute<const AVX: bool>(&mut self) {
+        let (n, s) = (self.n, self.s);
+        let (ur, ui) = (&self.ur[..n * n], &self.ui[..n * n]);
+        for i in 0..n {
+            (self.dr[i], self.di[i]) = {
+                let r = recip(ur[i * n + i], ui[i * n + i]);
+                (r.re, r.im)
+            };
+        }
+        let (dr, di) = (&self.dr[..n], &self.di[..n]);
+        let (xr, xi) = (&mut self.xr[..n * s], &mut self.xi[..n * s]);
+        if s != 1 {
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
+                unsafe { back_substitute_blocks_avx2(n, s, (ur, ui), (dr, di), xr, xi) };
+                return;
+            }
+            back_substitute_blocks(n, s, (ur, ui), (dr, di), xr, xi);
+            return;
+        }
+        // One right-hand side: row-wise dot products, vectorised along the row.
+        for i in (0..n).rev() {
+            let (row_r, row_i) = (&ur[i * n..(i + 1) * n], &ui[i * n..(i + 1) * n]);
+            let (ar, ai) = (&row_r[i + 1..], &row_i[i + 1..]);
+            let (br, bi) = (&xr[i + 1..], &xi[i + 1..]);
+            #[cfg(target_arch = "x86_64")]
+            let (sr, si) = if AVX {
+                // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
+                unsafe { dot_complex_avx2(ar, ai, br, bi) }
+            } else {
+                dot_complex(ar, ai, br, bi)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let (sr, si) = dot_complex(ar, ai, br, bi);
+            let v = c64::new(xr[i] - sr, xi[i] - si) * c64::new(dr[i], di[i]);
+            xr[i] = v.re;
+            xi[i] = v.im;
+        }
+    }
+
+    /// `C̃ X` into `gr, gi` (`p × s`, row-major).
+    #[inline(always)]
+    fn output(&mut self, c_rows: &[f64]) {
+        let (n, s) = (self.n, self.s);
+        let p = c_rows.len() / n;
+        self.gr.resize(p * s, 0.0);
+        self.gi.resize(p * s, 0.0);
+        let (xr, xi) = (&self.xr[..n * s], &self.xi[..n * s]);
+        for r in 0..p {
+            let c = &c_rows[r * n..(r + 1) * n];
+            let (gr, gi) = (
+                &mut self.gr[r * s..(r + 1) * s],
+                &mut self.gi[r * s..(r + 1) * s],
+            );
+            if s == 1 {
+                (gr[0], gi[0]) = dot_real_complex(c, xr, xi);
+                continue;
+            }
+            for q0 in (0..s).step_by(LANES) {
+                // Local accumulators: the compiler keeps them in (vector) registers.
+                let (mut ar, mut ai) = ([0.0; LANES], [0.0; LANES]);
+                for ((&c, yr), yi) in c.iter().zip(xr.chunks_exact(s)).zip(xi.chunks_exact(s)) {
+                    let (yr, yi) = (&yr[q0..q0 + LANES], &yi[q0..q0 + LANES]);
+                    for l in 0..LANES {
+                        ar[l] += c * yr[l];
+                        ai[l] += c * yi[l];
+                    }
+                }
+                gr[q0..q0 + LANES].copy_from_slice(&ar);
+                gi[q0..q0 + LANES].copy_from_slice(&ai);
+            }
+        }
     }
 }
 
@@ -510,12 +750,23 @@ impl HessenbergSystem {
         }
         let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
         let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
+        let s = row_stride(b.ncols());
+        let b_rows = (0..n * s)
+            .map(|k| {
+                if k % s < b.ncols() {
+                    b[(k / s, k % s)]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         HessenbergSystem {
             h,
             b,
             c,
             d,
             neg_h_rows,
+            b_rows,
             c_rows,
         }
     }
@@ -558,16 +809,14 @@ impl HessenbergSystem {
         if omega.is_infinite() || n == 0 {
             return Ok(());
         }
-        for q in 0..m {
-            for i in 0..n {
-                ws.xr[q * n + i] = self.b[(i, q)];
-                ws.xi[q * n + i] = 0.0;
-            }
+        if ws.n != n || ws.m != m {
+            *ws = self.workspace();
         }
-        ws.factor_and_solve(&self.neg_h_rows, &self.c_rows, omega, m)?;
+        ws.factor_and_solve(&self.neg_h_rows, &self.b_rows, &self.c_rows, omega)?;
+        let s = ws.s;
         for q in 0..m {
             for r in 0..p {
-                g[(r, q)] += c64::new(ws.gr[q * p + r], ws.gi[q * p + r]);
+                g[(r, q)] += c64::new(ws.gr[r * s + q], ws.gi[r * s + q]);
             }
         }
         Ok(())
@@ -641,17 +890,15 @@ impl TopSingular {
         }
         let a = &mut self.gram;
         for _sweep in 0..60 {
-            let (mut off, mut total) = (0.0, 0.0);
+            // ‖offdiag(M)‖² ≤ ε²/4 ‖M‖² (M is Hermitian: the upper triangle suffices).
+            let (mut off, mut diag) = (0.0, 0.0);
             for i in 0..k {
-                for j in 0..k {
-                    let x = a[i * k + j].norm_sqr();
-                    total += x;
-                    if i != j {
-                        off += x;
-                    }
+                diag += a[i * k + i].re * a[i * k + i].re;
+                for j in i + 1..k {
+                    off += a[i * k + j].norm_sqr();
                 }
             }
-            if off <= (0.25 * f64::EPSILON * f64::EPSILON) * total {
+            if 2.0 * off <= (0.25 * f64::EPSILON * f64::EPSILON) * (diag + 2.0 * off) {
                 break;
             }
             for ip in 0..k {
@@ -667,23 +914,22 @@ impl TopSingular {
                         / (tau.abs() + (1.0 + tau * tau).sqrt());
                     let c = 1.0 / (1.0 + t * t).sqrt();
                     let s = t * c;
-                    let (se, sec) = (e * s, e.conj() * s);
-                    let (ce, cec) = (e * c, e.conj() * c);
-                    // M ← Vᴴ M V with V = [[c, s], [−s ē, c ē]] on (p, q).
-                    for r in 0..k {
+                    let (sec, cec) = (e.conj() * s, e.conj() * c);
+                    // M ← Vᴴ M V with V = [[c, s], [−s ē, c ē]] on (p, q): columns p, q
+                    // of the other rows (rows p, q follow by symmetry), and the 2×2 block
+                    // becomes diag(a_pp − t b, a_qq + t b).
+                    for r in (0..k).filter(|&r| r != ip && r != iq) {
                         let (x, y) = (a[r * k + ip], a[r * k + iq]);
-                        a[r * k + ip] = x * c - y * sec;
-                        a[r * k + iq] = x * s + y * cec;
+                        let (xp, yq) = (x * c - y * sec, x * s + y * cec);
+                        a[r * k + ip] = xp;
+                        a[r * k + iq] = yq;
+                        a[ip * k + r] = xp.conj();
+                        a[iq * k + r] = yq.conj();
                     }
-                    for r in 0..k {
-                        let (x, y) = (a[ip * k + r], a[iq * k + r]);
-                        a[ip * k + r] = x * c - y * se;
-                        a[iq * k + r] = x * s + y * ce;
-                    }
+                    a[ip * k + ip] = c64::new(a[ip * k + ip].re - t * b, 0.0);
+                    a[iq * k + iq] = c64::new(a[iq * k + iq].re + t * b, 0.0);
                     a[ip * k + iq] = c64::new(0.0, 0.0);
                     a[iq * k + ip] = c64::new(0.0, 0.0);
-                    a[ip * k + ip].im = 0.0;
-                    a[iq * k + iq].im = 0.0;
                     if vectors {
                         let q = &mut self.q;
                         for r in 0..k {
