@@ -1152,6 +1152,106 @@ pub(crate) mod tests {
         }
     }
 
+    /// Every right-hand-side layout (m = 1, padded blocks, two blocks) and tiny orders,
+    /// through both kernels (the portable one and, where the CPU has it, AVX2), against
+    /// dense complex solves; `solution` and `solve_vector` agree with the dense `X`.
+    #[test]
+    fn multi_rhs_kernels_match_dense_solves() {
+        let mut rng = Rng(11);
+        for &(n, m, p) in &[
+            (1usize, 1usize, 1usize),
+            (1, 7, 2),
+            (2, 3, 1),
+            (2, 1, 5),
+            (3, 7, 3),
+            (3, 4, 6),
+            (9, 2, 7),
+            (17, 7, 1),
+            (40, 5, 4),
+            (72, 4, 4),
+            (72, 8, 3),
+        ] {
+            let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
+            let sys =
+                HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
+            let mut kernels: Vec<bool> = vec![false];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                kernels.push(true);
+            }
+            for &w in &[0.0, 0.37, 2.0, 55.0] {
+                // Dense reference in the Hessenberg coordinates: X = (jωI − H)⁻¹ B̃.
+                let z = Mat::<c64>::from_fn(n, n, |i, j| {
+                    c64::new(-sys.h[(i, j)], if i == j { w } else { 0.0 })
+                });
+                let bc = Mat::<c64>::from_fn(n, m, |i, j| c64::new(sys.b[(i, j)], 0.0));
+                let x = z.partial_piv_lu().solve(&bc);
+                let want = dense_response(&a, &b, &c, &d, w);
+                for &avx in &kernels {
+                    let mut ws = sys.workspace();
+                    if avx {
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: AVX2 and FMA were detected above.
+                        unsafe {
+                            ws.factor_and_solve_avx2(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w)
+                                .unwrap()
+                        };
+                    } else {
+                        ws.factor_and_solve_generic::<false>(
+                            &sys.neg_h_rows,
+                            &sys.b_rows,
+                            &sys.c_rows,
+                            w,
+                        )
+                        .unwrap();
+                    }
+                    let got_x = Mat::<c64>::from_fn(n, m, |i, q| ws.solution(i, q));
+                    let err = (&got_x - &x).norm_l2();
+                    assert!(
+                        err <= 1e-12 * x.norm_l2(),
+                        "X: n={n} m={m} p={p} ω={w} avx={avx}: {err:e} of {:e}",
+                        x.norm_l2()
+                    );
+                    let got_g = Mat::<c64>::from_fn(p, m, |r, q| {
+                        c64::new(ws.gr[r * ws.s + q] + d[(r, q)], ws.gi[r * ws.s + q])
+                    });
+                    let err = (&got_g - &want).norm_l2();
+                    assert!(
+                        err <= 1e-11 * want.norm_l2(),
+                        "G: n={n} m={m} p={p} ω={w} avx={avx}: {err:e} of {:e}",
+                        want.norm_l2()
+                    );
+                    for q in 0..m {
+                        let mut y: Vec<c64> = (0..n).map(|i| bc[(i, q)]).collect();
+                        ws.solve_vector(&mut y);
+                        for i in 0..n {
+                            assert!((y[i] - x[(i, q)]).norm() <= 1e-12 * x.norm_l2());
+                        }
+                    }
+                }
+                // The public path (with the CPU dispatch) gives the same G.
+                let mut g = Mat::<c64>::zeros(p, m);
+                sys.response_into(w, &mut sys.workspace(), g.as_mut())
+                    .unwrap();
+                assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
+            }
+        }
+    }
+
+    #[test]
+    fn a_workspace_of_another_size_is_resized() {
+        let mut rng = Rng(5);
+        let [a, b, c, d] = random_stable(&mut rng, 6, 3, 2, 1e-2);
+        let sys = HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
+        let mut ws = FreqWorkspace::new(2, 1);
+        let mut g = Mat::<c64>::zeros(2, 3);
+        sys.response_into(1.5, &mut ws, g.as_mut()).unwrap();
+        let want = dense_response(&a, &b, &c, &d, 1.5);
+        assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
+    }
+
     #[test]
     fn solve_vector_reuses_the_factorisation() {
         let mut rng = Rng(3);
