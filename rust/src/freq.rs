@@ -12,9 +12,14 @@
 //! so that each frequency costs one `O(n²)` LU factorisation of the Hessenberg matrix
 //! `jωI − H` (Gaussian elimination with partial pivoting between neighbouring rows;
 //! `U` stays upper triangular) and `O(n² m)` triangular solves, instead of the
-//! `O(n³)` of a dense solve. `U` is stored row-major in split real/imaginary arrays, so
-//! the elimination (row updates) and the back substitution (row dot products, explicit
-//! AVX2/FMA registers when the CPU has them) run on contiguous memory.
+//! `O(n³)` of a dense solve. The elimination reads row `k + 1` of `−H` only when step
+//! `k` needs it (one streaming pass, no copy of `H`) and applies itself to `B̃` on the
+//! fly; the back substitution updates all `m` right-hand sides from one pass over `U`
+//! (`X` row-major, blocks of four columns per AVX2 register when the CPU has it). `U`
+//! and `X` are stored in split real/imaginary arrays so that every loop runs on
+//! contiguous memory. With fewer outputs than inputs the sweeps solve the transposed
+//! model `G(jω)ᵀ = B̃ᵀ (jωI − Hᵀ)⁻¹ C̃ᵀ + Dᵀ`, whose state matrix `J Hᵀ J` (`J` the
+//! flip) is again upper Hessenberg: `min(m, p)` right-hand sides per frequency.
 //! σ_max(G(jω)) is `√λ_max` of the small Gram matrix `GᴴG` or `GGᴴ` (cyclic Jacobi,
 //! [`TopSingular`]).
 
@@ -748,6 +753,13 @@ impl HessenbergSystem {
                 }
             }
         }
+        Self::from_hessenberg(h, b, c, d)
+    }
+
+    /// Wraps a model whose `h` is already upper Hessenberg (row-major copies for the
+    /// per-frequency kernel).
+    fn from_hessenberg(h: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
+        let n = h.nrows();
         let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
         let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
         let s = row_stride(b.ncols());
@@ -768,6 +780,30 @@ impl HessenbergSystem {
             neg_h_rows,
             b_rows,
             c_rows,
+        }
+    }
+
+    /// The transposed model `Gᵀ(s) = B̃ᵀ (sI − Hᵀ)⁻¹ C̃ᵀ + Dᵀ`, again in Hessenberg form.
+    ///
+    /// With the flip `J` (`J_ij = δ_{i, n−1−j}`), `H' = J Hᵀ J` is upper Hessenberg;
+    /// `B' = J C̃ᵀ`, `C' = B̃ᵀ J`, `D' = Dᵀ` give `G'(jω) = G(jω)ᵀ`, so a sweep of the
+    /// transposed model solves `p` right-hand sides per frequency instead of `m`.
+    pub fn transposed(&self) -> Self {
+        let n = self.n_states();
+        let flip = |i: usize| n - 1 - i;
+        let h = Mat::from_fn(n, n, |i, j| self.h[(flip(j), flip(i))]);
+        let b = Mat::from_fn(n, self.n_outputs(), |i, r| self.c[(r, flip(i))]);
+        let c = Mat::from_fn(self.n_inputs(), n, |q, j| self.b[(flip(j), q)]);
+        Self::from_hessenberg(h, b, c, self.d.transpose().to_owned())
+    }
+
+    /// The model itself, or its [`Self::transposed`] one when that has fewer right-hand
+    /// sides (`p < m`); the flag says which.
+    fn with_fewer_inputs(self) -> (Self, bool) {
+        if self.n_outputs() < self.n_inputs() {
+            (self.transposed(), true)
+        } else {
+            (self, false)
         }
     }
 
@@ -995,6 +1031,8 @@ fn check_omega(omega: &[f64]) -> Result<()> {
 }
 
 /// `G(jω_k)` for every `ω_k` of `omega` (rad/s, `≥ 0`, `∞` gives `D`): one p×m matrix each.
+///
+/// With fewer outputs than inputs the [`HessenbergSystem::transposed`] model is solved.
 pub fn frequency_response(
     a: MatRef<'_, f64>,
     b: MatRef<'_, f64>,
@@ -1003,14 +1041,18 @@ pub fn frequency_response(
     omega: &[f64],
 ) -> Result<Vec<Mat<c64>>> {
     check_omega(omega)?;
-    let sys = HessenbergSystem::new(a, b, c, d)?;
+    let (sys, transposed) = HessenbergSystem::new(a, b, c, d)?.with_fewer_inputs();
     let mut ws = sys.workspace();
+    let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
     omega
         .iter()
         .map(|&w| {
-            let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
             sys.response_into(w, &mut ws, g.as_mut())?;
-            Ok(g)
+            Ok(if transposed {
+                g.transpose().to_owned()
+            } else {
+                g.clone()
+            })
         })
         .collect()
 }
@@ -1024,7 +1066,8 @@ pub fn sigma_max(
     omega: &[f64],
 ) -> Result<Vec<f64>> {
     check_omega(omega)?;
-    let sys = HessenbergSystem::new(a, b, c, d)?;
+    // σ_max(Gᵀ) = σ_max(G): sweep whichever has fewer right-hand sides.
+    let (sys, _) = HessenbergSystem::new(a, b, c, d)?.with_fewer_inputs();
     let mut ws = sys.workspace();
     let mut top = TopSingular::default();
     let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
@@ -1236,6 +1279,38 @@ pub(crate) mod tests {
                 sys.response_into(w, &mut sys.workspace(), g.as_mut())
                     .unwrap();
                 assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
+            }
+        }
+    }
+
+    #[test]
+    fn transposed_model_gives_the_transposed_response() {
+        let mut rng = Rng(13);
+        for &(n, m, p) in &[
+            (1usize, 3usize, 1usize),
+            (2, 5, 2),
+            (3, 7, 1),
+            (9, 6, 2),
+            (30, 12, 4),
+        ] {
+            let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
+            let sys =
+                HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
+            let t = sys.transposed();
+            assert_eq!((t.n_states(), t.n_inputs(), t.n_outputs()), (n, p, m));
+            for j in 0..n {
+                for i in j + 2..n {
+                    assert_eq!(t.h[(i, j)], 0.0, "J Hᵀ J must be upper Hessenberg");
+                }
+            }
+            let (mut ws, mut tws) = (sys.workspace(), t.workspace());
+            let (mut g, mut gt) = (Mat::<c64>::zeros(p, m), Mat::<c64>::zeros(m, p));
+            for &w in &[0.0, 0.8, 13.0] {
+                sys.response_into(w, &mut ws, g.as_mut()).unwrap();
+                t.response_into(w, &mut tws, gt.as_mut()).unwrap();
+                let want = dense_response(&a, &b, &c, &d, w);
+                assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
+                assert!((gt.transpose() - &want).norm_l2() <= 1e-11 * want.norm_l2());
             }
         }
     }
