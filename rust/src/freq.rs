@@ -214,7 +214,8 @@ fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
 }
 
 /// [`dot_complex`] with explicit AVX2/FMA registers (LLVM's auto-vectoriser picks
-/// 128-bit shuffles for the lane-wise loop).
+/// 128-bit shuffles for the lane-wise loop); eight elements per step into two sets of
+/// accumulators, so that the FMA latency does not serialise the short rows.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
@@ -225,46 +226,52 @@ unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f
         __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd,
         _mm256_storeu_pd, _mm256_sub_pd,
     };
-    let (arc, aic, xrc, xic) = (
-        ar.chunks_exact(LANES),
-        ai.chunks_exact(LANES),
-        xr.chunks_exact(LANES),
-        xi.chunks_exact(LANES),
-    );
-    let (tar, tai, txr, txi) = (
-        arc.remainder(),
-        aic.remainder(),
-        xrc.remainder(),
-        xic.remainder(),
-    );
-    let load = |x: &[f64]| -> __m256d {
-        debug_assert_eq!(x.len(), LANES);
-        // SAFETY: `x` is a chunk of exactly four readable f64 (unaligned load).
-        unsafe { _mm256_loadu_pd(x.as_ptr()) }
+    let len = ar.len();
+    assert!(ai.len() == len && xr.len() == len && xi.len() == len);
+    let load = |x: &[f64], at: usize| -> __m256d {
+        debug_assert!(at + LANES <= x.len());
+        // SAFETY: `at + LANES ≤ len` at every call below (unaligned load).
+        unsafe { _mm256_loadu_pd(x.as_ptr().add(at)) }
     };
-    let (mut rr, mut ii, mut ri, mut ir) = (
-        _mm256_setzero_pd(),
-        _mm256_setzero_pd(),
-        _mm256_setzero_pd(),
-        _mm256_setzero_pd(),
-    );
-    for (((ar, ai), xr), xi) in arc.zip(aic).zip(xrc).zip(xic) {
-        let (ar, ai, xr, xi) = (load(ar), load(ai), load(xr), load(xi));
-        rr = _mm256_fmadd_pd(ar, xr, rr);
-        ii = _mm256_fmadd_pd(ai, xi, ii);
-        ri = _mm256_fmadd_pd(ar, xi, ri);
-        ir = _mm256_fmadd_pd(ai, xr, ir);
+    let zero = _mm256_setzero_pd();
+    let [mut rr0, mut ii0, mut ri0, mut ir0, mut rr1, mut ii1, mut ri1, mut ir1] = [zero; 8];
+    // From the end of the row towards its head: in a back substitution the head holds
+    // the unknown solved just before, so it enters the sums last.
+    let mut k = len;
+    while k >= 2 * LANES {
+        k -= 2 * LANES;
+        let (a0r, a0i, x0r, x0i) = (load(ar, k), load(ai, k), load(xr, k), load(xi, k));
+        let l = k + LANES;
+        let (a1r, a1i, x1r, x1i) = (load(ar, l), load(ai, l), load(xr, l), load(xi, l));
+        rr0 = _mm256_fmadd_pd(a0r, x0r, rr0);
+        ii0 = _mm256_fmadd_pd(a0i, x0i, ii0);
+        ri0 = _mm256_fmadd_pd(a0r, x0i, ri0);
+        ir0 = _mm256_fmadd_pd(a0i, x0r, ir0);
+        rr1 = _mm256_fmadd_pd(a1r, x1r, rr1);
+        ii1 = _mm256_fmadd_pd(a1i, x1i, ii1);
+        ri1 = _mm256_fmadd_pd(a1r, x1i, ri1);
+        ir1 = _mm256_fmadd_pd(a1i, x1r, ir1);
+    }
+    if k >= LANES {
+        k -= LANES;
+        let (a0r, a0i, x0r, x0i) = (load(ar, k), load(ai, k), load(xr, k), load(xi, k));
+        rr0 = _mm256_fmadd_pd(a0r, x0r, rr0);
+        ii0 = _mm256_fmadd_pd(a0i, x0i, ii0);
+        ri0 = _mm256_fmadd_pd(a0r, x0i, ri0);
+        ir0 = _mm256_fmadd_pd(a0i, x0r, ir0);
     }
     let (mut re, mut im) = ([0.0; LANES], [0.0; LANES]);
     // SAFETY: `re` and `im` are writable arrays of four f64 (unaligned store).
     unsafe {
+        let (rr, ii) = (_mm256_add_pd(rr0, rr1), _mm256_add_pd(ii0, ii1));
+        let (ri, ir) = (_mm256_add_pd(ri0, ri1), _mm256_add_pd(ir0, ir1));
         _mm256_storeu_pd(re.as_mut_ptr(), _mm256_sub_pd(rr, ii));
         _mm256_storeu_pd(im.as_mut_ptr(), _mm256_add_pd(ri, ir));
     }
     let (mut r, mut i) = (re.iter().sum::<f64>(), im.iter().sum::<f64>());
-    for (((ar, ai), xr), xi) in tar.iter().zip(tai).zip(txr).zip(txi) {
-        r += ar * xr - ai * xi;
-        i += ar * xi + ai * xr;
+    for t in (0..k).rev() {
+        r += ar[t] * xr[t] - ai[t] * xi[t];
+        i += ar[t] * xi[t] + ai[t] * xr[t];
     }
     (r, i)
 }
@@ -386,8 +393,10 @@ unsafe fn back_substitute_blocks_avx2(
                     _mm256_setzero_pd(),
                 );
                 let (mut rr1, mut ii1, mut ri1, mut ir1) = (rr0, ii0, ri0, ir0);
-                let mut j = i + 1;
-                while j + 1 < n {
+                // j from n − 1 down: x_{i+1}, solved just before, enters the sums last.
+                let mut j = n;
+                while j >= i + 3 {
+                    j -= 2;
                     let (a0, b0) = (
                         _mm256_set1_pd(*ur.add(i * n + j)),
                         _mm256_set1_pd(*ui.add(i * n + j)),
@@ -412,9 +421,9 @@ unsafe fn back_substitute_blocks_avx2(
                     ii1 = _mm256_fmadd_pd(b1, y1i, ii1);
                     ri1 = _mm256_fmadd_pd(a1, y1i, ri1);
                     ir1 = _mm256_fmadd_pd(b1, y1r, ir1);
-                    j += 2;
                 }
-                if j < n {
+                if j == i + 2 {
+                    j -= 1;
                     let (a0, b0) = (
                         _mm256_set1_pd(*ur.add(i * n + j)),
                         _mm256_set1_pd(*ui.add(i * n + j)),
