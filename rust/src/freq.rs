@@ -949,16 +949,30 @@ impl TopSingular {
             for ip in 0..k {
                 for iq in ip + 1..k {
                     let apq = a[ip * k + iq];
-                    let b = apq.norm_sqr().sqrt();
-                    if b == 0.0 {
+                    let b2 = apq.norm_sqr();
+                    let (app, aqq) = (a[ip * k + ip].re, a[iq * k + iq].re);
+                    // Threshold: an entry below ε/2·√(a_pp a_qq) moves no eigenvalue by more
+                    // than the stopping test allows; zero it without a rotation.
+                    if b2 <= (0.25 * f64::EPSILON * f64::EPSILON) * (app * aqq).abs() {
+                        a[ip * k + iq] = c64::new(0.0, 0.0);
+                        a[iq * k + ip] = c64::new(0.0, 0.0);
                         continue;
                     }
-                    let e = apq / b;
-                    let tau = (a[iq * k + iq].re - a[ip * k + ip].re) / (2.0 * b);
-                    let t = if tau >= 0.0 { 1.0 } else { -1.0 }
-                        / (tau.abs() + (1.0 + tau * tau).sqrt());
-                    let c = 1.0 / (1.0 + t * t).sqrt();
-                    let s = t * c;
+                    let b = b2.sqrt();
+                    let inv_b = 1.0 / b;
+                    let e = apq * inv_b;
+                    // t = tan θ, cot 2θ = τ: with w = |τ| + √(1 + τ²), t = ±1/w,
+                    // s = ±1/√(1 + w²), c = w/√(1 + w²).
+                    let tau = (aqq - app) * (0.5 * inv_b);
+                    let w = tau.abs() + (1.0 + tau * tau).sqrt();
+                    let sign = if tau >= 0.0 { 1.0 } else { -1.0 };
+                    let (c, s) = if w < 1e150 {
+                        let h = 1.0 / (1.0 + w * w).sqrt();
+                        (w * h, sign * h)
+                    } else {
+                        (1.0, sign / w) // 1 + w² would overflow (c = 1 to working precision)
+                    };
+                    let t = sign / w;
                     let (sec, cec) = (e.conj() * s, e.conj() * c);
                     // M ← Vᴴ M V with V = [[c, s], [−s ē, c ē]] on (p, q): columns p, q
                     // of the other rows (rows p, q follow by symmetry), and the 2×2 block
@@ -971,8 +985,8 @@ impl TopSingular {
                         a[ip * k + r] = xp.conj();
                         a[iq * k + r] = yq.conj();
                     }
-                    a[ip * k + ip] = c64::new(a[ip * k + ip].re - t * b, 0.0);
-                    a[iq * k + iq] = c64::new(a[iq * k + iq].re + t * b, 0.0);
+                    a[ip * k + ip] = c64::new(app - t * b, 0.0);
+                    a[iq * k + iq] = c64::new(aqq + t * b, 0.0);
                     a[ip * k + iq] = c64::new(0.0, 0.0);
                     a[iq * k + ip] = c64::new(0.0, 0.0);
                     if vectors {
@@ -1321,6 +1335,54 @@ pub(crate) mod tests {
                 assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
                 assert!((gt.transpose() - &want).norm_l2() <= 1e-11 * want.norm_l2());
             }
+        }
+    }
+
+    /// σ_max and its vectors against faer's SVD: random shapes, a graded matrix (column
+    /// scales down to 1e-160, huge Jacobi τ) and a repeated top singular value.
+    #[test]
+    fn top_singular_matches_the_svd() {
+        let mut rng = Rng(17);
+        let mut cases: Vec<Mat<c64>> = [
+            (1usize, 1usize),
+            (1, 5),
+            (5, 1),
+            (3, 3),
+            (4, 4),
+            (7, 3),
+            (2, 9),
+        ]
+        .iter()
+        .map(|&(p, m)| Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal())))
+        .collect();
+        let scales = [1.0, 1e-8, 1e-160, 0.3];
+        cases.push(Mat::from_fn(5, 4, |_, j| {
+            c64::new(rng.normal(), rng.normal()) * scales[j]
+        }));
+        // U diag(2, 2, 1) Vᴴ with unitary U, V from QR of random matrices.
+        let q = |rng: &mut Rng| {
+            Mat::<c64>::from_fn(3, 3, |_, _| c64::new(rng.normal(), rng.normal()))
+                .qr()
+                .compute_Q()
+        };
+        let (u, v) = (q(&mut rng), q(&mut rng));
+        let sig = Mat::<c64>::from_fn(3, 3, |i, j| {
+            c64::new(if i == j { [2.0, 2.0, 1.0][i] } else { 0.0 }, 0.0)
+        });
+        cases.push(&u * &sig * v.adjoint());
+        let mut top = TopSingular::default();
+        for g in &cases {
+            let want = g.singular_values().unwrap()[0];
+            let got = top.compute(g.as_ref(), true);
+            assert!((got - want).abs() <= 1e-14 * want, "{got} vs {want}");
+            // G v = σ u with unit vectors.
+            let (uu, vv) = (
+                Mat::<c64>::from_fn(g.nrows(), 1, |i, _| top.u[i]),
+                Mat::<c64>::from_fn(g.ncols(), 1, |i, _| top.v[i]),
+            );
+            assert!((vv.norm_l2() - 1.0).abs() <= 1e-13);
+            assert!((g * &vv - &uu * faer::Scale(c64::new(got, 0.0))).norm_l2() <= 1e-13 * want);
+            assert_eq!(top.compute(g.as_ref(), false), got);
         }
     }
 
