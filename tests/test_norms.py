@@ -92,7 +92,9 @@ def test_levelset_bisection_and_reference_agree():
         ls = sb.hinf_norm((A, B, C, D), method="levelset")
         bi = sb.hinf_norm((A, B, C, D), method="bisection")
         value, _, iterations = ref.hinf_norm_bisection(A, B, C, D)
-        assert bi.value <= ls.value * (1 + 1e-12)
+        # σ_max itself is only evaluated to ~1e-12 relative at the sharpest peaks (ζ ≈ 2e-4:
+        # neighbouring ω one ulp apart differ by that much), so the peaks agree to 1e-11.
+        assert bi.value <= ls.value * (1 + 1e-11)
         assert abs(ls.value - bi.value) <= 3e-10 * ls.value
         assert abs(ls.value - value) <= 3e-10 * ls.value
         assert bi.iterations > ls.iterations
@@ -139,7 +141,9 @@ def test_gradient_matches_central_differences():
         mats = [A, B, C, D]
         for which, g in enumerate(grad):
             for idx in np.ndindex(g.shape):
-                h = 1e-6 * max(abs(mats[which][idx]), 1e-2)
+                # (Steps below ~1e-7 would resolve differences of the norm at the level of
+                # σ_max's own rounding, ~1e-15 relative at the peak.)
+                h = 1e-6 * max(abs(mats[which][idx]), 0.1)
                 plus = [x.copy() for x in mats]
                 minus = [x.copy() for x in mats]
                 plus[which][idx] += h

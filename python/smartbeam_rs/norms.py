@@ -191,7 +191,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
         The model.
     peak_frequency : float, optional
         Where to differentiate (rad/s, ``inf`` allowed); by default the peak found by
-        :func:`hinf_norm`.
+        :func:`hinf_norm` with ``tol=1e-13``.
 
     Returns
     -------
@@ -213,7 +213,9 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
     """
     A, B, C, D = state_space_matrices(sys)
     if peak_frequency is None:
-        result = hinf_norm((A, B, C, D))
+        # The gradient is that of σ_max at a stationary point: locate it tightly (the
+        # default tolerance polishes the peak only as far as the norm's value needs).
+        result = hinf_norm((A, B, C, D), tol=1e-13)
         if not np.isfinite(result.value):
             raise InputError("sys: the model is unstable, its H∞ norm has no gradient")
         peak_frequency = result.peak_frequency

@@ -39,8 +39,10 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
 use crate::balance::balance;
+use crate::eig::{hessenberg_eigenvalues, Eigenvalues};
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, FreqWorkspace, HessenbergSystem, TopSingular};
+use crate::hamiltonian::SquareReduced;
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self, ComputeEigenvectors};
@@ -152,6 +154,40 @@ impl EigenSolver {
     }
 }
 
+/// Eigenvalues of the full `2n × 2n` Hamiltonian: the Francis double-shift QR of
+/// [`crate::eig`] up to order [`FullSolver::SMALL`], faer's multishift QR (with
+/// aggressive early deflation, faster for large orders) beyond.
+enum FullSolver {
+    Small(Eigenvalues),
+    Large(EigenSolver),
+}
+
+impl FullSolver {
+    const SMALL: usize = 200;
+
+    fn new(n: usize) -> Self {
+        if n <= Self::SMALL {
+            FullSolver::Small(Eigenvalues::new(n))
+        } else {
+            FullSolver::Large(EigenSolver::new(n))
+        }
+    }
+
+    fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
+        match self {
+            FullSolver::Small(e) => e.solve(a),
+            FullSolver::Large(e) => e.solve(a),
+        }
+    }
+
+    fn pairs(&self) -> Box<dyn Iterator<Item = (f64, f64)> + '_> {
+        match self {
+            FullSolver::Small(e) => Box::new(e.pairs()),
+            FullSolver::Large(e) => Box::new(e.pairs()),
+        }
+    }
+}
+
 /// σ_max evaluations (with slopes) on the Hessenberg form.
 struct Evaluator {
     sys: HessenbergSystem,
@@ -213,8 +249,10 @@ impl Evaluator {
         Ok((s, acc.im))
     }
 
-    /// Polishes a local maximum of σ_max near `omega` (safeguarded secant on dσ/dω).
-    fn refine(&mut self, omega: f64) -> Result<(f64, f64)> {
+    /// Polishes a local maximum of σ_max near `omega` (safeguarded secant on dσ/dω),
+    /// stopping once the quadratic model predicts a further gain below `gain_tol · σ`
+    /// (and the slope is shrinking) or the step is at rounding level.
+    fn refine(&mut self, omega: f64, gain_tol: f64) -> Result<(f64, f64)> {
         if omega == 0.0 || !omega.is_finite() || self.sys.n_states() == 0 {
             return Ok((omega, self.sigma(omega)?));
         }
@@ -231,6 +269,9 @@ impl Evaluator {
         }
         for _ in 0..60 {
             let curvature = (d1 - d0) / (w1 - w0);
+            if curvature < 0.0 && d1.abs() <= d0.abs() && d1 * d1 <= -2.0 * curvature * gain_tol * f1 {
+                break;
+            }
             let mut step = if curvature < 0.0 {
                 -d1 / curvature
             } else {
@@ -288,13 +329,28 @@ struct Hamiltonian {
     ctc: Mat<f64>,
     dtc: Mat<f64>,
     dtd: Mat<f64>,
-    h: Mat<f64>,
-    eig: EigenSolver,
+    /// The symmetrised off-diagonal blocks `G`, `Q` of `H(γ)`.
+    g: Mat<f64>,
+    q: Mat<f64>,
+    sqr: SquareReduced,
+    /// The full `2n × 2n` Hamiltonian and its eigen-solver, made on the first fallback.
+    full: Option<(Mat<f64>, FullSolver)>,
+    /// Number of fallbacks to the full eigen-solve.
+    full_solves: usize,
+    /// `Some(|λ_min(A)|²)`: try the square-reduced eigenvalues first when their error
+    /// scale `8nε‖H‖²` is below a thousandth of it; `None`: always the full solve.
+    squaring: Option<f64>,
     d_is_zero: bool,
 }
 
 impl Hamiltonian {
-    fn new(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: MatRef<'_, f64>) -> Self {
+    fn new(
+        a: Mat<f64>,
+        b: Mat<f64>,
+        c: Mat<f64>,
+        d: MatRef<'_, f64>,
+        squaring: Option<f64>,
+    ) -> Self {
         let n = a.nrows();
         let d_is_zero = (0..d.ncols()).all(|j| (0..d.nrows()).all(|i| d[(i, j)] == 0.0));
         Hamiltonian {
@@ -304,8 +360,12 @@ impl Hamiltonian {
             dtd: d.transpose() * d,
             a,
             b,
-            h: Mat::zeros(2 * n, 2 * n),
-            eig: EigenSolver::new(2 * n),
+            g: Mat::zeros(n, n),
+            q: Mat::zeros(n, n),
+            sqr: SquareReduced::new(n),
+            full: None,
+            full_solves: 0,
+            squaring,
             d_is_zero,
         }
     }
@@ -333,24 +393,65 @@ impl Hamiltonian {
             h12 = &self.b * &v * faer::Scale(gamma);
             h21 = (&self.ctc + self.dtc.transpose() * &w) * faer::Scale(-1.0 / gamma);
         }
-        let h = &mut self.h;
+        let (g, q) = (&mut self.g, &mut self.q);
         for j in 0..n {
             for i in 0..n {
-                h[(i, j)] = h11[(i, j)];
-                h[(n + i, n + j)] = -h11[(j, i)];
-                h[(i, n + j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
-                h[(n + i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
+                g[(i, j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
+                q[(i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
             }
         }
-        let hnorm = self.h.norm_l2();
-        self.eig.solve(self.h.as_ref())?;
+        let hnorm =
+            (2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt();
         let abs_tol = 1e4 * f64::EPSILON * hnorm;
-        let mut omegas: Vec<f64> = self
-            .eig
-            .pairs()
-            .filter(|&(re, im)| im >= 0.0 && re.abs() <= 1e-6 * re.hypot(im) + abs_tol)
-            .map(|(_, im)| im)
-            .collect();
+        let band = |re: f64, im: f64| 1e-6 * re.hypot(im) + abs_tol;
+        // Square-reduced eigenvalues μ = λ² (λ = √μ, Re λ ≥ 0). An error `err` in μ moves
+        // λ by `err/(2|λ|)`, or by up to `√err` for a nearly double μ (two crossings about
+        // to merge), so candidates get that slack (spurious ones only cost σ evaluations);
+        // when `|λ|` is so small that 16 times the slack could hide a crossing, or some μ
+        // is not even known to three digits, the full eigen-solve decides.
+        // The squared spectrum is not even tried when its error scale already swamps the
+        // slowest pole (‖H‖² ≫ |λ|²: the spectrum spans too many decades).
+        let predicted = 8.0 * n as f64 * f64::EPSILON * hnorm * hnorm;
+        let attempt = matches!(self.squaring, Some(floor) if 1e3 * predicted < floor);
+        let mut omegas = Vec::new();
+        let mut doubtful = !attempt;
+        if attempt {
+            self.sqr.compute(h11.as_ref(), g.as_ref(), q.as_ref())?;
+        }
+        let err = self.sqr.error_bound();
+        for (re, im) in self.sqr.squares().filter(|_| attempt) {
+            let lam = c64::new(re, im).sqrt();
+            let (a, w) = (lam.re.abs(), lam.im.abs());
+            let simple = err / lam.norm().max(f64::MIN_POSITIVE);
+            if a <= band(a, w) + simple.max(err.sqrt()) {
+                omegas.push(w);
+            } else if a <= band(a, w) + 16.0 * simple {
+                doubtful = true;
+            }
+            // A μ known to less than three digits may be a lost crossing: H spans too many
+            // decades (‖H‖² ≫ |λ|²) for the squared spectrum.
+            doubtful |= re.hypot(im) <= 1e3 * err;
+        }
+        if doubtful {
+            self.full_solves += usize::from(attempt);
+            let (h, eig) = self
+                .full
+                .get_or_insert_with(|| (Mat::zeros(2 * n, 2 * n), FullSolver::new(2 * n)));
+            for j in 0..n {
+                for i in 0..n {
+                    h[(i, j)] = h11[(i, j)];
+                    h[(n + i, n + j)] = -h11[(j, i)];
+                    h[(i, n + j)] = g[(i, j)];
+                    h[(n + i, j)] = q[(i, j)];
+                }
+            }
+            eig.solve(h.as_ref())?;
+            omegas = eig
+                .pairs()
+                .filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im))
+                .map(|(_, im)| im)
+                .collect();
+        }
         omegas.sort_by(f64::total_cmp);
         omegas.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(*y));
         Ok(omegas)
@@ -412,17 +513,32 @@ pub fn hinf_norm(
         });
     }
     let bal = balance(a, b, c);
-    let mut poles = EigenSolver::new(n);
-    poles.solve(bal.a.as_ref())?;
-    let rightmost = poles
-        .pairs()
-        .fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| {
-            if re > acc.0 {
-                (re, im.abs())
-            } else {
-                acc
-            }
-        });
+    // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
+    let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
+    let beta = if nb > 0.0 && nc > 0.0 {
+        (nc / nb).sqrt()
+    } else {
+        1.0
+    };
+    let bb = &bal.b * faer::Scale(beta);
+    let cc = &bal.c * faer::Scale(1.0 / beta);
+    let mut ev = Evaluator::new(HessenbergSystem::from_balanced(
+        bal.a.clone(),
+        bb.clone(),
+        cc.clone(),
+        d.to_owned(),
+    ));
+    // The poles, from the Hessenberg form the frequency evaluations use.
+    let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
+    hessenberg_eigenvalues(ev.sys.h.clone().as_mut(), &mut pole_re, &mut pole_im)?;
+    let poles = || pole_re.iter().copied().zip(pole_im.iter().copied());
+    let rightmost = poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| {
+        if re > acc.0 {
+            (re, im.abs())
+        } else {
+            acc
+        }
+    });
     if rightmost.0 >= 0.0 {
         return Ok(NormResult {
             value: f64::INFINITY,
@@ -440,7 +556,7 @@ pub fn hinf_norm(
 
     // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
     let mut tests = vec![0.0];
-    for (re, im) in poles.pairs() {
+    for (re, im) in poles() {
         if im >= 0.0 {
             let modulus = re.hypot(im);
             tests.push(modulus);
@@ -455,22 +571,6 @@ pub fn hinf_norm(
     tests.sort_by(f64::total_cmp);
     tests.dedup_by(|x, y| (*x - *y).abs() <= 1e-9 * x.abs().max(*y));
 
-    // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
-    let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
-    let beta = if nb > 0.0 && nc > 0.0 {
-        (nc / nb).sqrt()
-    } else {
-        1.0
-    };
-    let bb = &bal.b * faer::Scale(beta);
-    let cc = &bal.c * faer::Scale(1.0 / beta);
-    let mut ev = Evaluator::new(HessenbergSystem::from_balanced(
-        bal.a.clone(),
-        bb.clone(),
-        cc.clone(),
-        d.to_owned(),
-    ));
-
     let mut samples = Vec::with_capacity(tests.len() + 1);
     for &w in &tests {
         samples.push((ev.sigma(w)?, w));
@@ -483,17 +583,25 @@ pub fn hinf_norm(
             "σ_max(G(jω)) vanished at every test frequency".into(),
         ));
     }
-    let mut ham = Hamiltonian::new(bal.a, bb, cc, d);
+    // Bisection (the conservative reference) always takes the full eigen-solve: its γ
+    // come arbitrarily close to ‖G‖∞ from below, where the square-reduced error of a
+    // low-frequency crossing pair is largest.
+    let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
+    let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
+    let mut ham = Hamiltonian::new(bal.a, bb, cc, d, squaring);
     let mut iterations = 0;
 
     match opts.method {
         NormMethod::LevelSet => {
+            // Polishing beyond a small fraction of the tolerance buys nothing: the
+            // Hamiltonian test at γ = lower·(1 + 2 tol) certifies the bound either way.
+            let gain_tol = 1e-4 * opts.tol;
             let mut starts: Vec<f64> = samples.iter().take(2).map(|s| s.1).collect();
             if let Some(w) = opts.warm_frequency {
                 starts.push(w);
             }
             for w in starts {
-                let (wr, sr) = ev.refine(w)?;
+                let (wr, sr) = ev.refine(w, gain_tol)?;
                 if sr > lower {
                     (lower, peak) = (sr, wr);
                 }
@@ -508,7 +616,7 @@ pub fn hinf_norm(
                 if s_mid <= lower {
                     break;
                 }
-                let (wr, sr) = ev.refine(w_mid)?;
+                let (wr, sr) = ev.refine(w_mid, gain_tol)?;
                 (lower, peak) = if sr > s_mid { (sr, wr) } else { (s_mid, w_mid) };
                 if lower < gamma {
                     // No midpoint (nor its polished peak) reached γ: the crossings are
@@ -545,7 +653,7 @@ pub fn hinf_norm(
     Ok(NormResult {
         value: lower,
         peak_frequency: peak,
-        iterations,
+        iterations: iterations + ham.full_solves,
     })
 }
 
@@ -779,6 +887,38 @@ mod tests {
                 ls.value
             );
         }
+    }
+
+    #[test]
+    fn widely_spread_spectra_fall_back_to_the_full_eigen_solve() {
+        // A slow resonance (ω = 0.3, ζ = 1e-3) next to a pole at −5e6: ‖H‖² ≈ 1e13 ≫ ω²,
+        // so the squared spectrum cannot resolve the crossings near 0.3.
+        let (wn, zeta, fast) = (0.3f64, 1e-3, 5e6);
+        let a = Mat::from_fn(3, 3, |i, j| match (i, j) {
+            (0, 1) => 1.0,
+            (1, 0) => -wn * wn,
+            (1, 1) => -2.0 * zeta * wn,
+            (2, 2) => -fast,
+            _ => 0.0,
+        });
+        let b = Mat::from_fn(3, 1, |i, _| [0.0, wn * wn, fast][i]);
+        let c = Mat::from_fn(1, 3, |_, j| [1.0, 0.0, 1.0][j]);
+        let sys = [a, b, c, Mat::zeros(1, 1)];
+        let ls = norm(&sys, NormMethod::LevelSet);
+        let bi = norm(&sys, NormMethod::Bisection);
+        assert!(
+            (ls.value - bi.value).abs() <= 3e-10 * bi.value && ls.value > 400.0,
+            "{ls:?} vs {bi:?}"
+        );
+        assert!((ls.peak_frequency - wn).abs() <= 1e-3 * wn, "{ls:?}");
+        // Below the peak the level set must report the two crossings around ω = 0.3.
+        let [a, b, c, d] = sys;
+        // (An infinite pole floor forces the square-reduced attempt, so that its own
+        // doubt test is what sends the solve to the full eigenvalue problem.)
+        let mut ham = Hamiltonian::new(a, b, c, d.as_ref(), Some(f64::INFINITY));
+        let crossings = ham.crossings(0.5 * ls.value).unwrap();
+        let near = crossings.iter().filter(|w| (**w - wn).abs() <= 0.01 * wn).count();
+        assert!(near >= 2 && ham.full_solves == 1, "{crossings:?}");
     }
 
     #[test]

@@ -18,16 +18,20 @@
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
 //! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
+//! | [`eig`] | eigenvalues of small dense and Hessenberg matrices (Francis double-shift QR) |
 //! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
+//! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
 //! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod balance;
+pub mod eig;
 pub mod error;
 pub mod fem;
 pub mod freq;
+pub mod hamiltonian;
 pub mod hinf;
 pub mod sim;
 pub mod fixed_order;

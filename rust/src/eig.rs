@@ -1,0 +1,492 @@
+//! Eigenvalues of small dense real matrices: Francis double-shift QR on the upper
+//! Hessenberg form, eigenvalues only.
+//!
+//! For `H` upper Hessenberg, one implicit double-shift QR step with the shifts
+//! `σ₁, σ₂` (the eigenvalues of the trailing 2×2 block) replaces
+//!
+//! ```text
+//!   H  ←  Qᵀ H Q,     Q R = (H − σ₁I)(H − σ₂I) = H² − s H + t I,   s = σ₁ + σ₂, t = σ₁σ₂,
+//! ```
+//!
+//! without forming the product: a 3×3 reflector built from the first column
+//! `(H² − sH + tI) e₁` creates a bulge that further 3×3 reflectors chase down the
+//! subdiagonal (Francis 1961). Subdiagonal entries are set to zero by the conservative
+//! criterion of Ahues & Kressner (2004), deflating 1×1 and 2×2 blocks at the bottom of
+//! the active window; a 2×2 block's eigenvalues come from its standardised Schur form.
+//! Because only eigenvalues are wanted, each step transforms only the active window
+//! (rows and columns `l..=i`), which roughly halves the work of a Schur form. This is
+//! the small-matrix algorithm of LAPACK (`dlahqr` with `dlanv2`, used by `dhseqr` below
+//! order 75), written out here because an eigenvalues-only solve of the orders met in
+//! this crate (up to a few hundred) is dominated by fixed costs in general-purpose
+//! drivers. The computed eigenvalues are exact for `H + E` with `‖E‖ ≈ ε‖H‖`.
+//!
+//! [`hessenberg_eigenvalues`] works on a Hessenberg matrix in place (e.g. the one of
+//! [`crate::freq::HessenbergSystem`], or Van Loan's square-reduced form in
+//! [`crate::hamiltonian`]); [`eigenvalues`] reduces a dense matrix first.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use crate::error::{Error, Result};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::hessenberg;
+use faer::{Mat, MatMut, Par};
+
+/// Exceptional shifts every `EXCEPTIONAL` iterations without deflation.
+const EXCEPTIONAL: usize = 10;
+
+/// Eigenvalues of an upper Hessenberg `h` (entries below the subdiagonal are ignored),
+/// written to `wr`, `wi` (`wr[k] + j·wi[k]`; complex pairs are adjacent, positive
+/// imaginary part first). `h` is overwritten.
+///
+/// Errors: [`Error::Numerical`] if the iteration does not converge within `30·max(10, n)`
+/// steps (never seen for finite input).
+pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+    let n = h.nrows();
+    assert!(h.ncols() == n && wr.len() == n && wi.len() == n, "shapes");
+    if n == 0 {
+        return Ok(());
+    }
+    for j in 0..n {
+        for i in j + 2..n {
+            h[(i, j)] = 0.0;
+        }
+    }
+    let ulp = f64::EPSILON;
+    let small = f64::MIN_POSITIVE * (n as f64 / ulp);
+    let max_iterations = 30 * n.max(10);
+    let mut since_deflation = 0;
+    // `i` is the bottom of the active window; it moves up by 1 or 2 at each deflation.
+    let mut i = n as isize - 1;
+    while i >= 0 {
+        let iu = i as usize;
+        let mut converged = false;
+        let mut l = 0;
+        for _ in 0..=max_iterations {
+            // A negligible subdiagonal entry h[k, k−1] splits off rows k..=i.
+            let mut k = iu;
+            while k > l {
+                let sub = h[(k, k - 1)].abs();
+                if sub <= small {
+                    break;
+                }
+                let mut tst = h[(k - 1, k - 1)].abs() + h[(k, k)].abs();
+                if tst == 0.0 {
+                    if k >= 2 {
+                        tst += h[(k - 1, k - 2)].abs();
+                    }
+                    if k + 1 < n {
+                        tst += h[(k + 1, k)].abs();
+                    }
+                }
+                if sub <= ulp * tst {
+                    let sup = h[(k - 1, k)].abs();
+                    let (ab, ba) = (sub.max(sup), sub.min(sup));
+                    let diff = (h[(k - 1, k - 1)] - h[(k, k)]).abs();
+                    let (aa, bb) = (h[(k, k)].abs().max(diff), h[(k, k)].abs().min(diff));
+                    let s = aa + ab;
+                    // Setting h[k, k−1] to zero moves the eigenvalues of the 2×2 block by
+                    // at most √(|h[k, k−1] h[k−1, k]|), so that product below (ε·tst)² is
+                    // negligible as well: this deflates exactly repeated diagonals, where
+                    // the criterion above asks for an underflow.
+                    if ba * (ab / s) <= small.max(ulp * (bb * (aa / s))) || ba * ab <= (ulp * tst) * (ulp * tst) {
+                        break;
+                    }
+                }
+                k -= 1;
+            }
+            l = k;
+            if l > 0 {
+                h[(l, l - 1)] = 0.0;
+            }
+            if l + 1 >= iu {
+                converged = true;
+                break;
+            }
+            since_deflation += 1;
+            double_shift_step(h.as_mut(), l, iu, since_deflation, ulp);
+        }
+        if !converged {
+            return Err(Error::Numerical(format!(
+                "the Hessenberg QR iteration did not converge (order {n}, row {iu})"
+            )));
+        }
+        if l == iu {
+            wr[iu] = h[(iu, iu)];
+            wi[iu] = 0.0;
+        } else {
+            let [(r1, i1), (r2, i2)] = standard_2x2(
+                h[(iu - 1, iu - 1)],
+                h[(iu - 1, iu)],
+                h[(iu, iu - 1)],
+                h[(iu, iu)],
+            );
+            (wr[iu - 1], wi[iu - 1], wr[iu], wi[iu]) = (r1, i1, r2, i2);
+        }
+        since_deflation = 0;
+        i = l as isize - 1;
+    }
+    Ok(())
+}
+
+/// One implicit double-shift QR step on the window `l..=i` (`i ≥ l + 2`).
+fn double_shift_step(mut h: MatMut<'_, f64>, l: usize, i: usize, since_deflation: usize, ulp: f64) {
+    const DAT1: f64 = 0.75;
+    const DAT2: f64 = -0.4375;
+    // The shifts: eigenvalues of the trailing 2×2 block, or exceptional ones.
+    let (h11, h12, h21, h22) = if since_deflation % (2 * EXCEPTIONAL) == 0 {
+        let s = h[(i, i - 1)].abs() + h[(i - 1, i - 2)].abs();
+        (DAT1 * s + h[(i, i)], DAT2 * s, s, DAT1 * s + h[(i, i)])
+    } else if since_deflation % EXCEPTIONAL == 0 {
+        let s = h[(l + 1, l)].abs() + h[(l + 2, l + 1)].abs();
+        (DAT1 * s + h[(l, l)], DAT2 * s, s, DAT1 * s + h[(l, l)])
+    } else {
+        (h[(i - 1, i - 1)], h[(i - 1, i)], h[(i, i - 1)], h[(i, i)])
+    };
+    let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
+    let (rt1r, rt1i, rt2r, rt2i) = if s == 0.0 {
+        (0.0, 0.0, 0.0, 0.0)
+    } else {
+        let (h11, h12, h21, h22) = (h11 / s, h12 / s, h21 / s, h22 / s);
+        let tr = 0.5 * (h11 + h22);
+        let det = (h11 - tr) * (h22 - tr) - h12 * h21;
+        let rtdisc = det.abs().sqrt();
+        if det >= 0.0 {
+            (tr * s, rtdisc * s, tr * s, -rtdisc * s)
+        } else {
+            // Two real shifts: use the one closer to h22 twice.
+            let (a, b) = (tr + rtdisc, tr - rtdisc);
+            let r = if (a - h22).abs() <= (b - h22).abs() { a } else { b } * s;
+            (r, 0.0, r, 0.0)
+        }
+    };
+    // Start the bulge at the lowest row m where two consecutive small subdiagonals
+    // make h[m, m−1] negligible after the first reflector.
+    let mut v = [0.0f64; 3];
+    let mut m = i - 2;
+    loop {
+        let h21s = h[(m + 1, m)];
+        let s = (h[(m, m)] - rt2r).abs() + rt2i.abs() + h21s.abs();
+        let h21s = h21s / s;
+        v[0] = h21s * h[(m, m + 1)] + (h[(m, m)] - rt1r) * ((h[(m, m)] - rt2r) / s) - rt1i * (rt2i / s);
+        v[1] = h21s * (h[(m, m)] + h[(m + 1, m + 1)] - rt1r - rt2r);
+        v[2] = h21s * h[(m + 2, m + 1)];
+        let s = v[0].abs() + v[1].abs() + v[2].abs();
+        v = [v[0] / s, v[1] / s, v[2] / s];
+        if m == l {
+            break;
+        }
+        let h00 = h[(m, m - 1)].abs() * (v[1].abs() + v[2].abs());
+        let h01 = ulp * v[0].abs() * (h[(m - 1, m - 1)].abs() + h[(m, m)].abs() + h[(m + 1, m + 1)].abs());
+        if h00 <= h01 {
+            break;
+        }
+        m -= 1;
+    }
+    // Chase the bulge down to row i (only the window l..=i is transformed).
+    for k in m..i {
+        let nr = 3.min(i - k + 1);
+        if k > m {
+            for r in 0..nr {
+                v[r] = h[(k + r, k - 1)];
+            }
+        }
+        let (beta, tau) = householder(&mut v[..nr]);
+        if k > m {
+            h[(k, k - 1)] = beta;
+            h[(k + 1, k - 1)] = 0.0;
+            if k + 2 < i + 1 {
+                h[(k + 2, k - 1)] = 0.0;
+            }
+        } else if m > l {
+            h[(k, k - 1)] *= 1.0 - tau;
+        }
+        let (v2, t1) = (v[1], tau);
+        let t2 = t1 * v2;
+        if nr == 3 {
+            let v3 = v[2];
+            let t3 = t1 * v3;
+            for j in k..=i {
+                let sum = h[(k, j)] + v2 * h[(k + 1, j)] + v3 * h[(k + 2, j)];
+                h[(k, j)] -= sum * t1;
+                h[(k + 1, j)] -= sum * t2;
+                h[(k + 2, j)] -= sum * t3;
+            }
+            for r in l..=(k + 3).min(i) {
+                let sum = h[(r, k)] + v2 * h[(r, k + 1)] + v3 * h[(r, k + 2)];
+                h[(r, k)] -= sum * t1;
+                h[(r, k + 1)] -= sum * t2;
+                h[(r, k + 2)] -= sum * t3;
+            }
+        } else if nr == 2 {
+            for j in k..=i {
+                let sum = h[(k, j)] + v2 * h[(k + 1, j)];
+                h[(k, j)] -= sum * t1;
+                h[(k + 1, j)] -= sum * t2;
+            }
+            for r in l..=i {
+                let sum = h[(r, k)] + v2 * h[(r, k + 1)];
+                h[(r, k)] -= sum * t1;
+                h[(r, k + 1)] -= sum * t2;
+            }
+        }
+    }
+}
+
+/// Householder reflector `I − τ w wᵀ`, `w = [1; v[1..]]`, mapping `v` to `β e₁`:
+/// returns `(β, τ)` and overwrites `v[1..]` with the tail of `w` (`τ = 0`: identity).
+fn householder(v: &mut [f64]) -> (f64, f64) {
+    let alpha = v[0];
+    let tail = v[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
+    if tail == 0.0 {
+        return (alpha, 0.0);
+    }
+    let beta = -alpha.hypot(tail).copysign(alpha);
+    let tau = (beta - alpha) / beta;
+    let scale = 1.0 / (alpha - beta);
+    for x in &mut v[1..] {
+        *x *= scale;
+    }
+    (beta, tau)
+}
+
+/// Eigenvalues `[(re₁, im₁), (re₂, im₂)]` of the real 2×2 block `[[a, b], [c, d]]`
+/// through its standardised Schur form (LAPACK `dlanv2`): a complex pair has equal
+/// real parts and `im₁ = −im₂ > 0`; nearly equal real eigenvalues are not turned
+/// into a spurious complex pair.
+fn standard_2x2(mut a: f64, mut b: f64, mut c: f64, mut d: f64) -> [(f64, f64); 2] {
+    const MULTPL: f64 = 4.0;
+    let eps = f64::EPSILON;
+    if c == 0.0 {
+    } else if b == 0.0 {
+        std::mem::swap(&mut a, &mut d);
+        b = -c;
+        c = 0.0;
+    } else if a - d == 0.0 && b.signum() != c.signum() {
+    } else {
+        let temp = a - d;
+        let p = 0.5 * temp;
+        let bcmax = b.abs().max(c.abs());
+        let bcmis = b.abs().min(c.abs()) * b.signum() * c.signum();
+        let scale = p.abs().max(bcmax);
+        let z = (p / scale) * p + (bcmax / scale) * bcmis;
+        if z >= MULTPL * eps {
+            // Real eigenvalues.
+            let z = p + (scale.sqrt() * z.sqrt()).copysign(p);
+            a = d + z;
+            d -= (bcmax / z) * bcmis;
+            b -= c;
+            c = 0.0;
+        } else {
+            // Complex or nearly equal real eigenvalues: equalise the diagonal.
+            let sigma = b + c;
+            let tau = sigma.hypot(temp);
+            let cs = (0.5 * (1.0 + sigma.abs() / tau)).sqrt();
+            let sn = -(p / (tau * cs)) * sigma.signum();
+            let (aa, bb) = (a * cs + b * sn, -a * sn + b * cs);
+            let (cc, dd) = (c * cs + d * sn, -c * sn + d * cs);
+            b = bb * cs + dd * sn;
+            c = -aa * sn + cc * cs;
+            let mean = 0.5 * ((aa * cs + cc * sn) + (-bb * sn + dd * cs));
+            a = mean;
+            d = mean;
+            if c != 0.0 {
+                if b != 0.0 {
+                    if b.signum() == c.signum() {
+                        // Real eigenvalues after all.
+                        let p = (b.abs().sqrt() * c.abs().sqrt()).copysign(c);
+                        a = mean + p;
+                        d = mean - p;
+                        b -= c;
+                        c = 0.0;
+                    }
+                } else {
+                    b = -c;
+                    c = 0.0;
+                }
+            }
+        }
+    }
+    if c == 0.0 {
+        [(a, 0.0), (d, 0.0)]
+    } else {
+        let im = b.abs().sqrt() * c.abs().sqrt();
+        [(a, im), (d, -im)]
+    }
+}
+
+/// Eigenvalues of a dense square matrix with a reusable workspace: an orthogonal
+/// Hessenberg reduction, then [`hessenberg_eigenvalues`].
+pub struct Eigenvalues {
+    h: Mat<f64>,
+    factor: Mat<f64>,
+    buf: MemBuffer,
+    /// Real parts of the last solve.
+    pub re: Vec<f64>,
+    /// Imaginary parts of the last solve (pairs adjacent, positive first).
+    pub im: Vec<f64>,
+}
+
+impl Eigenvalues {
+    /// A workspace for matrices of order `n`.
+    pub fn new(n: usize) -> Self {
+        let bs = if n > 1 {
+            faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1)
+        } else {
+            1
+        };
+        let req = hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, Par::Seq, Default::default());
+        Eigenvalues {
+            h: Mat::zeros(n, n),
+            factor: Mat::zeros(bs, n.saturating_sub(1)),
+            buf: MemBuffer::new(req),
+            re: vec![0.0; n],
+            im: vec![0.0; n],
+        }
+    }
+
+    /// Computes the eigenvalues of `a` (order `n` of [`Self::new`]) into [`Self::re`], [`Self::im`].
+    pub fn solve(&mut self, a: faer::MatRef<'_, f64>) -> Result<()> {
+        let n = self.re.len();
+        assert!(a.nrows() == n && a.ncols() == n, "shape");
+        self.h.copy_from(a);
+        if n > 2 {
+            hessenberg::hessenberg_in_place(
+                self.h.as_mut(),
+                self.factor.as_mut(),
+                Par::Seq,
+                MemStack::new(&mut self.buf),
+                Default::default(),
+            );
+        }
+        hessenberg_eigenvalues(self.h.as_mut(), &mut self.re, &mut self.im)
+    }
+
+    /// `(re, im)` pairs of the last solve.
+    pub fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.re.iter().copied().zip(self.im.iter().copied())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::freq::tests::Rng;
+    use faer::c64;
+
+    /// Each eigenvalue of `ours` matches a distinct one of faer's to `tol·‖a‖`.
+    fn assert_same_spectrum(a: &Mat<f64>, ours: &Eigenvalues, tol: f64) {
+        let mut theirs: Vec<c64> = a.eigenvalues().unwrap();
+        let scale = a.norm_l2().max(1e-300);
+        for (re, im) in ours.pairs() {
+            let z = c64::new(re, im);
+            let (k, dist) = theirs
+                .iter()
+                .enumerate()
+                .map(|(k, w)| (k, (w - z).norm()))
+                .min_by(|x, y| x.1.total_cmp(&y.1))
+                .unwrap();
+            assert!(dist <= tol * scale, "eigenvalue {z:?} off by {dist:e} (‖a‖ = {scale:e})");
+            theirs.swap_remove(k);
+        }
+        assert!(theirs.is_empty());
+    }
+
+    #[test]
+    fn random_dense_matrices_match_faer() {
+        let mut rng = Rng(11);
+        for n in [1usize, 2, 3, 4, 5, 7, 10, 16, 31, 64, 100] {
+            for _ in 0..3 {
+                let a = rng.mat(n, n);
+                let mut eig = Eigenvalues::new(n);
+                eig.solve(a.as_ref()).unwrap();
+                assert_same_spectrum(&a, &eig, 1e-10);
+                // Conjugate pairs are adjacent, positive imaginary part first, equal real parts.
+                let mut k = 0;
+                while k < n {
+                    if eig.im[k] != 0.0 {
+                        assert!(eig.im[k] > 0.0 && eig.im[k + 1] == -eig.im[k] && eig.re[k] == eig.re[k + 1]);
+                        k += 2;
+                    } else {
+                        k += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn structured_and_graded_spectra() {
+        // Lightly damped modes spanning eight decades behind a similarity, a Jordan-like
+        // block, a zero matrix, repeated eigenvalues and a companion matrix.
+        let mut rng = Rng(3);
+        let n = 40;
+        let mut modal = Mat::<f64>::zeros(n, n);
+        for k in 0..n / 2 {
+            let w = 10f64.powf(-4.0 + 8.0 * k as f64 / (n / 2) as f64);
+            let zeta = 1e-4;
+            modal[(2 * k, 2 * k)] = -zeta * w;
+            modal[(2 * k + 1, 2 * k + 1)] = -zeta * w;
+            modal[(2 * k, 2 * k + 1)] = w;
+            modal[(2 * k + 1, 2 * k)] = -w;
+        }
+        let q = rng.mat(n, n).qr().compute_Q();
+        let a = &q * &modal * q.transpose();
+        let mut eig = Eigenvalues::new(n);
+        eig.solve(a.as_ref()).unwrap();
+        assert_same_spectrum(&a, &eig, 1e-12);
+        let jordan = Mat::<f64>::from_fn(6, 6, |i, j| if i == j { -2.0 } else if j == i + 1 { 1.0 } else { 0.0 });
+        let zero = Mat::<f64>::zeros(5, 5);
+        let repeated = Mat::<f64>::from_fn(8, 8, |i, j| if i == j { 3.0 } else { 0.0 });
+        let companion = Mat::<f64>::from_fn(6, 6, |i, j| {
+            if i == 0 {
+                [1.0, -2.0, 3.0, -4.0, 5.0, -6.0][j]
+            } else if j + 1 == i {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        for (a, tol) in [(jordan, 1e-2), (zero, 0.0), (repeated, 1e-15), (companion, 1e-10f64)] {
+            let mut eig = Eigenvalues::new(a.nrows());
+            eig.solve(a.as_ref()).unwrap();
+            assert_same_spectrum(&a, &eig, tol.max(1e-15));
+        }
+    }
+
+    #[test]
+    fn exactly_repeated_diagonal_deflates() {
+        // A Jordan-like block (equal diagonal, full upper triangle) with subdiagonal
+        // entries far below ε but far above underflow: eigenvalues −0.75 to ~(1e-200)^(1/8).
+        let mut rng = Rng(9);
+        let n = 8;
+        let mut h = Mat::<f64>::from_fn(n, n, |i, j| if i == j { -0.75 } else if j > i { rng.normal() } else { 0.0 });
+        for i in 1..n {
+            h[(i, i - 1)] = -6.0e-195 * i as f64;
+        }
+        let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+        hessenberg_eigenvalues(h.as_mut(), &mut re, &mut im).unwrap();
+        for k in 0..n {
+            assert!((re[k] + 0.75).abs() <= 1e-14 && im[k].abs() <= 1e-14, "{} {}", re[k], im[k]);
+        }
+    }
+
+    #[test]
+    fn two_by_two_blocks_in_standard_form() {
+        for (a, b, c, d) in [
+            (1.0, 2.0, -3.0, 1.0),
+            (1.0, 1e-20, 1.0, 1.0),
+            (0.0, 1.0, -1.0, 0.0),
+            (2.0, 0.0, 5.0, -1.0),
+            (1.0, 4.0, 1.0, 1.0),
+            (1e8, 1.0, -1e-8, 1e8),
+        ] {
+            let [(r1, i1), (r2, i2)] = standard_2x2(a, b, c, d);
+            let (tr, det) = (a + d, a * d - b * c);
+            let (str_, sdet) = (r1 + r2, if i1 == 0.0 { r1 * r2 } else { r1 * r1 + i1 * i1 });
+            let scale = a.abs() + b.abs() + c.abs() + d.abs();
+            assert!((tr - str_).abs() <= 1e-14 * scale, "trace {a} {b} {c} {d}");
+            assert!((det - sdet).abs() <= 1e-13 * scale * scale, "det {a} {b} {c} {d}");
+            assert!(i1 == -i2 && (i1 == 0.0 || r1 == r2));
+        }
+    }
+}

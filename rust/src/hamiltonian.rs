@@ -1,0 +1,269 @@
+//! Eigenvalues of a real Hamiltonian matrix by Van Loan's square-reduced method.
+//!
+//! For `H = [[F, G], [Q, −Fᵀ]]` with `G = Gᵀ`, `Q = Qᵀ` (`HJ` symmetric,
+//! `J = [[0, I], [−I, 0]]`), the square
+//!
+//! ```text
+//!   H² = ⎡ W   X  ⎤ ,   W = F² + G Q,   X = F G − (F G)ᵀ,   Y = Q F − (Q F)ᵀ,
+//!        ⎣ Y   Wᵀ ⎦
+//! ```
+//!
+//! is skew-Hamiltonian (`X`, `Y` skew-symmetric). A symplectic orthogonal similarity
+//! `U = [[U₁, U₂], [−U₂, U₁]]` — the Paige–Van Loan (PVL) reduction: for each column
+//! `j` a Householder reflector `diag(P, P)` zeroes `Y(j+2:n, j)`, a Givens rotation in
+//! the plane `(j+1, n+j+1)` zeroes `Y(j+1, j)` and a second `diag(P, P)` zeroes
+//! `W(j+2:n, j)` — brings it to
+//!
+//! ```text
+//!   Uᵀ H² U = ⎡ W̃   X̃  ⎤ ,   W̃ upper Hessenberg,
+//!             ⎣ 0   W̃ᵀ ⎦
+//! ```
+//!
+//! so the `n` eigenvalues `μ` of `W̃` are the squares `λ²` of the eigenvalues `±λ` of
+//! `H`, each pair once (Van Loan 1984; SLICOT `MB03XD`, used by `AB13DD`). The work is
+//! one `n × n` eigenvalue problem instead of a `2n × 2n` one. The computed `μ` are
+//! exact for `H² + E` with `‖E‖ ≈ ε‖H‖²`, so `λ = √μ` has an absolute error of about
+//! `ε‖H‖²/|λ|`: excellent for `|λ| ≈ ‖H‖`, degraded for `|λ| ≪ ‖H‖`
+//! ([`SquareReduced::error_bound`] returns that scale so callers can decide when to
+//! fall back to a full eigenvalue solve). An eigenvalue `λ = jω` of `H` appears as a
+//! real negative `μ = −ω²`.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use crate::eig::hessenberg_eigenvalues;
+use crate::error::Result;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+
+/// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
+pub struct SquareReduced {
+    n: usize,
+    /// `H²` (`2n × 2n`, column-major, leading dimension `2n`), reduced in place.
+    s: Vec<f64>,
+    fg: Mat<f64>,
+    qf: Mat<f64>,
+    ff: Mat<f64>,
+    /// Householder vector and the `2n` products of the right-hand application.
+    v: Vec<f64>,
+    work: Vec<f64>,
+    re: Vec<f64>,
+    im: Vec<f64>,
+    err: f64,
+}
+
+impl SquareReduced {
+    /// A workspace for Hamiltonians of order `2n`.
+    pub fn new(n: usize) -> Self {
+        SquareReduced {
+            n,
+            s: vec![0.0; 4 * n * n],
+            fg: Mat::zeros(n, n),
+            qf: Mat::zeros(n, n),
+            ff: Mat::zeros(n, n),
+            v: vec![0.0; n],
+            work: vec![0.0; 2 * n],
+            re: vec![0.0; n],
+            im: vec![0.0; n],
+            err: 0.0,
+        }
+    }
+
+    /// Computes the eigenvalues `μ = λ²` of the Hamiltonian `[[f, g], [q, −fᵀ]]`
+    /// (`g`, `q` symmetric `n × n`; only that structure is assumed, not checked).
+    ///
+    /// Errors: [`crate::Error::Numerical`] if the Hessenberg QR iteration does not converge.
+    pub fn compute(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<()> {
+        let n = self.n;
+        debug_assert!(f.nrows() == n && g.nrows() == n && q.nrows() == n);
+        let hnorm2 = f.squared_norm_l2() * 2.0 + g.squared_norm_l2() + q.squared_norm_l2();
+        self.err = 8.0 * (n as f64) * f64::EPSILON * hnorm2;
+        if n == 0 {
+            return Ok(());
+        }
+        // H² by blocks: W = F² + GQ, X = FG − (FG)ᵀ, Y = QF − (QF)ᵀ, lower right Wᵀ.
+        matmul(self.fg.as_mut(), Accum::Replace, f, g, 1.0, Par::Seq);
+        matmul(self.qf.as_mut(), Accum::Replace, q, f, 1.0, Par::Seq);
+        matmul(self.ff.as_mut(), Accum::Replace, f, f, 1.0, Par::Seq);
+        matmul(self.ff.as_mut(), Accum::Add, g, q, 1.0, Par::Seq);
+        let ld = 2 * n;
+        let s = &mut self.s;
+        for j in 0..n {
+            for i in 0..n {
+                s[i + j * ld] = self.ff[(i, j)];
+                s[n + i + (n + j) * ld] = self.ff[(j, i)];
+                s[i + (n + j) * ld] = self.fg[(i, j)] - self.fg[(j, i)];
+                s[n + i + j * ld] = self.qf[(i, j)] - self.qf[(j, i)];
+            }
+        }
+        // PVL reduction, column by column.
+        for j in 0..n.saturating_sub(1) {
+            // Zero Y(j+2:n, j).
+            self.reflect(n, j + 1, j);
+            // Zero Y(j+1, j) against W(j+1, j): a symplectic Givens rotation in the
+            // plane (k, n + k).
+            let k = j + 1;
+            let s = &mut self.s;
+            let (a, b) = (s[k + j * ld], s[n + k + j * ld]);
+            if b != 0.0 {
+                let r = a.hypot(b);
+                let (c, sn) = (a / r, b / r);
+                for col in j..ld {
+                    let (x, y) = (s[k + col * ld], s[n + k + col * ld]);
+                    s[k + col * ld] = c * x + sn * y;
+                    s[n + k + col * ld] = -sn * x + c * y;
+                }
+                let (left, right) = s.split_at_mut((n + k) * ld);
+                let xk = &mut left[k * ld..(k + 1) * ld];
+                let yk = &mut right[..ld];
+                for (x, y) in xk.iter_mut().zip(yk.iter_mut()) {
+                    let (p, r) = (*x, *y);
+                    *x = c * p + sn * r;
+                    *y = -sn * p + c * r;
+                }
+            }
+            // Zero W(j+2:n, j).
+            self.reflect(0, j + 1, j);
+        }
+        let w = MatMut::from_column_major_slice_with_stride_mut(&mut self.s, n, n, ld);
+        hessenberg_eigenvalues(w, &mut self.re, &mut self.im)
+    }
+
+    /// Applies `diag(P, P)` as a similarity, `P` the Householder reflector that maps
+    /// rows `half + k0 .. half + n` of column `col` onto their first entry.
+    ///
+    /// Columns before `col` are already reduced: their rows `k0..` are zero in both
+    /// halves, so the left-hand application starts at column `col`.
+    fn reflect(&mut self, half: usize, k0: usize, col: usize) {
+        let n = self.n;
+        let ld = 2 * n;
+        let len = n - k0;
+        if len < 2 {
+            return;
+        }
+        let s = &mut self.s;
+        let x = &s[col * ld + half + k0..col * ld + half + n];
+        let alpha = x[0];
+        let tail: f64 = x[1..].iter().map(|t| t * t).sum();
+        if tail == 0.0 {
+            return;
+        }
+        let beta = -(alpha * alpha + tail).sqrt().copysign(alpha);
+        let tau = (beta - alpha) / beta;
+        let scale = 1.0 / (alpha - beta);
+        let v = &mut self.v[..len];
+        v[0] = 1.0;
+        for i in 1..len {
+            v[i] = x[i] * scale;
+        }
+        // Left: rows k0.. of both halves.
+        for c in col..ld {
+            for base in [k0, n + k0] {
+                let xs = &mut s[c * ld + base..c * ld + base + len];
+                let dot: f64 = xs.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
+                let t = tau * dot;
+                for (xi, vi) in xs.iter_mut().zip(v.iter()) {
+                    *xi -= t * vi;
+                }
+            }
+        }
+        // Right: columns k0.. of both halves, all rows.
+        for base in [k0, n + k0] {
+            let w = &mut self.work[..ld];
+            w.fill(0.0);
+            for i in 0..len {
+                let column = &s[(base + i) * ld..(base + i + 1) * ld];
+                let vi = v[i];
+                for (wr, x) in w.iter_mut().zip(column) {
+                    *wr += x * vi;
+                }
+            }
+            for i in 0..len {
+                let t = tau * v[i];
+                let column = &mut s[(base + i) * ld..(base + i + 1) * ld];
+                for (x, wr) in column.iter_mut().zip(w.iter()) {
+                    *x -= t * wr;
+                }
+            }
+        }
+    }
+
+    /// The eigenvalues `μ = λ²` of the last [`Self::compute`], as `(Re μ, Im μ)`.
+    pub fn squares(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.re.iter().copied().zip(self.im.iter().copied())
+    }
+
+    /// The absolute error scale `≈ 8nε‖H‖_F²` of the computed `μ`.
+    pub fn error_bound(&self) -> f64 {
+        self.err
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::freq::tests::Rng;
+
+    fn random_hamiltonian(rng: &mut Rng, n: usize) -> [Mat<f64>; 3] {
+        let f = rng.mat(n, n);
+        let g0 = rng.mat(n, n);
+        let q0 = rng.mat(n, n);
+        let g = &g0 + g0.transpose();
+        let q = &q0 + q0.transpose();
+        [f, g, q]
+    }
+
+    #[test]
+    fn squares_match_a_dense_eigenvalue_solve() {
+        let mut rng = Rng(77);
+        for n in [1usize, 2, 3, 5, 12, 30] {
+            let [f, g, q] = random_hamiltonian(&mut rng, n);
+            let h = Mat::<f64>::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+                (true, true) => f[(i, j)],
+                (true, false) => g[(i, j - n)],
+                (false, true) => q[(i - n, j)],
+                (false, false) => -f[(j - n, i - n)],
+            });
+            let lam = h.eigenvalues().unwrap();
+            let mut sr = SquareReduced::new(n);
+            sr.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
+            let scale = h.norm_l2().powi(2);
+            // Each μ is λ² for some λ, and each λ² (λ with Re λ ≥ 0) is some μ.
+            for (re, im) in sr.squares() {
+                let mu = faer::c64::new(re, im);
+                let best = lam
+                    .iter()
+                    .map(|l| (l * l - mu).norm())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(best <= 1e-9 * scale, "n={n}: μ={mu:?} off by {best}");
+            }
+            for l in lam.iter().filter(|l| l.re >= 0.0) {
+                let best = sr
+                    .squares()
+                    .map(|(re, im)| (l * l - faer::c64::new(re, im)).norm())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(best <= 1e-9 * scale, "n={n}: λ={l:?} off by {best}");
+            }
+        }
+    }
+
+    #[test]
+    fn imaginary_eigenvalues_become_negative_reals() {
+        // H of G(s) = 1/(s² + 0.2 s + 1) at γ = 3 < ‖G‖∞ ≈ 5.03: a pair ±jω, ω ≈ 1.
+        let (f, g, q) = (
+            Mat::from_fn(2, 2, |i, j| [[0.0, 1.0], [-1.0, -0.2]][i][j]),
+            Mat::from_fn(2, 2, |i, j| if i == 1 && j == 1 { 1.0 / 3.0 } else { 0.0 }),
+            Mat::from_fn(2, 2, |i, j| if i == 0 && j == 0 { -1.0 / 3.0 } else { 0.0 }),
+        );
+        let mut sr = SquareReduced::new(2);
+        sr.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
+        let negatives: Vec<(f64, f64)> = sr.squares().filter(|&(re, _)| re < 0.0).collect();
+        assert_eq!(negatives.len(), 2, "{negatives:?}");
+        for (re, im) in negatives {
+            assert!(im.abs() <= 1e-12, "{re} {im}");
+            let w = (-re).sqrt();
+            // |G(jω)| = 3 ⇔ (1 − ω²)² + 0.04 ω² = 1/9.
+            let r = (1.0 - w * w).powi(2) + 0.04 * w * w - 1.0 / 9.0;
+            assert!(r.abs() <= 1e-12, "ω = {w}: residual {r}");
+        }
+    }
+}
