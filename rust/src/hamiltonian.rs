@@ -80,7 +80,8 @@ impl SquareReduced {
         if n == 0 {
             return Ok(());
         }
-        // H² by blocks: W = F² + GQ, X = FG − (FG)ᵀ, Y = QF − (QF)ᵀ, lower right Wᵀ.
+        // H² by blocks: W = F² + GQ, X = FG − (FG)ᵀ, Y = QF − (QF)ᵀ (the lower right
+        // block Wᵀ is implied: the reduction below never stores it).
         matmul(self.fg.as_mut(), Accum::Replace, f, g, 1.0, Par::Seq);
         matmul(self.qf.as_mut(), Accum::Replace, q, f, 1.0, Par::Seq);
         matmul(self.ff.as_mut(), Accum::Replace, f, f, 1.0, Par::Seq);
@@ -90,7 +91,6 @@ impl SquareReduced {
         for j in 0..n {
             for i in 0..n {
                 s[i + j * ld] = self.ff[(i, j)];
-                s[n + i + (n + j) * ld] = self.ff[(j, i)];
                 s[i + (n + j) * ld] = self.fg[(i, j)] - self.fg[(j, i)];
                 s[n + i + j * ld] = self.qf[(i, j)] - self.qf[(j, i)];
             }
@@ -107,18 +107,36 @@ impl SquareReduced {
             if b != 0.0 {
                 let r = a.hypot(b);
                 let (c, sn) = (a / r, b / r);
-                for col in j..ld {
+                // The lower right block is Wᵀ before the rotation: its row k is W's
+                // column k and its column k is W's row k (read before they change).
+                let (wrow, wcol) = self.work.split_at_mut(n);
+                for i in 0..n {
+                    wrow[i] = s[k + i * ld];
+                }
+                wcol.copy_from_slice(&s[k * ld..k * ld + n]);
+                // Left: rows k and n + k.
+                for col in j..n {
                     let (x, y) = (s[k + col * ld], s[n + k + col * ld]);
                     s[k + col * ld] = c * x + sn * y;
                     s[n + k + col * ld] = -sn * x + c * y;
                 }
+                for col in 0..n {
+                    let x = &mut s[k + (n + col) * ld];
+                    *x = c * *x + sn * wcol[col];
+                }
+                // Right: columns k and n + k; after the left rotation the lower right
+                // block's column k is W's old row k with its entry k scaled by c.
+                wrow[k] *= c;
                 let (left, right) = s.split_at_mut((n + k) * ld);
-                let xk = &mut left[k * ld..(k + 1) * ld];
-                let yk = &mut right[..ld];
-                for (x, y) in xk.iter_mut().zip(yk.iter_mut()) {
+                let col_k = &mut left[k * ld..(k + 1) * ld];
+                let col_nk = &mut right[..n];
+                for (x, y) in col_k[..n].iter_mut().zip(col_nk.iter_mut()) {
                     let (p, r) = (*x, *y);
                     *x = c * p + sn * r;
                     *y = -sn * p + c * r;
+                }
+                for (y, l) in col_k[n..].iter_mut().zip(wrow.iter()) {
+                    *y = c * *y + sn * l;
                 }
             }
             // Zero W(j+2:n, j).
@@ -155,9 +173,12 @@ impl SquareReduced {
         for i in 1..len {
             v[i] = x[i] * scale;
         }
-        // Left: rows k0.. of both halves.
+        // Left: rows k0.. of both halves in the left columns (W, Y), of the upper half
+        // in the right ones (X; the lower right block, Wᵀ, is implied and never formed).
         for c in col..ld {
-            for base in [k0, n + k0] {
+            let halves: &[usize] = if c < n { &[0, n] } else { &[0] };
+            for &h0 in halves {
+                let base = h0 + k0;
                 let xs = &mut s[c * ld + base..c * ld + base + len];
                 let dot: f64 = xs.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
                 let t = tau * dot;
@@ -166,12 +187,13 @@ impl SquareReduced {
                 }
             }
         }
-        // Right: columns k0.. of both halves, all rows.
-        for base in [k0, n + k0] {
-            let w = &mut self.work[..ld];
+        // Right: columns k0.. of both halves; all rows of the left ones, the upper
+        // rows (X) of the right ones.
+        for (base, rows) in [(k0, ld), (n + k0, n)] {
+            let w = &mut self.work[..rows];
             w.fill(0.0);
             for i in 0..len {
-                let column = &s[(base + i) * ld..(base + i + 1) * ld];
+                let column = &s[(base + i) * ld..(base + i) * ld + rows];
                 let vi = v[i];
                 for (wr, x) in w.iter_mut().zip(column) {
                     *wr += x * vi;
@@ -179,7 +201,7 @@ impl SquareReduced {
             }
             for i in 0..len {
                 let t = tau * v[i];
-                let column = &mut s[(base + i) * ld..(base + i + 1) * ld];
+                let column = &mut s[(base + i) * ld..(base + i) * ld + rows];
                 for (x, wr) in column.iter_mut().zip(w.iter()) {
                     *x -= t * wr;
                 }
