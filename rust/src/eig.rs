@@ -29,27 +29,35 @@
 use crate::error::{Error, Result};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::hessenberg;
-use faer::{Mat, MatMut, Par};
+use faer::{Mat, MatRef, Par};
 
 /// Exceptional shifts every `EXCEPTIONAL` iterations without deflation.
 const EXCEPTIONAL: usize = 10;
 
 /// Eigenvalues of an upper Hessenberg `h` (entries below the subdiagonal are ignored),
 /// written to `wr`, `wi` (`wr[k] + j·wi[k]`; complex pairs are adjacent, positive
-/// imaginary part first). `h` is overwritten.
+/// imaginary part first). The iteration runs on a contiguous column-major copy.
 ///
 /// Errors: [`Error::Numerical`] if the iteration does not converge within `30·max(10, n)`
 /// steps (never seen for finite input).
-pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+pub fn hessenberg_eigenvalues(h: MatRef<'_, f64>, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
     let n = h.nrows();
     assert!(h.ncols() == n && wr.len() == n && wi.len() == n, "shapes");
     if n == 0 {
         return Ok(());
     }
+    let mut hs = vec![0.0; n * n];
     for j in 0..n {
-        for i in j + 2..n {
-            h[(i, j)] = 0.0;
+        for i in 0..(j + 2).min(n) {
+            hs[i + j * n] = h[(i, j)];
         }
+    }
+    let hs = &mut hs[..];
+    // `at!(i, j)`: entry (i, j) of the column-major copy.
+    macro_rules! at {
+        ($i:expr, $j:expr) => {
+            hs[$i + $j * n]
+        };
     }
     let ulp = f64::EPSILON;
     let small = f64::MIN_POSITIVE * (n as f64 / ulp);
@@ -65,24 +73,24 @@ pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [
             // A negligible subdiagonal entry h[k, k−1] splits off rows k..=i.
             let mut k = iu;
             while k > l {
-                let sub = h[(k, k - 1)].abs();
+                let sub = at!(k, k - 1).abs();
                 if sub <= small {
                     break;
                 }
-                let mut tst = h[(k - 1, k - 1)].abs() + h[(k, k)].abs();
+                let mut tst = at!(k - 1, k - 1).abs() + at!(k, k).abs();
                 if tst == 0.0 {
                     if k >= 2 {
-                        tst += h[(k - 1, k - 2)].abs();
+                        tst += at!(k - 1, k - 2).abs();
                     }
                     if k + 1 < n {
-                        tst += h[(k + 1, k)].abs();
+                        tst += at!(k + 1, k).abs();
                     }
                 }
                 if sub <= ulp * tst {
-                    let sup = h[(k - 1, k)].abs();
+                    let sup = at!(k - 1, k).abs();
                     let (ab, ba) = (sub.max(sup), sub.min(sup));
-                    let diff = (h[(k - 1, k - 1)] - h[(k, k)]).abs();
-                    let (aa, bb) = (h[(k, k)].abs().max(diff), h[(k, k)].abs().min(diff));
+                    let diff = (at!(k - 1, k - 1) - at!(k, k)).abs();
+                    let (aa, bb) = (at!(k, k).abs().max(diff), at!(k, k).abs().min(diff));
                     let s = aa + ab;
                     // Setting h[k, k−1] to zero moves the eigenvalues of the 2×2 block by
                     // at most √(|h[k, k−1] h[k−1, k]|), so that product below (ε·tst)² is
@@ -96,14 +104,14 @@ pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [
             }
             l = k;
             if l > 0 {
-                h[(l, l - 1)] = 0.0;
+                at!(l, l - 1) = 0.0;
             }
             if l + 1 >= iu {
                 converged = true;
                 break;
             }
             since_deflation += 1;
-            double_shift_step(h.as_mut(), l, iu, since_deflation, ulp);
+            double_shift_step(hs, n, l, iu, since_deflation, ulp);
         }
         if !converged {
             return Err(Error::Numerical(format!(
@@ -111,14 +119,14 @@ pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [
             )));
         }
         if l == iu {
-            wr[iu] = h[(iu, iu)];
+            wr[iu] = at!(iu, iu);
             wi[iu] = 0.0;
         } else {
             let [(r1, i1), (r2, i2)] = standard_2x2(
-                h[(iu - 1, iu - 1)],
-                h[(iu - 1, iu)],
-                h[(iu, iu - 1)],
-                h[(iu, iu)],
+                at!(iu - 1, iu - 1),
+                at!(iu - 1, iu),
+                at!(iu, iu - 1),
+                at!(iu, iu),
             );
             (wr[iu - 1], wi[iu - 1], wr[iu], wi[iu]) = (r1, i1, r2, i2);
         }
@@ -129,18 +137,23 @@ pub fn hessenberg_eigenvalues(mut h: MatMut<'_, f64>, wr: &mut [f64], wi: &mut [
 }
 
 /// One implicit double-shift QR step on the window `l..=i` (`i ≥ l + 2`).
-fn double_shift_step(mut h: MatMut<'_, f64>, l: usize, i: usize, since_deflation: usize, ulp: f64) {
+fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflation: usize, ulp: f64) {
+    macro_rules! at {
+        ($i:expr, $j:expr) => {
+            hs[$i + $j * n]
+        };
+    }
     const DAT1: f64 = 0.75;
     const DAT2: f64 = -0.4375;
     // The shifts: eigenvalues of the trailing 2×2 block, or exceptional ones.
     let (h11, h12, h21, h22) = if since_deflation % (2 * EXCEPTIONAL) == 0 {
-        let s = h[(i, i - 1)].abs() + h[(i - 1, i - 2)].abs();
-        (DAT1 * s + h[(i, i)], DAT2 * s, s, DAT1 * s + h[(i, i)])
+        let s = at!(i, i - 1).abs() + at!(i - 1, i - 2).abs();
+        (DAT1 * s + at!(i, i), DAT2 * s, s, DAT1 * s + at!(i, i))
     } else if since_deflation % EXCEPTIONAL == 0 {
-        let s = h[(l + 1, l)].abs() + h[(l + 2, l + 1)].abs();
-        (DAT1 * s + h[(l, l)], DAT2 * s, s, DAT1 * s + h[(l, l)])
+        let s = at!(l + 1, l).abs() + at!(l + 2, l + 1).abs();
+        (DAT1 * s + at!(l, l), DAT2 * s, s, DAT1 * s + at!(l, l))
     } else {
-        (h[(i - 1, i - 1)], h[(i - 1, i)], h[(i, i - 1)], h[(i, i)])
+        (at!(i - 1, i - 1), at!(i - 1, i), at!(i, i - 1), at!(i, i))
     };
     let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
     let (rt1r, rt1i, rt2r, rt2i) = if s == 0.0 {
@@ -164,19 +177,19 @@ fn double_shift_step(mut h: MatMut<'_, f64>, l: usize, i: usize, since_deflation
     let mut v = [0.0f64; 3];
     let mut m = i - 2;
     loop {
-        let h21s = h[(m + 1, m)];
-        let s = (h[(m, m)] - rt2r).abs() + rt2i.abs() + h21s.abs();
+        let h21s = at!(m + 1, m);
+        let s = (at!(m, m) - rt2r).abs() + rt2i.abs() + h21s.abs();
         let h21s = h21s / s;
-        v[0] = h21s * h[(m, m + 1)] + (h[(m, m)] - rt1r) * ((h[(m, m)] - rt2r) / s) - rt1i * (rt2i / s);
-        v[1] = h21s * (h[(m, m)] + h[(m + 1, m + 1)] - rt1r - rt2r);
-        v[2] = h21s * h[(m + 2, m + 1)];
+        v[0] = h21s * at!(m, m + 1) + (at!(m, m) - rt1r) * ((at!(m, m) - rt2r) / s) - rt1i * (rt2i / s);
+        v[1] = h21s * (at!(m, m) + at!(m + 1, m + 1) - rt1r - rt2r);
+        v[2] = h21s * at!(m + 2, m + 1);
         let s = v[0].abs() + v[1].abs() + v[2].abs();
         v = [v[0] / s, v[1] / s, v[2] / s];
         if m == l {
             break;
         }
-        let h00 = h[(m, m - 1)].abs() * (v[1].abs() + v[2].abs());
-        let h01 = ulp * v[0].abs() * (h[(m - 1, m - 1)].abs() + h[(m, m)].abs() + h[(m + 1, m + 1)].abs());
+        let h00 = at!(m, m - 1).abs() * (v[1].abs() + v[2].abs());
+        let h01 = ulp * v[0].abs() * (at!(m - 1, m - 1).abs() + at!(m, m).abs() + at!(m + 1, m + 1).abs());
         if h00 <= h01 {
             break;
         }
@@ -187,18 +200,18 @@ fn double_shift_step(mut h: MatMut<'_, f64>, l: usize, i: usize, since_deflation
         let nr = 3.min(i - k + 1);
         if k > m {
             for r in 0..nr {
-                v[r] = h[(k + r, k - 1)];
+                v[r] = at!(k + r, k - 1);
             }
         }
         let (beta, tau) = householder(&mut v[..nr]);
         if k > m {
-            h[(k, k - 1)] = beta;
-            h[(k + 1, k - 1)] = 0.0;
+            at!(k, k - 1) = beta;
+            at!(k + 1, k - 1) = 0.0;
             if k + 2 < i + 1 {
-                h[(k + 2, k - 1)] = 0.0;
+                at!(k + 2, k - 1) = 0.0;
             }
         } else if m > l {
-            h[(k, k - 1)] *= 1.0 - tau;
+            at!(k, k - 1) *= 1.0 - tau;
         }
         let (v2, t1) = (v[1], tau);
         let t2 = t1 * v2;
@@ -206,27 +219,27 @@ fn double_shift_step(mut h: MatMut<'_, f64>, l: usize, i: usize, since_deflation
             let v3 = v[2];
             let t3 = t1 * v3;
             for j in k..=i {
-                let sum = h[(k, j)] + v2 * h[(k + 1, j)] + v3 * h[(k + 2, j)];
-                h[(k, j)] -= sum * t1;
-                h[(k + 1, j)] -= sum * t2;
-                h[(k + 2, j)] -= sum * t3;
+                let sum = at!(k, j) + v2 * at!(k + 1, j) + v3 * at!(k + 2, j);
+                at!(k, j) -= sum * t1;
+                at!(k + 1, j) -= sum * t2;
+                at!(k + 2, j) -= sum * t3;
             }
             for r in l..=(k + 3).min(i) {
-                let sum = h[(r, k)] + v2 * h[(r, k + 1)] + v3 * h[(r, k + 2)];
-                h[(r, k)] -= sum * t1;
-                h[(r, k + 1)] -= sum * t2;
-                h[(r, k + 2)] -= sum * t3;
+                let sum = at!(r, k) + v2 * at!(r, k + 1) + v3 * at!(r, k + 2);
+                at!(r, k) -= sum * t1;
+                at!(r, k + 1) -= sum * t2;
+                at!(r, k + 2) -= sum * t3;
             }
         } else if nr == 2 {
             for j in k..=i {
-                let sum = h[(k, j)] + v2 * h[(k + 1, j)];
-                h[(k, j)] -= sum * t1;
-                h[(k + 1, j)] -= sum * t2;
+                let sum = at!(k, j) + v2 * at!(k + 1, j);
+                at!(k, j) -= sum * t1;
+                at!(k + 1, j) -= sum * t2;
             }
             for r in l..=i {
-                let sum = h[(r, k)] + v2 * h[(r, k + 1)];
-                h[(r, k)] -= sum * t1;
-                h[(r, k + 1)] -= sum * t2;
+                let sum = at!(r, k) + v2 * at!(r, k + 1);
+                at!(r, k) -= sum * t1;
+                at!(r, k + 1) -= sum * t2;
             }
         }
     }
@@ -345,7 +358,7 @@ impl Eigenvalues {
     }
 
     /// Computes the eigenvalues of `a` (order `n` of [`Self::new`]) into [`Self::re`], [`Self::im`].
-    pub fn solve(&mut self, a: faer::MatRef<'_, f64>) -> Result<()> {
+    pub fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
         let n = self.re.len();
         assert!(a.nrows() == n && a.ncols() == n, "shape");
         self.h.copy_from(a);
@@ -358,7 +371,7 @@ impl Eigenvalues {
                 Default::default(),
             );
         }
-        hessenberg_eigenvalues(self.h.as_mut(), &mut self.re, &mut self.im)
+        hessenberg_eigenvalues(self.h.as_ref(), &mut self.re, &mut self.im)
     }
 
     /// `(re, im)` pairs of the last solve.
@@ -464,7 +477,7 @@ mod tests {
             h[(i, i - 1)] = -6.0e-195 * i as f64;
         }
         let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
-        hessenberg_eigenvalues(h.as_mut(), &mut re, &mut im).unwrap();
+        hessenberg_eigenvalues(h.as_ref(), &mut re, &mut im).unwrap();
         for k in 0..n {
             assert!((re[k] + 0.75).abs() <= 1e-14 && im[k].abs() <= 1e-14, "{} {}", re[k], im[k]);
         }

@@ -33,7 +33,7 @@
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::Result;
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, MatMut, MatRef, Par};
+use faer::{Accum, Mat, MatRef, Par};
 
 /// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
 pub struct SquareReduced {
@@ -142,7 +142,7 @@ impl SquareReduced {
             // Zero W(j+2:n, j).
             self.reflect(0, j + 1, j);
         }
-        let w = MatMut::from_column_major_slice_with_stride_mut(&mut self.s, n, n, ld);
+        let w = MatRef::from_column_major_slice_with_stride(&self.s, n, n, ld);
         hessenberg_eigenvalues(w, &mut self.re, &mut self.im)
     }
 

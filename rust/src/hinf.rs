@@ -530,7 +530,7 @@ pub fn hinf_norm(
     ));
     // The poles, from the Hessenberg form the frequency evaluations use.
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
-    hessenberg_eigenvalues(ev.sys.h.clone().as_mut(), &mut pole_re, &mut pole_im)?;
+    hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
     let poles = || pole_re.iter().copied().zip(pole_im.iter().copied());
     let rightmost = poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| {
         if re > acc.0 {
