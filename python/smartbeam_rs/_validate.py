@@ -36,7 +36,7 @@ def real_matrix(name: str, value, shape: tuple[int | None, int | None] | None = 
                 raise InputError(
                     f"{name}: expected shape {_shape_text(shape)}, got {array.shape}"
                 )
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise InputError(f"{name}: contains NaN or infinite entries")
     return array
 
@@ -51,7 +51,7 @@ def real_vector(name: str, value, length: int | None = None) -> np.ndarray:
         raise InputError(f"{name}: must be 1-D, got an array of shape {array.shape}")
     if length is not None and array.shape[0] != length:
         raise InputError(f"{name}: expected length {length}, got {array.shape[0]}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise InputError(f"{name}: contains NaN or infinite entries")
     return array
 

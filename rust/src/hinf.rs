@@ -522,12 +522,10 @@ pub fn hinf_norm(
     };
     let bb = &bal.b * faer::Scale(beta);
     let cc = &bal.c * faer::Scale(1.0 / beta);
-    let mut ev = Evaluator::new(HessenbergSystem::from_balanced(
-        bal.a.clone(),
-        bb.clone(),
-        cc.clone(),
-        d.to_owned(),
-    ));
+    let sys = HessenbergSystem::from_balanced(bal.a.clone(), bb.clone(), cc.clone(), d.to_owned());
+    // σ_max and dσ/dω of Gᵀ are those of G: evaluate with min(m, p) right-hand sides.
+    let sys = if p < m { sys.transposed() } else { sys };
+    let mut ev = Evaluator::new(sys);
     // The poles, from the Hessenberg form the frequency evaluations use.
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
     hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
