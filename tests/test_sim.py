@@ -217,7 +217,9 @@ def test_each_block_matches_lsim_with_the_recorded_held_inputs(fe, paper_plant):
     K = scipy.signal.StateSpace(controller.A, controller.B, np.eye(36), np.zeros((36, 4)))
     _, xk, _ = scipy.signal.lsim(K, res.y, res.t, interp=False)
     assert relative(res.state[:, 16:], xk) < 1e-9
-    np.testing.assert_allclose(res.voltage, res.state[:, 16:] @ controller.C.T, rtol=1e-12, atol=0)
+    # u = C_K x_K to rounding (the run evaluates it as (C_K V_K) z_K in modal coordinates).
+    u = res.state[:, 16:] @ controller.C.T
+    np.testing.assert_allclose(res.voltage, u, rtol=0, atol=1e-12 * np.max(np.abs(u)))
 
 
 def test_rk4_converges_to_zoh_at_fourth_order():

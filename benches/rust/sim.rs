@@ -36,6 +36,7 @@ fn bench_loop(c: &mut Criterion) {
         noise: Some(NoiseModel { relative: 0.01, absolute: 5e-5, seed: 0 }),
         dt,
         method: Method::Zoh,
+        form: StepForm::Auto,
     };
     let maps = Mat::from_fn(4, n, |i, j| f64::from(u8::from(j == 2 * i)));
     let outputs = OutputSpec {

@@ -46,7 +46,11 @@ class ClosedLoop:
         decimate: int,
         n_steps: int,
         x0: _F | None = None,
+        step_form: str = "auto",
     ) -> None: ...
+    @property
+    def forms(self) -> tuple[str, str]:
+        """Coordinates of the plant and the controller: ``"modal"`` or ``"dense"``."""
     @property
     def n_steps(self) -> int: ...
     @property

@@ -43,6 +43,7 @@ from .loads import Load, Noise
 from .plant import Plant
 
 _METHODS = ("zoh", "rk4")
+_STEP_FORMS = ("auto", "dense")
 _QUANTITIES = ("displacement", "rotation", "voltage", "y")
 #: Steps per call into the Rust core (≈ 10–50 ms for the paper loop).
 CHUNK_STEPS = 1 << 17
@@ -72,6 +73,9 @@ class SimResult:
     method : str
     controller : str
         Name of the controller (``"open loop"`` without one).
+    step_form : tuple of str, optional
+        Coordinates the plant and the controller ran in, ``"modal"`` or ``"dense"``
+        (see :func:`simulate`); ``None`` for a result not made by it.
     """
 
     t: np.ndarray
@@ -84,6 +88,7 @@ class SimResult:
     dt: float
     method: str
     controller: str
+    step_form: tuple[str, str] | None = None
 
     def _column(self, quantity: str, node: int | None) -> np.ndarray:
         if quantity not in _QUANTITIES:
@@ -192,6 +197,7 @@ def simulate(
     store_state: bool = False,
     progress=None,
     x0=None,
+    step_form: str = "auto",
 ) -> SimResult:
     r"""Simulate the beam under ``load`` with ``controller`` in the loop.
 
@@ -223,6 +229,14 @@ def simulate(
         after each chunk.
     x0 : array_like, optional
         Initial plant state (default zero).
+    step_form : {"auto", "dense"}
+        Coordinates of the step loop. ``"auto"`` runs the plant and the controller each
+        in block-diagonal (modal) coordinates :math:`z = V^{-1}x`,
+        :math:`z_{k+1} = \Lambda z_k + V^{-1}\Gamma w_k`, when the eigenvector basis of
+        its step matrix is well conditioned (:math:`\kappa_2(V) \le 10^5`; the same loop
+        in exact arithmetic, :math:`O(n)` instead of :math:`O(n^2)` per step), and the
+        dense :math:`\Phi` otherwise; ``"dense"`` always uses the dense maps.
+        ``SimResult.step_form`` reports the choice.
 
     Returns
     -------
@@ -232,7 +246,7 @@ def simulate(
     ------
     InputError
         Mismatched dimensions, ``dt <= 0``, a load that is NaN or shorter than the
-        run, an unknown method, RK4 unstable at this ``dt`` — all before any work.
+        run, an unknown method or step form, RK4 unstable at this ``dt`` — all before any work.
     NumericalError
         The loop diverged (non-finite state).
 
@@ -270,6 +284,8 @@ def simulate(
         )
     if method not in _METHODS:
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
+    if step_form not in _STEP_FORMS:
+        raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
     decimate = integer("decimate", decimate, minimum=1)
     limits = _limits(v_max, m)
     n_steps = max(1, math.ceil(t_final / dt - 1e-9))
@@ -305,6 +321,7 @@ def simulate(
         decimate=decimate,
         n_steps=n_steps,
         x0=x0,
+        step_form=step_form,
     )
     while loop.steps_done < n_steps:
         loop.run(CHUNK_STEPS)
@@ -322,4 +339,5 @@ def simulate(
         dt=dt,
         method=method,
         controller=controller.name,
+        step_form=loop.forms,
     )

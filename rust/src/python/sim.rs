@@ -1,7 +1,7 @@
 //! Bindings of [`crate::sim`].
 
 use crate::error::Error;
-use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, Xoshiro256};
+use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, StepForm, Xoshiro256};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
@@ -12,6 +12,14 @@ fn method(name: &str) -> Result<Method, Error> {
         "zoh" => Ok(Method::Zoh),
         "rk4" => Ok(Method::Rk4),
         other => Err(Error::input("method", format!("must be 'zoh' or 'rk4', got {other:?}"))),
+    }
+}
+
+fn step_form(name: &str) -> Result<StepForm, Error> {
+    match name {
+        "auto" => Ok(StepForm::Auto),
+        "dense" => Ok(StepForm::Dense),
+        other => Err(Error::input("step_form", format!("must be 'auto' or 'dense', got {other:?}"))),
     }
 }
 
@@ -27,7 +35,9 @@ type Kept<'py> = (
 /// A discretised closed loop that runs in chunks, carrying its state (and noise stream).
 ///
 /// Every argument is checked (and RK4 stability verified) in the constructor, before
-/// any work. ``run(max_steps)`` advances at most that many steps with the GIL released
+/// any work; ``step_form="auto"`` runs each subsystem in modal coordinates when its basis
+/// is well conditioned (``forms`` tells which), ``"dense"`` forces the dense maps.
+/// ``run(max_steps)`` advances at most that many steps with the GIL released
 /// and returns the number done; the kept samples accumulate in buffers reserved up
 /// front, and ``finish()`` adds the final sample and hands them over (without a copy) as
 /// ``(steps, displacement, rotation, voltage, measured, state)``.
@@ -41,7 +51,7 @@ pub struct ClosedLoop {
 impl ClosedLoop {
     #[new]
     #[pyo3(signature = (*, a, b, g, c, ak, bk, ck, dk, v_max, dt, method, noise, load_t, load_forces,
-        displacement_map, rotation_map, voltage, measured, state, decimate, n_steps, x0=None))]
+        displacement_map, rotation_map, voltage, measured, state, decimate, n_steps, x0=None, step_form="auto"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -67,8 +77,10 @@ impl ClosedLoop {
         decimate: usize,
         n_steps: u64,
         x0: Option<PyReadonlyArray1<'_, f64>>,
+        step_form: &str,
     ) -> PyResult<Self> {
         let method = self::method(method)?;
+        let form = self::step_form(step_form)?;
         let mats = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map].map(to_mat);
         let v_max = v_max.as_array().to_vec();
         let x0 = x0.map(|v| v.as_array().to_vec());
@@ -99,6 +111,7 @@ impl ClosedLoop {
                 noise,
                 dt,
                 method,
+                form,
             };
             let outputs = OutputSpec {
                 displacement_map: dmap.as_ref(),
@@ -125,6 +138,13 @@ impl ClosedLoop {
     #[getter]
     fn steps_done(&self) -> u64 {
         self.inner.steps_done()
+    }
+
+    /// The coordinates of the plant and of the controller: ``"modal"`` or ``"dense"``.
+    #[getter]
+    fn forms(&self) -> (&'static str, &'static str) {
+        let (plant, controller) = self.inner.forms();
+        (plant.name(), controller.name())
     }
 
     /// Samples kept by the whole run.

@@ -57,7 +57,7 @@ pub fn norm1(m: MatRef<'_, f64>) -> f64 {
 /// Diagonal scaling `d` (powers of two) with `D⁻¹ M D` balanced: for each index with a
 /// nonzero off-diagonal row and column, the row and column 1-norms are made
 /// comparable (LAPACK `dgebal`, job `'S'`). Indices whose row is zero keep `d = 1`.
-fn balance(m: &mut Mat<f64>) -> Vec<f64> {
+pub(super) fn balance(m: &mut Mat<f64>) -> Vec<f64> {
     let n = m.nrows();
     let mut d = vec![1.0; n];
     let mut converged = false;

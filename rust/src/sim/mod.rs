@@ -38,9 +38,11 @@
 //! ([`Simulator::run`]) so that a caller can report progress or stop between them.
 
 pub mod expm;
+pub mod modal;
 pub mod rng;
 
 pub use expm::{discretize, expm};
+pub use modal::Modal;
 pub use rng::Xoshiro256;
 
 use crate::error::{ensure_finite, ensure_positive, Error, Result};
@@ -53,6 +55,36 @@ pub enum Method {
     Zoh,
     /// Classical fourth-order Runge–Kutta with the inputs held over the step.
     Rk4,
+}
+
+/// Which coordinates the step loop may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StepForm {
+    /// Modal coordinates for each subsystem whose basis passes the tests of [`modal`],
+    /// the dense map otherwise (the default).
+    #[default]
+    Auto,
+    /// The dense maps `[Φ Γ]` for both subsystems.
+    Dense,
+}
+
+/// The coordinates one subsystem ran in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Form {
+    /// `x⁺ = Φ x + Γ w` with dense `Φ`.
+    Dense,
+    /// Block-diagonal coordinates `z = V⁻¹x` (see [`modal`]).
+    Modal,
+}
+
+impl Form {
+    /// `"dense"` or `"modal"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Form::Dense => "dense",
+            Form::Modal => "modal",
+        }
+    }
 }
 
 /// Uniform measurement noise `n = (relative·|y| + absolute)·r`, `r ~ U[−1, 1)`.
@@ -93,6 +125,8 @@ pub struct LoopSpec<'a> {
     pub dt: f64,
     /// Integration method.
     pub method: Method,
+    /// Coordinates of the step loop.
+    pub form: StepForm,
 }
 
 /// What to keep of a run. Maps are `rows × n` (0 rows: not kept).
@@ -279,6 +313,14 @@ fn gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut [f64]) {
     }
 }
 
+/// Appends `m·x` (its `m.rows` values) to `out`.
+#[inline(always)]
+fn append_gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut Vec<f64>) {
+    let start = out.len();
+    out.resize(start + m.rows, 0.0);
+    gemv::<FMA>(m, x, &mut out[start..]);
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{dot, Padded, LANES};
@@ -337,7 +379,76 @@ mod avx2 {
     }
 }
 
+/// The one-step map of a subsystem in the coordinates it runs in.
+#[derive(Debug, Clone)]
+enum Dynamics {
+    /// `[Φ Γ]` applied to the segment `[x; w]`.
+    Dense(Padded),
+    /// Block-diagonal coordinates; `to_state` rows give `x = V z`.
+    Modal { map: Modal, to_state: Padded },
+}
+
+impl Dynamics {
+    /// The map of `(Φ, Γ)`: modal when allowed and well conditioned.
+    fn new(phi: MatRef<'_, f64>, gamma: MatRef<'_, f64>, form: StepForm) -> Self {
+        let modal = match form {
+            StepForm::Auto => Modal::new(phi, gamma),
+            StepForm::Dense => None,
+        };
+        match modal {
+            Some(map) => {
+                let to_state = Padded::hstack(phi.nrows(), &[map.to_state.as_ref()]);
+                Dynamics::Modal { map, to_state }
+            }
+            None => Dynamics::Dense(Padded::hstack(phi.nrows(), &[phi, gamma])),
+        }
+    }
+
+    fn form(&self) -> Form {
+        match self {
+            Dynamics::Dense(_) => Form::Dense,
+            Dynamics::Modal { .. } => Form::Modal,
+        }
+    }
+
+    /// Slots of the state in the work vector (`n` dense, `2·half` modal).
+    fn len(&self, n: usize) -> usize {
+        match self {
+            Dynamics::Dense(_) => n,
+            Dynamics::Modal { map, .. } => map.len(),
+        }
+    }
+
+    /// `M` in the running coordinates (`M` for dense, `M V` for modal), `rows × n`.
+    fn columns(&self, m: MatRef<'_, f64>) -> Mat<f64> {
+        match self {
+            Dynamics::Dense(_) => m.to_owned(),
+            Dynamics::Modal { map, .. } => m * &map.to_state,
+        }
+    }
+
+    /// `M` in the running coordinates (`M` for dense, `V⁻¹ M` for modal), `len × cols`.
+    fn rows(&self, m: MatRef<'_, f64>) -> Mat<f64> {
+        match self {
+            Dynamics::Dense(_) => m.to_owned(),
+            Dynamics::Modal { map, .. } => &map.from_state * m,
+        }
+    }
+
+    /// Appends the physical state `x` of the running state `z` (its `n` values).
+    #[inline(always)]
+    fn push_state<const FMA: bool>(&self, z: &[f64], n: usize, out: &mut Vec<f64>) {
+        match self {
+            Dynamics::Dense(_) => out.extend_from_slice(&z[..n]),
+            Dynamics::Modal { to_state, .. } => append_gemv::<FMA>(to_state, z, out),
+        }
+    }
+}
+
 /// A closed loop ready to run, carrying its state between [`Simulator::run`] calls.
+///
+/// The work vectors hold the plant segment `[z; u]` from 0 and the controller segment
+/// `[z_K; y]` from `k0`, with `z = x` (dense) or the modal coordinates.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     n: usize,
@@ -345,31 +456,39 @@ pub struct Simulator {
     p: usize,
     q: usize,
     k: usize,
-    /// Start of the controller segment `[x_K; y]` in the work vectors (the plant
-    /// segment `[x; u]` starts at 0).
+    /// Slots of the plant and controller states in the work vectors.
+    ns: usize,
+    ks: usize,
+    /// Start of the controller segment `[z_K; y]` in the work vectors (the plant
+    /// segment `[z; u]` starts at 0).
     k0: usize,
     dt: f64,
     n_steps: u64,
     step: u64,
     finished: bool,
-    /// `[Φ Γ_u]`, `Γ_d`, `C`, `[C_K D_K]`, `[Φ_K Γ_K]`, output maps.
-    plant_step: Padded,
+    /// Plant and controller maps; `Γ_d`, `C`, `[C_K D_K]`, output maps in the running
+    /// coordinates.
+    plant: Dynamics,
+    controller: Dynamics,
     load_map: Padded,
     output: Padded,
     control: Padded,
-    controller_step: Padded,
     displacement_map: Padded,
     rotation_map: Padded,
     keep_voltage: bool,
     keep_measured: bool,
     keep_state: bool,
     decimate: u64,
+    /// `step mod decimate`.
+    phase: u64,
     v_max: Vec<f64>,
     noise: Option<(Xoshiro256, f64, f64)>,
     load: Load,
     load_index: usize,
-    /// `Γ_d d_j` for the current load sample (padded to a multiple of [`LANES`]).
+    /// `Γ_d d_j` for the current load sample (in the running coordinates).
     load_term: Vec<f64>,
+    /// The controller's (zero) addend of the modal step.
+    no_load: Vec<f64>,
     /// The current load sample, zero-padded to the stride of `Γ_d`.
     load_sample: Vec<f64>,
     /// Room for `y` or the unsaturated `u` of a step.
@@ -523,15 +642,23 @@ impl Simulator {
             }
         }
 
-        let k0 = pad(n + m);
-        let work_len = k0 + pad(k + p);
+        let plant = Dynamics::new(phi.as_ref(), gamma_u, spec.form);
+        let controller = Dynamics::new(phi_k.as_ref(), gamma_k.as_ref(), spec.form);
+        let (ns, ks) = (plant.len(n), controller.len(k));
+        let k0 = pad(ns + m);
+        let work_len = k0 + pad(ks + p);
         let mut work = vec![0.0; work_len];
-        if let Some(v) = x0 {
-            work[..n].copy_from_slice(v);
+        for (init, dynamics, len, start) in [(x0, &plant, n, 0), (xk0, &controller, k, k0)] {
+            if let Some(v) = init {
+                let z = dynamics.rows(Mat::from_fn(len, 1, |i, _| v[i]).as_ref());
+                for i in 0..z.nrows() {
+                    work[start + i] = z[(i, 0)];
+                }
+            }
         }
-        if let Some(v) = xk0 {
-            work[k0..k0 + k].copy_from_slice(v);
-        }
+        let (output, control) = (plant.columns(spec.c), controller.columns(spec.ck));
+        let load_map = plant.rows(gamma_d);
+        let (dmap, rmap) = (plant.columns(outputs.displacement_map), plant.columns(outputs.rotation_map));
         let noise = spec.noise.map(|nm| (Xoshiro256::from_seed(nm.seed), nm.relative, nm.absolute));
         let mut sim = Simulator {
             n,
@@ -539,27 +666,31 @@ impl Simulator {
             p,
             q,
             k,
+            ns,
+            ks,
             k0,
             dt: spec.dt,
             n_steps,
             step: 0,
             finished: false,
-            plant_step: Padded::hstack(n, &[phi.as_ref(), gamma_u]),
-            load_map: Padded::hstack(n, &[gamma_d]),
-            output: Padded::hstack(p, &[spec.c]),
-            control: Padded::hstack(m, &[spec.ck, spec.dk]),
-            controller_step: Padded::hstack(k, &[phi_k.as_ref(), gamma_k.as_ref()]),
-            displacement_map: Padded::hstack(rows_d, &[outputs.displacement_map]),
-            rotation_map: Padded::hstack(rows_r, &[outputs.rotation_map]),
+            plant,
+            controller,
+            load_map: Padded::hstack(ns, &[load_map.as_ref()]),
+            output: Padded::hstack(p, &[output.as_ref()]),
+            control: Padded::hstack(m, &[control.as_ref(), spec.dk]),
+            displacement_map: Padded::hstack(rows_d, &[dmap.as_ref()]),
+            rotation_map: Padded::hstack(rows_r, &[rmap.as_ref()]),
             keep_voltage: outputs.voltage,
             keep_measured: outputs.measured,
             keep_state: outputs.state,
             decimate: outputs.decimate as u64,
+            phase: 0,
             v_max: spec.v_max.to_vec(),
             noise,
             load,
             load_index: 0,
-            load_term: vec![0.0; n],
+            load_term: vec![0.0; ns],
+            no_load: vec![0.0; ks],
             load_sample: vec![0.0; pad(q)],
             scratch: vec![0.0; m.max(p)],
             next: vec![0.0; work_len],
@@ -568,6 +699,11 @@ impl Simulator {
         sim.seek_load(0);
         sim.update_load_term();
         Ok(sim)
+    }
+
+    /// The coordinates the plant and the controller run in.
+    pub fn forms(&self) -> (Form, Form) {
+        (self.plant.form(), self.controller.form())
     }
 
     /// Total number of steps of the run.
@@ -609,7 +745,7 @@ impl Simulator {
     fn update_load_term(&mut self) {
         let (q, start) = (self.q, self.load_index * self.q);
         self.load_sample[..q].copy_from_slice(&self.load.forces[start..start + q]);
-        for i in 0..self.n {
+        for i in 0..self.ns {
             self.load_term[i] = dot::<false>(self.load_map.row(i), &self.load_sample);
         }
     }
@@ -617,52 +753,60 @@ impl Simulator {
     /// Steps 1–2 of the module docs: measurements and saturated voltages at the current step.
     #[inline(always)]
     fn evaluate<const FMA: bool>(&mut self) {
-        let (n, m, p, k0, k) = (self.n, self.m, self.p, self.k0, self.k);
+        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
         gemv::<FMA>(&self.output, &self.work, &mut self.scratch[..p]);
         for (i, &clean) in self.scratch[..p].iter().enumerate() {
-            self.work[k0 + k + i] = match &mut self.noise {
+            self.work[k0 + ks + i] = match &mut self.noise {
                 Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
                 None => clean,
             };
         }
         gemv::<FMA>(&self.control, &self.work[k0..], &mut self.scratch[..m]);
         for j in 0..m {
-            self.work[n + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
+            self.work[ns + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
         }
     }
 
-    fn record(&self, out: &mut Samples) {
-        let (n, k0) = (self.n, self.k0);
+    #[inline(always)]
+    fn record<const FMA: bool>(&self, out: &mut Samples) {
+        let (ns, k0, ks) = (self.ns, self.k0, self.ks);
         out.count += 1;
         out.steps.push(self.step);
-        let x = &self.work[..self.displacement_map.stride.max(self.rotation_map.stride)];
-        for i in 0..self.displacement_map.rows {
-            out.displacement.push(dot::<false>(self.displacement_map.row(i), &x[..self.displacement_map.stride]));
-        }
-        for i in 0..self.rotation_map.rows {
-            out.rotation.push(dot::<false>(self.rotation_map.row(i), &x[..self.rotation_map.stride]));
-        }
+        append_gemv::<FMA>(&self.displacement_map, &self.work, &mut out.displacement);
+        append_gemv::<FMA>(&self.rotation_map, &self.work, &mut out.rotation);
         if self.keep_voltage {
-            out.voltage.extend_from_slice(&self.work[n..n + self.m]);
+            out.voltage.extend_from_slice(&self.work[ns..ns + self.m]);
         }
         if self.keep_measured {
-            out.measured.extend_from_slice(&self.work[k0 + self.k..k0 + self.k + self.p]);
+            out.measured.extend_from_slice(&self.work[k0 + ks..k0 + ks + self.p]);
         }
         if self.keep_state {
-            out.state.extend_from_slice(&self.work[..n]);
-            out.state.extend_from_slice(&self.work[k0..k0 + self.k]);
+            self.plant.push_state::<FMA>(&self.work, self.n, &mut out.state);
+            self.controller.push_state::<FMA>(&self.work[k0..], self.k, &mut out.state);
         }
     }
 
     /// Step 4: advance plant and controller with `u`, `d`, `y` held.
     #[inline(always)]
     fn advance<const FMA: bool>(&mut self) {
-        let (n, k0, k) = (self.n, self.k0, self.k);
-        gemv::<FMA>(&self.plant_step, &self.work, &mut self.next[..n]);
-        for (x, d) in self.next[..n].iter_mut().zip(&self.load_term) {
-            *x += d;
+        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
+        let (work, next) = (&self.work, &mut self.next);
+        match &self.plant {
+            Dynamics::Dense(step) => {
+                gemv::<FMA>(step, work, &mut next[..ns]);
+                for (x, d) in next[..ns].iter_mut().zip(&self.load_term) {
+                    *x += d;
+                }
+            }
+            Dynamics::Modal { map, .. } => map.step::<FMA>(work, &work[ns..ns + m], &self.load_term, next),
         }
-        gemv::<FMA>(&self.controller_step, &self.work[k0..], &mut self.next[k0..k0 + k]);
+        let (segment, next_segment) = (&work[k0..], &mut next[k0..]);
+        match &self.controller {
+            Dynamics::Dense(step) => gemv::<FMA>(step, segment, &mut next_segment[..ks]),
+            Dynamics::Modal { map, .. } => {
+                map.step::<FMA>(segment, &segment[ks..ks + p], &self.no_load, next_segment)
+            }
+        }
         std::mem::swap(&mut self.work, &mut self.next);
     }
 
@@ -673,11 +817,15 @@ impl Simulator {
                 self.update_load_term();
             }
             self.evaluate::<FMA>();
-            if self.step % self.decimate == 0 {
-                self.record(out);
+            if self.phase == 0 {
+                self.record::<FMA>(out);
             }
             self.advance::<FMA>();
             self.step += 1;
+            self.phase += 1;
+            if self.phase == self.decimate {
+                self.phase = 0;
+            }
         }
     }
 
@@ -711,8 +859,8 @@ impl Simulator {
     }
 
     fn check_finite(&self) -> Result<()> {
-        let plant = &self.work[..self.n];
-        let ctrl = &self.work[self.k0..self.k0 + self.k];
+        let plant = &self.work[..self.ns];
+        let ctrl = &self.work[self.k0..self.k0 + self.ks];
         if plant.iter().chain(ctrl).all(|v| v.is_finite()) {
             Ok(())
         } else {
@@ -733,15 +881,19 @@ impl Simulator {
         }
         self.finished = true;
         self.evaluate::<false>();
-        if self.step % self.decimate == 0 {
-            self.record(out);
+        if self.phase == 0 {
+            self.record::<false>(out);
         }
         Ok(())
     }
 
-    /// The current plant and controller states.
+    /// The current plant and controller states `(x, x_K)` (mapped back from modal
+    /// coordinates where used).
     pub fn state(&self) -> (Vec<f64>, Vec<f64>) {
-        (self.work[..self.n].to_vec(), self.work[self.k0..self.k0 + self.k].to_vec())
+        let (mut x, mut xk) = (Vec::with_capacity(self.n), Vec::with_capacity(self.k));
+        self.plant.push_state::<false>(&self.work, self.n, &mut x);
+        self.controller.push_state::<false>(&self.work[self.k0..], self.k, &mut xk);
+        (x, xk)
     }
 }
 

@@ -58,6 +58,7 @@ impl Case {
             noise,
             dt,
             method,
+            form: StepForm::Auto,
         }
     }
 }
