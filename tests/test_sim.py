@@ -270,6 +270,84 @@ def test_saturated_noisy_run_matches_the_twin(method, fe, paper_plant):
     assert relative(res.displacement, ref["x"] @ paper_plant.displacement_map.T) < 1e-10
 
 
+# --- modal vs dense coordinates -----------------------------------------------------------
+
+
+def both_forms(plant, controller, load, t_final, dt, **options):
+    runs = [
+        sb.simulate(
+            plant, controller, load, t_final, dt, store_state=True, step_form=form, **options
+        )
+        for form in ("auto", "dense")
+    ]
+    return runs[0], runs[1]
+
+
+def assert_same_run(modal, dense, tol=1e-11):
+    for name in ("state", "voltage", "y", "displacement", "rotation"):
+        assert relative(getattr(modal, name), getattr(dense, name)) < tol, name
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("method", ["zoh", "rk4"])
+def test_modal_and_dense_runs_agree_on_random_loops(seed, method):
+    rng = np.random.default_rng(100 + seed)
+    n, order = int(rng.integers(3, 12)), int(rng.integers(1, 9))
+    plant = random_plant(110 + seed, n=n)
+    controller = random_controller(120 + seed, order=order, ny=2, nu=2, speed=4.0, gain=0.5)
+    controller = sb.Controller(controller.A, controller.B, controller.C, 0.1 * np.eye(2))
+    load = random_load(130 + seed, plant.n_disturbances, 4.0, 0.03)
+    modal, dense = both_forms(
+        plant, controller, load, 3.0, 0.01, v_max=0.05, noise=sb.Noise(0.01, 1e-3, seed=seed),
+        method=method, x0=rng.standard_normal(n),
+    )
+    assert modal.step_form == ("modal", "modal")
+    assert dense.step_form == ("dense", "dense")
+    assert np.sum(np.abs(dense.voltage) == 0.05) > 20, "the run must hit the limits"
+    assert_same_run(modal, dense)
+
+
+@pytest.fixture(scope="module")
+def hinf_controller(paper_plant):
+    design = sb.hinfsyn(sb.generalized_plant(paper_plant, sb.Weights.paper()))
+    return sb.as_controller(design.controller)
+
+
+def test_modal_and_dense_runs_agree_on_the_paper_loop_with_the_hinf_design(
+    fe, paper_plant, hinf_controller
+):
+    assert hinf_controller.order == 36
+    load = sb.loads.wind(fe, duration=0.02, dt=1e-3, seed=5)
+    modal, dense = both_forms(
+        paper_plant, hinf_controller, load, 0.01, 1e-5, v_max=5.0, noise=sb.Noise.paper()
+    )
+    assert modal.step_form == ("modal", "modal")
+    assert np.any(np.abs(dense.voltage) == 5.0), "the run must hit the limits"
+    assert_same_run(modal, dense)
+
+
+def test_a_defective_controller_runs_dense_and_matches_the_twin(fe, paper_plant):
+    # A 6×6 Jordan block at −3000 rad/s: no eigenvector basis, so the dense step.
+    order = 6
+    A = -3000.0 * np.eye(order) + 3000.0 * np.eye(order, k=1)
+    rng = np.random.default_rng(9)
+    B, C = rng.standard_normal((order, 4)), rng.standard_normal((4, order))
+    C *= 1e6 / np.linalg.norm(C @ np.linalg.solve(-A, B), 2)
+    controller = sb.Controller(A, B, C, np.zeros((4, 4)), name="jordan")
+    dt, t_final, v_max = 5e-5, 0.006, np.array([4.0, 2.5, 6.0, 3.0])
+    load = sb.loads.wind(fe, duration=0.02, dt=1e-4, seed=3)
+    noise = sb.Noise.paper(seed=4)
+    res = sb.simulate(
+        paper_plant, controller, load, t_final, dt, noise=noise, v_max=v_max, store_state=True
+    )
+    assert res.step_form == ("modal", "dense")
+    ref = run_twin(paper_plant, controller, load, t_final, dt, v_max, noise=noise)
+    assert np.sum(np.abs(res.voltage) == v_max) > 20, "the run must hit the limits"
+    assert relative(res.voltage, ref["u"]) < 1e-10
+    assert relative(res.state[:, :16], ref["x"]) < 1e-10
+    assert relative(res.state[:, 16:], ref["xk"]) < 1e-10
+
+
 def test_noise_stream_is_bit_for_bit_the_twins():
     for seed in (0, 1, 2**64 - 1):
         np.testing.assert_array_equal(
@@ -446,6 +524,8 @@ def test_bad_input_is_rejected_before_any_work(fe, paper_plant):
         run(paper_plant.to_control(), K, load, 0.1, 1e-4)
     with pytest.raises(sb.InputError, match="^noise"):
         run(paper_plant, K, load, 0.1, 1e-4, noise=0.01)
+    with pytest.raises(sb.InputError, match="^step_form"):
+        run(paper_plant, K, load, 0.1, 1e-4, step_form="modal")
 
 
 def test_rk4_beyond_its_stability_limit_is_refused(fe, paper_plant):

@@ -298,3 +298,93 @@ fn a_diverging_loop_is_reported() {
     assert!(matches!(err, Error::Numerical(_)), "{err}");
 }
 
+
+/// Largest difference of two sample sets relative to the largest entry of `b`.
+fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / scale
+}
+
+#[test]
+fn modal_and_dense_runs_agree_with_saturation_noise_and_odd_orders() {
+    // Odd orders exercise the idle slot of an unpaired real eigenvalue.
+    let (n, m, q, p, k) = (11, 3, 4, 2, 7);
+    let case = Case::new(12, n, m, q, p, k);
+    let (dt, steps) = (0.01, 600);
+    let load = random_load(13, q, steps, 5, dt);
+    let v_max = [0.01, 0.008, f64::INFINITY];
+    let noise = Some(NoiseModel { relative: 0.01, absolute: 1e-3, seed: 3 });
+    let maps = Mat::from_fn(3, n, |i, j| f64::from(u8::from(j == 3 * i)));
+    let x0: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 - 0.4).collect();
+    for method in [Method::Zoh, Method::Rk4] {
+        let run = |form| {
+            let spec = LoopSpec { form, ..case.spec(&v_max, dt, method, noise) };
+            let mut sim = Simulator::new(&spec, load.clone(), &keep_all(&maps), steps as u64, Some(&x0), None).unwrap();
+            let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
+            sim.run(steps as u64, &mut out).unwrap();
+            let end = sim.state();
+            sim.finish(&mut out).unwrap();
+            (sim.forms(), out, end)
+        };
+        let (modal_forms, modal, modal_end) = run(StepForm::Auto);
+        let (dense_forms, dense, dense_end) = run(StepForm::Dense);
+        assert_eq!(modal_forms, (Form::Modal, Form::Modal), "{method:?}");
+        assert_eq!(dense_forms, (Form::Dense, Form::Dense));
+        assert_eq!(modal.state.len(), dense.state.len());
+        let saturated = dense.voltage.iter().zip(v_max.iter().cycle()).filter(|(u, v)| u.abs() == **v).count();
+        assert!(saturated > 50, "the run must exercise the limits ({saturated})");
+        for (a, b) in [
+            (&modal.state, &dense.state),
+            (&modal.voltage, &dense.voltage),
+            (&modal.measured, &dense.measured),
+            (&modal.displacement, &dense.displacement),
+            (&modal.rotation, &dense.rotation),
+            (&modal_end.0, &dense_end.0),
+            (&modal_end.1, &dense_end.1),
+        ] {
+            assert!(relative_difference(a, b) < 1e-11, "{method:?}: {}", relative_difference(a, b));
+        }
+    }
+}
+
+#[test]
+fn a_defective_controller_keeps_the_dense_step() {
+    // A_K = −3 I + N (one 5×5 Jordan block): no eigenvector basis, so the dense map.
+    let (n, m, q, p, k) = (6, 2, 2, 2, 5);
+    let mut case = Case::new(14, n, m, q, p, k);
+    case.ak = Mat::from_fn(k, k, |i, j| if i == j { -3.0 } else if j == i + 1 { 1.0 } else { 0.0 });
+    let (dt, steps) = (0.02, 300);
+    let load = random_load(15, q, steps, 3, dt);
+    let v_max = [0.05, 0.05];
+    let spec = case.spec(&v_max, dt, Method::Zoh, None);
+    let maps = no_maps(n);
+    let sim = Simulator::new(&spec, load.clone(), &keep_all(&maps), steps as u64, None, None).unwrap();
+    assert_eq!(sim.forms(), (Form::Modal, Form::Dense));
+    let out = simulate(&spec, load.clone(), &keep_all(&maps), steps as u64, None).unwrap();
+    let (xs, us) = naive(&case, &load, &v_max, dt, steps, true);
+    let flat = |v: &[Mat<f64>]| v.iter().flat_map(|x| (0..x.nrows()).map(move |i| x[(i, 0)])).collect::<Vec<_>>();
+    let states: Vec<f64> = (0..=steps).flat_map(|i| row(&out.state, n + k, i)[..n].to_vec()).collect();
+    assert!(relative_difference(&states, &flat(&xs)) < 1e-12);
+    assert!(relative_difference(&out.voltage, &flat(&us)) < 1e-12);
+}
+
+#[test]
+fn modal_form_reproduces_the_map_and_rejects_a_jordan_block() {
+    let case = Case::new(16, 9, 2, 1, 1, 1);
+    let (phi, gamma) = discretize(case.a.as_ref(), case.b.as_ref(), 0.05, true).unwrap();
+    let modal = Modal::new(phi.as_ref(), gamma.as_ref()).expect("a random map is diagonalisable");
+    assert!(modal.condition >= 1.0 && modal.condition < modal::MAX_CONDITION);
+    // One step from a random z in both coordinates: V (Λ z + Γ̃ w) = Φ V z + Γ w.
+    let mut r = Rand(Xoshiro256::from_seed(17));
+    let (z, w) = (r.mat(modal.len(), 1, 1.0), r.mat(2, 1, 1.0));
+    let zs: Vec<f64> = (0..modal.len()).map(|i| z[(i, 0)]).collect();
+    let x = &modal.to_state * &z;
+    let mut next = vec![0.0; modal.len()];
+    modal.step::<false>(&zs, &[w[(0, 0)], w[(1, 0)]], &vec![0.0; modal.len()], &mut next);
+    let back = &modal.to_state * Mat::from_fn(modal.len(), 1, |i, _| next[i]);
+    let expected = &phi * &x + &gamma * &w;
+    let err = (0..9).map(|i| (back[(i, 0)] - expected[(i, 0)]).abs()).fold(0.0, f64::max);
+    assert!(err < 1e-13, "{err}");
+    let jordan = Mat::from_fn(4, 4, |i, j| if i == j { 0.5 } else if j == i + 1 { 1.0 } else { 0.0 });
+    assert!(Modal::new(jordan.as_ref(), Mat::<f64>::zeros(4, 1).as_ref()).is_none());
+}
