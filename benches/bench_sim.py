@@ -1,18 +1,26 @@
 """Closed-loop simulation: the Rust core vs scipy.signal.lsim and the NumPy twin.
 
-The paper plant (16 states, 4 voltages, 8 nodal loads, 4 displacements) with a random
-stable 36-state controller of the H∞ design's sizes (52 states in all; poles near
-−3000 rad/s, DC gain 2·10⁵ V/m so the wind gives volts, not kilovolts), under a 1 ms
-wind record at dt = 10 µs:
+The paper plant (16 states, 4 voltages, 8 nodal loads, 4 displacements) with
+
+* the full-order H∞ design ``sb.hinfsyn(sb.generalized_plant(plant, sb.Weights.paper()))``
+  (36 states: 52 in all), and
+* a random stable 36-state controller (poles near −3000 rad/s, DC gain 2·10⁵ V/m so the
+  wind gives volts, not kilovolts),
+
+under a 1 ms wind record at dt = 10 µs:
 
 * linear (no saturation, no noise): ``sb.simulate`` vs ``scipy.signal.lsim`` of the
   same 52-state loop with ZOH inputs (``interp=False``), 10⁵ and 10⁶ steps;
-* saturated (±1 V, paper noise): ``sb.simulate`` vs the NumPy twin
-  (``smartbeam_rs.reference.sim``), timed on fewer steps and scaled per step.
+* saturated (±10 V for the H∞ design, ±1 V for the random one; paper noise):
+  ``sb.simulate`` vs the NumPy twin (``smartbeam_rs.reference.sim``), timed on fewer
+  steps and scaled per step.
 
-Everything runs on one core (BLAS threads pinned to 1). Ratios are from the same run.
+Both runs keep every sample (``decimate=1``). The Rust loop runs each subsystem in modal
+coordinates when its eigenbasis is well conditioned (``step_form="auto"``, printed);
+``--dense`` adds the forced dense path for comparison. Everything runs on one core (BLAS
+threads pinned to 1). Ratios are from the same run.
 
-Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000]``
+Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]``
 """
 
 from __future__ import annotations
@@ -50,6 +58,11 @@ def once(function) -> tuple[float, object]:
     return time.perf_counter() - start, value
 
 
+def best(function, repeats: int = 2) -> tuple[float, object]:
+    runs = [once(function) for _ in range(repeats)]
+    return min(t for t, _ in runs), runs[-1][1]
+
+
 def continuous_loop(plant: sb.Plant, K: sb.Controller) -> scipy.signal.StateSpace:
     """d → y of the 52-state loop with u = C_K x_K + D_K y (no saturation)."""
     A = np.block([[plant.A + plant.B @ K.D @ plant.C, plant.B @ K.C], [K.B @ plant.C, K.A]])
@@ -58,35 +71,33 @@ def continuous_loop(plant: sb.Plant, K: sb.Controller) -> scipy.signal.StateSpac
     return scipy.signal.StateSpace(A, B, C, np.zeros((plant.n_outputs, plant.n_disturbances)))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
-    parser.add_argument("--twin-steps", type=int, default=20_000)
-    args = parser.parse_args()
+def bench_case(plant, K, load, v_max: float, args) -> None:
+    forms = ["auto", "dense"] if args.dense else ["auto"]
+    probe = sb.simulate(plant, K, load, 10 * DT, DT, v_max=None)
+    print(f"\n== {K.name}: plant {plant.n_states} + controller {K.order} states, dt = {DT:g} s, "
+          f"step form (plant, controller) = {probe.step_form}")
 
-    fe = sb.Beam.paper().assemble()
-    plant = fe.plant()
-    K = random_controller()
-    duration = max(args.steps) * DT + 1e-3
-    load = sb.loads.wind(fe, duration=duration, dt=1e-3, seed=0)
-    print(f"plant {plant.n_states} states + controller {K.order} states ({K.name}), dt = {DT:g} s")
-
-    print("\nlinear loop (no saturation, no noise)")
-    print(f"{'steps':>9} {'Rust (s)':>10} {'lsim (s)':>10} {'ratio':>8} {'max |y| diff':>13}")
+    print("linear loop (no saturation, no noise)")
+    print(f"{'steps':>9} {'form':>6} {'Rust (s)':>10} {'lsim (s)':>10} {'ratio':>8} "
+          f"{'max |y| diff':>13}")
     system = continuous_loop(plant, K)
     for steps in args.steps:
         t_final = steps * DT
-        rust, res = once(lambda t=t_final: sb.simulate(plant, K, load, t, DT, v_max=None))
-        rust = min(rust, once(lambda t=t_final: sb.simulate(plant, K, load, t, DT, v_max=None))[0])
+        rust = {}
+        for form in forms:
+            rust[form], res = best(
+                lambda t=t_final, f=form: sb.simulate(plant, K, load, t, DT, v_max=None,
+                                                      step_form=f))
         U = load.at(res.t + 1e-6 * DT)
         base, (_, y, _) = once(lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False))
         # lsim integrates the continuous loop (no hold on y); the difference is the sampling.
         diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
-        print(f"{steps:>9} {rust:>10.3f} {base:>10.3f} {base / rust:>7.1f}x {diff:>13.1e}")
+        for form in forms:
+            print(f"{steps:>9} {form:>6} {rust[form]:>10.3f} {base:>10.3f} "
+                  f"{base / rust[form]:>7.1f}x {diff:>13.1e}")
 
-    print("\nsaturated loop (±1 V, paper noise)")
+    print(f"saturated loop (±{v_max:g} V, paper noise)")
     noise = sb.Noise.paper()
-    v_max = 1.0
     n = args.twin_steps
     base, ref = once(lambda: twin.simulate(
         plant.A, plant.B, plant.G, plant.C, K.A, K.B, K.C, K.D, load.t, load.forces, n, DT,
@@ -95,14 +106,32 @@ def main() -> None:
     agreement = np.max(np.abs(check.voltage - ref["u"])) / np.max(np.abs(ref["u"]))
     print(f"NumPy twin: {n} steps in {base:.2f} s ({1e6 * base / n:.1f} µs/step); "
           f"voltages agree to {agreement:.1e}, {np.mean(np.abs(ref['u']) == v_max):.0%} saturated")
-    print(f"{'steps':>9} {'Rust (s)':>10} {'twin (s)*':>10} {'ratio':>8}")
+    print(f"{'steps':>9} {'form':>6} {'Rust (s)':>10} {'twin (s)*':>10} {'ratio':>8}")
     for steps in args.steps:
         t_final = steps * DT
-        rust = min(once(lambda t=t_final: sb.simulate(plant, K, load, t, DT, noise=noise,
-                                                       v_max=v_max))[0] for _ in range(2))
         scaled = base / n * steps
-        print(f"{steps:>9} {rust:>10.3f} {scaled:>10.1f} {scaled / rust:>7.0f}x")
+        for form in forms:
+            rust, _ = best(lambda t=t_final, f=form: sb.simulate(
+                plant, K, load, t, DT, noise=noise, v_max=v_max, step_form=f))
+            print(f"{steps:>9} {form:>6} {rust:>10.3f} {scaled:>10.1f} {scaled / rust:>7.0f}x")
     print("* twin time scaled per step from the run above")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
+    parser.add_argument("--twin-steps", type=int, default=20_000)
+    parser.add_argument("--dense", action="store_true", help="also time step_form='dense'")
+    args = parser.parse_args()
+
+    fe = sb.Beam.paper().assemble()
+    plant = fe.plant()
+    design = sb.hinfsyn(sb.generalized_plant(plant, sb.Weights.paper()))
+    hinf = sb.Controller(*design.controller_matrices, name="H∞ design (paper weights)")
+    duration = max(args.steps) * DT + 1e-3
+    load = sb.loads.wind(fe, duration=duration, dt=1e-3, seed=0)
+    bench_case(plant, hinf, load, 10.0, args)  # its linear peak is ≈ 18 V
+    bench_case(plant, random_controller(), load, 1.0, args)
 
 
 if __name__ == "__main__":

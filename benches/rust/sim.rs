@@ -1,10 +1,12 @@
-//! Criterion bench of the closed-loop step: a 16-state plant (paper sizes: 4 voltages,
-//! 8 nodal loads, 4 measurements) with a 36-state controller, 52 states in all,
-//! 10⁵ and 10⁶ steps with saturation and noise.
+//! Criterion bench of the closed-loop step: a random 16-state plant (paper sizes: 4
+//! voltages, 8 nodal loads, 4 measurements) with a random 36-state controller, 52 states
+//! in all, 10⁵ and 10⁶ steps with saturation and noise, in modal coordinates (both
+//! subsystems pass the conditioning test, as the paper plant and its H∞ design do) and
+//! with the dense step forced. `benches/bench_sim.py` times the paper loop itself.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::Mat;
-use smartbeam::sim::{simulate, Load, LoopSpec, Method, NoiseModel, OutputSpec, Xoshiro256};
+use smartbeam::sim::{simulate, Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Simulator, StepForm, Xoshiro256};
 
 fn random(rng: &mut Xoshiro256, rows: usize, cols: usize, scale: f64, shift: f64) -> Mat<f64> {
     Mat::from_fn(rows, cols, |i, j| scale * rng.uniform_pm1() - if i == j { shift } else { 0.0 })
@@ -55,9 +57,15 @@ fn bench_loop(c: &mut Criterion) {
         let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
         let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
         let load = Load::new(t, forces, q).expect("valid load");
-        group.bench_with_input(BenchmarkId::from_parameter(steps), &steps, |bench, &steps| {
-            bench.iter(|| simulate(&spec, load.clone(), &outputs, steps, None).expect("stable loop"))
-        });
+        for (name, form) in [("modal", StepForm::Auto), ("dense", StepForm::Dense)] {
+            let spec = LoopSpec { form, ..spec };
+            let sim = Simulator::new(&spec, load.clone(), &outputs, steps, None, None).expect("valid loop");
+            let expected = if form == StepForm::Auto { Form::Modal } else { Form::Dense };
+            assert_eq!(sim.forms(), (expected, expected), "the {name} case must run {name}");
+            group.bench_with_input(BenchmarkId::new(name, steps), &steps, |bench, &steps| {
+                bench.iter(|| simulate(&spec, load.clone(), &outputs, steps, None).expect("stable loop"))
+            });
+        }
     }
     group.finish();
 }

@@ -30,10 +30,31 @@
 //! exceeds 1 while the exact step's does not, or grows more than twice as fast as an
 //! unstable exact loop (i.e. the integrator, not the loop, is unstable).
 //!
-//! The loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
+//! **Coordinates.** Plant and controller are discretised separately, so an exact
+//! similarity of each one-step map leaves the sampled-data loop unchanged in exact
+//! arithmetic. With [`StepForm::Auto`] (the default) each subsystem whose map has a well
+//! conditioned eigenvector basis runs in real block-diagonal coordinates
+//!
+//! ```text
+//!   Φ = V Λ V⁻¹,  z = V⁻¹x:   zₖ₊₁ = Λ zₖ + V⁻¹Γ wₖ,   C xₖ = (C V) zₖ,   x = V z only when recorded,
+//! ```
+//!
+//! `Λ` with 2×2 blocks `[[a, b], [−b, a]]` for the pairs `a ± ib` and diagonal pairs of
+//! real eigenvalues, `O(n)` per step for the dynamics instead of `O(n²)` (the 36-state
+//! controller step falls from 1296 to 72 multiply-adds; the input and output maps stay
+//! dense). The test (`κ₂ ≤ 10⁵` for the balanced basis with unit columns, reconstruction
+//! residual `≤ 10⁻¹¹‖Φ_b‖`, both for the balanced map) and the error argument — the modal path perturbs the map by
+//! `≈ κ·ε` per step where the dense path's stored `Φ` already does by `≈ ε` — are in
+//! [`modal`]; a defective `Φ` (a Jordan block, e.g. repeated integrator-like poles)
+//! keeps the dense map. [`StepForm::Dense`] forces the dense maps for both;
+//! [`Simulator::forms`] tells which were used. The noise law uses `C x = (C V) z`, so it
+//! is unchanged.
+//!
+//! The dense loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
 //! so every dot product is a whole number of SIMD-width blocks; an explicit AVX2+FMA
-//! kernel, four rows at a time, is used when the CPU has it) and allocates nothing
-//! per step. Only the requested outputs
+//! kernel, four rows at a time, is used when the CPU has it), the modal step on blocks
+//! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. Only the
+//! requested outputs
 //! are kept, every `decimate`-th sample; the run can be advanced in chunks
 //! ([`Simulator::run`]) so that a caller can report progress or stop between them.
 
@@ -385,7 +406,7 @@ enum Dynamics {
     /// `[Φ Γ]` applied to the segment `[x; w]`.
     Dense(Padded),
     /// Block-diagonal coordinates; `to_state` rows give `x = V z`.
-    Modal { map: Modal, to_state: Padded },
+    Modal { map: Box<Modal>, to_state: Padded },
 }
 
 impl Dynamics {
@@ -398,7 +419,7 @@ impl Dynamics {
         match modal {
             Some(map) => {
                 let to_state = Padded::hstack(phi.nrows(), &[map.to_state.as_ref()]);
-                Dynamics::Modal { map, to_state }
+                Dynamics::Modal { map: Box::new(map), to_state }
             }
             None => Dynamics::Dense(Padded::hstack(phi.nrows(), &[phi, gamma])),
         }

@@ -8,7 +8,7 @@
 //! ```
 //!
 //! The basis is computed for the balanced map `Φ_b = D⁻¹ Φ D` (the diagonal powers of two
-//! of [`super::expm`], an exact similarity: structural plants have entries spread over
+//! of [`mod@super::expm`], an exact similarity: structural plants have entries spread over
 //! twelve decades, and a normwise test on the raw `Φ` would hide errors in its small
 //! entries), so `V = D V_b`. Each complex vector of `Φ_b` is first turned by the phase
 //! `e^{−i·arg(vᵀv)/2}` that makes `vᵣ ⟂ vᵢ`, then every column of `V_b` is scaled to
@@ -146,7 +146,7 @@ impl Modal {
         let sigma = v.singular_values().ok()?;
         let (largest, smallest) = sigma.iter().fold((0.0f64, f64::INFINITY), |(a, b), &s| (a.max(s), b.min(s)));
         let condition = largest / smallest;
-        if !(condition <= MAX_CONDITION) {
+        if condition.is_nan() || condition > MAX_CONDITION {
             return None;
         }
         let v_inv = v.partial_piv_lu().inverse();
@@ -179,7 +179,7 @@ impl Modal {
             }
         }
         let residual = frobenius((&v * &block_diag * &v_inv - phi).as_ref());
-        if !(residual <= MAX_RESIDUAL * frobenius(phi)) {
+        if residual.is_nan() || residual > MAX_RESIDUAL * frobenius(phi) {
             return None;
         }
         let inputs = gamma.ncols();
