@@ -42,21 +42,20 @@
 //! `Λ` with 2×2 blocks `[[a, b], [−b, a]]` for the pairs `a ± ib` and diagonal pairs of
 //! real eigenvalues, `O(n)` per step for the dynamics instead of `O(n²)` (the 36-state
 //! controller step falls from 1296 to 72 multiply-adds; the input and output maps stay
-//! dense). The test (`κ₂ ≤ 10⁵` for the balanced basis with unit columns, reconstruction
-//! residual `≤ 10⁻¹¹‖Φ_b‖`, both for the balanced map) and the error argument — the modal path perturbs the map by
-//! `≈ κ·ε` per step where the dense path's stored `Φ` already does by `≈ ε` — are in
-//! [`modal`]; a defective `Φ` (a Jordan block, e.g. repeated integrator-like poles)
-//! keeps the dense map. [`StepForm::Dense`] forces the dense maps for both;
-//! [`Simulator::forms`] tells which were used. The noise law uses `C x = (C V) z`, so it
-//! is unchanged.
+//! dense). The test (for the balanced map: `κ₂ ≤ 10⁵` for its basis with unit columns,
+//! reconstruction residual `≤ 10⁻¹¹‖Φ_b‖`) and the error argument (the modal path
+//! perturbs the map by `≈ κ·ε` per step, where the dense path's stored `Φ` already does by
+//! `≈ ε`) are in [`modal`]; a defective `Φ` (a Jordan block, e.g. repeated
+//! integrator-like poles) keeps the dense map. [`StepForm::Dense`] forces the dense maps
+//! for both; [`Simulator::forms`] tells which were used. The noise law uses
+//! `C x = (C V) z`, so it is unchanged.
 //!
 //! The dense loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
 //! so every dot product is a whole number of SIMD-width blocks; an explicit AVX2+FMA
 //! kernel, four rows at a time, is used when the CPU has it), the modal step on blocks
 //! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. Only the
-//! requested outputs
-//! are kept, every `decimate`-th sample; the run can be advanced in chunks
-//! ([`Simulator::run`]) so that a caller can report progress or stop between them.
+//! requested outputs are kept, every `decimate`-th sample; the run can be advanced in
+//! chunks ([`Simulator::run`]) so that a caller can report progress or stop between them.
 
 pub mod expm;
 pub mod modal;
