@@ -220,15 +220,29 @@ impl Modal {
         for (g, gamma) in self.gamma.chunks_exact(2 * chunks).enumerate() {
             let wg: [f64; GROUP] = std::array::from_fn(|j| w.get(g * GROUP + j).copied().unwrap_or(0.0));
             let (g1, g2) = gamma.split_at(chunks);
+            let first = Half { d1: d1.0, d2: d2.0, gamma: g1, own: z1, partner: z2, f: f1, w: &wg };
+            let second = Half { d1: d1.1, d2: d2.1, gamma: g2, own: z2, partner: z1, f: f2, w: &wg };
             if g == 0 {
-                half_step::<FMA, true>(d1.0, d2.0, g1, z1, z2, f1, &wg, out1);
-                half_step::<FMA, true>(d1.1, d2.1, g2, z2, z1, f2, &wg, out2);
+                half_step::<FMA, true>(&first, out1);
+                half_step::<FMA, true>(&second, out2);
             } else {
-                half_step::<FMA, false>(d1.0, d2.0, g1, z1, z2, f1, &wg, out1);
-                half_step::<FMA, false>(d1.1, d2.1, g2, z2, z1, f2, &wg, out2);
+                half_step::<FMA, false>(&first, out1);
+                half_step::<FMA, false>(&second, out2);
             }
         }
     }
+}
+
+/// The operands of one half of [`Modal::step`] for one group of inputs.
+#[derive(Clone, Copy)]
+struct Half<'a> {
+    d1: &'a [[f64; CHUNK]],
+    d2: &'a [[f64; CHUNK]],
+    gamma: &'a [[[f64; CHUNK]; GROUP]],
+    own: &'a [f64],
+    partner: &'a [f64],
+    f: &'a [f64],
+    w: &'a [f64; GROUP],
 }
 
 /// One half of [`Modal::step`] for one group of inputs `w`, [`CHUNK`] slots at a time:
@@ -238,24 +252,15 @@ impl Modal {
 /// and FMA) uses the explicit kernel [`avx2::half_step`]: left to itself the compiler
 /// vectorises the 4×4 input block across the inputs and gathers.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn half_step<const FMA: bool, const FIRST: bool>(
-    d1: &[[f64; CHUNK]],
-    d2: &[[f64; CHUNK]],
-    gamma: &[[[f64; CHUNK]; GROUP]],
-    own: &[f64],
-    partner: &[f64],
-    f: &[f64],
-    w: &[f64; GROUP],
-    out: &mut [f64],
-) {
+fn half_step<const FMA: bool, const FIRST: bool>(half: &Half<'_>, out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if FMA {
         // SAFETY: `FMA = true` is only instantiated from `Simulator::run_steps_avx2`,
         // which `Simulator::run` calls after detecting AVX2 and FMA.
-        unsafe { avx2::half_step::<FIRST>(d1, d2, gamma, own, partner, f, w, out) };
+        unsafe { avx2::half_step::<FIRST>(half, out) };
         return;
     }
+    let Half { d1, d2, gamma, own, partner, f, w } = *half;
     let slots = out.chunks_exact_mut(CHUNK).zip(own.chunks_exact(CHUNK)).zip(partner.chunks_exact(CHUNK));
     let terms = f.chunks_exact(CHUNK).zip(d1).zip(d2).zip(gamma);
     for (((o, zo), zp), (((fc, a), b), g)) in slots.zip(terms) {
@@ -278,7 +283,7 @@ fn half_step<const FMA: bool, const FIRST: bool>(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{CHUNK, GROUP};
+    use super::{Half, CHUNK, GROUP};
     use std::arch::x86_64::{_mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_storeu_pd};
 
     /// [`super::half_step`] with one register per chunk and the inputs broadcast once.
@@ -288,17 +293,8 @@ mod avx2 {
     /// the chunks of `out`, else this panics.)
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    #[allow(clippy::too_many_arguments)]
-    pub unsafe fn half_step<const FIRST: bool>(
-        d1: &[[f64; CHUNK]],
-        d2: &[[f64; CHUNK]],
-        gamma: &[[[f64; CHUNK]; GROUP]],
-        own: &[f64],
-        partner: &[f64],
-        f: &[f64],
-        w: &[f64; GROUP],
-        out: &mut [f64],
-    ) {
+    pub(super) unsafe fn half_step<const FIRST: bool>(half: &Half<'_>, out: &mut [f64]) {
+        let Half { d1, d2, gamma, own, partner, f, w } = *half;
         let chunks = out.len() / CHUNK;
         assert!(d1.len() >= chunks && d2.len() >= chunks && gamma.len() >= chunks);
         assert!(own.len() >= chunks * CHUNK && partner.len() >= chunks * CHUNK && f.len() >= chunks * CHUNK);
