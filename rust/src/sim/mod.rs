@@ -493,8 +493,11 @@ pub struct Simulator {
     load_map: Padded,
     output: Padded,
     control: Padded,
-    displacement_map: Padded,
-    rotation_map: Padded,
+    /// The displacement rows, then the rotation rows (in the running coordinates).
+    node_maps: Padded,
+    rows_d: usize,
+    /// Room for one sample of `node_maps`.
+    node_values: Vec<f64>,
     keep_voltage: bool,
     keep_measured: bool,
     keep_state: bool,
@@ -678,7 +681,14 @@ impl Simulator {
         }
         let (output, control) = (plant.columns(spec.c), controller.columns(spec.ck));
         let load_map = plant.rows(gamma_d);
-        let (dmap, rmap) = (plant.columns(outputs.displacement_map), plant.columns(outputs.rotation_map));
+        let node_maps = Mat::from_fn(rows_d + rows_r, n, |i, j| {
+            if i < rows_d {
+                outputs.displacement_map[(i, j)]
+            } else {
+                outputs.rotation_map[(i - rows_d, j)]
+            }
+        });
+        let node_maps = plant.columns(node_maps.as_ref());
         let noise = spec.noise.map(|nm| (Xoshiro256::from_seed(nm.seed), nm.relative, nm.absolute));
         let mut sim = Simulator {
             n,
@@ -698,8 +708,9 @@ impl Simulator {
             load_map: Padded::hstack(ns, &[load_map.as_ref()]),
             output: Padded::hstack(p, &[output.as_ref()]),
             control: Padded::hstack(m, &[control.as_ref(), spec.dk]),
-            displacement_map: Padded::hstack(rows_d, &[dmap.as_ref()]),
-            rotation_map: Padded::hstack(rows_r, &[rmap.as_ref()]),
+            node_maps: Padded::hstack(rows_d + rows_r, &[node_maps.as_ref()]),
+            rows_d,
+            node_values: vec![0.0; rows_d + rows_r],
             keep_voltage: outputs.voltage,
             keep_measured: outputs.measured,
             keep_state: outputs.state,
@@ -744,8 +755,8 @@ impl Simulator {
     /// Widths of the kept quantities: (displacement, rotation, voltage, measured, state).
     pub fn widths(&self) -> (usize, usize, usize, usize, usize) {
         (
-            self.displacement_map.rows,
-            self.rotation_map.rows,
+            self.rows_d,
+            self.node_maps.rows - self.rows_d,
             if self.keep_voltage { self.m } else { 0 },
             if self.keep_measured { self.p } else { 0 },
             if self.keep_state { self.n + self.k } else { 0 },
@@ -788,12 +799,14 @@ impl Simulator {
     }
 
     #[inline(always)]
-    fn record<const FMA: bool>(&self, out: &mut Samples) {
+    fn record<const FMA: bool>(&mut self, out: &mut Samples) {
         let (ns, k0, ks) = (self.ns, self.k0, self.ks);
         out.count += 1;
         out.steps.push(self.step);
-        append_gemv::<FMA>(&self.displacement_map, &self.work, &mut out.displacement);
-        append_gemv::<FMA>(&self.rotation_map, &self.work, &mut out.rotation);
+        gemv::<FMA>(&self.node_maps, &self.work, &mut self.node_values);
+        let (displacement, rotation) = self.node_values.split_at(self.rows_d);
+        out.displacement.extend_from_slice(displacement);
+        out.rotation.extend_from_slice(rotation);
         if self.keep_voltage {
             out.voltage.extend_from_slice(&self.work[ns..ns + self.m]);
         }
