@@ -356,8 +356,11 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA. (Bounds are checked: `x` must hold
     /// `m.stride` values and `out` `m.rows`, else this panics.)
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
+    ///
+    /// Always inlined rather than `#[target_feature]`: it is compiled into its only
+    /// caller, `Simulator::run_steps_avx2` (AVX2 + FMA enabled), so the intrinsics inline
+    /// there and the call overhead (a third of the kernel at these sizes) goes away.
+    #[inline(always)]
     pub unsafe fn gemv(m: &Padded, x: &[f64], out: &mut [f64]) {
         let stride = m.stride;
         let x = &x[..stride];

@@ -291,8 +291,11 @@ mod avx2 {
     /// # Safety
     /// The CPU must support AVX2 and FMA. (Lengths are checked: every slice must cover
     /// the chunks of `out`, else this panics.)
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
+    ///
+    /// Always inlined rather than `#[target_feature]`: it is compiled into its only
+    /// caller, `Simulator::run_steps_avx2` (AVX2 + FMA enabled), so the intrinsics inline
+    /// there and the call overhead (a third of the kernel at these sizes) goes away.
+    #[inline(always)]
     pub(super) unsafe fn half_step<const FIRST: bool>(half: &Half<'_>, out: &mut [f64]) {
         let Half { d1, d2, gamma, own, partner, f, w } = *half;
         let chunks = out.len() / CHUNK;
