@@ -328,8 +328,10 @@ def simulate(
         if progress:
             progress(loop.steps_done, n_steps)
     _, displacement, rotation, voltage, y, state = loop.finish()
+    t = np.arange(0, decimate * loop.n_samples, decimate, dtype=float)  # exact integers
+    t *= dt  # in place: one array for the sample times of a long run
     return SimResult(
-        t=dt * (decimate * np.arange(loop.n_samples)),
+        t=t,
         displacement=displacement,
         rotation=rotation,
         voltage=voltage,
