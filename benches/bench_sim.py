@@ -20,7 +20,8 @@ coordinates when its eigenbasis is well conditioned (``step_form="auto"``, print
 ``--dense`` adds the forced dense path for comparison. Everything runs on one core (BLAS
 threads pinned to 1). Ratios are from the same run.
 
-Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]``
+Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]
+[--repeat 3]`` (times are the best of ``--repeat`` runs, for Rust and lsim alike).
 """
 
 from __future__ import annotations
@@ -87,9 +88,10 @@ def bench_case(plant, K, load, v_max: float, args) -> None:
         for form in forms:
             rust[form], res = best(
                 lambda t=t_final, f=form: sb.simulate(plant, K, load, t, DT, v_max=None,
-                                                      step_form=f))
+                                                      step_form=f), args.repeat)
         U = load.at(res.t + 1e-6 * DT)
-        base, (_, y, _) = once(lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False))
+        base, (_, y, _) = best(
+            lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False), args.repeat)
         # lsim integrates the continuous loop (no hold on y); the difference is the sampling.
         diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
         for form in forms:
@@ -112,7 +114,7 @@ def bench_case(plant, K, load, v_max: float, args) -> None:
         scaled = base / n * steps
         for form in forms:
             rust, _ = best(lambda t=t_final, f=form: sb.simulate(
-                plant, K, load, t, DT, noise=noise, v_max=v_max, step_form=f))
+                plant, K, load, t, DT, noise=noise, v_max=v_max, step_form=f), args.repeat)
             print(f"{steps:>9} {form:>6} {rust:>10.3f} {scaled:>10.1f} {scaled / rust:>7.0f}x")
     print("* twin time scaled per step from the run above")
 
@@ -122,6 +124,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--twin-steps", type=int, default=20_000)
     parser.add_argument("--dense", action="store_true", help="also time step_form='dense'")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="best of this many runs, for the Rust core and for lsim alike")
     args = parser.parse_args()
 
     fe = sb.Beam.paper().assemble()

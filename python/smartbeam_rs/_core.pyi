@@ -16,7 +16,7 @@ def assemble_beam(
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
 
-_Chunk = tuple[npt.NDArray[np.uint64], _F, _F, _F, _F, _F]
+_Chunk = tuple[_F, _F, _F, _F, _F]
 
 class ClosedLoop:
     """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
@@ -61,7 +61,8 @@ class ClosedLoop:
         """Advance at most ``max_steps`` (GIL released); the number of steps done."""
     def finish(self) -> _Chunk:
         """Add the final sample; every kept sample as
-        ``(steps, displacement, rotation, voltage, measured, state)``."""
+        ``(displacement, rotation, voltage, measured, state)`` (sample ``k`` is step
+        ``k·decimate``)."""
 
 def expm(a: _F) -> _F:
     """``e^A`` by balanced scaling and squaring with the [13/13] Padé approximant."""

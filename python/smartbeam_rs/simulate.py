@@ -327,7 +327,7 @@ def simulate(
         loop.run(CHUNK_STEPS)
         if progress:
             progress(loop.steps_done, n_steps)
-    _, displacement, rotation, voltage, y, state = loop.finish()
+    displacement, rotation, voltage, y, state = loop.finish()
     t = np.arange(0, decimate * loop.n_samples, decimate, dtype=float)  # exact integers
     t *= dt  # in place: one array for the sample times of a long run
     return SimResult(

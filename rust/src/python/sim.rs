@@ -24,7 +24,6 @@ fn step_form(name: &str) -> Result<StepForm, Error> {
 }
 
 type Kept<'py> = (
-    Bound<'py, PyArray1<u64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -167,7 +166,6 @@ impl ClosedLoop {
         let (wd, wr, wv, wy, ws) = self.inner.widths();
         let c = out.count;
         Ok((
-            out.steps.into_pyarray(py),
             rows(py, c, wd, out.displacement)?,
             rows(py, c, wr, out.rotation)?,
             rows(py, c, wv, out.voltage)?,

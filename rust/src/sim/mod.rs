@@ -215,10 +215,8 @@ impl Load {
 /// Samples kept by a run, row-major (`count × width` for each kept quantity).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Samples {
-    /// Number of samples.
+    /// Number of samples (sample `i` is step `i·decimate`).
     pub count: usize,
-    /// Step index of each sample.
-    pub steps: Vec<u64>,
     /// Nodal displacements.
     pub displacement: Vec<f64>,
     /// Nodal rotations.
@@ -238,7 +236,6 @@ impl Samples {
         let (d, r, v, y, x) = widths;
         Samples {
             count: 0,
-            steps: Vec::with_capacity(count),
             displacement: Vec::with_capacity(count * d),
             rotation: Vec::with_capacity(count * r),
             voltage: Vec::with_capacity(count * v),
@@ -511,6 +508,8 @@ pub struct Simulator {
     noise: Option<(Xoshiro256, f64, f64)>,
     load: Load,
     load_index: usize,
+    /// The first step at which the load sample after `load_index` is in force.
+    next_load_step: u64,
     /// `Γ_d d_j` for the current load sample (in the running coordinates).
     load_term: Vec<f64>,
     /// The controller's (zero) addend of the modal step.
@@ -723,6 +722,7 @@ impl Simulator {
             noise,
             load,
             load_index: 0,
+            next_load_step: 0,
             load_term: vec![0.0; ns],
             no_load: vec![0.0; ks],
             load_sample: vec![0.0; pad(q)],
@@ -766,13 +766,34 @@ impl Simulator {
         )
     }
 
+    /// Whether load sample `j` is in force at step `step` (`t_j ≤ step·h`, with a
+    /// tolerance of 10⁻⁶ h for sample times that are multiples of `h` up to rounding).
+    fn load_started(&self, j: usize, step: u64) -> bool {
+        self.load.t[j] <= step as f64 * self.dt + 1e-6 * self.dt
+    }
+
     /// Moves the load pointer to the sample in force at step `step`; whether it moved.
+    /// Also finds the first step at which the next sample takes over, so that the step
+    /// loop only compares step counts.
     fn seek_load(&mut self, step: u64) -> bool {
-        let t = step as f64 * self.dt + 1e-6 * self.dt;
         let start = self.load_index;
-        while self.load_index + 1 < self.load.t.len() && self.load.t[self.load_index + 1] <= t {
+        while self.load_index + 1 < self.load.t.len() && self.load_started(self.load_index + 1, step) {
             self.load_index += 1;
         }
+        let next = self.load_index + 1;
+        self.next_load_step = if next < self.load.t.len() {
+            // A guess from the sample time, then the exact test (monotone in the step).
+            let mut s = ((self.load.t[next] / self.dt - 1e-6).ceil().max(0.0) as u64).max(step + 1);
+            while s > step + 1 && self.load_started(next, s - 1) {
+                s -= 1;
+            }
+            while !self.load_started(next, s) {
+                s += 1;
+            }
+            s
+        } else {
+            u64::MAX
+        };
         self.load_index != start
     }
 
@@ -805,7 +826,6 @@ impl Simulator {
     fn record<const FMA: bool>(&mut self, out: &mut Samples) {
         let (ns, k0, ks) = (self.ns, self.k0, self.ks);
         out.count += 1;
-        out.steps.push(self.step);
         gemv::<FMA>(&self.node_maps, &self.work, &mut self.node_values);
         let (displacement, rotation) = self.node_values.split_at(self.rows_d);
         out.displacement.extend_from_slice(displacement);
@@ -849,7 +869,7 @@ impl Simulator {
     #[inline(always)]
     fn run_steps<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
         for _ in 0..steps {
-            if self.seek_load(self.step) {
+            if self.step == self.next_load_step && self.seek_load(self.step) {
                 self.update_load_term();
             }
             self.evaluate::<FMA>();

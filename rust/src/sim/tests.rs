@@ -188,7 +188,6 @@ fn chunked_runs_equal_one_run_bit_for_bit() {
     sim.finish(&mut parts).unwrap();
     assert_eq!(whole, parts);
     assert_eq!(whole.count, sim.n_samples());
-    assert_eq!(whole.steps.last(), Some(&999));
     assert!(sim.finish(&mut parts).is_err());
 }
 
