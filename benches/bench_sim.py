@@ -60,8 +60,14 @@ def once(function) -> tuple[float, object]:
 
 
 def best(function, repeats: int = 2) -> tuple[float, object]:
-    runs = [once(function) for _ in range(repeats)]
-    return min(t for t, _ in runs), runs[-1][1]
+    """Best time of ``repeats`` calls and the last result (earlier results are dropped
+    before the next call, so no call pays for memory another one still holds)."""
+    fastest, value = np.inf, None
+    for _ in range(repeats):
+        value = None
+        elapsed, value = once(function)
+        fastest = min(fastest, elapsed)
+    return fastest, value
 
 
 def continuous_loop(plant: sb.Plant, K: sb.Controller) -> scipy.signal.StateSpace:

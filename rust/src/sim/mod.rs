@@ -363,7 +363,9 @@ mod avx2 {
         let x = &x[..stride];
         let out = &mut out[..m.rows];
         let full = m.rows / 4 * 4;
-        for i in (0..full).step_by(4) {
+        // A counted loop: cheaper here than a `step_by` iterator.
+        let mut i = 0;
+        while i < full {
             let block = &m.data[i * stride..(i + 4) * stride];
             let (p, xp) = (block.as_ptr(), x.as_ptr());
             let mut acc = [_mm256_setzero_pd(); 8];
@@ -392,6 +394,7 @@ mod avx2 {
                 let hi = _mm256_permute2f128_pd::<0x31>(t0, t1);
                 _mm256_storeu_pd(out.as_mut_ptr().add(i), _mm256_add_pd(lo, hi));
             }
+            i += 4;
         }
         for (i, o) in out.iter_mut().enumerate().skip(full) {
             *o = dot::<true>(m.row(i), x);
@@ -493,9 +496,11 @@ pub struct Simulator {
     load_map: Padded,
     output: Padded,
     control: Padded,
-    /// The displacement rows, then the rotation rows (in the running coordinates).
+    /// The displacement rows, then the rotation rows (in the running coordinates), then
+    /// zero rows up to a multiple of four.
     node_maps: Padded,
     rows_d: usize,
+    rows_r: usize,
     /// Room for one sample of `node_maps`.
     node_values: Vec<f64>,
     keep_voltage: bool,
@@ -683,11 +688,15 @@ impl Simulator {
         }
         let (output, control) = (plant.columns(spec.c), controller.columns(spec.ck));
         let load_map = plant.rows(gamma_d);
-        let node_maps = Mat::from_fn(rows_d + rows_r, n, |i, j| {
+        // Zero rows pad the maps to whole blocks of four rows for the gemv kernel.
+        let node_rows = (rows_d + rows_r).div_ceil(4) * 4;
+        let node_maps = Mat::from_fn(node_rows, n, |i, j| {
             if i < rows_d {
                 outputs.displacement_map[(i, j)]
-            } else {
+            } else if i < rows_d + rows_r {
                 outputs.rotation_map[(i - rows_d, j)]
+            } else {
+                0.0
             }
         });
         let node_maps = plant.columns(node_maps.as_ref());
@@ -710,9 +719,10 @@ impl Simulator {
             load_map: Padded::hstack(ns, &[load_map.as_ref()]),
             output: Padded::hstack(p, &[output.as_ref()]),
             control: Padded::hstack(m, &[control.as_ref(), spec.dk]),
-            node_maps: Padded::hstack(rows_d + rows_r, &[node_maps.as_ref()]),
+            node_maps: Padded::hstack(node_rows, &[node_maps.as_ref()]),
             rows_d,
-            node_values: vec![0.0; rows_d + rows_r],
+            rows_r,
+            node_values: vec![0.0; node_rows],
             keep_voltage: outputs.voltage,
             keep_measured: outputs.measured,
             keep_state: outputs.state,
@@ -759,7 +769,7 @@ impl Simulator {
     pub fn widths(&self) -> (usize, usize, usize, usize, usize) {
         (
             self.rows_d,
-            self.node_maps.rows - self.rows_d,
+            self.rows_r,
             if self.keep_voltage { self.m } else { 0 },
             if self.keep_measured { self.p } else { 0 },
             if self.keep_state { self.n + self.k } else { 0 },
@@ -828,6 +838,7 @@ impl Simulator {
         out.count += 1;
         gemv::<FMA>(&self.node_maps, &self.work, &mut self.node_values);
         let (displacement, rotation) = self.node_values.split_at(self.rows_d);
+        let rotation = &rotation[..self.rows_r];
         out.displacement.extend_from_slice(displacement);
         out.rotation.extend_from_slice(rotation);
         if self.keep_voltage {

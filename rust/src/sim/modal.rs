@@ -218,7 +218,10 @@ impl Modal {
         let (out1, out2) = out[..2 * h].split_at_mut(h);
         let (d1, d2) = (self.d1.split_at(chunks), self.d2.split_at(chunks));
         for (g, gamma) in self.gamma.chunks_exact(2 * chunks).enumerate() {
-            let wg: [f64; GROUP] = std::array::from_fn(|j| w.get(g * GROUP + j).copied().unwrap_or(0.0));
+            let wg: [f64; GROUP] = match w.get(g * GROUP..(g + 1) * GROUP) {
+                Some(full) => full.try_into().expect("GROUP values"),
+                None => std::array::from_fn(|j| w.get(g * GROUP + j).copied().unwrap_or(0.0)),
+            };
             let (g1, g2) = gamma.split_at(chunks);
             let first = Half { d1: d1.0, d2: d2.0, gamma: g1, own: z1, partner: z2, f: f1, w: &wg };
             let second = Half { d1: d1.1, d2: d2.1, gamma: g2, own: z2, partner: z1, f: f2, w: &wg };
