@@ -60,12 +60,20 @@ def uniform_stream(seed: int, count: int) -> np.ndarray:
 
 
 def zoh(A, B, dt):
-    """``(Φ, Γ)`` with ``expm(dt·[[A, B], [0, 0]]) = [[Φ, Γ], [0, I]]``."""
+    """``(Φ, Γ)`` with ``expm(dt·[[A, B], [0, 0]]) = [[Φ, Γ], [0, I]]``.
+
+    The exponential is taken of the balanced matrix ``M_b = T⁻¹ M T`` (diagonal ``T``,
+    powers of two) and mapped back, ``expm(M) = T expm(M_b) T⁻¹``: controllers with poles
+    far beyond ``1/dt`` (a weight's roll-off at ``-3e8`` rad/s, say) otherwise lose ten
+    digits in ``expm`` of the raw, badly scaled ``M``.
+    """
     n, r = B.shape
     aug = np.zeros((n + r, n + r))
     aug[:n, :n] = A * dt
     aug[:n, n:] = B * dt
-    e = scipy.linalg.expm(aug)
+    balanced, T = scipy.linalg.matrix_balance(aug, permute=False)
+    t = np.diag(T)
+    e = scipy.linalg.expm(balanced) * t[:, None] / t[None, :]
     return e[:n, :n], e[:n, n:]
 
 
