@@ -468,6 +468,94 @@ impl Dynamics {
     }
 }
 
+/// The parts of a [`Simulator`] one step reads and writes, borrowed apart once per run
+/// segment: the step loop then keeps their addresses and lengths in registers instead
+/// of reloading them from the simulator after every store into the work vectors.
+struct Stepper<'a> {
+    n: usize,
+    m: usize,
+    p: usize,
+    k: usize,
+    ns: usize,
+    ks: usize,
+    k0: usize,
+    rows_d: usize,
+    rows_r: usize,
+    keep_voltage: bool,
+    keep_measured: bool,
+    keep_state: bool,
+    plant: &'a Dynamics,
+    controller: &'a Dynamics,
+    output: &'a Padded,
+    control: &'a Padded,
+    node_maps: &'a Padded,
+    v_max: &'a [f64],
+    noise: &'a mut Option<(Xoshiro256, f64, f64)>,
+    load_term: &'a [f64],
+    no_load: &'a [f64],
+    scratch: &'a mut [f64],
+    node_values: &'a mut [f64],
+}
+
+impl Stepper<'_> {
+    /// Steps 1–2 of the module docs: measurements and saturated voltages in `cur`.
+    #[inline(always)]
+    fn evaluate<const FMA: bool>(&mut self, cur: &mut [f64]) {
+        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
+        gemv::<FMA>(self.output, cur, &mut self.scratch[..p]);
+        for (i, &clean) in self.scratch[..p].iter().enumerate() {
+            cur[k0 + ks + i] = match self.noise {
+                Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
+                None => clean,
+            };
+        }
+        gemv::<FMA>(self.control, &cur[k0..], &mut self.scratch[..m]);
+        for j in 0..m {
+            cur[ns + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
+        }
+    }
+
+    /// Appends the sample of `cur` to `out`.
+    #[inline(always)]
+    fn record<const FMA: bool>(&mut self, cur: &[f64], out: &mut Samples) {
+        let (ns, k0, ks, rows_d) = (self.ns, self.k0, self.ks, self.rows_d);
+        out.count += 1;
+        gemv::<FMA>(self.node_maps, cur, self.node_values);
+        out.displacement.extend_from_slice(&self.node_values[..rows_d]);
+        out.rotation.extend_from_slice(&self.node_values[rows_d..rows_d + self.rows_r]);
+        if self.keep_voltage {
+            out.voltage.extend_from_slice(&cur[ns..ns + self.m]);
+        }
+        if self.keep_measured {
+            out.measured.extend_from_slice(&cur[k0 + ks..k0 + ks + self.p]);
+        }
+        if self.keep_state {
+            self.plant.push_state::<FMA>(cur, self.n, &mut out.state);
+            self.controller.push_state::<FMA>(&cur[k0..], self.k, &mut out.state);
+        }
+    }
+
+    /// Step 4: advances plant and controller from `cur` into `nxt` with `u`, `d`, `y` held.
+    #[inline(always)]
+    fn advance<const FMA: bool>(&self, cur: &[f64], nxt: &mut [f64]) {
+        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
+        match self.plant {
+            Dynamics::Dense(step) => {
+                gemv::<FMA>(step, cur, &mut nxt[..ns]);
+                for (x, d) in nxt[..ns].iter_mut().zip(self.load_term) {
+                    *x += d;
+                }
+            }
+            Dynamics::Modal { map, .. } => map.step::<FMA>(cur, &cur[ns..ns + m], self.load_term, nxt),
+        }
+        let (segment, next_segment) = (&cur[k0..], &mut nxt[k0..]);
+        match self.controller {
+            Dynamics::Dense(step) => gemv::<FMA>(step, segment, &mut next_segment[..ks]),
+            Dynamics::Modal { map, .. } => map.step::<FMA>(segment, &segment[ks..ks + p], self.no_load, next_segment),
+        }
+    }
+}
+
 /// A closed loop ready to run, carrying its state between [`Simulator::run`] calls.
 ///
 /// The work vectors hold the plant segment `[z; u]` from 0 and the controller segment
@@ -815,84 +903,78 @@ impl Simulator {
         }
     }
 
-    /// Steps 1–2 of the module docs: measurements and saturated voltages at the current step.
-    #[inline(always)]
-    fn evaluate<const FMA: bool>(&mut self) {
-        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
-        gemv::<FMA>(&self.output, &self.work, &mut self.scratch[..p]);
-        for (i, &clean) in self.scratch[..p].iter().enumerate() {
-            self.work[k0 + ks + i] = match &mut self.noise {
-                Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
-                None => clean,
-            };
-        }
-        gemv::<FMA>(&self.control, &self.work[k0..], &mut self.scratch[..m]);
-        for j in 0..m {
-            self.work[ns + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
-        }
-    }
-
-    #[inline(always)]
-    fn record<const FMA: bool>(&mut self, out: &mut Samples) {
-        let (ns, k0, ks) = (self.ns, self.k0, self.ks);
-        out.count += 1;
-        gemv::<FMA>(&self.node_maps, &self.work, &mut self.node_values);
-        let (displacement, rotation) = self.node_values.split_at(self.rows_d);
-        let rotation = &rotation[..self.rows_r];
-        out.displacement.extend_from_slice(displacement);
-        out.rotation.extend_from_slice(rotation);
-        if self.keep_voltage {
-            out.voltage.extend_from_slice(&self.work[ns..ns + self.m]);
-        }
-        if self.keep_measured {
-            out.measured.extend_from_slice(&self.work[k0 + ks..k0 + ks + self.p]);
-        }
-        if self.keep_state {
-            self.plant.push_state::<FMA>(&self.work, self.n, &mut out.state);
-            self.controller.push_state::<FMA>(&self.work[k0..], self.k, &mut out.state);
-        }
-    }
-
-    /// Step 4: advance plant and controller with `u`, `d`, `y` held.
-    #[inline(always)]
-    fn advance<const FMA: bool>(&mut self) {
-        let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
-        let (work, next) = (&self.work, &mut self.next);
-        match &self.plant {
-            Dynamics::Dense(step) => {
-                gemv::<FMA>(step, work, &mut next[..ns]);
-                for (x, d) in next[..ns].iter_mut().zip(&self.load_term) {
-                    *x += d;
-                }
-            }
-            Dynamics::Modal { map, .. } => map.step::<FMA>(work, &work[ns..ns + m], &self.load_term, next),
-        }
-        let (segment, next_segment) = (&work[k0..], &mut next[k0..]);
-        match &self.controller {
-            Dynamics::Dense(step) => gemv::<FMA>(step, segment, &mut next_segment[..ks]),
-            Dynamics::Modal { map, .. } => {
-                map.step::<FMA>(segment, &segment[ks..ks + p], &self.no_load, next_segment)
-            }
-        }
-        std::mem::swap(&mut self.work, &mut self.next);
-    }
-
+    /// Runs `steps` steps: between load samples, [`Self::run_segment`].
     #[inline(always)]
     fn run_steps<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
-        for _ in 0..steps {
+        let mut done = 0;
+        while done < steps {
             if self.step == self.next_load_step && self.seek_load(self.step) {
                 self.update_load_term();
             }
-            self.evaluate::<FMA>();
-            if self.phase == 0 {
-                self.record::<FMA>(out);
+            let segment = (steps - done).min(self.next_load_step - self.step);
+            self.run_segment::<FMA>(segment, out);
+            done += segment;
+        }
+    }
+
+    /// The pieces one step reads and writes, borrowed apart (see [`Stepper`]), with the
+    /// two work vectors and the step and phase counters.
+    fn split(&mut self) -> (Stepper<'_>, &mut Vec<f64>, &mut Vec<f64>, &mut u64, &mut u64) {
+        let Simulator {
+            n, m, p, k, ns, ks, k0, plant, controller, output, control, node_maps, rows_d, rows_r,
+            node_values, keep_voltage, keep_measured, keep_state, v_max, noise, load_term, no_load,
+            scratch, work, next, step, phase, ..
+        } = self;
+        let stepper = Stepper {
+            n: *n,
+            m: *m,
+            p: *p,
+            k: *k,
+            ns: *ns,
+            ks: *ks,
+            k0: *k0,
+            rows_d: *rows_d,
+            rows_r: *rows_r,
+            keep_voltage: *keep_voltage,
+            keep_measured: *keep_measured,
+            keep_state: *keep_state,
+            plant,
+            controller,
+            output,
+            control,
+            node_maps,
+            v_max,
+            noise,
+            load_term,
+            no_load,
+            scratch,
+            node_values,
+        };
+        (stepper, work, next, step, phase)
+    }
+
+    /// Steps 1, 2 and 4 of the module docs `steps` times with the load term fixed,
+    /// keeping every `decimate`-th sample.
+    #[inline(always)]
+    fn run_segment<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
+        let decimate = self.decimate;
+        let (mut stepper, work, next, step, phase) = self.split();
+        let (mut cur, mut nxt): (&mut [f64], &mut [f64]) = (work, next);
+        for _ in 0..steps {
+            stepper.evaluate::<FMA>(cur);
+            if *phase == 0 {
+                stepper.record::<FMA>(cur, out);
             }
-            self.advance::<FMA>();
-            self.step += 1;
-            self.phase += 1;
-            if self.phase == self.decimate {
-                self.phase = 0;
+            stepper.advance::<FMA>(cur, nxt);
+            std::mem::swap(&mut cur, &mut nxt);
+            *step += 1;
+            *phase += 1;
+            if *phase == decimate {
+                *phase = 0;
             }
+        }
+        if steps % 2 == 1 {
+            std::mem::swap(work, next);
         }
     }
 
@@ -947,9 +1029,10 @@ impl Simulator {
             return Err(Error::input("t_final", "finish() needs a completed run, called once"));
         }
         self.finished = true;
-        self.evaluate::<false>();
-        if self.phase == 0 {
-            self.record::<false>(out);
+        let (mut stepper, work, _, _, phase) = self.split();
+        stepper.evaluate::<false>(work);
+        if *phase == 0 {
+            stepper.record::<false>(work, out);
         }
         Ok(())
     }
