@@ -21,7 +21,8 @@ coordinates when its eigenbasis is well conditioned (``step_form="auto"``, print
 threads pinned to 1). Ratios are from the same run.
 
 Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]
-[--repeat 3]`` (times are the best of ``--repeat`` runs, for Rust and lsim alike).
+[--repeat 3]`` (times are the best of ``--repeat`` runs after a warm-up run, for Rust and lsim
+alike).
 """
 
 from __future__ import annotations
@@ -60,8 +61,14 @@ def once(function) -> tuple[float, object]:
 
 
 def best(function, repeats: int = 2) -> tuple[float, object]:
-    """Best time of ``repeats`` calls and the last result (earlier results are dropped
-    before the next call, so no call pays for memory another one still holds)."""
+    """Best time of ``repeats`` calls, after one untimed warm-up call, and the last result.
+
+    Earlier results are dropped before the next call, so no call pays for memory another
+    one still holds; the warm-up puts the allocator in the same state for every timed
+    call of either side (otherwise whichever side runs first in the process pays the
+    page faults of fresh memory: ~4 ms of a 13 ms run at 10⁵ steps).
+    """
+    function()
     fastest, value = np.inf, None
     for _ in range(repeats):
         value = None

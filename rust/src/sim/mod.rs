@@ -468,6 +468,17 @@ impl Dynamics {
     }
 }
 
+/// `dst.extend_from_slice(src)`, with the common four-value sample (4 voltages, 4
+/// sensors, 4 nodes) copied as a fixed-size array: inline moves instead of a `memcpy`
+/// call, which costs more than the copy at these lengths.
+#[inline(always)]
+fn append(dst: &mut Vec<f64>, src: &[f64]) {
+    match <&[f64; 4]>::try_from(src) {
+        Ok(four) => dst.extend_from_slice(four),
+        Err(_) => dst.extend_from_slice(src),
+    }
+}
+
 /// The parts of a [`Simulator`] one step reads and writes, borrowed apart once per run
 /// segment: the step loop then keeps their addresses and lengths in registers instead
 /// of reloading them from the simulator after every store into the work vectors.
@@ -510,8 +521,16 @@ impl Stepper<'_> {
             };
         }
         gemv::<FMA>(self.control, &cur[k0..], &mut self.scratch[..m]);
-        for j in 0..m {
-            cur[ns + j] = self.scratch[j].clamp(-self.v_max[j], self.v_max[j]);
+        for (u, (&v, &limit)) in cur[ns..ns + m].iter_mut().zip(self.scratch[..m].iter().zip(self.v_max)) {
+            // sat(v) by two comparisons (`f64::clamp` also asserts its bounds every call);
+            // a NaN passes through, so a diverging loop is still reported.
+            *u = if v > limit {
+                limit
+            } else if v < -limit {
+                -limit
+            } else {
+                v
+            };
         }
     }
 
@@ -521,13 +540,13 @@ impl Stepper<'_> {
         let (ns, k0, ks, rows_d) = (self.ns, self.k0, self.ks, self.rows_d);
         out.count += 1;
         gemv::<FMA>(self.node_maps, cur, self.node_values);
-        out.displacement.extend_from_slice(&self.node_values[..rows_d]);
-        out.rotation.extend_from_slice(&self.node_values[rows_d..rows_d + self.rows_r]);
+        append(&mut out.displacement, &self.node_values[..rows_d]);
+        append(&mut out.rotation, &self.node_values[rows_d..rows_d + self.rows_r]);
         if self.keep_voltage {
-            out.voltage.extend_from_slice(&cur[ns..ns + self.m]);
+            append(&mut out.voltage, &cur[ns..ns + self.m]);
         }
         if self.keep_measured {
-            out.measured.extend_from_slice(&cur[k0 + ks..k0 + ks + self.p]);
+            append(&mut out.measured, &cur[k0 + ks..k0 + ks + self.p]);
         }
         if self.keep_state {
             self.plant.push_state::<FMA>(cur, self.n, &mut out.state);
