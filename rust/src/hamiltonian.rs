@@ -76,7 +76,7 @@ impl SquareReduced {
         let n = self.n;
         debug_assert!(f.nrows() == n && g.nrows() == n && q.nrows() == n);
         let hnorm2 = f.squared_norm_l2() * 2.0 + g.squared_norm_l2() + q.squared_norm_l2();
-        self.err = 8.0 * (n as f64) * f64::EPSILON * hnorm2;
+        self.err = Self::error_scale(n, hnorm2);
         if n == 0 {
             return Ok(());
         }
@@ -217,6 +217,12 @@ impl SquareReduced {
     /// The absolute error scale `≈ 8nε‖H‖_F²` of the computed `μ`.
     pub fn error_bound(&self) -> f64 {
         self.err
+    }
+
+    /// The error scale `8nε‖H‖_F²` of [`Self::error_bound`] for a Hamiltonian of order
+    /// `2n` with `‖H‖_F² = hnorm2`, known before any reduction.
+    pub fn error_scale(n: usize, hnorm2: f64) -> f64 {
+        8.0 * (n as f64) * f64::EPSILON * hnorm2
     }
 }
 

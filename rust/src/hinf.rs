@@ -332,7 +332,8 @@ struct Hamiltonian {
     /// The symmetrised off-diagonal blocks `G`, `Q` of `H(γ)`.
     g: Mat<f64>,
     q: Mat<f64>,
-    sqr: SquareReduced,
+    /// The square-reduced workspace, made on the first attempt.
+    sqr: Option<SquareReduced>,
     /// The full `2n × 2n` Hamiltonian and its eigen-solver, made on the first fallback.
     full: Option<(Mat<f64>, FullSolver)>,
     /// Number of fallbacks to the full eigen-solve.
@@ -362,7 +363,7 @@ impl Hamiltonian {
             b,
             g: Mat::zeros(n, n),
             q: Mat::zeros(n, n),
-            sqr: SquareReduced::new(n),
+            sqr: None,
             full: None,
             full_solves: 0,
             squaring,
@@ -400,8 +401,8 @@ impl Hamiltonian {
                 q[(i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
             }
         }
-        let hnorm =
-            (2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt();
+        let hnorm2 = 2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2();
+        let hnorm = hnorm2.sqrt();
         let abs_tol = 1e4 * f64::EPSILON * hnorm;
         let band = |re: f64, im: f64| 1e-6 * re.hypot(im) + abs_tol;
         // Square-reduced eigenvalues μ = λ² (λ = √μ, Re λ ≥ 0). An error `err` in μ moves
@@ -411,26 +412,27 @@ impl Hamiltonian {
         // is not even known to three digits, the full eigen-solve decides.
         // The squared spectrum is not even tried when its error scale already swamps the
         // slowest pole (‖H‖² ≫ |λ|²: the spectrum spans too many decades).
-        let predicted = 8.0 * n as f64 * f64::EPSILON * hnorm * hnorm;
+        let predicted = SquareReduced::error_scale(n, hnorm2);
         let attempt = matches!(self.squaring, Some(floor) if 1e3 * predicted < floor);
         let mut omegas = Vec::new();
         let mut doubtful = !attempt;
         if attempt {
-            self.sqr.compute(h11.as_ref(), g.as_ref(), q.as_ref())?;
-        }
-        let err = self.sqr.error_bound();
-        for (re, im) in self.sqr.squares().filter(|_| attempt) {
-            let lam = c64::new(re, im).sqrt();
-            let (a, w) = (lam.re.abs(), lam.im.abs());
-            let simple = err / lam.norm().max(f64::MIN_POSITIVE);
-            if a <= band(a, w) + simple.max(err.sqrt()) {
-                omegas.push(w);
-            } else if a <= band(a, w) + 16.0 * simple {
-                doubtful = true;
+            let sqr = self.sqr.get_or_insert_with(|| SquareReduced::new(n));
+            sqr.compute(h11.as_ref(), g.as_ref(), q.as_ref())?;
+            let err = sqr.error_bound();
+            for (re, im) in sqr.squares() {
+                let lam = c64::new(re, im).sqrt();
+                let (a, w) = (lam.re.abs(), lam.im.abs());
+                let simple = err / lam.norm().max(f64::MIN_POSITIVE);
+                if a <= band(a, w) + simple.max(err.sqrt()) {
+                    omegas.push(w);
+                } else if a <= band(a, w) + 16.0 * simple {
+                    doubtful = true;
+                }
+                // A μ known to less than three digits may be a lost crossing: H spans too
+                // many decades (‖H‖² ≫ |λ|²) for the squared spectrum.
+                doubtful |= re.hypot(im) <= 1e3 * err;
             }
-            // A μ known to less than three digits may be a lost crossing: H spans too many
-            // decades (‖H‖² ≫ |λ|²) for the squared spectrum.
-            doubtful |= re.hypot(im) <= 1e3 * err;
         }
         if doubtful {
             self.full_solves += usize::from(attempt);
