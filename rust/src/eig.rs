@@ -29,7 +29,7 @@
 use crate::error::{Error, Result};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::hessenberg;
-use faer::{Mat, MatRef, Par};
+use faer::{Mat, MatMut, MatRef, Par};
 
 /// Exceptional shifts every `EXCEPTIONAL` iterations without deflation.
 const EXCEPTIONAL: usize = 10;
@@ -42,17 +42,26 @@ const EXCEPTIONAL: usize = 10;
 /// steps (never seen for finite input).
 pub fn hessenberg_eigenvalues(h: MatRef<'_, f64>, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
     let n = h.nrows();
-    assert!(h.ncols() == n && wr.len() == n && wi.len() == n, "shapes");
-    if n == 0 {
-        return Ok(());
-    }
+    assert!(h.ncols() == n, "shapes");
     let mut hs = vec![0.0; n * n];
     for j in 0..n {
         for i in 0..(j + 2).min(n) {
             hs[i + j * n] = h[(i, j)];
         }
     }
-    let hs = &mut hs[..];
+    hessenberg_eigenvalues_in_place(&mut hs, n, wr, wi)
+}
+
+/// [`hessenberg_eigenvalues`] on `hs`, the `n × n` matrix stored column-major and
+/// contiguously, overwritten (entries below the subdiagonal are set to zero first).
+fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+    assert!(hs.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
+    if n == 0 {
+        return Ok(());
+    }
+    for j in 0..n {
+        hs[(j + 2).min(n) + j * n..(j + 1) * n].fill(0.0);
+    }
     // `at!(i, j)`: entry (i, j) of the column-major copy.
     macro_rules! at {
         ($i:expr, $j:expr) => {
@@ -330,7 +339,8 @@ fn standard_2x2(mut a: f64, mut b: f64, mut c: f64, mut d: f64) -> [(f64, f64); 
 /// Eigenvalues of a dense square matrix with a reusable workspace: an orthogonal
 /// Hessenberg reduction, then [`hessenberg_eigenvalues`].
 pub struct Eigenvalues {
-    h: Mat<f64>,
+    /// The matrix, reduced in place (column-major, contiguous).
+    h: Vec<f64>,
     factor: Mat<f64>,
     buf: MemBuffer,
     /// Real parts of the last solve.
@@ -349,7 +359,7 @@ impl Eigenvalues {
         };
         let req = hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, Par::Seq, Default::default());
         Eigenvalues {
-            h: Mat::zeros(n, n),
+            h: vec![0.0; n * n],
             factor: Mat::zeros(bs, n.saturating_sub(1)),
             buf: MemBuffer::new(req),
             re: vec![0.0; n],
@@ -361,17 +371,18 @@ impl Eigenvalues {
     pub fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
         let n = self.re.len();
         assert!(a.nrows() == n && a.ncols() == n, "shape");
-        self.h.copy_from(a);
+        let mut h = MatMut::from_column_major_slice_mut(&mut self.h, n, n);
+        h.copy_from(a);
         if n > 2 {
             hessenberg::hessenberg_in_place(
-                self.h.as_mut(),
+                h,
                 self.factor.as_mut(),
                 Par::Seq,
                 MemStack::new(&mut self.buf),
                 Default::default(),
             );
         }
-        hessenberg_eigenvalues(self.h.as_ref(), &mut self.re, &mut self.im)
+        hessenberg_eigenvalues_in_place(&mut self.h, n, &mut self.re, &mut self.im)
     }
 
     /// `(re, im)` pairs of the last solve.
