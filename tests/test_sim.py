@@ -415,16 +415,24 @@ def test_decimation_keeps_every_kth_sample_only():
     plant = random_plant(51)
     controller = random_controller(52, order=2, ny=2, nu=2, speed=3.0, gain=0.5)
     load = random_load(53, plant.n_disturbances, 2.0, 0.05)
-    full = sb.simulate(plant, controller, load, 1.0, 0.002, store_state=True)
+    full = sb.simulate(plant, controller, load, 1.0, 0.002)
     thin = sb.simulate(plant, controller, load, 1.0, 0.002, decimate=10)
     assert thin.state is None and thin.t.size == 51
     np.testing.assert_allclose(thin.t, full.t[::10], rtol=0, atol=1e-15)
     for name in ("displacement", "rotation", "voltage", "y"):
         np.testing.assert_array_equal(getattr(thin, name), getattr(full, name)[::10])
+    # Keeping the state runs the general step loop (the fused one keeps no state): the
+    # same samples up to rounding, and the node maps applied to the kept state.
+    stored = sb.simulate(plant, controller, load, 1.0, 0.002, store_state=True)
+    for name in ("displacement", "rotation", "voltage", "y"):
+        a, b = getattr(stored, name), getattr(full, name)
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), name
     np.testing.assert_allclose(
-        full.displacement, full.state[:, :8] @ plant.displacement_map.T, rtol=1e-13
+        stored.displacement, stored.state[:, :8] @ plant.displacement_map.T, rtol=1e-13
     )
-    np.testing.assert_allclose(full.rotation, full.state[:, :8] @ plant.rotation_map.T, rtol=1e-13)
+    np.testing.assert_allclose(
+        stored.rotation, stored.state[:, :8] @ plant.rotation_map.T, rtol=1e-13
+    )
 
 
 # --- physics -----------------------------------------------------------------------------

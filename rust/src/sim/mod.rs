@@ -53,11 +53,14 @@
 //! The dense loop runs on row-major, zero-padded matrices (rows padded to multiples of 8
 //! so every dot product is a whole number of SIMD-width blocks; an explicit AVX2+FMA
 //! kernel, four rows at a time, is used when the CPU has it), the modal step on blocks
-//! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. Only the
+//! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. When both
+//! subsystems run modal, the state is not kept and the CPU has AVX2 and FMA, one fused
+//! step (module `fused`) does all of it with every map laid out for the registers. Only the
 //! requested outputs are kept, every `decimate`-th sample; the run can be advanced in
 //! chunks ([`Simulator::run`]) so that a caller can report progress or stop between them.
 
 pub mod expm;
+mod fused;
 pub mod modal;
 pub mod rng;
 
@@ -632,6 +635,9 @@ pub struct Simulator {
     scratch: Vec<f64>,
     work: Vec<f64>,
     next: Vec<f64>,
+    /// The fused step (module `fused`) when both subsystems run in modal coordinates, the
+    /// state is not kept and the CPU has AVX2 and FMA.
+    fused: Option<fused::Fused>,
 }
 
 fn check_shape(name: &'static str, m: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
@@ -807,6 +813,27 @@ impl Simulator {
             }
         });
         let node_maps = plant.columns(node_maps.as_ref());
+        let fused = match (&plant, &controller) {
+            (Dynamics::Modal { map: plant_map, .. }, Dynamics::Modal { map: controller_map, .. })
+                if !outputs.state && fused_step_available() =>
+            {
+                let control = Mat::from_fn(m, ks + p, |i, j| if j < ks { control[(i, j)] } else { spec.dk[(i, j - ks)] });
+                Some(fused::Fused::new(&fused::FusedSpec {
+                    plant: plant_map,
+                    controller: controller_map,
+                    output: output.as_ref(),
+                    control: control.as_ref(),
+                    nodes: node_maps.as_ref(),
+                    rows_d,
+                    rows_r,
+                    v_max: spec.v_max,
+                    k0,
+                    keep_voltage: outputs.voltage,
+                    keep_measured: outputs.measured,
+                }))
+            }
+            _ => None,
+        };
         let noise = spec.noise.map(|nm| (Xoshiro256::from_seed(nm.seed), nm.relative, nm.absolute));
         let mut sim = Simulator {
             n,
@@ -846,10 +873,18 @@ impl Simulator {
             scratch: vec![0.0; m.max(p)],
             next: vec![0.0; work_len],
             work,
+            fused,
         };
         sim.seek_load(0);
         sim.update_load_term();
         Ok(sim)
+    }
+
+    /// Runs the general step loop even where the fused step applies (for parity tests).
+    #[cfg(test)]
+    pub(crate) fn without_fused_step(mut self) -> Self {
+        self.fused = None;
+        self
     }
 
     /// The coordinates the plant and the controller run in.
@@ -977,6 +1012,18 @@ impl Simulator {
     #[inline(always)]
     fn run_segment<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
         let decimate = self.decimate;
+        #[cfg(target_arch = "x86_64")]
+        if FMA {
+            let Simulator { fused, work, next, load_term, noise, phase, step, node_values, .. } = self;
+            if let Some(fused) = fused {
+                let segment = fused::Segment { work, next, load_term, noise, phase, decimate, node_values };
+                // SAFETY: `FMA = true` is only instantiated by `run_steps_avx2` (AVX2 + FMA
+                // detected by `run`), and `fused` was made for these work vectors.
+                unsafe { fused.run_segment(steps, segment, out) };
+                *step += steps;
+                return;
+            }
+        }
         let (mut stepper, work, next, step, phase) = self.split();
         let (mut cur, mut nxt): (&mut [f64], &mut [f64]) = (work, next);
         for _ in 0..steps {
@@ -1063,6 +1110,18 @@ impl Simulator {
         self.plant.push_state::<false>(&self.work, self.n, &mut x);
         self.controller.push_state::<false>(&self.work[self.k0..], self.k, &mut xk);
         (x, xk)
+    }
+}
+
+/// Whether the CPU runs the fused step (module `fused` needs AVX2 and FMA).
+fn fused_step_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 

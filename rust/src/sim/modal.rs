@@ -62,14 +62,14 @@ pub struct Modal {
     /// Blocks per half, a multiple of [`CHUNK`]; `z` has `2·half` slots.
     half: usize,
     /// Number of inputs `w`.
-    inputs: usize,
+    pub(super) inputs: usize,
     /// `[p; s]` per slot, [`CHUNK`] slots per entry.
-    d1: Vec<[f64; CHUNK]>,
+    pub(super) d1: Vec<[f64; CHUNK]>,
     /// `[q; r]` per slot.
-    d2: Vec<[f64; CHUNK]>,
+    pub(super) d2: Vec<[f64; CHUNK]>,
     /// `V⁻¹Γ` by input group and chunk: `gamma[g·chunks + c][j][l]` is row `c·CHUNK + l`,
     /// column `g·GROUP + j` (zero beyond the inputs; `chunks = 2·half / CHUNK`).
-    gamma: Vec<[[f64; CHUNK]; GROUP]>,
+    pub(super) gamma: Vec<[[f64; CHUNK]; GROUP]>,
     /// `V` with columns in slot order (`n × 2·half`, idle slots zero).
     pub to_state: Mat<f64>,
     /// `V⁻¹` with rows in slot order (`2·half × n`, idle slots zero).

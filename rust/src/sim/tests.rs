@@ -387,3 +387,67 @@ fn modal_form_reproduces_the_map_and_rejects_a_jordan_block() {
     let jordan = Mat::from_fn(4, 4, |i, j| if i == j { 0.5 } else if j == i + 1 { 1.0 } else { 0.0 });
     assert!(Modal::new(jordan.as_ref(), Mat::<f64>::zeros(4, 1).as_ref()).is_none());
 }
+
+#[test]
+fn fused_and_general_steps_agree_to_rounding() {
+    // (n, m, q, p, k, node rows (displacement, rotation), decimate): the paper's shape
+    // (whole groups of four), then groups split between displacements and rotations, more
+    // than four sensors and actuators, odd orders and decimation.
+    for (seed, (n, m, q, p, k, (rd, rr), decimate)) in [
+        (6, 4, 8, 4, 12, (4, 4), 1),
+        (11, 3, 4, 5, 7, (3, 2), 3),
+        (9, 6, 2, 2, 10, (5, 6), 1),
+        (4, 1, 1, 1, 3, (0, 1), 2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let seed = seed as u64;
+        let case = Case::new(40 + seed, n, m, q, p, k);
+        let (dt, steps) = (0.01, 700);
+        let load = random_load(50 + seed, q, steps, 7, dt);
+        let v_max: Vec<f64> = (0..m).map(|j| if j == 1 { f64::INFINITY } else { 0.004 }).collect();
+        let noise = Some(NoiseModel { relative: 0.01, absolute: 1e-3, seed: 8 + seed });
+        let maps = Case::new(60 + seed, n, 1, 1, rd + rr, 1).c;
+        let (dmap, rmap) = (maps.as_ref().subrows(0, rd), maps.as_ref().subrows(rd, rr));
+        let outputs = OutputSpec {
+            displacement_map: dmap,
+            rotation_map: rmap,
+            voltage: true,
+            measured: true,
+            state: false,
+            decimate,
+        };
+        let x0: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 - 0.3).collect();
+        let spec = case.spec(&v_max, dt, Method::Zoh, noise);
+        let run = |fused: bool| {
+            let sim = Simulator::new(&spec, load.clone(), &outputs, steps as u64, Some(&x0), None).unwrap();
+            let mut sim = if fused { sim } else { sim.without_fused_step() };
+            assert_eq!(sim.forms(), (Form::Modal, Form::Modal));
+            assert_eq!(sim.fused.is_some(), fused && fused_step_available());
+            let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
+            for chunk in [1, 5, 64, 10_000] {
+                sim.run(chunk, &mut out).unwrap();
+            }
+            let end = sim.state();
+            sim.finish(&mut out).unwrap();
+            (out, end)
+        };
+        let ((fast, fast_end), (general, general_end)) = (run(true), run(false));
+        assert_eq!(fast.count, general.count);
+        let saturated = general.voltage.iter().filter(|u| u.abs() == 0.004).count();
+        assert!(saturated > 20, "case {seed}: the run must exercise the limits ({saturated})");
+        for (name, a, b) in [
+            ("voltage", &fast.voltage, &general.voltage),
+            ("measured", &fast.measured, &general.measured),
+            ("displacement", &fast.displacement, &general.displacement),
+            ("rotation", &fast.rotation, &general.rotation),
+            ("x", &fast_end.0, &general_end.0),
+            ("x_K", &fast_end.1, &general_end.1),
+        ] {
+            assert_eq!(a.len(), b.len(), "case {seed}: {name}");
+            let diff = if b.is_empty() { 0.0 } else { relative_difference(a, b) };
+            assert!(diff < 1e-12, "case {seed}: {name} differs by {diff:e}");
+        }
+    }
+}
