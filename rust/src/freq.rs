@@ -693,6 +693,153 @@ impl FreqWorkspace {
     }
 }
 
+/// Largest order reduced by [`hessenberg_unblocked`] (faer's blocked reduction, with
+/// its block-reflector set-up and scratch allocations, pays off only beyond it).
+pub const UNBLOCKED_MAX: usize = 30;
+
+/// Unblocked Householder reduction to upper Hessenberg form (LAPACK `dgehd2`):
+/// `H ← Qᵀ H Q`, `B ← Qᵀ B`, `C ← C Q` with `Q = P₀ P₁ ⋯ P_{n−3}`, `P_k = I − τ w wᵀ`
+/// the reflector that maps `H(k+1.., k)` onto its first entry.
+///
+/// `h` (n×n), `b` (n×m) and `c` (p×n) are column-major and contiguous; the entries of
+/// `h` below the subdiagonal are set to zero. Each column is scaled by its largest entry
+/// before its norm is formed, so neither underflow nor overflow can hide a reflector.
+pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c: &mut [f64], p: usize) {
+    assert!(h.len() == n * n && b.len() == n * m && c.len() == p * n, "shapes");
+    let mut v = vec![0.0; n];
+    let mut w = vec![0.0; n.max(p)];
+    for k in 0..n.saturating_sub(2) {
+        let (k1, len) = (k + 1, n - k - 1);
+        let x = &mut h[k * n + k1..(k + 1) * n];
+        let xmax = x.iter().fold(0.0f64, |acc, t| acc.max(t.abs()));
+        if xmax == 0.0 {
+            continue;
+        }
+        let inv = 1.0 / xmax;
+        let alpha = x[0] * inv;
+        let tail: f64 = x[1..].iter().map(|t| (t * inv) * (t * inv)).sum();
+        if tail == 0.0 {
+            continue;
+        }
+        let beta = -(alpha * alpha + tail).sqrt().copysign(alpha);
+        let tau = (beta - alpha) / beta;
+        let scale = inv / (alpha - beta);
+        let v = &mut v[..len];
+        v[0] = 1.0;
+        for i in 1..len {
+            v[i] = x[i] * scale;
+        }
+        x[0] = beta * xmax;
+        x[1..].fill(0.0);
+        // Left: H(k+1.., k+1..) and B(k+1.., :), column by column.
+        let left = |col: &mut [f64]| {
+            let dot: f64 = col.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
+            let t = tau * dot;
+            for (xi, vi) in col.iter_mut().zip(v.iter()) {
+                *xi -= t * vi;
+            }
+        };
+        for j in k1..n {
+            left(&mut h[j * n + k1..(j + 1) * n]);
+        }
+        for q in 0..m {
+            left(&mut b[q * n + k1..(q + 1) * n]);
+        }
+        // Right: columns k+1.. of H (all rows) and of C.
+        for (mat, rows) in [(&mut *h, n), (&mut *c, p)] {
+            let w = &mut w[..rows];
+            w.fill(0.0);
+            for i in 0..len {
+                let column = &mat[(k1 + i) * rows..(k1 + i + 1) * rows];
+                let vi = v[i];
+                for (wr, x) in w.iter_mut().zip(column) {
+                    *wr += x * vi;
+                }
+            }
+            for i in 0..len {
+                let t = tau * v[i];
+                let column = &mut mat[(k1 + i) * rows..(k1 + i + 1) * rows];
+                for (x, wr) in column.iter_mut().zip(w.iter()) {
+                    *x -= t * wr;
+                }
+            }
+        }
+    }
+}
+
+/// [`hessenberg_unblocked`] on faer matrices: `(Qᵀ A Q, Qᵀ B, C Q)`.
+fn reduce_unblocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
+    let mut hs: Vec<f64> = (0..n * n).map(|k| a[(k % n, k / n)]).collect();
+    let mut bs: Vec<f64> = (0..n * m).map(|k| b[(k % n, k / n)]).collect();
+    let mut cs: Vec<f64> = (0..p * n).map(|k| c[(k % p, k / p)]).collect();
+    hessenberg_unblocked(n, &mut hs, &mut bs, m, &mut cs, p);
+    (
+        Mat::from_fn(n, n, |i, j| hs[i + j * n]),
+        Mat::from_fn(n, m, |i, j| bs[i + j * n]),
+        Mat::from_fn(p, n, |i, j| cs[i + j * p]),
+    )
+}
+
+/// faer's blocked Householder reduction: `(Qᵀ A Q, Qᵀ B, C Q)`.
+fn reduce_blocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let n = a.nrows();
+    let (mut h, mut b, mut c) = (a, b, c);
+    if n > 2 {
+        let par = Par::Seq;
+        let bs =
+            faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1);
+        let mut factor = Mat::<f64>::zeros(bs, n - 1);
+        let req = StackReq::any_of(&[
+            hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, par, Default::default()),
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
+                n - 1,
+                bs,
+                b.ncols(),
+            ),
+            householder::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(
+                n - 1,
+                bs,
+                c.nrows(),
+            ),
+        ]);
+        let mut buf = MemBuffer::new(req);
+        let stack = MemStack::new(&mut buf);
+        hessenberg::hessenberg_in_place(
+            h.as_mut(),
+            factor.as_mut(),
+            par,
+            stack,
+            Default::default(),
+        );
+        let essentials = h.as_ref().submatrix(1, 0, n - 1, n - 1);
+        let m = b.ncols();
+        let p = c.nrows();
+        householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+            essentials,
+            factor.as_ref(),
+            Conj::No,
+            b.as_mut().submatrix_mut(1, 0, n - 1, m),
+            par,
+            stack,
+        );
+        householder::apply_block_householder_sequence_on_the_right_in_place_with_conj(
+            essentials,
+            factor.as_ref(),
+            Conj::No,
+            c.as_mut().submatrix_mut(0, 1, p, n - 1),
+            par,
+            stack,
+        );
+        for j in 0..n {
+            for i in j + 2..n {
+                h[(i, j)] = 0.0;
+            }
+        }
+    }
+    (h, b, c)
+}
+
 impl HessenbergSystem {
     /// Validates, balances and reduces `(A, B, C, D)`.
     pub fn new(
@@ -707,61 +854,15 @@ impl HessenbergSystem {
     }
 
     /// Reduces an already validated (and typically balanced) model.
+    ///
+    /// Up to order [`UNBLOCKED_MAX`] an unblocked Householder reduction
+    /// ([`hessenberg_unblocked`], LAPACK `dgehd2`); beyond it faer's blocked one.
     pub fn from_balanced(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
-        let n = a.nrows();
-        let (mut h, mut b, mut c) = (a, b, c);
-        if n > 2 {
-            let par = Par::Seq;
-            let bs =
-                faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1);
-            let mut factor = Mat::<f64>::zeros(bs, n - 1);
-            let req = StackReq::any_of(&[
-                hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, par, Default::default()),
-                householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
-                    n - 1,
-                    bs,
-                    b.ncols(),
-                ),
-                householder::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(
-                    n - 1,
-                    bs,
-                    c.nrows(),
-                ),
-            ]);
-            let mut buf = MemBuffer::new(req);
-            let stack = MemStack::new(&mut buf);
-            hessenberg::hessenberg_in_place(
-                h.as_mut(),
-                factor.as_mut(),
-                par,
-                stack,
-                Default::default(),
-            );
-            let essentials = h.as_ref().submatrix(1, 0, n - 1, n - 1);
-            let m = b.ncols();
-            let p = c.nrows();
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-                essentials,
-                factor.as_ref(),
-                Conj::No,
-                b.as_mut().submatrix_mut(1, 0, n - 1, m),
-                par,
-                stack,
-            );
-            householder::apply_block_householder_sequence_on_the_right_in_place_with_conj(
-                essentials,
-                factor.as_ref(),
-                Conj::No,
-                c.as_mut().submatrix_mut(0, 1, p, n - 1),
-                par,
-                stack,
-            );
-            for j in 0..n {
-                for i in j + 2..n {
-                    h[(i, j)] = 0.0;
-                }
-            }
-        }
+        let (h, b, c) = if a.nrows() <= UNBLOCKED_MAX {
+            reduce_unblocked(a, b, c)
+        } else {
+            reduce_blocked(a, b, c)
+        };
         Self::from_hessenberg(h, b, c, d)
     }
 
@@ -870,14 +971,23 @@ impl HessenbergSystem {
 
 /// Largest singular value (and optionally its vectors) of small complex matrices.
 ///
-/// With `k = min(p, m)`, the `k × k` Gram matrix `M = GᴴG` (or `GGᴴ`) is diagonalised
-/// by cyclic complex Jacobi rotations; `σ_max = √λ_max(M)` has a relative error of a
-/// few ulps (Weyl: the perturbation of `λ_max` is at most `ε‖M‖ = ε σ_max²`). The
-/// vectors satisfy `G v = σ u`. The scratch space is reused across calls.
+/// With `k = min(p, m)`, the `k × k` Gram matrix `M = GᴴG` (or `GGᴴ`) is reduced to a
+/// real symmetric tridiagonal `T = Qᴴ M Q` by Householder reflectors (LAPACK `zhetd2`)
+/// whose eigenvalues come from the implicit QL iteration with Wilkinson shifts
+/// (`tql2`, EISPACK; the rotations are accumulated into `Q` only when vectors are
+/// asked for, which leaves the eigenvalues bit-for-bit the same). Both steps are
+/// backward stable, so `σ_max = √λ_max(M)` has a relative error of a few ulps (Weyl:
+/// the perturbation of `λ_max` is at most `c k ε‖M‖ = c k ε σ_max²`). The vectors
+/// satisfy `G v = σ u`. The scratch space is reused across calls.
 #[derive(Debug, Clone, Default)]
 pub struct TopSingular {
     gram: Vec<c64>,
     q: Vec<c64>,
+    /// Diagonal and subdiagonal of the tridiagonal form (`e[k − 1]` is scratch).
+    d: Vec<f64>,
+    e: Vec<f64>,
+    /// Householder scratch (`τ M w`, then the rank-2 update vector).
+    work: Vec<c64>,
     /// Left singular vector of the last [`TopSingular::compute`] with `vectors = true`.
     pub u: Vec<c64>,
     /// Right singular vector (`G v = σ u`).
@@ -926,87 +1036,31 @@ impl TopSingular {
                 self.gram[j * k + i] = acc.conj();
             }
         }
-        if vectors {
+        self.d.clear();
+        self.d.resize(k, 0.0);
+        self.e.clear();
+        self.e.resize(k, 0.0);
+        self.work.resize(k, c64::new(0.0, 0.0));
+        let q = if vectors {
             self.q.clear();
             self.q.resize(k * k, c64::new(0.0, 0.0));
             for i in 0..k {
                 self.q[i * k + i] = c64::new(1.0, 0.0);
             }
-        }
-        let a = &mut self.gram;
-        for _sweep in 0..60 {
-            // ‖offdiag(M)‖² ≤ ε²/4 ‖M‖² (M is Hermitian: the upper triangle suffices).
-            let (mut off, mut diag) = (0.0, 0.0);
-            for i in 0..k {
-                diag += a[i * k + i].re * a[i * k + i].re;
-                for j in i + 1..k {
-                    off += a[i * k + j].norm_sqr();
-                }
-            }
-            if 2.0 * off <= (0.25 * f64::EPSILON * f64::EPSILON) * (diag + 2.0 * off) {
-                break;
-            }
-            for ip in 0..k {
-                for iq in ip + 1..k {
-                    let apq = a[ip * k + iq];
-                    let b2 = apq.norm_sqr();
-                    let (app, aqq) = (a[ip * k + ip].re, a[iq * k + iq].re);
-                    // Threshold: an entry below ε/2·√(a_pp a_qq) moves no eigenvalue by more
-                    // than the stopping test allows; zero it without a rotation.
-                    if b2 <= (0.25 * f64::EPSILON * f64::EPSILON) * (app * aqq).abs() {
-                        a[ip * k + iq] = c64::new(0.0, 0.0);
-                        a[iq * k + ip] = c64::new(0.0, 0.0);
-                        continue;
-                    }
-                    let b = b2.sqrt();
-                    let inv_b = 1.0 / b;
-                    let e = apq * inv_b;
-                    // t = tan θ, cot 2θ = τ: with w = |τ| + √(1 + τ²), t = ±1/w,
-                    // s = ±1/√(1 + w²), c = w/√(1 + w²).
-                    let tau = (aqq - app) * (0.5 * inv_b);
-                    let w = tau.abs() + (1.0 + tau * tau).sqrt();
-                    let sign = if tau >= 0.0 { 1.0 } else { -1.0 };
-                    let (c, s) = if w < 1e150 {
-                        let h = 1.0 / (1.0 + w * w).sqrt();
-                        (w * h, sign * h)
-                    } else {
-                        (1.0, sign / w) // 1 + w² would overflow (c = 1 to working precision)
-                    };
-                    let t = sign / w;
-                    let (sec, cec) = (e.conj() * s, e.conj() * c);
-                    // M ← Vᴴ M V with V = [[c, s], [−s ē, c ē]] on (p, q): columns p, q
-                    // of the other rows (rows p, q follow by symmetry), and the 2×2 block
-                    // becomes diag(a_pp − t b, a_qq + t b).
-                    for r in (0..k).filter(|&r| r != ip && r != iq) {
-                        let (x, y) = (a[r * k + ip], a[r * k + iq]);
-                        let (xp, yq) = (x * c - y * sec, x * s + y * cec);
-                        a[r * k + ip] = xp;
-                        a[r * k + iq] = yq;
-                        a[ip * k + r] = xp.conj();
-                        a[iq * k + r] = yq.conj();
-                    }
-                    a[ip * k + ip] = c64::new(app - t * b, 0.0);
-                    a[iq * k + iq] = c64::new(aqq + t * b, 0.0);
-                    a[ip * k + iq] = c64::new(0.0, 0.0);
-                    a[iq * k + ip] = c64::new(0.0, 0.0);
-                    if vectors {
-                        let q = &mut self.q;
-                        for r in 0..k {
-                            let (x, y) = (q[r * k + ip], q[r * k + iq]);
-                            q[r * k + ip] = x * c - y * sec;
-                            q[r * k + iq] = x * s + y * cec;
-                        }
-                    }
-                }
-            }
-        }
+            Some(&mut self.q[..])
+        } else {
+            None
+        };
+        let (d, e) = (&mut self.d[..], &mut self.e[..]);
+        let q = tridiagonalize(k, &mut self.gram, d, e, &mut self.work, q);
+        tridiagonal_ql(k, d, e, q);
         let mut top = 0;
         for i in 1..k {
-            if a[i * k + i].re > a[top * k + top].re {
+            if d[i] > d[top] {
                 top = i;
             }
         }
-        let sigma_scaled = a[top * k + top].re.max(0.0).sqrt();
+        let sigma_scaled = d[top].max(0.0).sqrt();
         let sigma = sigma_scaled * scale;
         if vectors && sigma_scaled > 0.0 {
             let w = 1.0 / sigma_scaled;
@@ -1035,6 +1089,147 @@ impl TopSingular {
             }
         }
         sigma
+    }
+}
+
+/// Reduces the Hermitian `k × k` matrix `a` (row-major, both triangles; overwritten) to
+/// the real tridiagonal `T = Qᴴ A Q` (diagonal `d`, subdiagonal `e[..k − 1]`) by the
+/// reflectors `H_j = I − τ w wᴴ` of LAPACK `zhetd2`/`zlarfg`, `Q = H₀ H₁ ⋯ H_{k−2}`;
+/// with `q` (the identity on entry, row-major) also forms `Q` in it and returns it.
+fn tridiagonalize<'q>(
+    k: usize,
+    a: &mut [c64],
+    d: &mut [f64],
+    e: &mut [f64],
+    work: &mut [c64],
+    mut q: Option<&'q mut [c64]>,
+) -> Option<&'q mut [c64]> {
+    let zero = c64::new(0.0, 0.0);
+    for j in 0..k.saturating_sub(1) {
+        let t = j + 1;
+        // Column j below the subdiagonal: x = a[t + 1.., j]; w = [1, x / (α − β)].
+        let alpha = a[t * k + j];
+        let xnorm2: f64 = (t + 1..k).map(|r| a[r * k + j].norm_sqr()).sum();
+        d[j] = a[j * k + j].re;
+        if xnorm2 == 0.0 && alpha.im == 0.0 {
+            e[j] = alpha.re;
+            continue;
+        }
+        let beta = -(alpha.norm_sqr() + xnorm2).sqrt().copysign(alpha.re);
+        let tau = c64::new((beta - alpha.re) / beta, -alpha.im / beta);
+        let shift = alpha - beta;
+        let scale = shift.conj() * (1.0 / shift.norm_sqr());
+        a[t * k + j] = c64::new(1.0, 0.0);
+        for r in t + 1..k {
+            a[r * k + j] *= scale;
+        }
+        e[j] = beta;
+        // p = τ A₂₂ w, then p ← p − ½ τ (pᴴ w) w, then A₂₂ ← A₂₂ − w pᴴ − p wᴴ.
+        let w = |r: usize, a: &[c64]| a[r * k + j];
+        let mut dot = zero;
+        for r in t..k {
+            let mut acc = zero;
+            for c in t..k {
+                acc += a[r * k + c] * w(c, a);
+            }
+            work[r] = tau * acc;
+            dot += work[r].conj() * w(r, a);
+        }
+        let coef = tau * dot * (-0.5);
+        for r in t..k {
+            work[r] += coef * w(r, a);
+        }
+        for r in t..k {
+            let (wr, pr) = (w(r, a), work[r]);
+            for c in t..k {
+                let (wc, pc) = (w(c, a), work[c]);
+                a[r * k + c] -= wr * pc.conj() + pr * wc.conj();
+            }
+        }
+        if let Some(q) = q.as_deref_mut() {
+            // Q ← Q H_j = Q − τ (Q w) wᴴ on columns t...
+            for r in 0..k {
+                let mut acc = zero;
+                for c in t..k {
+                    acc += q[r * k + c] * w(c, a);
+                }
+                let acc = acc * tau;
+                for c in t..k {
+                    q[r * k + c] -= acc * w(c, a).conj();
+                }
+            }
+        }
+    }
+    if k > 0 {
+        d[k - 1] = a[(k - 1) * k + k - 1].re;
+    }
+    q
+}
+
+/// Eigenvalues (into `d`) of the real symmetric tridiagonal `(d, e[..k − 1])` by the
+/// implicit QL iteration with Wilkinson shifts (EISPACK `tql2`); each rotation is also
+/// applied to the columns of `q` (row-major `k × k`) when given. `e` is destroyed.
+fn tridiagonal_ql(k: usize, d: &mut [f64], e: &mut [f64], mut q: Option<&mut [c64]>) {
+    if k == 0 {
+        return;
+    }
+    e[k - 1] = 0.0;
+    // Global convergence of the Wilkinson-shifted QL is guaranteed; the cap only bounds
+    // the work on pathological rounding.
+    let mut budget = 30 * k;
+    for l in 0..k {
+        loop {
+            let mut m = l;
+            while m + 1 < k {
+                let dd = d[m].abs() + d[m + 1].abs();
+                if e[m].abs() <= f64::EPSILON * dd {
+                    break;
+                }
+                m += 1;
+            }
+            if m == l || budget == 0 {
+                break;
+            }
+            budget -= 1;
+            let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
+            let mut r = (g * g + 1.0).sqrt();
+            g = d[m] - d[l] + e[l] / (g + r.copysign(g));
+            let (mut s, mut c, mut p) = (1.0, 1.0, 0.0);
+            let mut underflow = false;
+            for i in (l..m).rev() {
+                let f = s * e[i];
+                let b = c * e[i];
+                r = (f * f + g * g).sqrt();
+                e[i + 1] = r;
+                if r == 0.0 {
+                    // f and g underflowed: deflate here (an absolute change far below ε‖T‖).
+                    d[i + 1] -= p;
+                    e[m] = 0.0;
+                    underflow = true;
+                    break;
+                }
+                s = f / r;
+                c = g / r;
+                g = d[i + 1] - p;
+                r = (d[i] - g) * s + 2.0 * c * b;
+                p = s * r;
+                d[i + 1] = g + p;
+                g = c * r - b;
+                if let Some(q) = q.as_deref_mut() {
+                    for row in q.chunks_exact_mut(k) {
+                        let f = row[i + 1];
+                        row[i + 1] = row[i] * s + f * c;
+                        row[i] = row[i] * c - f * s;
+                    }
+                }
+            }
+            if underflow {
+                continue;
+            }
+            d[l] -= p;
+            e[l] = g;
+            e[m] = 0.0;
+        }
     }
 }
 
@@ -1383,6 +1578,88 @@ pub(crate) mod tests {
             assert!((vv.norm_l2() - 1.0).abs() <= 1e-13);
             assert!((g * &vv - &uu * faer::Scale(c64::new(got, 0.0))).norm_l2() <= 1e-13 * want);
             assert_eq!(top.compute(g.as_ref(), false), got);
+        }
+    }
+
+    /// The unblocked reduction against faer's blocked one on the same (random and badly
+    /// scaled) models: both are Hessenberg similarities with the same frequency response.
+    #[test]
+    fn unblocked_hessenberg_matches_the_blocked_reduction() {
+        let mut rng = Rng(29);
+        for &(n, m, p) in &[(1usize, 1usize, 1usize), (2, 3, 1), (3, 1, 2), (7, 4, 4), (16, 2, 5), (30, 4, 4)] {
+            for graded in [false, true] {
+                let [mut a, mut b, mut c, d] = random_stable(&mut rng, n, m, p, 1e-3);
+                if graded {
+                    // Rows and columns scaled over ±150 decades (an unbalanced model).
+                    let t: Vec<f64> = (0..n).map(|i| 10f64.powi(-150 + (300 * i / n.max(2)) as i32)).collect();
+                    a = Mat::from_fn(n, n, |i, j| a[(i, j)] * t[j] / t[i]);
+                    b = Mat::from_fn(n, m, |i, j| b[(i, j)] / t[i]);
+                    c = Mat::from_fn(p, n, |i, j| c[(i, j)] * t[j]);
+                }
+                let (hu, bu, cu) = reduce_unblocked(a.clone(), b.clone(), c.clone());
+                let (hb, bb, cb) = reduce_blocked(a.clone(), b.clone(), c.clone());
+                for j in 0..n {
+                    for i in j + 2..n {
+                        assert_eq!(hu[(i, j)], 0.0, "n={n}: not Hessenberg");
+                    }
+                }
+                // Orthogonal similarity: the Frobenius norms are kept.
+                let rel = |x: &Mat<f64>, y: &Mat<f64>| (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2().max(f64::MIN_POSITIVE);
+                assert!(rel(&hu, &a) <= 1e-13 && rel(&bu, &b) <= 1e-13 && rel(&cu, &c) <= 1e-13, "n={n}");
+                let (su, sb) = (
+                    HessenbergSystem::from_hessenberg(hu, bu, cu, d.clone()),
+                    HessenbergSystem::from_hessenberg(hb, bb, cb, d.clone()),
+                );
+                let (mut gu, mut gb) = (Mat::<c64>::zeros(p, m), Mat::<c64>::zeros(p, m));
+                for &w in &[0.0, 0.3, 2.0, 40.0] {
+                    su.response_into(w, &mut su.workspace(), gu.as_mut()).unwrap();
+                    sb.response_into(w, &mut sb.workspace(), gb.as_mut()).unwrap();
+                    let err = (&gu - &gb).norm_l2();
+                    if graded {
+                        assert!(err.is_finite(), "n={n} ω={w}");
+                    } else {
+                        let want = dense_response(&a, &b, &c, &d, w);
+                        assert!(err <= 1e-10 * want.norm_l2(), "n={n} ω={w}: {err:e}");
+                        assert!((&gu - &want).norm_l2() <= 1e-10 * want.norm_l2(), "n={n} ω={w}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The top vectors are singular vectors (`Gᴴu = σ v` as well as `G v = σ u`) on wide,
+    /// tall, nearly rank-deficient and widely graded matrices of orders up to 8.
+    #[test]
+    fn top_vectors_are_singular_vectors() {
+        let mut rng = Rng(31);
+        let mut top = TopSingular::default();
+        for trial in 0..60 {
+            let (p, m) = (1 + trial % 8, 1 + (trial / 3) % 8);
+            let mut g = Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal()));
+            match trial % 3 {
+                // Nearly rank one: a dominant outer product plus 1e-9 noise.
+                1 => {
+                    let (x, y): (Vec<c64>, Vec<c64>) = (
+                        (0..p).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                        (0..m).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                    );
+                    g = Mat::from_fn(p, m, |i, j| x[i] * y[j] + g[(i, j)] * 1e-9);
+                }
+                // Columns graded over 60 decades.
+                2 => g = Mat::from_fn(p, m, |i, j| g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)),
+                _ => {}
+            }
+            let want = g.singular_values().unwrap()[0];
+            let s = top.compute(g.as_ref(), true);
+            assert!((s - want).abs() <= 1e-14 * want, "trial {trial}: {s} vs {want}");
+            let (u, v) = (
+                Mat::<c64>::from_fn(p, 1, |i, _| top.u[i]),
+                Mat::<c64>::from_fn(m, 1, |i, _| top.v[i]),
+            );
+            let sc = faer::Scale(c64::new(s, 0.0));
+            assert!((g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
+            assert!((&g * &v - &u * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
+            assert_eq!(top.compute(g.as_ref(), false), s);
         }
     }
 
