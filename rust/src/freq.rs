@@ -767,18 +767,26 @@ pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c:
     }
 }
 
-/// [`hessenberg_unblocked`] on faer matrices: `(Qᵀ A Q, Qᵀ B, C Q)`.
-fn reduce_unblocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+/// [`hessenberg_unblocked`] on faer matrices: `(Qᵀ A Q, Qᵀ B, C Q)`, in place.
+fn reduce_unblocked(
+    mut a: Mat<f64>,
+    mut b: Mat<f64>,
+    mut c: Mat<f64>,
+) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
     let mut hs: Vec<f64> = (0..n * n).map(|k| a[(k % n, k / n)]).collect();
     let mut bs: Vec<f64> = (0..n * m).map(|k| b[(k % n, k / n)]).collect();
     let mut cs: Vec<f64> = (0..p * n).map(|k| c[(k % p, k / p)]).collect();
     hessenberg_unblocked(n, &mut hs, &mut bs, m, &mut cs, p);
-    (
-        Mat::from_fn(n, n, |i, j| hs[i + j * n]),
-        Mat::from_fn(n, m, |i, j| bs[i + j * n]),
-        Mat::from_fn(p, n, |i, j| cs[i + j * p]),
-    )
+    for (mat, data) in [(&mut a, &hs), (&mut b, &bs), (&mut c, &cs)] {
+        let rows = mat.nrows();
+        for j in 0..mat.ncols() {
+            for i in 0..rows {
+                mat[(i, j)] = data[i + j * rows];
+            }
+        }
+    }
+    (a, b, c)
 }
 
 /// faer's blocked Householder reduction: `(Qᵀ A Q, Qᵀ B, C Q)`.

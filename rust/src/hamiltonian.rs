@@ -33,16 +33,15 @@
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::Result;
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Accum, MatMut, MatRef, Par};
 
 /// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
 pub struct SquareReduced {
     n: usize,
     /// `H²` (`2n × 2n`, column-major, leading dimension `2n`), reduced in place.
     s: Vec<f64>,
-    fg: Mat<f64>,
-    qf: Mat<f64>,
-    ff: Mat<f64>,
+    /// `F G`, `Q F` and `F² + G Q` (three `n × n` column-major blocks).
+    prods: Vec<f64>,
     /// Householder vector and the `2n` products of the right-hand application.
     v: Vec<f64>,
     work: Vec<f64>,
@@ -57,9 +56,7 @@ impl SquareReduced {
         SquareReduced {
             n,
             s: vec![0.0; 4 * n * n],
-            fg: Mat::zeros(n, n),
-            qf: Mat::zeros(n, n),
-            ff: Mat::zeros(n, n),
+            prods: vec![0.0; 3 * n * n],
             v: vec![0.0; n],
             work: vec![0.0; 2 * n],
             re: vec![0.0; n],
@@ -82,17 +79,26 @@ impl SquareReduced {
         }
         // H² by blocks: W = F² + GQ, X = FG − (FG)ᵀ, Y = QF − (QF)ᵀ (the lower right
         // block Wᵀ is implied: the reduction below never stores it).
-        matmul(self.fg.as_mut(), Accum::Replace, f, g, 1.0, Par::Seq);
-        matmul(self.qf.as_mut(), Accum::Replace, q, f, 1.0, Par::Seq);
-        matmul(self.ff.as_mut(), Accum::Replace, f, f, 1.0, Par::Seq);
-        matmul(self.ff.as_mut(), Accum::Add, g, q, 1.0, Par::Seq);
+        let nn = n * n;
+        {
+            let (fg, rest) = self.prods.split_at_mut(nn);
+            let (qf, ff) = rest.split_at_mut(nn);
+            fn mat(x: &mut [f64], n: usize) -> MatMut<'_, f64> {
+                MatMut::from_column_major_slice_mut(x, n, n)
+            }
+            matmul(mat(fg, n), Accum::Replace, f, g, 1.0, Par::Seq);
+            matmul(mat(qf, n), Accum::Replace, q, f, 1.0, Par::Seq);
+            matmul(mat(&mut ff[..], n), Accum::Replace, f, f, 1.0, Par::Seq);
+            matmul(mat(ff, n), Accum::Add, g, q, 1.0, Par::Seq);
+        }
         let ld = 2 * n;
         let s = &mut self.s;
+        let (fg, qf, ff) = (&self.prods[..nn], &self.prods[nn..2 * nn], &self.prods[2 * nn..]);
         for j in 0..n {
             for i in 0..n {
-                s[i + j * ld] = self.ff[(i, j)];
-                s[i + (n + j) * ld] = self.fg[(i, j)] - self.fg[(j, i)];
-                s[n + i + j * ld] = self.qf[(i, j)] - self.qf[(j, i)];
+                s[i + j * ld] = ff[i + j * n];
+                s[i + (n + j) * ld] = fg[i + j * n] - fg[j + i * n];
+                s[n + i + j * ld] = qf[i + j * n] - qf[j + i * n];
             }
         }
         // PVL reduction, column by column.
@@ -230,6 +236,7 @@ impl SquareReduced {
 mod tests {
     use super::*;
     use crate::freq::tests::Rng;
+    use faer::Mat;
 
     fn random_hamiltonian(rng: &mut Rng, n: usize) -> [Mat<f64>; 3] {
         let f = rng.mat(n, n);

@@ -324,11 +324,13 @@ fn top_singular_triplet(g: MatRef<'_, c64>) -> Result<(Vec<c64>, f64, Vec<c64>)>
 struct Hamiltonian {
     a: Mat<f64>,
     b: Mat<f64>,
-    /// `B Bᵀ`, `Cᵀ C`, `Dᵀ C`, `Dᵀ D`.
+    /// `B Bᵀ`, `Cᵀ C`, `Dᵀ C`, `Dᵀ D` (the last two empty when `D = 0`).
     bbt: Mat<f64>,
     ctc: Mat<f64>,
     dtc: Mat<f64>,
     dtd: Mat<f64>,
+    /// `H₁₁ = A + B R⁻¹ Dᵀ C` (unused when `D = 0`: then `H₁₁ = A`).
+    h11: Mat<f64>,
     /// The symmetrised off-diagonal blocks `G`, `Q` of `H(γ)`.
     g: Mat<f64>,
     q: Mat<f64>,
@@ -351,14 +353,20 @@ impl Hamiltonian {
         c: Mat<f64>,
         d: MatRef<'_, f64>,
         squaring: Option<f64>,
+        d_is_zero: bool,
     ) -> Self {
         let n = a.nrows();
-        let d_is_zero = (0..d.ncols()).all(|j| (0..d.nrows()).all(|i| d[(i, j)] == 0.0));
+        let (dtc, dtd) = if d_is_zero {
+            (Mat::new(), Mat::new())
+        } else {
+            (d.transpose() * &c, d.transpose() * d)
+        };
         Hamiltonian {
             bbt: &b * b.transpose(),
             ctc: c.transpose() * &c,
-            dtc: d.transpose() * &c,
-            dtd: d.transpose() * d,
+            dtc,
+            dtd,
+            h11: Mat::new(),
             a,
             b,
             g: Mat::zeros(n, n),
@@ -375,12 +383,18 @@ impl Hamiltonian {
     fn crossings(&mut self, gamma: f64) -> Result<Vec<f64>> {
         let n = self.a.nrows();
         let m = self.b.ncols();
-        let (mut h11, mut h12, mut h21) = (
-            self.a.clone(),
-            &self.bbt * faer::Scale(1.0 / gamma),
-            &self.ctc * faer::Scale(-1.0 / gamma),
-        );
-        if !self.d_is_zero {
+        let (g, q) = (&mut self.g, &mut self.q);
+        if self.d_is_zero {
+            // H₁₁ = A, H₁₂ = γ⁻¹ B Bᵀ, H₂₁ = −γ⁻¹ Cᵀ C (symmetrised in place).
+            let (s12, s21) = (1.0 / gamma, -1.0 / gamma);
+            let (bbt, ctc) = (&self.bbt, &self.ctc);
+            for j in 0..n {
+                for i in 0..n {
+                    g[(i, j)] = 0.5 * (bbt[(i, j)] * s12 + bbt[(j, i)] * s12);
+                    q[(i, j)] = 0.5 * (ctc[(i, j)] * s21 + ctc[(j, i)] * s21);
+                }
+            }
+        } else {
             let r = Mat::<f64>::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 })
                 - &self.dtd;
             let llt = r.llt(Side::Lower).map_err(|_| {
@@ -390,17 +404,18 @@ impl Hamiltonian {
             })?;
             let w = llt.solve(&self.dtc); // R⁻¹ Dᵀ C
             let v = llt.solve(self.b.transpose()); // R⁻¹ Bᵀ
-            h11 += &self.b * &w;
-            h12 = &self.b * &v * faer::Scale(gamma);
-            h21 = (&self.ctc + self.dtc.transpose() * &w) * faer::Scale(-1.0 / gamma);
-        }
-        let (g, q) = (&mut self.g, &mut self.q);
-        for j in 0..n {
-            for i in 0..n {
-                g[(i, j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
-                q[(i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
+            self.h11 = &self.a + &self.b * &w;
+            let h12 = &self.b * &v * faer::Scale(gamma);
+            let h21 = (&self.ctc + self.dtc.transpose() * &w) * faer::Scale(-1.0 / gamma);
+            for j in 0..n {
+                for i in 0..n {
+                    g[(i, j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
+                    q[(i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
+                }
             }
         }
+        let h11 = if self.d_is_zero { self.a.as_ref() } else { self.h11.as_ref() };
+        let (g, q) = (&self.g, &self.q);
         let hnorm2 = 2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2();
         let hnorm = hnorm2.sqrt();
         let abs_tol = 1e4 * f64::EPSILON * hnorm;
@@ -418,7 +433,7 @@ impl Hamiltonian {
         let mut doubtful = !attempt;
         if attempt {
             let sqr = self.sqr.get_or_insert_with(|| SquareReduced::new(n));
-            sqr.compute(h11.as_ref(), g.as_ref(), q.as_ref())?;
+            sqr.compute(h11, g.as_ref(), q.as_ref())?;
             let err = sqr.error_bound();
             for (re, im) in sqr.squares() {
                 let lam = c64::new(re, im).sqrt();
@@ -504,9 +519,12 @@ pub fn hinf_norm(
             iterations: 0,
         });
     }
-    let sigma_d = crate::freq::largest_singular_value(
-        d.to_owned().as_ref().map(|&x| c64::new(x, 0.0)).as_ref(),
-    )?;
+    let d_is_zero = is_zero(d);
+    let sigma_d = if d_is_zero {
+        0.0
+    } else {
+        crate::freq::largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())?
+    };
     if n == 0 {
         return Ok(NormResult {
             value: sigma_d,
@@ -514,7 +532,7 @@ pub fn hinf_norm(
             iterations: 0,
         });
     }
-    let bal = balance(a, b, c);
+    let mut bal = balance(a, b, c);
     // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
     let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
     let beta = if nb > 0.0 && nc > 0.0 {
@@ -522,9 +540,24 @@ pub fn hinf_norm(
     } else {
         1.0
     };
-    let bb = &bal.b * faer::Scale(beta);
-    let cc = &bal.c * faer::Scale(1.0 / beta);
-    let sys = HessenbergSystem::from_balanced(bal.a.clone(), bb.clone(), cc.clone(), d.to_owned());
+    let (bb, cc) = (&mut bal.b, &mut bal.c);
+    let inv_beta = 1.0 / beta;
+    for j in 0..m {
+        for i in 0..n {
+            bb[(i, j)] *= beta;
+        }
+    }
+    for j in 0..n {
+        for i in 0..p {
+            cc[(i, j)] *= inv_beta;
+        }
+    }
+    let sys = HessenbergSystem::from_balanced(
+        bal.a.clone(),
+        bal.b.clone(),
+        bal.c.clone(),
+        d.to_owned(),
+    );
     // σ_max and dσ/dω of Gᵀ are those of G: evaluate with min(m, p) right-hand sides.
     let sys = if p < m { sys.transposed() } else { sys };
     let mut ev = Evaluator::new(sys);
@@ -588,7 +621,7 @@ pub fn hinf_norm(
     // low-frequency crossing pair is largest.
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
     let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
-    let mut ham = Hamiltonian::new(bal.a, bb, cc, d, squaring);
+    let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
     let mut iterations = 0;
 
     match opts.method {
@@ -915,7 +948,7 @@ mod tests {
         let [a, b, c, d] = sys;
         // (An infinite pole floor forces the square-reduced attempt, so that its own
         // doubt test is what sends the solve to the full eigenvalue problem.)
-        let mut ham = Hamiltonian::new(a, b, c, d.as_ref(), Some(f64::INFINITY));
+        let mut ham = Hamiltonian::new(a, b, c, d.as_ref(), Some(f64::INFINITY), true);
         let crossings = ham.crossings(0.5 * ls.value).unwrap();
         let near = crossings.iter().filter(|w| (**w - wn).abs() <= 0.01 * wn).count();
         assert!(near >= 2 && ham.full_solves == 1, "{crossings:?}");
