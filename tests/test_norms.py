@@ -229,3 +229,25 @@ def test_bad_options_name_the_argument():
     # The Rust kernels check shapes themselves too.
     with pytest.raises(sb.InputError, match="^a"):
         sb._core.hinf_norm(np.zeros((2, 3)), np.zeros((2, 1)), np.zeros((1, 2)), np.zeros((1, 1)))
+
+
+def test_non_finite_entries_are_named_by_every_entry_point_and_inputs_are_copied():
+    # The kernels check finiteness themselves; their rejection still names sys.X.
+    good = [np.array([[-1.0, 0.5], [0.0, -2.0]]), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1))]
+    for k, name in enumerate("ABCD"):
+        bad = [m.copy() for m in good]
+        bad[k][0, 0] = np.inf if k % 2 else np.nan
+        for call in (
+            lambda s: sb.hinf_norm(s),
+            lambda s: sb.hinf_norm_gradient(s),
+            lambda s: sb.hinf_norm_gradient(s, peak_frequency=1.0),
+            lambda s: sb.sigma(s, [1.0]),
+            lambda s: sb.frequency_response(s, [1.0]),
+        ):
+            with pytest.raises(sb.InputError, match=f"^sys.{name}: contains NaN"):
+                call(tuple(bad))
+    # state_space_matrices returns copies; integer and nested-list inputs are converted.
+    A = sb.state_space_matrices(tuple(good))[0]
+    assert np.array_equal(A, good[0]) and not np.shares_memory(A, good[0])
+    r = sb.hinf_norm(([[-2]], [[1]], [[1]], [[0]]))
+    assert r.value == pytest.approx(0.5, rel=1e-14)

@@ -6,6 +6,7 @@ Each helper takes the argument's public name so that the message of the
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -13,14 +14,24 @@ import numpy as np
 from .errors import InputError
 
 
-def real_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+def real_matrix(
+    name: str,
+    value,
+    shape: tuple[int | None, int | None] | None = None,
+    *,
+    copy: bool = True,
+    finite: bool = True,
+) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array, checking its shape.
 
     ``shape`` entries that are ``None`` are not checked. A 1-D input is rejected
     (ambiguous between a row and a column) unless ``shape`` fixes one side to 1.
+    With ``copy=False`` a float64 array is returned as is (no copy), for callers
+    that only read it; ``finite=False`` skips the finiteness test (for callers that
+    hand the array to a kernel which checks it itself).
     """
     try:
-        array = np.array(value, dtype=float)
+        array = np.array(value, dtype=float) if copy else np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: cannot be read as a real matrix ({exc})") from None
     if array.ndim == 1 and shape is not None:
@@ -36,7 +47,7 @@ def real_matrix(name: str, value, shape: tuple[int | None, int | None] | None = 
                 raise InputError(
                     f"{name}: expected shape {_shape_text(shape)}, got {array.shape}"
                 )
-    if not np.isfinite(array).all():
+    if finite and not np.isfinite(array).all():
         raise InputError(f"{name}: contains NaN or infinite entries")
     return array
 
@@ -58,10 +69,12 @@ def real_vector(name: str, value, length: int | None = None) -> np.ndarray:
 
 def positive_number(name: str, value, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float, checking that it is finite and > 0 (or ≥ 0)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if type(value) is not float and (
+        isinstance(value, bool) or not isinstance(value, numbers.Real)
+    ):
         raise InputError(f"{name}: must be a real number, got {type(value).__name__}")
     number = float(value)
-    if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+    if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise InputError(f"{name}: must be finite and {bound}, got {value!r}")
     return number

@@ -108,6 +108,12 @@ def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
         If ``sys`` is discrete-time or of another type, or a matrix is malformed; the
         message names the offending matrix (``sys.A`` …).
     """
+    return _matrices(sys, copy=True, finite=True)
+
+
+def _matrices(sys, *, copy: bool, finite: bool):
+    """:func:`state_space_matrices`; with ``copy=False`` float64 arrays are not copied,
+    with ``finite=False`` their entries are not checked (see :func:`_kernel`)."""
     if isinstance(sys, control.StateSpace):
         if sys.dt not in (0, None):
             raise InputError(f"sys: must be continuous-time, got dt={sys.dt}")
@@ -122,14 +128,28 @@ def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
         raise InputError(
             f"sys: expected control.StateSpace or (A, B, C, D), got {type(sys).__name__}"
         )
-    A = real_matrix("sys.A", mats[0])
+    A = real_matrix("sys.A", mats[0], copy=copy, finite=finite)
     n = A.shape[0]
     if A.shape[1] != n:
         raise InputError(f"sys.A: must be square, got shape {A.shape}")
-    B = real_matrix("sys.B", mats[1], (n, None))
-    C = real_matrix("sys.C", mats[2], (None, n))
-    D = real_matrix("sys.D", mats[3], (C.shape[0], B.shape[1]))
+    B = real_matrix("sys.B", mats[1], (n, None), copy=copy, finite=finite)
+    C = real_matrix("sys.C", mats[2], (None, n), copy=copy, finite=finite)
+    D = real_matrix("sys.D", mats[3], (C.shape[0], B.shape[1]), copy=copy, finite=finite)
     return A, B, C, D
+
+def _kernel(sys, call):
+    """``call()``, a Rust kernel on the unchecked matrices of ``sys``.
+
+    The kernels reject non-finite entries themselves (naming ``a`` … ``d``); such a
+    rejection is re-diagnosed by the full validation, whose message names ``sys.A`` …,
+    so the common case pays for one finiteness pass instead of two.
+    """
+    try:
+        return call()
+    except InputError:
+        _matrices(sys, copy=False, finite=True)
+        raise
+
 
 def hinf_norm(sys, tol: float = 1e-10, method: str = "levelset",
               warm_frequency: float | None = None) -> NormResult:
@@ -167,15 +187,15 @@ def hinf_norm(sys, tol: float = 1e-10, method: str = "levelset",
     >>> round(r.value, 12), r.peak_frequency
     (2.0, 0.0)
     """
-    A, B, C, D = state_space_matrices(sys)
+    A, B, C, D = _matrices(sys, copy=False, finite=False)
     tol = positive_number("tol", tol)
     if method not in _METHODS:
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     if warm_frequency is not None:
         warm_frequency = positive_number("warm_frequency", warm_frequency, allow_zero=True)
-    value, peak, iterations = _core.hinf_norm(
+    value, peak, iterations = _kernel(sys, lambda: _core.hinf_norm(
         A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency
-    )
+    ))
     return NormResult(value=value, peak_frequency=peak, iterations=iterations)
 
 def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient:
@@ -211,7 +231,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
     >>> float(dC[0, 0])   # ‖G‖∞ = |c b / a| = c at ω = 0
     1.0
     """
-    A, B, C, D = state_space_matrices(sys)
+    A, B, C, D = _matrices(sys, copy=False, finite=False)
     if peak_frequency is None:
         # The gradient is that of σ_max at a stationary point: locate it tightly (the
         # default tolerance polishes the peak only as far as the norm's value needs).
@@ -225,7 +245,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
         peak_frequency = float(peak_frequency)
         if np.isnan(peak_frequency) or peak_frequency < 0:
             raise InputError(f"peak_frequency: must be >= 0 (inf allowed), got {peak_frequency}")
-    dA, dB, dC, dD = _core.hinf_gradient(A, B, C, D, peak_frequency)
+    dA, dB, dC, dD = _kernel(sys, lambda: _core.hinf_gradient(A, B, C, D, peak_frequency))
     return NormGradient(A=dA, B=dB, C=dC, D=dD, peak_frequency=peak_frequency)
 
 def _omega(omega) -> np.ndarray:
@@ -266,8 +286,9 @@ def frequency_response(sys, omega) -> np.ndarray:
     >>> sb.frequency_response(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [1.0])[0, 0, 0]
     np.complex128(0.5-0.5j)
     """
-    A, B, C, D = state_space_matrices(sys)
-    return _core.frequency_response(A, B, C, D, _omega(omega))
+    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    w = _omega(omega)
+    return _kernel(sys, lambda: _core.frequency_response(A, B, C, D, w))
 
 def sigma(sys, omega) -> np.ndarray:
     """Largest singular value :math:`\\sigma_{\\max}(G(j\\omega_k))` at many frequencies.
@@ -294,8 +315,9 @@ def sigma(sys, omega) -> np.ndarray:
     >>> float(sb.sigma(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [0.0])[0])
     1.0
     """
-    A, B, C, D = state_space_matrices(sys)
-    return _core.sigma_max(A, B, C, D, _omega(omega))
+    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    w = _omega(omega)
+    return _kernel(sys, lambda: _core.sigma_max(A, B, C, D, w))
 
 __all__ = [
     "NormGradient",
