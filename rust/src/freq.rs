@@ -704,8 +704,18 @@ pub const UNBLOCKED_MAX: usize = 30;
 /// `h` (n×n), `b` (n×m) and `c` (p×n) are column-major and contiguous; the entries of
 /// `h` below the subdiagonal are set to zero. Each column is scaled by its largest entry
 /// before its norm is formed, so neither underflow nor overflow can hide a reflector.
-pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c: &mut [f64], p: usize) {
-    assert!(h.len() == n * n && b.len() == n * m && c.len() == p * n, "shapes");
+pub fn hessenberg_unblocked(
+    n: usize,
+    h: &mut [f64],
+    b: &mut [f64],
+    m: usize,
+    c: &mut [f64],
+    p: usize,
+) {
+    assert!(
+        h.len() == n * n && b.len() == n * m && c.len() == p * n,
+        "shapes"
+    );
     let mut v = vec![0.0; n];
     let mut w = vec![0.0; n.max(p)];
     for k in 0..n.saturating_sub(2) {
@@ -795,16 +805,13 @@ fn reduce_blocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>,
     let (mut h, mut b, mut c) = (a, b, c);
     if n > 2 {
         let par = Par::Seq;
-        let bs =
-            faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1);
+        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1);
         let mut factor = Mat::<f64>::zeros(bs, n - 1);
         let req = StackReq::any_of(&[
             hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, par, Default::default()),
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
-                n - 1,
-                bs,
-                b.ncols(),
-            ),
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<
+                f64,
+            >(n - 1, bs, b.ncols()),
             householder::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(
                 n - 1,
                 bs,
@@ -1594,12 +1601,21 @@ pub(crate) mod tests {
     #[test]
     fn unblocked_hessenberg_matches_the_blocked_reduction() {
         let mut rng = Rng(29);
-        for &(n, m, p) in &[(1usize, 1usize, 1usize), (2, 3, 1), (3, 1, 2), (7, 4, 4), (16, 2, 5), (30, 4, 4)] {
+        for &(n, m, p) in &[
+            (1usize, 1usize, 1usize),
+            (2, 3, 1),
+            (3, 1, 2),
+            (7, 4, 4),
+            (16, 2, 5),
+            (30, 4, 4),
+        ] {
             for graded in [false, true] {
                 let [mut a, mut b, mut c, d] = random_stable(&mut rng, n, m, p, 1e-3);
                 if graded {
                     // Rows and columns scaled over ±150 decades (an unbalanced model).
-                    let t: Vec<f64> = (0..n).map(|i| 10f64.powi(-150 + (300 * i / n.max(2)) as i32)).collect();
+                    let t: Vec<f64> = (0..n)
+                        .map(|i| 10f64.powi(-150 + (300 * i / n.max(2)) as i32))
+                        .collect();
                     a = Mat::from_fn(n, n, |i, j| a[(i, j)] * t[j] / t[i]);
                     b = Mat::from_fn(n, m, |i, j| b[(i, j)] / t[i]);
                     c = Mat::from_fn(p, n, |i, j| c[(i, j)] * t[j]);
@@ -1612,23 +1628,33 @@ pub(crate) mod tests {
                     }
                 }
                 // Orthogonal similarity: the Frobenius norms are kept.
-                let rel = |x: &Mat<f64>, y: &Mat<f64>| (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2().max(f64::MIN_POSITIVE);
-                assert!(rel(&hu, &a) <= 1e-13 && rel(&bu, &b) <= 1e-13 && rel(&cu, &c) <= 1e-13, "n={n}");
+                let rel = |x: &Mat<f64>, y: &Mat<f64>| {
+                    (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2().max(f64::MIN_POSITIVE)
+                };
+                assert!(
+                    rel(&hu, &a) <= 1e-13 && rel(&bu, &b) <= 1e-13 && rel(&cu, &c) <= 1e-13,
+                    "n={n}"
+                );
                 let (su, sb) = (
                     HessenbergSystem::from_hessenberg(hu, bu, cu, d.clone()),
                     HessenbergSystem::from_hessenberg(hb, bb, cb, d.clone()),
                 );
                 let (mut gu, mut gb) = (Mat::<c64>::zeros(p, m), Mat::<c64>::zeros(p, m));
                 for &w in &[0.0, 0.3, 2.0, 40.0] {
-                    su.response_into(w, &mut su.workspace(), gu.as_mut()).unwrap();
-                    sb.response_into(w, &mut sb.workspace(), gb.as_mut()).unwrap();
+                    su.response_into(w, &mut su.workspace(), gu.as_mut())
+                        .unwrap();
+                    sb.response_into(w, &mut sb.workspace(), gb.as_mut())
+                        .unwrap();
                     let err = (&gu - &gb).norm_l2();
                     if graded {
                         assert!(err.is_finite(), "n={n} ω={w}");
                     } else {
                         let want = dense_response(&a, &b, &c, &d, w);
                         assert!(err <= 1e-10 * want.norm_l2(), "n={n} ω={w}: {err:e}");
-                        assert!((&gu - &want).norm_l2() <= 1e-10 * want.norm_l2(), "n={n} ω={w}");
+                        assert!(
+                            (&gu - &want).norm_l2() <= 1e-10 * want.norm_l2(),
+                            "n={n} ω={w}"
+                        );
                     }
                 }
             }
@@ -1648,24 +1674,38 @@ pub(crate) mod tests {
                 // Nearly rank one: a dominant outer product plus 1e-9 noise.
                 1 => {
                     let (x, y): (Vec<c64>, Vec<c64>) = (
-                        (0..p).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
-                        (0..m).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                        (0..p)
+                            .map(|_| c64::new(rng.normal(), rng.normal()))
+                            .collect(),
+                        (0..m)
+                            .map(|_| c64::new(rng.normal(), rng.normal()))
+                            .collect(),
                     );
                     g = Mat::from_fn(p, m, |i, j| x[i] * y[j] + g[(i, j)] * 1e-9);
                 }
                 // Columns graded over 60 decades.
-                2 => g = Mat::from_fn(p, m, |i, j| g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)),
+                2 => {
+                    g = Mat::from_fn(p, m, |i, j| {
+                        g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)
+                    })
+                }
                 _ => {}
             }
             let want = g.singular_values().unwrap()[0];
             let s = top.compute(g.as_ref(), true);
-            assert!((s - want).abs() <= 1e-14 * want, "trial {trial}: {s} vs {want}");
+            assert!(
+                (s - want).abs() <= 1e-14 * want,
+                "trial {trial}: {s} vs {want}"
+            );
             let (u, v) = (
                 Mat::<c64>::from_fn(p, 1, |i, _| top.u[i]),
                 Mat::<c64>::from_fn(m, 1, |i, _| top.v[i]),
             );
             let sc = faer::Scale(c64::new(s, 0.0));
-            assert!((g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
+            assert!(
+                (g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s,
+                "trial {trial}"
+            );
             assert!((&g * &v - &u * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
             assert_eq!(top.compute(g.as_ref(), false), s);
         }

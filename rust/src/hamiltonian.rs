@@ -92,7 +92,11 @@ impl SquareReduced {
         }
         let ld = 2 * n;
         let s = &mut self.s;
-        let (fg, qf, ff) = (&self.prods[..nn], &self.prods[nn..2 * nn], &self.prods[2 * nn..]);
+        let (fg, qf, ff) = (
+            &self.prods[..nn],
+            &self.prods[nn..2 * nn],
+            &self.prods[2 * nn..],
+        );
         for j in 0..n {
             for i in 0..n {
                 s[i + j * ld] = ff[i + j * n];

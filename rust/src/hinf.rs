@@ -414,7 +414,11 @@ impl Hamiltonian {
                 }
             }
         }
-        let h11 = if self.d_is_zero { self.a.as_ref() } else { self.h11.as_ref() };
+        let h11 = if self.d_is_zero {
+            self.a.as_ref()
+        } else {
+            self.h11.as_ref()
+        };
         let (g, q) = (&self.g, &self.q);
         let hnorm2 = SquareReduced::squared_norm(h11, g.as_ref(), q.as_ref());
         let hnorm = hnorm2.sqrt();
@@ -552,12 +556,8 @@ pub fn hinf_norm(
             cc[(i, j)] *= inv_beta;
         }
     }
-    let sys = HessenbergSystem::from_balanced(
-        bal.a.clone(),
-        bal.b.clone(),
-        bal.c.clone(),
-        d.to_owned(),
-    );
+    let sys =
+        HessenbergSystem::from_balanced(bal.a.clone(), bal.b.clone(), bal.c.clone(), d.to_owned());
     // σ_max and dσ/dω of Gᵀ are those of G: evaluate with min(m, p) right-hand sides.
     let sys = if p < m { sys.transposed() } else { sys };
     let mut ev = Evaluator::new(sys);
