@@ -72,7 +72,8 @@ impl SquareReduced {
     pub fn compute(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<()> {
         let n = self.n;
         debug_assert!(f.nrows() == n && g.nrows() == n && q.nrows() == n);
-        self.err = Self::error_scale(n, Self::squared_norm(f, g, q));
+        let hnorm2 = f.squared_norm_l2() * 2.0 + g.squared_norm_l2() + q.squared_norm_l2();
+        self.err = Self::error_scale(n, hnorm2);
         if n == 0 {
             return Ok(());
         }
@@ -226,22 +227,6 @@ impl SquareReduced {
     /// The absolute error scale `≈ 8nε‖H‖_F²` of the computed `μ`.
     pub fn error_bound(&self) -> f64 {
         self.err
-    }
-
-    /// `‖H‖_F² = 2‖F‖_F² + ‖G‖_F² + ‖Q‖_F²` of `H = [[F, G], [Q, −Fᵀ]]` (a plain sum
-    /// of squares: at the small orders where it matters, faer's pairwise SIMD reduction
-    /// costs more in set-up than in arithmetic).
-    pub fn squared_norm(f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> f64 {
-        let sq = |m: MatRef<'_, f64>| {
-            let mut acc = 0.0;
-            for j in 0..m.ncols() {
-                for &x in m.col(j).iter() {
-                    acc += x * x;
-                }
-            }
-            acc
-        };
-        2.0 * sq(f) + sq(g) + sq(q)
     }
 
     /// The error scale `8nε‖H‖_F²` of [`Self::error_bound`] for a Hamiltonian of order

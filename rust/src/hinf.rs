@@ -420,7 +420,7 @@ impl Hamiltonian {
             self.h11.as_ref()
         };
         let (g, q) = (&self.g, &self.q);
-        let hnorm2 = SquareReduced::squared_norm(h11, g.as_ref(), q.as_ref());
+        let hnorm2 = 2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2();
         let hnorm = hnorm2.sqrt();
         let abs_tol = 1e4 * f64::EPSILON * hnorm;
         let band = |re: f64, im: f64| 1e-6 * re.hypot(im) + abs_tol;
