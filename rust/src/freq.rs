@@ -2,7 +2,8 @@
 //!
 //! For `G(s) = C (sI − A)⁻¹ B + D` the state matrix is balanced
 //! ([`crate::balance`]) and reduced once to upper Hessenberg form by an
-//! orthogonal similarity,
+//! orthogonal similarity (Householder reflectors: unblocked up to order
+//! [`UNBLOCKED_MAX`], faer's blocked reduction beyond),
 //!
 //! ```text
 //!   A = S H S⁻¹ (S = T·Q, T diagonal, Q orthogonal),   G(jω) = C̃ (jωI − H)⁻¹ B̃ + D,
@@ -20,8 +21,8 @@
 //! contiguous memory. With fewer outputs than inputs the sweeps solve the transposed
 //! model `G(jω)ᵀ = B̃ᵀ (jωI − Hᵀ)⁻¹ C̃ᵀ + Dᵀ`, whose state matrix `J Hᵀ J` (`J` the
 //! flip) is again upper Hessenberg: `min(m, p)` right-hand sides per frequency.
-//! σ_max(G(jω)) is `√λ_max` of the small Gram matrix `GᴴG` or `GGᴴ` (cyclic Jacobi,
-//! [`TopSingular`]).
+//! σ_max(G(jω)) is `√λ_max` of the small Gram matrix `GᴴG` or `GGᴴ` (Householder
+//! tridiagonalisation and implicit QL, [`TopSingular`]).
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
@@ -1549,7 +1550,7 @@ pub(crate) mod tests {
     }
 
     /// σ_max and its vectors against faer's SVD: random shapes, a graded matrix (column
-    /// scales down to 1e-160, huge Jacobi τ) and a repeated top singular value.
+    /// scales down to 1e-160) and a repeated top singular value.
     #[test]
     fn top_singular_matches_the_svd() {
         let mut rng = Rng(17);
