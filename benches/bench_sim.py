@@ -21,8 +21,8 @@ coordinates when its eigenbasis is well conditioned (``step_form="auto"``, print
 threads pinned to 1). Ratios are from the same run.
 
 Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]
-[--repeat 3]`` (times are the best of ``--repeat`` runs after a warm-up run, for Rust and lsim
-alike).
+[--repeat 3]`` (times are the best of ``--repeat`` runs after three warm-up runs, for Rust and
+lsim alike).
 """
 
 from __future__ import annotations
@@ -60,15 +60,17 @@ def once(function) -> tuple[float, object]:
     return time.perf_counter() - start, value
 
 
-def best(function, repeats: int = 2) -> tuple[float, object]:
-    """Best time of ``repeats`` calls, after one untimed warm-up call, and the last result.
+def best(function, repeats: int = 2, warmups: int = 3) -> tuple[float, object]:
+    """Best time of ``repeats`` calls, after ``warmups`` untimed calls, and the last result.
 
     Earlier results are dropped before the next call, so no call pays for memory another
-    one still holds; the warm-up puts the allocator in the same state for every timed
-    call of either side (otherwise whichever side runs first in the process pays the
-    page faults of fresh memory: ~4 ms of a 13 ms run at 10⁵ steps).
+    one still holds. The warm-up calls put the allocator and the VM in the same state for
+    every timed call of either side: a first touch of memory the process has not used
+    yet costs far more here than a reused page (the first runs of a 10⁵-step case took
+    14-25 ms against 13 ms after three), and whichever side runs first would pay for it.
     """
-    function()
+    for _ in range(warmups):
+        function()
     fastest, value = np.inf, None
     for _ in range(repeats):
         value = None
