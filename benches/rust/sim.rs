@@ -1,8 +1,9 @@
 //! Criterion bench of the closed-loop step: a random 16-state plant (paper sizes: 4
 //! voltages, 8 nodal loads, 4 measurements) with a random 36-state controller, 52 states
 //! in all, 10⁵ and 10⁶ steps with saturation and noise, in modal coordinates (both
-//! subsystems pass the conditioning test, as the paper plant and its H∞ design do) and
-//! with the dense step forced. `benches/bench_sim.py` times the paper loop itself.
+//! subsystems pass the conditioning test, as the paper plant and its H∞ design do; with
+//! the state not kept this is the fused step on a CPU with AVX2 and FMA) and with the
+//! dense step forced. `benches/bench_sim.py` times the paper loop itself.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::Mat;
