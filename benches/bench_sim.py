@@ -21,8 +21,8 @@ coordinates when its eigenbasis is well conditioned (``step_form="auto"``, print
 threads pinned to 1). Ratios are from the same run.
 
 Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]
-[--repeat 3]`` (times are the best of ``--repeat`` runs after three warm-up runs, for Rust and
-lsim alike).
+[--repeat 3]`` (times are the best of at least ``--repeat`` runs, and of as many as fit in
+1.5 s for short ones, after three warm-up runs, for Rust and lsim alike).
 """
 
 from __future__ import annotations
@@ -60,22 +60,26 @@ def once(function) -> tuple[float, object]:
     return time.perf_counter() - start, value
 
 
-def best(function, repeats: int = 2, warmups: int = 3) -> tuple[float, object]:
-    """Best time of ``repeats`` calls, after ``warmups`` untimed calls, and the last result.
+def best(function, repeats: int = 2, warmups: int = 3, min_seconds: float = 1.5,
+         max_calls: int = 50) -> tuple[float, object]:
+    """Best time of at least ``repeats`` calls spread over at least ``min_seconds`` (at most
+    ``max_calls``), after ``warmups`` untimed calls, and the last result.
 
     Earlier results are dropped before the next call, so no call pays for memory another
     one still holds. The warm-up calls put the allocator and the VM in the same state for
     every timed call of either side: a first touch of memory the process has not used
-    yet costs far more here than a reused page (the first runs of a 10⁵-step case took
-    14-25 ms against 13 ms after three), and whichever side runs first would pay for it.
+    yet costs far more here than a reused page, and whichever side runs first would pay
+    for it. Short calls are repeated over a second and a half because this shared VM has
+    slow spells of about a second: three 10 ms calls can all fall into one.
     """
     for _ in range(warmups):
         function()
-    fastest, value = np.inf, None
-    for _ in range(repeats):
+    fastest, value, calls, start = np.inf, None, 0, time.perf_counter()
+    while calls < repeats or (time.perf_counter() - start < min_seconds and calls < max_calls):
         value = None
         elapsed, value = once(function)
         fastest = min(fastest, elapsed)
+        calls += 1
     return fastest, value
 
 
