@@ -9,9 +9,7 @@ use smartbeam::hinf::{hinf_norm, NormMethod, NormOptions};
 fn modal(n: usize, seed: u64) -> [Mat<f64>; 4] {
     let mut state = seed;
     let mut uniform = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut a = Mat::<f64>::zeros(n, n);
@@ -33,9 +31,7 @@ fn modal(n: usize, seed: u64) -> [Mat<f64>; 4] {
     }
     // Similarity by a unit lower bidiagonal T (T⁻¹ by forward substitution).
     let s = 0.3;
-    let at = Mat::<f64>::from_fn(n, n, |r, c| {
-        a[(r, c)] + if c + 1 < n { s * a[(r, c + 1)] } else { 0.0 }
-    });
+    let at = Mat::<f64>::from_fn(n, n, |r, c| a[(r, c)] + if c + 1 < n { s * a[(r, c + 1)] } else { 0.0 });
     let mut ta = at.clone();
     for r in 1..n {
         for c in 0..n {
@@ -52,19 +48,10 @@ fn bench_norm(cr: &mut Criterion) {
     group.sample_size(20);
     for n in [10usize, 36, 72] {
         let [a, b, c, d] = modal(n, 42);
-        for (name, method) in [
-            ("levelset", NormMethod::LevelSet),
-            ("bisection", NormMethod::Bisection),
-        ] {
-            let opts = NormOptions {
-                method,
-                ..Default::default()
-            };
+        for (name, method) in [("levelset", NormMethod::LevelSet), ("bisection", NormMethod::Bisection)] {
+            let opts = NormOptions { method, ..Default::default() };
             group.bench_with_input(BenchmarkId::new(name, n), &n, |bench, _| {
-                bench.iter(|| {
-                    hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts)
-                        .expect("valid model")
-                })
+                bench.iter(|| hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts).expect("valid model"))
             });
         }
     }
@@ -73,13 +60,9 @@ fn bench_norm(cr: &mut Criterion) {
 
 fn bench_sweep(cr: &mut Criterion) {
     let [a, b, c, d] = modal(72, 7);
-    let omega: Vec<f64> = (0..2000)
-        .map(|k| 10f64.powf(-2.0 + 6.0 * k as f64 / 1999.0))
-        .collect();
+    let omega: Vec<f64> = (0..2000).map(|k| 10f64.powf(-2.0 + 6.0 * k as f64 / 1999.0)).collect();
     cr.bench_function("sigma_max/2000 points n=72", |bench| {
-        bench.iter(|| {
-            sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).expect("valid model")
-        })
+        bench.iter(|| sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).expect("valid model"))
     });
 }
 

@@ -124,21 +124,13 @@ mod tests {
         for i in 0..n {
             for j in 0..n {
                 let back = bal.a[(i, j)] * bal.t[i] / bal.t[j];
-                assert!(
-                    (back - a[(i, j)]).abs() <= 1e-15 * a[(i, j)].abs(),
-                    "({i},{j})"
-                );
+                assert!((back - a[(i, j)]).abs() <= 1e-15 * a[(i, j)].abs(), "({i},{j})");
             }
             for k in 0..2 {
                 assert!((bal.b[(i, k)] * bal.t[i] - b[(i, k)]).abs() <= 1e-15 * b[(i, k)].abs());
             }
             assert!((bal.c[(0, i)] / bal.t[i] - c[(0, i)]).abs() <= 1e-15 * c[(0, i)].abs());
         }
-        assert!(
-            bal.a.norm_l2() < 1e-6 * a.norm_l2(),
-            "{} vs {}",
-            bal.a.norm_l2(),
-            a.norm_l2()
-        );
+        assert!(bal.a.norm_l2() < 1e-6 * a.norm_l2(), "{} vs {}", bal.a.norm_l2(), a.norm_l2());
     }
 }

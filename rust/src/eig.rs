@@ -131,12 +131,7 @@ fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi:
             wr[iu] = at!(iu, iu);
             wi[iu] = 0.0;
         } else {
-            let [(r1, i1), (r2, i2)] = standard_2x2(
-                at!(iu - 1, iu - 1),
-                at!(iu - 1, iu),
-                at!(iu, iu - 1),
-                at!(iu, iu),
-            );
+            let [(r1, i1), (r2, i2)] = standard_2x2(at!(iu - 1, iu - 1), at!(iu - 1, iu), at!(iu, iu - 1), at!(iu, iu));
             (wr[iu - 1], wi[iu - 1], wr[iu], wi[iu]) = (r1, i1, r2, i2);
         }
         since_deflation = 0;
@@ -352,11 +347,8 @@ pub struct Eigenvalues {
 impl Eigenvalues {
     /// A workspace for matrices of order `n`.
     pub fn new(n: usize) -> Self {
-        let bs = if n > 1 {
-            faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1)
-        } else {
-            1
-        };
+        let bs =
+            if n > 1 { faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1) } else { 1 };
         let req = hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, Par::Seq, Default::default());
         Eigenvalues {
             h: vec![0.0; n * n],
@@ -403,12 +395,8 @@ mod tests {
         let scale = a.norm_l2().max(1e-300);
         for (re, im) in ours.pairs() {
             let z = c64::new(re, im);
-            let (k, dist) = theirs
-                .iter()
-                .enumerate()
-                .map(|(k, w)| (k, (w - z).norm()))
-                .min_by(|x, y| x.1.total_cmp(&y.1))
-                .unwrap();
+            let (k, dist) =
+                theirs.iter().enumerate().map(|(k, w)| (k, (w - z).norm())).min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
             assert!(dist <= tol * scale, "eigenvalue {z:?} off by {dist:e} (‖a‖ = {scale:e})");
             theirs.swap_remove(k);
         }
@@ -458,7 +446,15 @@ mod tests {
         let mut eig = Eigenvalues::new(n);
         eig.solve(a.as_ref()).unwrap();
         assert_same_spectrum(&a, &eig, 1e-12);
-        let jordan = Mat::<f64>::from_fn(6, 6, |i, j| if i == j { -2.0 } else if j == i + 1 { 1.0 } else { 0.0 });
+        let jordan = Mat::<f64>::from_fn(6, 6, |i, j| {
+            if i == j {
+                -2.0
+            } else if j == i + 1 {
+                1.0
+            } else {
+                0.0
+            }
+        });
         let zero = Mat::<f64>::zeros(5, 5);
         let repeated = Mat::<f64>::from_fn(8, 8, |i, j| if i == j { 3.0 } else { 0.0 });
         let companion = Mat::<f64>::from_fn(6, 6, |i, j| {
@@ -483,7 +479,15 @@ mod tests {
         // entries far below ε but far above underflow: eigenvalues −0.75 to ~(1e-200)^(1/8).
         let mut rng = Rng(9);
         let n = 8;
-        let mut h = Mat::<f64>::from_fn(n, n, |i, j| if i == j { -0.75 } else if j > i { rng.normal() } else { 0.0 });
+        let mut h = Mat::<f64>::from_fn(n, n, |i, j| {
+            if i == j {
+                -0.75
+            } else if j > i {
+                rng.normal()
+            } else {
+                0.0
+            }
+        });
         for i in 1..n {
             h[(i, i - 1)] = -6.0e-195 * i as f64;
         }

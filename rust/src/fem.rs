@@ -133,10 +133,7 @@ impl BeamProperties {
         let hp = self.piezo_thickness;
         let z = self.patch_lever_arm();
         let patch_ei = self.piezo_youngs_modulus * self.piezo_width * (hp.powi(3) / 12.0 + hp * z * z);
-        Section {
-            ei: bare.ei + 2.0 * patch_ei,
-            rho_a: bare.rho_a + 2.0 * self.piezo_density * self.piezo_width * hp,
-        }
+        Section { ei: bare.ei + 2.0 * patch_ei, rho_a: bare.rho_a + 2.0 * self.piezo_density * self.piezo_width * hp }
     }
 
     /// Moment per volt of one actuator patch, `E_p d₃₁ b (h + h_p)/2` (N·m/V).
@@ -146,8 +143,7 @@ impl BeamProperties {
 
     /// Sensor voltage per radian of slope difference over a patch of length `l` (V/rad).
     pub fn sensor_volts_per_radian(&self, patch_length: f64) -> f64 {
-        self.piezo_youngs_modulus * self.piezo_g31 * self.piezo_thickness * self.patch_lever_arm()
-            / patch_length
+        self.piezo_youngs_modulus * self.piezo_g31 * self.piezo_thickness * self.patch_lever_arm() / patch_length
     }
 }
 
@@ -156,10 +152,22 @@ pub fn element_stiffness(section: Section, l: f64) -> Matrix4<f64> {
     let c = section.ei / l.powi(3);
     let l2 = l * l;
     Matrix4::new(
-        12.0, 6.0 * l, -12.0, 6.0 * l,
-        6.0 * l, 4.0 * l2, -6.0 * l, 2.0 * l2,
-        -12.0, -6.0 * l, 12.0, -6.0 * l,
-        6.0 * l, 2.0 * l2, -6.0 * l, 4.0 * l2,
+        12.0,
+        6.0 * l,
+        -12.0,
+        6.0 * l,
+        6.0 * l,
+        4.0 * l2,
+        -6.0 * l,
+        2.0 * l2,
+        -12.0,
+        -6.0 * l,
+        12.0,
+        -6.0 * l,
+        6.0 * l,
+        2.0 * l2,
+        -6.0 * l,
+        4.0 * l2,
     ) * c
 }
 
@@ -168,10 +176,22 @@ pub fn element_mass(section: Section, l: f64) -> Matrix4<f64> {
     let c = section.rho_a * l / 420.0;
     let l2 = l * l;
     Matrix4::new(
-        156.0, 22.0 * l, 54.0, -13.0 * l,
-        22.0 * l, 4.0 * l2, 13.0 * l, -3.0 * l2,
-        54.0, 13.0 * l, 156.0, -22.0 * l,
-        -13.0 * l, -3.0 * l2, -22.0 * l, 4.0 * l2,
+        156.0,
+        22.0 * l,
+        54.0,
+        -13.0 * l,
+        22.0 * l,
+        4.0 * l2,
+        13.0 * l,
+        -3.0 * l2,
+        54.0,
+        13.0 * l,
+        156.0,
+        -22.0 * l,
+        -13.0 * l,
+        -3.0 * l2,
+        -22.0 * l,
+        4.0 * l2,
     ) * c
 }
 
@@ -255,10 +275,7 @@ fn validate_layout(props: &BeamProperties, n_elements: usize, patches: &[usize])
     let mut has_patch = vec![false; n_elements];
     for &e in patches {
         if e >= n_elements {
-            return Err(Error::input(
-                "patches",
-                format!("element index {e} is outside the beam (0..{n_elements})"),
-            ));
+            return Err(Error::input("patches", format!("element index {e} is outside the beam (0..{n_elements})")));
         }
         if has_patch[e] {
             return Err(Error::input("patches", format!("element {e} carries two overlapping patches")));
@@ -332,19 +349,11 @@ pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) ->
 ///
 /// # Errors
 /// As [`assemble`], plus a `rhs` whose length is not a multiple of `n_dof`.
-pub fn solve_stiffness(
-    props: &BeamProperties,
-    n_elements: usize,
-    patches: &[usize],
-    rhs: &mut [f64],
-) -> Result<()> {
+pub fn solve_stiffness(props: &BeamProperties, n_elements: usize, patches: &[usize], rhs: &mut [f64]) -> Result<()> {
     let has_patch = validate_layout(props, n_elements, patches)?;
     let n_dof = 2 * n_elements;
     if rhs.len() % n_dof != 0 {
-        return Err(Error::input(
-            "rhs",
-            format!("{} values do not form columns of length n_dof = {n_dof}", rhs.len()),
-        ));
+        return Err(Error::input("rhs", format!("{} values do not form columns of length n_dof = {n_dof}", rhs.len())));
     }
     crate::error::ensure_finite("rhs", rhs)?;
     let n_rhs = rhs.len() / n_dof;
@@ -392,7 +401,6 @@ mod tests {
     fn paper() -> BeamProperties {
         BeamProperties::paper()
     }
-
 
     #[test]
     fn actuator_moment_matches_design_value() {

@@ -39,9 +39,9 @@
 
 use crate::error::{ensure_finite, Error, Result};
 use crate::hinf::{hinf_gradient, hinf_norm, NormOptions};
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
-use faer::diag::Diag;
 use faer::{Mat, MatRef, Par};
 
 /// The generalized plant's matrices (`D22 = 0`).
@@ -67,10 +67,7 @@ pub struct FixedOrderPlant {
 
 fn check_shape(name: &'static str, m: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
     if m.nrows() != rows || m.ncols() != cols {
-        return Err(Error::input(
-            name,
-            format!("expected shape ({rows}, {cols}), got ({}, {})", m.nrows(), m.ncols()),
-        ));
+        return Err(Error::input(name, format!("expected shape ({rows}, {cols}), got ({}, {})", m.nrows(), m.ncols())));
     }
     let values: Vec<f64> = (0..cols).flat_map(|j| (0..rows).map(move |i| m[(i, j)])).collect();
     ensure_finite(name, &values)
@@ -490,7 +487,8 @@ fn controller_norm(k: &ControllerMatrices, opts: &HinfOptions) -> Result<(f64, C
 pub fn hinf_objective(plant: &FixedOrderPlant, k: &ControllerMatrices, opts: &HinfOptions) -> Result<Evaluation> {
     let order = k.order();
     let (nu, ny) = (plant.nu(), plant.ny());
-    let unstable = Evaluation { value: f64::INFINITY, gradient: vec![0.0; (order + nu) * (order + ny)], peak_frequency: f64::NAN };
+    let unstable =
+        Evaluation { value: f64::INFINITY, gradient: vec![0.0; (order + nu) * (order + ny)], peak_frequency: f64::NAN };
     if opts.stable_controller && order > 0 && spectral_abscissa(k.a.as_ref())?.value >= 0.0 {
         return Ok(unstable);
     }
@@ -738,7 +736,8 @@ mod tests {
         let nv = p.n_variables(order);
         let mut x: Vec<f64> = (0..nv).map(|_| 0.1 * rng.normal()).collect();
         x[0] = -1.5;
-        let opts = HinfOptions { eps: 1e3, controller_scaling: (vec![2.0, 0.5], vec![1.0, 3.0, 0.2]), ..Default::default() };
+        let opts =
+            HinfOptions { eps: 1e3, controller_scaling: (vec![2.0, 0.5], vec![1.0, 3.0, 0.2]), ..Default::default() };
         let e = evaluate(&p, order, &x, Phase::Hinf, &opts).unwrap();
         let k = ControllerMatrices::from_vector(order, 2, 3, &x).unwrap();
         let b = scale_cols(&k.b, &opts.controller_scaling.1);

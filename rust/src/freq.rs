@@ -42,32 +42,19 @@ pub fn check_system(
 ) -> Result<(usize, usize, usize)> {
     let n = a.nrows();
     if a.ncols() != n {
-        return Err(Error::input(
-            "a",
-            format!("must be square, got {}×{}", a.nrows(), a.ncols()),
-        ));
+        return Err(Error::input("a", format!("must be square, got {}×{}", a.nrows(), a.ncols())));
     }
     if b.nrows() != n {
-        return Err(Error::input(
-            "b",
-            format!("must have {n} rows (the order of a), got {}", b.nrows()),
-        ));
+        return Err(Error::input("b", format!("must have {n} rows (the order of a), got {}", b.nrows())));
     }
     if c.ncols() != n {
-        return Err(Error::input(
-            "c",
-            format!("must have {n} columns (the order of a), got {}", c.ncols()),
-        ));
+        return Err(Error::input("c", format!("must have {n} columns (the order of a), got {}", c.ncols())));
     }
     let (m, p) = (b.ncols(), c.nrows());
     if d.nrows() != p || d.ncols() != m {
         return Err(Error::input(
             "d",
-            format!(
-                "must be {p}×{m} (outputs of c × inputs of b), got {}×{}",
-                d.nrows(),
-                d.ncols()
-            ),
+            format!("must be {p}×{m} (outputs of c × inputs of b), got {}×{}", d.nrows(), d.ncols()),
         ));
     }
     for (name, mat) in [("a", a), ("b", b), ("c", c), ("d", d)] {
@@ -75,10 +62,7 @@ pub fn check_system(
             for i in 0..mat.nrows() {
                 let v = mat[(i, j)];
                 if !v.is_finite() {
-                    return Err(Error::input(
-                        name,
-                        format!("entry ({i}, {j}) is not finite ({v})"),
-                    ));
+                    return Err(Error::input(name, format!("entry ({i}, {j}) is not finite ({v})")));
                 }
             }
         }
@@ -156,11 +140,7 @@ fn row_stride(m: usize) -> usize {
 /// `Σ a_k x_k` for real `a` and complex `x = xr + j xi` (equal lengths).
 #[inline(always)]
 fn dot_real_complex(a: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
-    let (ac, xrc, xic) = (
-        a.chunks_exact(LANES),
-        xr.chunks_exact(LANES),
-        xi.chunks_exact(LANES),
-    );
+    let (ac, xrc, xic) = (a.chunks_exact(LANES), xr.chunks_exact(LANES), xi.chunks_exact(LANES));
     let (ta, tr, ti) = (ac.remainder(), xrc.remainder(), xic.remainder());
     let (mut sr, mut si) = ([0.0; LANES], [0.0; LANES]);
     for ((a, xr), xi) in ac.zip(xrc).zip(xic) {
@@ -180,18 +160,9 @@ fn dot_real_complex(a: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
 /// `Σ a_k x_k` for complex `a = ar + j ai` and `x = xr + j xi` (equal lengths).
 #[inline(always)]
 fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
-    let (arc, aic, xrc, xic) = (
-        ar.chunks_exact(LANES),
-        ai.chunks_exact(LANES),
-        xr.chunks_exact(LANES),
-        xi.chunks_exact(LANES),
-    );
-    let (tar, tai, txr, txi) = (
-        arc.remainder(),
-        aic.remainder(),
-        xrc.remainder(),
-        xic.remainder(),
-    );
+    let (arc, aic, xrc, xic) =
+        (ar.chunks_exact(LANES), ai.chunks_exact(LANES), xr.chunks_exact(LANES), xi.chunks_exact(LANES));
+    let (tar, tai, txr, txi) = (arc.remainder(), aic.remainder(), xrc.remainder(), xic.remainder());
     // Four independent lane-wise products keep the loop free of shuffles.
     let (mut rr, mut ii, mut ri, mut ir) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
     for (((ar, ai), xr), xi) in arc.zip(aic).zip(xrc).zip(xic) {
@@ -224,8 +195,7 @@ fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
     use std::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd,
-        _mm256_storeu_pd, _mm256_sub_pd,
+        __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
     };
     let len = ar.len();
     assert!(ai.len() == len && xr.len() == len && xi.len() == len);
@@ -296,21 +266,8 @@ fn real_minus_scaled(yr: &mut [f64], yi: &mut [f64], f: &[f64], xr: &[f64], xi: 
 /// `y ← x − l f`, then `x ← f`, for real `f` and complex `l`, `x`, `y` (the swapped
 /// elimination step: the fresh row `f` becomes the pivot row).
 #[inline(always)]
-fn swap_minus_scaled(
-    yr: &mut [f64],
-    yi: &mut [f64],
-    xr: &mut [f64],
-    xi: &mut [f64],
-    f: &[f64],
-    l: c64,
-) {
-    for ((((yr, yi), xr), xi), f) in yr
-        .iter_mut()
-        .zip(yi.iter_mut())
-        .zip(xr.iter_mut())
-        .zip(xi.iter_mut())
-        .zip(f)
-    {
+fn swap_minus_scaled(yr: &mut [f64], yi: &mut [f64], xr: &mut [f64], xi: &mut [f64], f: &[f64], l: c64) {
+    for ((((yr, yi), xr), xi), f) in yr.iter_mut().zip(yi.iter_mut()).zip(xr.iter_mut()).zip(xi.iter_mut()).zip(f) {
         *yr = *xr - l.re * f;
         *yi = *xi - l.im * f;
         *xr = *f;
@@ -340,10 +297,7 @@ fn back_substitute_blocks(
             let (mut sr, mut si) = ([0.0; LANES], [0.0; LANES]);
             for (t, j) in (i + 1..n).enumerate() {
                 let (a, b) = (row_r[j], row_i[j]);
-                let (yr, yi) = (
-                    &xr_below[t * s + q0..t * s + q0 + LANES],
-                    &xi_below[t * s + q0..t * s + q0 + LANES],
-                );
+                let (yr, yi) = (&xr_below[t * s + q0..t * s + q0 + LANES], &xi_below[t * s + q0..t * s + q0 + LANES]);
                 for l in 0..LANES {
                     sr[l] += a * yr[l] - b * yi[l];
                     si[l] += a * yi[l] + b * yr[l];
@@ -376,8 +330,8 @@ unsafe fn back_substitute_blocks_avx2(
     xi: &mut [f64],
 ) {
     use std::arch::x86_64::{
-        _mm256_add_pd, _mm256_fmadd_pd, _mm256_fmsub_pd, _mm256_loadu_pd, _mm256_mul_pd,
-        _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_fmsub_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd,
+        _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
     };
     assert!(s % LANES == 0 && ur.len() >= n * n && ui.len() >= n * n);
     assert!(dr.len() >= n && di.len() >= n && xr.len() >= n * s && xi.len() >= n * s);
@@ -387,33 +341,18 @@ unsafe fn back_substitute_blocks_avx2(
             // SAFETY: all offsets are below n·n (U) and n·s (X), checked by the asserts:
             // j < n, q0 + LANES ≤ s.
             unsafe {
-                let (mut rr0, mut ii0, mut ri0, mut ir0) = (
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                );
+                let (mut rr0, mut ii0, mut ri0, mut ir0) =
+                    (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
                 let (mut rr1, mut ii1, mut ri1, mut ir1) = (rr0, ii0, ri0, ir0);
                 // j from n − 1 down: x_{i+1}, solved just before, enters the sums last.
                 let mut j = n;
                 while j >= i + 3 {
                     j -= 2;
-                    let (a0, b0) = (
-                        _mm256_set1_pd(*ur.add(i * n + j)),
-                        _mm256_set1_pd(*ui.add(i * n + j)),
-                    );
-                    let (y0r, y0i) = (
-                        _mm256_loadu_pd(xr.add(j * s + q0)),
-                        _mm256_loadu_pd(xi.add(j * s + q0)),
-                    );
-                    let (a1, b1) = (
-                        _mm256_set1_pd(*ur.add(i * n + j + 1)),
-                        _mm256_set1_pd(*ui.add(i * n + j + 1)),
-                    );
-                    let (y1r, y1i) = (
-                        _mm256_loadu_pd(xr.add((j + 1) * s + q0)),
-                        _mm256_loadu_pd(xi.add((j + 1) * s + q0)),
-                    );
+                    let (a0, b0) = (_mm256_set1_pd(*ur.add(i * n + j)), _mm256_set1_pd(*ui.add(i * n + j)));
+                    let (y0r, y0i) = (_mm256_loadu_pd(xr.add(j * s + q0)), _mm256_loadu_pd(xi.add(j * s + q0)));
+                    let (a1, b1) = (_mm256_set1_pd(*ur.add(i * n + j + 1)), _mm256_set1_pd(*ui.add(i * n + j + 1)));
+                    let (y1r, y1i) =
+                        (_mm256_loadu_pd(xr.add((j + 1) * s + q0)), _mm256_loadu_pd(xi.add((j + 1) * s + q0)));
                     rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
                     ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
                     ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
@@ -425,14 +364,8 @@ unsafe fn back_substitute_blocks_avx2(
                 }
                 if j == i + 2 {
                     j -= 1;
-                    let (a0, b0) = (
-                        _mm256_set1_pd(*ur.add(i * n + j)),
-                        _mm256_set1_pd(*ui.add(i * n + j)),
-                    );
-                    let (y0r, y0i) = (
-                        _mm256_loadu_pd(xr.add(j * s + q0)),
-                        _mm256_loadu_pd(xi.add(j * s + q0)),
-                    );
+                    let (a0, b0) = (_mm256_set1_pd(*ur.add(i * n + j)), _mm256_set1_pd(*ui.add(i * n + j)));
+                    let (y0r, y0i) = (_mm256_loadu_pd(xr.add(j * s + q0)), _mm256_loadu_pd(xi.add(j * s + q0)));
                     rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
                     ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
                     ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
@@ -508,16 +441,9 @@ impl FreqWorkspace {
     ///
     /// Dispatches to an AVX2 build of [`Self::factor_and_solve_generic`] when the CPU
     /// has it (same operations, wider registers).
-    fn factor_and_solve(
-        &mut self,
-        neg_h_rows: &[f64],
-        b_rows: &[f64],
-        c_rows: &[f64],
-        omega: f64,
-    ) -> Result<()> {
+    fn factor_and_solve(&mut self, neg_h_rows: &[f64], b_rows: &[f64], c_rows: &[f64], omega: f64) -> Result<()> {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU supports AVX2 and FMA (checked just above).
             return unsafe { self.factor_and_solve_avx2(neg_h_rows, b_rows, c_rows, omega) };
         }
@@ -669,10 +595,7 @@ impl FreqWorkspace {
         let (xr, xi) = (&self.xr[..n * s], &self.xi[..n * s]);
         for r in 0..p {
             let c = &c_rows[r * n..(r + 1) * n];
-            let (gr, gi) = (
-                &mut self.gr[r * s..(r + 1) * s],
-                &mut self.gi[r * s..(r + 1) * s],
-            );
+            let (gr, gi) = (&mut self.gr[r * s..(r + 1) * s], &mut self.gi[r * s..(r + 1) * s]);
             if s == 1 {
                 (gr[0], gi[0]) = dot_real_complex(c, xr, xi);
                 continue;
@@ -705,18 +628,8 @@ pub const UNBLOCKED_MAX: usize = 30;
 /// `h` (n×n), `b` (n×m) and `c` (p×n) are column-major and contiguous; the entries of
 /// `h` below the subdiagonal are set to zero. Each column is scaled by its largest entry
 /// before its norm is formed, so neither underflow nor overflow can hide a reflector.
-pub fn hessenberg_unblocked(
-    n: usize,
-    h: &mut [f64],
-    b: &mut [f64],
-    m: usize,
-    c: &mut [f64],
-    p: usize,
-) {
-    assert!(
-        h.len() == n * n && b.len() == n * m && c.len() == p * n,
-        "shapes"
-    );
+pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c: &mut [f64], p: usize) {
+    assert!(h.len() == n * n && b.len() == n * m && c.len() == p * n, "shapes");
     let mut v = vec![0.0; n];
     let mut w = vec![0.0; n.max(p)];
     for k in 0..n.saturating_sub(2) {
@@ -779,11 +692,7 @@ pub fn hessenberg_unblocked(
 }
 
 /// [`hessenberg_unblocked`] on faer matrices: `(Qᵀ A Q, Qᵀ B, C Q)`, in place.
-fn reduce_unblocked(
-    mut a: Mat<f64>,
-    mut b: Mat<f64>,
-    mut c: Mat<f64>,
-) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+fn reduce_unblocked(mut a: Mat<f64>, mut b: Mat<f64>, mut c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
     let mut hs: Vec<f64> = (0..n * n).map(|k| a[(k % n, k / n)]).collect();
     let mut bs: Vec<f64> = (0..n * m).map(|k| b[(k % n, k / n)]).collect();
@@ -810,24 +719,16 @@ fn reduce_blocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>,
         let mut factor = Mat::<f64>::zeros(bs, n - 1);
         let req = StackReq::any_of(&[
             hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, par, Default::default()),
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<
-                f64,
-            >(n - 1, bs, b.ncols()),
-            householder::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(
                 n - 1,
                 bs,
-                c.nrows(),
+                b.ncols(),
             ),
+            householder::apply_block_householder_sequence_on_the_right_in_place_scratch::<f64>(n - 1, bs, c.nrows()),
         ]);
         let mut buf = MemBuffer::new(req);
         let stack = MemStack::new(&mut buf);
-        hessenberg::hessenberg_in_place(
-            h.as_mut(),
-            factor.as_mut(),
-            par,
-            stack,
-            Default::default(),
-        );
+        hessenberg::hessenberg_in_place(h.as_mut(), factor.as_mut(), par, stack, Default::default());
         let essentials = h.as_ref().submatrix(1, 0, n - 1, n - 1);
         let m = b.ncols();
         let p = c.nrows();
@@ -858,12 +759,7 @@ fn reduce_blocked(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>,
 
 impl HessenbergSystem {
     /// Validates, balances and reduces `(A, B, C, D)`.
-    pub fn new(
-        a: MatRef<'_, f64>,
-        b: MatRef<'_, f64>,
-        c: MatRef<'_, f64>,
-        d: MatRef<'_, f64>,
-    ) -> Result<Self> {
+    pub fn new(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>, d: MatRef<'_, f64>) -> Result<Self> {
         check_system(a, b, c, d)?;
         let bal = balance(a, b, c);
         Ok(Self::from_balanced(bal.a, bal.b, bal.c, d.to_owned()))
@@ -874,11 +770,7 @@ impl HessenbergSystem {
     /// Up to order [`UNBLOCKED_MAX`] an unblocked Householder reduction
     /// ([`hessenberg_unblocked`], LAPACK `dgehd2`); beyond it faer's blocked one.
     pub fn from_balanced(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
-        let (h, b, c) = if a.nrows() <= UNBLOCKED_MAX {
-            reduce_unblocked(a, b, c)
-        } else {
-            reduce_blocked(a, b, c)
-        };
+        let (h, b, c) = if a.nrows() <= UNBLOCKED_MAX { reduce_unblocked(a, b, c) } else { reduce_blocked(a, b, c) };
         Self::from_hessenberg(h, b, c, d)
     }
 
@@ -889,24 +781,8 @@ impl HessenbergSystem {
         let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
         let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
         let s = row_stride(b.ncols());
-        let b_rows = (0..n * s)
-            .map(|k| {
-                if k % s < b.ncols() {
-                    b[(k / s, k % s)]
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        HessenbergSystem {
-            h,
-            b,
-            c,
-            d,
-            neg_h_rows,
-            b_rows,
-            c_rows,
-        }
+        let b_rows = (0..n * s).map(|k| if k % s < b.ncols() { b[(k / s, k % s)] } else { 0.0 }).collect();
+        HessenbergSystem { h, b, c, d, neg_h_rows, b_rows, c_rows }
     }
 
     /// The transposed model `Gᵀ(s) = B̃ᵀ (sI − Hᵀ)⁻¹ C̃ᵀ + Dᵀ`, again in Hessenberg form.
@@ -956,12 +832,7 @@ impl HessenbergSystem {
     /// Writes `G(jω)` into `g` (p × m). `ω = ∞` gives `D`.
     ///
     /// Fails with [`Error::Numerical`] if `jω` is an eigenvalue of `A` (a zero pivot).
-    pub fn response_into(
-        &self,
-        omega: f64,
-        ws: &mut FreqWorkspace,
-        mut g: MatMut<'_, c64>,
-    ) -> Result<()> {
+    pub fn response_into(&self, omega: f64, ws: &mut FreqWorkspace, mut g: MatMut<'_, c64>) -> Result<()> {
         let (n, m, p) = (self.n_states(), self.n_inputs(), self.n_outputs());
         for j in 0..m {
             for i in 0..p {
@@ -1257,10 +1128,7 @@ pub fn largest_singular_value(g: MatRef<'_, c64>) -> Result<f64> {
 fn check_omega(omega: &[f64]) -> Result<()> {
     match omega.iter().position(|w| w.is_nan() || *w < 0.0) {
         None => Ok(()),
-        Some(i) => Err(Error::input(
-            "omega",
-            format!("entry {i} must be ≥ 0 (∞ allowed), got {}", omega[i]),
-        )),
+        Some(i) => Err(Error::input("omega", format!("entry {i} must be ≥ 0 (∞ allowed), got {}", omega[i]))),
     }
 }
 
@@ -1282,11 +1150,7 @@ pub fn frequency_response(
         .iter()
         .map(|&w| {
             sys.response_into(w, &mut ws, g.as_mut())?;
-            Ok(if transposed {
-                g.transpose().to_owned()
-            } else {
-                g.clone()
-            })
+            Ok(if transposed { g.transpose().to_owned() } else { g.clone() })
         })
         .collect()
 }
@@ -1344,13 +1208,7 @@ pub(crate) mod tests {
 
     /// A random stable model in modal form (complex pairs with damping down to `zeta_min`),
     /// hidden by a random similarity.
-    pub(crate) fn random_stable(
-        rng: &mut Rng,
-        n: usize,
-        m: usize,
-        p: usize,
-        zeta_min: f64,
-    ) -> [Mat<f64>; 4] {
+    pub(crate) fn random_stable(rng: &mut Rng, n: usize, m: usize, p: usize, zeta_min: f64) -> [Mat<f64>; 4] {
         let mut modal = Mat::<f64>::zeros(n, n);
         let mut i = 0;
         while i < n {
@@ -1379,11 +1237,7 @@ pub(crate) mod tests {
         let n = a.nrows();
         let z = Mat::<c64>::from_fn(n, n, |i, j| {
             c64::new(if i == j { 0.0 } else { -a[(i, j)] }, 0.0)
-                + if i == j {
-                    c64::new(-a[(i, i)], w)
-                } else {
-                    c64::new(0.0, 0.0)
-                }
+                + if i == j { c64::new(-a[(i, i)], w) } else { c64::new(0.0, 0.0) }
         });
         let bc = Mat::<c64>::from_fn(n, b.ncols(), |i, j| c64::new(b[(i, j)], 0.0));
         let x = z.partial_piv_lu().solve(&bc);
@@ -1399,17 +1253,10 @@ pub(crate) mod tests {
     #[test]
     fn hessenberg_response_matches_dense_solves() {
         let mut rng = Rng(7);
-        for &(n, m, p) in &[
-            (1usize, 1usize, 1usize),
-            (2, 2, 1),
-            (5, 3, 2),
-            (20, 2, 4),
-            (60, 4, 3),
-        ] {
+        for &(n, m, p) in &[(1usize, 1usize, 1usize), (2, 2, 1), (5, 3, 2), (20, 2, 4), (60, 4, 3)] {
             let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
             let omega = [0.0, 0.3, 1.0, 7.5, 120.0, f64::INFINITY];
-            let g =
-                frequency_response(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).unwrap();
+            let g = frequency_response(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).unwrap();
             let s = sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).unwrap();
             for (k, &w) in omega.iter().enumerate() {
                 let want = if w.is_infinite() {
@@ -1418,11 +1265,7 @@ pub(crate) mod tests {
                     dense_response(&a, &b, &c, &d, w)
                 };
                 let err = (&g[k] - &want).norm_l2();
-                assert!(
-                    err <= 1e-9 * want.norm_l2().max(1.0),
-                    "n={n} ω={w}: {err} of {}",
-                    want.norm_l2()
-                );
+                assert!(err <= 1e-9 * want.norm_l2().max(1.0), "n={n} ω={w}: {err} of {}", want.norm_l2());
                 let sv = largest_singular_value(want.as_ref()).unwrap();
                 assert!((s[k] - sv).abs() <= 1e-9 * sv.max(1.0), "n={n} ω={w}");
             }
@@ -1449,20 +1292,15 @@ pub(crate) mod tests {
             (72, 8, 3),
         ] {
             let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
-            let sys =
-                HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
+            let sys = HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
             let mut kernels: Vec<bool> = vec![false];
             #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 kernels.push(true);
             }
             for &w in &[0.0, 0.37, 2.0, 55.0] {
                 // Dense reference in the Hessenberg coordinates: X = (jωI − H)⁻¹ B̃.
-                let z = Mat::<c64>::from_fn(n, n, |i, j| {
-                    c64::new(-sys.h[(i, j)], if i == j { w } else { 0.0 })
-                });
+                let z = Mat::<c64>::from_fn(n, n, |i, j| c64::new(-sys.h[(i, j)], if i == j { w } else { 0.0 }));
                 let bc = Mat::<c64>::from_fn(n, m, |i, j| c64::new(sys.b[(i, j)], 0.0));
                 let x = z.partial_piv_lu().solve(&bc);
                 let want = dense_response(&a, &b, &c, &d, w);
@@ -1472,17 +1310,10 @@ pub(crate) mod tests {
                         #[cfg(target_arch = "x86_64")]
                         // SAFETY: AVX2 and FMA were detected above.
                         unsafe {
-                            ws.factor_and_solve_avx2(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w)
-                                .unwrap()
+                            ws.factor_and_solve_avx2(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w).unwrap()
                         };
                     } else {
-                        ws.factor_and_solve_generic::<false>(
-                            &sys.neg_h_rows,
-                            &sys.b_rows,
-                            &sys.c_rows,
-                            w,
-                        )
-                        .unwrap();
+                        ws.factor_and_solve_generic::<false>(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w).unwrap();
                     }
                     let got_x = Mat::<c64>::from_fn(n, m, |i, q| ws.solution(i, q));
                     let err = (&got_x - &x).norm_l2();
@@ -1510,8 +1341,7 @@ pub(crate) mod tests {
                 }
                 // The public path (with the CPU dispatch) gives the same G.
                 let mut g = Mat::<c64>::zeros(p, m);
-                sys.response_into(w, &mut sys.workspace(), g.as_mut())
-                    .unwrap();
+                sys.response_into(w, &mut sys.workspace(), g.as_mut()).unwrap();
                 assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
             }
         }
@@ -1520,16 +1350,9 @@ pub(crate) mod tests {
     #[test]
     fn transposed_model_gives_the_transposed_response() {
         let mut rng = Rng(13);
-        for &(n, m, p) in &[
-            (1usize, 3usize, 1usize),
-            (2, 5, 2),
-            (3, 7, 1),
-            (9, 6, 2),
-            (30, 12, 4),
-        ] {
+        for &(n, m, p) in &[(1usize, 3usize, 1usize), (2, 5, 2), (3, 7, 1), (9, 6, 2), (30, 12, 4)] {
             let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
-            let sys =
-                HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
+            let sys = HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
             let t = sys.transposed();
             assert_eq!((t.n_states(), t.n_inputs(), t.n_outputs()), (n, p, m));
             for j in 0..n {
@@ -1554,32 +1377,16 @@ pub(crate) mod tests {
     #[test]
     fn top_singular_matches_the_svd() {
         let mut rng = Rng(17);
-        let mut cases: Vec<Mat<c64>> = [
-            (1usize, 1usize),
-            (1, 5),
-            (5, 1),
-            (3, 3),
-            (4, 4),
-            (7, 3),
-            (2, 9),
-        ]
-        .iter()
-        .map(|&(p, m)| Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal())))
-        .collect();
+        let mut cases: Vec<Mat<c64>> = [(1usize, 1usize), (1, 5), (5, 1), (3, 3), (4, 4), (7, 3), (2, 9)]
+            .iter()
+            .map(|&(p, m)| Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal())))
+            .collect();
         let scales = [1.0, 1e-8, 1e-160, 0.3];
-        cases.push(Mat::from_fn(5, 4, |_, j| {
-            c64::new(rng.normal(), rng.normal()) * scales[j]
-        }));
+        cases.push(Mat::from_fn(5, 4, |_, j| c64::new(rng.normal(), rng.normal()) * scales[j]));
         // U diag(2, 2, 1) Vᴴ with unitary U, V from QR of random matrices.
-        let q = |rng: &mut Rng| {
-            Mat::<c64>::from_fn(3, 3, |_, _| c64::new(rng.normal(), rng.normal()))
-                .qr()
-                .compute_Q()
-        };
+        let q = |rng: &mut Rng| Mat::<c64>::from_fn(3, 3, |_, _| c64::new(rng.normal(), rng.normal())).qr().compute_Q();
         let (u, v) = (q(&mut rng), q(&mut rng));
-        let sig = Mat::<c64>::from_fn(3, 3, |i, j| {
-            c64::new(if i == j { [2.0, 2.0, 1.0][i] } else { 0.0 }, 0.0)
-        });
+        let sig = Mat::<c64>::from_fn(3, 3, |i, j| c64::new(if i == j { [2.0, 2.0, 1.0][i] } else { 0.0 }, 0.0));
         cases.push(&u * &sig * v.adjoint());
         let mut top = TopSingular::default();
         for g in &cases {
@@ -1602,21 +1409,12 @@ pub(crate) mod tests {
     #[test]
     fn unblocked_hessenberg_matches_the_blocked_reduction() {
         let mut rng = Rng(29);
-        for &(n, m, p) in &[
-            (1usize, 1usize, 1usize),
-            (2, 3, 1),
-            (3, 1, 2),
-            (7, 4, 4),
-            (16, 2, 5),
-            (30, 4, 4),
-        ] {
+        for &(n, m, p) in &[(1usize, 1usize, 1usize), (2, 3, 1), (3, 1, 2), (7, 4, 4), (16, 2, 5), (30, 4, 4)] {
             for graded in [false, true] {
                 let [mut a, mut b, mut c, d] = random_stable(&mut rng, n, m, p, 1e-3);
                 if graded {
                     // Rows and columns scaled over ±150 decades (an unbalanced model).
-                    let t: Vec<f64> = (0..n)
-                        .map(|i| 10f64.powi(-150 + (300 * i / n.max(2)) as i32))
-                        .collect();
+                    let t: Vec<f64> = (0..n).map(|i| 10f64.powi(-150 + (300 * i / n.max(2)) as i32)).collect();
                     a = Mat::from_fn(n, n, |i, j| a[(i, j)] * t[j] / t[i]);
                     b = Mat::from_fn(n, m, |i, j| b[(i, j)] / t[i]);
                     c = Mat::from_fn(p, n, |i, j| c[(i, j)] * t[j]);
@@ -1629,33 +1427,24 @@ pub(crate) mod tests {
                     }
                 }
                 // Orthogonal similarity: the Frobenius norms are kept.
-                let rel = |x: &Mat<f64>, y: &Mat<f64>| {
-                    (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2().max(f64::MIN_POSITIVE)
-                };
-                assert!(
-                    rel(&hu, &a) <= 1e-13 && rel(&bu, &b) <= 1e-13 && rel(&cu, &c) <= 1e-13,
-                    "n={n}"
-                );
+                let rel =
+                    |x: &Mat<f64>, y: &Mat<f64>| (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2().max(f64::MIN_POSITIVE);
+                assert!(rel(&hu, &a) <= 1e-13 && rel(&bu, &b) <= 1e-13 && rel(&cu, &c) <= 1e-13, "n={n}");
                 let (su, sb) = (
                     HessenbergSystem::from_hessenberg(hu, bu, cu, d.clone()),
                     HessenbergSystem::from_hessenberg(hb, bb, cb, d.clone()),
                 );
                 let (mut gu, mut gb) = (Mat::<c64>::zeros(p, m), Mat::<c64>::zeros(p, m));
                 for &w in &[0.0, 0.3, 2.0, 40.0] {
-                    su.response_into(w, &mut su.workspace(), gu.as_mut())
-                        .unwrap();
-                    sb.response_into(w, &mut sb.workspace(), gb.as_mut())
-                        .unwrap();
+                    su.response_into(w, &mut su.workspace(), gu.as_mut()).unwrap();
+                    sb.response_into(w, &mut sb.workspace(), gb.as_mut()).unwrap();
                     let err = (&gu - &gb).norm_l2();
                     if graded {
                         assert!(err.is_finite(), "n={n} ω={w}");
                     } else {
                         let want = dense_response(&a, &b, &c, &d, w);
                         assert!(err <= 1e-10 * want.norm_l2(), "n={n} ω={w}: {err:e}");
-                        assert!(
-                            (&gu - &want).norm_l2() <= 1e-10 * want.norm_l2(),
-                            "n={n} ω={w}"
-                        );
+                        assert!((&gu - &want).norm_l2() <= 1e-10 * want.norm_l2(), "n={n} ω={w}");
                     }
                 }
             }
@@ -1675,38 +1464,21 @@ pub(crate) mod tests {
                 // Nearly rank one: a dominant outer product plus 1e-9 noise.
                 1 => {
                     let (x, y): (Vec<c64>, Vec<c64>) = (
-                        (0..p)
-                            .map(|_| c64::new(rng.normal(), rng.normal()))
-                            .collect(),
-                        (0..m)
-                            .map(|_| c64::new(rng.normal(), rng.normal()))
-                            .collect(),
+                        (0..p).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                        (0..m).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
                     );
                     g = Mat::from_fn(p, m, |i, j| x[i] * y[j] + g[(i, j)] * 1e-9);
                 }
                 // Columns graded over 60 decades.
-                2 => {
-                    g = Mat::from_fn(p, m, |i, j| {
-                        g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)
-                    })
-                }
+                2 => g = Mat::from_fn(p, m, |i, j| g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)),
                 _ => {}
             }
             let want = g.singular_values().unwrap()[0];
             let s = top.compute(g.as_ref(), true);
-            assert!(
-                (s - want).abs() <= 1e-14 * want,
-                "trial {trial}: {s} vs {want}"
-            );
-            let (u, v) = (
-                Mat::<c64>::from_fn(p, 1, |i, _| top.u[i]),
-                Mat::<c64>::from_fn(m, 1, |i, _| top.v[i]),
-            );
+            assert!((s - want).abs() <= 1e-14 * want, "trial {trial}: {s} vs {want}");
+            let (u, v) = (Mat::<c64>::from_fn(p, 1, |i, _| top.u[i]), Mat::<c64>::from_fn(m, 1, |i, _| top.v[i]));
             let sc = faer::Scale(c64::new(s, 0.0));
-            assert!(
-                (g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s,
-                "trial {trial}"
-            );
+            assert!((g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
             assert!((&g * &v - &u * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
             assert_eq!(top.compute(g.as_ref(), false), s);
         }
@@ -1759,12 +1531,6 @@ pub(crate) mod tests {
         let e = sigma_max(bad.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &[1.0]).unwrap_err();
         assert!(matches!(e, Error::InvalidInput { argument: "a", .. }));
         let e = sigma_max(ok.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &[-1.0]).unwrap_err();
-        assert!(matches!(
-            e,
-            Error::InvalidInput {
-                argument: "omega",
-                ..
-            }
-        ));
+        assert!(matches!(e, Error::InvalidInput { argument: "omega", .. }));
     }
 }

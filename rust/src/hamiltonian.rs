@@ -93,11 +93,7 @@ impl SquareReduced {
         }
         let ld = 2 * n;
         let s = &mut self.s;
-        let (fg, qf, ff) = (
-            &self.prods[..nn],
-            &self.prods[nn..2 * nn],
-            &self.prods[2 * nn..],
-        );
+        let (fg, qf, ff) = (&self.prods[..nn], &self.prods[nn..2 * nn], &self.prods[2 * nn..]);
         for j in 0..n {
             for i in 0..n {
                 s[i + j * ld] = ff[i + j * n];
@@ -269,17 +265,12 @@ mod tests {
             // Each μ is λ² for some λ, and each λ² (λ with Re λ ≥ 0) is some μ.
             for (re, im) in sr.squares() {
                 let mu = faer::c64::new(re, im);
-                let best = lam
-                    .iter()
-                    .map(|l| (l * l - mu).norm())
-                    .fold(f64::INFINITY, f64::min);
+                let best = lam.iter().map(|l| (l * l - mu).norm()).fold(f64::INFINITY, f64::min);
                 assert!(best <= 1e-9 * scale, "n={n}: μ={mu:?} off by {best}");
             }
             for l in lam.iter().filter(|l| l.re >= 0.0) {
-                let best = sr
-                    .squares()
-                    .map(|(re, im)| (l * l - faer::c64::new(re, im)).norm())
-                    .fold(f64::INFINITY, f64::min);
+                let best =
+                    sr.squares().map(|(re, im)| (l * l - faer::c64::new(re, im)).norm()).fold(f64::INFINITY, f64::min);
                 assert!(best <= 1e-9 * scale, "n={n}: λ={l:?} off by {best}");
             }
         }

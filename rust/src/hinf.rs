@@ -73,11 +73,7 @@ pub struct NormOptions {
 
 impl Default for NormOptions {
     fn default() -> Self {
-        NormOptions {
-            tol: 1e-10,
-            method: NormMethod::LevelSet,
-            warm_frequency: None,
-        }
+        NormOptions { tol: 1e-10, method: NormMethod::LevelSet, warm_frequency: None }
     }
 }
 
@@ -117,18 +113,9 @@ struct EigenSolver {
 
 impl EigenSolver {
     fn new(n: usize) -> Self {
-        let req = evd::evd_scratch::<f64>(
-            n,
-            ComputeEigenvectors::No,
-            ComputeEigenvectors::No,
-            Par::Seq,
-            Default::default(),
-        );
-        EigenSolver {
-            re: Diag::zeros(n),
-            im: Diag::zeros(n),
-            buf: MemBuffer::new(req),
-        }
+        let req =
+            evd::evd_scratch::<f64>(n, ComputeEigenvectors::No, ComputeEigenvectors::No, Par::Seq, Default::default());
+        EigenSolver { re: Diag::zeros(n), im: Diag::zeros(n), buf: MemBuffer::new(req) }
     }
 
     fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
@@ -146,11 +133,7 @@ impl EigenSolver {
     }
 
     fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
-        self.re
-            .column_vector()
-            .iter()
-            .copied()
-            .zip(self.im.column_vector().iter().copied())
+        self.re.column_vector().iter().copied().zip(self.im.column_vector().iter().copied())
     }
 }
 
@@ -202,32 +185,20 @@ impl Evaluator {
         let ws = sys.workspace();
         let g = Mat::zeros(sys.n_outputs(), sys.n_inputs());
         let y = vec![c64::new(0.0, 0.0); sys.n_states()];
-        Evaluator {
-            sys,
-            ws,
-            g,
-            y,
-            top: TopSingular::default(),
-        }
+        Evaluator { sys, ws, g, y, top: TopSingular::default() }
     }
 
     fn sigma(&mut self, omega: f64) -> Result<f64> {
-        self.sys
-            .response_into(omega, &mut self.ws, self.g.as_mut())?;
+        self.sys.response_into(omega, &mut self.ws, self.g.as_mut())?;
         Ok(self.top.compute(self.g.as_ref(), false))
     }
 
     /// σ_max(G(jω)) and dσ/dω.
     fn sigma_and_slope(&mut self, omega: f64) -> Result<(f64, f64)> {
-        self.sys
-            .response_into(omega, &mut self.ws, self.g.as_mut())?;
+        self.sys.response_into(omega, &mut self.ws, self.g.as_mut())?;
         let s = self.top.compute(self.g.as_ref(), true);
         let (u, v) = (&self.top.u, &self.top.v);
-        let (n, m, p) = (
-            self.sys.n_states(),
-            self.sys.n_inputs(),
-            self.sys.n_outputs(),
-        );
+        let (n, m, p) = (self.sys.n_states(), self.sys.n_inputs(), self.sys.n_outputs());
         // y = Z⁻¹ (X v), X = Z⁻¹ B̃.
         for i in 0..n {
             let mut acc = c64::new(0.0, 0.0);
@@ -272,11 +243,7 @@ impl Evaluator {
             if curvature < 0.0 && d1.abs() <= d0.abs() && d1 * d1 <= -2.0 * curvature * gain_tol * f1 {
                 break;
             }
-            let mut step = if curvature < 0.0 {
-                -d1 / curvature
-            } else {
-                4.0 * (w1 - w0).abs() * d1.signum()
-            };
+            let mut step = if curvature < 0.0 { -d1 / curvature } else { 4.0 * (w1 - w0).abs() * d1.signum() };
             if !step.is_finite() {
                 break;
             }
@@ -313,9 +280,7 @@ fn top_singular_triplet(g: MatRef<'_, c64>) -> Result<(Vec<c64>, f64, Vec<c64>)>
     let mut top = TopSingular::default();
     let s = top.compute(g, true);
     if !s.is_finite() {
-        return Err(Error::Numerical(
-            "the frequency response is not finite".into(),
-        ));
+        return Err(Error::Numerical("the frequency response is not finite".into()));
     }
     Ok((top.u, s, top.v))
 }
@@ -347,20 +312,9 @@ struct Hamiltonian {
 }
 
 impl Hamiltonian {
-    fn new(
-        a: Mat<f64>,
-        b: Mat<f64>,
-        c: Mat<f64>,
-        d: MatRef<'_, f64>,
-        squaring: Option<f64>,
-        d_is_zero: bool,
-    ) -> Self {
+    fn new(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: MatRef<'_, f64>, squaring: Option<f64>, d_is_zero: bool) -> Self {
         let n = a.nrows();
-        let (dtc, dtd) = if d_is_zero {
-            (Mat::new(), Mat::new())
-        } else {
-            (d.transpose() * &c, d.transpose() * d)
-        };
+        let (dtc, dtd) = if d_is_zero { (Mat::new(), Mat::new()) } else { (d.transpose() * &c, d.transpose() * d) };
         Hamiltonian {
             bbt: &b * b.transpose(),
             ctc: c.transpose() * &c,
@@ -395,12 +349,9 @@ impl Hamiltonian {
                 }
             }
         } else {
-            let r = Mat::<f64>::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 })
-                - &self.dtd;
+            let r = Mat::<f64>::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 }) - &self.dtd;
             let llt = r.llt(Side::Lower).map_err(|_| {
-                Error::Numerical(format!(
-                    "γ = {gamma} is not above σ_max(d): γ²I − dᵀd is not positive definite"
-                ))
+                Error::Numerical(format!("γ = {gamma} is not above σ_max(d): γ²I − dᵀd is not positive definite"))
             })?;
             let w = llt.solve(&self.dtc); // R⁻¹ Dᵀ C
             let v = llt.solve(self.b.transpose()); // R⁻¹ Bᵀ
@@ -414,11 +365,7 @@ impl Hamiltonian {
                 }
             }
         }
-        let h11 = if self.d_is_zero {
-            self.a.as_ref()
-        } else {
-            self.h11.as_ref()
-        };
+        let h11 = if self.d_is_zero { self.a.as_ref() } else { self.h11.as_ref() };
         let (g, q) = (&self.g, &self.q);
         let hnorm2 = 2.0 * h11.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2();
         let hnorm = hnorm2.sqrt();
@@ -455,9 +402,7 @@ impl Hamiltonian {
         }
         if doubtful {
             self.full_solves += usize::from(attempt);
-            let (h, eig) = self
-                .full
-                .get_or_insert_with(|| (Mat::zeros(2 * n, 2 * n), FullSolver::new(2 * n)));
+            let (h, eig) = self.full.get_or_insert_with(|| (Mat::zeros(2 * n, 2 * n), FullSolver::new(2 * n)));
             for j in 0..n {
                 for i in 0..n {
                     h[(i, j)] = h11[(i, j)];
@@ -467,11 +412,7 @@ impl Hamiltonian {
                 }
             }
             eig.solve(h.as_ref())?;
-            omegas = eig
-                .pairs()
-                .filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im))
-                .map(|(_, im)| im)
-                .collect();
+            omegas = eig.pairs().filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im)).map(|(_, im)| im).collect();
         }
         omegas.sort_by(f64::total_cmp);
         omegas.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(*y));
@@ -482,17 +423,11 @@ impl Hamiltonian {
 fn check_options(opts: &NormOptions) -> Result<()> {
     ensure_positive("tol", opts.tol)?;
     if opts.tol >= 1.0 {
-        return Err(Error::input(
-            "tol",
-            format!("must be < 1, got {}", opts.tol),
-        ));
+        return Err(Error::input("tol", format!("must be < 1, got {}", opts.tol)));
     }
     if let Some(w) = opts.warm_frequency {
         if w.is_nan() || w < 0.0 {
-            return Err(Error::input(
-                "warm_frequency",
-                format!("must be ≥ 0, got {w}"),
-            ));
+            return Err(Error::input("warm_frequency", format!("must be ≥ 0, got {w}")));
         }
     }
     Ok(())
@@ -517,33 +452,18 @@ pub fn hinf_norm(
     let (n, m, p) = check_system(a, b, c, d)?;
     check_options(opts)?;
     if m == 0 || p == 0 {
-        return Ok(NormResult {
-            value: 0.0,
-            peak_frequency: 0.0,
-            iterations: 0,
-        });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
     }
     let d_is_zero = is_zero(d);
-    let sigma_d = if d_is_zero {
-        0.0
-    } else {
-        crate::freq::largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())?
-    };
+    let sigma_d =
+        if d_is_zero { 0.0 } else { crate::freq::largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
     if n == 0 {
-        return Ok(NormResult {
-            value: sigma_d,
-            peak_frequency: 0.0,
-            iterations: 0,
-        });
+        return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
     }
     let mut bal = balance(a, b, c);
     // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
     let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
-    let beta = if nb > 0.0 && nc > 0.0 {
-        (nc / nb).sqrt()
-    } else {
-        1.0
-    };
+    let beta = if nb > 0.0 && nc > 0.0 { (nc / nb).sqrt() } else { 1.0 };
     let (bb, cc) = (&mut bal.b, &mut bal.c);
     let inv_beta = 1.0 / beta;
     for j in 0..m {
@@ -556,8 +476,7 @@ pub fn hinf_norm(
             cc[(i, j)] *= inv_beta;
         }
     }
-    let sys =
-        HessenbergSystem::from_balanced(bal.a.clone(), bal.b.clone(), bal.c.clone(), d.to_owned());
+    let sys = HessenbergSystem::from_balanced(bal.a.clone(), bal.b.clone(), bal.c.clone(), d.to_owned());
     // σ_max and dσ/dω of Gᵀ are those of G: evaluate with min(m, p) right-hand sides.
     let sys = if p < m { sys.transposed() } else { sys };
     let mut ev = Evaluator::new(sys);
@@ -565,26 +484,13 @@ pub fn hinf_norm(
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
     hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
     let poles = || pole_re.iter().copied().zip(pole_im.iter().copied());
-    let rightmost = poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| {
-        if re > acc.0 {
-            (re, im.abs())
-        } else {
-            acc
-        }
-    });
+    let rightmost =
+        poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| if re > acc.0 { (re, im.abs()) } else { acc });
     if rightmost.0 >= 0.0 {
-        return Ok(NormResult {
-            value: f64::INFINITY,
-            peak_frequency: rightmost.1,
-            iterations: 0,
-        });
+        return Ok(NormResult { value: f64::INFINITY, peak_frequency: rightmost.1, iterations: 0 });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
-        return Ok(NormResult {
-            value: 0.0,
-            peak_frequency: 0.0,
-            iterations: 0,
-        });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
     }
 
     // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
@@ -612,9 +518,7 @@ pub fn hinf_norm(
     samples.sort_by(|x, y| y.0.total_cmp(&x.0));
     let (mut lower, mut peak) = samples[0];
     if lower == 0.0 {
-        return Err(Error::Numerical(
-            "σ_max(G(jω)) vanished at every test frequency".into(),
-        ));
+        return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
     }
     // Bisection (the conservative reference) always takes the full eigen-solve: its γ
     // come arbitrarily close to ‖G‖∞ from below, where the square-reduced error of a
@@ -683,11 +587,7 @@ pub fn hinf_norm(
             }
         }
     }
-    Ok(NormResult {
-        value: lower,
-        peak_frequency: peak,
-        iterations: iterations + ham.full_solves,
-    })
+    Ok(NormResult { value: lower, peak_frequency: peak, iterations: iterations + ham.full_solves })
 }
 
 /// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0 prepended).
@@ -723,17 +623,9 @@ pub fn hinf_gradient(
 ) -> Result<NormGradient> {
     let (n, m, p) = check_system(a, b, c, d)?;
     if peak_frequency.is_nan() || peak_frequency < 0.0 {
-        return Err(Error::input(
-            "peak_frequency",
-            format!("must be ≥ 0 (∞ allowed), got {peak_frequency}"),
-        ));
+        return Err(Error::input("peak_frequency", format!("must be ≥ 0 (∞ allowed), got {peak_frequency}")));
     }
-    let mut grad = NormGradient {
-        a: Mat::zeros(n, n),
-        b: Mat::zeros(n, m),
-        c: Mat::zeros(p, n),
-        d: Mat::zeros(p, m),
-    };
+    let mut grad = NormGradient { a: Mat::zeros(n, n), b: Mat::zeros(n, m), c: Mat::zeros(p, n), d: Mat::zeros(p, m) };
     if m == 0 || p == 0 {
         return Ok(grad);
     }
@@ -762,13 +654,8 @@ pub fn hinf_gradient(
     let gb = lu.solve_adjoint(bal.c.map(to_c).transpose() * &ucol); // Z_b⁻ᴴ C_bᵀ u
     let f: Vec<c64> = (0..n).map(|i| fb[(i, 0)] * bal.t[i]).collect();
     let gv: Vec<c64> = (0..n).map(|i| gb[(i, 0)] / bal.t[i]).collect();
-    if f.iter()
-        .chain(gv.iter())
-        .any(|z| !z.re.is_finite() || !z.im.is_finite())
-    {
-        return Err(Error::Numerical(format!(
-            "jω = {peak_frequency}j is (numerically) an eigenvalue of a"
-        )));
+    if f.iter().chain(gv.iter()).any(|z| !z.re.is_finite() || !z.im.is_finite()) {
+        return Err(Error::Numerical(format!("jω = {peak_frequency}j is (numerically) an eigenvalue of a")));
     }
     grad.a = Mat::from_fn(n, n, |k, l| (gv[k].conj() * f[l]).re);
     grad.b = Mat::from_fn(n, m, |k, j| (gv[k].conj() * v[j]).re);
@@ -784,18 +671,8 @@ mod tests {
     use crate::freq::tests::{random_stable, Rng};
 
     fn norm(sys: &[Mat<f64>; 4], method: NormMethod) -> NormResult {
-        let opts = NormOptions {
-            method,
-            ..Default::default()
-        };
-        hinf_norm(
-            sys[0].as_ref(),
-            sys[1].as_ref(),
-            sys[2].as_ref(),
-            sys[3].as_ref(),
-            &opts,
-        )
-        .unwrap()
+        let opts = NormOptions { method, ..Default::default() };
+        hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts).unwrap()
     }
 
     fn siso(a: &[&[f64]], b: &[f64], c: &[f64], d: f64) -> [Mat<f64>; 4] {
@@ -812,30 +689,16 @@ mod tests {
     fn first_and_second_order_closed_forms() {
         let sys = siso(&[&[-2.0]], &[1.0], &[1.0], 0.0);
         let r = norm(&sys, NormMethod::LevelSet);
-        assert!(
-            (r.value - 0.5).abs() < 1e-14 && r.peak_frequency == 0.0,
-            "{r:?}"
-        );
+        assert!((r.value - 0.5).abs() < 1e-14 && r.peak_frequency == 0.0, "{r:?}");
         for &zeta in &[0.3, 1e-2, 1e-4] {
             let wn: f64 = 150.0;
-            let sys = siso(
-                &[&[0.0, 1.0], &[-wn * wn, -2.0 * zeta * wn]],
-                &[0.0, wn * wn],
-                &[1.0, 0.0],
-                0.0,
-            );
+            let sys = siso(&[&[0.0, 1.0], &[-wn * wn, -2.0 * zeta * wn]], &[0.0, wn * wn], &[1.0, 0.0], 0.0);
             let want = 1.0 / (2.0 * zeta * (1.0 - zeta * zeta).sqrt());
             let w_peak = wn * (1.0 - 2.0 * zeta * zeta).sqrt();
             for method in [NormMethod::LevelSet, NormMethod::Bisection] {
                 let r = norm(&sys, method);
-                assert!(
-                    (r.value - want).abs() <= 2e-10 * want,
-                    "ζ={zeta} {method:?}: {r:?} vs {want}"
-                );
-                assert!(
-                    (r.peak_frequency - w_peak).abs() <= 1e-4 * zeta * wn,
-                    "ζ={zeta} {method:?}: {r:?}"
-                );
+                assert!((r.value - want).abs() <= 2e-10 * want, "ζ={zeta} {method:?}: {r:?} vs {want}");
+                assert!((r.peak_frequency - w_peak).abs() <= 1e-4 * zeta * wn, "ζ={zeta} {method:?}: {r:?}");
             }
         }
     }
@@ -845,10 +708,7 @@ mod tests {
         // G = 1 − 0.5/(s + 1): |G(0)| = 0.5 < |G(∞)| = 1.
         let sys = siso(&[&[-1.0]], &[1.0], &[-0.5], 1.0);
         let r = norm(&sys, NormMethod::LevelSet);
-        assert!(
-            (r.value - 1.0).abs() < 1e-12 && r.peak_frequency.is_infinite(),
-            "{r:?}"
-        );
+        assert!((r.value - 1.0).abs() < 1e-12 && r.peak_frequency.is_infinite(), "{r:?}");
         let d = Mat::from_fn(2, 2, |i, j| [[3.0, 0.0], [4.0, 5.0]][i][j]);
         let e = Mat::<f64>::zeros(0, 0);
         let r = hinf_norm(
@@ -866,10 +726,7 @@ mod tests {
     fn unstable_models_have_infinite_norm() {
         let sys = siso(&[&[0.1, 2.0], &[-2.0, 0.1]], &[1.0, 0.0], &[1.0, 0.0], 0.0);
         let r = norm(&sys, NormMethod::LevelSet);
-        assert!(
-            r.value.is_infinite() && (r.peak_frequency - 2.0).abs() < 1e-12,
-            "{r:?}"
-        );
+        assert!(r.value.is_infinite() && (r.peak_frequency - 2.0).abs() < 1e-12, "{r:?}");
         let sys = siso(&[&[0.0]], &[1.0], &[1.0], 0.0);
         assert!(norm(&sys, NormMethod::Bisection).value.is_infinite());
     }
@@ -886,39 +743,17 @@ mod tests {
             }
             let ls = norm(&sys, NormMethod::LevelSet);
             let bi = norm(&sys, NormMethod::Bisection);
-            assert!(
-                (ls.value - bi.value).abs() <= 3e-10 * ls.value,
-                "trial {trial}: {ls:?} vs {bi:?}"
-            );
+            assert!((ls.value - bi.value).abs() <= 3e-10 * ls.value, "trial {trial}: {ls:?} vs {bi:?}");
             assert!(bi.value <= ls.value * (1.0 + 1e-12), "trial {trial}");
-            assert!(
-                ls.iterations <= 10 && bi.iterations >= ls.iterations,
-                "trial {trial}: {ls:?} {bi:?}"
-            );
+            assert!(ls.iterations <= 10 && bi.iterations >= ls.iterations, "trial {trial}: {ls:?} {bi:?}");
             // The value is attained at the peak frequency and bounds a dense grid.
             let [a, b, c, d] = &sys;
-            let at_peak = sigma_max(
-                a.as_ref(),
-                b.as_ref(),
-                c.as_ref(),
-                d.as_ref(),
-                &[ls.peak_frequency],
-            )
-            .unwrap()[0];
-            assert!(
-                (at_peak - ls.value).abs() <= 1e-12 * ls.value,
-                "trial {trial}"
-            );
-            let grid: Vec<f64> = (0..4000)
-                .map(|k| 10f64.powf(-2.0 + 5.0 * k as f64 / 3999.0))
-                .collect();
+            let at_peak = sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &[ls.peak_frequency]).unwrap()[0];
+            assert!((at_peak - ls.value).abs() <= 1e-12 * ls.value, "trial {trial}");
+            let grid: Vec<f64> = (0..4000).map(|k| 10f64.powf(-2.0 + 5.0 * k as f64 / 3999.0)).collect();
             let s = sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &grid).unwrap();
             let top = s.iter().copied().fold(0.0, f64::max);
-            assert!(
-                top <= ls.value * (1.0 + 1e-12),
-                "trial {trial}: grid {top} > {}",
-                ls.value
-            );
+            assert!(top <= ls.value * (1.0 + 1e-12), "trial {trial}: grid {top} > {}", ls.value);
         }
     }
 
@@ -939,10 +774,7 @@ mod tests {
         let sys = [a, b, c, Mat::zeros(1, 1)];
         let ls = norm(&sys, NormMethod::LevelSet);
         let bi = norm(&sys, NormMethod::Bisection);
-        assert!(
-            (ls.value - bi.value).abs() <= 3e-10 * bi.value && ls.value > 400.0,
-            "{ls:?} vs {bi:?}"
-        );
+        assert!((ls.value - bi.value).abs() <= 3e-10 * bi.value && ls.value > 400.0, "{ls:?} vs {bi:?}");
         assert!((ls.peak_frequency - wn).abs() <= 1e-3 * wn, "{ls:?}");
         // Below the peak the level set must report the two crossings around ω = 0.3.
         let [a, b, c, d] = sys;
@@ -959,22 +791,9 @@ mod tests {
         let mut rng = Rng(5);
         let sys = random_stable(&mut rng, 24, 3, 2, 1e-4);
         let cold = norm(&sys, NormMethod::LevelSet);
-        let opts = NormOptions {
-            warm_frequency: Some(cold.peak_frequency),
-            ..Default::default()
-        };
-        let warm = hinf_norm(
-            sys[0].as_ref(),
-            sys[1].as_ref(),
-            sys[2].as_ref(),
-            sys[3].as_ref(),
-            &opts,
-        )
-        .unwrap();
-        assert!(
-            (warm.value - cold.value).abs() <= 1e-12 * cold.value && warm.iterations == 1,
-            "{warm:?}"
-        );
+        let opts = NormOptions { warm_frequency: Some(cold.peak_frequency), ..Default::default() };
+        let warm = hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts).unwrap();
+        assert!((warm.value - cold.value).abs() <= 1e-12 * cold.value && warm.iterations == 1, "{warm:?}");
     }
 
     #[test]
@@ -984,14 +803,8 @@ mod tests {
             let (n, m, p) = (3 + 2 * trial, 1 + trial % 3, 1 + (trial + 1) % 3);
             let sys = random_stable(&mut rng, n, m, p, 5e-2);
             let r = norm(&sys, NormMethod::LevelSet);
-            let g = hinf_gradient(
-                sys[0].as_ref(),
-                sys[1].as_ref(),
-                sys[2].as_ref(),
-                sys[3].as_ref(),
-                r.peak_frequency,
-            )
-            .unwrap();
+            let g = hinf_gradient(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), r.peak_frequency)
+                .unwrap();
             let grads = [&g.a, &g.b, &g.c, &g.d];
             for (k, grad) in grads.iter().enumerate() {
                 for i in 0..grad.nrows() {
@@ -1001,8 +814,7 @@ mod tests {
                         plus[k][(i, j)] += h;
                         let mut minus = sys.clone();
                         minus[k][(i, j)] -= h;
-                        let fd = (norm(&plus, NormMethod::LevelSet).value
-                            - norm(&minus, NormMethod::LevelSet).value)
+                        let fd = (norm(&plus, NormMethod::LevelSet).value - norm(&minus, NormMethod::LevelSet).value)
                             / (2.0 * h);
                         let tol = 1e-5 * (1.0 + r.value + grad[(i, j)].abs());
                         assert!(
@@ -1019,14 +831,8 @@ mod tests {
     #[test]
     fn gradient_at_infinity_is_only_in_d() {
         let sys = siso(&[&[-1.0]], &[1.0], &[-0.5], 1.0);
-        let g = hinf_gradient(
-            sys[0].as_ref(),
-            sys[1].as_ref(),
-            sys[2].as_ref(),
-            sys[3].as_ref(),
-            f64::INFINITY,
-        )
-        .unwrap();
+        let g =
+            hinf_gradient(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), f64::INFINITY).unwrap();
         assert_eq!(g.a[(0, 0)], 0.0);
         assert!((g.d[(0, 0)] - 1.0).abs() < 1e-15);
     }
@@ -1036,66 +842,19 @@ mod tests {
         let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
         let [a, b, c, d] = &sys;
         for (opts, name) in [
-            (
-                NormOptions {
-                    tol: 0.0,
-                    ..Default::default()
-                },
-                "tol",
-            ),
-            (
-                NormOptions {
-                    tol: f64::NAN,
-                    ..Default::default()
-                },
-                "tol",
-            ),
-            (
-                NormOptions {
-                    warm_frequency: Some(-1.0),
-                    ..Default::default()
-                },
-                "warm_frequency",
-            ),
+            (NormOptions { tol: 0.0, ..Default::default() }, "tol"),
+            (NormOptions { tol: f64::NAN, ..Default::default() }, "tol"),
+            (NormOptions { warm_frequency: Some(-1.0), ..Default::default() }, "warm_frequency"),
         ] {
             let e = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts).unwrap_err();
-            assert!(
-                matches!(e, Error::InvalidInput { argument, .. } if argument == name),
-                "{e}"
-            );
+            assert!(matches!(e, Error::InvalidInput { argument, .. } if argument == name), "{e}");
         }
-        let e = hinf_norm(
-            a.as_ref(),
-            b.as_ref(),
-            b.as_ref(),
-            c.as_ref(),
-            &NormOptions::default(),
-        );
+        let e = hinf_norm(a.as_ref(), b.as_ref(), b.as_ref(), c.as_ref(), &NormOptions::default());
         assert!(e.is_ok(), "1×1 shapes are consistent");
         let bad = Mat::<f64>::zeros(1, 2);
-        let e = hinf_norm(
-            a.as_ref(),
-            bad.as_ref(),
-            c.as_ref(),
-            d.as_ref(),
-            &NormOptions::default(),
-        )
-        .unwrap_err();
-        assert!(
-            matches!(e, Error::InvalidInput { argument: "d", .. }),
-            "{e}"
-        );
-        let e =
-            hinf_gradient(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), f64::NAN).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                Error::InvalidInput {
-                    argument: "peak_frequency",
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        let e = hinf_norm(a.as_ref(), bad.as_ref(), c.as_ref(), d.as_ref(), &NormOptions::default()).unwrap_err();
+        assert!(matches!(e, Error::InvalidInput { argument: "d", .. }), "{e}");
+        let e = hinf_gradient(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), f64::NAN).unwrap_err();
+        assert!(matches!(e, Error::InvalidInput { argument: "peak_frequency", .. }), "{e}");
     }
 }

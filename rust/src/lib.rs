@@ -30,11 +30,11 @@ pub mod balance;
 pub mod eig;
 pub mod error;
 pub mod fem;
+pub mod fixed_order;
 pub mod freq;
 pub mod hamiltonian;
 pub mod hinf;
 pub mod sim;
-pub mod fixed_order;
 
 #[cfg(feature = "python")]
 mod python;

@@ -6,9 +6,9 @@
 
 mod convert;
 mod fem;
+mod fixed_order;
 mod hinf;
 mod sim;
-mod fixed_order;
 
 use crate::error::Error;
 use pyo3::create_exception;
@@ -42,9 +42,9 @@ mod _core {
     use super::sim::{discretize, expm, noise_stream, ClosedLoop};
 
     #[pymodule_export]
-    use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
-    #[pymodule_export]
     use super::fem::solve_stiffness;
+    #[pymodule_export]
+    use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
 
     #[pymodule_export]
     use super::hinf::frequency_response;

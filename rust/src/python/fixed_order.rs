@@ -81,7 +81,11 @@ impl FixedOrderObjective {
             )
             .into());
         }
-        Ok(Self { plant, order, options: HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling } })
+        Ok(Self {
+            plant,
+            order,
+            options: HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling },
+        })
     }
 
     /// Number of optimisation variables `(order + nu)(order + ny)`.
@@ -139,8 +143,12 @@ impl FixedOrderObjective {
         &self,
         py: Python<'py>,
         x: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)>
-    {
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray2<f64>>,
+    )> {
         let k = ControllerMatrices::from_vector(self.order, self.plant.nu(), self.plant.ny(), x.as_slice()?)?;
         let cl = closed_loop(&self.plant, &k)?;
         Ok((

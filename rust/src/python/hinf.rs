@@ -1,14 +1,10 @@
 //! Bindings of [`crate::hinf`] and [`crate::freq`].
 
 use crate::freq::{frequency_response as freq_response, sigma_max as freq_sigma_max};
-use crate::hinf::{
-    hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions,
-};
+use crate::hinf::{hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions};
 use crate::Error;
 use numpy::ndarray::Array3;
-use numpy::{
-    Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
-};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use super::convert::{to_mat, to_pyarray as to_array};
@@ -30,20 +26,10 @@ pub fn hinf_norm(
     let method = match method {
         "levelset" => NormMethod::LevelSet,
         "bisection" => NormMethod::Bisection,
-        other => {
-            return Err(Error::input(
-                "method",
-                format!("must be 'levelset' or 'bisection', got {other:?}"),
-            )
-            .into())
-        }
+        other => return Err(Error::input("method", format!("must be 'levelset' or 'bisection', got {other:?}")).into()),
     };
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
-    let opts = NormOptions {
-        tol,
-        method,
-        warm_frequency,
-    };
+    let opts = NormOptions { tol, method, warm_frequency };
     let r = py.detach(|| norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts))?;
     Ok((r.value, r.peak_frequency, r.iterations))
 }
@@ -65,21 +51,8 @@ pub fn hinf_gradient<'py>(
     Bound<'py, PyArray2<f64>>,
 )> {
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
-    let g = py.detach(|| {
-        grad_kernel(
-            a.as_ref(),
-            b.as_ref(),
-            c.as_ref(),
-            d.as_ref(),
-            peak_frequency,
-        )
-    })?;
-    Ok((
-        to_array(py, &g.a),
-        to_array(py, &g.b),
-        to_array(py, &g.c),
-        to_array(py, &g.d),
-    ))
+    let g = py.detach(|| grad_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), peak_frequency))?;
+    Ok((to_array(py, &g.a), to_array(py, &g.b), to_array(py, &g.c), to_array(py, &g.d)))
 }
 
 /// `G(jω_k)` as a complex array of shape `(len(omega), p, m)`.
@@ -97,9 +70,7 @@ pub fn frequency_response<'py>(
     let omega = omega.as_array().to_vec();
     let out = py.detach(|| -> crate::Result<Array3<Complex64>> {
         let g = freq_response(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega)?;
-        Ok(Array3::from_shape_fn((omega.len(), p, m), |(k, i, j)| {
-            g[k][(i, j)]
-        }))
+        Ok(Array3::from_shape_fn((omega.len(), p, m), |(k, i, j)| g[k][(i, j)]))
     })?;
     Ok(out.into_pyarray(py))
 }

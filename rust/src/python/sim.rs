@@ -199,7 +199,13 @@ pub fn discretize<'py>(
     if a.nrows() != a.ncols() || b.nrows() != a.nrows() {
         return Err(Error::input(
             "b",
-            format!("A is {}×{}, B is {}×{}: need A square and B with A's rows", a.nrows(), a.ncols(), b.nrows(), b.ncols()),
+            format!(
+                "A is {}×{}, B is {}×{}: need A square and B with A's rows",
+                a.nrows(),
+                a.ncols(),
+                b.nrows(),
+                b.ncols()
+            ),
         )
         .into());
     }

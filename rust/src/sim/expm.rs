@@ -49,9 +49,7 @@ const PADE_13: [f64; 14] = [
 
 /// The matrix 1-norm (largest absolute column sum).
 pub fn norm1(m: MatRef<'_, f64>) -> f64 {
-    (0..m.ncols())
-        .map(|j| (0..m.nrows()).map(|i| m[(i, j)].abs()).sum::<f64>())
-        .fold(0.0, f64::max)
+    (0..m.ncols()).map(|j| (0..m.nrows()).map(|i| m[(i, j)].abs()).sum::<f64>()).fold(0.0, f64::max)
 }
 
 /// Diagonal scaling `d` (powers of two) with `D⁻¹ M D` balanced: for each index with a

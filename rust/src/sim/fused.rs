@@ -54,13 +54,7 @@ impl Columns {
         let data = (0..groups * cols)
             .map(|e| {
                 let (g, j) = (e / cols, e % cols);
-                std::array::from_fn(|l| {
-                    if WIDTH * g + l < rows {
-                        m[(WIDTH * g + l, j)]
-                    } else {
-                        0.0
-                    }
-                })
+                std::array::from_fn(|l| if WIDTH * g + l < rows { m[(WIDTH * g + l, j)] } else { 0.0 })
             })
             .collect();
         Columns { cols, groups, data }
@@ -95,13 +89,7 @@ impl Chunks {
                 }
             })
             .collect();
-        Chunks {
-            half: count / 2,
-            groups,
-            d1: map.d1.clone(),
-            d2: map.d2.clone(),
-            gamma,
-        }
+        Chunks { half: count / 2, groups, d1: map.d1.clone(), d2: map.d2.clone(), gamma }
     }
 }
 
@@ -188,14 +176,7 @@ impl Fused {
             })
             .collect();
         let limits = (0..m.div_ceil(WIDTH))
-            .map(|g| {
-                std::array::from_fn(|l| {
-                    spec.v_max
-                        .get(WIDTH * g + l)
-                        .copied()
-                        .unwrap_or(f64::INFINITY)
-                })
-            })
+            .map(|g| std::array::from_fn(|l| spec.v_max.get(WIDTH * g + l).copied().unwrap_or(f64::INFINITY)))
             .collect();
         Fused {
             plant: Chunks::new(spec.plant),
@@ -223,9 +204,8 @@ mod avx2 {
     use super::{Chunks, Columns, Destination, Fused, Segment, WIDTH};
     use crate::sim::Samples;
     use std::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd,
-        _mm256_max_pd, _mm256_min_pd, _mm256_mul_pd, _mm256_setzero_pd, _mm256_storeu_pd,
-        _mm256_sub_pd,
+        __m256d, _mm256_add_pd, _mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd,
+        _mm256_mul_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
     };
 
     /// `out[4g..4g + 4] = Σⱼ column(g, j)·x[j]` for every group `g`.
@@ -240,18 +220,9 @@ mod avx2 {
         unsafe {
             for g in 0..map.groups {
                 let col = map.data.as_ptr().add(g * n).cast::<f64>();
-                let term = |j: usize| {
-                    (
-                        _mm256_loadu_pd(col.add(WIDTH * j)),
-                        _mm256_broadcast_sd(&*x.add(j)),
-                    )
-                };
-                let (mut a0, mut a1, mut a2, mut a3) = (
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                );
+                let term = |j: usize| (_mm256_loadu_pd(col.add(WIDTH * j)), _mm256_broadcast_sd(&*x.add(j)));
+                let (mut a0, mut a1, mut a2, mut a3) =
+                    (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
                 let mut j = 0;
                 while j + 4 <= n {
                     let (c0, x0) = term(j);
@@ -281,13 +252,7 @@ mod avx2 {
     /// AVX2 + FMA; `z`, `f` (if `LOAD`) readable and `out` writable for the map's slots,
     /// `w` readable for its inputs; `out` must not overlap `z`.
     #[inline(always)]
-    unsafe fn advance<const LOAD: bool>(
-        map: &Chunks,
-        z: *const f64,
-        w: *const f64,
-        f: *const f64,
-        out: *mut f64,
-    ) {
+    unsafe fn advance<const LOAD: bool>(map: &Chunks, z: *const f64, w: *const f64, f: *const f64, out: *mut f64) {
         let h = map.half;
         // SAFETY: chunk c < 2h covers slots 4c..4c + 4 of z, f and out; its input columns
         // are gamma[4c·groups..4(c + 1)·groups]; the caller guarantees the ranges (`w`
@@ -342,23 +307,11 @@ mod avx2 {
     ) -> __m256d {
         // SAFETY: c and partner are chunks of the map (the caller's loop bounds).
         unsafe {
-            let start = if LOAD {
-                _mm256_loadu_pd(f.add(WIDTH * c))
-            } else {
-                _mm256_setzero_pd()
-            };
+            let start = if LOAD { _mm256_loadu_pd(f.add(WIDTH * c)) } else { _mm256_setzero_pd() };
             let d1 = map.d1.as_ptr().add(c).cast::<f64>();
             let d2 = map.d2.as_ptr().add(c).cast::<f64>();
-            let own = _mm256_fmadd_pd(
-                _mm256_loadu_pd(d1),
-                _mm256_loadu_pd(z.add(WIDTH * c)),
-                start,
-            );
-            _mm256_fmadd_pd(
-                _mm256_loadu_pd(d2),
-                _mm256_loadu_pd(z.add(WIDTH * partner)),
-                own,
-            )
+            let own = _mm256_fmadd_pd(_mm256_loadu_pd(d1), _mm256_loadu_pd(z.add(WIDTH * c)), start);
+            _mm256_fmadd_pd(_mm256_loadu_pd(d2), _mm256_loadu_pd(z.add(WIDTH * partner)), own)
         }
     }
 
@@ -393,34 +346,16 @@ mod avx2 {
         /// vector or load term panics before any access.)
         #[inline(always)]
         pub unsafe fn run_segment(&self, steps: u64, seg: Segment<'_>, out: &mut Samples) {
-            let Segment {
-                work,
-                next,
-                load_term,
-                noise,
-                phase,
-                decimate,
-                node_values,
-            } = seg;
+            let Segment { work, next, load_term, noise, phase, decimate, node_values } = seg;
             let (ns, ks, k0, m, p) = (self.ns, self.ks, self.k0, self.m, self.p);
             let needed = (ns + WIDTH * m.div_ceil(WIDTH)).max(k0 + ks + WIDTH * p.div_ceil(WIDTH));
             assert!(work.len() >= needed && next.len() >= needed && load_term.len() >= ns);
-            assert!(
-                k0 >= ns + WIDTH * m.div_ceil(WIDTH)
-                    && node_values.len() >= WIDTH * self.nodes.groups
-            );
+            assert!(k0 >= ns + WIDTH * m.div_ceil(WIDTH) && node_values.len() >= WIDTH * self.nodes.groups);
             // Samples kept in this segment: steps j with (phase + j) mod decimate = 0.
             let first = (decimate - *phase) % decimate;
-            let kept = if steps > first {
-                ((steps - first - 1) / decimate + 1) as usize
-            } else {
-                0
-            };
+            let kept = if steps > first { ((steps - first - 1) / decimate + 1) as usize } else { 0 };
             let (rows_d, rows_r) = (self.rows_d, self.rows_r);
-            let (wv, wy) = (
-                if self.keep_voltage { m } else { 0 },
-                if self.keep_measured { p } else { 0 },
-            );
+            let (wv, wy) = (if self.keep_voltage { m } else { 0 }, if self.keep_measured { p } else { 0 });
             out.displacement.reserve(kept * rows_d);
             out.rotation.reserve(kept * rows_r);
             out.voltage.reserve(kept * wv);
@@ -469,8 +404,7 @@ mod avx2 {
                         phase_now = 0;
                     }
                 }
-                out.displacement
-                    .set_len(out.displacement.len() + kept * rows_d);
+                out.displacement.set_len(out.displacement.len() + kept * rows_d);
                 out.rotation.set_len(out.rotation.len() + kept * rows_r);
                 out.voltage.set_len(out.voltage.len() + kept * wv);
                 out.measured.set_len(out.measured.len() + kept * wy);

@@ -345,8 +345,8 @@ fn append_gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut Vec<f64>) {
 mod avx2 {
     use super::{dot, Padded, LANES};
     use std::arch::x86_64::{
-        _mm256_add_pd, _mm256_fmadd_pd, _mm256_hadd_pd, _mm256_loadu_pd, _mm256_permute2f128_pd,
-        _mm256_setzero_pd, _mm256_storeu_pd,
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_hadd_pd, _mm256_loadu_pd, _mm256_permute2f128_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd,
     };
 
     /// `out[i] = m.row(i)·x`: four rows at a time, each with two 4-wide partial sums
@@ -817,7 +817,8 @@ impl Simulator {
             (Dynamics::Modal { map: plant_map, .. }, Dynamics::Modal { map: controller_map, .. })
                 if !outputs.state && fused_step_available() =>
             {
-                let control = Mat::from_fn(m, ks + p, |i, j| if j < ks { control[(i, j)] } else { spec.dk[(i, j - ks)] });
+                let control =
+                    Mat::from_fn(m, ks + p, |i, j| if j < ks { control[(i, j)] } else { spec.dk[(i, j - ks)] });
                 Some(fused::Fused::new(&fused::FusedSpec {
                     plant: plant_map,
                     controller: controller_map,
@@ -975,9 +976,34 @@ impl Simulator {
     /// two work vectors and the step and phase counters.
     fn split(&mut self) -> (Stepper<'_>, &mut Vec<f64>, &mut Vec<f64>, &mut u64, &mut u64) {
         let Simulator {
-            n, m, p, k, ns, ks, k0, plant, controller, output, control, node_maps, rows_d, rows_r,
-            node_values, keep_voltage, keep_measured, keep_state, v_max, noise, load_term, no_load,
-            scratch, work, next, step, phase, ..
+            n,
+            m,
+            p,
+            k,
+            ns,
+            ks,
+            k0,
+            plant,
+            controller,
+            output,
+            control,
+            node_maps,
+            rows_d,
+            rows_r,
+            node_values,
+            keep_voltage,
+            keep_measured,
+            keep_state,
+            v_max,
+            noise,
+            load_term,
+            no_load,
+            scratch,
+            work,
+            next,
+            step,
+            phase,
+            ..
         } = self;
         let stepper = Stepper {
             n: *n,

@@ -269,11 +269,7 @@ fn half_step<const FMA: bool, const FIRST: bool>(half: &Half<'_>, out: &mut [f64
     for (((o, zo), zp), (((fc, a), b), g)) in slots.zip(terms) {
         let mut acc = [0.0; CHUNK];
         for l in 0..CHUNK {
-            acc[l] = if FIRST {
-                super::fma::<FMA>(b[l], zp[l], super::fma::<FMA>(a[l], zo[l], fc[l]))
-            } else {
-                o[l]
-            };
+            acc[l] = if FIRST { super::fma::<FMA>(b[l], zp[l], super::fma::<FMA>(a[l], zo[l], fc[l])) } else { o[l] };
         }
         for j in 0..GROUP {
             for l in 0..CHUNK {

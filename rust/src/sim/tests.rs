@@ -94,7 +94,14 @@ fn row(v: &[f64], width: usize, i: usize) -> &[f64] {
 
 /// The step order of the module docs with plain faer products (independent of the padded kernel).
 #[allow(clippy::too_many_arguments)]
-fn naive(case: &Case, load: &Load, v_max: &[f64], dt: f64, steps: usize, exact: bool) -> (Vec<Mat<f64>>, Vec<Mat<f64>>) {
+fn naive(
+    case: &Case,
+    load: &Load,
+    v_max: &[f64],
+    dt: f64,
+    steps: usize,
+    exact: bool,
+) -> (Vec<Mat<f64>>, Vec<Mat<f64>>) {
     let (n, m, q, k) = (case.a.nrows(), case.b.ncols(), case.g.ncols(), case.ak.nrows());
     let bg = Mat::from_fn(n, m + q, |i, j| if j < m { case.b[(i, j)] } else { case.g[(i, j - m)] });
     let (phi, gamma) = discretize(case.a.as_ref(), bg.as_ref(), dt, exact).unwrap();
@@ -221,7 +228,8 @@ fn rk4_converges_to_zoh_at_fourth_order() {
         let steps = (2.0 / h).round() as u64;
         let load = Load::new(vec![0.0, 10.0], vec![1.0, -0.5, 1.0, -0.5], q).unwrap();
         let maps = no_maps(n);
-        let run = |method| simulate(&case.spec(&inf, h, method, None), load.clone(), &keep_all(&maps), steps, None).unwrap();
+        let run =
+            |method| simulate(&case.spec(&inf, h, method, None), load.clone(), &keep_all(&maps), steps, None).unwrap();
         let (zoh, rk4) = (run(Method::Zoh), run(Method::Rk4));
         let err = zoh.state.iter().zip(&rk4.state).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         errors.push(err);
@@ -280,7 +288,10 @@ fn bad_arguments_are_rejected_before_any_work() {
     assert_eq!(argument(Simulator::new(&ok, load.clone(), &keep_all(&maps), 10, Some(&[0.0; 3]), None)), "x0");
     let zero_dec = OutputSpec { decimate: 0, ..keep_all(&maps) };
     assert_eq!(argument(Simulator::new(&ok, load.clone(), &zero_dec, 10, None, None)), "decimate");
-    assert!(matches!(Load::new(vec![0.0, f64::NAN], vec![0.0; 4], 2), Err(Error::InvalidInput { argument: "load", .. })));
+    assert!(matches!(
+        Load::new(vec![0.0, f64::NAN], vec![0.0; 4], 2),
+        Err(Error::InvalidInput { argument: "load", .. })
+    ));
     assert!(matches!(Load::new(vec![0.0, 0.0], vec![0.0; 4], 2), Err(Error::InvalidInput { argument: "load", .. })));
     assert!(matches!(Load::new(vec![0.0, 1.0], vec![0.0; 3], 2), Err(Error::InvalidInput { argument: "load", .. })));
 }
@@ -296,7 +307,6 @@ fn a_diverging_loop_is_reported() {
     let err = simulate(&spec, load, &keep_all(&maps), 100, None).unwrap_err();
     assert!(matches!(err, Error::Numerical(_)), "{err}");
 }
-
 
 /// Largest difference of two sample sets relative to the largest entry of `b`.
 fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
@@ -351,7 +361,15 @@ fn a_defective_controller_keeps_the_dense_step() {
     // A_K = −3 I + N (one 5×5 Jordan block): no eigenvector basis, so the dense map.
     let (n, m, q, p, k) = (6, 2, 2, 2, 5);
     let mut case = Case::new(14, n, m, q, p, k);
-    case.ak = Mat::from_fn(k, k, |i, j| if i == j { -3.0 } else if j == i + 1 { 1.0 } else { 0.0 });
+    case.ak = Mat::from_fn(k, k, |i, j| {
+        if i == j {
+            -3.0
+        } else if j == i + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
     let (dt, steps) = (0.02, 300);
     let load = random_load(15, q, steps, 3, dt);
     let v_max = [0.05, 0.05];
@@ -384,7 +402,15 @@ fn modal_form_reproduces_the_map_and_rejects_a_jordan_block() {
     let expected = &phi * &x + &gamma * &w;
     let err = (0..9).map(|i| (back[(i, 0)] - expected[(i, 0)]).abs()).fold(0.0, f64::max);
     assert!(err < 1e-13, "{err}");
-    let jordan = Mat::from_fn(4, 4, |i, j| if i == j { 0.5 } else if j == i + 1 { 1.0 } else { 0.0 });
+    let jordan = Mat::from_fn(4, 4, |i, j| {
+        if i == j {
+            0.5
+        } else if j == i + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
     assert!(Modal::new(jordan.as_ref(), Mat::<f64>::zeros(4, 1).as_ref()).is_none());
 }
 
