@@ -185,6 +185,68 @@ fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
     (r, i)
 }
 
+/// Lane-wise sums of a complex dot product `Σ a·x` as its four real products,
+/// `rr = Σ aᵣxᵣ`, `ii = Σ aᵢxᵢ`, `ri = Σ aᵣxᵢ`, `ir = Σ aᵢxᵣ`, so that
+/// `Σ a·x = (rr − ii) + j(ri + ir)`: four independent FMA chains per set of sums.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct ComplexSums {
+    rr: std::arch::x86_64::__m256d,
+    ii: std::arch::x86_64::__m256d,
+    ri: std::arch::x86_64::__m256d,
+    ir: std::arch::x86_64::__m256d,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl ComplexSums {
+    /// All sums zero.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA (inlined into the `avx2,fma` kernels below).
+    #[inline(always)]
+    unsafe fn zero() -> Self {
+        // SAFETY: AVX (the caller's contract).
+        let z = unsafe { std::arch::x86_64::_mm256_setzero_pd() };
+        ComplexSums { rr: z, ii: z, ri: z, ir: z }
+    }
+
+    /// Adds `a·x` lane by lane (`a = ar + j ai`, `x = xr + j xi`).
+    ///
+    /// # Safety
+    /// As [`ComplexSums::zero`].
+    #[inline(always)]
+    unsafe fn add(
+        &mut self,
+        ar: std::arch::x86_64::__m256d,
+        ai: std::arch::x86_64::__m256d,
+        xr: std::arch::x86_64::__m256d,
+        xi: std::arch::x86_64::__m256d,
+    ) {
+        use std::arch::x86_64::_mm256_fmadd_pd as fmadd;
+        // SAFETY: FMA (the caller's contract).
+        unsafe {
+            self.rr = fmadd(ar, xr, self.rr);
+            self.ii = fmadd(ai, xi, self.ii);
+            self.ri = fmadd(ar, xi, self.ri);
+            self.ir = fmadd(ai, xr, self.ir);
+        }
+    }
+
+    /// `(Re, Im)` of the two sets together, lane by lane: `((rr₀ + rr₁) − (ii₀ + ii₁),
+    /// (ri₀ + ri₁) + (ir₀ + ir₁))`.
+    ///
+    /// # Safety
+    /// As [`ComplexSums::zero`].
+    #[inline(always)]
+    unsafe fn merge(self, other: Self) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+        use std::arch::x86_64::{_mm256_add_pd as add, _mm256_sub_pd as sub};
+        // SAFETY: AVX (the caller's contract).
+        unsafe {
+            (sub(add(self.rr, other.rr), add(self.ii, other.ii)), add(add(self.ri, other.ri), add(self.ir, other.ir)))
+        }
+    }
+}
+
 /// [`dot_complex`] with explicit AVX2/FMA registers (LLVM's auto-vectoriser picks
 /// 128-bit shuffles for the lane-wise loop); eight elements per step into two sets of
 /// accumulators, so that the FMA latency does not serialise the short rows.
@@ -194,9 +256,7 @@ fn dot_complex(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f64, f64) {
-    use std::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
-    };
+    use std::arch::x86_64::{__m256d, _mm256_loadu_pd, _mm256_storeu_pd};
     let len = ar.len();
     assert!(ai.len() == len && xr.len() == len && xi.len() == len);
     let load = |x: &[f64], at: usize| -> __m256d {
@@ -204,40 +264,31 @@ unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f
         // SAFETY: `at + LANES ≤ len` at every call below (unaligned load).
         unsafe { _mm256_loadu_pd(x.as_ptr().add(at)) }
     };
-    let zero = _mm256_setzero_pd();
-    let [mut rr0, mut ii0, mut ri0, mut ir0, mut rr1, mut ii1, mut ri1, mut ir1] = [zero; 8];
+    // SAFETY: AVX2 + FMA (this function's target features).
+    let (mut sums0, mut sums1) = unsafe { (ComplexSums::zero(), ComplexSums::zero()) };
     // From the end of the row towards its head: in a back substitution the head holds
     // the unknown solved just before, so it enters the sums last.
     let mut k = len;
     while k >= 2 * LANES {
         k -= 2 * LANES;
-        let (a0r, a0i, x0r, x0i) = (load(ar, k), load(ai, k), load(xr, k), load(xi, k));
         let l = k + LANES;
-        let (a1r, a1i, x1r, x1i) = (load(ar, l), load(ai, l), load(xr, l), load(xi, l));
-        rr0 = _mm256_fmadd_pd(a0r, x0r, rr0);
-        ii0 = _mm256_fmadd_pd(a0i, x0i, ii0);
-        ri0 = _mm256_fmadd_pd(a0r, x0i, ri0);
-        ir0 = _mm256_fmadd_pd(a0i, x0r, ir0);
-        rr1 = _mm256_fmadd_pd(a1r, x1r, rr1);
-        ii1 = _mm256_fmadd_pd(a1i, x1i, ii1);
-        ri1 = _mm256_fmadd_pd(a1r, x1i, ri1);
-        ir1 = _mm256_fmadd_pd(a1i, x1r, ir1);
+        // SAFETY: as above.
+        unsafe {
+            sums0.add(load(ar, k), load(ai, k), load(xr, k), load(xi, k));
+            sums1.add(load(ar, l), load(ai, l), load(xr, l), load(xi, l));
+        }
     }
     if k >= LANES {
         k -= LANES;
-        let (a0r, a0i, x0r, x0i) = (load(ar, k), load(ai, k), load(xr, k), load(xi, k));
-        rr0 = _mm256_fmadd_pd(a0r, x0r, rr0);
-        ii0 = _mm256_fmadd_pd(a0i, x0i, ii0);
-        ri0 = _mm256_fmadd_pd(a0r, x0i, ri0);
-        ir0 = _mm256_fmadd_pd(a0i, x0r, ir0);
+        // SAFETY: as above.
+        unsafe { sums0.add(load(ar, k), load(ai, k), load(xr, k), load(xi, k)) };
     }
     let (mut re, mut im) = ([0.0; LANES], [0.0; LANES]);
     // SAFETY: `re` and `im` are writable arrays of four f64 (unaligned store).
     unsafe {
-        let (rr, ii) = (_mm256_add_pd(rr0, rr1), _mm256_add_pd(ii0, ii1));
-        let (ri, ir) = (_mm256_add_pd(ri0, ri1), _mm256_add_pd(ir0, ir1));
-        _mm256_storeu_pd(re.as_mut_ptr(), _mm256_sub_pd(rr, ii));
-        _mm256_storeu_pd(im.as_mut_ptr(), _mm256_add_pd(ri, ir));
+        let (sum_re, sum_im) = sums0.merge(sums1);
+        _mm256_storeu_pd(re.as_mut_ptr(), sum_re);
+        _mm256_storeu_pd(im.as_mut_ptr(), sum_im);
     }
     let (mut r, mut i) = (re.iter().sum::<f64>(), im.iter().sum::<f64>());
     for t in (0..k).rev() {
@@ -330,8 +381,8 @@ unsafe fn back_substitute_blocks_avx2(
     xi: &mut [f64],
 ) {
     use std::arch::x86_64::{
-        _mm256_add_pd, _mm256_fmadd_pd, _mm256_fmsub_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd,
-        _mm256_setzero_pd, _mm256_storeu_pd, _mm256_sub_pd,
+        _mm256_fmadd_pd, _mm256_fmsub_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_storeu_pd,
+        _mm256_sub_pd,
     };
     assert!(s % LANES == 0 && ur.len() >= n * n && ui.len() >= n * n);
     assert!(dr.len() >= n && di.len() >= n && xr.len() >= n * s && xi.len() >= n * s);
@@ -341,9 +392,7 @@ unsafe fn back_substitute_blocks_avx2(
             // SAFETY: all offsets are below n·n (U) and n·s (X), checked by the asserts:
             // j < n, q0 + LANES ≤ s.
             unsafe {
-                let (mut rr0, mut ii0, mut ri0, mut ir0) =
-                    (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
-                let (mut rr1, mut ii1, mut ri1, mut ir1) = (rr0, ii0, ri0, ir0);
+                let (mut sums0, mut sums1) = (ComplexSums::zero(), ComplexSums::zero());
                 // j from n − 1 down: x_{i+1}, solved just before, enters the sums last.
                 let mut j = n;
                 while j >= i + 3 {
@@ -353,27 +402,17 @@ unsafe fn back_substitute_blocks_avx2(
                     let (a1, b1) = (_mm256_set1_pd(*ur.add(i * n + j + 1)), _mm256_set1_pd(*ui.add(i * n + j + 1)));
                     let (y1r, y1i) =
                         (_mm256_loadu_pd(xr.add((j + 1) * s + q0)), _mm256_loadu_pd(xi.add((j + 1) * s + q0)));
-                    rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
-                    ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
-                    ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
-                    ir0 = _mm256_fmadd_pd(b0, y0r, ir0);
-                    rr1 = _mm256_fmadd_pd(a1, y1r, rr1);
-                    ii1 = _mm256_fmadd_pd(b1, y1i, ii1);
-                    ri1 = _mm256_fmadd_pd(a1, y1i, ri1);
-                    ir1 = _mm256_fmadd_pd(b1, y1r, ir1);
+                    sums0.add(a0, b0, y0r, y0i);
+                    sums1.add(a1, b1, y1r, y1i);
                 }
                 if j == i + 2 {
                     j -= 1;
                     let (a0, b0) = (_mm256_set1_pd(*ur.add(i * n + j)), _mm256_set1_pd(*ui.add(i * n + j)));
                     let (y0r, y0i) = (_mm256_loadu_pd(xr.add(j * s + q0)), _mm256_loadu_pd(xi.add(j * s + q0)));
-                    rr0 = _mm256_fmadd_pd(a0, y0r, rr0);
-                    ii0 = _mm256_fmadd_pd(b0, y0i, ii0);
-                    ri0 = _mm256_fmadd_pd(a0, y0i, ri0);
-                    ir0 = _mm256_fmadd_pd(b0, y0r, ir0);
+                    sums0.add(a0, b0, y0r, y0i);
                 }
                 // Σ U_ij x_j = (rr − ii) + j (ri + ir), summed over both sets.
-                let sr = _mm256_sub_pd(_mm256_add_pd(rr0, rr1), _mm256_add_pd(ii0, ii1));
-                let si = _mm256_add_pd(_mm256_add_pd(ri0, ri1), _mm256_add_pd(ir0, ir1));
+                let (sr, si) = sums0.merge(sums1);
                 let (pr, pi) = (xr.add(i * s + q0), xi.add(i * s + q0));
                 let vr = _mm256_sub_pd(_mm256_loadu_pd(pr), sr);
                 let vi = _mm256_sub_pd(_mm256_loadu_pd(pi), si);
