@@ -11,14 +11,18 @@ pub fn to_mat(array: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
     Mat::from_fn(view.nrows(), view.ncols(), |i, j| view[[i, j]])
 }
 
-/// Copies a faer matrix into an ndarray (for NumPy).
-pub fn to_array(m: &Mat<f64>) -> Array2<f64> {
-    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)])
-}
-
 /// Copies a faer matrix into a new NumPy array.
 pub fn to_pyarray<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<f64>> {
-    to_array(m).into_pyarray(py)
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// Four matrices `(A, B, C, D)` of a state-space model as NumPy arrays.
+pub type StateSpaceArrays<'py> =
+    (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// Copies `(A, B, C, D)` into new NumPy arrays.
+pub fn state_space_to_pyarrays<'py>(py: Python<'py>, [a, b, c, d]: [&Mat<f64>; 4]) -> StateSpaceArrays<'py> {
+    (to_pyarray(py, a), to_pyarray(py, b), to_pyarray(py, c), to_pyarray(py, d))
 }
 
 /// Wraps a row-major buffer of `rows × cols` values as a NumPy array, without a copy.

@@ -9,7 +9,7 @@ use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use super::convert::{to_array, to_mat};
+use super::convert::{state_space_to_pyarrays, to_mat, to_pyarray, StateSpaceArrays};
 
 fn phase_of(phase: &str) -> Result<Phase, Error> {
     match phase {
@@ -138,25 +138,10 @@ impl FixedOrderObjective {
     }
 
     /// Closed-loop `(A, B, C, D)` at `x`.
-    #[allow(clippy::type_complexity)]
-    fn closed_loop<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray2<f64>>,
-    )> {
+    fn closed_loop<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<StateSpaceArrays<'py>> {
         let k = ControllerMatrices::from_vector(self.order, self.plant.nu(), self.plant.ny(), x.as_slice()?)?;
         let cl = closed_loop(&self.plant, &k)?;
-        Ok((
-            to_array(&cl.a).into_pyarray(py),
-            to_array(&cl.b).into_pyarray(py),
-            to_array(&cl.c).into_pyarray(py),
-            to_array(&cl.d).into_pyarray(py),
-        ))
+        Ok(state_space_to_pyarrays(py, [&cl.a, &cl.b, &cl.c, &cl.d]))
     }
 }
 
@@ -168,5 +153,5 @@ pub fn spectral_abscissa<'py>(
 ) -> PyResult<(f64, Bound<'py, PyArray2<f64>>)> {
     let a = to_mat(&a);
     let sa = py.detach(|| sa_kernel(a.as_ref()))?;
-    Ok((sa.value, to_array(&sa.gradient).into_pyarray(py)))
+    Ok((sa.value, to_pyarray(py, &sa.gradient)))
 }

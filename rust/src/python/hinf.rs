@@ -4,10 +4,10 @@ use crate::freq::{frequency_response as freq_response, sigma_max as freq_sigma_m
 use crate::hinf::{hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions};
 use crate::Error;
 use numpy::ndarray::Array3;
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use super::convert::{to_mat, to_pyarray as to_array};
+use super::convert::{state_space_to_pyarrays, to_mat, StateSpaceArrays};
 
 /// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞`; `value = inf` for unstable `a`.
 #[pyfunction]
@@ -36,7 +36,6 @@ pub fn hinf_norm(
 
 /// `(dA, dB, dC, dD)`: the gradient of σ_max(G(jω)) at `ω = peak_frequency`.
 #[pyfunction]
-#[allow(clippy::type_complexity)]
 pub fn hinf_gradient<'py>(
     py: Python<'py>,
     a: PyReadonlyArray2<'py, f64>,
@@ -44,15 +43,10 @@ pub fn hinf_gradient<'py>(
     c: PyReadonlyArray2<'py, f64>,
     d: PyReadonlyArray2<'py, f64>,
     peak_frequency: f64,
-) -> PyResult<(
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-)> {
+) -> PyResult<StateSpaceArrays<'py>> {
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
     let g = py.detach(|| grad_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), peak_frequency))?;
-    Ok((to_array(py, &g.a), to_array(py, &g.b), to_array(py, &g.c), to_array(py, &g.d)))
+    Ok(state_space_to_pyarrays(py, [&g.a, &g.b, &g.c, &g.d]))
 }
 
 /// `G(jω_k)` as a complex array of shape `(len(omega), p, m)`.
