@@ -28,6 +28,7 @@
 
 use crate::balance::balance;
 use crate::error::{Error, Result};
+use crate::reflector::{reflect_column, reflect_columns};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::evd::hessenberg;
 use faer::linalg::householder;
@@ -695,38 +696,15 @@ pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c:
         x[0] = beta * xmax;
         x[1..].fill(0.0);
         // Left: H(k+1.., k+1..) and B(k+1.., :), column by column.
-        let left = |col: &mut [f64]| {
-            let dot: f64 = col.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
-            let t = tau * dot;
-            for (xi, vi) in col.iter_mut().zip(v.iter()) {
-                *xi -= t * vi;
-            }
-        };
         for j in k1..n {
-            left(&mut h[j * n + k1..(j + 1) * n]);
+            reflect_column(&mut h[j * n + k1..(j + 1) * n], v, tau);
         }
         for q in 0..m {
-            left(&mut b[q * n + k1..(q + 1) * n]);
+            reflect_column(&mut b[q * n + k1..(q + 1) * n], v, tau);
         }
         // Right: columns k+1.. of H (all rows) and of C.
-        for (mat, rows) in [(&mut *h, n), (&mut *c, p)] {
-            let w = &mut w[..rows];
-            w.fill(0.0);
-            for i in 0..len {
-                let column = &mat[(k1 + i) * rows..(k1 + i + 1) * rows];
-                let vi = v[i];
-                for (wr, x) in w.iter_mut().zip(column) {
-                    *wr += x * vi;
-                }
-            }
-            for i in 0..len {
-                let t = tau * v[i];
-                let column = &mut mat[(k1 + i) * rows..(k1 + i + 1) * rows];
-                for (x, wr) in column.iter_mut().zip(w.iter()) {
-                    *x -= t * wr;
-                }
-            }
-        }
+        reflect_columns(h, n, k1, v, tau, &mut w[..n]);
+        reflect_columns(c, p, k1, v, tau, &mut w[..p]);
     }
 }
 

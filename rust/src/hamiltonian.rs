@@ -32,6 +32,7 @@
 
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::Result;
+use crate::reflector::{reflect_column, reflect_columns};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -185,34 +186,13 @@ impl SquareReduced {
             let halves: &[usize] = if c < n { &[0, n] } else { &[0] };
             for &h0 in halves {
                 let base = h0 + k0;
-                let xs = &mut s[c * ld + base..c * ld + base + len];
-                let dot: f64 = xs.iter().zip(v.iter()).map(|(a, b)| a * b).sum();
-                let t = tau * dot;
-                for (xi, vi) in xs.iter_mut().zip(v.iter()) {
-                    *xi -= t * vi;
-                }
+                reflect_column(&mut s[c * ld + base..c * ld + base + len], v, tau);
             }
         }
         // Right: columns k0.. of both halves; all rows of the left ones, the upper
         // rows (X) of the right ones.
-        for (base, rows) in [(k0, ld), (n + k0, n)] {
-            let w = &mut self.work[..rows];
-            w.fill(0.0);
-            for i in 0..len {
-                let column = &s[(base + i) * ld..(base + i) * ld + rows];
-                let vi = v[i];
-                for (wr, x) in w.iter_mut().zip(column) {
-                    *wr += x * vi;
-                }
-            }
-            for i in 0..len {
-                let t = tau * v[i];
-                let column = &mut s[(base + i) * ld..(base + i) * ld + rows];
-                for (x, wr) in column.iter_mut().zip(w.iter()) {
-                    *x -= t * wr;
-                }
-            }
-        }
+        reflect_columns(s, ld, k0, v, tau, &mut self.work[..ld]);
+        reflect_columns(s, ld, n + k0, v, tau, &mut self.work[..n]);
     }
 
     /// The eigenvalues `μ = λ²` of the last [`Self::compute`], as `(Re μ, Im μ)`.

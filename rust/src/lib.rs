@@ -22,6 +22,7 @@
 //! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
 //! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
+//! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
 //! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`error`] | the typed error enum every kernel returns |
@@ -34,6 +35,7 @@ pub mod fixed_order;
 pub mod freq;
 pub mod hamiltonian;
 pub mod hinf;
+pub mod reflector;
 pub mod sim;
 
 #[cfg(feature = "python")]

@@ -1,0 +1,40 @@
+//! Applying a Householder reflector `P = I − τ v vᵀ` (`v₀ = 1`) to column-major blocks.
+//!
+//! ```text
+//!   from the left,  one column x:          x ← P x = x − τ (vᵀx) v,
+//!   from the right, columns j₀..j₀+len:    M ← M P = M − τ (M v) vᵀ,
+//! ```
+//!
+//! the two updates of the unblocked Householder reductions in [`crate::freq`] (Hessenberg
+//! form of `A`) and [`crate::hamiltonian`] (PVL reduction of `H²`), each written once.
+
+/// `x ← (I − τ v vᵀ) x` for one column `x` of the length of `v`.
+#[inline]
+pub fn reflect_column(x: &mut [f64], v: &[f64], tau: f64) {
+    let dot: f64 = x.iter().zip(v).map(|(a, b)| a * b).sum();
+    let t = tau * dot;
+    for (xi, vi) in x.iter_mut().zip(v) {
+        *xi -= t * vi;
+    }
+}
+
+/// `M ← M (I − τ v vᵀ)` on the columns `first..first + v.len()` of the column-major
+/// `m` (column `j` at `m[j·stride..]`), rows `0..w.len()`; `w` is scratch for `M v`.
+#[inline]
+pub fn reflect_columns(m: &mut [f64], stride: usize, first: usize, v: &[f64], tau: f64, w: &mut [f64]) {
+    let rows = w.len();
+    w.fill(0.0);
+    for (i, &vi) in v.iter().enumerate() {
+        let column = &m[(first + i) * stride..(first + i) * stride + rows];
+        for (wr, x) in w.iter_mut().zip(column) {
+            *wr += x * vi;
+        }
+    }
+    for (i, &vi) in v.iter().enumerate() {
+        let t = tau * vi;
+        let column = &mut m[(first + i) * stride..(first + i) * stride + rows];
+        for (x, wr) in column.iter_mut().zip(w.iter()) {
+            *x -= t * wr;
+        }
+    }
+}
