@@ -20,6 +20,10 @@
 //! this crate (up to a few hundred) is dominated by fixed costs in general-purpose
 //! drivers. The computed eigenvalues are exact for `H + E` with `‖E‖ ≈ ε‖H‖`.
 //!
+//! The 3×3 reflectors, nearly all of the work, are applied in AVX2 registers where the
+//! CPU has them (four columns or rows per instruction), with the scalar loop's
+//! operations in the scalar loop's order, so the eigenvalues are bit-identical either way.
+//!
 //! [`hessenberg_eigenvalues`] works on a Hessenberg matrix in place (e.g. the one of
 //! [`crate::freq::HessenbergSystem`], or Van Loan's square-reduced form in
 //! [`crate::hamiltonian`]); [`eigenvalues`] reduces a dense matrix first.
@@ -55,6 +59,11 @@ pub fn hessenberg_eigenvalues(h: MatRef<'_, f64>, wr: &mut [f64], wi: &mut [f64]
 /// [`hessenberg_eigenvalues`] on `hs`, the `n × n` matrix stored column-major and
 /// contiguously, overwritten (entries below the subdiagonal are set to zero first).
 fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+    hessenberg_eigenvalues_with(hs, n, wr, wi, Kernel::detect())
+}
+
+/// [`hessenberg_eigenvalues_in_place`] with the given reflector kernel.
+fn hessenberg_eigenvalues_with(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64], kernel: Kernel) -> Result<()> {
     assert!(hs.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
     if n == 0 {
         return Ok(());
@@ -120,7 +129,7 @@ fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi:
                 break;
             }
             since_deflation += 1;
-            double_shift_step(hs, n, l, iu, since_deflation, ulp);
+            double_shift_step(hs, n, l, iu, since_deflation, kernel);
         }
         if !converged {
             return Err(Error::Numerical(format!(
@@ -141,7 +150,8 @@ fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi:
 }
 
 /// One implicit double-shift QR step on the window `l..=i` (`i ≥ l + 2`).
-fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflation: usize, ulp: f64) {
+fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
+    let ulp = f64::EPSILON;
     macro_rules! at {
         ($i:expr, $j:expr) => {
             hs[$i + $j * n]
@@ -218,23 +228,10 @@ fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflati
             at!(k, k - 1) *= 1.0 - tau;
         }
         let (v2, t1) = (v[1], tau);
-        let t2 = t1 * v2;
         if nr == 3 {
-            let v3 = v[2];
-            let t3 = t1 * v3;
-            for j in k..=i {
-                let sum = at!(k, j) + v2 * at!(k + 1, j) + v3 * at!(k + 2, j);
-                at!(k, j) -= sum * t1;
-                at!(k + 1, j) -= sum * t2;
-                at!(k + 2, j) -= sum * t3;
-            }
-            for r in l..=(k + 3).min(i) {
-                let sum = at!(r, k) + v2 * at!(r, k + 1) + v3 * at!(r, k + 2);
-                at!(r, k) -= sum * t1;
-                at!(r, k + 1) -= sum * t2;
-                at!(r, k + 2) -= sum * t3;
-            }
+            kernel.reflect3(hs, n, l, k, i, [v2, v[2]], t1);
         } else if nr == 2 {
+            let t2 = t1 * v2;
             for j in k..=i {
                 let sum = at!(k, j) + v2 * at!(k + 1, j);
                 at!(k, j) -= sum * t1;
@@ -245,6 +242,133 @@ fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflati
                 at!(r, k) -= sum * t1;
                 at!(r, k + 1) -= sum * t2;
             }
+        }
+    }
+}
+
+/// How the 3×3 reflectors of a bulge chase are applied: plain scalar loops, or AVX2
+/// registers with the same operations in the same order (no FMA contraction), so both
+/// give bit-identical eigenvalues (up to the sign of zeros).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kernel {
+    Scalar,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Kernel {
+    /// The fastest kernel this CPU runs.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernel::Avx2;
+        }
+        Kernel::Scalar
+    }
+
+    /// `H ← P H P` on the active window `l..=i` for `P = I − τ w wᵀ`, `w = (1, v₂, v₃)`
+    /// acting on rows/columns `k..k+3` (`k + 2 ≤ i < n`): from the left on columns
+    /// `k..=i`, then from the right on rows `l..=min(k + 3, i)`.
+    #[allow(clippy::too_many_arguments)]
+    fn reflect3(self, hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, v: [f64; 2], tau: f64) {
+        assert!(l <= k && k + 2 <= i && i < n && hs.len() == n * n, "reflector window");
+        match self {
+            Kernel::Scalar => reflect3_scalar(hs, n, l, k, i, v, tau),
+            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the window
+            // was checked above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { reflect3_avx2(hs, n, l, k, i, v, tau) },
+        }
+    }
+}
+
+/// [`Kernel::reflect3`] with scalar loops (also the reference the AVX2 kernel matches).
+fn reflect3_scalar(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, [v2, v3]: [f64; 2], t1: f64) {
+    let (t2, t3) = (t1 * v2, t1 * v3);
+    for j in k..=i {
+        let x = &mut hs[k + j * n..k + j * n + 3];
+        let sum = x[0] + v2 * x[1] + v3 * x[2];
+        x[0] -= sum * t1;
+        x[1] -= sum * t2;
+        x[2] -= sum * t3;
+    }
+    let (c0, rest) = hs[k * n..(k + 3) * n].split_at_mut(n);
+    let (c1, c2) = rest.split_at_mut(n);
+    for r in l..=(k + 3).min(i) {
+        let sum = c0[r] + v2 * c1[r] + v3 * c2[r];
+        c0[r] -= sum * t1;
+        c1[r] -= sum * t2;
+        c2[r] -= sum * t3;
+    }
+}
+
+/// [`reflect3_scalar`] in AVX2 registers. From the left, four columns at a time: each
+/// column's three rows are one masked load, the four sums `x₀ + v₂x₁ + v₃x₂` come from
+/// horizontal adds (the scalar association); from the right, four rows at a time.
+///
+/// # Safety
+/// The CPU must support AVX2; `l ≤ k`, `k + 2 ≤ i < n` and `hs.len() = n²`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reflect3_avx2(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, [v2, v3]: [f64; 2], t1: f64) {
+    use std::arch::x86_64::*;
+    let (t2, t3) = (t1 * v2, t1 * v3);
+    let p = hs.as_mut_ptr();
+    // SAFETY (whole body): every pointer is `p + r + j·n` with `r < n`, `j ≤ i < n`;
+    // masked lanes (row k + 3 from the left) are neither read nor written.
+    unsafe {
+        let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+        let w = _mm256_setr_pd(1.0, v2, v3, 0.0);
+        let t = _mm256_setr_pd(t1, t2, t3, 0.0);
+        let mut j = k;
+        while j + 4 <= i + 1 {
+            let at = |c: usize| p.add(k + (j + c) * n);
+            let x = [
+                _mm256_maskload_pd(at(0), mask),
+                _mm256_maskload_pd(at(1), mask),
+                _mm256_maskload_pd(at(2), mask),
+                _mm256_maskload_pd(at(3), mask),
+            ];
+            // hadd: [x₀ + v₂x₁ of columns 0, 1 | v₃x₂ + 0 of columns 0, 1], likewise 2, 3.
+            let h01 = _mm256_hadd_pd(_mm256_mul_pd(x[0], w), _mm256_mul_pd(x[1], w));
+            let h23 = _mm256_hadd_pd(_mm256_mul_pd(x[2], w), _mm256_mul_pd(x[3], w));
+            let sums = _mm256_add_pd(_mm256_permute2f128_pd(h01, h23, 0x20), _mm256_permute2f128_pd(h01, h23, 0x31));
+            let s = [
+                _mm256_permute4x64_pd(sums, 0x00),
+                _mm256_permute4x64_pd(sums, 0x55),
+                _mm256_permute4x64_pd(sums, 0xAA),
+                _mm256_permute4x64_pd(sums, 0xFF),
+            ];
+            for c in 0..4 {
+                _mm256_maskstore_pd(at(c), mask, _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)));
+            }
+            j += 4;
+        }
+        for j in j..=i {
+            let x = p.add(k + j * n);
+            let sum = *x + v2 * *x.add(1) + v3 * *x.add(2);
+            *x -= sum * t1;
+            *x.add(1) -= sum * t2;
+            *x.add(2) -= sum * t3;
+        }
+        let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
+        let (vv2, vv3) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3));
+        let (tt1, tt2, tt3) = (_mm256_set1_pd(t1), _mm256_set1_pd(t2), _mm256_set1_pd(t3));
+        let end = (k + 3).min(i) + 1;
+        let mut r = l;
+        while r + 4 <= end {
+            let (x0, x1, x2) = (_mm256_loadu_pd(c0.add(r)), _mm256_loadu_pd(c1.add(r)), _mm256_loadu_pd(c2.add(r)));
+            let sum = _mm256_add_pd(_mm256_add_pd(x0, _mm256_mul_pd(vv2, x1)), _mm256_mul_pd(vv3, x2));
+            _mm256_storeu_pd(c0.add(r), _mm256_sub_pd(x0, _mm256_mul_pd(sum, tt1)));
+            _mm256_storeu_pd(c1.add(r), _mm256_sub_pd(x1, _mm256_mul_pd(sum, tt2)));
+            _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, tt3)));
+            r += 4;
+        }
+        for r in r..end {
+            let sum = *c0.add(r) + v2 * *c1.add(r) + v3 * *c2.add(r);
+            *c0.add(r) -= sum * t1;
+            *c1.add(r) -= sum * t2;
+            *c2.add(r) -= sum * t3;
         }
     }
 }
@@ -422,6 +546,41 @@ mod tests {
                         k += 1;
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn simd_and_scalar_reflectors_give_identical_eigenvalues() {
+        // Window edges: remainders of the four-column/four-row blocks, deflations in the
+        // middle (a graded spectrum) and the nr = 2 last step, at several orders.
+        let mut rng = Rng(21);
+        for n in [3usize, 4, 5, 6, 7, 8, 9, 13, 30, 57, 100, 144] {
+            for graded in [false, true] {
+                let a = Mat::<f64>::from_fn(n, n, |i, j| {
+                    let g = if graded { 10f64.powi(i as i32 % 7 - j as i32 % 5) } else { 1.0 };
+                    g * rng.normal()
+                });
+                let mut eig = Eigenvalues::new(n);
+                eig.solve(a.as_ref()).unwrap();
+                let (simd_re, simd_im) = (eig.re.clone(), eig.im.clone());
+                eig.solve(a.as_ref()).unwrap();
+                assert_eq!((&simd_re, &simd_im), (&eig.re, &eig.im), "repeatable");
+                // The same Hessenberg matrix through the scalar kernel.
+                let mut h = MatMut::from_column_major_slice_mut(&mut eig.h, n, n);
+                h.copy_from(a.as_ref());
+                if n > 2 {
+                    hessenberg::hessenberg_in_place(
+                        h,
+                        eig.factor.as_mut(),
+                        Par::Seq,
+                        MemStack::new(&mut eig.buf),
+                        Default::default(),
+                    );
+                }
+                let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+                hessenberg_eigenvalues_with(&mut eig.h, n, &mut re, &mut im, Kernel::Scalar).unwrap();
+                assert_eq!((&simd_re, &simd_im), (&re, &im), "n = {n}, graded = {graded}");
             }
         }
     }
