@@ -248,6 +248,12 @@ impl Evaluator {
                 break;
             }
             step = step.clamp(-0.5 * w1, w1);
+            if curvature >= 0.0 && (d1 * step).abs() <= gain_tol * f1 {
+                // No concave model and a first-order gain over the next (expanding) step
+                // below the tolerance: a plateau (e.g. an all-pass closed loop), where the
+                // slope is rounding noise and further steps only cost evaluations.
+                break;
+            }
             if step.abs() <= 1e-14 * w1 {
                 break;
             }
