@@ -4,7 +4,9 @@ Run after a release build (``maturin develop -r``)::
 
     python benches/bench_hinf.py
 
-Same systems, same run; prints times and ratios (< 1 means Rust is faster). Random systems
+Same systems, same run; prints times and ratios (< 1 means Rust is faster). Rust and
+AB13DD are called in turn for two seconds per system and the best call of each counts,
+so a slow spell of a shared machine slows both alike. Random systems
 are block-diagonal modal forms (ζ down to 1e-4) behind a random similarity, 4 inputs and
 4 outputs; the paper's open loop is ``[u; d] → y`` of ``sb.Beam.paper().assemble().plant()``
 and its closed loop ``T_zw`` with the full-order ``sb.hinfsyn`` controller (AB13DD gets the
@@ -13,15 +15,21 @@ balanced paper models: unbalanced it is off by ~1e-6 on the open loop).
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg
 import slycot
 
-import smartbeam_rs as sb
-from smartbeam_rs.reference import norms as ref
-from smartbeam_rs.reference.systems import random_modal_system
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _timing import interleaved_best_times  # noqa: E402
+
+import smartbeam_rs as sb  # noqa: E402
+from smartbeam_rs.reference import norms as ref  # noqa: E402
+from smartbeam_rs.reference.systems import random_modal_system  # noqa: E402
 
 
 def best_time(fn, repeat):
@@ -59,11 +67,10 @@ def main():
     print(f"{'system':34s} {'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} "
           f"{'numpy ms':>10s} {'speed-up':>9s} {'rel. diff':>10s} {'iters':>5s}")
     for k, (name, (A, B, C, D)) in enumerate(cases):
-        n = A.shape[0]
-        repeat = 30 if n <= 72 else 8
-        t_rs, res = best_time(lambda: sb.hinf_norm((A, B, C, D)), repeat)  # noqa: B023
         peer = balanced.get(k, (A, B, C, D))
-        t_ab, gpeak = best_time(lambda: ab13dd(*peer), repeat)  # noqa: B023
+        (t_rs, t_ab), (res, gpeak) = interleaved_best_times(
+            [lambda: sb.hinf_norm((A, B, C, D)), lambda: ab13dd(*peer)]  # noqa: B023
+        )
         t_np, (v_np, _, _) = best_time(lambda: ref.hinf_norm_bisection(A, B, C, D), 1)  # noqa: B023
         rel = abs(res.value - gpeak) / gpeak
         print(f"{name:34s} {t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f} "
