@@ -485,6 +485,13 @@ impl Eigenvalues {
 
     /// Computes the eigenvalues of `a` (order `n` of [`Self::new`]) into [`Self::re`], [`Self::im`].
     pub fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
+        self.reduce(a);
+        let n = self.re.len();
+        hessenberg_eigenvalues_in_place(&mut self.h, n, &mut self.re, &mut self.im)
+    }
+
+    /// Reduces `a` to upper Hessenberg form into the workspace matrix `h`.
+    fn reduce(&mut self, a: MatRef<'_, f64>) {
         let n = self.re.len();
         assert!(a.nrows() == n && a.ncols() == n, "shape");
         let mut h = MatMut::from_column_major_slice_mut(&mut self.h, n, n);
@@ -498,7 +505,6 @@ impl Eigenvalues {
                 Default::default(),
             );
         }
-        hessenberg_eigenvalues_in_place(&mut self.h, n, &mut self.re, &mut self.im)
     }
 
     /// `(re, im)` pairs of the last solve.
@@ -567,17 +573,7 @@ mod tests {
                 eig.solve(a.as_ref()).unwrap();
                 assert_eq!((&simd_re, &simd_im), (&eig.re, &eig.im), "repeatable");
                 // The same Hessenberg matrix through the scalar kernel.
-                let mut h = MatMut::from_column_major_slice_mut(&mut eig.h, n, n);
-                h.copy_from(a.as_ref());
-                if n > 2 {
-                    hessenberg::hessenberg_in_place(
-                        h,
-                        eig.factor.as_mut(),
-                        Par::Seq,
-                        MemStack::new(&mut eig.buf),
-                        Default::default(),
-                    );
-                }
+                eig.reduce(a.as_ref());
                 let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
                 hessenberg_eigenvalues_with(&mut eig.h, n, &mut re, &mut im, Kernel::Scalar).unwrap();
                 assert_eq!((&simd_re, &simd_im), (&re, &im), "n = {n}, graded = {graded}");
