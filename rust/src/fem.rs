@@ -151,48 +151,28 @@ impl BeamProperties {
 pub fn element_stiffness(section: Section, l: f64) -> Matrix4<f64> {
     let c = section.ei / l.powi(3);
     let l2 = l * l;
-    Matrix4::new(
-        12.0,
-        6.0 * l,
-        -12.0,
-        6.0 * l,
-        6.0 * l,
-        4.0 * l2,
-        -6.0 * l,
-        2.0 * l2,
-        -12.0,
-        -6.0 * l,
-        12.0,
-        -6.0 * l,
-        6.0 * l,
-        2.0 * l2,
-        -6.0 * l,
-        4.0 * l2,
-    ) * c
+    #[rustfmt::skip]
+    let entries = Matrix4::new(
+        12.0, 6.0 * l, -12.0, 6.0 * l,
+        6.0 * l, 4.0 * l2, -6.0 * l, 2.0 * l2,
+        -12.0, -6.0 * l, 12.0, -6.0 * l,
+        6.0 * l, 2.0 * l2, -6.0 * l, 4.0 * l2,
+    );
+    entries * c
 }
 
 /// Consistent element mass matrix `M_e` of a Hermite beam element.
 pub fn element_mass(section: Section, l: f64) -> Matrix4<f64> {
     let c = section.rho_a * l / 420.0;
     let l2 = l * l;
-    Matrix4::new(
-        156.0,
-        22.0 * l,
-        54.0,
-        -13.0 * l,
-        22.0 * l,
-        4.0 * l2,
-        13.0 * l,
-        -3.0 * l2,
-        54.0,
-        13.0 * l,
-        156.0,
-        -22.0 * l,
-        -13.0 * l,
-        -3.0 * l2,
-        -22.0 * l,
-        4.0 * l2,
-    ) * c
+    #[rustfmt::skip]
+    let entries = Matrix4::new(
+        156.0, 22.0 * l, 54.0, -13.0 * l,
+        22.0 * l, 4.0 * l2, 13.0 * l, -3.0 * l2,
+        54.0, 13.0 * l, 156.0, -22.0 * l,
+        -13.0 * l, -3.0 * l2, -22.0 * l, 4.0 * l2,
+    );
+    entries * c
 }
 
 /// A symmetric matrix stored by its lower band: `data[j·BAND + k] = A[j + k, j]`.
