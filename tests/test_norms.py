@@ -85,6 +85,31 @@ def test_paper_open_loop_matches_ab13dd_and_reference(disturbance):
     assert ours.peak_frequency / (2 * np.pi) == pytest.approx(162, rel=0.02)
 
 
+def test_paper_closed_loop_matches_ab13dd_and_reference():
+    # T_zw of the paper's weighted plant with the full-order sb.hinfsyn controller: an
+    # H∞-optimal, nearly all-pass closed loop (σ_max flat to ~1e-10 up to 10⁴ rad/s) with
+    # a controller pole near −3e8, so the peak frequency is not unique and the full
+    # Hamiltonian eigenvalue problem, not the squared spectrum, certifies the bound.
+    plant = sb.Beam.paper().assemble().plant()
+    P = sb.generalized_plant(plant, sb.Weights.paper())
+    closed = P.lft(sb.hinfsyn(P).controller)
+    A, B, C, D = closed.A, closed.B, closed.C, closed.D
+    assert A.shape == (72, 72) and np.abs(np.linalg.eigvals(A)).max() > 1e8
+    ours = sb.hinf_norm(closed)
+    gpeak, _ = ab13dd(*balanced(A, B, C), D)
+    assert abs(ours.value - gpeak) <= 1e-8 * gpeak
+    bisection = sb.hinf_norm(closed, method="bisection")
+    assert abs(bisection.value - ours.value) <= 3e-10 * ours.value
+    value, _, _ = ref.hinf_norm_bisection(A, B, C, D)
+    assert abs(ours.value - value) <= 1e-8 * value
+    # σ_max of the unbalanced model is only good to ~1e-11 here (the −3e8 pole), so the
+    # checks are at the norm's tolerance: attained, and never exceeded on the plateau.
+    assert sb.sigma(closed, [ours.peak_frequency])[0] == pytest.approx(ours.value, rel=1e-10)
+    plateau = sb.sigma(closed, np.geomspace(1.0, 1e4, 400))
+    assert plateau.max() <= ours.value * (1 + 2e-10)
+    assert plateau.min() >= ours.value * (1 - 1e-8)
+
+
 def test_levelset_bisection_and_reference_agree():
     rng = np.random.default_rng(7)
     for k in range(12):
