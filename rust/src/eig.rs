@@ -1,5 +1,5 @@
 //! Eigenvalues of small dense real matrices: Francis double-shift QR on the upper
-//! Hessenberg form, eigenvalues only.
+//! Hessenberg form, or on a Hessenberg-triangular product (periodic QR), eigenvalues only.
 //!
 //! For `H` upper Hessenberg, one implicit double-shift QR step with the shifts
 //! `σ₁, σ₂` (the eigenvalues of the trailing 2×2 block) replaces
@@ -26,14 +26,14 @@
 //!
 //! [`hessenberg_eigenvalues`] works on a Hessenberg matrix in place (e.g. the one of
 //! [`crate::freq::HessenbergSystem`], or Van Loan's square-reduced form in
-//! [`crate::hamiltonian`]); [`eigenvalues`] reduces a dense matrix first.
+//! [`crate::hamiltonian`]); [`product_eigenvalues`] finds those of a product `S T`
+//! (Hessenberg times triangular, from the symplectic URV form of [`crate::urv`]).
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
 use crate::error::{Error, Result};
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::hessenberg;
-use faer::{Mat, MatMut, MatRef, Par};
+use crate::reflector::householder;
+use faer::MatRef;
 
 /// Exceptional shifts every `EXCEPTIONAL` iterations without deflation.
 const EXCEPTIONAL: usize = 10;
@@ -65,20 +65,37 @@ fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi:
 /// [`hessenberg_eigenvalues_in_place`] with the given reflector kernel.
 fn hessenberg_eigenvalues_with(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64], kernel: Kernel) -> Result<()> {
     assert!(hs.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
-    if n == 0 {
-        return Ok(());
-    }
+    zero_below_subdiagonal(hs, n);
+    francis_iteration(&mut Single { hs, n }, wr, wi, kernel)
+}
+
+/// Sets the entries of the column-major `n × n` matrix `hs` below its subdiagonal to zero.
+fn zero_below_subdiagonal(hs: &mut [f64], n: usize) {
     for j in 0..n {
         hs[(j + 2).min(n) + j * n..(j + 1) * n].fill(0.0);
     }
-    // `at!(i, j)`: entry (i, j) of the column-major copy.
-    macro_rules! at {
-        ($i:expr, $j:expr) => {
-            hs[$i + $j * n]
-        };
-    }
-    let ulp = f64::EPSILON;
-    let small = f64::MIN_POSITIVE * (n as f64 / ulp);
+}
+
+/// A matrix the Francis iteration runs on: a Hessenberg matrix ([`Single`]) or the
+/// product of a Hessenberg and a triangular factor ([`Product`]).
+trait FrancisProblem {
+    /// The order `n`.
+    fn order(&self) -> usize;
+    /// The Hessenberg factor (column-major `n × n`), whose negligible subdiagonal entries
+    /// split the problem.
+    fn hessenberg(&mut self) -> &mut [f64];
+    /// One implicit double-shift step on the window `l..=i` (`i ≥ l + 2`).
+    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel);
+    /// The 2×2 block of the matrix (or of the product) at rows and columns `k, k + 1`
+    /// of a split-off window, `[[a, b], [c, d]]` (`a` alone for a 1×1 block).
+    fn block(&self, k: usize) -> [f64; 4];
+}
+
+/// The Francis double-shift iteration on `p` until every 1×1 and 2×2 diagonal block has
+/// split off, with the eigenvalues written to `wr`, `wi` (pairs adjacent, positive
+/// imaginary part first).
+fn francis_iteration(p: &mut impl FrancisProblem, wr: &mut [f64], wi: &mut [f64], kernel: Kernel) -> Result<()> {
+    let n = p.order();
     let max_iterations = 30 * n.max(10);
     let mut since_deflation = 0;
     // `i` is the bottom of the active window; it moves up by 1 or 2 at each deflation.
@@ -89,47 +106,21 @@ fn hessenberg_eigenvalues_with(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mu
         let mut l = 0;
         for _ in 0..=max_iterations {
             // A negligible subdiagonal entry h[k, k−1] splits off rows k..=i.
+            let hs = p.hessenberg();
             let mut k = iu;
-            while k > l {
-                let sub = at!(k, k - 1).abs();
-                if sub <= small {
-                    break;
-                }
-                let mut tst = at!(k - 1, k - 1).abs() + at!(k, k).abs();
-                if tst == 0.0 {
-                    if k >= 2 {
-                        tst += at!(k - 1, k - 2).abs();
-                    }
-                    if k + 1 < n {
-                        tst += at!(k + 1, k).abs();
-                    }
-                }
-                if sub <= ulp * tst {
-                    let sup = at!(k - 1, k).abs();
-                    let (ab, ba) = (sub.max(sup), sub.min(sup));
-                    let diff = (at!(k - 1, k - 1) - at!(k, k)).abs();
-                    let (aa, bb) = (at!(k, k).abs().max(diff), at!(k, k).abs().min(diff));
-                    let s = aa + ab;
-                    // Setting h[k, k−1] to zero moves the eigenvalues of the 2×2 block by
-                    // at most √(|h[k, k−1] h[k−1, k]|), so that product below (ε·tst)² is
-                    // negligible as well: this deflates exactly repeated diagonals, where
-                    // the criterion above asks for an underflow.
-                    if ba * (ab / s) <= small.max(ulp * (bb * (aa / s))) || ba * ab <= (ulp * tst) * (ulp * tst) {
-                        break;
-                    }
-                }
+            while k > l && !subdiagonal_negligible(hs, n, k) {
                 k -= 1;
             }
             l = k;
             if l > 0 {
-                at!(l, l - 1) = 0.0;
+                hs[l + (l - 1) * n] = 0.0;
             }
             if l + 1 >= iu {
                 converged = true;
                 break;
             }
             since_deflation += 1;
-            double_shift_step(hs, n, l, iu, since_deflation, kernel);
+            p.step(l, iu, since_deflation, kernel);
         }
         if !converged {
             return Err(Error::Numerical(format!(
@@ -137,16 +128,257 @@ fn hessenberg_eigenvalues_with(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mu
             )));
         }
         if l == iu {
-            wr[iu] = at!(iu, iu);
+            wr[iu] = p.block(iu)[0];
             wi[iu] = 0.0;
         } else {
-            let [(r1, i1), (r2, i2)] = standard_2x2(at!(iu - 1, iu - 1), at!(iu - 1, iu), at!(iu, iu - 1), at!(iu, iu));
+            let [a, b, c, d] = p.block(iu - 1);
+            let [(r1, i1), (r2, i2)] = standard_2x2(a, b, c, d);
             (wr[iu - 1], wi[iu - 1], wr[iu], wi[iu]) = (r1, i1, r2, i2);
         }
         since_deflation = 0;
         i = l as isize - 1;
     }
     Ok(())
+}
+
+/// A Hessenberg matrix (column-major, contiguous).
+struct Single<'a> {
+    hs: &'a mut [f64],
+    n: usize,
+}
+
+impl FrancisProblem for Single<'_> {
+    fn order(&self) -> usize {
+        self.n
+    }
+
+    fn hessenberg(&mut self) -> &mut [f64] {
+        self.hs
+    }
+
+    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
+        double_shift_step(self.hs, self.n, l, i, since_deflation, kernel);
+    }
+
+    fn block(&self, k: usize) -> [f64; 4] {
+        let (h, n) = (&self.hs, self.n);
+        if k + 1 < n {
+            [h[k + k * n], h[k + (k + 1) * n], h[k + 1 + k * n], h[k + 1 + (k + 1) * n]]
+        } else {
+            [h[k + k * n], 0.0, 0.0, 0.0]
+        }
+    }
+}
+
+/// Eigenvalues of the product `S T` of an upper Hessenberg `s` and an upper triangular
+/// `t` (both `n × n`, column-major, contiguous; overwritten, entries outside the two
+/// shapes are set to zero first), written to `wr`, `wi` as in [`hessenberg_eigenvalues`],
+/// without forming the product: the periodic QR algorithm.
+///
+/// A double-shift step transforms `S ← Qᵀ S Z`, `T ← Zᵀ T Q` (so `S T ← Qᵀ (S T) Q`):
+/// the 3×3 reflector `Q_k` of the bulge in `S` acts on rows `k..k+3` of `S` and on
+/// columns `k..k+3` of `T`; the fill this leaves below the diagonal of `T` is removed
+/// from the left by a 3×3 and a 2×2 reflector (`Z_k`), which continue the bulge in `S`
+/// from the right (Bojanczyk, Golub & Van Dooren 1992; Hench & Laub 1994). The bulge
+/// column of `S` is parallel to that of `S T` (`T` is triangular), so the iterates are
+/// those of the Francis iteration on the product, with shifts from the entries of `S T`.
+/// Deflation tests the subdiagonal of `S` against `S` alone. The computed eigenvalues are
+/// exact for `(S + E)(T + F)` with `‖E‖ ≈ ε‖S‖`, `‖F‖ ≈ ε‖T‖`.
+///
+/// Errors: [`Error::Numerical`] as for [`hessenberg_eigenvalues`].
+pub fn product_eigenvalues(s: &mut [f64], t: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+    assert!(s.len() == n * n && t.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
+    zero_below_subdiagonal(s, n);
+    for j in 0..n {
+        t[j + 1 + j * n..(j + 1) * n].fill(0.0);
+    }
+    francis_iteration(&mut Product { s, t, n }, wr, wi, Kernel::detect())
+}
+
+/// The product of an upper Hessenberg `s` and an upper triangular `t` (column-major).
+struct Product<'a> {
+    s: &'a mut [f64],
+    t: &'a mut [f64],
+    n: usize,
+}
+
+impl Product<'_> {
+    /// Entry `(r, c)` (`r ≤ c + 1`) of `S T` restricted to the window starting at `l`.
+    fn entry(&self, l: usize, r: usize, c: usize) -> f64 {
+        let n = self.n;
+        (r.saturating_sub(1).max(l)..=c).map(|j| self.s[r + j * n] * self.t[j + c * n]).sum()
+    }
+}
+
+impl FrancisProblem for Product<'_> {
+    fn order(&self) -> usize {
+        self.n
+    }
+
+    fn hessenberg(&mut self) -> &mut [f64] {
+        self.s
+    }
+
+    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
+        let n = self.n;
+        let shifts = francis_shifts(|r, c| self.entry(l, r, c), l, i, since_deflation);
+        let mut v = shift_vector(|r, c| self.entry(l, r, c), l, shifts);
+        let (s, t) = (&mut *self.s, &mut *self.t);
+        for k in l..i {
+            let nr = 3.min(i - k + 1);
+            if k > l {
+                for r in 0..nr {
+                    v[r] = s[k + r + (k - 1) * n];
+                }
+            }
+            // Q_k: the bulge of S (rows k..k+nr), and the columns k..k+nr of T.
+            let (beta, tau) = householder(&mut v[..nr]);
+            if k > l {
+                s[k + (k - 1) * n] = beta;
+                for r in 1..nr {
+                    s[k + r + (k - 1) * n] = 0.0;
+                }
+            }
+            let last = k + nr - 1;
+            apply_reflector(kernel, s, n, k, Side::Rows(k, i), &v[..nr], tau);
+            apply_reflector(kernel, t, n, k, Side::Cols(l, last), &v[..nr], tau);
+            // Z_k: make T upper triangular again from the left, column k then k + 1.
+            let mut w = [0.0; 3];
+            w[..nr].copy_from_slice(&t[k + k * n..k + nr + k * n]);
+            let (beta, tau) = householder(&mut w[..nr]);
+            t[k + k * n] = beta;
+            t[k + 1 + k * n..k + nr + k * n].fill(0.0);
+            apply_reflector(kernel, t, n, k, Side::Rows(k + 1, i), &w[..nr], tau);
+            apply_reflector(kernel, s, n, k, Side::Cols(l, (k + nr).min(i)), &w[..nr], tau);
+            if nr == 3 {
+                let mut w = [t[k + 1 + (k + 1) * n], t[k + 2 + (k + 1) * n]];
+                let (beta, tau) = householder(&mut w);
+                t[k + 1 + (k + 1) * n] = beta;
+                t[k + 2 + (k + 1) * n] = 0.0;
+                apply_reflector(kernel, t, n, k + 1, Side::Rows(k + 2, i), &w, tau);
+                apply_reflector(kernel, s, n, k + 1, Side::Cols(l, (k + 3).min(i)), &w, tau);
+            }
+        }
+    }
+
+    fn block(&self, k: usize) -> [f64; 4] {
+        let (s, t, n) = (&self.s, &self.t, self.n);
+        let s11 = s[k + k * n];
+        if k + 1 == n {
+            return [s11 * t[k + k * n], 0.0, 0.0, 0.0];
+        }
+        let (s12, s21, s22) = (s[k + (k + 1) * n], s[k + 1 + k * n], s[k + 1 + (k + 1) * n]);
+        let (t11, t12, t22) = (t[k + k * n], t[k + (k + 1) * n], t[k + 1 + (k + 1) * n]);
+        [s11 * t11, s11 * t12 + s12 * t22, s21 * t11, s21 * t12 + s22 * t22]
+    }
+}
+
+/// Where [`apply_reflector`] acts: `Rows(j0, j1)` — from the left on rows `k..k+len`,
+/// columns `j0..=j1`; `Cols(r0, r1)` — from the right on columns `k..k+len`, rows `r0..=r1`.
+#[derive(Clone, Copy)]
+enum Side {
+    Rows(usize, usize),
+    Cols(usize, usize),
+}
+
+/// Applies the 2×2 or 3×3 reflector `I − τ w wᵀ`, `w = (1, v[1..])`, at offset `k`.
+fn apply_reflector(kernel: Kernel, hs: &mut [f64], n: usize, k: usize, side: Side, v: &[f64], tau: f64) {
+    match (side, v.len()) {
+        (Side::Rows(j0, j1), 3) => kernel.reflect3_rows(hs, n, k, (j0, j1), [v[1], v[2]], tau),
+        (Side::Cols(r0, r1), 3) => kernel.reflect3_cols(hs, n, k, (r0, r1), [v[1], v[2]], tau),
+        (Side::Rows(j0, j1), 2) => reflect2_rows(hs, n, k, (j0, j1), v[1], tau),
+        (Side::Cols(r0, r1), 2) => reflect2_cols(hs, n, k, (r0, r1), v[1], tau),
+        _ => unreachable!("reflectors of order 2 or 3"),
+    }
+}
+
+/// Whether the subdiagonal entry `h[k, k−1]` (`k ≥ 1`) of the column-major `n × n`
+/// Hessenberg matrix `hs` is negligible: below underflow, below `ε(|h[k−1, k−1]| + |h[k, k]|)`
+/// and, for that 2×2 block, by the conservative criterion of Ahues & Kressner (2004).
+fn subdiagonal_negligible(hs: &[f64], n: usize, k: usize) -> bool {
+    macro_rules! at {
+        ($i:expr, $j:expr) => {
+            hs[$i + $j * n]
+        };
+    }
+    let ulp = f64::EPSILON;
+    let small = f64::MIN_POSITIVE * (n as f64 / ulp);
+    let sub = at!(k, k - 1).abs();
+    if sub <= small {
+        return true;
+    }
+    let mut tst = at!(k - 1, k - 1).abs() + at!(k, k).abs();
+    if tst == 0.0 {
+        if k >= 2 {
+            tst += at!(k - 1, k - 2).abs();
+        }
+        if k + 1 < n {
+            tst += at!(k + 1, k).abs();
+        }
+    }
+    if sub > ulp * tst {
+        return false;
+    }
+    let sup = at!(k - 1, k).abs();
+    let (ab, ba) = (sub.max(sup), sub.min(sup));
+    let diff = (at!(k - 1, k - 1) - at!(k, k)).abs();
+    let (aa, bb) = (at!(k, k).abs().max(diff), at!(k, k).abs().min(diff));
+    let s = aa + ab;
+    // Setting h[k, k−1] to zero moves the eigenvalues of the 2×2 block by at most
+    // √(|h[k, k−1] h[k−1, k]|), so that product below (ε·tst)² is negligible as well:
+    // this deflates exactly repeated diagonals, where the criterion above asks for an
+    // underflow.
+    ba * (ab / s) <= small.max(ulp * (bb * (aa / s))) || ba * ab <= (ulp * tst) * (ulp * tst)
+}
+
+/// The two shifts `(rt1r, rt1i, rt2r, rt2i)` of a double-shift step on the window
+/// `l..=i` of the matrix with entries `h(r, c)`: the eigenvalues of the trailing 2×2
+/// block, or (after `EXCEPTIONAL` steps without deflation) LAPACK's exceptional ones.
+fn francis_shifts(h: impl Fn(usize, usize) -> f64, l: usize, i: usize, since_deflation: usize) -> [f64; 4] {
+    const DAT1: f64 = 0.75;
+    const DAT2: f64 = -0.4375;
+    let (h11, h12, h21, h22) = if since_deflation % (2 * EXCEPTIONAL) == 0 {
+        let s = h(i, i - 1).abs() + h(i - 1, i - 2).abs();
+        (DAT1 * s + h(i, i), DAT2 * s, s, DAT1 * s + h(i, i))
+    } else if since_deflation % EXCEPTIONAL == 0 {
+        let s = h(l + 1, l).abs() + h(l + 2, l + 1).abs();
+        (DAT1 * s + h(l, l), DAT2 * s, s, DAT1 * s + h(l, l))
+    } else {
+        (h(i - 1, i - 1), h(i - 1, i), h(i, i - 1), h(i, i))
+    };
+    let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
+    if s == 0.0 {
+        return [0.0; 4];
+    }
+    let (h11, h12, h21, h22) = (h11 / s, h12 / s, h21 / s, h22 / s);
+    let tr = 0.5 * (h11 + h22);
+    let det = (h11 - tr) * (h22 - tr) - h12 * h21;
+    let rtdisc = det.abs().sqrt();
+    if det >= 0.0 {
+        [tr * s, rtdisc * s, tr * s, -rtdisc * s]
+    } else {
+        // Two real shifts: use the one closer to h22 twice.
+        let (a, b) = (tr + rtdisc, tr - rtdisc);
+        let r = if (a - h22).abs() <= (b - h22).abs() { a } else { b } * s;
+        [r, 0.0, r, 0.0]
+    }
+}
+
+/// The first column `(H − σ₁I)(H − σ₂I) e_m` (rows `m..m+3`) of the shift polynomial,
+/// scaled to unit 1-norm, from the entries `h(r, c)` and the shifts of [`francis_shifts`].
+/// The differences `h(m, m) − σ` are formed first (LAPACK `dlahqr`), so shifts close to
+/// an eigenvalue cluster do not cancel catastrophically as the expanded `H² − sH + tI` would.
+fn shift_vector(h: impl Fn(usize, usize) -> f64, m: usize, [rt1r, rt1i, rt2r, rt2i]: [f64; 4]) -> [f64; 3] {
+    let h21s = h(m + 1, m);
+    let s = (h(m, m) - rt2r).abs() + rt2i.abs() + h21s.abs();
+    let h21s = h21s / s;
+    let v = [
+        h21s * h(m, m + 1) + (h(m, m) - rt1r) * ((h(m, m) - rt2r) / s) - rt1i * (rt2i / s),
+        h21s * (h(m, m) + h(m + 1, m + 1) - rt1r - rt2r),
+        h21s * h(m + 2, m + 1),
+    ];
+    let s = v[0].abs() + v[1].abs() + v[2].abs();
+    [v[0] / s, v[1] / s, v[2] / s]
 }
 
 /// One implicit double-shift QR step on the window `l..=i` (`i ≥ l + 2`).
@@ -157,48 +389,13 @@ fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflati
             hs[$i + $j * n]
         };
     }
-    const DAT1: f64 = 0.75;
-    const DAT2: f64 = -0.4375;
-    // The shifts: eigenvalues of the trailing 2×2 block, or exceptional ones.
-    let (h11, h12, h21, h22) = if since_deflation % (2 * EXCEPTIONAL) == 0 {
-        let s = at!(i, i - 1).abs() + at!(i - 1, i - 2).abs();
-        (DAT1 * s + at!(i, i), DAT2 * s, s, DAT1 * s + at!(i, i))
-    } else if since_deflation % EXCEPTIONAL == 0 {
-        let s = at!(l + 1, l).abs() + at!(l + 2, l + 1).abs();
-        (DAT1 * s + at!(l, l), DAT2 * s, s, DAT1 * s + at!(l, l))
-    } else {
-        (at!(i - 1, i - 1), at!(i - 1, i), at!(i, i - 1), at!(i, i))
-    };
-    let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
-    let (rt1r, rt1i, rt2r, rt2i) = if s == 0.0 {
-        (0.0, 0.0, 0.0, 0.0)
-    } else {
-        let (h11, h12, h21, h22) = (h11 / s, h12 / s, h21 / s, h22 / s);
-        let tr = 0.5 * (h11 + h22);
-        let det = (h11 - tr) * (h22 - tr) - h12 * h21;
-        let rtdisc = det.abs().sqrt();
-        if det >= 0.0 {
-            (tr * s, rtdisc * s, tr * s, -rtdisc * s)
-        } else {
-            // Two real shifts: use the one closer to h22 twice.
-            let (a, b) = (tr + rtdisc, tr - rtdisc);
-            let r = if (a - h22).abs() <= (b - h22).abs() { a } else { b } * s;
-            (r, 0.0, r, 0.0)
-        }
-    };
+    let shifts = francis_shifts(|r, c| hs[r + c * n], l, i, since_deflation);
     // Start the bulge at the lowest row m where two consecutive small subdiagonals
     // make h[m, m−1] negligible after the first reflector.
-    let mut v = [0.0f64; 3];
+    let mut v;
     let mut m = i - 2;
     loop {
-        let h21s = at!(m + 1, m);
-        let s = (at!(m, m) - rt2r).abs() + rt2i.abs() + h21s.abs();
-        let h21s = h21s / s;
-        v[0] = h21s * at!(m, m + 1) + (at!(m, m) - rt1r) * ((at!(m, m) - rt2r) / s) - rt1i * (rt2i / s);
-        v[1] = h21s * (at!(m, m) + at!(m + 1, m + 1) - rt1r - rt2r);
-        v[2] = h21s * at!(m + 2, m + 1);
-        let s = v[0].abs() + v[1].abs() + v[2].abs();
-        v = [v[0] / s, v[1] / s, v[2] / s];
+        v = shift_vector(|r, c| hs[r + c * n], m, shifts);
         if m == l {
             break;
         }
@@ -227,22 +424,8 @@ fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflati
         } else if m > l {
             at!(k, k - 1) *= 1.0 - tau;
         }
-        let (v2, t1) = (v[1], tau);
-        if nr == 3 {
-            kernel.reflect3(hs, n, l, k, i, [v2, v[2]], t1);
-        } else if nr == 2 {
-            let t2 = t1 * v2;
-            for j in k..=i {
-                let sum = at!(k, j) + v2 * at!(k + 1, j);
-                at!(k, j) -= sum * t1;
-                at!(k + 1, j) -= sum * t2;
-            }
-            for r in l..=i {
-                let sum = at!(r, k) + v2 * at!(r, k + 1);
-                at!(r, k) -= sum * t1;
-                at!(r, k + 1) -= sum * t2;
-            }
-        }
+        apply_reflector(kernel, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
+        apply_reflector(kernel, hs, n, k, Side::Cols(l, (k + 3).min(i)), &v[..nr], tau);
     }
 }
 
@@ -266,35 +449,50 @@ impl Kernel {
         Kernel::Scalar
     }
 
-    /// `H ← P H P` on the active window `l..=i` for `P = I − τ w wᵀ`, `w = (1, v₂, v₃)`
-    /// acting on rows/columns `k..k+3` (`k + 2 ≤ i < n`): from the left on columns
-    /// `k..=i`, then from the right on rows `l..=min(k + 3, i)`.
-    #[allow(clippy::too_many_arguments)]
-    fn reflect3(self, hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, v: [f64; 2], tau: f64) {
-        assert!(l <= k && k + 2 <= i && i < n && hs.len() == n * n, "reflector window");
+    /// `H ← P H` for `P = I − τ w wᵀ`, `w = (1, v₂, v₃)` acting on rows `k..k+3` of the
+    /// column-major `n × n` matrix `hs`, on columns `j0..=j1` (`k + 2 < n`, `j1 < n`).
+    fn reflect3_rows(self, hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), v: [f64; 2], tau: f64) {
+        assert!(k + 2 < n && j1 < n && hs.len() == n * n, "reflector rows");
         match self {
-            Kernel::Scalar => reflect3_scalar(hs, n, l, k, i, v, tau),
-            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the window
-            // was checked above.
+            Kernel::Scalar => reflect3_rows_scalar(hs, n, k, (j0, j1), v, tau),
+            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the ranges
+            // were checked above.
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { reflect3_avx2(hs, n, l, k, i, v, tau) },
+            Kernel::Avx2 => unsafe { reflect3_rows_avx2(hs, n, k, (j0, j1), v, tau) },
+        }
+    }
+
+    /// `H ← H P` for the `P` of [`Self::reflect3_rows`] acting on columns `k..k+3`, on
+    /// rows `r0..=r1` (`k + 2 < n`, `r1 < n`).
+    fn reflect3_cols(self, hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), v: [f64; 2], tau: f64) {
+        assert!(k + 2 < n && r1 < n && hs.len() == n * n, "reflector columns");
+        match self {
+            Kernel::Scalar => reflect3_cols_scalar(hs, n, k, (r0, r1), v, tau),
+            // SAFETY: as in `reflect3_rows`.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { reflect3_cols_avx2(hs, n, k, (r0, r1), v, tau) },
         }
     }
 }
 
-/// [`Kernel::reflect3`] with scalar loops (also the reference the AVX2 kernel matches).
-fn reflect3_scalar(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, [v2, v3]: [f64; 2], t1: f64) {
+/// [`Kernel::reflect3_rows`] with scalar loops (also the reference the AVX2 kernel matches).
+fn reflect3_rows_scalar(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), [v2, v3]: [f64; 2], t1: f64) {
     let (t2, t3) = (t1 * v2, t1 * v3);
-    for j in k..=i {
+    for j in j0..=j1 {
         let x = &mut hs[k + j * n..k + j * n + 3];
         let sum = x[0] + v2 * x[1] + v3 * x[2];
         x[0] -= sum * t1;
         x[1] -= sum * t2;
         x[2] -= sum * t3;
     }
+}
+
+/// [`Kernel::reflect3_cols`] with scalar loops.
+fn reflect3_cols_scalar(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), [v2, v3]: [f64; 2], t1: f64) {
+    let (t2, t3) = (t1 * v2, t1 * v3);
     let (c0, rest) = hs[k * n..(k + 3) * n].split_at_mut(n);
     let (c1, c2) = rest.split_at_mut(n);
-    for r in l..=(k + 3).min(i) {
+    for r in r0..=r1 {
         let sum = c0[r] + v2 * c1[r] + v3 * c2[r];
         c0[r] -= sum * t1;
         c1[r] -= sum * t2;
@@ -302,26 +500,33 @@ fn reflect3_scalar(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, [v2, 
     }
 }
 
-/// [`reflect3_scalar`] in AVX2 registers. From the left, four columns at a time: each
-/// column's three rows are one masked load, the four sums `x₀ + v₂x₁ + v₃x₂` come from
-/// horizontal adds (the scalar association); from the right, four rows at a time.
+/// [`reflect3_rows_scalar`] in AVX2 registers, four columns at a time: each column's
+/// three rows are one masked load, the four sums `x₀ + v₂x₁ + v₃x₂` come from
+/// horizontal adds (the scalar association).
 ///
 /// # Safety
-/// The CPU must support AVX2; `l ≤ k`, `k + 2 ≤ i < n` and `hs.len() = n²`.
+/// The CPU must support AVX2; `k + 2 < n`, `j1 < n` and `hs.len() = n²`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn reflect3_avx2(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, [v2, v3]: [f64; 2], t1: f64) {
+unsafe fn reflect3_rows_avx2(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (j0, j1): (usize, usize),
+    [v2, v3]: [f64; 2],
+    t1: f64,
+) {
     use std::arch::x86_64::*;
     let (t2, t3) = (t1 * v2, t1 * v3);
     let p = hs.as_mut_ptr();
-    // SAFETY (whole body): every pointer is `p + r + j·n` with `r < n`, `j ≤ i < n`;
-    // masked lanes (row k + 3 from the left) are neither read nor written.
+    // SAFETY (whole body): every pointer is `p + r + j·n` with `r ≤ k + 2 < n`,
+    // `j ≤ j1 < n`; masked lanes (row k + 3) are neither read nor written.
     unsafe {
         let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
         let w = _mm256_setr_pd(1.0, v2, v3, 0.0);
         let t = _mm256_setr_pd(t1, t2, t3, 0.0);
-        let mut j = k;
-        while j + 4 <= i + 1 {
+        let mut j = j0;
+        while j + 4 <= j1 + 1 {
             let at = |c: usize| p.add(k + (j + c) * n);
             let x = [
                 _mm256_maskload_pd(at(0), mask),
@@ -344,18 +549,40 @@ unsafe fn reflect3_avx2(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, 
             }
             j += 4;
         }
-        for j in j..=i {
+        for j in j..=j1 {
             let x = p.add(k + j * n);
             let sum = *x + v2 * *x.add(1) + v3 * *x.add(2);
             *x -= sum * t1;
             *x.add(1) -= sum * t2;
             *x.add(2) -= sum * t3;
         }
+    }
+}
+
+/// [`reflect3_cols_scalar`] in AVX2 registers, four rows at a time.
+///
+/// # Safety
+/// The CPU must support AVX2; `k + 2 < n`, `r1 < n` and `hs.len() = n²`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reflect3_cols_avx2(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (r0, r1): (usize, usize),
+    [v2, v3]: [f64; 2],
+    t1: f64,
+) {
+    use std::arch::x86_64::*;
+    let (t2, t3) = (t1 * v2, t1 * v3);
+    let p = hs.as_mut_ptr();
+    // SAFETY (whole body): every pointer is `p + r + j·n` with `r ≤ r1 < n`, `j ≤ k + 2 < n`.
+    unsafe {
         let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
         let (vv2, vv3) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3));
         let (tt1, tt2, tt3) = (_mm256_set1_pd(t1), _mm256_set1_pd(t2), _mm256_set1_pd(t3));
-        let end = (k + 3).min(i) + 1;
-        let mut r = l;
+        let end = r1 + 1;
+        let mut r = r0;
         while r + 4 <= end {
             let (x0, x1, x2) = (_mm256_loadu_pd(c0.add(r)), _mm256_loadu_pd(c1.add(r)), _mm256_loadu_pd(c2.add(r)));
             let sum = _mm256_add_pd(_mm256_add_pd(x0, _mm256_mul_pd(vv2, x1)), _mm256_mul_pd(vv3, x2));
@@ -373,21 +600,26 @@ unsafe fn reflect3_avx2(hs: &mut [f64], n: usize, l: usize, k: usize, i: usize, 
     }
 }
 
-/// Householder reflector `I − τ w wᵀ`, `w = [1; v[1..]]`, mapping `v` to `β e₁`:
-/// returns `(β, τ)` and overwrites `v[1..]` with the tail of `w` (`τ = 0`: identity).
-fn householder(v: &mut [f64]) -> (f64, f64) {
-    let alpha = v[0];
-    let tail = v[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
-    if tail == 0.0 {
-        return (alpha, 0.0);
+/// `H ← P H` for the 2×2 reflector `P = I − τ w wᵀ`, `w = (1, v₂)`, on rows `k, k + 1`
+/// and columns `j0..=j1` of the column-major `n × n` matrix `hs`.
+fn reflect2_rows(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), v2: f64, t1: f64) {
+    let t2 = t1 * v2;
+    for j in j0..=j1 {
+        let sum = hs[k + j * n] + v2 * hs[k + 1 + j * n];
+        hs[k + j * n] -= sum * t1;
+        hs[k + 1 + j * n] -= sum * t2;
     }
-    let beta = -alpha.hypot(tail).copysign(alpha);
-    let tau = (beta - alpha) / beta;
-    let scale = 1.0 / (alpha - beta);
-    for x in &mut v[1..] {
-        *x *= scale;
+}
+
+/// `H ← H P` for the `P` of [`reflect2_rows`] on columns `k, k + 1` and rows `r0..=r1`.
+fn reflect2_cols(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), v2: f64, t1: f64) {
+    let t2 = t1 * v2;
+    let (c0, c1) = hs[k * n..(k + 2) * n].split_at_mut(n);
+    for r in r0..=r1 {
+        let sum = c0[r] + v2 * c1[r];
+        c0[r] -= sum * t1;
+        c1[r] -= sum * t2;
     }
-    (beta, tau)
 }
 
 /// Eigenvalues `[(re₁, im₁), (re₂, im₂)]` of the real 2×2 block `[[a, b], [c, d]]`
@@ -455,69 +687,75 @@ fn standard_2x2(mut a: f64, mut b: f64, mut c: f64, mut d: f64) -> [(f64, f64); 
     }
 }
 
-/// Eigenvalues of a dense square matrix with a reusable workspace: an orthogonal
-/// Hessenberg reduction, then [`hessenberg_eigenvalues`].
-pub struct Eigenvalues {
-    /// The matrix, reduced in place (column-major, contiguous).
-    h: Vec<f64>,
-    factor: Mat<f64>,
-    buf: MemBuffer,
-    /// Real parts of the last solve.
-    pub re: Vec<f64>,
-    /// Imaginary parts of the last solve (pairs adjacent, positive first).
-    pub im: Vec<f64>,
-}
-
-impl Eigenvalues {
-    /// A workspace for matrices of order `n`.
-    pub fn new(n: usize) -> Self {
-        let bs =
-            if n > 1 { faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1) } else { 1 };
-        let req = hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, Par::Seq, Default::default());
-        Eigenvalues {
-            h: vec![0.0; n * n],
-            factor: Mat::zeros(bs, n.saturating_sub(1)),
-            buf: MemBuffer::new(req),
-            re: vec![0.0; n],
-            im: vec![0.0; n],
-        }
-    }
-
-    /// Computes the eigenvalues of `a` (order `n` of [`Self::new`]) into [`Self::re`], [`Self::im`].
-    pub fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
-        self.reduce(a);
-        let n = self.re.len();
-        hessenberg_eigenvalues_in_place(&mut self.h, n, &mut self.re, &mut self.im)
-    }
-
-    /// Reduces `a` to upper Hessenberg form into the workspace matrix `h`.
-    fn reduce(&mut self, a: MatRef<'_, f64>) {
-        let n = self.re.len();
-        assert!(a.nrows() == n && a.ncols() == n, "shape");
-        let mut h = MatMut::from_column_major_slice_mut(&mut self.h, n, n);
-        h.copy_from(a);
-        if n > 2 {
-            hessenberg::hessenberg_in_place(
-                h,
-                self.factor.as_mut(),
-                Par::Seq,
-                MemStack::new(&mut self.buf),
-                Default::default(),
-            );
-        }
-    }
-
-    /// `(re, im)` pairs of the last solve.
-    pub fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
-        self.re.iter().copied().zip(self.im.iter().copied())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::freq::tests::Rng;
     use faer::c64;
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::evd::hessenberg;
+    use faer::{Mat, MatMut, Par};
+
+    /// Eigenvalues of a dense square matrix with a reusable workspace: an orthogonal
+    /// Hessenberg reduction, then [`hessenberg_eigenvalues`].
+    struct Eigenvalues {
+        /// The matrix, reduced in place (column-major, contiguous).
+        h: Vec<f64>,
+        factor: Mat<f64>,
+        buf: MemBuffer,
+        /// Real parts of the last solve.
+        re: Vec<f64>,
+        /// Imaginary parts of the last solve (pairs adjacent, positive first).
+        im: Vec<f64>,
+    }
+
+    impl Eigenvalues {
+        /// A workspace for matrices of order `n`.
+        fn new(n: usize) -> Self {
+            let bs = if n > 1 {
+                faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n - 1, n - 1)
+            } else {
+                1
+            };
+            let req = hessenberg::hessenberg_in_place_scratch::<f64>(n, bs, Par::Seq, Default::default());
+            Eigenvalues {
+                h: vec![0.0; n * n],
+                factor: Mat::zeros(bs, n.saturating_sub(1)),
+                buf: MemBuffer::new(req),
+                re: vec![0.0; n],
+                im: vec![0.0; n],
+            }
+        }
+
+        /// Computes the eigenvalues of `a` (order `n` of [`Self::new`]) into [`Self::re`], [`Self::im`].
+        fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
+            self.reduce(a);
+            let n = self.re.len();
+            hessenberg_eigenvalues_in_place(&mut self.h, n, &mut self.re, &mut self.im)
+        }
+
+        /// Reduces `a` to upper Hessenberg form into the workspace matrix `h`.
+        fn reduce(&mut self, a: MatRef<'_, f64>) {
+            let n = self.re.len();
+            assert!(a.nrows() == n && a.ncols() == n, "shape");
+            let mut h = MatMut::from_column_major_slice_mut(&mut self.h, n, n);
+            h.copy_from(a);
+            if n > 2 {
+                hessenberg::hessenberg_in_place(
+                    h,
+                    self.factor.as_mut(),
+                    Par::Seq,
+                    MemStack::new(&mut self.buf),
+                    Default::default(),
+                );
+            }
+        }
+
+        /// `(re, im)` pairs of the last solve.
+        fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+            self.re.iter().copied().zip(self.im.iter().copied())
+        }
+    }
 
     /// Each eigenvalue of `ours` matches a distinct one of faer's to `tol·‖a‖`.
     fn assert_same_spectrum(a: &Mat<f64>, ours: &Eigenvalues, tol: f64) {
@@ -531,6 +769,76 @@ mod tests {
             theirs.swap_remove(k);
         }
         assert!(theirs.is_empty());
+    }
+
+    /// `s` upper Hessenberg and `t` upper triangular with normal entries (the diagonal of
+    /// `t` kept away from zero), each times `scale`.
+    fn hessenberg_triangular(rng: &mut Rng, n: usize, scale: [f64; 2]) -> (Mat<f64>, Mat<f64>) {
+        let s = Mat::<f64>::from_fn(n, n, |i, j| if i <= j + 1 { scale[0] * rng.normal() } else { 0.0 });
+        let t = Mat::<f64>::from_fn(n, n, |i, j| match i.cmp(&j) {
+            std::cmp::Ordering::Less => scale[1] * rng.normal(),
+            std::cmp::Ordering::Equal => scale[1] * (1.0 + rng.normal().abs()),
+            std::cmp::Ordering::Greater => 0.0,
+        });
+        (s, t)
+    }
+
+    /// The eigenvalues of `S T` by [`product_eigenvalues`] against faer's of the explicit
+    /// product, each within `tol·‖S‖‖T‖` of a distinct one.
+    fn assert_product_spectrum(s: &Mat<f64>, t: &Mat<f64>, tol: f64) {
+        let n = s.nrows();
+        let mut theirs: Vec<c64> = (s * t).eigenvalues().unwrap();
+        let (mut sv, mut tv) = (vec![0.0; n * n], vec![0.0; n * n]);
+        for j in 0..n {
+            for i in 0..n {
+                sv[i + j * n] = s[(i, j)];
+                tv[i + j * n] = t[(i, j)];
+            }
+        }
+        let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+        product_eigenvalues(&mut sv, &mut tv, n, &mut re, &mut im).unwrap();
+        let scale = s.norm_l2() * t.norm_l2();
+        for (&r, &i) in re.iter().zip(&im) {
+            let z = c64::new(r, i);
+            let (k, dist) =
+                theirs.iter().enumerate().map(|(k, w)| (k, (w - z).norm())).min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+            assert!(dist <= tol * scale, "n = {n}: {z:?} off by {dist:e} (‖S‖‖T‖ = {scale:e})");
+            theirs.swap_remove(k);
+        }
+    }
+
+    #[test]
+    fn product_eigenvalues_match_the_explicit_product() {
+        let mut rng = Rng(31);
+        for n in [1usize, 2, 3, 4, 5, 6, 9, 20, 50, 72] {
+            for scale in [[1.0, 1.0], [1e6, 1e-3]] {
+                let (s, t) = hessenberg_triangular(&mut rng, n, scale);
+                assert_product_spectrum(&s, &t, 1e-11);
+            }
+        }
+    }
+
+    #[test]
+    fn product_eigenvalue_cluster_converges() {
+        // S T ≈ −1.58e8 I + O(1e-2), the shape met on the paper closed loop's Hamiltonian:
+        // the expanded shift polynomial (S T)² − s S T + t I would cancel to rounding noise
+        // and never converge; the differences (h − σ) of `shift_vector` do not.
+        let mut rng = Rng(41);
+        for n in [3usize, 4, 7] {
+            let s = Mat::<f64>::from_fn(n, n, |i, j| match i.cmp(&j) {
+                std::cmp::Ordering::Equal => -1.2839e4 + 200.0 * rng.normal(),
+                std::cmp::Ordering::Less => 100.0 * rng.normal(),
+                std::cmp::Ordering::Greater if i == j + 1 => 1e-7 * rng.normal(),
+                _ => 0.0,
+            });
+            let t = Mat::<f64>::from_fn(n, n, |i, j| match i.cmp(&j) {
+                std::cmp::Ordering::Equal => 1.579137e8 / -s[(i, i)],
+                std::cmp::Ordering::Less => 100.0 * rng.normal(),
+                _ => 0.0,
+            });
+            // Both solves move a near-multiple eigenvalue by more than ε‖S‖‖T‖.
+            assert_product_spectrum(&s, &t, 1e-9);
+        }
     }
 
     #[test]

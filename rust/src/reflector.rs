@@ -1,4 +1,5 @@
-//! Applying a Householder reflector `P = I − τ v vᵀ` (`v₀ = 1`) to column-major blocks.
+//! Householder reflectors `P = I − τ v vᵀ` (`v₀ = 1`): generating one that maps a
+//! vector onto `β e₁` ([`householder`]), and applying one to column-major blocks:
 //!
 //! ```text
 //!   from the left,  one column x:          x ← P x = x − τ (vᵀx) v,
@@ -7,6 +8,25 @@
 //!
 //! the two updates of the unblocked Householder reductions in [`crate::freq`] (Hessenberg
 //! form of `A`) and [`crate::hamiltonian`] (PVL reduction of `H²`), each written once.
+//! The bulge chases of [`crate::eig`] and the symplectic URV reduction of [`crate::urv`]
+//! generate theirs with [`householder`] and apply them with kernels of their own.
+
+/// Householder reflector `I − τ w wᵀ`, `w = [1; v[1..]]`, mapping `v` to `β e₁`:
+/// returns `(β, τ)` and overwrites `v[1..]` with the tail of `w` (`τ = 0`: identity).
+pub fn householder(v: &mut [f64]) -> (f64, f64) {
+    let alpha = v[0];
+    let tail = v[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
+    if tail == 0.0 {
+        return (alpha, 0.0);
+    }
+    let beta = -alpha.hypot(tail).copysign(alpha);
+    let tau = (beta - alpha) / beta;
+    let scale = 1.0 / (alpha - beta);
+    for x in &mut v[1..] {
+        *x *= scale;
+    }
+    (beta, tau)
+}
 
 /// `x ← (I − τ v vᵀ) x` for one column `x` of the length of `v`.
 #[inline]
