@@ -17,11 +17,19 @@
 //! warm-start frequency, each candidate peak polished by a safeguarded secant search on
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
 //! is tested: no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
-//! σ_max is evaluated at the midpoints of the crossing frequencies, the best one is
+//! σ_max is evaluated at the midpoints of the crossing frequencies. Every interval where
+//! σ_max > γ runs between two consecutive crossings and contains their midpoint, so when
+//! no midpoint reaches γ the bound is certified all the same; otherwise the best one is
 //! polished and becomes the new `γ_lb` (quadratic convergence). Near-imaginary
 //! eigenvalues are accepted with a relative tolerance on `|Re λ|` and confirmed by
 //! σ_max evaluations, so spurious candidates only cost evaluations and can never
 //! raise the bound: the returned value is always an attained σ_max.
+//!
+//! The eigenvalues of `H(γ)` come from Van Loan's squared spectrum
+//! ([`crate::hamiltonian`], order `n`) when its error scale `ε‖H‖²` is far below the
+//! slowest pole's `|λ|²`, and otherwise from the symplectic URV decomposition with the
+//! periodic QR algorithm ([`crate::urv`], backward stable with error `ε‖H‖`, about twice
+//! as fast as an unstructured solve of order `2n`).
 //!
 //! **Bisection** ([`NormMethod::Bisection`]): the same confirmed Hamiltonian test on
 //! `γ = (γ_lo + γ_hi)/2` until `γ_hi − γ_lo ≤ 2 tol γ_lo`.
@@ -39,15 +47,13 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
 use crate::balance::balance;
-use crate::eig::{hessenberg_eigenvalues, Eigenvalues};
+use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, FreqWorkspace, HessenbergSystem, TopSingular};
 use crate::hamiltonian::SquareReduced;
-use faer::diag::Diag;
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::{self, ComputeEigenvectors};
+use crate::urv::UrvEigenvalues;
 use faer::linalg::solvers::Solve;
-use faer::{c64, Mat, MatRef, Par, Side};
+use faer::{c64, Mat, MatRef, Side};
 
 /// How [`hinf_norm`] searches for the norm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -103,73 +109,6 @@ pub struct NormGradient {
 }
 
 const MAX_ITERATIONS: usize = 100;
-
-/// Eigenvalues of a real square matrix with a reusable workspace.
-struct EigenSolver {
-    re: Diag<f64>,
-    im: Diag<f64>,
-    buf: MemBuffer,
-}
-
-impl EigenSolver {
-    fn new(n: usize) -> Self {
-        let req =
-            evd::evd_scratch::<f64>(n, ComputeEigenvectors::No, ComputeEigenvectors::No, Par::Seq, Default::default());
-        EigenSolver { re: Diag::zeros(n), im: Diag::zeros(n), buf: MemBuffer::new(req) }
-    }
-
-    fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
-        evd::evd_real(
-            a,
-            self.re.as_mut(),
-            self.im.as_mut(),
-            None,
-            None,
-            Par::Seq,
-            MemStack::new(&mut self.buf),
-            Default::default(),
-        )
-        .map_err(|e| Error::Numerical(format!("eigenvalues did not converge: {e:?}")))
-    }
-
-    fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
-        self.re.column_vector().iter().copied().zip(self.im.column_vector().iter().copied())
-    }
-}
-
-/// Eigenvalues of the full `2n × 2n` Hamiltonian: the Francis double-shift QR of
-/// [`crate::eig`] up to order [`FullSolver::SMALL`], faer's multishift QR (with
-/// aggressive early deflation, faster for large orders) beyond.
-enum FullSolver {
-    Small(Eigenvalues),
-    Large(EigenSolver),
-}
-
-impl FullSolver {
-    const SMALL: usize = 200;
-
-    fn new(n: usize) -> Self {
-        if n <= Self::SMALL {
-            FullSolver::Small(Eigenvalues::new(n))
-        } else {
-            FullSolver::Large(EigenSolver::new(n))
-        }
-    }
-
-    fn solve(&mut self, a: MatRef<'_, f64>) -> Result<()> {
-        match self {
-            FullSolver::Small(e) => e.solve(a),
-            FullSolver::Large(e) => e.solve(a),
-        }
-    }
-
-    fn pairs(&self) -> Box<dyn Iterator<Item = (f64, f64)> + '_> {
-        match self {
-            FullSolver::Small(e) => Box::new(e.pairs()),
-            FullSolver::Large(e) => Box::new(e.pairs()),
-        }
-    }
-}
 
 /// σ_max evaluations (with slopes) on the Hessenberg form.
 struct Evaluator {
@@ -307,12 +246,12 @@ struct Hamiltonian {
     q: Mat<f64>,
     /// The square-reduced workspace, made on the first attempt.
     sqr: Option<SquareReduced>,
-    /// The full `2n × 2n` Hamiltonian and its eigen-solver, made on the first fallback.
-    full: Option<(Mat<f64>, FullSolver)>,
-    /// Number of fallbacks to the full eigen-solve.
-    full_solves: usize,
+    /// The structured eigen-solver (symplectic URV, periodic QR), made on first use.
+    urv: Option<UrvEigenvalues>,
+    /// Number of square-reduced attempts that fell back to the structured solve.
+    fallbacks: usize,
     /// `Some(|λ_min(A)|²)`: try the square-reduced eigenvalues first when their error
-    /// scale `8nε‖H‖²` is below a thousandth of it; `None`: always the full solve.
+    /// scale `8nε‖H‖²` is below a thousandth of it; `None`: always the structured solve.
     squaring: Option<f64>,
     d_is_zero: bool,
 }
@@ -332,8 +271,8 @@ impl Hamiltonian {
             g: Mat::zeros(n, n),
             q: Mat::zeros(n, n),
             sqr: None,
-            full: None,
-            full_solves: 0,
+            urv: None,
+            fallbacks: 0,
             squaring,
             d_is_zero,
         }
@@ -381,7 +320,7 @@ impl Hamiltonian {
         // λ by `err/(2|λ|)`, or by up to `√err` for a nearly double μ (two crossings about
         // to merge), so candidates get that slack (spurious ones only cost σ evaluations);
         // when `|λ|` is so small that 16 times the slack could hide a crossing, or some μ
-        // is not even known to three digits, the full eigen-solve decides.
+        // is not even known to three digits, the structured eigen-solve decides.
         // The squared spectrum is not even tried when its error scale already swamps the
         // slowest pole (‖H‖² ≫ |λ|²: the spectrum spans too many decades).
         let predicted = SquareReduced::error_scale(n, hnorm2);
@@ -407,18 +346,10 @@ impl Hamiltonian {
             }
         }
         if doubtful {
-            self.full_solves += usize::from(attempt);
-            let (h, eig) = self.full.get_or_insert_with(|| (Mat::zeros(2 * n, 2 * n), FullSolver::new(2 * n)));
-            for j in 0..n {
-                for i in 0..n {
-                    h[(i, j)] = h11[(i, j)];
-                    h[(n + i, n + j)] = -h11[(j, i)];
-                    h[(i, n + j)] = g[(i, j)];
-                    h[(n + i, j)] = q[(i, j)];
-                }
-            }
-            eig.solve(h.as_ref())?;
-            omegas = eig.pairs().filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im)).map(|(_, im)| im).collect();
+            self.fallbacks += usize::from(attempt);
+            let urv = self.urv.get_or_insert_with(|| UrvEigenvalues::new(n));
+            urv.compute(h11, g.as_ref(), q.as_ref())?;
+            omegas = urv.pairs().filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im)).map(|(_, im)| im).collect();
         }
         omegas.sort_by(f64::total_cmp);
         omegas.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(*y));
@@ -526,7 +457,7 @@ pub fn hinf_norm(
     if lower == 0.0 {
         return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
     }
-    // Bisection (the conservative reference) always takes the full eigen-solve: its γ
+    // Bisection (the conservative reference) always takes the structured eigen-solve: its γ
     // come arbitrarily close to ‖G‖∞ from below, where the square-reduced error of a
     // low-frequency crossing pair is largest.
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
@@ -556,15 +487,19 @@ pub fn hinf_norm(
                 let Some((s_mid, w_mid)) = best_midpoint(&mut ev, &crossings)? else {
                     break;
                 };
-                if s_mid <= lower {
+                if s_mid > lower {
+                    (lower, peak) = (s_mid, w_mid);
+                }
+                if s_mid < gamma {
+                    // Every interval where σ_max > γ lies between two consecutive
+                    // crossings and contains their midpoint; none reached γ, so the
+                    // crossings are not confirmed: ‖G‖∞ ≤ γ ≤ lower (1 + 2 tol), as in
+                    // bisection (spurious crossings cost one evaluation each).
                     break;
                 }
                 let (wr, sr) = ev.refine(w_mid, gain_tol)?;
-                (lower, peak) = if sr > s_mid { (sr, wr) } else { (s_mid, w_mid) };
-                if lower < gamma {
-                    // No midpoint (nor its polished peak) reached γ: the crossings are
-                    // not confirmed, so ‖G‖∞ ≤ γ ≤ lower (1 + 2 tol), as in bisection.
-                    break;
+                if sr > lower {
+                    (lower, peak) = (sr, wr);
                 }
             }
         }
@@ -593,7 +528,7 @@ pub fn hinf_norm(
             }
         }
     }
-    Ok(NormResult { value: lower, peak_frequency: peak, iterations: iterations + ham.full_solves })
+    Ok(NormResult { value: lower, peak_frequency: peak, iterations: iterations + ham.fallbacks })
 }
 
 /// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0 prepended).
@@ -764,7 +699,7 @@ mod tests {
     }
 
     #[test]
-    fn widely_spread_spectra_fall_back_to_the_full_eigen_solve() {
+    fn widely_spread_spectra_fall_back_to_the_structured_eigen_solve() {
         // A slow resonance (ω = 0.3, ζ = 1e-3) next to a pole at −5e6: ‖H‖² ≈ 1e13 ≫ ω²,
         // so the squared spectrum cannot resolve the crossings near 0.3.
         let (wn, zeta, fast) = (0.3f64, 1e-3, 5e6);
@@ -785,11 +720,11 @@ mod tests {
         // Below the peak the level set must report the two crossings around ω = 0.3.
         let [a, b, c, d] = sys;
         // (An infinite pole floor forces the square-reduced attempt, so that its own
-        // doubt test is what sends the solve to the full eigenvalue problem.)
+        // doubt test is what sends the solve to the URV eigenvalue problem.)
         let mut ham = Hamiltonian::new(a, b, c, d.as_ref(), Some(f64::INFINITY), true);
         let crossings = ham.crossings(0.5 * ls.value).unwrap();
         let near = crossings.iter().filter(|w| (**w - wn).abs() <= 0.01 * wn).count();
-        assert!(near >= 2 && ham.full_solves == 1, "{crossings:?}");
+        assert!(near >= 2 && ham.fallbacks == 1, "{crossings:?}");
     }
 
     #[test]

@@ -37,6 +37,7 @@ pub mod hamiltonian;
 pub mod hinf;
 pub mod reflector;
 pub mod sim;
+pub mod urv;
 
 #[cfg(feature = "python")]
 mod python;

@@ -1,0 +1,543 @@
+//! Eigenvalues of a real Hamiltonian matrix by the symplectic URV decomposition and the
+//! periodic QR algorithm (Benner, Mehrmann & Xu 1998; SLICOT `MB04TS`/`MB03XD`).
+//!
+//! Any real `2n × 2n` matrix `H` has orthogonal symplectic `U`, `V` (`UJ = JU`,
+//! `J = [[0, I], [−I, 0]]`) with
+//!
+//! ```text
+//!   Uᵀ H V = R = ⎡ T   R₁₂ ⎤ ,   T upper triangular,  S upper Hessenberg.
+//!                ⎣ 0   Sᵀ  ⎦
+//! ```
+//!
+//! For a Hamiltonian `H` (`H = J Hᵀ J`) also `Vᵀ H U = J Rᵀ J`, so
+//! `Uᵀ H² U = R (J Rᵀ J) = [[−T S, ×], [0, −Sᵀ Tᵀ]]`: the eigenvalues of `H` are `±√(−ν)`
+//! for the `n` eigenvalues `ν` of the product `S T`, which the periodic QR algorithm
+//! ([`crate::eig::product_eigenvalues`]) finds without forming it. The computed `±λ` are
+//! exact eigenvalues of `[[0, H + E₁], [H + E₂, 0]]` with `‖Eᵢ‖ ≈ ε‖H‖`: unlike Van Loan's
+//! squared spectrum ([`crate::hamiltonian`]) the error does not grow with `‖H‖²`, and
+//! unlike an unstructured eigen-solve the spectrum comes out exactly symmetric about the
+//! imaginary axis, with a simple imaginary pair `±jω` (a real `ν = ω² > 0`) computed
+//! exactly on it.
+//!
+//! **The reduction** (`MB04TS`), for `i = 0, …, n−1`, each step a product of
+//! `diag(P, P)` Householder reflectors and one rotation in the plane `(k, n + k)`, all
+//! orthogonal symplectic:
+//! - from the left on rows `i..n` and `n+i..2n`: `P_h` zeroes `H[n+i+1.., i]`, a rotation
+//!   zeroes `H[n+i, i]` against `H[i, i]`, `P_f` zeroes `H[i+1..n, i]` (column `i` done);
+//! - from the right on columns `i+1..n` and `n+i+1..2n`: `P_h` zeroes `H[n+i, i+2..n]`, a
+//!   rotation zeroes `H[n+i, i+1]` against `H[n+i, n+i+1]`, `P_f` zeroes
+//!   `H[n+i, n+i+2..]` (row `n + i` done).
+//!
+//! The three transformations of each half-step are known from one column (row) before any
+//! other is touched, so they are applied together: a vector pair `(x, y)` (the two halves
+//! of a column, or of a row) becomes `x + a_x h + b_x f + δ_x e₀`, `y + a_y h + b_y f + δ_y e₀`,
+//! with the coefficients from `hᵀx`, `fᵀx`, `hᵀy`, `fᵀy` (one pass to read, one to write).
+//! The work is `80/3 n³` flops, as for the Hessenberg form of `H`, and the periodic QR on
+//! order `n` costs about a quarter of the QR on order `2n`.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use crate::eig::product_eigenvalues;
+use crate::error::Result;
+use crate::reflector::householder;
+use faer::{c64, MatRef};
+
+/// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
+pub struct UrvEigenvalues {
+    n: usize,
+    /// `H`, reduced in place to `R` (`2n × 2n`, column-major, leading dimension `2n`).
+    x: Vec<f64>,
+    /// `S` and `T` (`n × n`, column-major).
+    s: Vec<f64>,
+    t: Vec<f64>,
+    /// The Householder vectors `h`, `f` of the current half-step.
+    h: Vec<f64>,
+    f: Vec<f64>,
+    /// Eigenvalues `ν` of `S T`.
+    nu_re: Vec<f64>,
+    nu_im: Vec<f64>,
+    /// The `2n` eigenvalues of `H`.
+    re: Vec<f64>,
+    im: Vec<f64>,
+}
+
+/// The three transformations of a half-step: `P_h`, the rotation `[[c, s], [−s, c]]` on
+/// the leading entries of the pair, `P_f`; `hf = hᵀf`.
+#[derive(Clone, Copy)]
+struct Triple {
+    tau_h: f64,
+    c: f64,
+    s: f64,
+    tau_f: f64,
+    hf: f64,
+}
+
+impl Triple {
+    /// `[a_x, b_x, δ_x, a_y, b_y, δ_y]` for the pair `(x, y)` from `hᵀx`, `fᵀx`, `x₀`
+    /// and the same of `y`: `P_h` gives `x₁ = x + a_x h`, the rotation changes `x₁[0]` by
+    /// `δ_x`, `P_f` adds `b_x f` with `b_x = −τ_f fᵀx₂ = −τ_f (fᵀx + a_x hᵀf + δ_x)`.
+    #[inline(always)]
+    fn coefficients(&self, [xh, xf, x0]: [f64; 3], [yh, yf, y0]: [f64; 3]) -> [f64; 6] {
+        let (ax, ay) = (-self.tau_h * xh, -self.tau_h * yh);
+        let (x1, y1) = (x0 + ax, y0 + ay);
+        let (x2, y2) = (self.c * x1 + self.s * y1, self.c * y1 - self.s * x1);
+        let (dx, dy) = (x2 - x1, y2 - y1);
+        let bx = -self.tau_f * (xf + ax * self.hf + dx);
+        let by = -self.tau_f * (yf + ay * self.hf + dy);
+        [ax, bx, dx, ay, by, dy]
+    }
+}
+
+/// `(hᵀx, fᵀx)` in four lanes (the same association in scalar and AVX2 builds).
+#[inline(always)]
+fn dot2(h: &[f64], f: &[f64], x: &[f64]) -> (f64, f64) {
+    let (mut ah, mut af) = ([0.0f64; 4], [0.0f64; 4]);
+    let split = x.len() / 4 * 4;
+    for ((hc, fc), xc) in h[..split].chunks_exact(4).zip(f[..split].chunks_exact(4)).zip(x[..split].chunks_exact(4)) {
+        for q in 0..4 {
+            ah[q] += hc[q] * xc[q];
+            af[q] += fc[q] * xc[q];
+        }
+    }
+    let (mut sh, mut sf) = ((ah[0] + ah[1]) + (ah[2] + ah[3]), (af[0] + af[1]) + (af[2] + af[3]));
+    for r in split..x.len() {
+        sh += h[r] * x[r];
+        sf += f[r] * x[r];
+    }
+    (sh, sf)
+}
+
+/// `x ← x + a h + b f`, then `x₀ += δ`.
+#[inline(always)]
+fn update(x: &mut [f64], [a, b, delta]: [f64; 3], h: &[f64], f: &[f64]) {
+    for ((xi, hi), fi) in x.iter_mut().zip(h).zip(f) {
+        *xi += a * hi + b * fi;
+    }
+    x[0] += delta;
+}
+
+/// The rotation `(c, s)` with `c a + s b = r = √(a² + b²)`, `c b − s a = 0`.
+fn rotation(a: f64, b: f64) -> (f64, f64, f64) {
+    let r = a.hypot(b);
+    if r == 0.0 {
+        (1.0, 0.0, 0.0)
+    } else {
+        (a / r, b / r, r)
+    }
+}
+
+/// The kernels of the two half-steps: plain loops, or AVX2 registers with fused
+/// multiply-adds (four rows or entries per instruction; rounding differs from the plain
+/// loops by the fusion only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    Plain,
+    #[cfg(target_arch = "x86_64")]
+    Avx2Fma,
+}
+
+impl Simd {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return Simd::Avx2Fma;
+        }
+        Simd::Plain
+    }
+
+    /// The left half-step on one column: `(xs, ys)` its rows `i..n` and `n+i..2n`.
+    fn column_pair(self, h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
+        assert!(h.len() == xs.len() && f.len() == xs.len() && ys.len() == xs.len(), "column pair");
+        match self {
+            Simd::Plain => {
+                let (xh, xf) = dot2(h, f, xs);
+                let (yh, yf) = dot2(h, f, ys);
+                let [ax, bx, dx, ay, by, dy] = tr.coefficients([xh, xf, xs[0]], [yh, yf, ys[0]]);
+                update(xs, [ax, bx, dx], h, f);
+                update(ys, [ay, by, dy], h, f);
+            }
+            // SAFETY: `Avx2Fma` is only made by `detect` after the CPU check; the lengths
+            // were checked above.
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2Fma => unsafe { column_pair_avx2(h, f, xs, ys, tr) },
+        }
+    }
+
+    /// The right half-step on rows `rows.0..rows.1` of the row pairs at columns
+    /// `first_l..` and `first_r..` (`h.len()` each).
+    #[allow(clippy::too_many_arguments)]
+    fn row_blocks(
+        self,
+        x: &mut [f64],
+        ld: usize,
+        (start, end): (usize, usize),
+        (first_l, first_r): (usize, usize),
+        h: &[f64],
+        f: &[f64],
+        tr: &Triple,
+    ) {
+        let len = h.len();
+        assert!(f.len() == len && end <= ld && first_l + len <= first_r && (first_r + len) * ld <= x.len(), "rows");
+        let mut r = start;
+        #[cfg(target_arch = "x86_64")]
+        if self == Simd::Avx2Fma {
+            while r + 8 <= end {
+                // SAFETY: the CPU check as above; rows r..r+8 ≤ end ≤ ld of columns below
+                // first_r + len, checked above.
+                unsafe { row_block8_avx2(x, ld, r, (first_l, first_r), h, f, tr) };
+                r += 8;
+            }
+        }
+        while r + 4 <= end {
+            right_rows::<4>(x, ld, r, (first_l, first_r), h, f, tr);
+            r += 4;
+        }
+        while r < end {
+            right_rows::<1>(x, ld, r, (first_l, first_r), h, f, tr);
+            r += 1;
+        }
+    }
+}
+
+/// Horizontal sum `(v₀ + v₁) + (v₂ + v₃)` (the association of [`dot2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn hsum(v: std::arch::x86_64::__m256d) -> f64 {
+    let a: [f64; 4] = unsafe { std::mem::transmute(v) };
+    (a[0] + a[1]) + (a[2] + a[3])
+}
+
+/// [`Simd::column_pair`] in AVX2/FMA registers.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; all four slices have the same length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn column_pair_avx2(h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
+    use std::arch::x86_64::*;
+    let len = xs.len();
+    let split = len / 4 * 4;
+    let (hp, fp, xp, yp) = (h.as_ptr(), f.as_ptr(), xs.as_mut_ptr(), ys.as_mut_ptr());
+    // SAFETY (whole body): every offset is below `len`, the common length.
+    unsafe {
+        let mut acc = [_mm256_setzero_pd(); 4];
+        let mut k = 0;
+        while k < split {
+            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
+            let (xv, yv) = (_mm256_loadu_pd(xp.add(k)), _mm256_loadu_pd(yp.add(k)));
+            acc[0] = _mm256_fmadd_pd(hv, xv, acc[0]);
+            acc[1] = _mm256_fmadd_pd(fv, xv, acc[1]);
+            acc[2] = _mm256_fmadd_pd(hv, yv, acc[2]);
+            acc[3] = _mm256_fmadd_pd(fv, yv, acc[3]);
+            k += 4;
+        }
+        let mut d = [hsum(acc[0]), hsum(acc[1]), hsum(acc[2]), hsum(acc[3])];
+        for r in split..len {
+            d[0] = h[r].mul_add(xs[r], d[0]);
+            d[1] = f[r].mul_add(xs[r], d[1]);
+            d[2] = h[r].mul_add(ys[r], d[2]);
+            d[3] = f[r].mul_add(ys[r], d[3]);
+        }
+        let [ax, bx, dx, ay, by, dy] = tr.coefficients([d[0], d[1], xs[0]], [d[2], d[3], ys[0]]);
+        let (vax, vbx, vay, vby) = (_mm256_set1_pd(ax), _mm256_set1_pd(bx), _mm256_set1_pd(ay), _mm256_set1_pd(by));
+        k = 0;
+        while k < split {
+            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
+            let (xv, yv) = (_mm256_loadu_pd(xp.add(k)), _mm256_loadu_pd(yp.add(k)));
+            _mm256_storeu_pd(xp.add(k), _mm256_fmadd_pd(vbx, fv, _mm256_fmadd_pd(vax, hv, xv)));
+            _mm256_storeu_pd(yp.add(k), _mm256_fmadd_pd(vby, fv, _mm256_fmadd_pd(vay, hv, yv)));
+            k += 4;
+        }
+        for r in split..len {
+            xs[r] = bx.mul_add(f[r], ax.mul_add(h[r], xs[r]));
+            ys[r] = by.mul_add(f[r], ay.mul_add(h[r], ys[r]));
+        }
+        xs[0] += dx;
+        ys[0] += dy;
+    }
+}
+
+/// [`right_rows`] on eight rows in AVX2/FMA registers (two vectors per column and side).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; rows `r..r+8` of columns `first_l..first_l+len`
+/// and `first_r..first_r+len` lie inside `x`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn row_block8_avx2(
+    x: &mut [f64],
+    ld: usize,
+    r: usize,
+    (first_l, first_r): (usize, usize),
+    h: &[f64],
+    f: &[f64],
+    tr: &Triple,
+) {
+    use std::arch::x86_64::*;
+    let p = x.as_mut_ptr();
+    // SAFETY (whole body): the offsets are rows r..r+8 of the stated columns.
+    unsafe {
+        let mut acc = [_mm256_setzero_pd(); 8];
+        for k in 0..h.len() {
+            let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
+            let (cl, cr) = (p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r));
+            let v = [_mm256_loadu_pd(cl), _mm256_loadu_pd(cl.add(4)), _mm256_loadu_pd(cr), _mm256_loadu_pd(cr.add(4))];
+            for b in 0..4 {
+                acc[2 * b] = _mm256_fmadd_pd(v[b], hk, acc[2 * b]);
+                acc[2 * b + 1] = _mm256_fmadd_pd(v[b], fk, acc[2 * b + 1]);
+            }
+        }
+        let lanes: [[f64; 4]; 8] = std::mem::transmute(acc);
+        // Per row q: the h- and f-sums of its left (vectors 0, 1) and right (2, 3) halves.
+        let (mut al, mut bl, mut ar, mut br) = ([0.0f64; 8], [0.0f64; 8], [0.0f64; 8], [0.0f64; 8]);
+        let (mut dl, mut dr) = ([0.0f64; 8], [0.0f64; 8]);
+        for q in 0..8 {
+            let (half, lane) = (q / 4, q % 4);
+            let (l0, r0) = (*p.add(first_l * ld + r + q), *p.add(first_r * ld + r + q));
+            let left = [lanes[2 * half][lane], lanes[2 * half + 1][lane], l0];
+            let right = [lanes[2 * (2 + half)][lane], lanes[2 * (2 + half) + 1][lane], r0];
+            [al[q], bl[q], dl[q], ar[q], br[q], dr[q]] = tr.coefficients(left, right);
+        }
+        let load = |v: &[f64; 8]| [_mm256_loadu_pd(v.as_ptr()), _mm256_loadu_pd(v.as_ptr().add(4))];
+        let (al, bl, ar, br) = (load(&al), load(&bl), load(&ar), load(&br));
+        for k in 0..h.len() {
+            let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
+            let (cl, cr) = (p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r));
+            for half in 0..2 {
+                let (xl, xr) = (cl.add(4 * half), cr.add(4 * half));
+                let vl = _mm256_fmadd_pd(bl[half], fk, _mm256_fmadd_pd(al[half], hk, _mm256_loadu_pd(xl)));
+                let vr = _mm256_fmadd_pd(br[half], fk, _mm256_fmadd_pd(ar[half], hk, _mm256_loadu_pd(xr)));
+                _mm256_storeu_pd(xl, vl);
+                _mm256_storeu_pd(xr, vr);
+            }
+        }
+        for q in 0..8 {
+            *p.add(first_l * ld + r + q) += dl[q];
+            *p.add(first_r * ld + r + q) += dr[q];
+        }
+    }
+}
+
+impl UrvEigenvalues {
+    /// A workspace for Hamiltonians of order `2n`.
+    pub fn new(n: usize) -> Self {
+        UrvEigenvalues {
+            n,
+            x: vec![0.0; 4 * n * n],
+            s: vec![0.0; n * n],
+            t: vec![0.0; n * n],
+            h: vec![0.0; n],
+            f: vec![0.0; n],
+            nu_re: vec![0.0; n],
+            nu_im: vec![0.0; n],
+            re: vec![0.0; 2 * n],
+            im: vec![0.0; 2 * n],
+        }
+    }
+
+    /// Computes the `2n` eigenvalues of the Hamiltonian `[[f, g], [q, −fᵀ]]` (`n × n`
+    /// blocks; `g`, `q` symmetric is assumed, not checked), read by [`Self::pairs`].
+    ///
+    /// Errors: [`crate::Error::Numerical`] if the periodic QR iteration does not converge.
+    pub fn compute(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<()> {
+        let n = self.n;
+        assert!(f.nrows() == n && f.ncols() == n && g.nrows() == n && q.nrows() == n, "shapes");
+        let ld = 2 * n;
+        for j in 0..n {
+            for i in 0..n {
+                self.x[i + j * ld] = f[(i, j)];
+                self.x[n + i + j * ld] = q[(i, j)];
+                self.x[i + (n + j) * ld] = g[(i, j)];
+                self.x[n + i + (n + j) * ld] = -f[(j, i)];
+            }
+        }
+        self.reduce();
+        // T = R₁₁, S = R₂₂ᵀ.
+        for j in 0..n {
+            for i in 0..n {
+                self.t[i + j * n] = self.x[i + j * ld];
+                self.s[i + j * n] = self.x[n + j + (n + i) * ld];
+            }
+        }
+        product_eigenvalues(&mut self.s, &mut self.t, n, &mut self.nu_re, &mut self.nu_im)?;
+        for k in 0..n {
+            let lam = c64::new(-self.nu_re[k], -self.nu_im[k]).sqrt();
+            (self.re[2 * k], self.im[2 * k]) = (lam.re, lam.im);
+            (self.re[2 * k + 1], self.im[2 * k + 1]) = (-lam.re, -lam.im);
+        }
+        Ok(())
+    }
+
+    /// `(re, im)` of the `2n` eigenvalues of the last [`Self::compute`]: each `λ`
+    /// (`Re λ ≥ 0`) followed by `−λ`.
+    pub fn pairs(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.re.iter().copied().zip(self.im.iter().copied())
+    }
+
+    /// The URV reduction of `x`, with AVX2/FMA kernels where the CPU has them.
+    fn reduce(&mut self) {
+        let simd = Simd::detect();
+        for i in 0..self.n {
+            self.left_step(i, simd);
+            if i + 1 < self.n {
+                self.right_step(i, simd);
+            }
+        }
+    }
+
+    /// Column `i`: rows `i..n` and `n+i..2n` from the left.
+    fn left_step(&mut self, i: usize, simd: Simd) {
+        let (n, ld) = (self.n, 2 * self.n);
+        let len = n - i;
+        let (h, f) = (&mut self.h[..len], &mut self.f[..len]);
+        let x = &mut self.x;
+        h.copy_from_slice(&x[n + i + i * ld..ld + i * ld]);
+        let (beta_h, tau_h) = householder(h);
+        h[0] = 1.0;
+        let top = &mut x[i + i * ld..n + i * ld];
+        let (dh, _) = dot2(h, h, top);
+        for (t, hk) in top.iter_mut().zip(h.iter()) {
+            *t -= tau_h * dh * hk;
+        }
+        let (c, s, r) = rotation(top[0], beta_h);
+        top[0] = r;
+        f.copy_from_slice(top);
+        let (beta_f, tau_f) = householder(f);
+        f[0] = 1.0;
+        top[0] = beta_f;
+        top[1..].fill(0.0);
+        x[n + i + i * ld..ld + i * ld].fill(0.0);
+        let (hf, _) = dot2(h, f, f);
+        let tr = Triple { tau_h, c, s, tau_f, hf };
+        for j in (i + 1..n).chain(n..ld) {
+            let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
+            simd.column_pair(h, f, &mut upper[i..], &mut lower[i..], &tr);
+        }
+    }
+
+    /// Row `n + i`: columns `i+1..n` and `n+i+1..2n` from the right (`i + 1 < n`).
+    fn right_step(&mut self, i: usize, simd: Simd) {
+        let (n, ld) = (self.n, 2 * self.n);
+        let len = n - i - 1;
+        let pivot = n + i;
+        let (first_l, first_r) = (i + 1, n + i + 1);
+        let (h, f) = (&mut self.h[..len], &mut self.f[..len]);
+        let x = &mut self.x;
+        for k in 0..len {
+            h[k] = x[pivot + (first_l + k) * ld];
+            f[k] = x[pivot + (first_r + k) * ld];
+        }
+        let (beta_h, tau_h) = householder(h);
+        h[0] = 1.0;
+        // The pivot row's right half after P_h, then the rotation against β_h.
+        let (dh, _) = dot2(h, h, f);
+        for (fk, hk) in f.iter_mut().zip(h.iter()) {
+            *fk -= tau_h * dh * hk;
+        }
+        let (c, s, r) = rotation(f[0], beta_h);
+        f[0] = r;
+        let (beta_f, tau_f) = householder(f);
+        f[0] = 1.0;
+        let (hf, _) = dot2(h, f, f);
+        // From the right the rotation is [[c, −s], [s, c]] on (left, right) entry 0.
+        let tr = Triple { tau_h, c, s: -s, tau_f, hf };
+        // Pivot row excluded (set below): rows 0..n and n+i+1..2n.
+        for (start, end) in [(0, n), (pivot + 1, ld)] {
+            simd.row_blocks(x, ld, (start, end), (first_l, first_r), h, f, &tr);
+        }
+        for k in 0..len {
+            x[pivot + (first_l + k) * ld] = 0.0;
+            x[pivot + (first_r + k) * ld] = 0.0;
+        }
+        x[pivot + first_r * ld] = beta_f;
+    }
+}
+
+/// The right half-step on rows `r..r+W`: the row pairs (columns `first_l..`, columns
+/// `first_r..`, `h.len()` each) read once into `W`-wide accumulators, then updated.
+#[inline(always)]
+fn right_rows<const W: usize>(
+    x: &mut [f64],
+    ld: usize,
+    r: usize,
+    (first_l, first_r): (usize, usize),
+    h: &[f64],
+    f: &[f64],
+    tr: &Triple,
+) {
+    let (mut lh, mut lf, mut rh, mut rf) = ([0.0f64; W], [0.0f64; W], [0.0f64; W], [0.0f64; W]);
+    for k in 0..h.len() {
+        let (hk, fk) = (h[k], f[k]);
+        let cl = &x[(first_l + k) * ld + r..][..W];
+        let cr = &x[(first_r + k) * ld + r..][..W];
+        for q in 0..W {
+            lh[q] += cl[q] * hk;
+            lf[q] += cl[q] * fk;
+            rh[q] += cr[q] * hk;
+            rf[q] += cr[q] * fk;
+        }
+    }
+    let mut coef = [[0.0f64; 6]; W];
+    for q in 0..W {
+        let (l0, r0) = (x[first_l * ld + r + q], x[first_r * ld + r + q]);
+        coef[q] = tr.coefficients([lh[q], lf[q], l0], [rh[q], rf[q], r0]);
+    }
+    for k in 0..h.len() {
+        let (hk, fk) = (h[k], f[k]);
+        for q in 0..W {
+            let [al, bl, _, ar, br, _] = coef[q];
+            x[(first_l + k) * ld + r + q] += al * hk + bl * fk;
+            x[(first_r + k) * ld + r + q] += ar * hk + br * fk;
+        }
+    }
+    for q in 0..W {
+        x[first_l * ld + r + q] += coef[q][2];
+        x[first_r * ld + r + q] += coef[q][5];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::freq::tests::Rng;
+    use faer::Mat;
+
+    fn hamiltonian(f: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>) -> Mat<f64> {
+        let n = f.nrows();
+        Mat::<f64>::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+            (true, true) => f[(i, j)],
+            (true, false) => g[(i, j - n)],
+            (false, true) => q[(i - n, j)],
+            (false, false) => -f[(j - n, i - n)],
+        })
+    }
+
+    #[test]
+    fn random_hamiltonians_match_a_dense_eigenvalue_solve() {
+        let mut rng = Rng(5);
+        for n in [1usize, 2, 3, 4, 5, 8, 13, 30, 72] {
+            for _ in 0..3 {
+                let f = rng.mat(n, n);
+                let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
+                let (g, q) = (&g0 + g0.transpose(), &q0 + q0.transpose());
+                let h = hamiltonian(&f, &g, &q);
+                let mut theirs: Vec<c64> = h.eigenvalues().unwrap();
+                let mut urv = UrvEigenvalues::new(n);
+                urv.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
+                let scale = h.norm_l2();
+                for (re, im) in urv.pairs() {
+                    let z = c64::new(re, im);
+                    let (k, dist) = theirs
+                        .iter()
+                        .enumerate()
+                        .map(|(k, w)| (k, (w - z).norm()))
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .unwrap();
+                    assert!(dist <= 1e-9 * scale, "n = {n}: {z:?} off by {dist:e}");
+                    theirs.swap_remove(k);
+                }
+                assert!(theirs.is_empty());
+            }
+        }
+    }
+}
