@@ -248,16 +248,22 @@ impl FrancisProblem for Product<'_> {
             let (beta, tau) = householder(&mut w[..nr]);
             t[k + k * n] = beta;
             t[k + 1 + k * n..k + nr + k * n].fill(0.0);
-            apply_reflector(kernel, t, n, k, Side::Rows(k + 1, i), &w[..nr], tau);
-            apply_reflector(kernel, s, n, k, Side::Cols(l, (k + nr).min(i)), &w[..nr], tau);
-            if nr == 3 {
-                let mut w = [t[k + 1 + (k + 1) * n], t[k + 2 + (k + 1) * n]];
-                let (beta, tau) = householder(&mut w);
-                t[k + 1 + (k + 1) * n] = beta;
-                t[k + 2 + (k + 1) * n] = 0.0;
-                apply_reflector(kernel, t, n, k + 1, Side::Rows(k + 2, i), &w, tau);
-                apply_reflector(kernel, s, n, k + 1, Side::Cols(l, (k + 3).min(i)), &w, tau);
+            if nr == 2 {
+                apply_reflector(kernel, t, n, k, Side::Rows(k + 1, i), &w[..2], tau);
+                apply_reflector(kernel, s, n, k, Side::Cols(l, i), &w[..2], tau);
+                continue;
             }
+            // Column k + 1 of T through the 3×3 reflector gives the 2×2 one; both then
+            // act together on the rest of T's rows and on S's columns.
+            let z1 = ([w[1], w[2]], tau);
+            reflect3_rows_scalar(t, n, k, (k + 1, k + 1), z1.0, z1.1);
+            let mut w2 = [t[k + 1 + (k + 1) * n], t[k + 2 + (k + 1) * n]];
+            let (beta, tau2) = householder(&mut w2);
+            t[k + 1 + (k + 1) * n] = beta;
+            t[k + 2 + (k + 1) * n] = 0.0;
+            let z2 = (w2[1], tau2);
+            reflect32_rows(t, n, k, (k + 2, i), z1, z2);
+            kernel.reflect32_cols(s, n, k, (l, (k + 3).min(i)), z1, z2);
         }
     }
 
@@ -462,6 +468,25 @@ impl Kernel {
         }
     }
 
+    /// [`reflect32_cols_scalar`] with this kernel.
+    fn reflect32_cols(
+        self,
+        hs: &mut [f64],
+        n: usize,
+        k: usize,
+        (r0, r1): (usize, usize),
+        z1: ([f64; 2], f64),
+        z2: (f64, f64),
+    ) {
+        assert!(k + 2 < n && r1 < n && hs.len() == n * n, "reflector columns");
+        match self {
+            Kernel::Scalar => reflect32_cols_scalar(hs, n, k, (r0, r1), z1, z2),
+            // SAFETY: as in `reflect3_rows`.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { reflect32_cols_avx2(hs, n, k, (r0, r1), z1, z2) },
+        }
+    }
+
     /// `H ← H P` for the `P` of [`Self::reflect3_rows`] acting on columns `k..k+3`, on
     /// rows `r0..=r1` (`k + 2 < n`, `r1 < n`).
     fn reflect3_cols(self, hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), v: [f64; 2], tau: f64) {
@@ -471,6 +496,96 @@ impl Kernel {
             // SAFETY: as in `reflect3_rows`.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { reflect3_cols_avx2(hs, n, k, (r0, r1), v, tau) },
+        }
+    }
+}
+
+/// `H ← Z₂ Z₁ H` on rows `k..k+3`, columns `j0..=j1`: `Z₁` the 3×3 reflector
+/// `(v = (v₂, v₃), τ₁)` on rows `k..k+3`, then `Z₂` the 2×2 reflector `(w₂, τ₂)` on rows
+/// `k+1, k+2` (one pass over the columns).
+fn reflect32_rows(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), z1: ([f64; 2], f64), z2: (f64, f64)) {
+    let ([v2, v3], t1) = z1;
+    let (w2, u1) = z2;
+    let (t2, t3, u2) = (t1 * v2, t1 * v3, u1 * w2);
+    for j in j0..=j1 {
+        let x = &mut hs[k + j * n..k + j * n + 3];
+        let sum = x[0] + v2 * x[1] + v3 * x[2];
+        x[0] -= sum * t1;
+        x[1] -= sum * t2;
+        x[2] -= sum * t3;
+        let sum = x[1] + w2 * x[2];
+        x[1] -= sum * u1;
+        x[2] -= sum * u2;
+    }
+}
+
+/// `H ← H Z₁ Z₂` on columns `k..k+3`, rows `r0..=r1` (the reflectors of [`reflect32_rows`]).
+fn reflect32_cols_scalar(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (r0, r1): (usize, usize),
+    z1: ([f64; 2], f64),
+    z2: (f64, f64),
+) {
+    let ([v2, v3], t1) = z1;
+    let (w2, u1) = z2;
+    let (t2, t3, u2) = (t1 * v2, t1 * v3, u1 * w2);
+    let (c0, rest) = hs[k * n..(k + 3) * n].split_at_mut(n);
+    let (c1, c2) = rest.split_at_mut(n);
+    for r in r0..=r1 {
+        let sum = c0[r] + v2 * c1[r] + v3 * c2[r];
+        c0[r] -= sum * t1;
+        let (x1, x2) = (c1[r] - sum * t2, c2[r] - sum * t3);
+        let sum = x1 + w2 * x2;
+        c1[r] = x1 - sum * u1;
+        c2[r] = x2 - sum * u2;
+    }
+}
+
+/// [`reflect32_cols_scalar`] in AVX2 registers, four rows at a time (same operations,
+/// same order).
+///
+/// # Safety
+/// The CPU must support AVX2; `k + 2 < n`, `r1 < n` and `hs.len() = n²`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reflect32_cols_avx2(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (r0, r1): (usize, usize),
+    z1: ([f64; 2], f64),
+    z2: (f64, f64),
+) {
+    use std::arch::x86_64::*;
+    let ([v2, v3], t1) = z1;
+    let (w2, u1) = z2;
+    let (t2, t3, u2) = (t1 * v2, t1 * v3, u1 * w2);
+    let p = hs.as_mut_ptr();
+    // SAFETY (whole body): every pointer is `p + r + j·n` with `r ≤ r1 < n`, `j ≤ k + 2 < n`.
+    unsafe {
+        let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
+        let [vv2, vv3, tt1, tt2, tt3, ww2, uu1, uu2] = [v2, v3, t1, t2, t3, w2, u1, u2].map(|x| _mm256_set1_pd(x));
+        let end = r1 + 1;
+        let mut r = r0;
+        while r + 4 <= end {
+            let (x0, x1, x2) = (_mm256_loadu_pd(c0.add(r)), _mm256_loadu_pd(c1.add(r)), _mm256_loadu_pd(c2.add(r)));
+            let sum = _mm256_add_pd(_mm256_add_pd(x0, _mm256_mul_pd(vv2, x1)), _mm256_mul_pd(vv3, x2));
+            _mm256_storeu_pd(c0.add(r), _mm256_sub_pd(x0, _mm256_mul_pd(sum, tt1)));
+            let (x1, x2) = (_mm256_sub_pd(x1, _mm256_mul_pd(sum, tt2)), _mm256_sub_pd(x2, _mm256_mul_pd(sum, tt3)));
+            let sum = _mm256_add_pd(x1, _mm256_mul_pd(ww2, x2));
+            _mm256_storeu_pd(c1.add(r), _mm256_sub_pd(x1, _mm256_mul_pd(sum, uu1)));
+            _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, uu2)));
+            r += 4;
+        }
+        for r in r..end {
+            let sum = *c0.add(r) + v2 * *c1.add(r) + v3 * *c2.add(r);
+            *c0.add(r) -= sum * t1;
+            let (x1, x2) = (*c1.add(r) - sum * t2, *c2.add(r) - sum * t3);
+            let sum = x1 + w2 * x2;
+            *c1.add(r) = x1 - sum * u1;
+            *c2.add(r) = x2 - sum * u2;
         }
     }
 }

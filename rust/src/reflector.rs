@@ -15,11 +15,13 @@
 /// returns `(β, τ)` and overwrites `v[1..]` with the tail of `w` (`τ = 0`: identity).
 pub fn householder(v: &mut [f64]) -> (f64, f64) {
     let alpha = v[0];
-    let tail = v[1..].iter().map(|x| x * x).sum::<f64>().sqrt();
-    if tail == 0.0 {
+    let tail2 = v[1..].iter().map(|x| x * x).sum::<f64>();
+    if tail2 == 0.0 {
         return (alpha, 0.0);
     }
-    let beta = -alpha.hypot(tail).copysign(alpha);
+    // √(α² + ‖tail‖²) directly (no libm `hypot`: this sits in every bulge-chase step);
+    // the tail's sum of squares already bounds the range to |v| < 1e154.
+    let beta = -(alpha * alpha + tail2).sqrt().copysign(alpha);
     let tau = (beta - alpha) / beta;
     let scale = 1.0 / (alpha - beta);
     for x in &mut v[1..] {
