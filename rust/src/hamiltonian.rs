@@ -25,7 +25,7 @@
 //! exact for `H² + E` with `‖E‖ ≈ ε‖H‖²`, so `λ = √μ` has an absolute error of about
 //! `ε‖H‖²/|λ|`: excellent for `|λ| ≈ ‖H‖`, degraded for `|λ| ≪ ‖H‖`
 //! ([`SquareReduced::error_bound`] returns that scale so callers can decide when to
-//! fall back to a full eigenvalue solve). An eigenvalue `λ = jω` of `H` appears as a
+//! fall back to the backward-stable URV solve of [`crate::urv`]). An eigenvalue `λ = jω` of `H` appears as a
 //! real negative `μ = −ω²`.
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas

@@ -33,7 +33,9 @@
 //! of a column, or of a row) becomes `x + a_x h + b_x f + δ_x e₀`, `y + a_y h + b_y f + δ_y e₀`,
 //! with the coefficients from `hᵀx`, `fᵀx`, `hᵀy`, `fᵀy` (one pass to read, one to write).
 //! The work is `80/3 n³` flops, as for the Hessenberg form of `H`, and the periodic QR on
-//! order `n` costs about a quarter of the QR on order `2n`.
+//! order `n` costs about a quarter of the QR on order `2n`. Both half-steps run in AVX2/FMA
+//! registers where the CPU has them (plain loops otherwise; the two differ only by the
+//! rounding of the fused multiply-adds).
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
@@ -88,7 +90,7 @@ impl Triple {
     }
 }
 
-/// `(hᵀx, fᵀx)` in four lanes (the same association in scalar and AVX2 builds).
+/// `(hᵀx, fᵀx)` in four lanes, summed as the AVX2 kernel's lanes are.
 #[inline(always)]
 fn dot2(h: &[f64], f: &[f64], x: &[f64]) -> (f64, f64) {
     let (mut ah, mut af) = ([0.0f64; 4], [0.0f64; 4]);
@@ -340,6 +342,11 @@ impl UrvEigenvalues {
     ///
     /// Errors: [`crate::Error::Numerical`] if the periodic QR iteration does not converge.
     pub fn compute(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<()> {
+        self.compute_with(f, g, q, Simd::detect())
+    }
+
+    /// [`Self::compute`] with the given kernels.
+    fn compute_with(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>, simd: Simd) -> Result<()> {
         let n = self.n;
         assert!(f.nrows() == n && f.ncols() == n && g.nrows() == n && q.nrows() == n, "shapes");
         let ld = 2 * n;
@@ -351,7 +358,7 @@ impl UrvEigenvalues {
                 self.x[n + i + (n + j) * ld] = -f[(j, i)];
             }
         }
-        self.reduce();
+        self.reduce(simd);
         // T = R₁₁, S = R₂₂ᵀ.
         for j in 0..n {
             for i in 0..n {
@@ -374,9 +381,8 @@ impl UrvEigenvalues {
         self.re.iter().copied().zip(self.im.iter().copied())
     }
 
-    /// The URV reduction of `x`, with AVX2/FMA kernels where the CPU has them.
-    fn reduce(&mut self) {
-        let simd = Simd::detect();
+    /// The URV reduction of `x`.
+    fn reduce(&mut self, simd: Simd) {
         for i in 0..self.n {
             self.left_step(i, simd);
             if i + 1 < self.n {
@@ -512,6 +518,55 @@ mod tests {
         })
     }
 
+    /// Each of `ours` within `tol` of a distinct one of `theirs`.
+    fn assert_matched(ours: impl Iterator<Item = (f64, f64)>, mut theirs: Vec<c64>, tol: f64) {
+        for (re, im) in ours {
+            let z = c64::new(re, im);
+            let (k, dist) =
+                theirs.iter().enumerate().map(|(k, w)| (k, (w - z).norm())).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+            assert!(dist <= tol, "{z:?} off by {dist:e}");
+            theirs.swap_remove(k);
+        }
+        assert!(theirs.is_empty());
+    }
+
+    #[test]
+    fn plain_and_simd_kernels_agree() {
+        // Orders covering the 8- and 4-row blocks and the 4-wide column chunks with tails.
+        let mut rng = Rng(8);
+        for n in [2usize, 3, 5, 9, 12, 17, 40] {
+            let f = rng.mat(n, n);
+            let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
+            let (g, q) = (&g0 + g0.transpose(), &q0 + q0.transpose());
+            let scale = hamiltonian(&f, &g, &q).norm_l2();
+            let mut plain = UrvEigenvalues::new(n);
+            plain.compute_with(f.as_ref(), g.as_ref(), q.as_ref(), Simd::Plain).unwrap();
+            let mut simd = UrvEigenvalues::new(n);
+            simd.compute_with(f.as_ref(), g.as_ref(), q.as_ref(), Simd::detect()).unwrap();
+            let theirs = simd.pairs().map(|(re, im)| c64::new(re, im)).collect();
+            assert_matched(plain.pairs(), theirs, 1e-11 * scale);
+        }
+    }
+
+    #[test]
+    fn a_simple_imaginary_pair_is_computed_on_the_axis() {
+        // H of G(s) = 1/(s² + 0.2 s + 1) at γ = 3 < ‖G‖∞ ≈ 5.03: a pair ±jω (ω ≈ 1.07 and
+        // 0.91), each a real ν = ω² of S T, so Re λ is exactly zero.
+        let f = Mat::from_fn(2, 2, |i, j| [[0.0, 1.0], [-1.0, -0.2]][i][j]);
+        let g = Mat::from_fn(2, 2, |i, j| if i == 1 && j == 1 { 1.0 / 3.0 } else { 0.0 });
+        let q = Mat::from_fn(2, 2, |i, j| if i == 0 && j == 0 { -1.0 / 3.0 } else { 0.0 });
+        let mut urv = UrvEigenvalues::new(2);
+        urv.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
+        let imaginary: Vec<(f64, f64)> = urv.pairs().filter(|&(_, im)| im > 0.0).collect();
+        assert_eq!(imaginary.len(), 2, "{:?}", urv.pairs().collect::<Vec<_>>());
+        for (re, w) in imaginary {
+            assert_eq!(re.abs(), 0.0);
+            // |G(jω)| = 3 ⇔ (1 − ω²)² + 0.04 ω² = 1/9.
+            let r = (1.0 - w * w).powi(2) + 0.04 * w * w - 1.0 / 9.0;
+            assert!(r.abs() <= 1e-12, "ω = {w}: residual {r}");
+        }
+    }
+
     #[test]
     fn random_hamiltonians_match_a_dense_eigenvalue_solve() {
         let mut rng = Rng(5);
@@ -521,22 +576,9 @@ mod tests {
                 let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
                 let (g, q) = (&g0 + g0.transpose(), &q0 + q0.transpose());
                 let h = hamiltonian(&f, &g, &q);
-                let mut theirs: Vec<c64> = h.eigenvalues().unwrap();
                 let mut urv = UrvEigenvalues::new(n);
                 urv.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
-                let scale = h.norm_l2();
-                for (re, im) in urv.pairs() {
-                    let z = c64::new(re, im);
-                    let (k, dist) = theirs
-                        .iter()
-                        .enumerate()
-                        .map(|(k, w)| (k, (w - z).norm()))
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .unwrap();
-                    assert!(dist <= 1e-9 * scale, "n = {n}: {z:?} off by {dist:e}");
-                    theirs.swap_remove(k);
-                }
-                assert!(theirs.is_empty());
+                assert_matched(urv.pairs(), h.eigenvalues().unwrap(), 1e-9 * h.norm_l2());
             }
         }
     }
