@@ -187,12 +187,24 @@ impl FrancisProblem for Single<'_> {
 ///
 /// Errors: [`Error::Numerical`] as for [`hessenberg_eigenvalues`].
 pub fn product_eigenvalues(s: &mut [f64], t: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
+    product_eigenvalues_with(s, t, n, wr, wi, Kernel::detect())
+}
+
+/// [`product_eigenvalues`] with the given reflector kernel.
+fn product_eigenvalues_with(
+    s: &mut [f64],
+    t: &mut [f64],
+    n: usize,
+    wr: &mut [f64],
+    wi: &mut [f64],
+    kernel: Kernel,
+) -> Result<()> {
     assert!(s.len() == n * n && t.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
     zero_below_subdiagonal(s, n);
     for j in 0..n {
         t[j + 1 + j * n..(j + 1) * n].fill(0.0);
     }
-    francis_iteration(&mut Product { s, t, n }, wr, wi, Kernel::detect())
+    francis_iteration(&mut Product { s, t, n }, wr, wi, kernel)
 }
 
 /// The product of an upper Hessenberg `s` and an upper triangular `t` (column-major).
@@ -262,7 +274,7 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            reflect32_rows(t, n, k, (k + 2, i), z1, z2);
+            kernel.reflect32_rows(t, n, k, (k + 2, i), z1, z2);
             kernel.reflect32_cols(s, n, k, (l, (k + 3).min(i)), z1, z2);
         }
     }
@@ -468,6 +480,25 @@ impl Kernel {
         }
     }
 
+    /// [`reflect32_rows`] with this kernel.
+    fn reflect32_rows(
+        self,
+        hs: &mut [f64],
+        n: usize,
+        k: usize,
+        (j0, j1): (usize, usize),
+        z1: ([f64; 2], f64),
+        z2: (f64, f64),
+    ) {
+        assert!(k + 2 < n && j1 < n && hs.len() == n * n, "reflector rows");
+        match self {
+            Kernel::Scalar => reflect32_rows(hs, n, k, (j0, j1), z1, z2),
+            // SAFETY: as in `reflect3_rows`.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { reflect32_rows_avx2(hs, n, k, (j0, j1), z1, z2) },
+        }
+    }
+
     /// [`reflect32_cols_scalar`] with this kernel.
     fn reflect32_cols(
         self,
@@ -615,6 +646,71 @@ fn reflect3_cols_scalar(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, us
     }
 }
 
+/// `x_c − (wᵀx_c) t` for four column triples `x_c = (x₀, x₁, x₂, 0)`: the sums come
+/// from horizontal adds as `(w₀x₀ + w₁x₁) + (w₂x₂ + 0)`, the scalar association of
+/// `x₀ + v₂x₁ + v₃x₂` for `w = (1, v₂, v₃, 0)` (and of `x₁ + w₂x₂` for `w = (0, 1, w₂, 0)`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn reflect_column_triples(
+    x: [std::arch::x86_64::__m256d; 4],
+    w: std::arch::x86_64::__m256d,
+    t: std::arch::x86_64::__m256d,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // hadd: [w·x of columns 0, 1 (first two lanes) | (last two lanes)], likewise 2, 3.
+    let h01 = _mm256_hadd_pd(_mm256_mul_pd(x[0], w), _mm256_mul_pd(x[1], w));
+    let h23 = _mm256_hadd_pd(_mm256_mul_pd(x[2], w), _mm256_mul_pd(x[3], w));
+    let sums = _mm256_add_pd(_mm256_permute2f128_pd(h01, h23, 0x20), _mm256_permute2f128_pd(h01, h23, 0x31));
+    let s = [
+        _mm256_permute4x64_pd(sums, 0x00),
+        _mm256_permute4x64_pd(sums, 0x55),
+        _mm256_permute4x64_pd(sums, 0xAA),
+        _mm256_permute4x64_pd(sums, 0xFF),
+    ];
+    [0, 1, 2, 3].map(|c| _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)))
+}
+
+/// [`reflect32_rows`] in AVX2 registers, four columns at a time (the two reflectors in
+/// turn on each column triple while it is in registers).
+///
+/// # Safety
+/// The CPU must support AVX2; `k + 2 < n`, `j1 < n` and `hs.len() = n²`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reflect32_rows_avx2(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (j0, j1): (usize, usize),
+    z1: ([f64; 2], f64),
+    z2: (f64, f64),
+) {
+    use std::arch::x86_64::*;
+    let ([v2, v3], t1) = z1;
+    let (w2, u1) = z2;
+    let p = hs.as_mut_ptr();
+    // SAFETY (whole body): as in `reflect3_rows_avx2`.
+    unsafe {
+        let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+        let (w, t) = (_mm256_setr_pd(1.0, v2, v3, 0.0), _mm256_setr_pd(t1, t1 * v2, t1 * v3, 0.0));
+        let (w_2, u) = (_mm256_setr_pd(0.0, 1.0, w2, 0.0), _mm256_setr_pd(0.0, u1, u1 * w2, 0.0));
+        let mut j = j0;
+        while j + 4 <= j1 + 1 {
+            let at = |c: usize| p.add(k + (j + c) * n);
+            let x = [0, 1, 2, 3].map(|c| _mm256_maskload_pd(at(c), mask));
+            let x = reflect_column_triples(reflect_column_triples(x, w, t), w_2, u);
+            for c in 0..4 {
+                _mm256_maskstore_pd(at(c), mask, x[c]);
+            }
+            j += 4;
+        }
+        if j <= j1 {
+            reflect32_rows(hs, n, k, (j, j1), z1, z2);
+        }
+    }
+}
+
 /// [`reflect3_rows_scalar`] in AVX2 registers, four columns at a time: each column's
 /// three rows are one masked load, the four sums `x₀ + v₂x₁ + v₃x₂` come from
 /// horizontal adds (the scalar association).
@@ -649,18 +745,9 @@ unsafe fn reflect3_rows_avx2(
                 _mm256_maskload_pd(at(2), mask),
                 _mm256_maskload_pd(at(3), mask),
             ];
-            // hadd: [x₀ + v₂x₁ of columns 0, 1 | v₃x₂ + 0 of columns 0, 1], likewise 2, 3.
-            let h01 = _mm256_hadd_pd(_mm256_mul_pd(x[0], w), _mm256_mul_pd(x[1], w));
-            let h23 = _mm256_hadd_pd(_mm256_mul_pd(x[2], w), _mm256_mul_pd(x[3], w));
-            let sums = _mm256_add_pd(_mm256_permute2f128_pd(h01, h23, 0x20), _mm256_permute2f128_pd(h01, h23, 0x31));
-            let s = [
-                _mm256_permute4x64_pd(sums, 0x00),
-                _mm256_permute4x64_pd(sums, 0x55),
-                _mm256_permute4x64_pd(sums, 0xAA),
-                _mm256_permute4x64_pd(sums, 0xFF),
-            ];
+            let x = reflect_column_triples(x, w, t);
             for c in 0..4 {
-                _mm256_maskstore_pd(at(c), mask, _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)));
+                _mm256_maskstore_pd(at(c), mask, x[c]);
             }
             j += 4;
         }
@@ -930,6 +1017,26 @@ mod tests {
                 let (s, t) = hessenberg_triangular(&mut rng, n, scale);
                 assert_product_spectrum(&s, &t, 1e-11);
             }
+        }
+    }
+
+    #[test]
+    fn product_simd_and_scalar_reflectors_give_identical_eigenvalues() {
+        let mut rng = Rng(51);
+        for n in [3usize, 4, 5, 6, 7, 8, 9, 13, 30, 57, 72] {
+            let (s, t) = hessenberg_triangular(&mut rng, n, [1.0, 1.0]);
+            let run = |kernel: Kernel| {
+                let (mut sv, mut tv) = (vec![0.0; n * n], vec![0.0; n * n]);
+                for j in 0..n {
+                    for i in 0..n {
+                        (sv[i + j * n], tv[i + j * n]) = (s[(i, j)], t[(i, j)]);
+                    }
+                }
+                let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+                product_eigenvalues_with(&mut sv, &mut tv, n, &mut re, &mut im, kernel).unwrap();
+                (re, im)
+            };
+            assert_eq!(run(Kernel::detect()), run(Kernel::Scalar), "n = {n}");
         }
     }
 
