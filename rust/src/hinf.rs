@@ -487,19 +487,20 @@ pub fn hinf_norm(
                 let Some((s_mid, w_mid)) = best_midpoint(&mut ev, &crossings)? else {
                     break;
                 };
-                if s_mid > lower {
-                    (lower, peak) = (s_mid, w_mid);
-                }
-                if s_mid < gamma {
+                if s_mid <= lower * (1.0 + opts.tol) {
                     // Every interval where σ_max > γ lies between two consecutive
                     // crossings and contains their midpoint; none reached γ, so the
-                    // crossings are not confirmed: ‖G‖∞ ≤ γ ≤ lower (1 + 2 tol), as in
-                    // bisection (spurious crossings cost one evaluation each).
+                    // crossings are not confirmed: ‖G‖∞ ≤ γ = lower (1 + 2 tol), as in
+                    // bisection. A midpoint within half that band of the bound (e.g. on
+                    // the plateau of an all-pass loop, where spurious crossings land) is
+                    // not worth a polish, and the polished peak stays.
                     break;
                 }
                 let (wr, sr) = ev.refine(w_mid, gain_tol)?;
-                if sr > lower {
-                    (lower, peak) = (sr, wr);
+                (lower, peak) = if sr > s_mid { (sr, wr) } else { (s_mid, w_mid) };
+                if lower < gamma {
+                    // No midpoint (nor its polished peak) reached γ: certified as above.
+                    break;
                 }
             }
         }
