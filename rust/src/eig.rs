@@ -268,14 +268,14 @@ impl FrancisProblem for Product<'_> {
             // Column k + 1 of T through the 3×3 reflector gives the 2×2 one; both then
             // act together on the rest of T's rows and on S's columns.
             let z1 = ([w[1], w[2]], tau);
-            reflect3_rows_scalar(t, n, k, (k + 1, k + 1), z1.0, z1.1);
+            reflect3_rows_scalar(t, n, k, (k + 1, k + 1), z1);
             let mut w2 = [t[k + 1 + (k + 1) * n], t[k + 2 + (k + 1) * n]];
             let (beta, tau2) = householder(&mut w2);
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            kernel.reflect32_rows(t, n, k, (k + 2, i), z1, z2);
-            kernel.reflect32_cols(s, n, k, (l, (k + 3).min(i)), z1, z2);
+            kernel.apply(&REFLECT32_ROWS, t, n, k, (k + 2, i), (z1, z2));
+            kernel.apply(&REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
         }
     }
 
@@ -302,8 +302,8 @@ enum Side {
 /// Applies the 2×2 or 3×3 reflector `I − τ w wᵀ`, `w = (1, v[1..])`, at offset `k`.
 fn apply_reflector(kernel: Kernel, hs: &mut [f64], n: usize, k: usize, side: Side, v: &[f64], tau: f64) {
     match (side, v.len()) {
-        (Side::Rows(j0, j1), 3) => kernel.reflect3_rows(hs, n, k, (j0, j1), [v[1], v[2]], tau),
-        (Side::Cols(r0, r1), 3) => kernel.reflect3_cols(hs, n, k, (r0, r1), [v[1], v[2]], tau),
+        (Side::Rows(j0, j1), 3) => kernel.apply(&REFLECT3_ROWS, hs, n, k, (j0, j1), ([v[1], v[2]], tau)),
+        (Side::Cols(r0, r1), 3) => kernel.apply(&REFLECT3_COLS, hs, n, k, (r0, r1), ([v[1], v[2]], tau)),
         (Side::Rows(j0, j1), 2) => reflect2_rows(hs, n, k, (j0, j1), v[1], tau),
         (Side::Cols(r0, r1), 2) => reflect2_cols(hs, n, k, (r0, r1), v[1], tau),
         _ => unreachable!("reflectors of order 2 or 3"),
@@ -467,74 +467,67 @@ impl Kernel {
         Kernel::Scalar
     }
 
-    /// `H ← P H` for `P = I − τ w wᵀ`, `w = (1, v₂, v₃)` acting on rows `k..k+3` of the
-    /// column-major `n × n` matrix `hs`, on columns `j0..=j1` (`k + 2 < n`, `j1 < n`).
-    fn reflect3_rows(self, hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), v: [f64; 2], tau: f64) {
-        assert!(k + 2 < n && j1 < n && hs.len() == n * n, "reflector rows");
+    /// Runs `kernels` (the scalar or the AVX2 one) on the window `range` of the
+    /// column-major `n × n` matrix `hs` at offset `k` (`k + 2 < n`, `range.1 < n`).
+    fn apply<R>(self, kernels: &Kernels<R>, hs: &mut [f64], n: usize, k: usize, range: (usize, usize), r: R) {
+        assert!(k + 2 < n && range.1 < n && hs.len() == n * n, "reflector window");
         match self {
-            Kernel::Scalar => reflect3_rows_scalar(hs, n, k, (j0, j1), v, tau),
-            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the ranges
-            // were checked above.
+            Kernel::Scalar => (kernels.scalar)(hs, n, k, range, r),
+            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the window was
+            // checked above.
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { reflect3_rows_avx2(hs, n, k, (j0, j1), v, tau) },
-        }
-    }
-
-    /// [`reflect32_rows`] with this kernel.
-    fn reflect32_rows(
-        self,
-        hs: &mut [f64],
-        n: usize,
-        k: usize,
-        (j0, j1): (usize, usize),
-        z1: ([f64; 2], f64),
-        z2: (f64, f64),
-    ) {
-        assert!(k + 2 < n && j1 < n && hs.len() == n * n, "reflector rows");
-        match self {
-            Kernel::Scalar => reflect32_rows(hs, n, k, (j0, j1), z1, z2),
-            // SAFETY: as in `reflect3_rows`.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { reflect32_rows_avx2(hs, n, k, (j0, j1), z1, z2) },
-        }
-    }
-
-    /// [`reflect32_cols_scalar`] with this kernel.
-    fn reflect32_cols(
-        self,
-        hs: &mut [f64],
-        n: usize,
-        k: usize,
-        (r0, r1): (usize, usize),
-        z1: ([f64; 2], f64),
-        z2: (f64, f64),
-    ) {
-        assert!(k + 2 < n && r1 < n && hs.len() == n * n, "reflector columns");
-        match self {
-            Kernel::Scalar => reflect32_cols_scalar(hs, n, k, (r0, r1), z1, z2),
-            // SAFETY: as in `reflect3_rows`.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { reflect32_cols_avx2(hs, n, k, (r0, r1), z1, z2) },
-        }
-    }
-
-    /// `H ← H P` for the `P` of [`Self::reflect3_rows`] acting on columns `k..k+3`, on
-    /// rows `r0..=r1` (`k + 2 < n`, `r1 < n`).
-    fn reflect3_cols(self, hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), v: [f64; 2], tau: f64) {
-        assert!(k + 2 < n && r1 < n && hs.len() == n * n, "reflector columns");
-        match self {
-            Kernel::Scalar => reflect3_cols_scalar(hs, n, k, (r0, r1), v, tau),
-            // SAFETY: as in `reflect3_rows`.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { reflect3_cols_avx2(hs, n, k, (r0, r1), v, tau) },
+            Kernel::Avx2 => unsafe { (kernels.avx2)(hs, n, k, range, r) },
         }
     }
 }
 
+/// A 3×3 reflector `I − τ w wᵀ`, `w = (1, v₂, v₃)`, as `([v₂, v₃], τ)`.
+type Reflector3 = ([f64; 2], f64);
+/// A 2×2 reflector `I − τ w wᵀ`, `w = (1, w₂)`, as `(w₂, τ)`.
+type Reflector2 = (f64, f64);
+
+/// The scalar and AVX2 versions of one reflector kernel `(hs, n, k, range, reflector)`.
+struct Kernels<R> {
+    scalar: fn(&mut [f64], usize, usize, (usize, usize), R),
+    #[cfg(target_arch = "x86_64")]
+    avx2: unsafe fn(&mut [f64], usize, usize, (usize, usize), R),
+}
+
+/// `H ← P H`, `P` a 3×3 reflector on rows `k..k+3`, columns `range` (inclusive).
+const REFLECT3_ROWS: Kernels<Reflector3> = Kernels {
+    scalar: reflect3_rows_scalar,
+    #[cfg(target_arch = "x86_64")]
+    avx2: reflect3_rows_avx2,
+};
+/// `H ← H P`, `P` a 3×3 reflector on columns `k..k+3`, rows `range` (inclusive).
+const REFLECT3_COLS: Kernels<Reflector3> = Kernels {
+    scalar: reflect3_cols_scalar,
+    #[cfg(target_arch = "x86_64")]
+    avx2: reflect3_cols_avx2,
+};
+/// `H ← Z₂ Z₁ H` ([`reflect32_rows_scalar`]).
+const REFLECT32_ROWS: Kernels<(Reflector3, Reflector2)> = Kernels {
+    scalar: reflect32_rows_scalar,
+    #[cfg(target_arch = "x86_64")]
+    avx2: reflect32_rows_avx2,
+};
+/// `H ← H Z₁ Z₂` ([`reflect32_cols_scalar`]).
+const REFLECT32_COLS: Kernels<(Reflector3, Reflector2)> = Kernels {
+    scalar: reflect32_cols_scalar,
+    #[cfg(target_arch = "x86_64")]
+    avx2: reflect32_cols_avx2,
+};
+
 /// `H ← Z₂ Z₁ H` on rows `k..k+3`, columns `j0..=j1`: `Z₁` the 3×3 reflector
 /// `(v = (v₂, v₃), τ₁)` on rows `k..k+3`, then `Z₂` the 2×2 reflector `(w₂, τ₂)` on rows
 /// `k+1, k+2` (one pass over the columns).
-fn reflect32_rows(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), z1: ([f64; 2], f64), z2: (f64, f64)) {
+fn reflect32_rows_scalar(
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    (j0, j1): (usize, usize),
+    (z1, z2): (Reflector3, Reflector2),
+) {
     let ([v2, v3], t1) = z1;
     let (w2, u1) = z2;
     let (t2, t3, u2) = (t1 * v2, t1 * v3, u1 * w2);
@@ -550,14 +543,13 @@ fn reflect32_rows(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), 
     }
 }
 
-/// `H ← H Z₁ Z₂` on columns `k..k+3`, rows `r0..=r1` (the reflectors of [`reflect32_rows`]).
+/// `H ← H Z₁ Z₂` on columns `k..k+3`, rows `r0..=r1` (the reflectors of [`reflect32_rows_scalar`]).
 fn reflect32_cols_scalar(
     hs: &mut [f64],
     n: usize,
     k: usize,
     (r0, r1): (usize, usize),
-    z1: ([f64; 2], f64),
-    z2: (f64, f64),
+    (z1, z2): (Reflector3, Reflector2),
 ) {
     let ([v2, v3], t1) = z1;
     let (w2, u1) = z2;
@@ -586,8 +578,7 @@ unsafe fn reflect32_cols_avx2(
     n: usize,
     k: usize,
     (r0, r1): (usize, usize),
-    z1: ([f64; 2], f64),
-    z2: (f64, f64),
+    (z1, z2): (Reflector3, Reflector2),
 ) {
     use std::arch::x86_64::*;
     let ([v2, v3], t1) = z1;
@@ -610,19 +601,14 @@ unsafe fn reflect32_cols_avx2(
             _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, uu2)));
             r += 4;
         }
-        for r in r..end {
-            let sum = *c0.add(r) + v2 * *c1.add(r) + v3 * *c2.add(r);
-            *c0.add(r) -= sum * t1;
-            let (x1, x2) = (*c1.add(r) - sum * t2, *c2.add(r) - sum * t3);
-            let sum = x1 + w2 * x2;
-            *c1.add(r) = x1 - sum * u1;
-            *c2.add(r) = x2 - sum * u2;
+        if r < end {
+            reflect32_cols_scalar(hs, n, k, (r, r1), (z1, z2));
         }
     }
 }
 
-/// [`Kernel::reflect3_rows`] with scalar loops (also the reference the AVX2 kernel matches).
-fn reflect3_rows_scalar(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), [v2, v3]: [f64; 2], t1: f64) {
+/// [`REFLECT3_ROWS`] with scalar loops (also the reference the AVX2 kernel matches).
+fn reflect3_rows_scalar(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), ([v2, v3], t1): Reflector3) {
     let (t2, t3) = (t1 * v2, t1 * v3);
     for j in j0..=j1 {
         let x = &mut hs[k + j * n..k + j * n + 3];
@@ -633,8 +619,8 @@ fn reflect3_rows_scalar(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, us
     }
 }
 
-/// [`Kernel::reflect3_cols`] with scalar loops.
-fn reflect3_cols_scalar(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), [v2, v3]: [f64; 2], t1: f64) {
+/// [`REFLECT3_COLS`] with scalar loops.
+fn reflect3_cols_scalar(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), ([v2, v3], t1): Reflector3) {
     let (t2, t3) = (t1 * v2, t1 * v3);
     let (c0, rest) = hs[k * n..(k + 3) * n].split_at_mut(n);
     let (c1, c2) = rest.split_at_mut(n);
@@ -671,7 +657,7 @@ fn reflect_column_triples(
     [0, 1, 2, 3].map(|c| _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)))
 }
 
-/// [`reflect32_rows`] in AVX2 registers, four columns at a time (the two reflectors in
+/// [`reflect32_rows_scalar`] in AVX2 registers, four columns at a time (the two reflectors in
 /// turn on each column triple while it is in registers).
 ///
 /// # Safety
@@ -683,8 +669,7 @@ unsafe fn reflect32_rows_avx2(
     n: usize,
     k: usize,
     (j0, j1): (usize, usize),
-    z1: ([f64; 2], f64),
-    z2: (f64, f64),
+    (z1, z2): (Reflector3, Reflector2),
 ) {
     use std::arch::x86_64::*;
     let ([v2, v3], t1) = z1;
@@ -706,7 +691,7 @@ unsafe fn reflect32_rows_avx2(
             j += 4;
         }
         if j <= j1 {
-            reflect32_rows(hs, n, k, (j, j1), z1, z2);
+            reflect32_rows_scalar(hs, n, k, (j, j1), (z1, z2));
         }
     }
 }
@@ -719,14 +704,7 @@ unsafe fn reflect32_rows_avx2(
 /// The CPU must support AVX2; `k + 2 < n`, `j1 < n` and `hs.len() = n²`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn reflect3_rows_avx2(
-    hs: &mut [f64],
-    n: usize,
-    k: usize,
-    (j0, j1): (usize, usize),
-    [v2, v3]: [f64; 2],
-    t1: f64,
-) {
+unsafe fn reflect3_rows_avx2(hs: &mut [f64], n: usize, k: usize, (j0, j1): (usize, usize), ([v2, v3], t1): Reflector3) {
     use std::arch::x86_64::*;
     let (t2, t3) = (t1 * v2, t1 * v3);
     let p = hs.as_mut_ptr();
@@ -751,12 +729,8 @@ unsafe fn reflect3_rows_avx2(
             }
             j += 4;
         }
-        for j in j..=j1 {
-            let x = p.add(k + j * n);
-            let sum = *x + v2 * *x.add(1) + v3 * *x.add(2);
-            *x -= sum * t1;
-            *x.add(1) -= sum * t2;
-            *x.add(2) -= sum * t3;
+        if j <= j1 {
+            reflect3_rows_scalar(hs, n, k, (j, j1), ([v2, v3], t1));
         }
     }
 }
@@ -767,14 +741,7 @@ unsafe fn reflect3_rows_avx2(
 /// The CPU must support AVX2; `k + 2 < n`, `r1 < n` and `hs.len() = n²`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn reflect3_cols_avx2(
-    hs: &mut [f64],
-    n: usize,
-    k: usize,
-    (r0, r1): (usize, usize),
-    [v2, v3]: [f64; 2],
-    t1: f64,
-) {
+unsafe fn reflect3_cols_avx2(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize, usize), ([v2, v3], t1): Reflector3) {
     use std::arch::x86_64::*;
     let (t2, t3) = (t1 * v2, t1 * v3);
     let p = hs.as_mut_ptr();
@@ -793,11 +760,8 @@ unsafe fn reflect3_cols_avx2(
             _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, tt3)));
             r += 4;
         }
-        for r in r..end {
-            let sum = *c0.add(r) + v2 * *c1.add(r) + v3 * *c2.add(r);
-            *c0.add(r) -= sum * t1;
-            *c1.add(r) -= sum * t2;
-            *c2.add(r) -= sum * t3;
+        if r < end {
+            reflect3_cols_scalar(hs, n, k, (r, r1), ([v2, v3], t1));
         }
     }
 }
