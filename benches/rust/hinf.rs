@@ -1,9 +1,12 @@
-//! Criterion bench of the H∞ norm (level set and bisection) and of a 2000-point σ sweep.
+//! Criterion bench of the H∞ norm (level set and bisection), of a 2000-point σ sweep, and
+//! of the Hamiltonian eigenvalue problem: the symplectic URV + periodic QR solve against
+//! faer's unstructured eigenvalues of the same `2n × 2n` matrix.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::Mat;
 use smartbeam::freq::sigma_max;
 use smartbeam::hinf::{hinf_norm, NormMethod, NormOptions};
+use smartbeam::urv::UrvEigenvalues;
 
 /// Seeded lightly damped modal model (ζ from 1e-4 to 0.5) behind a mild similarity, 4×4.
 fn modal(n: usize, seed: u64) -> [Mat<f64>; 4] {
@@ -66,5 +69,29 @@ fn bench_sweep(cr: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_norm, bench_sweep);
+fn bench_hamiltonian(cr: &mut Criterion) {
+    let mut group = cr.benchmark_group("hamiltonian_eigenvalues");
+    group.sample_size(20);
+    for n in [36usize, 72, 150] {
+        // H(γ) of a modal model: [[A, BBᵀ/γ], [−CᵀC/γ, −Aᵀ]] at γ = 1.
+        let [a, b, c, _] = modal(n, 11);
+        let (g, q) = (&b * b.transpose(), -(c.transpose() * &c));
+        let h = Mat::<f64>::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+            (true, true) => a[(i, j)],
+            (true, false) => g[(i, j - n)],
+            (false, true) => q[(i - n, j)],
+            (false, false) => -a[(j - n, i - n)],
+        });
+        let mut urv = UrvEigenvalues::new(n);
+        group.bench_with_input(BenchmarkId::new("urv_periodic_qr", n), &n, |bench, _| {
+            bench.iter(|| urv.compute(a.as_ref(), g.as_ref(), q.as_ref()).expect("converges"))
+        });
+        group.bench_with_input(BenchmarkId::new("faer_eigenvalues_2n", n), &n, |bench, _| {
+            bench.iter(|| h.eigenvalues().expect("converges"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_norm, bench_sweep, bench_hamiltonian);
 criterion_main!(benches);
