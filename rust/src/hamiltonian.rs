@@ -32,7 +32,7 @@
 
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::Result;
-use crate::reflector::{reflect_column, reflect_columns};
+use crate::reflector::{householder, reflect_column, reflect_columns};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -166,20 +166,13 @@ impl SquareReduced {
             return;
         }
         let s = &mut self.s;
-        let x = &s[col * ld + half + k0..col * ld + half + n];
-        let alpha = x[0];
-        let tail: f64 = x[1..].iter().map(|t| t * t).sum();
-        if tail == 0.0 {
+        let v = &mut self.v[..len];
+        v.copy_from_slice(&s[col * ld + half + k0..col * ld + half + n]);
+        let (_, tau) = householder(v);
+        if tau == 0.0 {
             return;
         }
-        let beta = -(alpha * alpha + tail).sqrt().copysign(alpha);
-        let tau = (beta - alpha) / beta;
-        let scale = 1.0 / (alpha - beta);
-        let v = &mut self.v[..len];
         v[0] = 1.0;
-        for i in 1..len {
-            v[i] = x[i] * scale;
-        }
         // Left: rows k0.. of both halves in the left columns (W, Y), of the upper half
         // in the right ones (X; the lower right block, Wᵀ, is implied and never formed).
         for c in col..ld {
