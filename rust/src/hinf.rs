@@ -19,8 +19,9 @@
 //! is tested: no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
 //! σ_max is evaluated at the midpoints of the crossing frequencies. Every interval where
 //! σ_max > γ runs between two consecutive crossings and contains their midpoint, so when
-//! no midpoint reaches γ the bound is certified all the same; otherwise the best one is
-//! polished and becomes the new `γ_lb` (quadratic convergence). Near-imaginary
+//! no midpoint reaches γ the bound is certified all the same. The best midpoint, unless
+//! it is within `γ_lb(1 + tol)`, is polished and becomes the new `γ_lb`; the loop goes on
+//! while that reaches γ (quadratic convergence). Near-imaginary
 //! eigenvalues are accepted with a relative tolerance on `|Re λ|` and confirmed by
 //! σ_max evaluations, so spurious candidates only cost evaluations and can never
 //! raise the bound: the returned value is always an attained σ_max.
