@@ -64,8 +64,10 @@ def main():
     print("Fixed-order H∞ (HIFOO style)")
     designs = {}
     print("\nCOMPleib vs HIFOO 3.5 (seed 0, starts=3, stable_controller=False)")
-    print(f"  {'plant':<5} {'k':>2} {'ours':>12} {'HIFOO':>12} {'ratio':>8} "
-          f"{'ours s':>8} {'HIFOO s':>8} {'speed-up':>9}")
+    print(
+        f"  {'plant':<5} {'k':>2} {'ours':>12} {'HIFOO':>12} {'ratio':>8} "
+        f"{'ours s':>8} {'HIFOO s':>8} {'speed-up':>9}"
+    )
     for name in ("AC1", "HE1", "REA1"):
         P, data = load(name)
         for order in (0, 1, 2):
@@ -74,9 +76,11 @@ def main():
             wall = time.perf_counter() - start
             rec = data["hifoo_3_5_octave"][str(order)]
             designs[(name, order)] = (P, d)
-            print(f"  {name:<5} {order:>2} {d.closed_loop_norm:12.6g} {rec['hinf']:12.6g} "
-                  f"{d.closed_loop_norm / rec['hinf']:8.4f} {wall:8.2f} {rec['wall_s']:8.2f} "
-                  f"{rec['wall_s'] / wall:8.1f}x")
+            print(
+                f"  {name:<5} {order:>2} {d.closed_loop_norm:12.6g} {rec['hinf']:12.6g} "
+                f"{d.closed_loop_norm / rec['hinf']:8.4f} {wall:8.2f} {rec['wall_s']:8.2f} "
+                f"{rec['wall_s'] / wall:8.1f}x"
+            )
 
     plant = sb.Beam.paper().assemble().plant()
     P = sb.generalized_plant(plant, sb.Weights.paper())
@@ -85,9 +89,11 @@ def main():
     d = sb.hifoo(P, order=2, seed=0, starts=3)
     wall = time.perf_counter() - start
     full = d.info["full_order_norm"]
-    print(f"  wall {wall:.1f} s (incl. hinfsyn start), ‖T_zw‖∞ = {d.closed_loop_norm:.6g}, "
-          f"full order {full:.6g}, ratio {d.closed_loop_norm / full:.3f}, "
-          f"{d.info['evaluations']} evaluations, winning start {d.info['start']!r}")
+    print(
+        f"  wall {wall:.1f} s (incl. hinfsyn start), ‖T_zw‖∞ = {d.closed_loop_norm:.6g}, "
+        f"full order {full:.6g}, ratio {d.closed_loop_norm / full:.3f}, "
+        f"{d.info['evaluations']} evaluations, winning start {d.info['start']!r}"
+    )
 
     print("\nObjective + gradient evaluations (H∞ phase), same points")
     objective_speed("HE1 order 2 (6 states)", *designs[("HE1", 2)])

@@ -44,8 +44,9 @@ def best_time(fn, repeat):
 
 def ab13dd(A, B, C, D):
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    return slycot.ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C,
-                         D, tol=1e-10)[0]
+    return slycot.ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C, D, tol=1e-10)[
+        0
+    ]
 
 
 def main():
@@ -64,8 +65,10 @@ def main():
     t = np.diag(T)
     cases.append((f"paper closed loop T_zw (n={A.shape[0]})", (A, B, C, D)))
     balanced[len(cases) - 1] = (Ab, B / t[:, None], C * t[None, :], D)
-    print(f"{'system':34s} {'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} "
-          f"{'numpy ms':>10s} {'speed-up':>9s} {'rel. diff':>10s} {'iters':>5s}")
+    print(
+        f"{'system':34s} {'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} "
+        f"{'numpy ms':>10s} {'speed-up':>9s} {'rel. diff':>10s} {'iters':>5s}"
+    )
     for k, (name, (A, B, C, D)) in enumerate(cases):
         peer = balanced.get(k, (A, B, C, D))
         (t_rs, t_ab), (res, gpeak) = interleaved_best_times(
@@ -73,16 +76,20 @@ def main():
         )
         t_np, (v_np, _, _) = best_time(lambda: ref.hinf_norm_bisection(A, B, C, D), 1)  # noqa: B023
         rel = abs(res.value - gpeak) / gpeak
-        print(f"{name:34s} {t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f} "
-              f"{t_np * 1e3:10.1f} {t_np / t_rs:8.0f}x {rel:10.1e} {res.iterations:5d}")
+        print(
+            f"{name:34s} {t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f} "
+            f"{t_np * 1e3:10.1f} {t_np / t_rs:8.0f}x {rel:10.1e} {res.iterations:5d}"
+        )
         assert abs(v_np - res.value) <= 1e-8 * res.value
     A, B, C, D = random_modal_system(np.random.default_rng(1), 72, 4, 4)
     omega = np.geomspace(1e-2, 1e4, 2000)
     t_rs, s_rs = best_time(lambda: sb.sigma((A, B, C, D), omega), 10)
     t_np, s_np = best_time(lambda: ref.sigma(A, B, C, D, omega), 2)
     assert np.allclose(s_rs, s_np, rtol=1e-8)
-    print(f"2000-point sigma sweep, n=72: rust {t_rs * 1e3:.2f} ms, numpy loop {t_np * 1e3:.1f} ms,"
-          f" speed-up {t_np / t_rs:.0f}x")
+    print(
+        f"2000-point sigma sweep, n=72: rust {t_rs * 1e3:.2f} ms, numpy loop {t_np * 1e3:.1f} ms,"
+        f" speed-up {t_np / t_rs:.0f}x"
+    )
 
 
 if __name__ == "__main__":

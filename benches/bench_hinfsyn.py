@@ -22,8 +22,9 @@ import smartbeam_rs as sb
 def balanced(P: sb.GeneralizedPlant) -> control.StateSpace:
     _, (t, _) = scipy.linalg.matrix_balance(P.A, permute=False, separate=True)
     sys = P.sys
-    return control.ss(P.A * t[None, :] / t[:, None], np.asarray(sys.B) / t[:, None],
-                      np.asarray(sys.C) * t[None, :], sys.D)
+    return control.ss(
+        P.A * t[None, :] / t[:, None], np.asarray(sys.B) / t[:, None], np.asarray(sys.C) * t[None, :], sys.D
+    )
 
 
 def main() -> None:
@@ -39,8 +40,9 @@ def main() -> None:
         control.hinfsyn(P.sys, P.ny, P.nu)
         print("slycot on the unscaled plant: ran")
     except Exception as exc:  # noqa: BLE001 - report whatever SB10AD says
-        print(f"slycot on the unscaled plant: refused ({type(exc).__name__}: "
-              f"{' '.join(str(exc).split())[:90]})")
+        print(
+            f"slycot on the unscaled plant: refused ({type(exc).__name__}: {' '.join(str(exc).split())[:90]})"
+        )
 
     times = []
     for _ in range(max(1, args.repeat)):
@@ -55,11 +57,15 @@ def main() -> None:
     cl = control.ss(closed_slycot.A, closed_slycot.B, closed_slycot.C, closed_slycot.D)
     achieved_slycot = sb.hinf_norm(cl).value
 
-    print(f"ours   : gamma = {ours.gamma:.6g}, certified closed-loop norm = "
-          f"{ours.closed_loop_norm:.6g}, order {ours.order}, {len(ours.history)} gamma steps, "
-          f"time {t_ours:.3f} s (best of {len(times)})")
-    print(f"slycot : gamma = {gamma_slycot:.6g}, its closed-loop norm = {achieved_slycot:.6g}, "
-          f"time {t_slycot:.3f} s (balanced plant)")
+    print(
+        f"ours   : gamma = {ours.gamma:.6g}, certified closed-loop norm = "
+        f"{ours.closed_loop_norm:.6g}, order {ours.order}, {len(ours.history)} gamma steps, "
+        f"time {t_ours:.3f} s (best of {len(times)})"
+    )
+    print(
+        f"slycot : gamma = {gamma_slycot:.6g}, its closed-loop norm = {achieved_slycot:.6g}, "
+        f"time {t_slycot:.3f} s (balanced plant)"
+    )
     print(f"speed-up: {t_slycot / t_ours:.1f}x")
 
 

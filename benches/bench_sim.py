@@ -60,8 +60,9 @@ def once(function) -> tuple[float, object]:
     return time.perf_counter() - start, value
 
 
-def best(function, repeats: int = 2, warmups: int = 3, min_seconds: float = 1.5,
-         max_calls: int = 50) -> tuple[float, object]:
+def best(
+    function, repeats: int = 2, warmups: int = 3, min_seconds: float = 1.5, max_calls: int = 50
+) -> tuple[float, object]:
     """Best time of at least ``repeats`` calls spread over at least ``min_seconds`` (at most
     ``max_calls``), after ``warmups`` untimed calls, and the last result.
 
@@ -94,46 +95,72 @@ def continuous_loop(plant: sb.Plant, K: sb.Controller) -> scipy.signal.StateSpac
 def bench_case(plant, K, load, v_max: float, args) -> None:
     forms = ["auto", "dense"] if args.dense else ["auto"]
     probe = sb.simulate(plant, K, load, 10 * DT, DT, v_max=None)
-    print(f"\n== {K.name}: plant {plant.n_states} + controller {K.order} states, dt = {DT:g} s, "
-          f"step form (plant, controller) = {probe.step_form}")
+    print(
+        f"\n== {K.name}: plant {plant.n_states} + controller {K.order} states, dt = {DT:g} s, "
+        f"step form (plant, controller) = {probe.step_form}"
+    )
 
     print("linear loop (no saturation, no noise)")
-    print(f"{'steps':>9} {'form':>6} {'Rust (s)':>10} {'lsim (s)':>10} {'ratio':>8} "
-          f"{'max |y| diff':>13}")
+    print(f"{'steps':>9} {'form':>6} {'Rust (s)':>10} {'lsim (s)':>10} {'ratio':>8} {'max |y| diff':>13}")
     system = continuous_loop(plant, K)
     for steps in args.steps:
         t_final = steps * DT
         rust = {}
         for form in forms:
             rust[form], res = best(
-                lambda t=t_final, f=form: sb.simulate(plant, K, load, t, DT, v_max=None,
-                                                      step_form=f), args.repeat)
+                lambda t=t_final, f=form: sb.simulate(plant, K, load, t, DT, v_max=None, step_form=f),
+                args.repeat,
+            )
         U = load.at(res.t + 1e-6 * DT)
         base, (_, y, _) = best(
-            lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False), args.repeat)
+            lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False), args.repeat
+        )
         # lsim integrates the continuous loop (no hold on y); the difference is the sampling.
         diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
         for form in forms:
-            print(f"{steps:>9} {form:>6} {rust[form]:>10.3f} {base:>10.3f} "
-                  f"{base / rust[form]:>7.1f}x {diff:>13.1e}")
+            print(
+                f"{steps:>9} {form:>6} {rust[form]:>10.3f} {base:>10.3f} "
+                f"{base / rust[form]:>7.1f}x {diff:>13.1e}"
+            )
 
     print(f"saturated loop (±{v_max:g} V, paper noise)")
     noise = sb.Noise.paper()
     n = args.twin_steps
-    base, ref = once(lambda: twin.simulate(
-        plant.A, plant.B, plant.G, plant.C, K.A, K.B, K.C, K.D, load.t, load.forces, n, DT,
-        np.full(4, v_max), noise=(noise.relative, noise.absolute, noise.seed)))
+    base, ref = once(
+        lambda: twin.simulate(
+            plant.A,
+            plant.B,
+            plant.G,
+            plant.C,
+            K.A,
+            K.B,
+            K.C,
+            K.D,
+            load.t,
+            load.forces,
+            n,
+            DT,
+            np.full(4, v_max),
+            noise=(noise.relative, noise.absolute, noise.seed),
+        )
+    )
     check = sb.simulate(plant, K, load, n * DT, DT, noise=noise, v_max=v_max)
     agreement = np.max(np.abs(check.voltage - ref["u"])) / np.max(np.abs(ref["u"]))
-    print(f"NumPy twin: {n} steps in {base:.2f} s ({1e6 * base / n:.1f} µs/step); "
-          f"voltages agree to {agreement:.1e}, {np.mean(np.abs(ref['u']) == v_max):.0%} saturated")
+    print(
+        f"NumPy twin: {n} steps in {base:.2f} s ({1e6 * base / n:.1f} µs/step); "
+        f"voltages agree to {agreement:.1e}, {np.mean(np.abs(ref['u']) == v_max):.0%} saturated"
+    )
     print(f"{'steps':>9} {'form':>6} {'Rust (s)':>10} {'twin (s)*':>10} {'ratio':>8}")
     for steps in args.steps:
         t_final = steps * DT
         scaled = base / n * steps
         for form in forms:
-            rust, _ = best(lambda t=t_final, f=form: sb.simulate(
-                plant, K, load, t, DT, noise=noise, v_max=v_max, step_form=f), args.repeat)
+            rust, _ = best(
+                lambda t=t_final, f=form: sb.simulate(
+                    plant, K, load, t, DT, noise=noise, v_max=v_max, step_form=f
+                ),
+                args.repeat,
+            )
             print(f"{steps:>9} {form:>6} {rust:>10.3f} {scaled:>10.1f} {scaled / rust:>7.0f}x")
     print("* twin time scaled per step from the run above")
 
@@ -143,8 +170,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--twin-steps", type=int, default=20_000)
     parser.add_argument("--dense", action="store_true", help="also time step_form='dense'")
-    parser.add_argument("--repeat", type=int, default=3,
-                        help="best of this many runs, for the Rust core and for lsim alike")
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="best of this many runs, for the Rust core and for lsim alike"
+    )
     args = parser.parse_args()
 
     fe = sb.Beam.paper().assemble()

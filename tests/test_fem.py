@@ -107,9 +107,14 @@ def test_patch_voltages_give_uniform_moment_curvature():
     fe = beam.assemble()
     volts = 100.0
     q = fe.static_deflection(fe.F @ np.full(fe.n_actuators, volts))
-    moment = beam.piezo_youngs_modulus * beam.piezo_d31 * beam.piezo_width * (
-        beam.thickness + beam.piezo_thickness
-    ) / 2 * volts
+    moment = (
+        beam.piezo_youngs_modulus
+        * beam.piezo_d31
+        * beam.piezo_width
+        * (beam.thickness + beam.piezo_thickness)
+        / 2
+        * volts
+    )
     h, hp, b = beam.thickness, beam.piezo_thickness, beam.piezo_width
     ei_lam = beam.bare_section[0] + 2 * beam.piezo_youngs_modulus * b * (
         hp**3 / 12 + hp * ((h + hp) / 2) ** 2
@@ -184,8 +189,18 @@ def test_large_mesh_is_sparse_modal_and_accurate():
 
 
 @pytest.mark.parametrize(
-    "field", ["length", "width", "thickness", "density", "youngs_modulus", "piezo_d31",
-              "piezo_youngs_modulus", "piezo_thickness", "piezo_density"],
+    "field",
+    [
+        "length",
+        "width",
+        "thickness",
+        "density",
+        "youngs_modulus",
+        "piezo_d31",
+        "piezo_youngs_modulus",
+        "piezo_thickness",
+        "piezo_density",
+    ],
 )
 @pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), "0.3", None])
 def test_bad_sizes_name_the_field(field, value):

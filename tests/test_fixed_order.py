@@ -27,8 +27,9 @@ def load(name: str):
 def random_plant(rng, n=4, nw=2, nu=2, nz=2, ny=3):
     A = rng.standard_normal((n, n))
     A -= (np.max(np.linalg.eigvals(A).real) + 1.0) * np.eye(n)
-    mats = [A] + [rng.standard_normal(s) for s in
-                  [(n, nw), (n, nu), (nz, n), (ny, n), (nz, nw), (nz, nu), (ny, nw)]]
+    mats = [A] + [
+        rng.standard_normal(s) for s in [(n, nw), (n, nu), (nz, n), (ny, n), (nz, nw), (nz, nu), (ny, nw)]
+    ]
     return sb.GeneralizedPlant.from_matrices(*mats)
 
 
@@ -157,8 +158,7 @@ def test_closed_loop_matches_lft():
     rust, _ = objectives(P, 2)
     x = rng.standard_normal(rust.n_variables)
     Ak, Bk, Ck, Dk = fo._unpack(x, 2, P.nu, P.ny)
-    for got, want in zip(rust.closed_loop(x), sb.lft_matrices(P, sb.Controller(Ak, Bk, Ck, Dk)),
-                         strict=True):
+    for got, want in zip(rust.closed_loop(x), sb.lft_matrices(P, sb.Controller(Ak, Bk, Ck, Dk)), strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
@@ -168,8 +168,11 @@ def test_min_norm_element_matches_a_qp_solver():
         G = rng.standard_normal((m, n)) + 0.5
         d = fo.min_norm_element(G)
         res = scipy.optimize.minimize(
-            lambda lam, G=G: np.sum((lam @ G) ** 2), np.full(m, 1 / m), method="SLSQP",
-            bounds=[(0, 1)] * m, constraints={"type": "eq", "fun": lambda lam: np.sum(lam) - 1},
+            lambda lam, G=G: np.sum((lam @ G) ** 2),
+            np.full(m, 1 / m),
+            method="SLSQP",
+            bounds=[(0, 1)] * m,
+            constraints={"type": "eq", "fun": lambda lam: np.sum(lam) - 1},
             options={"ftol": 1e-14, "maxiter": 500},
         )
         assert np.linalg.norm(d) <= np.linalg.norm(res.x @ G) + 1e-7
@@ -179,14 +182,17 @@ def test_normalisation_preserves_the_closed_loop_norm():
     P, _ = load("HE1")
     norm = fo._Normalisation.of(P)
     rng = np.random.default_rng(3)
-    K = sb.Controller(-np.eye(1), rng.standard_normal((1, P.ny)), rng.standard_normal((P.nu, 1)),
-                      np.zeros((P.nu, P.ny)))
+    K = sb.Controller(
+        -np.eye(1), rng.standard_normal((1, P.ny)), rng.standard_normal((P.nu, 1)), np.zeros((P.nu, P.ny))
+    )
     x = norm.to_normalised(K)
     back = norm.to_physical(x, 1)
     np.testing.assert_allclose(back.D, K.D, atol=1e-12)
     np.testing.assert_allclose(
         np.linalg.eigvals(sb.lft_matrices(P, back)[0]).real.max(),
-        np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real.max(), rtol=1e-9)
+        np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real.max(),
+        rtol=1e-9,
+    )
     rust = fo._backend(norm, 1, 0.0, False)
     f_norm = rust.evaluate(x, "hinf")[0]
     f_phys = ref.hinf_norm(*sb.lft_matrices(P, K))[0]
@@ -304,8 +310,9 @@ def test_unstabilisable_plant_says_so():
 def test_max_time_returns_best_so_far_and_progress_is_reported():
     P, _ = load("HE1")
     calls = []
-    design = sb.hifoo(P, order=2, seed=0, starts=3, max_time=0.05,
-                      progress=lambda done, total: calls.append((done, total)))
+    design = sb.hifoo(
+        P, order=2, seed=0, starts=3, max_time=0.05, progress=lambda done, total: calls.append((done, total))
+    )
     assert design.info["stopped"] == "max_time"
     assert design.design_time < 5.0
     assert calls and calls[-1][0] == calls[-1][1]

@@ -24,10 +24,14 @@ def random_plant(seed, n=5, nw=3, nu=2, nz=3, ny=2, d11=False, d22=False):
     if seed % 2:  # half of them stable, half (generically) unstable
         A -= (np.linalg.eigvals(A).real.max() + 0.5) * np.eye(n)
     return sb.GeneralizedPlant.from_matrices(
-        A, rng.standard_normal((n, nw)), rng.standard_normal((n, nu)),
-        rng.standard_normal((nz, n)), rng.standard_normal((ny, n)),
+        A,
+        rng.standard_normal((n, nw)),
+        rng.standard_normal((n, nu)),
+        rng.standard_normal((nz, n)),
+        rng.standard_normal((ny, n)),
         0.3 * rng.standard_normal((nz, nw)) if d11 else np.zeros((nz, nw)),
-        rng.standard_normal((nz, nu)), rng.standard_normal((ny, nw)),
+        rng.standard_normal((nz, nu)),
+        rng.standard_normal((ny, nw)),
         0.5 * rng.standard_normal((ny, nu)) if d22 else None,
     )
 
@@ -93,8 +97,15 @@ def test_mixed_sensitivity_textbook():
     aug = control.augw(control.ss(G), W1, W2, W3)
     n = aug.nstates
     P = sb.GeneralizedPlant.from_matrices(
-        aug.A, aug.B[:, :1], aug.B[:, 1:], aug.C[:-1], aug.C[-1:],
-        aug.D[:-1, :1], aug.D[:-1, 1:], aug.D[-1:, :1], aug.D[-1:, 1:],
+        aug.A,
+        aug.B[:, :1],
+        aug.B[:, 1:],
+        aug.C[:-1],
+        aug.C[-1:],
+        aug.D[:-1, :1],
+        aug.D[:-1, 1:],
+        aug.D[-1:, :1],
+        aug.D[-1:, 1:],
     )
     assert P.n_states == n
     ours = sb.hinfsyn(P)
@@ -160,13 +171,14 @@ def test_bad_input():
         sb.hinfsyn(P, tol=0.0)
     with pytest.raises(sb.InputError, match="gamma"):
         sb.hinfsyn(P, gamma=-1.0)
-    bad_d12 = sb.GeneralizedPlant.from_matrices(P.A, P.B1, P.B2, P.C1, P.C2, P.D11,
-                                                np.array([[1.0, 2.0], [2.0, 4.0], [0.0, 0.0]]),
-                                                P.D21)
+    bad_d12 = sb.GeneralizedPlant.from_matrices(
+        P.A, P.B1, P.B2, P.C1, P.C2, P.D11, np.array([[1.0, 2.0], [2.0, 4.0], [0.0, 0.0]]), P.D21
+    )
     with pytest.raises(sb.InputError, match="P.D12: must have full column rank"):
         sb.hinfsyn(bad_d12)
-    bad_d21 = sb.GeneralizedPlant.from_matrices(P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12,
-                                                np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    bad_d21 = sb.GeneralizedPlant.from_matrices(
+        P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12, np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    )
     with pytest.raises(sb.InputError, match="P.D21: must have full row rank"):
         sb.hinfsyn(bad_d21)
     wide = random_plant(1, nu=4, nz=3)
@@ -176,14 +188,21 @@ def test_bad_input():
 
 def test_unstabilisable_and_undetectable():
     A = np.diag([1.0, -1.0])
-    kw = dict(B1=np.eye(2), C1=np.eye(2), D11=np.zeros((2, 2)), D12=np.array([[0.0], [1.0]]),
-              D21=np.array([[0.0, 1.0]]))
-    unreachable = sb.GeneralizedPlant.from_matrices(A, B2=np.array([[0.0], [1.0]]),
-                                                    C2=np.array([[1.0, 1.0]]), **kw)
+    kw = dict(
+        B1=np.eye(2),
+        C1=np.eye(2),
+        D11=np.zeros((2, 2)),
+        D12=np.array([[0.0], [1.0]]),
+        D21=np.array([[0.0, 1.0]]),
+    )
+    unreachable = sb.GeneralizedPlant.from_matrices(
+        A, B2=np.array([[0.0], [1.0]]), C2=np.array([[1.0, 1.0]]), **kw
+    )
     with pytest.raises(sb.InputError, match="not stabilisable"):
         sb.hinfsyn(unreachable)
-    unseen = sb.GeneralizedPlant.from_matrices(A, B2=np.array([[1.0], [1.0]]),
-                                               C2=np.array([[0.0, 1.0]]), **kw)
+    unseen = sb.GeneralizedPlant.from_matrices(
+        A, B2=np.array([[1.0], [1.0]]), C2=np.array([[0.0, 1.0]]), **kw
+    )
     with pytest.raises(sb.InputError, match="not detectable"):
         sb.hinfsyn(unseen)
 
@@ -204,7 +223,9 @@ def test_reduce_stable_controller_error_bound():
         bound = 2 * hsv[kept:].sum()
         err = sb.Controller(
             np.block([[K.A, np.zeros((K.order, Kr.order))], [np.zeros((Kr.order, K.order)), Kr.A]]),
-            np.vstack([K.B, Kr.B]), np.hstack([K.C, -Kr.C]), K.D - Kr.D,
+            np.vstack([K.B, Kr.B]),
+            np.hstack([K.C, -Kr.C]),
+            K.D - Kr.D,
         )
         assert reference_norm(err.to_control()) <= bound * (1 + 1e-6) + 1e-12
 

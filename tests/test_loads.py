@@ -108,9 +108,7 @@ def test_sine_step_and_impulse_patterns(fe):
     assert resonance.name.startswith(f"sine {fe.natural_frequencies(1)[0]:g} Hz")
     st = loads.step(fe, amplitude=3.0, duration=2.0, start=0.5, distribution="uniform")
     np.testing.assert_array_equal(st.t, [0.0, 0.5, 2.0])
-    np.testing.assert_array_equal(
-        st.forces[:, fe.displacement_dofs], [[0.0] * 4, [3.0] * 4, [3.0] * 4]
-    )
+    np.testing.assert_array_equal(st.forces[:, fe.displacement_dofs], [[0.0] * 4, [3.0] * 4, [3.0] * 4])
     imp = loads.impulse(fe, impulse=2e-3, duration=1.0, start=0.1, width=1e-3)
     area = np.sum(np.diff(imp.t) * imp.forces[:-1, tip])
     assert area == pytest.approx(2e-3, rel=1e-12)
@@ -139,9 +137,7 @@ def test_bad_load_arguments(fe):
 
 def test_csv_record_is_read_validated_and_converted(fe, tmp_path):
     path = tmp_path / "wind.csv"
-    path.write_text(
-        "time [s],speed [km/h]\n# Estavromenos-like record\n10.0,36.0\n10.5,43.2\n11.0,28.8\n"
-    )
+    path.write_text("time [s],speed [km/h]\n# Estavromenos-like record\n10.0,36.0\n10.5,43.2\n11.0,28.8\n")
     load = loads.from_csv(fe, path, speed_unit="km/h")
     np.testing.assert_allclose(load.t, [0.0, 0.5, 1.0])
     np.testing.assert_allclose(load.speed, [10.0, 12.0, 8.0])

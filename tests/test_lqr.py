@@ -18,14 +18,12 @@ def paper_plant():
 def random_plant(seed, n=6, m=2, p=2, q=3):
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((n, n))
-    return sb.Plant(A, rng.standard_normal((n, m)), rng.standard_normal((n, q)),
-                    rng.standard_normal((p, n)))
+    return sb.Plant(A, rng.standard_normal((n, m)), rng.standard_normal((n, q)), rng.standard_normal((p, n)))
 
 
 def closed_loop(plant, K):
     """Plant ẋ = Ax + Bu, y = Cx with u = C_K x_K + D_K y."""
-    return np.block([[plant.A + plant.B @ K.D @ plant.C, plant.B @ K.C],
-                     [K.B @ plant.C, K.A]])
+    return np.block([[plant.A + plant.B @ K.D @ plant.C, plant.B @ K.C], [K.B @ plant.C, K.A]])
 
 
 # ------------------------------------------------------------------------- LQR
@@ -74,6 +72,7 @@ def test_lqr_paper_plant_beats_scipy_residual(paper_plant):
     assert np.linalg.norm(X_scipy - lq.riccati) / np.linalg.norm(lq.riccati) < 1e-4
     G = paper_plant.B @ np.linalg.solve(lq.R, paper_plant.B.T)
     from smartbeam_rs._riccati import care_residual
+
     assert lq.residual <= care_residual(paper_plant.A, G, lq.Q, X_scipy)
 
 
@@ -275,8 +274,9 @@ def test_observer_controller_via_generalized_plant_lft(paper_plant):
     lq = sb.lqr_design(paper_plant)
     K = sb.observer_controller(lq, sb.reduced_order_observer(paper_plant))
     p = paper_plant
-    P = sb.GeneralizedPlant.from_matrices(p.A, p.G, p.B, p.C, p.C, np.zeros((4, 8)),
-                                          np.zeros((4, 4)), np.zeros((4, 8)))
+    P = sb.GeneralizedPlant.from_matrices(
+        p.A, p.G, p.B, p.C, p.C, np.zeros((4, 8)), np.zeros((4, 4)), np.zeros((4, 8))
+    )
     A_cl, *_ = sb.lft_matrices(P, K)
     assert np.linalg.eigvals(A_cl).real.max() < 0
 

@@ -29,17 +29,14 @@ def runs():
         noise = sb.Noise.paper(seed=seed)
         for name, load in loads.items():
             for key, K in (("open", None), ("hinf", design.controller), ("lqr", lqr)):
-                out[seed, name, key] = sb.simulate(
-                    plant, K, load, T_FINAL, DT, noise=noise, v_max=V_MAX
-                )
+                out[seed, name, key] = sb.simulate(plant, K, load, T_FINAL, DT, noise=noise, v_max=V_MAX)
     return design, out
 
 
 def reductions(out, seed, load, key, metric):
-    return np.array([
-        sb.reduction(out[seed, load, "open"], out[seed, load, key], node=i, metric=metric)
-        for i in range(4)
-    ])
+    return np.array(
+        [sb.reduction(out[seed, load, "open"], out[seed, load, key], node=i, metric=metric) for i in range(4)]
+    )
 
 
 def test_hinf_design_meets_its_weights(runs):

@@ -145,9 +145,7 @@ def test_open_loop_paper_plant_matches_lsim(fe, paper_plant):
     # lsim itself is off by ~1e-9 on this stiff plant; the well-scaled modal form is exact.
     omega, modes = fe.modes()
     T = scipy.linalg.block_diag(modes, modes)
-    phi, gamma = twin.zoh(
-        np.linalg.solve(T, paper_plant.A @ T), np.linalg.solve(T, paper_plant.G), dt
-    )
+    phi, gamma = twin.zoh(np.linalg.solve(T, paper_plant.A @ T), np.linalg.solve(T, paper_plant.G), dt)
     z, exact = np.zeros(16), []
     for k in range(n_steps + 1):
         exact.append(paper_plant.C @ T @ z)
@@ -157,9 +155,7 @@ def test_open_loop_paper_plant_matches_lsim(fe, paper_plant):
 
 def discrete_closed_loop(plant, controller, dt):
     """The sampled-data loop from python-control's ZOH discretisations, d → [x; x_K]."""
-    Pd = control.sample_system(
-        control.ss(plant.A, np.hstack([plant.B, plant.G]), plant.C, 0), dt, "zoh"
-    )
+    Pd = control.sample_system(control.ss(plant.A, np.hstack([plant.B, plant.G]), plant.C, 0), dt, "zoh")
     Kd = control.sample_system(controller.to_control(), dt, "zoh")
     m = plant.n_inputs
     phi, gu, gd = Pd.A, Pd.B[:, :m], Pd.B[:, m:]
@@ -229,9 +225,7 @@ def test_rk4_converges_to_zoh_at_fourth_order():
     errors = []
     for dt in (0.04, 0.02, 0.01):
         runs = [
-            sb.simulate(
-                plant, controller, load, 2.0, dt, v_max=None, method=method, store_state=True
-            )
+            sb.simulate(plant, controller, load, 2.0, dt, v_max=None, method=method, store_state=True)
             for method in ("zoh", "rk4")
         ]
         errors.append(np.max(np.abs(runs[0].state - runs[1].state)))
@@ -275,9 +269,7 @@ def test_saturated_noisy_run_matches_the_twin(method, fe, paper_plant):
 
 def both_forms(plant, controller, load, t_final, dt, **options):
     runs = [
-        sb.simulate(
-            plant, controller, load, t_final, dt, store_state=True, step_form=form, **options
-        )
+        sb.simulate(plant, controller, load, t_final, dt, store_state=True, step_form=form, **options)
         for form in ("auto", "dense")
     ]
     return runs[0], runs[1]
@@ -298,8 +290,15 @@ def test_modal_and_dense_runs_agree_on_random_loops(seed, method):
     controller = sb.Controller(controller.A, controller.B, controller.C, 0.1 * np.eye(2))
     load = random_load(130 + seed, plant.n_disturbances, 4.0, 0.03)
     modal, dense = both_forms(
-        plant, controller, load, 3.0, 0.01, v_max=0.05, noise=sb.Noise(0.01, 1e-3, seed=seed),
-        method=method, x0=rng.standard_normal(n),
+        plant,
+        controller,
+        load,
+        3.0,
+        0.01,
+        v_max=0.05,
+        noise=sb.Noise(0.01, 1e-3, seed=seed),
+        method=method,
+        x0=rng.standard_normal(n),
     )
     assert modal.step_form == ("modal", "modal")
     assert dense.step_form == ("dense", "dense")
@@ -313,9 +312,7 @@ def hinf_controller(paper_plant):
     return sb.as_controller(design.controller)
 
 
-def test_modal_and_dense_runs_agree_on_the_paper_loop_with_the_hinf_design(
-    fe, paper_plant, hinf_controller
-):
+def test_modal_and_dense_runs_agree_on_the_paper_loop_with_the_hinf_design(fe, paper_plant, hinf_controller):
     assert hinf_controller.order == 36
     load = sb.loads.wind(fe, duration=0.02, dt=1e-3, seed=5)
     modal, dense = both_forms(
@@ -337,9 +334,7 @@ def test_a_defective_controller_runs_dense_and_matches_the_twin(fe, paper_plant)
     dt, t_final, v_max = 5e-5, 0.006, np.array([4.0, 2.5, 6.0, 3.0])
     load = sb.loads.wind(fe, duration=0.02, dt=1e-4, seed=3)
     noise = sb.Noise.paper(seed=4)
-    res = sb.simulate(
-        paper_plant, controller, load, t_final, dt, noise=noise, v_max=v_max, store_state=True
-    )
+    res = sb.simulate(paper_plant, controller, load, t_final, dt, noise=noise, v_max=v_max, store_state=True)
     assert res.step_form == ("modal", "dense")
     ref = run_twin(paper_plant, controller, load, t_final, dt, v_max, noise=noise)
     assert np.sum(np.abs(res.voltage) == v_max) > 20, "the run must hit the limits"
@@ -350,9 +345,7 @@ def test_a_defective_controller_runs_dense_and_matches_the_twin(fe, paper_plant)
 
 def test_noise_stream_is_bit_for_bit_the_twins():
     for seed in (0, 1, 2**64 - 1):
-        np.testing.assert_array_equal(
-            _core.noise_stream(seed, 2000), twin.uniform_stream(seed, 2000)
-        )
+        np.testing.assert_array_equal(_core.noise_stream(seed, 2000), twin.uniform_stream(seed, 2000))
     assert np.array_equal(sb.Noise(seed=5).draws(10), twin.uniform_stream(5, 10))
 
 
@@ -362,9 +355,7 @@ def test_measurement_noise_is_the_documented_law():
     load = random_load(32, plant.n_disturbances, 2.0, 0.1)
     res = sb.simulate(plant, None, load, 1.0, 0.01, noise=noise, store_state=True)
     clean = res.state @ plant.C.T
-    expected = clean + (0.05 * np.abs(clean) + 0.01) * twin.uniform_stream(8, clean.size).reshape(
-        clean.shape
-    )
+    expected = clean + (0.05 * np.abs(clean) + 0.01) * twin.uniform_stream(8, clean.size).reshape(clean.shape)
     np.testing.assert_allclose(res.y, expected, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(noise.apply(clean), expected, rtol=1e-13, atol=1e-15)
     again = sb.simulate(plant, None, load, 1.0, 0.01, noise=noise)
@@ -430,9 +421,7 @@ def test_decimation_keeps_every_kth_sample_only():
     np.testing.assert_allclose(
         stored.displacement, stored.state[:, :8] @ plant.displacement_map.T, rtol=1e-13
     )
-    np.testing.assert_allclose(
-        stored.rotation, stored.state[:, :8] @ plant.rotation_map.T, rtol=1e-13
-    )
+    np.testing.assert_allclose(stored.rotation, stored.state[:, :8] @ plant.rotation_map.T, rtol=1e-13)
 
 
 # --- physics -----------------------------------------------------------------------------

@@ -134,8 +134,9 @@ def test_closed_loop_maps_open_loop_and_formula(paper_plant):
     p = paper_plant
     zero = sb.closed_loop_maps(p, np.zeros((4, 4)))
     omega = np.array([1e3, 5e3])
-    assert np.allclose(freq(zero.disturbance_to_error, omega),
-                       freq(zero.open_loop_disturbance_to_error, omega))
+    assert np.allclose(
+        freq(zero.disturbance_to_error, omega), freq(zero.open_loop_disturbance_to_error, omega)
+    )
     # a static output feedback u = Kd y: check every map against the explicit formulas
     Kd = -2e5 * np.eye(4)
     maps = sb.closed_loop_maps(p, Kd)
@@ -146,8 +147,12 @@ def test_closed_loop_maps_open_loop_and_formula(paper_plant):
         u_n = S @ Kd
         e_d = p.displacement_map @ F @ (p.G + p.B @ u_d)
         e_n = p.displacement_map @ F @ p.B @ u_n
-        for sys, want in ((maps.disturbance_to_control, u_d), (maps.noise_to_control, u_n),
-                          (maps.disturbance_to_error, e_d), (maps.noise_to_error, e_n)):
+        for sys, want in (
+            (maps.disturbance_to_control, u_d),
+            (maps.noise_to_control, u_n),
+            (maps.disturbance_to_error, e_d),
+            (maps.noise_to_error, e_n),
+        ):
             got = freq(sys, [om])[0]
             assert np.allclose(got, want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
     assert maps.weighted is None

@@ -73,10 +73,9 @@ def discretize(a: _F, b: _F, dt: float, method: str = "zoh") -> tuple[_F, _F]:
 def noise_stream(seed: int, count: int) -> _F:
     """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""
 
-def solve_stiffness(
-    rhs: _F, properties: dict[str, float], n_elements: int, patches: list[int]
-) -> _F:
+def solve_stiffness(rhs: _F, properties: dict[str, float], n_elements: int, patches: list[int]) -> _F:
     """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""
+
 def hinf_norm(
     a: _F,
     b: _F,
@@ -107,7 +106,15 @@ class FixedOrderObjective:
 
     def __init__(
         self,
-        a: _F, b1: _F, b2: _F, c1: _F, c2: _F, d11: _F, d12: _F, d21: _F, d22: _F,
+        a: _F,
+        b1: _F,
+        b2: _F,
+        c1: _F,
+        c2: _F,
+        d11: _F,
+        d12: _F,
+        d21: _F,
+        d22: _F,
         *,
         order: int,
         eps: float = 0.0,
@@ -119,13 +126,9 @@ class FixedOrderObjective:
     def n_variables(self) -> int: ...
     @property
     def order(self) -> int: ...
-    def evaluate(
-        self, x: _F, phase: str, warm_frequency: float | None = None
-    ) -> tuple[float, _F, float]:
+    def evaluate(self, x: _F, phase: str, warm_frequency: float | None = None) -> tuple[float, _F, float]:
         """(value, gradient, peak_frequency); peak is nan in phase "stabilize"."""
-    def evaluate_batch(
-        self, xs: _F, phase: str, warm_frequency: float | None = None
-    ) -> tuple[_F, _F, _F]:
+    def evaluate_batch(self, xs: _F, phase: str, warm_frequency: float | None = None) -> tuple[_F, _F, _F]:
         """(values, gradients (one row per point), peak_frequencies)."""
     def closed_loop(self, x: _F) -> tuple[_F, _F, _F, _F]:
         """Closed-loop (A, B, C, D) at x."""

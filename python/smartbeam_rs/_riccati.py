@@ -93,16 +93,15 @@ def care_residual(A, G, Q, X) -> float:
     ax = A.T @ X
     xa = X @ A
     xgx = X @ G @ X
-    scale = (
-        np.linalg.norm(ax) + np.linalg.norm(xa) + np.linalg.norm(xgx) + np.linalg.norm(Q)
-    )
+    scale = np.linalg.norm(ax) + np.linalg.norm(xa) + np.linalg.norm(xgx) + np.linalg.norm(Q)
     if scale == 0.0:
         return 0.0
     return float(np.linalg.norm(ax + xa - xgx + Q) / scale)
 
 
-def solve_care(A: np.ndarray, G: np.ndarray, Q: np.ndarray, *, what: str = "Riccati equation"
-               ) -> CareSolution:
+def solve_care(
+    A: np.ndarray, G: np.ndarray, Q: np.ndarray, *, what: str = "Riccati equation"
+) -> CareSolution:
     """Stabilising solution of ``AᵀX + XA − XGX + Q = 0`` by the ordered Hamiltonian Schur form.
 
     Parameters
@@ -139,9 +138,7 @@ def solve_care(A: np.ndarray, G: np.ndarray, Q: np.ndarray, *, what: str = "Ricc
     try:
         S, U, sdim = scipy.linalg.schur(H, output="real", sort="lhp")
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise NumericalError(
-            f"{what}: Schur decomposition of the Hamiltonian failed ({exc})"
-        ) from None
+        raise NumericalError(f"{what}: Schur decomposition of the Hamiltonian failed ({exc})") from None
     eig = _real_schur_eigenvalues(S)
     margin = float(np.min(np.abs(eig.real)) / h_norm) if h_norm > 0 else 0.0
     if sdim != n or margin <= IMAG_AXIS_TOL:
@@ -224,8 +221,7 @@ def balancing_scaling(A: np.ndarray) -> np.ndarray:
     return t
 
 
-def hidden_modes(A: np.ndarray, B: np.ndarray, *, region: str, tol: float = 1e-9
-                 ) -> np.ndarray:
+def hidden_modes(A: np.ndarray, B: np.ndarray, *, region: str, tol: float = 1e-9) -> np.ndarray:
     """Eigenvalues of ``A`` whose modes ``B`` does not reach (PBH test on the balanced pair).
 
     A mode λ is hidden when ``σ_min([A − λI, B]) ≤ tol · ‖[A, B]‖`` after the state is
@@ -243,14 +239,14 @@ def hidden_modes(A: np.ndarray, B: np.ndarray, *, region: str, tol: float = 1e-9
     Bs = B / t[:, None]
     col = np.linalg.norm(Bs, axis=0)
     Bs = Bs[:, col > 0] / col[col > 0]
-    scale = max(np.linalg.norm(As, 2), 1.0) if Bs.size == 0 else max(
-        np.linalg.norm(np.hstack([As, Bs]), 2), 1.0)
+    scale = (
+        max(np.linalg.norm(As, 2), 1.0) if Bs.size == 0 else max(np.linalg.norm(np.hstack([As, Bs]), 2), 1.0)
+    )
     hidden = []
     for lam in np.linalg.eigvals(As):
         if region == "unstable" and lam.real < -tol * max(abs(lam), 1.0):
             continue
-        pencil = np.hstack([As - lam * np.eye(n), Bs.astype(complex)]) if Bs.size else (
-            As - lam * np.eye(n))
+        pencil = np.hstack([As - lam * np.eye(n), Bs.astype(complex)]) if Bs.size else (As - lam * np.eye(n))
         if np.linalg.svd(pencil, compute_uv=False)[-1] <= tol * scale:
             hidden.append(lam)
     return np.array(hidden, dtype=complex)

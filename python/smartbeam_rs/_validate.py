@@ -44,9 +44,7 @@ def real_matrix(
     if shape is not None:
         for axis, expected in enumerate(shape):
             if expected is not None and array.shape[axis] != expected:
-                raise InputError(
-                    f"{name}: expected shape {_shape_text(shape)}, got {array.shape}"
-                )
+                raise InputError(f"{name}: expected shape {_shape_text(shape)}, got {array.shape}")
     if finite and not np.isfinite(array).all():
         raise InputError(f"{name}: contains NaN or infinite entries")
     return array
@@ -69,9 +67,7 @@ def real_vector(name: str, value, length: int | None = None) -> np.ndarray:
 
 def positive_number(name: str, value, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float, checking that it is finite and > 0 (or ≥ 0)."""
-    if type(value) is not float and (
-        isinstance(value, bool) or not isinstance(value, numbers.Real)
-    ):
+    if type(value) is not float and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
         raise InputError(f"{name}: must be a real number, got {type(value).__name__}")
     number = float(value)
     if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):

@@ -78,8 +78,17 @@ class RayleighDamping:
 
 
 _POSITIVE_FIELDS = (
-    "length", "width", "thickness", "density", "youngs_modulus", "piezo_d31", "piezo_g31",
-    "piezo_youngs_modulus", "piezo_width", "piezo_thickness", "piezo_density",
+    "length",
+    "width",
+    "thickness",
+    "density",
+    "youngs_modulus",
+    "piezo_d31",
+    "piezo_g31",
+    "piezo_youngs_modulus",
+    "piezo_width",
+    "piezo_thickness",
+    "piezo_density",
 )
 
 
@@ -172,9 +181,7 @@ class Beam:
         for item in self.patches:
             index = integer("patches", item)
             if not 0 <= index < n_elements:
-                raise InputError(
-                    f"patches: element index {index} is outside the beam (0..{n_elements - 1})"
-                )
+                raise InputError(f"patches: element index {index} is outside the beam (0..{n_elements - 1})")
             if index in checked:
                 raise InputError(f"patches: element {index} carries two overlapping patches")
             checked.append(index)
@@ -285,8 +292,7 @@ class FEModel:
 
     def __repr__(self) -> str:
         return (
-            f"FEModel(n_elements={self.beam.n_elements}, n_dof={self.n_dof}, "
-            f"n_actuators={self.n_actuators})"
+            f"FEModel(n_elements={self.beam.n_elements}, n_dof={self.n_dof}, n_actuators={self.n_actuators})"
         )
 
     @property

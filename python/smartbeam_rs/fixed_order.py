@@ -260,8 +260,7 @@ class _BFGS:
         return bool(self.reason)
 
     def result(self) -> _Result:
-        return _Result(self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it,
-                       self.history)
+        return _Result(self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history)
 
     def run(self, until: int) -> _Result:
         """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
@@ -296,16 +295,17 @@ class _BFGS:
                     H = (sty / float(y @ y)) * np.eye(n)
                 rho = 1.0 / sty
                 Hy = H @ y
-                H = H - rho * (np.outer(s, Hy) + np.outer(Hy, s)) + (
-                    rho * rho * float(y @ Hy) + rho
-                ) * np.outer(s, s)
+                H = (
+                    H
+                    - rho * (np.outer(s, Hy) + np.outer(Hy, s))
+                    + (rho * rho * float(y @ Hy) + rho) * np.outer(s, s)
+                )
             self.H = H
             self.bundle_x.append(x)
             self.bundle_g.append(g)
             near = [
-                i for i in range(len(self.bundle_x))
-                if np.linalg.norm(self.bundle_x[i] - x) <= self.evaldist
-            ][-self.ngrad:]
+                i for i in range(len(self.bundle_x)) if np.linalg.norm(self.bundle_x[i] - x) <= self.evaldist
+            ][-self.ngrad :]
             self.bundle_x = [self.bundle_x[i] for i in near]
             self.bundle_g = [self.bundle_g[i] for i in near]
             self.measure = float(np.linalg.norm(min_norm_element(np.array(self.bundle_g))))
@@ -316,8 +316,7 @@ class _BFGS:
         return self.result()
 
 
-def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL,
-                       maxit=GS_MAXIT):
+def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL, maxit=GS_MAXIT):
     """Gradient sampling (Burke, Lewis, Overton 2005) with a fixed sampling radius.
 
     Each iteration samples ``2n`` points uniformly in the ball of ``radius`` around ``x``,
@@ -400,8 +399,14 @@ class _Normalisation:
         row = np.max(M * su[None, :], axis=1)
         sy = np.where(row > 0, 1.0 / np.where(row > 0, row, 1.0), 1.0)
         plant = GeneralizedPlant.from_matrices(
-            A_n, B1, B2 * su[None, :], C1, sy[:, None] * C2,
-            P.D11, P.D12 * su[None, :], sy[:, None] * P.D21,
+            A_n,
+            B1,
+            B2 * su[None, :],
+            C1,
+            sy[:, None] * C2,
+            P.D11,
+            P.D12 * su[None, :],
+            sy[:, None] * P.D21,
         )
         reference = sy[:, None] * gains[0] * su[None, :]
         return cls(plant, t, omega0, su, sy, P.D22, reference)
@@ -434,7 +439,7 @@ def _unpack(x, order, nu, ny):
     sizes = ((order, order), (order, ny), (nu, order), (nu, ny))
     out, offset = [], 0
     for r, c in sizes:
-        out.append(np.asarray(x[offset:offset + r * c]).reshape(r, c))
+        out.append(np.asarray(x[offset : offset + r * c]).reshape(r, c))
         offset += r * c
     return out
 
@@ -487,9 +492,7 @@ class _Start:
 
     @property
     def finished(self) -> bool:
-        return self.stopped or self.unstable is not None or (
-            self.bfgs is not None and self.bfgs.finished
-        )
+        return self.stopped or self.unstable is not None or (self.bfgs is not None and self.bfgs.finished)
 
     def evaluations(self) -> int:
         return self.stab.evaluations + self.perf.evaluations
@@ -500,14 +503,13 @@ class _Start:
         x = x0
         self.history["stabilize"] = [f]
         if f >= -STABILITY_MARGIN:
-            r = _BFGS(self.stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN).run(
-                BFGS_MAXIT
-            )
+            r = _BFGS(self.stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN).run(BFGS_MAXIT)
             self.history["stabilize"] = r.history
             x, f = r.x, r.f
             if f >= -STABILITY_MARGIN:
-                self.unstable = _Outcome(self.label, False, x, f, None, np.nan, "not stabilised",
-                                         self.evaluations(), self.history)
+                self.unstable = _Outcome(
+                    self.label, False, x, f, None, np.nan, "not stabilised", self.evaluations(), self.history
+                )
                 return
         f, g = self.perf(x)
         self.bfgs = _BFGS(self.perf, x, f, g, maxit=BFGS_MAXIT, tick=self.tick)
@@ -536,18 +538,24 @@ class _Start:
             return self.unstable
         if self.bfgs is not None and not self.stopped:
             r = self.bfgs.result()
-            return _Outcome(self.label, True, r.x, r.f, r.g, r.measure,
-                            r.reason if self.bfgs.finished else "pruned", self.evaluations(),
-                            self.history)
+            return _Outcome(
+                self.label,
+                True,
+                r.x,
+                r.f,
+                r.g,
+                r.measure,
+                r.reason if self.bfgs.finished else "pruned",
+                self.evaluations(),
+                self.history,
+            )
         reason = self.budget.reason or "stopped"
         if self.perf.best[1] is not None and np.isfinite(self.perf.best[0]):
             f, x, g = self.perf.best
-            return _Outcome(self.label, True, x, f, g, np.nan, reason, self.evaluations(),
-                            self.history)
+            return _Outcome(self.label, True, x, f, g, np.nan, reason, self.evaluations(), self.history)
         f, x, _ = self.stab.best
         x = self.x0 if x is None else x
-        return _Outcome(self.label, False, x, f, None, np.nan, reason, self.evaluations(),
-                        self.history)
+        return _Outcome(self.label, False, x, f, None, np.nan, reason, self.evaluations(), self.history)
 
 
 def _embed(D: np.ndarray, order: int, rng: np.random.Generator) -> np.ndarray:
@@ -829,10 +837,7 @@ def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
     """
     import os
 
-    starts = [
-        _Start(label, backend, x0, budget, ticker(i))
-        for i, (label, x0) in enumerate(candidates)
-    ]
+    starts = [_Start(label, backend, x0, budget, ticker(i)) for i, (label, x0) in enumerate(candidates)]
     workers = max(1, min(os.cpu_count() or 1, len(starts)))
 
     def race(group, iterations):
@@ -857,8 +862,18 @@ def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bo
 
     p = norm.plant
     return FixedOrderObjective(
-        p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21, p.D22,
-        order=order, eps=eps, stable_controller=stable_controller,
+        p.A,
+        p.B1,
+        p.B2,
+        p.C1,
+        p.C2,
+        p.D11,
+        p.D12,
+        p.D21,
+        p.D22,
+        order=order,
+        eps=eps,
+        stable_controller=stable_controller,
         controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
     )
 

@@ -243,8 +243,7 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
     if K is None:
         hint = "; try a slightly larger gamma" if gamma is not None else ""
         raise NumericalError(
-            f"hinfsyn: no certified controller at gamma={sol.gamma:.6g} "
-            f"(closed-loop norm {norm:.6g}){hint}"
+            f"hinfsyn: no certified controller at gamma={sol.gamma:.6g} (closed-loop norm {norm:.6g}){hint}"
         )
     return HinfDesign(
         controller=K,
@@ -268,9 +267,7 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
 def _normalize(P: GeneralizedPlant) -> _Normalized:
     nw, nu, nz, ny = P.nw, P.nu, P.nz, P.ny
     if nu > nz:
-        raise InputError(
-            f"P.D12: must have full column rank, impossible with nu={nu} > nz={nz}"
-        )
+        raise InputError(f"P.D12: must have full column rank, impossible with nu={nu} > nz={nz}")
     if ny > nw:
         raise InputError(f"P.D21: must have full row rank, impossible with ny={ny} > nw={nw}")
     Uz, su, Vu_t = np.linalg.svd(P.D12)
@@ -287,9 +284,7 @@ def _normalize(P: GeneralizedPlant) -> _Normalized:
         )
     bad = hidden_modes(P.A, P.B2, region="unstable")
     if bad.size:
-        raise InputError(
-            f"P: (A, B2) is not stabilisable (mode(s) at {_fmt(bad)} unreachable from u)"
-        )
+        raise InputError(f"P: (A, B2) is not stabilisable (mode(s) at {_fmt(bad)} unreachable from u)")
     bad = hidden_modes(P.A.T, P.C2.T, region="unstable")
     if bad.size:
         raise InputError(f"P: (C2, A) is not detectable (mode(s) at {_fmt(bad)} unseen in y)")
@@ -337,7 +332,7 @@ def _solve(p: _Normalized, gamma: float) -> _Solution:
         raise _Infeasible("R is singular") from None
     n_x = D1_.T @ p.C1
     Ax = p.A - B @ Rinv_D[:, : p.A.shape[0]]
-    Gx = B @ Rinv_D[:, p.A.shape[0]:]
+    Gx = B @ Rinv_D[:, p.A.shape[0] :]
     Qx = p.C1.T @ p.C1 - n_x.T @ Rinv_D[:, : p.A.shape[0]]
     n = p.A.shape[0]
     Ay = p.A.T - C.T @ Rtinv_D[:, :n]
@@ -563,8 +558,7 @@ def _stable_unstable_split(K: Controller):
     T, U, sdim = scipy.linalg.schur(K.A, output="real", sort="lhp")
     T11, T12, T22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]
     # [I X; 0 I]⁻¹ [T11 T12; 0 T22] [I X; 0 I] = diag(T11, T22) when T11 X − X T22 = −T12
-    X = scipy.linalg.solve_sylvester(T11, -T22, -T12) if sdim and sdim < n else (
-        np.zeros((sdim, n - sdim)))
+    X = scipy.linalg.solve_sylvester(T11, -T22, -T12) if sdim and sdim < n else (np.zeros((sdim, n - sdim)))
     W = np.eye(n)
     W[:sdim, sdim:] = X
     Winv = np.eye(n)

@@ -215,12 +215,8 @@ class Noise:
     seed: int = 0
 
     def __post_init__(self):
-        object.__setattr__(
-            self, "relative", positive_number("relative", self.relative, allow_zero=True)
-        )
-        object.__setattr__(
-            self, "absolute", positive_number("absolute", self.absolute, allow_zero=True)
-        )
+        object.__setattr__(self, "relative", positive_number("relative", self.relative, allow_zero=True))
+        object.__setattr__(self, "absolute", positive_number("absolute", self.absolute, allow_zero=True))
         seed = integer("seed", self.seed, minimum=0)
         if seed >= 2**64:
             raise InputError(f"seed: must be below 2**64, got {seed}")
@@ -260,8 +256,7 @@ def _shares(fe, distribution, default_name: str) -> np.ndarray:
         if distribution == "tip":
             return np.eye(x.size)[-1]
         raise InputError(
-            "distribution: must be 'linear', 'uniform', 'tip' or per-node weights, "
-            f"got {distribution!r}"
+            f"distribution: must be 'linear', 'uniform', 'tip' or per-node weights, got {distribution!r}"
         )
     return real_vector("distribution", distribution, x.size)
 
@@ -410,9 +405,7 @@ def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
     dw = 2 * math.pi / (n * dt)
     k = np.arange(1, (n - 1) // 2 + 1)
     omega = k * dw
-    s_omega = wind_spectrum(omega / (2 * math.pi), mean_speed, intensity, spectrum, scale) / (
-        2 * math.pi
-    )
+    s_omega = wind_spectrum(omega / (2 * math.pi), mean_speed, intensity, spectrum, scale) / (2 * math.pi)
     amplitude = np.sqrt(2 * s_omega * dw)
     phase = np.random.default_rng(seed).uniform(0.0, 2 * math.pi, k.size)
     coefficients = np.zeros(n, dtype=complex)
@@ -451,25 +444,17 @@ def sine(
     Load
     """
     amplitude = _real("amplitude", amplitude)
-    frequency = (
-        fe.natural_frequencies(1)[0]
-        if frequency is None
-        else positive_number("frequency", frequency)
-    )
+    frequency = fe.natural_frequencies(1)[0] if frequency is None else positive_number("frequency", frequency)
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
     n = int(math.floor(duration / dt + 1e-9)) + 1
     t = dt * np.arange(n)
     history = amplitude * np.sin(2 * math.pi * frequency * t + _real("phase", phase))
     weights = _shares(fe, distribution, "tip")
-    return Load(
-        t=t, forces=_nodal(fe, weights, history), name=f"sine {frequency:g} Hz, {amplitude:g} N"
-    )
+    return Load(t=t, forces=_nodal(fe, weights, history), name=f"sine {frequency:g} Hz, {amplitude:g} N")
 
 
-def step(
-    fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0, distribution="tip"
-) -> Load:
+def step(fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0, distribution="tip") -> Load:
     """A constant force switched on at ``start``: :math:`f_i(t) = w_i F_0` for ``t >= start``.
 
     Parameters
@@ -600,9 +585,7 @@ def from_csv(
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
-        fields = (
-            line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
-        )
+        fields = line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
         try:
             rows.append([float(fields[time_column]), float(fields[speed_column])])
         except (ValueError, IndexError):
@@ -621,9 +604,7 @@ def from_csv(
         i = int(np.argmax(np.diff(t) <= 0))
         raise InputError(f"path: time must increase, but sample {i + 1} of {file.name} does not")
     speed = data[:, 1] * _SPEED_UNITS[speed_unit]
-    return _wind_load(
-        fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}"
-    )
+    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}")
 
 
 def _real(name: str, value) -> float:

@@ -160,8 +160,9 @@ class Observer:
         return f"Observer(kind={self.kind!r}, order={self.order}, n_states={self.n_states})"
 
 
-def bryson_weights(plant, max_displacement: float = PAPER_MAX_DISPLACEMENT,
-                   max_voltage: float = PAPER_MAX_VOLTAGE) -> tuple[np.ndarray, np.ndarray]:
+def bryson_weights(
+    plant, max_displacement: float = PAPER_MAX_DISPLACEMENT, max_voltage: float = PAPER_MAX_VOLTAGE
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Bryson's-rule weights (eq. 12) on the nodal displacements and the voltages.
 
     :math:`Q = D^T D / \max(x)^2` with :math:`D` the plant's displacement map (its
@@ -258,12 +259,12 @@ def lqr_design(plant, Q=None, R=None) -> LQRDesign:
     poles = np.linalg.eigvals(A - B @ gain)
     if np.max(poles.real) >= 0:
         raise NumericalError("LQR: the computed gain does not stabilise the plant")
-    return LQRDesign(gain=gain, Q=Q, R=R, riccati=sol.X, closed_loop_poles=poles,
-                     residual=sol.residual_original)
+    return LQRDesign(
+        gain=gain, Q=Q, R=R, riccati=sol.X, closed_loop_poles=poles, residual=sol.residual_original
+    )
 
 
-def default_observer_poles(plant, count: int, speed: float = 2.0,
-                           min_damping: float = 0.5) -> np.ndarray:
+def default_observer_poles(plant, count: int, speed: float = 2.0, min_damping: float = 0.5) -> np.ndarray:
     r"""Observer poles "about twice as fast as the plant's" (the paper's rule, §6).
 
     The plant's poles are taken in order of increasing natural frequency
@@ -353,16 +354,12 @@ def reduced_order_observer(plant, poles=None) -> Observer:
     A, B, C = _plant_matrices(plant, need_c=True)
     n, p = A.shape[0], C.shape[0]
     if p == 0 or np.linalg.matrix_rank(C) < p:
-        raise InputError(
-            f"plant: C must have full row rank to build a reduced observer, got {C.shape}"
-        )
+        raise InputError(f"plant: C must have full row rank to build a reduced observer, got {C.shape}")
     if p >= n:
         raise InputError(f"plant: {p} measurements of {n} states leave nothing to observe")
     unseen = hidden_modes(A.T, C.T, region="all")
     if unseen.size:
-        raise InputError(
-            f"plant: (C, A) is not observable: mode(s) at {_fmt(unseen)} are invisible in y"
-        )
+        raise InputError(f"plant: (C, A) is not observable: mode(s) at {_fmt(unseen)} are invisible in y")
     order = n - p
     if poles is None:
         poles = default_observer_poles(plant, order)
@@ -399,7 +396,7 @@ def reduced_order_observer(plant, poles=None) -> Observer:
             f"(relative error {error:.2e} > {PLACEMENT_TOL:.0e}); choose better separated poles"
         )
     x_of = t[:, None] * Tinv  # x = diag(t) T⁻¹ [y_n; w]
-    y_n = np.diag(1.0 / r)     # y_n = y / r
+    y_n = np.diag(1.0 / r)  # y_n = y / r
     return Observer(
         A=F,
         B_y=(F @ L + A21 - L @ A11) @ y_n,
@@ -463,15 +460,19 @@ def kalman_observer(plant, process_noise=None, measurement_noise=None) -> Observ
     n, p = A.shape[0], C.shape[0]
     G = _disturbance_matrix(plant, n)
     W0, V0 = paper_noise_intensities(plant)
-    W = W0 if process_noise is None else _symmetric("process_noise", process_noise, G.shape[1],
-                                                    definite=False)
-    V = V0 if measurement_noise is None else _symmetric("measurement_noise", measurement_noise, p,
-                                                        definite=True)
+    W = (
+        W0
+        if process_noise is None
+        else _symmetric("process_noise", process_noise, G.shape[1], definite=False)
+    )
+    V = (
+        V0
+        if measurement_noise is None
+        else _symmetric("measurement_noise", measurement_noise, p, definite=True)
+    )
     bad = hidden_modes(A.T, C.T, region="unstable")
     if bad.size:
-        raise InputError(
-            f"plant: (C, A) is not detectable: mode(s) at {_fmt(bad)} are invisible in y"
-        )
+        raise InputError(f"plant: (C, A) is not detectable: mode(s) at {_fmt(bad)} are invisible in y")
     GW = G @ W @ G.T
     unexcited = hidden_modes(A, GW, region="unstable")
     if unexcited.size:
@@ -484,8 +485,16 @@ def kalman_observer(plant, process_noise=None, measurement_noise=None) -> Observ
     F = A - L @ C
     achieved = np.linalg.eigvals(F)
     return Observer(
-        A=F, B_y=L, B_u=B.copy(), C=np.eye(n), D=np.zeros((n, p)), gain=L,
-        poles=achieved, achieved_poles=achieved, placement_error=0.0, kind="kalman",
+        A=F,
+        B_y=L,
+        B_u=B.copy(),
+        C=np.eye(n),
+        D=np.zeros((n, p)),
+        gain=L,
+        poles=achieved,
+        achieved_poles=achieved,
+        placement_error=0.0,
+        kind="kalman",
     )
 
 
@@ -579,9 +588,7 @@ def _poles(name: str, value, count: int, max_multiplicity: int) -> np.ndarray:
     if not np.all(np.isfinite(poles)):
         raise InputError(f"{name}: contains NaN or infinite entries")
     if np.any(poles.real >= 0):
-        raise InputError(
-            f"{name}: must lie in the open left half plane, got {_fmt(poles[poles.real >= 0])}"
-        )
+        raise InputError(f"{name}: must lie in the open left half plane, got {_fmt(poles[poles.real >= 0])}")
     if _pole_mismatch(poles, poles.conj()) > 1e-12:
         raise InputError(f"{name}: complex poles must come in conjugate pairs")
     scale = np.abs(poles)

@@ -46,6 +46,7 @@ from .errors import InputError
 
 _METHODS = ("levelset", "bisection")
 
+
 @dataclass(frozen=True)
 class NormResult:
     """Result of :func:`hinf_norm`.
@@ -65,6 +66,7 @@ class NormResult:
     value: float
     peak_frequency: float
     iterations: int
+
 
 @dataclass(frozen=True, eq=False)
 class NormGradient:
@@ -88,6 +90,7 @@ class NormGradient:
 
     def __iter__(self) -> Iterator[np.ndarray]:
         return iter((self.A, self.B, self.C, self.D))
+
 
 def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return ``(A, B, C, D)`` of a continuous-time model as validated float arrays.
@@ -125,9 +128,7 @@ def _matrices(sys, *, copy: bool, finite: bool):
     elif all(hasattr(sys, name) for name in "ABCD"):
         mats = (sys.A, sys.B, sys.C, sys.D)
     else:
-        raise InputError(
-            f"sys: expected control.StateSpace or (A, B, C, D), got {type(sys).__name__}"
-        )
+        raise InputError(f"sys: expected control.StateSpace or (A, B, C, D), got {type(sys).__name__}")
     A = real_matrix("sys.A", mats[0], copy=copy, finite=finite)
     n = A.shape[0]
     if A.shape[1] != n:
@@ -136,6 +137,7 @@ def _matrices(sys, *, copy: bool, finite: bool):
     C = real_matrix("sys.C", mats[2], (None, n), copy=copy, finite=finite)
     D = real_matrix("sys.D", mats[3], (C.shape[0], B.shape[1]), copy=copy, finite=finite)
     return A, B, C, D
+
 
 def _kernel(sys, call):
     """``call()``, a Rust kernel on the unchecked matrices of ``sys``.
@@ -151,8 +153,9 @@ def _kernel(sys, call):
         raise
 
 
-def hinf_norm(sys, tol: float = 1e-10, method: str = "levelset",
-              warm_frequency: float | None = None) -> NormResult:
+def hinf_norm(
+    sys, tol: float = 1e-10, method: str = "levelset", warm_frequency: float | None = None
+) -> NormResult:
     """H∞ norm of a continuous-time model, with its peak frequency.
 
     Parameters
@@ -193,10 +196,11 @@ def hinf_norm(sys, tol: float = 1e-10, method: str = "levelset",
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     if warm_frequency is not None:
         warm_frequency = positive_number("warm_frequency", warm_frequency, allow_zero=True)
-    value, peak, iterations = _kernel(sys, lambda: _core.hinf_norm(
-        A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency
-    ))
+    value, peak, iterations = _kernel(
+        sys, lambda: _core.hinf_norm(A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency)
+    )
     return NormResult(value=value, peak_frequency=peak, iterations=iterations)
+
 
 def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient:
     """Gradient of the H∞ norm with respect to ``A, B, C, D``.
@@ -248,6 +252,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
     dA, dB, dC, dD = _kernel(sys, lambda: _core.hinf_gradient(A, B, C, D, peak_frequency))
     return NormGradient(A=dA, B=dB, C=dC, D=dD, peak_frequency=peak_frequency)
 
+
 def _omega(omega) -> np.ndarray:
     try:
         w = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -258,6 +263,7 @@ def _omega(omega) -> np.ndarray:
     if np.any(np.isnan(w)) or np.any(w < 0):
         raise InputError("omega: frequencies must be >= 0 (rad/s; inf allowed)")
     return np.ascontiguousarray(w)
+
 
 def frequency_response(sys, omega) -> np.ndarray:
     """Frequency response :math:`G(j\\omega_k)` at many frequencies.
@@ -290,6 +296,7 @@ def frequency_response(sys, omega) -> np.ndarray:
     w = _omega(omega)
     return _kernel(sys, lambda: _core.frequency_response(A, B, C, D, w))
 
+
 def sigma(sys, omega) -> np.ndarray:
     """Largest singular value :math:`\\sigma_{\\max}(G(j\\omega_k))` at many frequencies.
 
@@ -318,6 +325,7 @@ def sigma(sys, omega) -> np.ndarray:
     A, B, C, D = _matrices(sys, copy=False, finite=False)
     w = _omega(omega)
     return _kernel(sys, lambda: _core.sigma_max(A, B, C, D, w))
+
 
 __all__ = [
     "NormGradient",

@@ -88,8 +88,10 @@ class Plant:
                 f"({self.displacement_map.shape[0]}), got {self.rotation_map.shape[0]}"
             )
         n_nodes = self.displacement_map.shape[0]
-        positions = np.arange(1, n_nodes + 1, dtype=float) if self.node_positions is None else (
-            np.asarray(self.node_positions, dtype=float)
+        positions = (
+            np.arange(1, n_nodes + 1, dtype=float)
+            if self.node_positions is None
+            else (np.asarray(self.node_positions, dtype=float))
         )
         if positions.shape != (n_nodes,):
             raise InputError(f"node_positions: expected shape ({n_nodes},), got {positions.shape}")
@@ -234,7 +236,11 @@ class GeneralizedPlant:
                 f"B1, B2, C1, C2: every channel must be nonempty, got nw={nw}, nu={nu}, nz={nz}, ny={ny}"
             )
         values = {
-            "A": A, "B1": B1, "B2": B2, "C1": C1, "C2": C2,
+            "A": A,
+            "B1": B1,
+            "B2": B2,
+            "C1": C1,
+            "C2": C2,
             "D11": real_matrix("D11", self.D11, (nz, nw)),
             "D12": real_matrix("D12", self.D12, (nz, nu)),
             "D21": real_matrix("D21", self.D21, (ny, nw)),
@@ -319,8 +325,7 @@ def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.nda
     K = as_controller(K)
     if (K.n_outputs, K.n_inputs) != (P.nu, P.ny):
         raise InputError(
-            f"controller: must map {P.ny} measurements to {P.nu} inputs, "
-            f"got {K.n_inputs} → {K.n_outputs}"
+            f"controller: must map {P.ny} measurements to {P.nu} inputs, got {K.n_inputs} → {K.n_outputs}"
         )
     loop = np.eye(P.nu) - K.D @ P.D22
     if np.linalg.cond(loop) > 1e12:

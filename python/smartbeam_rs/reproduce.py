@@ -116,19 +116,37 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
     with stages.stage("full-order H∞ synthesis"):
         full = hinfsyn(P)
         records.append(
-            DesignRecord("H∞ full order", full.controller, full.order, full.design_time,
-                         full.closed_loop_norm, full.gamma)
+            DesignRecord(
+                "H∞ full order",
+                full.controller,
+                full.order,
+                full.design_time,
+                full.closed_loop_norm,
+                full.gamma,
+            )
         )
     with stages.stage(f"fixed-order H∞ (order {config['hifoo']['order']})"):
         cfg = config["hifoo"]
-        fixed = hifoo(P, order=cfg["order"], seed=cfg["seed"], starts=cfg["starts"],
-                      max_time=cfg["max_time"], progress=stages.progress("fixed-order search"))
+        fixed = hifoo(
+            P,
+            order=cfg["order"],
+            seed=cfg["seed"],
+            starts=cfg["starts"],
+            max_time=cfg["max_time"],
+            progress=stages.progress("fixed-order search"),
+        )
         if fixed.info.get("stopped") == "interrupted":
             # hifoo hands back its best point on Ctrl-C; the pipeline stops instead.
             raise KeyboardInterrupt
         records.append(
-            DesignRecord(f"H∞ order {fixed.order} (HIFOO-style)", fixed.controller, fixed.order,
-                         fixed.design_time, fixed.closed_loop_norm, fixed.gamma)
+            DesignRecord(
+                f"H∞ order {fixed.order} (HIFOO-style)",
+                fixed.controller,
+                fixed.order,
+                fixed.design_time,
+                fixed.closed_loop_norm,
+                fixed.gamma,
+            )
         )
     return weights, P, records
 
@@ -145,8 +163,14 @@ def run_simulations(plant: Plant, records: list, load_set: dict, config: dict, s
         runs[load_name] = {}
         for name, controller in [("open loop", None)] + [(r.name, r.controller) for r in records]:
             runs[load_name][name] = simulate(
-                plant, controller, load, t_final=sim["t_final"], dt=sim["dt"], noise=noise,
-                v_max=sim["v_max"], method=sim["method"],
+                plant,
+                controller,
+                load,
+                t_final=sim["t_final"],
+                dt=sim["dt"],
+                noise=noise,
+                v_max=sim["v_max"],
+                method=sim["method"],
                 progress=stages.progress(f"{load_name}: {name}"),
             )
     return runs
@@ -176,8 +200,9 @@ def comparison_rows(records: list, runs: dict) -> list[dict]:
     return rows
 
 
-def write_figures(folder: Path, plant: Plant, weights, P, records: list, runs: dict, load_set: dict,
-                  config: dict) -> list[tuple[str, Path]]:
+def write_figures(
+    folder: Path, plant: Plant, weights, P, records: list, runs: dict, load_set: dict, config: dict
+) -> list[tuple[str, Path]]:
     """Every figure of the run, as ``(caption, path)`` pairs in the report's order."""
     from . import report
     from .norms import sigma
@@ -193,24 +218,45 @@ def write_figures(folder: Path, plant: Plant, weights, P, records: list, runs: d
     def add(caption: str, path: Path) -> None:
         figures.append((caption, path))
 
-    add("Figure 3 — wind load: gust speed and free-end force",
-        report.plot_load(wind.t, wind.speed, wind.forces[:, -2], folder / "fig03_wind_load.png"))
+    add(
+        "Figure 3 — wind load: gust speed and free-end force",
+        report.plot_load(wind.t, wind.speed, wind.forces[:, -2], folder / "fig03_wind_load.png"),
+    )
     by_name = {record.name: record for record in records}
     lqr_name, full_name, fixed_name = (record.name for record in records)
     numbered = ((lqr_name, 4, 5, 6), (full_name, 15, 16, 17))
     for name, fig_w, fig_psi, fig_v in numbered:
         run = wind_runs[name]
-        add(f"Figure {fig_w} — nodal displacements under wind, with and without {name}",
-            report.plot_nodal_response(run.t, open_wind.displacement, run.displacement,
-                                       plant.node_positions, "Displacement (m)", name,
-                                       folder / f"fig{fig_w:02d}_displacement_{_slug(name)}.png"))
-        add(f"Figure {fig_psi} — nodal rotations under wind, with and without {name}",
-            report.plot_nodal_response(run.t, open_wind.rotation, run.rotation, plant.node_positions,
-                                       "Rotation (rad)", name,
-                                       folder / f"fig{fig_psi:02d}_rotation_{_slug(name)}.png"))
-        add(f"Figure {fig_v} — actuator voltages under wind with {name}",
-            report.plot_voltages(run.t, run.voltage, v_max, name,
-                                 folder / f"fig{fig_v:02d}_voltage_{_slug(name)}.png"))
+        add(
+            f"Figure {fig_w} — nodal displacements under wind, with and without {name}",
+            report.plot_nodal_response(
+                run.t,
+                open_wind.displacement,
+                run.displacement,
+                plant.node_positions,
+                "Displacement (m)",
+                name,
+                folder / f"fig{fig_w:02d}_displacement_{_slug(name)}.png",
+            ),
+        )
+        add(
+            f"Figure {fig_psi} — nodal rotations under wind, with and without {name}",
+            report.plot_nodal_response(
+                run.t,
+                open_wind.rotation,
+                run.rotation,
+                plant.node_positions,
+                "Rotation (rad)",
+                name,
+                folder / f"fig{fig_psi:02d}_rotation_{_slug(name)}.png",
+            ),
+        )
+        add(
+            f"Figure {fig_v} — actuator voltages under wind with {name}",
+            report.plot_voltages(
+                run.t, run.voltage, v_max, name, folder / f"fig{fig_v:02d}_voltage_{_slug(name)}.png"
+            ),
+        )
 
     omega = np.logspace(1, 6.5, 800)
     bode = weights.bode(omega)
@@ -219,15 +265,22 @@ def write_figures(folder: Path, plant: Plant, weights, P, records: list, runs: d
         for k in range(magnitude.shape[1]):
             if k == 0 or not np.allclose(magnitude[:, k], magnitude[:, 0]):
                 curves[f"{label}[{k}]"] = (omega, magnitude[:, k])
-    add("Figure 10 — Bode magnitudes of the diagonal weight elements",
-        report.plot_bode_magnitudes(curves, folder / "fig10_weights_bode.png"))
+    add(
+        "Figure 10 — Bode magnitudes of the diagonal weight elements",
+        report.plot_bode_magnitudes(curves, folder / "fig10_weights_bode.png"),
+    )
 
-    weighted = {record.name: (omega, np.asarray(sigma(lft_matrices(P, record.controller), omega)))
-                for record in records}
+    weighted = {
+        record.name: (omega, np.asarray(sigma(lft_matrices(P, record.controller), omega)))
+        for record in records
+    }
     full = by_name[full_name]
-    add("Figure 11 — σ_max of the weighted closed loop of each design, with γ of the full-order design",
-        report.plot_sigma(weighted, folder / "fig11_sigma_weighted.png",
-                          "Weighted closed loop T_zw", gamma=full.gamma))
+    add(
+        "Figure 11 — σ_max of the weighted closed loop of each design, with γ of the full-order design",
+        report.plot_sigma(
+            weighted, folder / "fig11_sigma_weighted.png", "Weighted closed loop T_zw", gamma=full.gamma
+        ),
+    )
     maps = {record.name: closed_loop_maps(plant, record.controller).sigma(omega) for record in records}
     open_curve = ("without control", (omega, next(iter(maps.values()))["open_loop_disturbance_to_error"]))
     for number, key, title in (
@@ -238,27 +291,47 @@ def write_figures(folder: Path, plant: Plant, weights, P, records: list, runs: d
         curves = {name: (omega, values[key]) for name, values in maps.items()}
         if key == "disturbance_to_error":
             curves = dict([open_curve, *curves.items()])
-        add(f"Figure {number} — σ_max, {title.lower()}, unweighted closed loops",
-            report.plot_sigma(curves, folder / f"fig{number}_sigma_{key}.png", title))
+        add(
+            f"Figure {number} — σ_max, {title.lower()}, unweighted closed loops",
+            report.plot_sigma(curves, folder / f"fig{number}_sigma_{key}.png", title),
+        )
 
     fixed = wind_runs[fixed_name]
-    add(f"Figure 18 — free-end displacement under wind, without control, with {full_name} "
+    add(
+        f"Figure 18 — free-end displacement under wind, without control, with {full_name} "
         f"and with {fixed_name}",
-        report.plot_free_end(fixed.t, open_wind.displacement[:, FREE_END],
-                             {full_name: wind_runs[full_name].displacement[:, FREE_END],
-                              fixed_name: fixed.displacement[:, FREE_END]},
-                             folder / "fig18_free_end_fixed_order.png"))
-    add(f"Figure 19 — actuator voltages under wind with {fixed_name}",
-        report.plot_voltages(fixed.t, fixed.voltage, v_max, fixed_name,
-                             folder / "fig19_voltage_fixed_order.png"))
+        report.plot_free_end(
+            fixed.t,
+            open_wind.displacement[:, FREE_END],
+            {
+                full_name: wind_runs[full_name].displacement[:, FREE_END],
+                fixed_name: fixed.displacement[:, FREE_END],
+            },
+            folder / "fig18_free_end_fixed_order.png",
+        ),
+    )
+    add(
+        f"Figure 19 — actuator voltages under wind with {fixed_name}",
+        report.plot_voltages(
+            fixed.t, fixed.voltage, v_max, fixed_name, folder / "fig19_voltage_fixed_order.png"
+        ),
+    )
     for load_name, by_controller in runs.items():
         base = by_controller["open loop"]
-        add(f"Free-end displacement under the {load_name} load, every controller",
-            report.plot_free_end(base.t, base.displacement[:, FREE_END],
-                                 {name: run.displacement[:, FREE_END]
-                                  for name, run in by_controller.items() if name != "open loop"},
-                                 folder / f"free_end_{load_name}.png",
-                                 title=f"Free-end displacement, {load_name} load"))
+        add(
+            f"Free-end displacement under the {load_name} load, every controller",
+            report.plot_free_end(
+                base.t,
+                base.displacement[:, FREE_END],
+                {
+                    name: run.displacement[:, FREE_END]
+                    for name, run in by_controller.items()
+                    if name != "open loop"
+                },
+                folder / f"free_end_{load_name}.png",
+                title=f"Free-end displacement, {load_name} load",
+            ),
+        )
     return figures
 
 
@@ -267,8 +340,9 @@ def _slug(name: str) -> str:
     return "_".join(filter(None, "".join(keep).split("_")))
 
 
-def reproduce(out: str | Path, config: dict | None = None, force: bool = False,
-              stream: TextIO | None = None) -> dict:
+def reproduce(
+    out: str | Path, config: dict | None = None, force: bool = False, stream: TextIO | None = None
+) -> dict:
     """Run the paper end to end and write every output into ``out``, all or nothing.
 
     Parameters
@@ -313,8 +387,13 @@ def reproduce(out: str | Path, config: dict | None = None, force: bool = False,
             "notes": notes,
             "natural_frequencies_hz": fe.natural_frequencies().tolist(),
             "designs": [
-                {"controller": r.name, "order": r.order, "closed_loop_norm": r.closed_loop_norm,
-                 "gamma": r.gamma, "design_time_s": r.design_time}
+                {
+                    "controller": r.name,
+                    "order": r.order,
+                    "closed_loop_norm": r.closed_loop_norm,
+                    "gamma": r.gamma,
+                    "design_time_s": r.design_time,
+                }
                 for r in records
             ],
             "rows": rows,
@@ -377,8 +456,10 @@ def modes_table(config: dict) -> str:
     beam, fe, _ = build_model(config)
     freqs = fe.natural_frequencies()
     exact = beam.replace(patches=()).analytical_frequencies(min(5, freqs.size))
-    lines = [f"{beam.n_elements} elements, {len(beam.patches)} patch pairs, {fe.n_dof} DOF",
-             f"{'mode':>4} {'FE (Hz)':>12} {'bare beam, exact (Hz)':>22}"]
+    lines = [
+        f"{beam.n_elements} elements, {len(beam.patches)} patch pairs, {fe.n_dof} DOF",
+        f"{'mode':>4} {'FE (Hz)':>12} {'bare beam, exact (Hz)':>22}",
+    ]
     for k, f in enumerate(freqs):
         reference = f"{exact[k]:22.2f}" if k < exact.size else f"{'':>22}"
         lines.append(f"{k + 1:>4} {f:12.2f} {reference}")
@@ -389,12 +470,15 @@ def design_table(config: dict, stream: TextIO | None = None) -> str:
     """``smartbeam design``: the three designs with their certified closed-loop norms."""
     _, _, plant = build_model(config)
     _, P, records = design_controllers(plant, config, Stages(total=4, stream=stream))
-    lines = [f"generalized plant: order {P.n_states}, nw={P.nw}, nz={P.nz}, ny={P.ny}, nu={P.nu}",
-             f"{'controller':<28} {'order':>5} {'‖F_l(P,K)‖∞':>12} {'γ':>10} {'time (s)':>9}"]
+    lines = [
+        f"generalized plant: order {P.n_states}, nw={P.nw}, nz={P.nz}, ny={P.ny}, nu={P.nu}",
+        f"{'controller':<28} {'order':>5} {'‖F_l(P,K)‖∞':>12} {'γ':>10} {'time (s)':>9}",
+    ]
     for r in records:
         gamma = "—" if r.gamma is None else f"{r.gamma:.4g}"
-        lines.append(f"{r.name:<28} {r.order:>5} {r.closed_loop_norm:>12.4g} {gamma:>10} "
-                     f"{r.design_time:>9.2f}")
+        lines.append(
+            f"{r.name:<28} {r.order:>5} {r.closed_loop_norm:>12.4g} {gamma:>10} {r.design_time:>9.2f}"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -279,9 +279,7 @@ def simulate(
     t_final = positive_number("t_final", t_final)
     dt = positive_number("dt", dt)
     if noise is not None and not isinstance(noise, Noise):
-        raise InputError(
-            f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}"
-        )
+        raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
     if method not in _METHODS:
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     if step_form not in _STEP_FORMS:
@@ -294,9 +292,7 @@ def simulate(
     if progress is True:
         progress = _progress_printer()
     elif progress is not None and progress is not False and not callable(progress):
-        raise InputError(
-            f"progress: expected None, a bool or a callable, got {type(progress).__name__}"
-        )
+        raise InputError(f"progress: expected None, a bool or a callable, got {type(progress).__name__}")
 
     loop = _core.ClosedLoop(
         a=plant.A,

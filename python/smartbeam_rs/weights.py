@@ -139,8 +139,14 @@ class Weights:
                 )
 
     @classmethod
-    def paper(cls, n_disturbances: int = 8, n_inputs: int = 4, n_outputs: int = 4,
-              n_performance: int = 4, moment_scale: float = 0.01) -> Weights:
+    def paper(
+        cls,
+        n_disturbances: int = 8,
+        n_inputs: int = 4,
+        n_outputs: int = 4,
+        n_performance: int = 4,
+        moment_scale: float = 0.01,
+    ) -> Weights:
         r"""Our weights for the paper's beam (the paper prints only their Bode plots).
 
         Signals are normalised so that γ < 1 means every requirement is met:
@@ -195,12 +201,11 @@ class Weights:
         load[1::2] = positive_number("moment_scale", moment_scale)
         return cls(
             W_d=DiagonalWeight(low=load, high=0.05 * load, corner=two_pi * 2000.0),
-            W_u=DiagonalWeight.uniform(n_inputs, low=1.0 / 500.0, high=20.0 / 500.0,
-                                       corner=two_pi * 3000.0),
-            W_n=DiagonalWeight.uniform(n_outputs, low=PAPER_NOISE_FLOOR,
-                                       high=10.0 * PAPER_NOISE_FLOOR, corner=two_pi * 5000.0),
-            W_y=DiagonalWeight.uniform(n_performance, low=1.0 / 5e-6, high=1e2,
-                                       corner=two_pi * 150.0),
+            W_u=DiagonalWeight.uniform(n_inputs, low=1.0 / 500.0, high=20.0 / 500.0, corner=two_pi * 3000.0),
+            W_n=DiagonalWeight.uniform(
+                n_outputs, low=PAPER_NOISE_FLOOR, high=10.0 * PAPER_NOISE_FLOOR, corner=two_pi * 5000.0
+            ),
+            W_y=DiagonalWeight.uniform(n_performance, low=1.0 / 5e-6, high=1e2, corner=two_pi * 150.0),
         )
 
     @property
@@ -222,8 +227,7 @@ class Weights:
             ``{"W_d": |W_d(jω)|, "W_u": …, "W_n": …, "W_y": …}``, each of shape
             ``(len(omega), channels)``.
         """
-        return {name: np.abs(getattr(self, name).response(omega))
-                for name in ("W_d", "W_u", "W_n", "W_y")}
+        return {name: np.abs(getattr(self, name).response(omega)) for name in ("W_d", "W_u", "W_n", "W_y")}
 
 
 def generalized_plant(plant, weights: Weights | None = None, performance=None) -> GeneralizedPlant:
@@ -290,20 +294,24 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
     Z = np.zeros
     # states [x_F; x_u; x_yF; x_n; x_d]
     A1 = scipy.linalg.block_diag(A, Au, Ay, An, Ad)
-    A1[:n, n + nu + ny_ + nn:] = G @ Cd
-    A1[n + nu:n + nu + ny_, :n] = By @ J
-    B1 = np.vstack([
-        np.hstack([G @ Dd, Z((n, nn))]),
-        Z((nu, nq + nn)),
-        Z((ny_, nq + nn)),
-        np.hstack([Z((nn, nq)), Bn]),
-        np.hstack([Bd, Z((nd, nn))]),
-    ])
+    A1[:n, n + nu + ny_ + nn :] = G @ Cd
+    A1[n + nu : n + nu + ny_, :n] = By @ J
+    B1 = np.vstack(
+        [
+            np.hstack([G @ Dd, Z((n, nn))]),
+            Z((nu, nq + nn)),
+            Z((ny_, nq + nn)),
+            np.hstack([Z((nn, nq)), Bn]),
+            np.hstack([Bd, Z((nd, nn))]),
+        ]
+    )
     B2 = np.vstack([B, Bu, Z((ny_ + nn + nd, nu))])
-    C1 = np.vstack([
-        np.hstack([Z((nu, n)), Cu, Z((nu, ny_ + nn + nd))]),
-        np.hstack([Dy @ J, Z((r, nu)), Cy, Z((r, nn + nd))]),
-    ])
+    C1 = np.vstack(
+        [
+            np.hstack([Z((nu, n)), Cu, Z((nu, ny_ + nn + nd))]),
+            np.hstack([Dy @ J, Z((r, nu)), Cy, Z((r, nn + nd))]),
+        ]
+    )
     C2 = np.hstack([C, Z((p, nu + ny_)), Cn, Z((p, nd))])
     D11 = Z((nu + r, nq + nn))
     D12 = np.vstack([Du, Z((r, nu))])
@@ -340,8 +348,14 @@ class ClosedLoopMaps:
 
     def maps(self) -> dict[str, control.StateSpace]:
         """Every map by name (``weighted`` only when present)."""
-        names = ("disturbance_to_error", "noise_to_error", "disturbance_to_control",
-                 "noise_to_control", "open_loop_disturbance_to_error", "weighted")
+        names = (
+            "disturbance_to_error",
+            "noise_to_error",
+            "disturbance_to_control",
+            "noise_to_control",
+            "open_loop_disturbance_to_error",
+            "weighted",
+        )
         return {k: getattr(self, k) for k in names if getattr(self, k) is not None}
 
     def sigma(self, omega) -> dict[str, np.ndarray]:
@@ -381,9 +395,13 @@ def closed_loop_maps(plant, controller, weights: Weights | None = None) -> Close
     nq, nu, p, r = G.shape[1], B.shape[1], C.shape[0], J.shape[0]
     # w = [d; n], z = [u; J x], y = C x + n
     P0 = GeneralizedPlant.from_matrices(
-        A, np.hstack([G, np.zeros((A.shape[0], p))]), B,
-        np.vstack([np.zeros((nu, A.shape[0])), J]), C,
-        np.zeros((nu + r, nq + p)), np.vstack([np.eye(nu), np.zeros((r, nu))]),
+        A,
+        np.hstack([G, np.zeros((A.shape[0], p))]),
+        B,
+        np.vstack([np.zeros((nu, A.shape[0])), J]),
+        C,
+        np.zeros((nu + r, nq + p)),
+        np.vstack([np.eye(nu), np.zeros((r, nu))]),
         np.hstack([np.zeros((p, nq)), np.eye(p)]),
     )
     cl = lft(P0, K)

@@ -12,26 +12,35 @@ import numpy as np
 def element_stiffness(ei: float, length: float) -> np.ndarray:
     """Hermite element stiffness ``EI/l³ [12 6l −12 6l; …]``."""
     l = length
-    return ei / l**3 * np.array(
-        [
-            [12, 6 * l, -12, 6 * l],
-            [6 * l, 4 * l**2, -6 * l, 2 * l**2],
-            [-12, -6 * l, 12, -6 * l],
-            [6 * l, 2 * l**2, -6 * l, 4 * l**2],
-        ]
+    return (
+        ei
+        / l**3
+        * np.array(
+            [
+                [12, 6 * l, -12, 6 * l],
+                [6 * l, 4 * l**2, -6 * l, 2 * l**2],
+                [-12, -6 * l, 12, -6 * l],
+                [6 * l, 2 * l**2, -6 * l, 4 * l**2],
+            ]
+        )
     )
 
 
 def element_mass(rho_a: float, length: float) -> np.ndarray:
     """Consistent element mass ``ρA l/420 [156 22l 54 −13l; …]``."""
     l = length
-    return rho_a * l / 420 * np.array(
-        [
-            [156, 22 * l, 54, -13 * l],
-            [22 * l, 4 * l**2, 13 * l, -3 * l**2],
-            [54, 13 * l, 156, -22 * l],
-            [-13 * l, -3 * l**2, -22 * l, 4 * l**2],
-        ]
+    return (
+        rho_a
+        * l
+        / 420
+        * np.array(
+            [
+                [156, 22 * l, 54, -13 * l],
+                [22 * l, 4 * l**2, 13 * l, -3 * l**2],
+                [54, 13 * l, 156, -22 * l],
+                [-13 * l, -3 * l**2, -22 * l, 4 * l**2],
+            ]
+        )
     )
 
 

@@ -29,7 +29,7 @@ def unpack(x: np.ndarray, order: int, nu: int, ny: int):
     sizes = [(order, order), (order, ny), (nu, order), (nu, ny)]
     out, offset = [], 0
     for r, c in sizes:
-        out.append(x[offset:offset + r * c].reshape(r, c))
+        out.append(x[offset : offset + r * c].reshape(r, c))
         offset += r * c
     if offset != x.size:
         raise ValueError(f"x: expected {offset} entries, got {x.size}")
@@ -167,14 +167,32 @@ class Objective:
         Weight of ``‖K‖∞`` in phase 2.
     """
 
-    def __init__(self, A, B1, B2, C1, C2, D11, D12, D21, D22, order, eps=0.0,
-                 stable_controller=True, controller_scaling=None):
+    def __init__(
+        self,
+        A,
+        B1,
+        B2,
+        C1,
+        C2,
+        D11,
+        D12,
+        D21,
+        D22,
+        order,
+        eps=0.0,
+        stable_controller=True,
+        controller_scaling=None,
+    ):
         if np.any(np.asarray(D22) != 0):
             raise ValueError("D22: must be zero")
         self.plant = {
-            "A": np.asarray(A, float), "B1": np.asarray(B1, float), "B2": np.asarray(B2, float),
-            "C1": np.asarray(C1, float), "C2": np.asarray(C2, float),
-            "D11": np.asarray(D11, float), "D12": np.asarray(D12, float),
+            "A": np.asarray(A, float),
+            "B1": np.asarray(B1, float),
+            "B2": np.asarray(B2, float),
+            "C1": np.asarray(C1, float),
+            "C2": np.asarray(C2, float),
+            "D11": np.asarray(D11, float),
+            "D12": np.asarray(D12, float),
             "D21": np.asarray(D21, float),
         }
         self.order, self.eps = int(order), float(eps)
@@ -194,8 +212,7 @@ class Objective:
             e[i] = 1.0
             mats = closed_loop(self.plant, *unpack(e, self.order, self.nu, self.ny))
             out[i] = sum(
-                np.sum(g * (m - b)) for g, m, b in zip(grads, mats, base, strict=True)
-                if g is not None
+                np.sum(g * (m - b)) for g, m, b in zip(grads, mats, base, strict=True) if g is not None
             )
         return out
 

@@ -48,9 +48,7 @@ def hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:
     R = gamma**2 * np.eye(m) - D.T @ D
     Ri = np.linalg.inv(R)
     F = A + B @ Ri @ D.T @ C
-    return np.block(
-        [[F, B @ Ri @ B.T], [-C.T @ (np.eye(p) + D @ Ri @ D.T) @ C, -F.T]]
-    )
+    return np.block([[F, B @ Ri @ B.T], [-C.T @ (np.eye(p) + D @ Ri @ D.T) @ C, -F.T]])
 
 
 def _balanced(A, B, C):

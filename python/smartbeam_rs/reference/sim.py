@@ -130,9 +130,7 @@ def simulate(
     rng = Xoshiro256(noise[2]) if noise is not None else None
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
     xk = np.zeros(k)
-    out = {
-        name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))
-    }
+    out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
     j = 0
     for step in range(n_steps + 1):
         t = step * dt + 1e-6 * dt

@@ -6,8 +6,9 @@ import numpy as np
 import scipy.linalg
 
 
-def random_modal_system(rng: np.random.Generator, n: int, m: int, p: int, with_d: bool = False,
-                        zeta_min: float = 1e-4):
+def random_modal_system(
+    rng: np.random.Generator, n: int, m: int, p: int, with_d: bool = False, zeta_min: float = 1e-4
+):
     r"""A stable ``(A, B, C, D)`` with lightly damped modes, in non-modal coordinates.
 
     ``A = T⁻¹ Λ T`` with ``Λ`` block diagonal: mostly 2×2 blocks

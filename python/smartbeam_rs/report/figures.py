@@ -37,8 +37,9 @@ def plot_load(t, speed, tip_force, path, title: str = "Wind load") -> Path:
     return _save(fig, path)
 
 
-def plot_nodal_response(t, open_loop, closed_loop, node_positions, quantity: str, controller: str,
-                        path) -> Path:
+def plot_nodal_response(
+    t, open_loop, closed_loop, node_positions, quantity: str, controller: str, path
+) -> Path:
     """Figures 4, 5, 15, 16: one panel per node, response with and without control.
 
     ``open_loop`` and ``closed_loop`` are ``(nt, n_nodes)`` arrays.
@@ -72,8 +73,14 @@ def plot_voltages(t, voltage, v_max: float, controller: str, path) -> Path:
     return _save(fig, path)
 
 
-def _db_figure(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str, ylabel: str,
-               level: float | None = None, level_label: str = "") -> Path:
+def _db_figure(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]],
+    path,
+    title: str,
+    ylabel: str,
+    level: float | None = None,
+    level_label: str = "",
+) -> Path:
     """Gains in dB against frequency (Hz) on a log axis, with an optional horizontal level."""
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, (omega, gain) in curves.items():
@@ -88,21 +95,24 @@ def _db_figure(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: st
     return _save(fig, path)
 
 
-def plot_bode_magnitudes(curves: dict[str, tuple[np.ndarray, np.ndarray]], path,
-                         title: str = "Weights (diagonal elements)") -> Path:
+def plot_bode_magnitudes(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str = "Weights (diagonal elements)"
+) -> Path:
     """Figure 10: magnitude (dB) against frequency (Hz) of each named filter."""
     return _db_figure(curves, path, title, "magnitude (dB)")
 
 
-def plot_sigma(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str,
-               gamma: float | None = None) -> Path:
+def plot_sigma(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]], path, title: str, gamma: float | None = None
+) -> Path:
     """Figures 11–14: maximum singular value (dB) against frequency (Hz), with γ if given."""
     label = "" if gamma is None else f"γ = {gamma:.4g}"
     return _db_figure(curves, path, title, "σ_max (dB)", level=gamma, level_label=label)
 
 
-def plot_free_end(t, open_loop, closed: dict[str, np.ndarray], path,
-                  title: str = "Free-end displacement") -> Path:
+def plot_free_end(
+    t, open_loop, closed: dict[str, np.ndarray], path, title: str = "Free-end displacement"
+) -> Path:
     """Figure 18: free-end displacement without control and with each controller."""
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, open_loop, **_OPEN_STYLE)
