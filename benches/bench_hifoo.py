@@ -23,7 +23,7 @@ import smartbeam_rs as sb
 from smartbeam_rs import fixed_order as fo
 from smartbeam_rs.reference import fixed_order as ref
 
-COMPLEIB = Path(__file__).resolve().parents[1].parent / "shared" / "benchmarks" / "compleib"
+COMPLEIB = Path(__file__).resolve().parents[1] / "tests" / "data" / "compleib"
 KEYS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 
 

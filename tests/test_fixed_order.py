@@ -14,8 +14,7 @@ from smartbeam_rs import _core
 from smartbeam_rs import fixed_order as fo
 from smartbeam_rs.reference import fixed_order as ref
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-COMPLEIB = SHARED / "benchmarks" / "compleib"
+COMPLEIB = Path(__file__).resolve().parent / "data" / "compleib"
 KEYS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 
 

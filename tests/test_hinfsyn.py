@@ -3,19 +3,17 @@
 import control
 import numpy as np
 import pytest
-from slycot import ab13dd
+from peers import independent_norm, slycot
 
 import smartbeam_rs as sb
 
 
 def reference_norm(sys):
-    """‖sys‖∞ by SLICOT AB13DD (test-only peer), inf when unstable."""
+    """‖sys‖∞ computed independently of the Rust kernel (AB13DD), inf when unstable."""
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
     if A.size and np.linalg.eigvals(A).real.max() >= 0:
         return np.inf
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    value, _ = ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, 1e-10)
-    return float(value)
+    return independent_norm(A, B, C, D)
 
 
 def random_plant(seed, n=5, nw=3, nu=2, nz=3, ny=2, d11=False, d22=False):
@@ -50,6 +48,7 @@ def assert_certified(P, design):
 def check_against_slycot(P, ours):
     """γ within 1 % of SB10AD's where SB10AD's own controller achieves its γ; otherwise
     (SB10AD's closed loop exceeds the γ it reports) ours must beat its achieved norm."""
+    slycot()  # python-control's hinfsyn is SB10AD
     _, closed_slycot, gamma_slycot, _ = control.hinfsyn(P.sys, P.ny, P.nu)
     achieved_slycot = reference_norm(closed_slycot)
     if achieved_slycot <= gamma_slycot * (1 + 1e-3):
@@ -121,6 +120,7 @@ def paper_problem():
 
 def test_paper_plant_slycot_refuses_ours_certifies(paper_problem):
     plant, P = paper_problem
+    slycot()
     with pytest.raises(Exception, match="full row rank|rank"):
         control.hinfsyn(P.sys, P.ny, P.nu)
     design = sb.hinfsyn(P)

@@ -12,18 +12,11 @@ import control
 import numpy as np
 import pytest
 import scipy.linalg
-import slycot
+from peers import ab13dd
 
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
 from smartbeam_rs.reference.systems import random_modal_system
-
-
-def ab13dd(A, B, C, D):
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    jobd = "D" if np.any(D) else "Z"
-    gpeak, fpeak = slycot.ab13dd("C", "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=1e-10)
-    return float(gpeak), float(fpeak)
 
 
 def balanced(A, B, C):
