@@ -58,7 +58,7 @@ def main() -> None:
     fe = sb.Beam.paper().assemble()
     plant = fe.plant()
     noise = (
-        sb.Noise(relative=0.01, absolute=sb.loads.PAPER_NOISE_REFERENCE)
+        sb.Noise(relative=0.01, absolute=sb.noise.PAPER_NOISE_REFERENCE)
         if args.literal_noise
         else sb.Noise.paper()
     )

@@ -10,7 +10,7 @@ import pytest
 import scipy.optimize
 
 import smartbeam_rs as sb
-from smartbeam_rs import _core
+from smartbeam_rs import _core, nonsmooth
 from smartbeam_rs import fixed_order as fo
 from smartbeam_rs.reference import fixed_order as ref
 
@@ -165,7 +165,7 @@ def test_min_norm_element_matches_a_qp_solver():
     rng = np.random.default_rng(9)
     for m, n in ((1, 3), (4, 3), (10, 5), (30, 8)):
         G = rng.standard_normal((m, n)) + 0.5
-        d = fo.min_norm_element(G)
+        d = nonsmooth.min_norm_element(G)
         res = scipy.optimize.minimize(
             lambda lam, G=G: np.sum((lam @ G) ** 2),
             np.full(m, 1 / m),
@@ -209,7 +209,8 @@ def test_nonzero_d22_is_handled_by_the_loop_transformation():
     design = sb.hifoo(P, order=1, seed=0, starts=1)
     assert design.info["stable"]
     # The certified norm is computed on the original plant (D22 included).
-    K = sb.Controller.from_control(design.controller)
+    K = design.controller
+    assert isinstance(K, sb.Controller)
     assert ref.hinf_norm(*sb.lft_matrices(P, K))[0] == pytest.approx(design.gamma, rel=1e-6)
 
 
@@ -246,7 +247,8 @@ def test_paper_order_2_close_to_full_order(paper):
     design = sb.hifoo(P, order=2, seed=0, starts=0, init=full)
     assert isinstance(design, sb.HinfDesign)
     assert design.info["stable"]
-    K = sb.Controller.from_control(design.controller)
+    K = design.controller
+    assert isinstance(K, sb.Controller)
     assert np.max(np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real) < 0
     ratio = design.closed_loop_norm / full.closed_loop_norm
     assert 1.0 - 1e-6 <= ratio <= 1.25, ratio
@@ -299,11 +301,8 @@ def test_unstabilisable_plant_says_so():
     P = sb.GeneralizedPlant.from_matrices(
         [[1.0]], [[1.0]], [[0.0]], [[1.0]], [[1.0]], [[0.0]], [[1.0]], [[0.0]]
     )
-    with pytest.warns(RuntimeWarning, match="no stabilising"):
-        design = sb.hifoo(P, order=1, seed=0, starts=1)
-    assert not design.info["stable"]
-    assert design.closed_loop_norm == np.inf
-    assert "no stabilising" in design.info["message"]
+    with pytest.raises(sb.NumericalError, match="no stabilising order-1 controller"):
+        sb.hifoo(P, order=1, seed=0, starts=1)
 
 
 def test_max_time_returns_best_so_far_and_progress_is_reported():

@@ -36,8 +36,9 @@ def random_plant(seed, n=5, nw=3, nu=2, nz=3, ny=2, d11=False, d22=False):
 
 def assert_certified(P, design):
     K = design.controller
-    assert isinstance(K, control.StateSpace)
-    assert design.order == K.nstates == P.n_states
+    assert isinstance(K, sb.Controller)
+    assert isinstance(K.to_control(), control.StateSpace)
+    assert design.order == K.nstates == K.order == P.n_states
     closed = sb.lft(P, K)
     assert np.linalg.eigvals(closed.A).real.max() < 0
     independent = reference_norm(closed)

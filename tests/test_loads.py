@@ -8,7 +8,8 @@ import scipy.integrate
 import scipy.signal
 
 import smartbeam_rs as sb
-from smartbeam_rs import loads
+from smartbeam_rs import loads, noise
+from smartbeam_rs.loads import gusts
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +142,7 @@ def test_csv_record_is_read_validated_and_converted(fe, tmp_path):
     load = loads.from_csv(fe, path, speed_unit="km/h")
     np.testing.assert_allclose(load.t, [0.0, 0.5, 1.0])
     np.testing.assert_allclose(load.speed, [10.0, 12.0, 8.0])
-    same = loads._wind_load(fe, load.t, load.speed, "linear", 1.5, 1.225, "x")
+    same = gusts._wind_load(fe, load.t, load.speed, "linear", 1.5, 1.225, "x")
     np.testing.assert_allclose(load.forces, same.forces, rtol=1e-15)
     spaced = tmp_path / "wind.txt"
     spaced.write_text("0 10\n1 11\n")
@@ -167,10 +168,10 @@ def test_noise_parameters():
     # §5 read as ±1 % of the signal plus ±1 % of the 5e-5 m reference amplitude
     assert sb.Noise.paper() == sb.Noise(relative=0.01, absolute=5e-7, seed=0) == sb.Noise()
     assert sb.Noise.paper(seed=4).seed == 4
-    assert loads.PAPER_NOISE_FLOOR == pytest.approx(
-        loads.PAPER_NOISE_RELATIVE * loads.PAPER_NOISE_REFERENCE, rel=1e-12
+    assert noise.PAPER_NOISE_FLOOR == pytest.approx(
+        noise.PAPER_NOISE_RELATIVE * noise.PAPER_NOISE_REFERENCE, rel=1e-12
     )
-    assert loads.PAPER_NOISE_REFERENCE == 5e-5
+    assert noise.PAPER_NOISE_REFERENCE == 5e-5
     draws = sb.Noise(seed=3).draws(100_000)
     assert np.all((draws >= -1) & (draws < 1))
     assert abs(draws.mean()) < 0.01 and abs(draws.var() - 1 / 3) < 0.01

@@ -7,7 +7,7 @@ import scipy.linalg
 import scipy.signal
 
 import smartbeam_rs as sb
-from smartbeam_rs.lqr import _pole_mismatch
+from smartbeam_rs.observers import _pole_mismatch
 
 
 @pytest.fixture(scope="module")

@@ -8,24 +8,17 @@ figures. Numerical kernels run in Rust (``smartbeam_rs._core``); each has a
 pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
-from . import loads
+from . import loads, noise
+from .analysis import ClosedLoopMaps, closed_loop_maps
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
+from .design import HinfDesign
 from .errors import InputError, NumericalError
 from .fixed_order import hifoo
-from .hinf import HinfDesign, hankel_singular_values, hinfsyn, reduce
-from .loads import Load, Noise
-from .lqr import (
-    LQRDesign,
-    Observer,
-    bryson_weights,
-    default_observer_poles,
-    kalman_observer,
-    lqr_design,
-    observer_controller,
-    paper_noise_intensities,
-    reduced_order_observer,
-)
+from .hinf import hinfsyn
+from .loads import Load
+from .lqr import LQRDesign, bryson_weights, lqr_design
+from .noise import Noise
 from .norms import (
     NormGradient,
     NormResult,
@@ -35,9 +28,18 @@ from .norms import (
     sigma,
     state_space_matrices,
 )
+from .observers import (
+    Observer,
+    default_observer_poles,
+    kalman_observer,
+    observer_controller,
+    paper_noise_intensities,
+    reduced_order_observer,
+)
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .reduction import hankel_singular_values, reduce
 from .simulate import SimResult, reduction, simulate
-from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
+from .weights import DiagonalWeight, Weights, generalized_plant
 
 __all__ = [
     "Beam",
@@ -76,6 +78,7 @@ __all__ = [
     "lft",
     "lft_matrices",
     "loads",
+    "noise",
     "lqr_design",
     "observer_controller",
     "paper_noise_intensities",

@@ -86,5 +86,40 @@ def integer(name: str, value, *, minimum: int | None = None) -> int:
     return number
 
 
+def plant_matrices(plant, need_c: bool = False):
+    """``(A, B, C)`` of a plant-like object (``C`` only with ``need_c``), validated; names ``plant.*``."""
+    try:
+        A = real_matrix("plant.A", plant.A)
+        B = real_matrix("plant.B", plant.B, (A.shape[0], None))
+        C = real_matrix("plant.C", plant.C, (None, A.shape[0])) if need_c else None
+    except AttributeError:
+        raise InputError(
+            f"plant: expected a Plant (or an object with A, B, C), got {type(plant).__name__}"
+        ) from None
+    if A.shape[0] != A.shape[1]:
+        raise InputError(f"plant.A: must be square, got shape {A.shape}")
+    return A, B, C
+
+
+def symmetric_matrix(name: str, value, size: int, *, definite: bool) -> np.ndarray:
+    """A symmetric ``size × size`` matrix, positive definite (``definite``) or semidefinite."""
+    M = real_matrix(name, value, (size, size))
+    scale = max(np.max(np.abs(M)), np.finfo(float).tiny)
+    if np.max(np.abs(M - M.T)) > 1e-10 * scale:
+        raise InputError(f"{name}: must be symmetric")
+    M = 0.5 * (M + M.T)
+    low = np.min(np.linalg.eigvalsh(M)) if size else 0.0
+    if definite and low <= 1e-14 * scale:
+        raise InputError(f"{name}: must be positive definite (smallest eigenvalue {low:.3e})")
+    if not definite and low < -1e-12 * scale:
+        raise InputError(f"{name}: must be positive semidefinite (smallest eigenvalue {low:.3e})")
+    return M
+
+
+def format_values(values) -> str:
+    """The first six of ``values`` (eigenvalues, poles) for an error message."""
+    return ", ".join(f"{complex(v):.4g}" for v in np.asarray(values)[:6])
+
+
 def _shape_text(shape: tuple[int | None, int | None]) -> str:
     return "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"

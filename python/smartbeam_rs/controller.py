@@ -7,7 +7,18 @@ A controller maps measurements to actuator voltages with no implicit minus sign,
     \dot x_K = A_K x_K + B_K y, \qquad u = C_K x_K + D_K y,
 
 so a static gain is the order-0 case :math:`u = D_K y`. (Only the LQR state
-feedback keeps the textbook :math:`u = -K_{lqr} x`.)
+feedback keeps the textbook :math:`u = -K_{lqr} x`.) A discrete-time controller
+(``dt > 0``) runs :math:`x_{K,k+1} = A_K x_{K,k} + B_K y_k`, :math:`u_k = C_K x_{K,k} + D_K y_k`
+once every ``dt`` seconds.
+
+Every design function returns this one type (:class:`Controller`); ``to_control()``
+gives a ``control.StateSpace`` for python-control, and the attributes ``A``, ``B``,
+``C``, ``D``, ``nstates``, ``ninputs``, ``noutputs`` and ``dt`` read like one.
+
+**Loop transformation.** A plant with a direct feedthrough :math:`y = \ldots + D_{22} u`
+and a controller :math:`u = K y` form the same loop as the plant with :math:`D_{22} = 0`
+and the controller :math:`v \mapsto u` of :math:`u = K(v + D_{22} u)`
+(:func:`loop_transform` with ``F = D22``); ``F = −D22`` maps back.
 """
 
 from __future__ import annotations
@@ -17,7 +28,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ._validate import real_matrix
+from ._validate import positive_number, real_matrix
 from .errors import InputError
 
 
@@ -33,6 +44,8 @@ class Controller:
     D : ndarray, shape (nu, ny)
     name : str
         Label used in reports and plots.
+    dt : float
+        Sample time (s) of a discrete-time controller; 0 for a continuous one.
 
     Raises
     ------
@@ -45,6 +58,7 @@ class Controller:
     C: np.ndarray
     D: np.ndarray
     name: str = "controller"
+    dt: float = 0.0
 
     def __post_init__(self):
         D = real_matrix("D", self.D)
@@ -57,21 +71,22 @@ class Controller:
         object.__setattr__(self, "B", real_matrix("B", self.B, (k, ny)) if k else np.zeros((0, ny)))
         object.__setattr__(self, "C", real_matrix("C", self.C, (nu, k)) if k else np.zeros((nu, 0)))
         object.__setattr__(self, "D", D)
+        object.__setattr__(self, "dt", positive_number("dt", self.dt, allow_zero=True))
 
     @classmethod
-    def static(cls, gain, name: str = "static gain") -> Controller:
+    def static(cls, gain, name: str = "static gain", dt: float = 0.0) -> Controller:
         """The order-0 controller ``u = gain · y``."""
         D = real_matrix("gain", gain)
-        return cls(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D, name)
+        return cls(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D, name, dt)
 
     @classmethod
     def from_control(cls, sys: control.StateSpace, name: str = "controller") -> Controller:
-        """Wrap a continuous-time ``control.StateSpace``."""
+        """Wrap a ``control.StateSpace`` (continuous, or discrete with a numeric ``dt``)."""
         if not isinstance(sys, control.StateSpace):
             raise InputError(f"sys: expected control.StateSpace, got {type(sys).__name__}")
-        if sys.dt not in (0, None):
-            raise InputError(f"sys: must be continuous-time, got dt={sys.dt}")
-        return cls(sys.A, sys.B, sys.C, sys.D, name)
+        if sys.dt is True:
+            raise InputError("sys: a discrete-time system needs a numeric sample time, got dt=True")
+        return cls(sys.A, sys.B, sys.C, sys.D, name, 0.0 if sys.dt is None else float(sys.dt))
 
     @property
     def order(self) -> int:
@@ -88,16 +103,36 @@ class Controller:
         """Number of voltages it drives."""
         return self.D.shape[0]
 
+    @property
+    def ny(self) -> int:
+        """Number of measurements it reads (the plant's ``ny``)."""
+        return self.D.shape[1]
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs it drives (the plant's ``nu``)."""
+        return self.D.shape[0]
+
+    nstates = order
+    ninputs = n_inputs
+    noutputs = n_outputs
+
+    @property
+    def is_discrete(self) -> bool:
+        """Whether it is a discrete-time controller (``dt > 0``)."""
+        return self.dt > 0
+
     def to_control(self) -> control.StateSpace:
-        """The controller as a ``control.StateSpace``."""
+        """The controller as a ``control.StateSpace`` (with its ``dt``)."""
         if self.order == 0:
-            return control.ss([], [], [], self.D)
-        return control.ss(self.A, self.B, self.C, self.D)
+            return control.ss([], [], [], self.D, self.dt)
+        return control.ss(self.A, self.B, self.C, self.D, self.dt)
 
     def __repr__(self) -> str:
+        timing = f", dt={self.dt:g}" if self.dt else ""
         return (
             f"Controller(name={self.name!r}, order={self.order}, "
-            f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs})"
+            f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}{timing})"
         )
 
 
@@ -122,3 +157,36 @@ def as_controller(value, name: str = "controller") -> Controller:
             f"{name}: expected a Controller, control.StateSpace, (A, B, C, D) or a static gain "
             f"matrix, got {type(value).__name__}"
         ) from None
+
+
+def loop_transform(controller: Controller, F) -> Controller:
+    r"""The controller :math:`v \mapsto u` of :math:`u = K(v + F u)` (see the module notes).
+
+    With :math:`R = (I - D_K F)^{-1}`:
+    :math:`A = A_K + B_K F R C_K`, :math:`B = B_K (I + F R D_K)`, :math:`C = R C_K`,
+    :math:`D = R D_K`.
+
+    Parameters
+    ----------
+    controller : Controller
+    F : ndarray, shape (ny, nu)
+        ``D22`` to remove it from the plant, ``−D22`` to put it back.
+
+    Returns
+    -------
+    Controller
+
+    Raises
+    ------
+    InputError
+        ``F`` of the wrong shape, or the loop is ill-posed (:math:`I - D_K F` singular).
+    """
+    K = controller
+    F = real_matrix("F", F, (K.n_inputs, K.n_outputs))
+    loop = np.eye(K.n_outputs) - K.D @ F
+    if np.linalg.cond(loop) > 1e12:
+        raise InputError("controller: the feedback loop is ill-posed (I - D_K D22 is singular)")
+    R = np.linalg.inv(loop)
+    A = K.A + K.B @ F @ R @ K.C
+    B = K.B @ (np.eye(K.n_inputs) + F @ R @ K.D)
+    return Controller(A, B, R @ K.C, R @ K.D, name=K.name, dt=K.dt)

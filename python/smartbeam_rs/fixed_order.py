@@ -37,9 +37,6 @@ D_K = S_u \tilde D_K S_y`. A plant with :math:`D_{22} \ne 0` is first reduced to
 from __future__ import annotations
 
 import sys
-import threading
-import time
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
 from dataclasses import dataclass
@@ -47,27 +44,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from . import nonsmooth
 from ._validate import integer, positive_number
-from .controller import Controller, as_controller
-from .errors import InputError
-from .hinf import HinfDesign
-from .plant import GeneralizedPlant, lft
+from .controller import Controller, as_controller, loop_transform
+from .design import CERTIFY_TOL, HinfDesign, certifies, closed_loop_norm
+from .errors import InputError, NumericalError
+from .plant import GeneralizedPlant
 
-#: Optimality tolerance on the min-norm element of the sampled gradients (HIFOO's normtol).
-NORMTOL = 1e-3
-#: Sampling radius of the optimality measure (HIFOO's evaldist).
-EVALDIST = 1e-3
-#: Weak Wolfe constants (Lewis–Overton): sufficient decrease and curvature.
-WOLFE_C1, WOLFE_C2 = 0.0, 0.5
-#: Iteration limits of BFGS (per phase and start) and of gradient sampling.
-BFGS_MAXIT, GS_MAXIT = 1000, 100
-BFGS_NORMTOL = 1e-6
-#: BFGS stops when its last ``BFGS_WINDOW`` iterations gained less than ``BFGS_STALL``
-#: (relative) in all.
-BFGS_WINDOW, BFGS_STALL = 50, 1e-4
-#: Gradient sampling stops when its last ``GS_WINDOW`` iterations gained less than
-#: ``GS_STALL`` (relative) in all.
-GS_WINDOW, GS_STALL = 5, 1e-4
 #: Race of the starts: every start runs this many phase-2 BFGS iterations, then only the
 #: best ``RACE_SURVIVORS`` continue (the others rarely catch up: on the paper plant the
 #: ranking after 100 iterations already holds the eventual winner).
@@ -76,35 +59,10 @@ RACE_ITERATIONS, RACE_SURVIVORS = 100, 2
 STABILITY_MARGIN = 1e-6
 
 
-class _Stopped(Exception):
-    """The time budget ran out or the user interrupted the search."""
-
-
-class _Budget:
-    """Shared deadline and stop flag of one :func:`hifoo` call."""
-
-    def __init__(self, max_time: float | None):
-        self.start = time.perf_counter()
-        self.deadline = np.inf if max_time is None else self.start + max_time
-        self.stop = threading.Event()
-        self.reason = ""
-
-    def check(self) -> None:
-        if self.stop.is_set():
-            raise _Stopped
-        if time.perf_counter() > self.deadline:
-            self.reason = self.reason or "max_time"
-            self.stop.set()
-            raise _Stopped
-
-    def elapsed(self) -> float:
-        return time.perf_counter() - self.start
-
-
 class _Function:
     """One phase's objective ``x ↦ (f, ∇f)``: warm peak frequency, counter, best point."""
 
-    def __init__(self, backend, phase: str, budget: _Budget):
+    def __init__(self, backend, phase: str, budget: nonsmooth.Budget):
         self.backend, self.phase, self.budget = backend, phase, budget
         self.warm = None
         self.evaluations = 0
@@ -130,233 +88,6 @@ class _Function:
         for f, x, g, peak in zip(fs, xs, gs, peaks, strict=True):
             self._note(f, x, g, peak)
         return fs, gs
-
-
-def min_norm_element(G: np.ndarray) -> np.ndarray:
-    """Smallest-norm vector of the convex hull of the rows of ``G`` (Wolfe's algorithm).
-
-    Parameters
-    ----------
-    G : ndarray, shape (m, n)
-
-    Returns
-    -------
-    ndarray, shape (n,)
-        :math:`\\arg\\min \\{\\|G^T\\lambda\\| : \\lambda \\ge 0, \\sum\\lambda = 1\\}`.
-    """
-    G = np.asarray(G, dtype=float)
-    m = G.shape[0]
-    Q = G @ G.T
-    scale = max(1.0, float(np.max(np.diag(Q))))
-    tol = 1e-12 * scale
-    S = [int(np.argmin(np.diag(Q)))]
-    lam = np.ones(1)
-    for _ in range(5 * m + 20):
-        x = lam @ G[S]
-        proj = G @ x
-        j = int(np.argmin(proj))
-        if proj[j] >= x @ x - tol or j in S:
-            break
-        S.append(j)
-        lam = np.append(lam, 0.0)
-        for _ in range(len(S) + 1):
-            k = len(S)
-            kkt = np.zeros((k + 1, k + 1))
-            kkt[:k, :k] = Q[np.ix_(S, S)]
-            kkt[:k, k] = kkt[k, :k] = 1.0
-            rhs = np.zeros(k + 1)
-            rhs[k] = 1.0
-            mu = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:k]
-            if np.all(mu > 1e-14):
-                lam = mu
-                break
-            mask = mu <= 1e-14
-            ratio = lam[mask] / np.maximum(lam[mask] - mu[mask], 1e-300)
-            theta = min(1.0, float(np.min(ratio)))
-            lam = lam + theta * (mu - lam)
-            keep = lam > 1e-14
-            S = [s for s, kp in zip(S, keep, strict=True) if kp]
-            lam = lam[keep] / np.sum(lam[keep])
-    return lam @ G[S]
-
-
-def _weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
-    """Weak Wolfe line search for nonsmooth functions (Lewis & Overton, 2013).
-
-    Finds ``t`` with ``f(x0 + t d) < f0 + c1 t g0ᵀd`` and ``g(x0 + t d)ᵀd ≥ c2 g0ᵀd`` by
-    doubling until bracketed, then bisection; ``inf`` values fail the first test.
-    Returns ``(t, x, f, g, status)``: 0 both conditions hold, 1 only sufficient decrease
-    (the last such point), 2 no decrease found.
-    """
-    alpha, beta, t = 0.0, np.inf, 1.0
-    g0d = float(g0 @ d)
-    best = None
-    n_bisect = n_expand = 0
-    while True:
-        x = x0 + t * d
-        f, g = fun(x)
-        if not np.isfinite(f) or f >= f0 + c1 * t * g0d:
-            beta = t
-        else:
-            best = (t, x, f, g)
-            if g @ d < c2 * g0d:
-                alpha = t
-            else:
-                return t, x, f, g, 0
-        if beta < np.inf:
-            if n_bisect >= max_bisect:
-                break
-            t = 0.5 * (alpha + beta)
-            n_bisect += 1
-        else:
-            if n_expand >= max_expand:
-                break
-            t = 2.0 * alpha
-            n_expand += 1
-    if best is not None:
-        return (*best, 1)
-    return 0.0, x0, f0, g0, 2
-
-
-@dataclass
-class _Result:
-    """Where one optimisation run ended."""
-
-    x: np.ndarray
-    f: float
-    g: np.ndarray
-    measure: float
-    reason: str
-    iterations: int
-    history: list
-
-
-class _BFGS:
-    """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test; resumable.
-
-    Stops when ``f < target``, when the min-norm element of the gradients at the recent
-    iterates within ``evaldist`` of ``x`` has norm ≤ ``BFGS_NORMTOL·|f|`` (relative, so that
-    objectives whose infimum is 0 are still driven down), when the line search finds no
-    decrease, when the last ``BFGS_WINDOW`` iterations decreased ``f`` by less than
-    ``BFGS_STALL·|f|`` in all, or after ``maxit`` iterations. :meth:`run` advances it up to a given
-    iteration count, so that several starts can be raced and only the promising ones
-    continued.
-    """
-
-    def __init__(self, fun, x, f, g, *, maxit, target=-np.inf, evaldist=EVALDIST, tick=None):
-        self.fun, self.maxit, self.target, self.evaldist, self.tick = fun, maxit, target, evaldist, tick
-        n = x.size
-        self.x, self.f, self.g = x, f, g
-        self.H = np.eye(n)
-        self.ngrad = max(1, min(100, 2 * n, n + 10))
-        self.bundle_x, self.bundle_g = [x], [g]
-        self.measure = float(np.linalg.norm(g))
-        self.history = [f]
-        self.reason = ""
-        self.it = 0
-
-    @property
-    def finished(self) -> bool:
-        return bool(self.reason)
-
-    def result(self) -> _Result:
-        return _Result(self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history)
-
-    def run(self, until: int) -> _Result:
-        """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
-        n = self.x.size
-        x, f, g, H = self.x, self.f, self.g, self.H
-        while not self.reason and self.it < min(until, self.maxit):
-            if f < self.target:
-                self.reason = "target"
-                break
-            if self.measure <= BFGS_NORMTOL * abs(f):
-                self.reason = "converged"
-                break
-            self.it += 1
-            p = -H @ g
-            if not g @ p < 0:
-                H = np.eye(n)
-                p = -g
-            _, xn, fn, gn, status = _weak_wolfe(self.fun, x, f, g, p)
-            if status == 2:
-                self.reason = "linesearch"
-                break
-            s, y = xn - x, gn - g
-            x, f, g = xn, fn, gn
-            self.x, self.f, self.g = x, f, g
-            self.history.append(f)
-            h = self.history
-            if len(h) > BFGS_WINDOW and h[-1 - BFGS_WINDOW] - f <= BFGS_STALL * abs(f):
-                self.reason = "stalled"
-            sty = float(s @ y)
-            if sty > 0:
-                if self.it == 1:
-                    H = (sty / float(y @ y)) * np.eye(n)
-                rho = 1.0 / sty
-                Hy = H @ y
-                H = (
-                    H
-                    - rho * (np.outer(s, Hy) + np.outer(Hy, s))
-                    + (rho * rho * float(y @ Hy) + rho) * np.outer(s, s)
-                )
-            self.H = H
-            self.bundle_x.append(x)
-            self.bundle_g.append(g)
-            near = [
-                i for i in range(len(self.bundle_x)) if np.linalg.norm(self.bundle_x[i] - x) <= self.evaldist
-            ][-self.ngrad :]
-            self.bundle_x = [self.bundle_x[i] for i in near]
-            self.bundle_g = [self.bundle_g[i] for i in near]
-            self.measure = float(np.linalg.norm(min_norm_element(np.array(self.bundle_g))))
-            if self.tick is not None:
-                self.tick(self.it / self.maxit)
-        if self.it >= self.maxit:
-            self.reason = self.reason or "maxit"
-        return self.result()
-
-
-def _gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL, maxit=GS_MAXIT):
-    """Gradient sampling (Burke, Lewis, Overton 2005) with a fixed sampling radius.
-
-    Each iteration samples ``2n`` points uniformly in the ball of ``radius`` around ``x``,
-    takes the min-norm element ``d`` of the convex hull of their gradients and ``∇f(x)``;
-    stops when ``‖d‖ ≤ normtol`` (the optimality measure), else backtracks along ``−d``;
-    also stops when the last ``GS_WINDOW`` iterations decreased ``f`` by less than
-    ``GS_STALL·|f|`` in all (each iteration costs ``2n`` evaluations).
-    """
-    n = x.size
-    m = 2 * n
-    history = [f]
-    measure = float(np.linalg.norm(g))
-    reason = "maxit"
-    it = 0
-    while it < maxit:
-        it += 1
-        u = rng.standard_normal((m, n))
-        u *= (rng.uniform(size=(m, 1)) ** (1.0 / n)) / np.linalg.norm(u, axis=1, keepdims=True)
-        fs, gs = fun.batch(x + radius * u)
-        finite = np.isfinite(fs)
-        d = min_norm_element(np.vstack([g[None, :], gs[finite]]))
-        measure = float(np.linalg.norm(d))
-        if measure <= normtol:
-            reason = "converged"
-            break
-        t = 1.0
-        for _ in range(40):
-            fn, gn = fun(x - t * d)
-            if fn < f - 1e-8 * t * measure**2:
-                break
-            t *= 0.5
-        else:
-            reason = "linesearch"
-            break
-        x, f, g = x - t * d, fn, gn
-        history.append(f)
-        if len(history) > GS_WINDOW and history[-1 - GS_WINDOW] - f <= GS_STALL * abs(f):
-            reason = "stalled"
-            break
-    return _Result(x, f, g, measure, reason, it, history)
 
 
 @dataclass(frozen=True, eq=False)
@@ -421,11 +152,11 @@ class _Normalisation:
             self.su[:, None] * Dk * self.sy[None, :],
             name=f"hifoo order {order}",
         )
-        return _feedback(K, -self.d22) if np.any(self.d22) else K
+        return loop_transform(K, -self.d22) if np.any(self.d22) else K
 
     def to_normalised(self, K: Controller) -> np.ndarray:
         if np.any(self.d22):
-            K = _feedback(K, self.d22)
+            K = loop_transform(K, self.d22)
         parts = (
             K.A / self.omega0,
             K.B / self.sy[None, :] / self.omega0,
@@ -442,21 +173,6 @@ def _unpack(x, order, nu, ny):
         out.append(np.asarray(x[offset : offset + r * c]).reshape(r, c))
         offset += r * c
     return out
-
-
-def _feedback(K: Controller, F: np.ndarray) -> Controller:
-    """The controller ``v ↦ u`` of ``u = K(v + F u)``.
-
-    With ``F = D22`` it maps a controller of the plant to one of the plant with ``D22 = 0``;
-    ``F = −D22`` maps back.
-    """
-    loop = np.eye(K.n_outputs) - K.D @ F
-    if np.linalg.cond(loop) > 1e12:
-        raise InputError("P: the loop transformation for D22 ≠ 0 is ill-posed for this controller")
-    R = np.linalg.inv(loop)
-    A = K.A + K.B @ F @ R @ K.C
-    B = K.B @ (np.eye(K.n_inputs) + F @ R @ K.D)
-    return Controller(A, B, R @ K.C, R @ K.D, name=K.name)
 
 
 @dataclass
@@ -486,7 +202,7 @@ class _Start:
         self.stab = _Function(backend, "stabilize", budget)
         self.perf = _Function(backend, "hinf", budget)
         self.history = {"stabilize": [], "hinf": []}
-        self.bfgs: _BFGS | None = None
+        self.bfgs: nonsmooth.BFGS | None = None
         self.unstable: _Outcome | None = None
         self.stopped = False
 
@@ -503,7 +219,9 @@ class _Start:
         x = x0
         self.history["stabilize"] = [f]
         if f >= -STABILITY_MARGIN:
-            r = _BFGS(self.stab, x0, f, g, maxit=BFGS_MAXIT, target=-STABILITY_MARGIN).run(BFGS_MAXIT)
+            r = nonsmooth.BFGS(self.stab, x0, f, g, maxit=nonsmooth.BFGS_MAXIT, target=-STABILITY_MARGIN).run(
+                nonsmooth.BFGS_MAXIT
+            )
             self.history["stabilize"] = r.history
             x, f = r.x, r.f
             if f >= -STABILITY_MARGIN:
@@ -512,7 +230,7 @@ class _Start:
                 )
                 return
         f, g = self.perf(x)
-        self.bfgs = _BFGS(self.perf, x, f, g, maxit=BFGS_MAXIT, tick=self.tick)
+        self.bfgs = nonsmooth.BFGS(self.perf, x, f, g, maxit=nonsmooth.BFGS_MAXIT, tick=self.tick)
 
     def advance(self, iterations: int) -> None:
         """Runs up to phase-2 iteration ``iterations`` (phase 1 first, if not done yet)."""
@@ -524,7 +242,7 @@ class _Start:
                 if self.unstable is not None:
                     return
             self.history["hinf"] = self.bfgs.run(iterations).history
-        except _Stopped:
+        except nonsmooth.Stopped:
             self.stopped = True
             if self.bfgs is not None:
                 self.history["hinf"] = self.bfgs.history
@@ -598,7 +316,8 @@ def _riccati_start(P: GeneralizedPlant, norm: _Normalisation, order: int):
     the synthesis or the truncation to ``order`` states fails.
     """
     from .errors import NumericalError
-    from .hinf import hinfsyn, reduce
+    from .hinf import hinfsyn
+    from .reduction import reduce
 
     if np.linalg.matrix_rank(P.D12) < P.nu or np.linalg.matrix_rank(P.D21) < P.ny:
         return None
@@ -682,8 +401,8 @@ def hifoo(
     Returns
     -------
     HinfDesign
-        ``controller`` (``control.StateSpace``), ``gamma`` (the objective reached),
-        ``closed_loop_norm`` (recomputed independently on ``lft(P, K)``), ``order``,
+        ``controller`` (a :class:`~smartbeam_rs.Controller`), ``gamma`` (the objective
+        reached), ``closed_loop_norm`` (recomputed independently on ``lft(P, K)``), ``order``,
         ``history`` (``(value, stable)`` per iterate of the best start: spectral abscissa
         while unstable, then H∞ norm) and ``info``: ``optimality`` (the min-norm element of
         the sampled gradients), ``evaluations``, ``stable``, ``start`` (which start won),
@@ -694,6 +413,9 @@ def hifoo(
     InputError
         ``P`` is not a GeneralizedPlant, ``order < 0``, bad ``starts``/``eps``/``max_time``,
         or ``init`` of the wrong size.
+    NumericalError
+        No start stabilised the closed loop (within ``max_time``), or the recomputed
+        closed-loop norm exceeds the objective reached by more than ``CERTIFY_TOL``.
 
     Examples
     --------
@@ -710,7 +432,7 @@ def hifoo(
     if max_time is not None:
         max_time = positive_number("max_time", max_time)
     report = _progress_callback(progress, order)
-    budget = _Budget(max_time)
+    budget = nonsmooth.Budget(max_time)
     norm = _Normalisation.of(P)
     if not isinstance(stable_controller, bool):
         raise InputError(f"stable_controller: must be a bool, got {stable_controller!r}")
@@ -728,7 +450,7 @@ def hifoo(
                 f"to {P.nu} inputs, got order {K0.order}, {K0.n_inputs} → {K0.n_outputs}"
             )
         if K0.order > order:
-            from .hinf import reduce
+            from .reduction import reduce
 
             K0 = reduce(K0, order)
             if K0.order != order:
@@ -744,7 +466,7 @@ def hifoo(
         full_norm = riccati[1]
     try:
         candidates.append(("static gain", _static_start(norm, order, backend, rng, budget)))
-    except _Stopped:
+    except nonsmooth.Stopped:
         pass
     candidates += [(f"random {i}", rng.standard_normal(nv)) for i in range(starts)]
     if not candidates:
@@ -776,9 +498,9 @@ def hifoo(
             fun = _Function(backend, "hinf", budget)
             try:
                 f, g = fun(x)
-                r = _gradient_sampling(fun, x, f, g, rng=gs_rng)
+                r = nonsmooth.gradient_sampling(fun, x, f, g, rng=gs_rng)
                 x, value, measure, gs_history = r.x, r.f, r.measure, r.history
-            except (_Stopped, KeyboardInterrupt):
+            except (nonsmooth.Stopped, KeyboardInterrupt):
                 budget.reason = budget.reason or "interrupted"
                 f, xb, _ = fun.best
                 if xb is not None and f <= value:
@@ -792,23 +514,26 @@ def hifoo(
     if report is not None:
         report(total, total)
     K = norm.to_physical(x, order)
-    closed = _certified_norm(P, K) if stable else np.inf
-    ok = bool(stable) and np.isfinite(closed)
-    message = (
-        f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}"
-        if ok
-        else f"no stabilising order-{order} controller found (best spectral abscissa "
-        f"{best.value:.3g} in normalised time)"
-    )
-    if not ok:
-        warnings.warn(message, RuntimeWarning, stacklevel=2)
+    if not stable:
+        raise NumericalError(
+            f"hifoo: no stabilising order-{order} controller found (best spectral abscissa "
+            f"{best.value:.3g} in normalised time, stopped by {budget.reason or 'convergence'}); "
+            "try a higher order, more starts or a longer max_time"
+        )
+    closed = closed_loop_norm(P, K)
+    if not certifies(closed, value, floor=_rounding_floor(norm.plant)):
+        raise NumericalError(
+            f"hifoo: the order-{order} controller does not certify: its recomputed closed-loop norm "
+            f"{closed:.6g} exceeds the objective reached {value:.6g} by more than {CERTIFY_TOL:g} (relative)"
+        )
+    message = f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}"
     history = tuple((float(v), False) for v in best.history["stabilize"]) + tuple(
         (float(v), True) for v in best.history["hinf"] + best.history["gradient_sampling"]
     )
     info = {
         "optimality": measure,
         "evaluations": evaluations,
-        "stable": ok,
+        "stable": True,
         "start": best.label,
         "starts": {o.label: (o.value if o.stable else np.inf) for o in outcomes},
         "phase_history": best.history,
@@ -818,7 +543,7 @@ def hifoo(
         "full_order_norm": full_norm,
     }
     return HinfDesign(
-        controller=K.to_control(),
+        controller=K,
         gamma=float(value),
         closed_loop_norm=float(closed),
         order=order,
@@ -852,8 +577,14 @@ def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
     with ThreadPoolExecutor(max_workers=workers) as pool:
         race(starts, RACE_ITERATIONS)
         ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
-        race(ranked[:RACE_SURVIVORS], BFGS_MAXIT)
+        race(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
     return [s.outcome() for s in starts]
+
+
+def _rounding_floor(p: GeneralizedPlant) -> float:
+    """Absolute size of rounding errors in a closed-loop norm of the normalised plant ``p``
+    (``A`` of order 1 there): ``10⁻¹² (‖D11‖ + ‖C1‖‖B1‖)``."""
+    return 1e-12 * (np.linalg.norm(p.D11, 2) + np.linalg.norm(p.C1, 2) * np.linalg.norm(p.B1, 2))
 
 
 def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bool):
@@ -876,10 +607,3 @@ def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bo
         stable_controller=stable_controller,
         controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
     )
-
-
-def _certified_norm(P: GeneralizedPlant, K: Controller) -> float:
-    """``‖F_l(P, K)‖∞`` recomputed on the physical plant, independently of the optimiser."""
-    from .norms import hinf_norm
-
-    return float(hinf_norm(lft(P, K)).value)

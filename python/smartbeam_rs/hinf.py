@@ -60,83 +60,33 @@ with ``w = [w₁; w₂]`` (``w₂`` of size ``ny``) and ``z = [z₁; z₂]`` (``
     \hat A = A + BF + \hat B_1\hat D_{21}^{-1}\hat C_2, \qquad K = (\hat A, \hat B_1, \hat C_1,
     \hat D_{11}).
 
-Every design is **certified**: the closed loop :math:`F_l(P, K)` is rebuilt in the
-caller's coordinates and its norm recomputed with :func:`smartbeam_rs.norms.hinf_norm`;
-an unstable loop or a norm above :math:`\gamma(1 + 10^{-3})` is a :class:`NumericalError`.
-
-**Order reduction.** :func:`reduce` truncates a controller by square-root balanced
-truncation of its stable part (the unstable part, split off by an ordered Schur form and a
-Sylvester equation, is kept whole).
+Every design is **certified** (:mod:`smartbeam_rs.design`): the closed loop
+:math:`F_l(P, K)` is rebuilt in the caller's coordinates and its norm recomputed with
+:func:`smartbeam_rs.hinf_norm`; when the central controller misses
+:math:`\gamma(1 + 10^{-3})` the iteration backs off to a slightly larger γ, and a
+:class:`NumericalError` is raised when none certifies.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-import control
 import numpy as np
-import scipy.linalg
 
 from ._riccati import balancing_scaling, hidden_modes, solve_care
-from ._validate import integer, positive_number
-from .controller import Controller, as_controller
+from ._validate import format_values, positive_number
+from .controller import Controller, loop_transform
+from .design import HinfDesign, certifies, closed_loop_norm
 from .errors import InputError, NumericalError
-from .plant import GeneralizedPlant, lft
+from .plant import GeneralizedPlant
 
-#: A certified design may exceed its γ by this relative margin at most.
-CERTIFY_TOL = 1e-3
 #: Relative rank threshold for D12 and D21.
 RANK_TOL = 1e-12
 #: Relative tolerance of the positive-semidefiniteness tests on X∞, Y∞.
 PSD_TOL = 1e-9
 #: Largest number of γ doublings/halvings while bracketing the optimum.
 MAX_BRACKET_STEPS = 200
-
-
-@dataclass(frozen=True, eq=False)
-class HinfDesign:
-    """An H∞ controller with its certified closed-loop norm.
-
-    Attributes
-    ----------
-    controller : control.StateSpace
-        ``u = K(s) y`` (LFT convention, no implicit minus sign).
-    gamma : float
-        The performance level the design was made for (full order: the γ of the final
-        Riccati solution; fixed order: the objective reached).
-    closed_loop_norm : float
-        ``‖F_l(P, K)‖∞`` recomputed with :func:`smartbeam_rs.hinf_norm` (``inf`` when the
-        closed loop is unstable).
-    order : int
-        Number of controller states.
-    history : tuple of (float, bool)
-        The γ values tried and whether each was feasible (synthesis-specific; may be empty).
-    design_time : float
-        Wall-clock seconds spent designing.
-    info : dict
-        Method-specific extras (e.g. Riccati residuals, optimiser statistics).
-    """
-
-    controller: control.StateSpace
-    gamma: float
-    closed_loop_norm: float
-    order: int
-    history: tuple = ()
-    design_time: float = 0.0
-    info: dict = field(default_factory=dict)
-
-    def __repr__(self) -> str:
-        return (
-            f"HinfDesign(order={self.order}, gamma={self.gamma:.6g}, "
-            f"closed_loop_norm={self.closed_loop_norm:.6g}, design_time={self.design_time:.3g}s)"
-        )
-
-    @property
-    def controller_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(A_K, B_K, C_K, D_K)`` as arrays."""
-        K = self.controller
-        return (np.asarray(K.A), np.asarray(K.B), np.asarray(K.C), np.asarray(K.D))
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,7 +199,7 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
         controller=K,
         gamma=float(sol.gamma),
         closed_loop_norm=float(norm),
-        order=K.nstates,
+        order=K.order,
         history=tuple(history),
         design_time=time.perf_counter() - start,
         info={
@@ -284,10 +234,12 @@ def _normalize(P: GeneralizedPlant) -> _Normalized:
         )
     bad = hidden_modes(P.A, P.B2, region="unstable")
     if bad.size:
-        raise InputError(f"P: (A, B2) is not stabilisable (mode(s) at {_fmt(bad)} unreachable from u)")
+        raise InputError(
+            f"P: (A, B2) is not stabilisable (mode(s) at {format_values(bad)} unreachable from u)"
+        )
     bad = hidden_modes(P.A.T, P.C2.T, region="unstable")
     if bad.size:
-        raise InputError(f"P: (C2, A) is not detectable (mode(s) at {_fmt(bad)} unseen in y)")
+        raise InputError(f"P: (C2, A) is not detectable (mode(s) at {format_values(bad)} unseen in y)")
     S_u = Vu_t.T / su  # u = S_u ũ, D12 S_u = Uz[:, :nu]
     S_y = (Uy / sy).T  # ỹ = S_y y, S_y D21 = Vw_t[:ny]
     theta_z = np.vstack([Uz[:, nu:].T, Uz[:, :nu].T])  # z̃ = θ_z z
@@ -440,157 +392,24 @@ def _central_controller(p: _Normalized, s: _Solution):
     Ch1 = F2 + Dh11 @ Dh21_inv_Ch2
     Ah = p.A + B @ F + Bh1 @ Dh21_inv_Ch2
     # back to the caller's u and y, then undo the loop shift of D22
-    Bk = Bh1 @ p.S_y
-    Ck = p.S_u @ Ch1
-    Dk = p.S_u @ Dh11 @ p.S_y
-    D22 = p.D22
-    if np.any(D22):
-        M = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ D22)
-        Ak = Ah - Bk @ D22 @ M @ Ck
-        Bk, Ck, Dk = Bk - Bk @ D22 @ M @ Dk, M @ Ck, M @ Dk
-    else:
-        Ak = Ah
+    K = Controller(Ah, Bh1 @ p.S_y, p.S_u @ Ch1, p.S_u @ Dh11 @ p.S_y)
+    if np.any(p.D22):
+        K = loop_transform(K, -p.D22)
     # a well-scaled realisation for the caller
-    t = balancing_scaling(Ak)
-    return Ak * t[None, :] / t[:, None], Bk / t[:, None], Ck * t[None, :], Dk
+    t = balancing_scaling(K.A)
+    return K.A * t[None, :] / t[:, None], K.B / t[:, None], K.C * t[None, :], K.D
 
 
 def _certified_controller(P: GeneralizedPlant, p: _Normalized, s: _Solution):
     """The central controller at ``s.gamma`` if it certifies, else ``(None, norm)``."""
-    from .norms import hinf_norm
-
     try:
         Ak, Bk, Ck, Dk = _central_controller(p, s)
     except np.linalg.LinAlgError:
         return None, np.inf
     if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
         return None, np.inf
-    K = control.ss(Ak, Bk, Ck, Dk)
-    closed = lft(P, Controller(Ak, Bk, Ck, Dk))
-    if closed.nstates and np.max(np.linalg.eigvals(closed.A).real) >= 0:
-        return None, np.inf
-    norm = hinf_norm(closed).value
-    if not np.isfinite(norm) or norm > s.gamma * (1.0 + CERTIFY_TOL):
+    K = Controller(Ak, Bk, Ck, Dk, name="H∞ full order")
+    norm = closed_loop_norm(P, K)
+    if not certifies(norm, s.gamma):
         return None, norm
     return K, norm
-
-
-# ----------------------------------------------------------------------- order reduction
-
-
-def hankel_singular_values(controller) -> np.ndarray:
-    """Hankel singular values of the stable part of a controller, descending.
-
-    Parameters
-    ----------
-    controller : Controller, control.StateSpace, HinfDesign or (A, B, C, D)
-
-    Returns
-    -------
-    ndarray
-    """
-    K = as_controller(controller)
-    As, Bs, Cs, _, _ = _stable_unstable_split(K)
-    if As.shape[0] == 0:
-        return np.zeros(0)
-    _, sv, _, _ = _square_root_factors(As, Bs, Cs)
-    return sv
-
-
-def reduce(controller, order: int) -> Controller:
-    r"""Balanced truncation of a controller to ``order`` states (square-root method).
-
-    The controller is split :math:`K = K_s + K_u` into its stable and antistable parts
-    (ordered real Schur form, then the Sylvester equation that block-diagonalises it).
-    The unstable part is kept whole; the stable part is balanced through the Cholesky-
-    like square roots :math:`W_c = R_c R_c^T`, :math:`W_o = R_o R_o^T` of its Gramians and
-    the SVD :math:`R_o^T R_c = U \Sigma V^T`, and truncated to its largest Hankel singular
-    values: :math:`T_l = \Sigma_1^{-1/2}U_1^TR_o^T`, :math:`T_r = R_cV_1\Sigma_1^{-1/2}`.
-    The error bound is :math:`\|K - K_r\|_\infty \le 2\sum_{i > k}\sigma_i`. ``D`` is kept.
-
-    Parameters
-    ----------
-    controller : Controller, control.StateSpace, HinfDesign or (A, B, C, D)
-    order : int
-        Number of states to keep; at least the number of unstable (``Re λ ≥ 0``) poles.
-
-    Returns
-    -------
-    Controller
-
-    Raises
-    ------
-    InputError
-        ``order`` negative, above the controller's order, or below its number of
-        unstable poles.
-    """
-    K = as_controller(controller)
-    order = integer("order", order, minimum=0)
-    if order > K.order:
-        raise InputError(f"order: must be <= the controller's order {K.order}, got {order}")
-    if order == K.order:
-        return Controller(K.A, K.B, K.C, K.D, name=K.name)
-    As, Bs, Cs, unstable, _ = _stable_unstable_split(K)
-    n_unstable = unstable[0].shape[0]
-    if order < n_unstable:
-        raise InputError(
-            f"order: the controller has {n_unstable} unstable poles, which balanced "
-            f"truncation keeps; order must be >= {n_unstable}, got {order}"
-        )
-    k = order - n_unstable
-    roots, sv, U, V = _square_root_factors(As, Bs, Cs)
-    k = min(k, int(np.sum(sv > 0)))
-    Tl, Tr = _truncation_projectors(roots, sv, U, V, k)
-    Ar, Br, Cr = Tl @ As @ Tr, Tl @ Bs, Cs @ Tr
-    Au, Bu, Cu = unstable
-    A = scipy.linalg.block_diag(Ar, Au)
-    B = np.vstack([Br, Bu])
-    C = np.hstack([Cr, Cu])
-    return Controller(A, B, C, K.D.copy(), name=f"{K.name} (balanced truncation, order {order})")
-
-
-def _stable_unstable_split(K: Controller):
-    """``(A_s, B_s, C_s, (A_u, B_u, C_u), T)`` with ``K = K_s + K_u``."""
-    n = K.order
-    if n == 0:
-        empty = (np.zeros((0, 0)), np.zeros((0, K.n_inputs)), np.zeros((K.n_outputs, 0)))
-        return (*empty, empty, np.zeros((0, 0)))
-    T, U, sdim = scipy.linalg.schur(K.A, output="real", sort="lhp")
-    T11, T12, T22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]
-    # [I X; 0 I]⁻¹ [T11 T12; 0 T22] [I X; 0 I] = diag(T11, T22) when T11 X − X T22 = −T12
-    X = scipy.linalg.solve_sylvester(T11, -T22, -T12) if sdim and sdim < n else (np.zeros((sdim, n - sdim)))
-    W = np.eye(n)
-    W[:sdim, sdim:] = X
-    Winv = np.eye(n)
-    Winv[:sdim, sdim:] = -X
-    B = Winv @ U.T @ K.B
-    C = K.C @ U @ W
-    return (T11, B[:sdim], C[:, :sdim], (T22, B[sdim:], C[:, sdim:]), U @ W)
-
-
-def _square_root_factors(A, B, C):
-    """Gramian square roots and the SVD of ``R_oᵀ R_c`` (rank-revealing, no Cholesky)."""
-    Wc = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
-    Wo = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
-    Rc = _psd_sqrt(Wc)
-    Ro = _psd_sqrt(Wo)
-    U, sv, Vt = np.linalg.svd(Ro.T @ Rc)
-    return (Rc, Ro), sv, U, Vt.T
-
-
-def _truncation_projectors(roots, sv, U, V, k):
-    Rc, Ro = roots
-    s = sv[:k] ** -0.5
-    Tl = (s[:, None] * U[:, :k].T) @ Ro.T
-    Tr = Rc @ V[:, :k] * s[None, :]
-    return Tl, Tr
-
-
-def _psd_sqrt(W):
-    W = 0.5 * (W + W.T)
-    ev, vec = np.linalg.eigh(W)
-    return vec * np.sqrt(np.clip(ev, 0.0, None))[None, :]
-
-
-def _fmt(values) -> str:
-    return ", ".join(f"{complex(v):.4g}" for v in np.asarray(values)[:6])

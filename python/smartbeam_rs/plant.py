@@ -303,16 +303,18 @@ class GeneralizedPlant:
 def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     r"""Closed-loop matrices of the lower LFT :math:`F_l(P, K)`, ``D22`` included.
 
-    With :math:`R = (I - D_K D_{22})^{-1}` and :math:`S = (I - D_{22} D_K)^{-1}`:
+    For :math:`D_{22} = 0`, with states :math:`[x; x_K]`:
 
     .. math::
 
-        A_{cl} = \begin{bmatrix} A + B_2 R D_K C_2 & B_2 R C_K \\ B_K S C_2 & A_K + B_K S D_{22} C_K
-        \end{bmatrix}, \quad
-        B_{cl} = \begin{bmatrix} B_1 + B_2 R D_K D_{21} \\ B_K S D_{21} \end{bmatrix},
+        A_{cl} = \begin{bmatrix} A + B_2 D_K C_2 & B_2 C_K \\ B_K C_2 & A_K \end{bmatrix}, \quad
+        B_{cl} = \begin{bmatrix} B_1 + B_2 D_K D_{21} \\ B_K D_{21} \end{bmatrix},
 
-        C_{cl} = [C_1 + D_{12} R D_K C_2,\; D_{12} R C_K], \quad
-        D_{cl} = D_{11} + D_{12} R D_K D_{21}.
+        C_{cl} = [C_1 + D_{12} D_K C_2,\; D_{12} C_K], \quad
+        D_{cl} = D_{11} + D_{12} D_K D_{21};
+
+    a plant with :math:`D_{22} \ne 0` is closed with the loop-transformed controller
+    (:func:`smartbeam_rs.controller.loop_transform`).
 
     Raises
     ------
@@ -320,24 +322,24 @@ def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.nda
         The controller's sizes do not match ``(nu, ny)``, or the loop is ill-posed
         (:math:`I - D_K D_{22}` singular).
     """
-    from .controller import as_controller
+    from .controller import as_controller, loop_transform
 
     K = as_controller(K)
     if (K.n_outputs, K.n_inputs) != (P.nu, P.ny):
         raise InputError(
             f"controller: must map {P.ny} measurements to {P.nu} inputs, got {K.n_inputs} → {K.n_outputs}"
         )
-    loop = np.eye(P.nu) - K.D @ P.D22
-    if np.linalg.cond(loop) > 1e12:
-        raise InputError("controller: the feedback loop is ill-posed (I - D_K D22 is singular)")
-    R = np.linalg.inv(loop)
-    S = np.eye(P.ny) + P.D22 @ R @ K.D
-    A = np.block(
-        [[P.A + P.B2 @ R @ K.D @ P.C2, P.B2 @ R @ K.C], [K.B @ S @ P.C2, K.A + K.B @ S @ P.D22 @ K.C]]
-    )
-    B = np.vstack([P.B1 + P.B2 @ R @ K.D @ P.D21, K.B @ S @ P.D21])
-    C = np.hstack([P.C1 + P.D12 @ R @ K.D @ P.C2, P.D12 @ R @ K.C])
-    D = P.D11 + P.D12 @ R @ K.D @ P.D21
+    if K.dt:
+        raise InputError(
+            f"controller: is discrete-time (dt = {K.dt:g} s) but the plant is continuous; "
+            "close it around the discretised plant"
+        )
+    if np.any(P.D22):
+        K = loop_transform(K, P.D22)
+    A = np.block([[P.A + P.B2 @ K.D @ P.C2, P.B2 @ K.C], [K.B @ P.C2, K.A]])
+    B = np.vstack([P.B1 + P.B2 @ K.D @ P.D21, K.B @ P.D21])
+    C = np.hstack([P.C1 + P.D12 @ K.D @ P.C2, P.D12 @ K.C])
+    D = P.D11 + P.D12 @ K.D @ P.D21
     return A, B, C, D
 
 

@@ -83,22 +83,16 @@ def build_loads(fe: FEModel, config: dict) -> dict:
     }
 
 
-def closed_loop_norm(P, controller) -> float:
-    """``‖F_l(P, K)‖∞`` recomputed with :func:`smartbeam_rs.hinf_norm` (inf if unstable)."""
-    from .norms import hinf_norm
-    from .plant import lft_matrices
-
-    return float(hinf_norm(lft_matrices(P, controller)).value)
-
-
 def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[object, object, list]:
     """LQR + reduced-order observer, full-order H∞ and fixed-order H∞ designs.
 
     Returns the weights, the generalized plant and the :class:`DesignRecord` list.
     """
+    from .design import closed_loop_norm
     from .fixed_order import hifoo
     from .hinf import hinfsyn
-    from .lqr import bryson_weights, lqr_design, observer_controller, reduced_order_observer
+    from .lqr import bryson_weights, lqr_design
+    from .observers import observer_controller, reduced_order_observer
     from .weights import Weights, generalized_plant
 
     records = []
@@ -153,7 +147,7 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
 
 def run_simulations(plant: Plant, records: list, load_set: dict, config: dict, stages: Stages) -> dict:
     """Open loop and every controller under every load: ``{load: {name: SimResult}}``."""
-    from .loads import Noise
+    from .noise import Noise
     from .simulate import simulate
 
     sim, ncfg = config["simulation"], config["noise"]
@@ -205,9 +199,9 @@ def write_figures(
 ) -> list[tuple[str, Path]]:
     """Every figure of the run, as ``(caption, path)`` pairs in the report's order."""
     from . import report
+    from .analysis import closed_loop_maps
     from .norms import sigma
     from .plant import lft_matrices
-    from .weights import closed_loop_maps
 
     v_max = config["simulation"]["v_max"]
     wind = load_set["wind"]

@@ -39,7 +39,8 @@ from . import _core
 from ._validate import integer, positive_number, real_vector
 from .controller import Controller, as_controller
 from .errors import InputError
-from .loads import Load, Noise
+from .loads import Load
+from .noise import Noise
 from .plant import Plant
 
 _METHODS = ("zoh", "rk4")

@@ -1,0 +1,272 @@
+r"""Wind loads (paper §5, eq. 13): seeded synthetic gusts and measured records.
+
+A wind speed record :math:`V(t)` becomes the pressure
+
+.. math:: p(t) = \tfrac12 \rho_{air} C_u V(t)\,|V(t)|,
+          \qquad C_u = 1.5,\ \rho_{air} = 1.225\ \mathrm{kg/m^3}
+
+(:math:`\tfrac12\rho C_u V^2` for :math:`V \ge 0`, the sign kept if a gust reverses), and
+node :math:`i` (abscissa :math:`x_i`) receives the transverse force
+
+.. math:: f_i(t) = s_i \, W \, \ell_i \, p(t),
+
+with :math:`W` the beam width, :math:`\ell_i` the node's tributary length (half of each
+adjacent element: :math:`\ell` inside, :math:`\ell/2` at the tip) and :math:`s_i` the
+node's share. The paper only says the share is lower near the clamp; the default law
+here is :math:`s_i = x_i / L` (``distribution="linear"``); ``"uniform"`` (:math:`s_i = 1`)
+or explicit per-node shares can be passed instead.
+
+**Synthetic gusts** (:func:`wind`). The turbulent part :math:`u = V - \bar V` is
+synthesised by the spectral representation
+
+.. math:: u(t) = \sum_{k=1}^{N} \sqrt{2 S(\omega_k)\Delta\omega}\,\cos(\omega_k t + \varphi_k),
+          \qquad \varphi_k \sim U[0, 2\pi)\ \text{(seeded)},
+
+where :math:`S(\omega)` is the one-sided spectrum per rad/s
+(:math:`S(\omega) = S_f(\omega/2\pi)/2\pi`), :math:`\omega_k = k\Delta\omega`,
+:math:`\Delta\omega = 2\pi/(n\,\Delta t)` over the record's :math:`n` samples and
+:math:`\omega_N` below the Nyquist frequency (evaluated by one FFT). The
+one-sided spectra per Hz, with :math:`\sigma = I\,\bar V`, are (IEC 61400-1)
+
+.. math::
+    S_f^{Kaimal}(f) = \sigma^2 \frac{4 L/\bar V}{(1 + 6 f L/\bar V)^{5/3}}, \qquad
+    S_f^{vK}(f) = \sigma^2 \frac{4 L/\bar V}{(1 + 70.8 (f L/\bar V)^2)^{5/6}},
+
+both integrating to :math:`\sigma^2`. The default integral length scale is IEC's
+:math:`L = 8.1\Lambda` (Kaimal) or :math:`3.5\Lambda` (von Kármán) with
+:math:`\Lambda = 0.7 z` below 60 m height and 42 m above.
+
+**Measured records** (:func:`from_csv`): a (time, speed) file converted the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .._validate import integer, positive_number
+from ..errors import InputError
+from .load import Load, nodal_forces, node_weights, tributary_lengths
+
+#: Drag (pressure) coefficient of eq. 13.
+DRAG_COEFFICIENT = 1.5
+#: Air density (kg/m³).
+AIR_DENSITY = 1.225
+
+_SPECTRA = ("kaimal", "von_karman")
+_SPEED_UNITS = {"m/s": 1.0, "km/h": 1.0 / 3.6, "knots": 1852.0 / 3600.0}
+
+
+def _length_scale(spectrum: str, height: float) -> float:
+    lam = 0.7 * height if height < 60.0 else 42.0
+    return 8.1 * lam if spectrum == "kaimal" else 3.5 * lam
+
+
+def wind_spectrum(
+    frequency,
+    mean_speed: float,
+    turbulence_intensity: float,
+    spectrum: str = "kaimal",
+    length_scale: float = 56.7,
+) -> np.ndarray:
+    """One-sided gust spectrum per Hz, :math:`S_f(f)` in (m/s)²/Hz (see the module docs).
+
+    Parameters
+    ----------
+    frequency : array_like
+        Frequencies (Hz), ``>= 0``.
+    mean_speed, turbulence_intensity : float
+        :math:`\\bar V` (m/s) and :math:`I = \\sigma/\\bar V`.
+    spectrum : {"kaimal", "von_karman"}
+    length_scale : float
+        Integral length scale :math:`L` (m).
+
+    Returns
+    -------
+    ndarray
+        :math:`S_f`, integrating to :math:`\\sigma^2` over :math:`[0, \\infty)`.
+    """
+    if spectrum not in _SPECTRA:
+        raise InputError(f"spectrum: must be one of {_SPECTRA}, got {spectrum!r}")
+    v = positive_number("mean_speed", mean_speed)
+    sigma = positive_number("turbulence_intensity", turbulence_intensity, allow_zero=True) * v
+    scale = positive_number("length_scale", length_scale) / v
+    f = np.asarray(frequency, dtype=float)
+    if spectrum == "kaimal":
+        return sigma**2 * 4 * scale / (1 + 6 * f * scale) ** (5 / 3)
+    return sigma**2 * 4 * scale / (1 + 70.8 * (f * scale) ** 2) ** (5 / 6)
+
+
+def wind(
+    fe,
+    mean_speed: float = 10.0,
+    turbulence_intensity: float = 0.15,
+    duration: float = 5.0,
+    dt: float = 1e-3,
+    spectrum: str = "kaimal",
+    seed: int = 0,
+    height: float = 10.0,
+    length_scale: float | None = None,
+    distribution="linear",
+    drag_coefficient: float = DRAG_COEFFICIENT,
+    air_density: float = AIR_DENSITY,
+) -> Load:
+    r"""Seeded synthetic gusts converted to nodal wind forces (eq. 13).
+
+    Parameters
+    ----------
+    fe : FEModel
+        The beam (node positions, width, DOF numbering).
+    mean_speed : float
+        :math:`\bar V` (m/s).
+    turbulence_intensity : float
+        :math:`I = \sigma_u/\bar V`.
+    duration, dt : float
+        Record length and sample spacing (s); samples at ``0, dt, …, duration``.
+    spectrum : {"kaimal", "von_karman"}
+    seed : int
+        Seed of the random phases.
+    height : float
+        Height above ground (m), for the default length scale.
+    length_scale : float, optional
+        Integral length scale (m); default IEC 61400-1 (see the module docs).
+    distribution : {"linear", "uniform"} or array_like
+        Nodal shares :math:`s_i` (default :math:`x_i/L`).
+    drag_coefficient, air_density : float
+        :math:`C_u` and :math:`\rho_{air}` of eq. 13.
+
+    Returns
+    -------
+    Load
+        With ``.speed`` the synthetic :math:`V(t)`.
+
+    Raises
+    ------
+    InputError
+        Non-positive sizes, an unknown spectrum, ``dt > duration``.
+
+    Examples
+    --------
+    >>> fe = Beam.paper().assemble()  # doctest: +SKIP
+    >>> load = wind(fe, mean_speed=10.0, duration=2.0, dt=1e-3)  # doctest: +SKIP
+    """
+    duration = positive_number("duration", duration)
+    dt = positive_number("dt", dt)
+    if dt > duration:
+        raise InputError(f"dt: the sample spacing {dt} exceeds the duration {duration}")
+    seed = integer("seed", seed, minimum=0)
+    height = positive_number("height", height)
+    if spectrum not in _SPECTRA:
+        raise InputError(f"spectrum: must be one of {_SPECTRA}, got {spectrum!r}")
+    scale = (
+        _length_scale(spectrum, height)
+        if length_scale is None
+        else positive_number("length_scale", length_scale)
+    )
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    t = dt * np.arange(n)
+    gust = _gust(n, dt, mean_speed, turbulence_intensity, spectrum, scale, seed)
+    speed = positive_number("mean_speed", mean_speed) + gust
+    label = f"wind ({spectrum}, {mean_speed:g} m/s, I = {turbulence_intensity:g}, seed {seed})"
+    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, label)
+
+
+def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
+    """The spectral-representation sum at ``t_j = j·dt``, ``j < n``, by one FFT."""
+    dw = 2 * math.pi / (n * dt)
+    k = np.arange(1, (n - 1) // 2 + 1)
+    omega = k * dw
+    s_omega = wind_spectrum(omega / (2 * math.pi), mean_speed, intensity, spectrum, scale) / (2 * math.pi)
+    amplitude = np.sqrt(2 * s_omega * dw)
+    phase = np.random.default_rng(seed).uniform(0.0, 2 * math.pi, k.size)
+    coefficients = np.zeros(n, dtype=complex)
+    coefficients[k] = amplitude * np.exp(1j * phase)
+    # Σ_k c_k e^{iω_k t_j} = n·ifft(c)_j since ω_k t_j = 2π k j / n.
+    return n * np.fft.ifft(coefficients).real
+
+
+def from_csv(
+    fe,
+    path,
+    time_column: int = 0,
+    speed_column: int = 1,
+    speed_unit: str = "m/s",
+    delimiter: str | None = None,
+    distribution="linear",
+    drag_coefficient: float = DRAG_COEFFICIENT,
+    air_density: float = AIR_DENSITY,
+) -> Load:
+    """A measured wind record, converted to nodal forces like :func:`wind`.
+
+    The file has one sample per line: time in seconds and wind speed (in
+    ``speed_unit``), separated by commas, semicolons or whitespace; a header line
+    and ``#`` comments are allowed. Times are shifted so the record starts at 0.
+
+    Parameters
+    ----------
+    fe : FEModel
+    path : str or Path
+    time_column, speed_column : int
+        Zero-based columns of the time (s) and speed.
+    speed_unit : {"m/s", "km/h", "knots"}
+    delimiter : str, optional
+        Column separator; default: comma, semicolon or whitespace.
+    distribution, drag_coefficient, air_density
+        As in :func:`wind`.
+
+    Returns
+    -------
+    Load
+        With ``.speed`` the record in m/s.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file, non-numeric values after the header, NaN,
+        non-increasing time, an unknown unit.
+    """
+    if speed_unit not in _SPEED_UNITS:
+        raise InputError(f"speed_unit: must be one of {tuple(_SPEED_UNITS)}, got {speed_unit!r}")
+    time_column = integer("time_column", time_column, minimum=0)
+    speed_column = integer("speed_column", speed_column, minimum=0)
+    file = Path(path)
+    try:
+        text = file.read_text()
+    except OSError as exc:
+        raise InputError(f"path: cannot read {file} ({exc.strerror})") from None
+    rows = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        fields = line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
+        try:
+            rows.append([float(fields[time_column]), float(fields[speed_column])])
+        except (ValueError, IndexError):
+            if not rows:
+                continue  # header line
+            raise InputError(
+                f"path: line {number} of {file.name} is not a (time, speed) sample: {line!r}"
+            ) from None
+    if len(rows) < 2:
+        raise InputError(f"path: {file.name} holds fewer than two samples")
+    data = np.array(rows)
+    if not np.all(np.isfinite(data)):
+        raise InputError(f"path: {file.name} contains NaN or infinite values")
+    t = data[:, 0] - data[0, 0]
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise InputError(f"path: time must increase, but sample {i + 1} of {file.name} does not")
+    speed = data[:, 1] * _SPEED_UNITS[speed_unit]
+    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}")
+
+
+def _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, name) -> Load:
+    drag = positive_number("drag_coefficient", drag_coefficient)
+    rho = positive_number("air_density", air_density)
+    shares = node_weights(fe, distribution, "linear")
+    pressure = 0.5 * rho * drag * speed * np.abs(speed)
+    area = fe.beam.width * tributary_lengths(fe)
+    return Load(t=t, forces=nodal_forces(fe, shares * area, pressure), speed=speed, name=name)

@@ -1,0 +1,128 @@
+r"""The :class:`Load` object and how a load is shared among the nodes.
+
+A load acts on the displacement DOFs of the free nodes with per-node weights: the tip
+only (``"tip"``), equal (``"uniform"``), growing away from the clamp as :math:`x_i/L`
+(``"linear"``), or explicit weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import real_matrix, real_vector
+from ..errors import InputError
+
+
+@dataclass(frozen=True, eq=False)
+class Load:
+    """A nodal force history, held constant between samples.
+
+    Parameters
+    ----------
+    t : array_like, shape (nt,)
+        Sample times (s), strictly increasing. A simulation needs ``t[0] <= 0`` and
+        samples up to the start of its last step.
+    forces : array_like, shape (nt, n_dof)
+        ``forces[j]`` acts from ``t[j]`` to ``t[j+1]``: N on the displacement DOFs,
+        N·m on the rotation DOFs of the free nodes (the ``d`` of eq. 6).
+    speed : array_like, shape (nt,), optional
+        The wind speed (m/s) the forces come from, kept for plotting (Figure 3).
+    name : str
+        Label for reports.
+
+    Raises
+    ------
+    InputError
+        Non-increasing or non-finite times, NaN forces, mismatched shapes.
+
+    Examples
+    --------
+    >>> load = Load(t=[0.0, 0.5], forces=[[0.0, 0.0], [1.0, 0.0]])
+    >>> load.at(0.7)
+    array([1., 0.])
+    """
+
+    t: np.ndarray
+    forces: np.ndarray
+    speed: np.ndarray | None = None
+    name: str = "load"
+
+    def __post_init__(self):
+        t = real_vector("t", self.t)
+        if t.size == 0:
+            raise InputError("t: a load needs at least one sample")
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            i = int(np.argmax(steps <= 0))
+            raise InputError(
+                f"t: must be strictly increasing, but t[{i}] = {t[i]} >= t[{i + 1}] = {t[i + 1]}"
+            )
+        forces = real_matrix("forces", self.forces, (t.size, None))
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "forces", forces)
+        if self.speed is not None:
+            object.__setattr__(self, "speed", real_vector("speed", self.speed, t.size))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return self.t.size
+
+    @property
+    def n_dof(self) -> int:
+        """Number of force channels (free DOFs)."""
+        return self.forces.shape[1]
+
+    @property
+    def duration(self) -> float:
+        """Time of the last sample (s)."""
+        return float(self.t[-1])
+
+    def at(self, time) -> np.ndarray:
+        """The forces in effect at ``time`` (the last sample at or before it)."""
+        index = np.searchsorted(self.t, np.asarray(time, dtype=float), side="right") - 1
+        if np.any(index < 0):
+            raise InputError(f"time: before the first sample at t = {self.t[0]}")
+        return self.forces[index]
+
+    def __repr__(self) -> str:
+        return (
+            f"Load(name={self.name!r}, n_samples={self.n_samples}, n_dof={self.n_dof}, "
+            f"duration={self.duration:g} s)"
+        )
+
+
+def node_weights(fe, distribution, default_name: str) -> np.ndarray:
+    """Per-node weights from a law name or an explicit array."""
+    x = fe.node_positions
+    if distribution is None:
+        distribution = default_name
+    if isinstance(distribution, str):
+        if distribution == "linear":
+            return x / fe.beam.length
+        if distribution == "uniform":
+            return np.ones_like(x)
+        if distribution == "tip":
+            return np.eye(x.size)[-1]
+        raise InputError(
+            f"distribution: must be 'linear', 'uniform', 'tip' or per-node weights, got {distribution!r}"
+        )
+    return real_vector("distribution", distribution, x.size)
+
+
+def nodal_forces(fe, weights: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """Forces ``history[j]·weights[i]`` on the displacement DOFs, zero on the rotations."""
+    forces = np.zeros((history.size, fe.n_dof))
+    forces[:, fe.displacement_dofs] = history[:, None] * weights[None, :]
+    return forces
+
+
+def tributary_lengths(fe) -> np.ndarray:
+    x = np.concatenate([[0.0], fe.node_positions])
+    lengths = np.zeros(fe.n_nodes)
+    element = np.diff(x)
+    lengths += element / 2
+    lengths[:-1] += element[1:] / 2
+    return lengths

@@ -1,0 +1,303 @@
+r"""Nonsmooth, nonconvex minimisation: BFGS with a weak Wolfe line search and gradient sampling.
+
+The functions minimised here (a spectral abscissa, an H∞ norm) are locally Lipschitz and
+smooth almost everywhere, but not at their minimisers. Two methods (the HANSO pair of
+Lewis & Overton) cope:
+
+* **BFGS** (Lewis & Overton, *Nonsmooth optimization via quasi-Newton methods*, 2013): the
+  standard inverse-Hessian update :math:`H \leftarrow (I - \rho s y^T) H (I - \rho y s^T) +
+  \rho s s^T`, :math:`\rho = 1/s^T y`, with the **weak Wolfe** line search
+  (:func:`weak_wolfe`): find :math:`t` with :math:`f(x + td) < f(x) + c_1 t\,\nabla f^T d`
+  and :math:`\nabla f(x + td)^T d \ge c_2 \nabla f^T d` by doubling and bisection,
+  :math:`c_1 = 0`, :math:`c_2 = 1/2`; infinite values fail the first test.
+* **Gradient sampling** (Burke, Lewis & Overton, 2005; :func:`gradient_sampling`): sample
+  gradients in a ball of radius :math:`\epsilon` around :math:`x` and step along minus the
+  smallest vector :math:`d` of their convex hull (:func:`min_norm_element`).
+
+The optimality measure of both is :math:`\|d\|`, the norm of the min-norm element of the
+gradients gathered within ``evaldist`` of the point (HIFOO's stopping test,
+:math:`\|d\| \le` ``normtol``).
+
+An objective is any callable ``x ↦ (f, ∇f)``; gradient sampling also needs
+``batch(xs) ↦ (fs, gs)`` (evaluate many points in one call). :class:`Budget` shares a
+deadline and a stop flag between threads; an objective calls :meth:`Budget.check`, which
+raises :class:`Stopped`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Optimality tolerance on the min-norm element of the sampled gradients (HIFOO's normtol).
+NORMTOL = 1e-3
+#: Sampling radius of the optimality measure (HIFOO's evaldist).
+EVALDIST = 1e-3
+#: Weak Wolfe constants (Lewis–Overton): sufficient decrease and curvature.
+WOLFE_C1, WOLFE_C2 = 0.0, 0.5
+#: Iteration limits of BFGS (per phase and start) and of gradient sampling.
+BFGS_MAXIT, GS_MAXIT = 1000, 100
+BFGS_NORMTOL = 1e-6
+#: BFGS stops when its last ``BFGS_WINDOW`` iterations gained less than ``BFGS_STALL``
+#: (relative) in all.
+BFGS_WINDOW, BFGS_STALL = 50, 1e-4
+#: Gradient sampling stops when its last ``GS_WINDOW`` iterations gained less than
+#: ``GS_STALL`` (relative) in all.
+GS_WINDOW, GS_STALL = 5, 1e-4
+
+
+class Stopped(Exception):
+    """The time budget ran out or the user interrupted the search."""
+
+
+class Budget:
+    """Shared deadline and stop flag of one optimisation (possibly over several threads)."""
+
+    def __init__(self, max_time: float | None):
+        self.start = time.perf_counter()
+        self.deadline = np.inf if max_time is None else self.start + max_time
+        self.stop = threading.Event()
+        self.reason = ""
+
+    def check(self) -> None:
+        if self.stop.is_set():
+            raise Stopped
+        if time.perf_counter() > self.deadline:
+            self.reason = self.reason or "max_time"
+            self.stop.set()
+            raise Stopped
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def min_norm_element(G: np.ndarray) -> np.ndarray:
+    """Smallest-norm vector of the convex hull of the rows of ``G`` (Wolfe's algorithm).
+
+    Parameters
+    ----------
+    G : ndarray, shape (m, n)
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        :math:`\\arg\\min \\{\\|G^T\\lambda\\| : \\lambda \\ge 0, \\sum\\lambda = 1\\}`.
+    """
+    G = np.asarray(G, dtype=float)
+    m = G.shape[0]
+    Q = G @ G.T
+    scale = max(1.0, float(np.max(np.diag(Q))))
+    tol = 1e-12 * scale
+    S = [int(np.argmin(np.diag(Q)))]
+    lam = np.ones(1)
+    for _ in range(5 * m + 20):
+        x = lam @ G[S]
+        proj = G @ x
+        j = int(np.argmin(proj))
+        if proj[j] >= x @ x - tol or j in S:
+            break
+        S.append(j)
+        lam = np.append(lam, 0.0)
+        for _ in range(len(S) + 1):
+            k = len(S)
+            kkt = np.zeros((k + 1, k + 1))
+            kkt[:k, :k] = Q[np.ix_(S, S)]
+            kkt[:k, k] = kkt[k, :k] = 1.0
+            rhs = np.zeros(k + 1)
+            rhs[k] = 1.0
+            mu = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:k]
+            if np.all(mu > 1e-14):
+                lam = mu
+                break
+            mask = mu <= 1e-14
+            ratio = lam[mask] / np.maximum(lam[mask] - mu[mask], 1e-300)
+            theta = min(1.0, float(np.min(ratio)))
+            lam = lam + theta * (mu - lam)
+            keep = lam > 1e-14
+            S = [s for s, kp in zip(S, keep, strict=True) if kp]
+            lam = lam[keep] / np.sum(lam[keep])
+    return lam @ G[S]
+
+
+def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
+    """Weak Wolfe line search for nonsmooth functions (Lewis & Overton, 2013).
+
+    Finds ``t`` with ``f(x0 + t d) < f0 + c1 t g0ᵀd`` and ``g(x0 + t d)ᵀd ≥ c2 g0ᵀd`` by
+    doubling until bracketed, then bisection; ``inf`` values fail the first test.
+    Returns ``(t, x, f, g, status)``: 0 both conditions hold, 1 only sufficient decrease
+    (the last such point), 2 no decrease found.
+    """
+    alpha, beta, t = 0.0, np.inf, 1.0
+    g0d = float(g0 @ d)
+    best = None
+    n_bisect = n_expand = 0
+    while True:
+        x = x0 + t * d
+        f, g = fun(x)
+        if not np.isfinite(f) or f >= f0 + c1 * t * g0d:
+            beta = t
+        else:
+            best = (t, x, f, g)
+            if g @ d < c2 * g0d:
+                alpha = t
+            else:
+                return t, x, f, g, 0
+        if beta < np.inf:
+            if n_bisect >= max_bisect:
+                break
+            t = 0.5 * (alpha + beta)
+            n_bisect += 1
+        else:
+            if n_expand >= max_expand:
+                break
+            t = 2.0 * alpha
+            n_expand += 1
+    if best is not None:
+        return (*best, 1)
+    return 0.0, x0, f0, g0, 2
+
+
+@dataclass
+class OptimizationResult:
+    """Where one optimisation run ended."""
+
+    x: np.ndarray
+    f: float
+    g: np.ndarray
+    measure: float
+    reason: str
+    iterations: int
+    history: list
+
+
+class BFGS:
+    """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test; resumable.
+
+    Stops when ``f < target``, when the min-norm element of the gradients at the recent
+    iterates within ``evaldist`` of ``x`` has norm ≤ ``BFGS_NORMTOL·|f|`` (relative, so that
+    objectives whose infimum is 0 are still driven down), when the line search finds no
+    decrease, when the last ``BFGS_WINDOW`` iterations decreased ``f`` by less than
+    ``BFGS_STALL·|f|`` in all, or after ``maxit`` iterations. :meth:`run` advances it up to a given
+    iteration count, so that several starts can be raced and only the promising ones
+    continued.
+    """
+
+    def __init__(self, fun, x, f, g, *, maxit, target=-np.inf, evaldist=EVALDIST, tick=None):
+        self.fun, self.maxit, self.target, self.evaldist, self.tick = fun, maxit, target, evaldist, tick
+        n = x.size
+        self.x, self.f, self.g = x, f, g
+        self.H = np.eye(n)
+        self.ngrad = max(1, min(100, 2 * n, n + 10))
+        self.bundle_x, self.bundle_g = [x], [g]
+        self.measure = float(np.linalg.norm(g))
+        self.history = [f]
+        self.reason = ""
+        self.it = 0
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.reason)
+
+    def result(self) -> OptimizationResult:
+        return OptimizationResult(
+            self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history
+        )
+
+    def run(self, until: int) -> OptimizationResult:
+        """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
+        n = self.x.size
+        x, f, g, H = self.x, self.f, self.g, self.H
+        while not self.reason and self.it < min(until, self.maxit):
+            if f < self.target:
+                self.reason = "target"
+                break
+            if self.measure <= BFGS_NORMTOL * abs(f):
+                self.reason = "converged"
+                break
+            self.it += 1
+            p = -H @ g
+            if not g @ p < 0:
+                H = np.eye(n)
+                p = -g
+            _, xn, fn, gn, status = weak_wolfe(self.fun, x, f, g, p)
+            if status == 2:
+                self.reason = "linesearch"
+                break
+            s, y = xn - x, gn - g
+            x, f, g = xn, fn, gn
+            self.x, self.f, self.g = x, f, g
+            self.history.append(f)
+            h = self.history
+            if len(h) > BFGS_WINDOW and h[-1 - BFGS_WINDOW] - f <= BFGS_STALL * abs(f):
+                self.reason = "stalled"
+            sty = float(s @ y)
+            if sty > 0:
+                if self.it == 1:
+                    H = (sty / float(y @ y)) * np.eye(n)
+                rho = 1.0 / sty
+                Hy = H @ y
+                H = (
+                    H
+                    - rho * (np.outer(s, Hy) + np.outer(Hy, s))
+                    + (rho * rho * float(y @ Hy) + rho) * np.outer(s, s)
+                )
+            self.H = H
+            self.bundle_x.append(x)
+            self.bundle_g.append(g)
+            near = [
+                i for i in range(len(self.bundle_x)) if np.linalg.norm(self.bundle_x[i] - x) <= self.evaldist
+            ][-self.ngrad :]
+            self.bundle_x = [self.bundle_x[i] for i in near]
+            self.bundle_g = [self.bundle_g[i] for i in near]
+            self.measure = float(np.linalg.norm(min_norm_element(np.array(self.bundle_g))))
+            if self.tick is not None:
+                self.tick(self.it / self.maxit)
+        if self.it >= self.maxit:
+            self.reason = self.reason or "maxit"
+        return self.result()
+
+
+def gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL, maxit=GS_MAXIT):
+    """Gradient sampling (Burke, Lewis, Overton 2005) with a fixed sampling radius.
+
+    Each iteration samples ``2n`` points uniformly in the ball of ``radius`` around ``x``,
+    takes the min-norm element ``d`` of the convex hull of their gradients and ``∇f(x)``;
+    stops when ``‖d‖ ≤ normtol`` (the optimality measure), else backtracks along ``−d``;
+    also stops when the last ``GS_WINDOW`` iterations decreased ``f`` by less than
+    ``GS_STALL·|f|`` in all (each iteration costs ``2n`` evaluations).
+    """
+    n = x.size
+    m = 2 * n
+    history = [f]
+    measure = float(np.linalg.norm(g))
+    reason = "maxit"
+    it = 0
+    while it < maxit:
+        it += 1
+        u = rng.standard_normal((m, n))
+        u *= (rng.uniform(size=(m, 1)) ** (1.0 / n)) / np.linalg.norm(u, axis=1, keepdims=True)
+        fs, gs = fun.batch(x + radius * u)
+        finite = np.isfinite(fs)
+        d = min_norm_element(np.vstack([g[None, :], gs[finite]]))
+        measure = float(np.linalg.norm(d))
+        if measure <= normtol:
+            reason = "converged"
+            break
+        t = 1.0
+        for _ in range(40):
+            fn, gn = fun(x - t * d)
+            if fn < f - 1e-8 * t * measure**2:
+                break
+            t *= 0.5
+        else:
+            reason = "linesearch"
+            break
+        x, f, g = x - t * d, fn, gn
+        history.append(f)
+        if len(history) > GS_WINDOW and history[-1 - GS_WINDOW] - f <= GS_STALL * abs(f):
+            reason = "stalled"
+            break
+    return OptimizationResult(x, f, g, measure, reason, it, history)
