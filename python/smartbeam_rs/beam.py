@@ -188,6 +188,11 @@ class Beam:
         return tuple(checked)
 
     @classmethod
+    def numeric_fields(cls) -> tuple[str, ...]:
+        """The real-valued material and geometry fields (SI units), in declaration order."""
+        return _POSITIVE_FIELDS
+
+    @classmethod
     def paper(cls) -> Beam:
         """The paper's beam: Table 1, 4 elements, a sensor/actuator pair on each."""
         return cls()

@@ -24,59 +24,65 @@ frequency.
 from __future__ import annotations
 
 import copy
+import inspect
 import tomllib
 from pathlib import Path
 
 from .errors import InputError
 
+
+def _defaults_of(function, **names: str) -> dict:
+    """``{key: default of parameter}`` for ``key=parameter`` pairs of ``function``."""
+    parameters = inspect.signature(function).parameters
+    return {key: parameters[name].default for key, name in names.items()}
+
+
+def _paper_case() -> dict:
+    """The paper's case, read off the objects that own each value (nothing re-typed)."""
+    from . import loads
+    from .beam import Beam
+    from .fixed_order import hifoo
+    from .lqr import bryson_weights
+    from .noise import Noise
+    from .simulate import simulate
+
+    beam = Beam.paper()
+    noise = Noise.paper()
+    return {
+        "beam": {
+            **{name: getattr(beam, name) for name in Beam.numeric_fields()},
+            "n_elements": beam.n_elements,
+            "damping": beam.damping.zeta,
+        },
+        "simulation": {
+            # the paper's horizon and step (§5: 0.5 s at 10 µs)
+            "t_final": 0.5,
+            "dt": 1e-5,
+            **_defaults_of(simulate, v_max="v_max", method="method"),
+        },
+        "loads": {
+            **_defaults_of(loads.step, step_amplitude="amplitude"),
+            **_defaults_of(loads.sine, sine_amplitude="amplitude"),
+            "sine_frequency": 0.0,  # 0 selects the beam's first natural frequency
+            **_defaults_of(
+                loads.wind,
+                wind_mean_speed="mean_speed",
+                wind_turbulence_intensity="turbulence_intensity",
+                wind_spectrum="spectrum",
+                wind_seed="seed",
+            ),
+        },
+        "noise": {"relative": noise.relative, "absolute": noise.absolute, "seed": noise.seed},
+        "lqr": _defaults_of(bryson_weights, max_displacement="max_displacement", max_voltage="max_voltage"),
+        "hifoo": {
+            **_defaults_of(hifoo, order="order", starts="starts", seed="seed"),
+            "max_time": 25.0,  # the run's budget for the fixed-order search (hifoo has none)
+        },
+    }
+
+
 #: The paper's case (Table 1 beam, §5 loads and noise, §6–7 designs).
-DEFAULTS: dict = {
-    "beam": {
-        "length": 0.3,
-        "width": 0.04,
-        "thickness": 0.0096,
-        "density": 1600.0,
-        "youngs_modulus": 1.5e11,
-        "piezo_d31": 254e-12,
-        "piezo_g31": 11.5e-3,
-        "piezo_youngs_modulus": 1.5e11,
-        "piezo_width": 0.04,
-        "piezo_thickness": 0.0002,
-        "piezo_density": 7600.0,
-        "n_elements": 4,
-        "damping": 0.01,
-    },
-    "simulation": {
-        "t_final": 0.5,
-        "dt": 1e-5,
-        "v_max": 500.0,
-        "method": "zoh",
-    },
-    "loads": {
-        "step_amplitude": 1.0,
-        "sine_amplitude": 1.0,
-        "sine_frequency": 0.0,
-        "wind_mean_speed": 10.0,
-        "wind_turbulence_intensity": 0.2,
-        "wind_spectrum": "kaimal",
-        "wind_seed": 0,
-    },
-    "noise": {
-        "relative": 0.01,
-        "absolute": 5e-7,  # Noise.paper(): ±1 % of the 5e-5 m amplitude (see loads.py)
-        "seed": 0,
-    },
-    "lqr": {
-        "max_displacement": 0.00316228,
-        "max_voltage": 100.0,
-    },
-    "hifoo": {
-        "order": 2,
-        "starts": 3,
-        "seed": 0,
-        "max_time": 25.0,
-    },
-}
+DEFAULTS: dict = _paper_case()
 
 #: Values whose lower bound is physical: ``key -> (bound, inclusive)``.
 _LOWER_BOUNDS = {

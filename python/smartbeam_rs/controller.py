@@ -94,16 +94,6 @@ class Controller:
         return self.A.shape[0]
 
     @property
-    def n_inputs(self) -> int:
-        """Number of measurements it reads."""
-        return self.D.shape[1]
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of voltages it drives."""
-        return self.D.shape[0]
-
-    @property
     def ny(self) -> int:
         """Number of measurements it reads (the plant's ``ny``)."""
         return self.D.shape[1]
@@ -113,9 +103,14 @@ class Controller:
         """Number of inputs it drives (the plant's ``nu``)."""
         return self.D.shape[0]
 
+    #: Aliases: the controller's inputs are the plant's measurements, its outputs the
+    #: plant's control inputs.
+    n_inputs = ny
+    n_outputs = nu
+    #: ``control.StateSpace``-style names.
     nstates = order
-    ninputs = n_inputs
-    noutputs = n_outputs
+    ninputs = ny
+    noutputs = nu
 
     @property
     def is_discrete(self) -> bool:
@@ -130,10 +125,7 @@ class Controller:
 
     def __repr__(self) -> str:
         timing = f", dt={self.dt:g}" if self.dt else ""
-        return (
-            f"Controller(name={self.name!r}, order={self.order}, "
-            f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}{timing})"
-        )
+        return f"Controller(name={self.name!r}, order={self.order}, ny={self.ny}, nu={self.nu}{timing})"
 
 
 def as_controller(value, name: str = "controller") -> Controller:
@@ -182,11 +174,11 @@ def loop_transform(controller: Controller, F) -> Controller:
         ``F`` of the wrong shape, or the loop is ill-posed (:math:`I - D_K F` singular).
     """
     K = controller
-    F = real_matrix("F", F, (K.n_inputs, K.n_outputs))
-    loop = np.eye(K.n_outputs) - K.D @ F
+    F = real_matrix("F", F, (K.ny, K.nu))
+    loop = np.eye(K.nu) - K.D @ F
     if np.linalg.cond(loop) > 1e12:
         raise InputError("controller: the feedback loop is ill-posed (I - D_K D22 is singular)")
     R = np.linalg.inv(loop)
     A = K.A + K.B @ F @ R @ K.C
-    B = K.B @ (np.eye(K.n_inputs) + F @ R @ K.D)
+    B = K.B @ (np.eye(K.ny) + F @ R @ K.D)
     return Controller(A, B, R @ K.C, R @ K.D, name=K.name, dt=K.dt)

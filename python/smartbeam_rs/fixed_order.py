@@ -444,10 +444,10 @@ def hifoo(
     riccati = None
     if init is not None:
         K0 = as_controller(init, "init")
-        if (K0.n_outputs, K0.n_inputs) != (P.nu, P.ny) or K0.order < order:
+        if (K0.nu, K0.ny) != (P.nu, P.ny) or K0.order < order:
             raise InputError(
                 f"init: expected a controller of order >= {order} mapping {P.ny} measurements "
-                f"to {P.nu} inputs, got order {K0.order}, {K0.n_inputs} → {K0.n_outputs}"
+                f"to {P.nu} inputs, got order {K0.order}, {K0.ny} → {K0.nu}"
             )
         if K0.order > order:
             from .reduction import reduce

@@ -64,7 +64,7 @@ class LQRDesign:
         return self.gain.shape[1]
 
     @property
-    def n_inputs(self) -> int:
+    def nu(self) -> int:
         """Number of control inputs."""
         return self.gain.shape[0]
 

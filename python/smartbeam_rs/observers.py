@@ -367,10 +367,10 @@ def observer_controller(lq: LQRDesign, obs: Observer, name: str = "LQR + observe
         raise InputError(f"lq: expected an LQRDesign, got {type(lq).__name__}")
     if not isinstance(obs, Observer):
         raise InputError(f"obs: expected an Observer, got {type(obs).__name__}")
-    if obs.n_states != lq.n_states or obs.B_u.shape[1] != lq.n_inputs:
+    if obs.n_states != lq.n_states or obs.B_u.shape[1] != lq.nu:
         raise InputError(
             f"obs: estimates {obs.n_states} states for {obs.B_u.shape[1]} inputs, but the LQR gain "
-            f"is for {lq.n_states} states and {lq.n_inputs} inputs"
+            f"is for {lq.n_states} states and {lq.nu} inputs"
         )
     K = lq.gain
     return Controller(

@@ -103,19 +103,25 @@ class Plant:
         return self.A.shape[0]
 
     @property
-    def n_inputs(self) -> int:
-        """Number of control inputs (actuator voltages)."""
+    def nu(self) -> int:
+        """Number of control inputs ``u`` (actuator voltages)."""
         return self.B.shape[1]
 
     @property
-    def n_disturbances(self) -> int:
-        """Number of disturbance inputs (nodal forces and moments)."""
+    def nd(self) -> int:
+        """Number of disturbance inputs ``d`` (nodal forces and moments)."""
         return self.G.shape[1]
 
     @property
-    def n_outputs(self) -> int:
-        """Number of measured outputs."""
+    def ny(self) -> int:
+        """Number of measured outputs ``y``."""
         return self.C.shape[0]
+
+    #: Aliases of :attr:`nu`, :attr:`nd`, :attr:`ny` (the package-wide names are those of
+    #: :class:`GeneralizedPlant`: ``n_states``, ``nu``, ``ny``, ``nw``, ``nz``).
+    n_inputs = nu
+    n_disturbances = nd
+    n_outputs = ny
 
     @property
     def n_nodes(self) -> int:
@@ -129,12 +135,11 @@ class Plant:
     def to_control(self, disturbance: bool = False) -> control.StateSpace:
         """The plant as a ``control.StateSpace``: ``u → y``, or ``[u; d] → y``."""
         B = np.hstack([self.B, self.G]) if disturbance else self.B
-        return control.ss(self.A, B, self.C, np.zeros((self.n_outputs, B.shape[1])))
+        return control.ss(self.A, B, self.C, np.zeros((self.ny, B.shape[1])))
 
     def __repr__(self) -> str:
         return (
-            f"Plant(n_states={self.n_states}, n_inputs={self.n_inputs}, "
-            f"n_disturbances={self.n_disturbances}, n_outputs={self.n_outputs}, "
+            f"Plant(n_states={self.n_states}, nu={self.nu}, nd={self.nd}, ny={self.ny}, "
             f"output_kind={self.output_kind!r})"
         )
 
@@ -325,10 +330,8 @@ def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.nda
     from .controller import as_controller, loop_transform
 
     K = as_controller(K)
-    if (K.n_outputs, K.n_inputs) != (P.nu, P.ny):
-        raise InputError(
-            f"controller: must map {P.ny} measurements to {P.nu} inputs, got {K.n_inputs} → {K.n_outputs}"
-        )
+    if (K.nu, K.ny) != (P.nu, P.ny):
+        raise InputError(f"controller: must map {P.ny} measurements to {P.nu} inputs, got {K.ny} → {K.nu}")
     if K.dt:
         raise InputError(
             f"controller: is discrete-time (dt = {K.dt:g} s) but the plant is continuous; "

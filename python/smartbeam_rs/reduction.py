@@ -93,7 +93,7 @@ def _stable_unstable_split(K: Controller):
     """``(A_s, B_s, C_s, (A_u, B_u, C_u), T)`` with ``K = K_s + K_u``."""
     n = K.order
     if n == 0:
-        empty = (np.zeros((0, 0)), np.zeros((0, K.n_inputs)), np.zeros((K.n_outputs, 0)))
+        empty = (np.zeros((0, 0)), np.zeros((0, K.ny)), np.zeros((K.nu, 0)))
         return (*empty, empty, np.zeros((0, 0)))
     T, U, sdim = scipy.linalg.schur(K.A, output="real", sort="lhp")
     T11, T12, T22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]

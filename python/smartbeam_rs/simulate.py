@@ -209,7 +209,7 @@ def simulate(
         Coerced by :func:`smartbeam_rs.controller.as_controller`; ``u = K(s)·y`` (LFT
         sign, no implicit minus). ``None`` is the uncontrolled beam (``u = 0``).
     load : Load
-        Nodal forces, ``load.n_dof == plant.n_disturbances``; must start at
+        Nodal forces, ``load.n_dof == plant.nd``; must start at
         ``t <= 0`` and have samples up to the last step.
     t_final : float
         End time (s); the run has :math:`N = \lceil t_{final}/h \rceil` steps.
@@ -261,22 +261,20 @@ def simulate(
     """
     if not isinstance(plant, Plant):
         raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")
-    m, p = plant.n_inputs, plant.n_outputs
+    m, p = plant.nu, plant.ny
     if controller is None:
         controller = Controller.static(np.zeros((m, p)), name="open loop")
     controller = as_controller(controller)
-    if controller.n_inputs != p or controller.n_outputs != m:
+    if controller.ny != p or controller.nu != m:
         raise InputError(
-            f"controller: maps {controller.n_inputs} measurements to "
-            f"{controller.n_outputs} voltages, "
+            f"controller: maps {controller.ny} measurements to "
+            f"{controller.nu} voltages, "
             f"but the plant has {p} outputs and {m} actuators"
         )
     if not isinstance(load, Load):
         raise InputError(f"load: expected a smartbeam_rs.Load, got {type(load).__name__}")
-    if load.n_dof != plant.n_disturbances:
-        raise InputError(
-            f"load: has {load.n_dof} force channels, the plant takes {plant.n_disturbances} (its G)"
-        )
+    if load.n_dof != plant.nd:
+        raise InputError(f"load: has {load.n_dof} force channels, the plant takes {plant.nd} (its G)")
     t_final = positive_number("t_final", t_final)
     dt = positive_number("dt", dt)
     if noise is not None and not isinstance(noise, Noise):

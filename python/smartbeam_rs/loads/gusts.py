@@ -102,7 +102,7 @@ def wind_spectrum(
 def wind(
     fe,
     mean_speed: float = 10.0,
-    turbulence_intensity: float = 0.15,
+    turbulence_intensity: float = 0.2,
     duration: float = 5.0,
     dt: float = 1e-3,
     spectrum: str = "kaimal",
