@@ -53,13 +53,13 @@ def test_rust_assembly_matches_numpy_twin(seed):
 def test_paper_sizes_and_actuator_moment():
     fe = sb.Beam.paper().assemble()
     assert fe.n_dof == 8 and fe.n_actuators == 4
-    # E_p d31 b (h + h_p)/2 ≈ 7.47e-3 N·m/V on the rotation DOFs (DESIGN.md §4).
+    # E_p d31 b (h + h_p)/2 ≈ 7.47e-3 N·m/V on the rotation DOFs (docs/modelling.md §1).
     assert fe.F[1, 0] == pytest.approx(7.4676e-3, rel=1e-4)
     assert fe.F[1, 1] == pytest.approx(-7.4676e-3, rel=1e-4)
     assert np.all(fe.F[fe.displacement_dofs] == 0)
     plant = fe.plant()
     assert (plant.n_states, plant.n_inputs, plant.n_disturbances, plant.n_outputs) == (16, 4, 8, 4)
-    assert np.linalg.norm(plant.A) > 1e11  # the badly scaled model of DESIGN.md
+    assert np.linalg.norm(plant.A) > 1e11  # the badly scaled model (‖A‖ ≈ 1e12)
 
 
 def test_mass_and_stiffness_are_symmetric_positive_definite():

@@ -131,9 +131,10 @@ class Beam:
 
     Examples
     --------
+    >>> import numpy as np
     >>> beam = Beam.paper()
-    >>> beam.assemble().natural_frequencies()[:2]  # doctest: +SKIP
-    array([ 147.4..., 922.9...])
+    >>> np.round(beam.assemble().natural_frequencies()[:2], 1)
+    array([ 162.1, 1016.8])
     """
 
     length: float = 0.3

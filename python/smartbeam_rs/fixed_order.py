@@ -419,9 +419,15 @@ def hifoo(
 
     Examples
     --------
+    A static output feedback (order 0) for a small plant:
+
     >>> import smartbeam_rs as sb
-    >>> design = sb.hifoo(P, order=2, seed=0)  # doctest: +SKIP
-    >>> design.closed_loop_norm  # doctest: +SKIP
+    >>> P = sb.GeneralizedPlant.from_matrices(
+    ...     [[-1.0, 1.0], [0.0, 2.0]], [[1.0], [1.0]], [[0.0], [1.0]], [[1.0, 0.0], [0.0, 0.0]],
+    ...     [[0.0, 1.0]], [[0.0], [0.0]], [[0.0], [1.0]], [[0.0]])
+    >>> design = sb.hifoo(P, order=0, seed=0)
+    >>> design.order, design.closed_loop_norm <= design.gamma * (1 + 1e-3)
+    (0, True)
     """
     if not isinstance(P, GeneralizedPlant):
         raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")

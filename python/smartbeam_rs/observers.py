@@ -113,12 +113,8 @@ def default_observer_poles(plant, count: int, speed: float = 2.0, min_damping: f
     :math:`\mathrm{speed}\cdot\omega_i\,(-\zeta_i \pm j\sqrt{1-\zeta_i^2})` with
     :math:`\zeta_i = \max(\zeta_{\text{plant},i}, \text{min\_damping})`.
 
-    On the paper's beam with :meth:`~smartbeam_rs.Noise.paper` (±1 % of the signal, floor
-    ±5e−7 m) the resulting observer passes the noise on harmlessly (< 1 V) and the LQR loop
-    keeps its noise-free reductions. Slower poles for the stiff modes (saturating the speed
-    at 0.3–3 kHz) were tried and buy nothing there; under the literal ±5e−5 m reading of
-    §5 no observer speed keeps the loop better than the open loop (see
-    :mod:`smartbeam_rs.loads`), so the paper's plain rule is kept.
+    Why this rule is kept on the paper's beam, and how it copes with the sensor noise:
+    ``docs/modelling.md`` §5.
 
     Parameters
     ----------
@@ -257,7 +253,7 @@ def paper_noise_intensities(plant) -> tuple[np.ndarray, np.ndarray]:
     r"""Default Kalman-filter intensities ``(W, V)`` from the noise levels of §5.
 
     Measurement noise: the floor of :meth:`~smartbeam_rs.Noise.paper`, uniform on
-    :math:`\pm a = \pm 5\cdot10^{-7}` m (variance :math:`a^2/3`; :mod:`smartbeam_rs.loads`
+    :math:`\pm a = \pm 5\cdot10^{-7}` m (variance :math:`a^2/3`; ``docs/modelling.md`` §4
     argues this reading of §5), white over a hold of :data:`NOISE_SAMPLE_TIME`, so
     :math:`V = (a^2/3)\,\Delta t\, I`. Disturbance: nodal load fluctuations of
     :data:`NOMINAL_FORCE_STD` (0.1 N, about a third of the mean wind force on a node of the

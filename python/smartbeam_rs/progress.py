@@ -50,10 +50,11 @@ class Stages:
 
     Examples
     --------
-    >>> stages = Stages(total=2)
-    >>> with stages.stage("assemble the beam"):  # doctest: +SKIP
-    ...     fe = beam.assemble()
-    [1/2] assemble the beam ... 0.01 s
+    >>> import sys
+    >>> stages = Stages(total=2, stream=sys.stdout)
+    >>> with stages.stage("assemble the beam"):  # doctest: +ELLIPSIS
+    ...     fe = None
+    [1/2] assemble the beam ... ... s
     """
 
     def __init__(self, total: int, stream: TextIO | None = None):

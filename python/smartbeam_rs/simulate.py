@@ -253,11 +253,12 @@ def simulate(
 
     Examples
     --------
-    >>> fe = Beam.paper().assemble()  # doctest: +SKIP
-    >>> plant = fe.plant()  # doctest: +SKIP
-    >>> load = loads.wind(fe, duration=1.0)  # doctest: +SKIP
-    >>> open_loop = simulate(plant, None, load, t_final=1.0, dt=1e-4)  # doctest: +SKIP
-    >>> open_loop.peak(node=-1)  # doctest: +SKIP
+    >>> import smartbeam_rs as sb
+    >>> fe = sb.Beam.paper().assemble()
+    >>> load = sb.loads.wind(fe, duration=0.1, dt=1e-4)
+    >>> open_loop = sb.simulate(fe.plant(), None, load, t_final=0.1, dt=1e-5)
+    >>> print(f"{open_loop.peak(node=-1):.3g} m")
+    1.18e-05 m
     """
     if not isinstance(plant, Plant):
         raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")

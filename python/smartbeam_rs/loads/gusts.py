@@ -149,8 +149,10 @@ def wind(
 
     Examples
     --------
-    >>> fe = Beam.paper().assemble()  # doctest: +SKIP
-    >>> load = wind(fe, mean_speed=10.0, duration=2.0, dt=1e-3)  # doctest: +SKIP
+    >>> import smartbeam_rs as sb
+    >>> load = sb.loads.wind(sb.Beam.paper().assemble(), mean_speed=10.0, duration=2.0, dt=1e-3)
+    >>> load
+    Load(name='wind (kaimal, 10 m/s, I = 0.2, seed 0)', n_samples=2001, n_dof=8, duration=2 s)
     """
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)

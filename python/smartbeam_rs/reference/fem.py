@@ -1,7 +1,7 @@
 """Twin of ``rust/src/fem.rs``: beam assembly with plain Python loops.
 
 Returns exactly what ``smartbeam_rs._core.assemble_beam`` returns, computed from
-the formulas of DESIGN.md §4 without sharing any code with the Rust kernel.
+the formulas of ``docs/modelling.md`` §1 without sharing any code with the Rust kernel.
 """
 
 from __future__ import annotations

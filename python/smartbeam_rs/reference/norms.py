@@ -2,7 +2,7 @@ r"""Twin of ``rust/src/hinf.rs`` and ``rust/src/freq.rs`` in plain NumPy/SciPy.
 
 * :func:`frequency_response` / :func:`sigma`: one dense complex solve of
   :math:`(j\omega I - A) X = B` per frequency, :math:`G = C X + D`.
-* :func:`hinf_norm_bisection`: bisection on the Hamiltonian test of DESIGN.md §4,
+* :func:`hinf_norm_bisection`: bisection on the Hamiltonian test (Boyd–Balakrishnan),
 
   .. math::
 
@@ -43,7 +43,7 @@ def sigma(A, B, C, D, omega) -> np.ndarray:
 
 
 def hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:
-    """``H(γ)`` in the form of DESIGN.md §4 (requires ``γ > σ_max(D)``)."""
+    """``H(γ)`` of the module docs (requires ``γ > σ_max(D)``)."""
     m, p = B.shape[1], C.shape[0]
     R = gamma**2 * np.eye(m) - D.T @ D
     Ri = np.linalg.inv(R)
