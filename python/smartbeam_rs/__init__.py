@@ -11,8 +11,10 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from . import loads, noise
 from .analysis import ClosedLoopMaps, closed_loop_maps
 from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
+from .codegen import export_c
 from .controller import Controller, as_controller
 from .design import HinfDesign
+from .discrete import discretize
 from .errors import InputError, NumericalError
 from .fixed_order import hifoo
 from .hinf import hinfsyn
@@ -66,6 +68,8 @@ __all__ = [
     "as_controller",
     "bryson_weights",
     "closed_loop_maps",
+    "discretize",
+    "export_c",
     "default_observer_poles",
     "generalized_plant",
     "hankel_singular_values",

@@ -123,6 +123,88 @@ class Controller:
             return control.ss([], [], [], self.D, self.dt)
         return control.ss(self.A, self.B, self.C, self.D, self.dt)
 
+    def to_dict(self) -> dict:
+        """``{"name", "dt", "A", "B", "C", "D"}`` with nested lists (JSON-ready)."""
+        return {
+            "name": self.name,
+            "dt": self.dt,
+            **{key: getattr(self, key).tolist() for key in ("A", "B", "C", "D")},
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Controller:
+        """The inverse of :meth:`to_dict` (missing ``name``/``dt``: defaults)."""
+        if not isinstance(data, dict):
+            raise InputError(f"data: expected a dict, got {type(data).__name__}")
+        missing = [key for key in ("A", "B", "C", "D") if key not in data]
+        if missing:
+            raise InputError(f"data: missing {', '.join(missing)}")
+        shapes = {key: np.asarray(data[key], dtype=float) for key in ("A", "B", "C", "D")}
+        k = shapes["A"].size and shapes["A"].shape[0]
+        nu, ny = np.atleast_2d(shapes["D"]).shape
+        A = shapes["A"].reshape(k, k)
+        B = shapes["B"].reshape(k, ny)
+        C = shapes["C"].reshape(nu, k)
+        return cls(
+            A,
+            B,
+            C,
+            shapes["D"].reshape(nu, ny),
+            str(data.get("name", "controller")),
+            float(data.get("dt", 0.0)),
+        )
+
+    def to_json(self, path=None) -> str:
+        """The controller as JSON text (:meth:`to_dict`); also written to ``path`` if given."""
+        import json
+
+        text = json.dumps(self.to_dict(), indent=1)
+        if path is not None:
+            from .output import write_text_atomic
+
+            write_text_atomic(path, text)
+        return text
+
+    @classmethod
+    def from_json(cls, source) -> Controller:
+        """A controller from :meth:`to_json` text or a path to such a file."""
+        import json
+        from pathlib import Path
+
+        text = source
+        if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith("{")):
+            try:
+                text = Path(source).read_text(encoding="utf-8")
+            except OSError as exc:
+                raise InputError(f"source: cannot read {source} ({exc.strerror})") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"source: not valid JSON ({exc})") from None
+        return cls.from_dict(data)
+
+    def to_mat(self, path) -> None:
+        """Save for MATLAB: variables ``A``, ``B``, ``C``, ``D``, ``Ts`` (0 when continuous)
+        and ``name``, so that ``K = ss(A, B, C, D, Ts)`` (or ``ss(A, B, C, D)``) rebuilds it."""
+        import os
+        import tempfile
+        from pathlib import Path
+
+        import scipy.io
+
+        path = Path(path)
+        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mat", dir=path.parent)
+        os.close(handle)
+        try:
+            scipy.io.savemat(
+                temporary,
+                {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "Ts": self.dt, "name": self.name},
+            )
+            os.replace(temporary, path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+
     def __repr__(self) -> str:
         timing = f", dt={self.dt:g}" if self.dt else ""
         return f"Controller(name={self.name!r}, order={self.order}, ny={self.ny}, nu={self.nu}{timing})"
