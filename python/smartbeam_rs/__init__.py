@@ -40,7 +40,9 @@ from .observers import (
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 from .reduction import hankel_singular_values, reduce
+from .robustness import MonteCarloResult, WorstCase, monte_carlo, worst_case
 from .simulate import SimResult, reduction, simulate
+from .uncertainty import Uncertainty
 from .weights import DiagonalWeight, Weights, generalized_plant
 
 __all__ = [
@@ -56,6 +58,7 @@ __all__ = [
     "LQRDesign",
     "Load",
     "ModalDamping",
+    "MonteCarloResult",
     "NormGradient",
     "NormResult",
     "Noise",
@@ -64,7 +67,9 @@ __all__ = [
     "Plant",
     "RayleighDamping",
     "SimResult",
+    "Uncertainty",
     "Weights",
+    "WorstCase",
     "as_controller",
     "bryson_weights",
     "closed_loop_maps",
@@ -84,6 +89,7 @@ __all__ = [
     "loads",
     "noise",
     "lqr_design",
+    "monte_carlo",
     "observer_controller",
     "paper_noise_intensities",
     "plant_from_fe",
@@ -93,6 +99,7 @@ __all__ = [
     "state_space_matrices",
     "reduction",
     "simulate",
+    "worst_case",
 ]
 
 __version__ = "0.1.0"

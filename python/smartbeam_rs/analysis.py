@@ -123,3 +123,31 @@ def closed_loop_maps(plant, controller, weights: Weights | None = None) -> Close
         open_loop_disturbance_to_error=control.ss(A, G, J, np.zeros((r, nq))),
         weighted=weighted,
     )
+
+
+def loop_matrix(plant, controller) -> np.ndarray:
+    r"""State matrix of the loop ``plant + controller`` (no loads, no noise), states :math:`[x; x_K]`:
+
+    .. math::
+
+        \begin{bmatrix} A + B D_K C & B C_K \\ B_K C & A_K \end{bmatrix}.
+
+    The loop is stable iff every eigenvalue has a negative real part.
+
+    Raises
+    ------
+    InputError
+        The controller does not fit the plant, or is discrete-time.
+    """
+    from .controller import as_controller
+    from .errors import InputError
+
+    K = as_controller(controller)
+    if (K.nu, K.ny) != (plant.nu, plant.ny):
+        raise InputError(
+            f"controller: maps {K.ny} measurements to {K.nu} inputs, the plant has {plant.ny} and {plant.nu}"
+        )
+    if K.dt:
+        raise InputError(f"controller: is discrete-time (dt = {K.dt:g} s); the plant is continuous")
+    A, B, C = plant.A, plant.B, plant.C
+    return np.block([[A + B @ K.D @ C, B @ K.C], [K.B @ C, K.A]])

@@ -53,6 +53,8 @@ class HinfDesign:
         Wall-clock seconds spent designing.
     info : dict
         Method-specific extras (e.g. Riccati residuals, optimiser statistics).
+    plant : GeneralizedPlant or None
+        The plant the design was made on (its ``weights`` say how it was weighted).
     """
 
     controller: Controller
@@ -62,6 +64,7 @@ class HinfDesign:
     history: tuple = ()
     design_time: float = 0.0
     info: dict = field(default_factory=dict)
+    plant: object = None
 
     def __repr__(self) -> str:
         return (

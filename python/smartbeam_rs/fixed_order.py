@@ -36,7 +36,6 @@ D_K = S_u \tilde D_K S_y`. A plant with :math:`D_{22} \ne 0` is first reduced to
 
 from __future__ import annotations
 
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
 from dataclasses import dataclass
@@ -50,6 +49,7 @@ from .controller import Controller, as_controller, loop_transform
 from .design import CERTIFY_TOL, HinfDesign, certifies, closed_loop_norm
 from .errors import InputError, NumericalError
 from .plant import GeneralizedPlant
+from .progress import as_callback
 
 #: Race of the starts: every start runs this many phase-2 BFGS iterations, then only the
 #: best ``RACE_SURVIVORS`` continue (the others rarely catch up: on the paper plant the
@@ -331,18 +331,6 @@ def _riccati_start(P: GeneralizedPlant, norm: _Normalisation, order: int):
     return norm.to_normalised(Kr), float(full.closed_loop_norm)
 
 
-def _progress_callback(progress, order):
-    if progress is None or progress is False:
-        return None
-    if progress is True:
-        from .progress import Progress
-
-        return Progress(f"hifoo order {order}", sys.stderr)
-    if not callable(progress):
-        raise InputError(f"progress: must be None, True or a callable(done, total), got {progress!r}")
-    return progress
-
-
 def hifoo(
     P: GeneralizedPlant,
     order: int = 2,
@@ -437,7 +425,7 @@ def hifoo(
     eps = positive_number("eps", eps, allow_zero=True)
     if max_time is not None:
         max_time = positive_number("max_time", max_time)
-    report = _progress_callback(progress, order)
+    report = as_callback(progress, f"hifoo order {order}")
     budget = nonsmooth.Budget(max_time)
     norm = _Normalisation.of(P)
     if not isinstance(stable_controller, bool):
@@ -556,6 +544,7 @@ def hifoo(
         history=history,
         design_time=budget.elapsed(),
         info=info,
+        plant=P,
     )
 
 

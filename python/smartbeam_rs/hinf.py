@@ -208,6 +208,7 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
             "gamma_lower_bound": plant.gamma_min,
             "method": "Glover-Doyle central controller",
         },
+        plant=P,
     )
 
 

@@ -213,7 +213,8 @@ class GeneralizedPlant:
         y = C_2 x + D_{21} w + D_{22} u .
 
     Build one with :meth:`from_matrices` (any user plant) or
-    :func:`smartbeam_rs.generalized_plant` (the beam with its weights).
+    :func:`smartbeam_rs.generalized_plant` (the beam with its weights, kept in
+    ``weights`` so that analyses of a design can rebuild the same plant for other beams).
     """
 
     A: np.ndarray
@@ -225,6 +226,7 @@ class GeneralizedPlant:
     D12: np.ndarray
     D21: np.ndarray
     D22: np.ndarray
+    weights: object = None
 
     def __post_init__(self):
         A = real_matrix("A", self.A)
@@ -255,11 +257,11 @@ class GeneralizedPlant:
             object.__setattr__(self, name, value)
 
     @classmethod
-    def from_matrices(cls, A, B1, B2, C1, C2, D11, D12, D21, D22=None) -> GeneralizedPlant:
+    def from_matrices(cls, A, B1, B2, C1, C2, D11, D12, D21, D22=None, weights=None) -> GeneralizedPlant:
         """Any plant given by its nine matrices (``D22`` defaults to zero)."""
         if D22 is None:
             D22 = np.zeros((np.shape(C2)[0], np.shape(B2)[1]))
-        return cls(A, B1, B2, C1, C2, D11, D12, D21, D22)
+        return cls(A, B1, B2, C1, C2, D11, D12, D21, D22, weights)
 
     @property
     def n_states(self) -> int:

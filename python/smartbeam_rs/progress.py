@@ -45,6 +45,26 @@ class Progress:
         self.stream.flush()
 
 
+def as_callback(progress, label: str):
+    """The callback a long function reports to: ``None`` (quiet), a :class:`Progress` bar
+    on standard error for ``True``, or the caller's ``callable(done, total)``.
+
+    Raises
+    ------
+    InputError
+        Anything else.
+    """
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        return Progress(label)
+    if not callable(progress):
+        from .errors import InputError
+
+        raise InputError(f"progress: must be None, a bool or a callable(done, total), got {progress!r}")
+    return progress
+
+
 class Stages:
     """Numbered, timed stages of a pipeline, printed as they start and end.
 

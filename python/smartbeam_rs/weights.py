@@ -315,4 +315,4 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
     D11 = Z((nu + r, nq + nn))
     D12 = np.vstack([Du, Z((r, nu))])
     D21 = np.hstack([Z((p, nq)), Dn])
-    return GeneralizedPlant.from_matrices(A1, B1, B2, C1, C2, D11, D12, D21, Z((p, nu)))
+    return GeneralizedPlant.from_matrices(A1, B1, B2, C1, C2, D11, D12, D21, Z((p, nu)), weights=weights)

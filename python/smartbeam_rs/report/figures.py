@@ -123,3 +123,18 @@ def plot_free_end(
     ax.set_ylabel("displacement (m)")
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_histogram(values, nominal: float, quantity: str, title: str, path) -> Path:
+    """A histogram of ``values`` with the nominal value marked."""
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    values = np.asarray(values, dtype=float)
+    if values.size:
+        ax.hist(values, bins=min(60, max(10, int(np.sqrt(values.size)))), color="tab:blue", alpha=0.8)
+    if np.isfinite(nominal):
+        ax.axvline(nominal, color="tab:red", lw=1.2, label=f"nominal {nominal:.4g}")
+        ax.legend(fontsize=8)
+    ax.set_xlabel(quantity)
+    ax.set_ylabel("samples")
+    ax.set_title(title, fontsize=10)
+    return _save(fig, path)

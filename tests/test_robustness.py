@@ -1,0 +1,188 @@
+"""Uncertainty boxes, Monte Carlo and the worst case of a design over the box."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import smartbeam_rs as sb
+
+FIVE = {
+    "youngs_modulus": 0.25,
+    "density": 0.25,
+    "piezo_youngs_modulus": 0.25,
+    "piezo_density": 0.25,
+    "damping": (0.005, 0.02),
+}
+
+
+@pytest.fixture(scope="module")
+def paper():
+    beam = sb.Beam.paper()
+    P = sb.generalized_plant(beam.assemble().plant(), sb.Weights.paper())
+    return beam, P, sb.hinfsyn(P)
+
+
+# ----------------------------------------------------------------------------- the box
+
+
+def test_ranges_relative_absolute_and_scaled():
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty(FIVE)
+    ranges = {r.field: r for r in unc.ranges(beam)}
+    assert ranges["youngs_modulus"].low == pytest.approx(1.125e11)
+    assert ranges["youngs_modulus"].high == pytest.approx(1.875e11)
+    assert (ranges["damping"].low, ranges["damping"].nominal, ranges["damping"].high) == (0.005, 0.01, 0.02)
+    half = {r.field: r for r in unc.scaled(0.5).ranges(beam)}
+    assert half["damping"].low == pytest.approx(0.0075) and half["damping"].high == pytest.approx(0.015)
+    assert half["density"].high == pytest.approx(1600 * 1.125)
+    nominal = unc.scaled(0).sample(beam, 3, seed=1)
+    assert all(b == beam for b in nominal)
+    assert unc.scaled(0.5).scaled(2) == unc
+
+
+def test_samples_are_reproducible_uniform_and_inside_the_box():
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty(FIVE)
+    a = unc.sample(beam, 2000, seed=7)
+    assert a[:10] == unc.sample(beam, 10, seed=7)
+    assert a != unc.sample(beam, 2000, seed=8)
+    E = np.array([b.youngs_modulus for b in a])
+    zeta = np.array([b.damping.zeta for b in a])
+    assert E.min() >= 1.125e11 and E.max() <= 1.875e11
+    assert zeta.min() >= 0.005 and zeta.max() <= 0.02
+    # uniform: mean in the middle of the range, variance (h - l)²/12
+    assert abs(E.mean() - 1.5e11) < 0.03 * 0.375e11
+    assert abs(zeta.var() / ((0.015**2) / 12) - 1) < 0.1
+    assert all(b.n_elements == beam.n_elements and b.patches == beam.patches for b in a)
+
+
+def test_coordinates_and_beam_at_are_inverse_and_the_grid_has_the_corners():
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty(FIVE)
+    for b in unc.sample(beam, 20, seed=2):
+        np.testing.assert_allclose(
+            [getattr(unc.beam_at(beam, unc.coordinates(beam, b)), f) for f in ("youngs_modulus", "density")],
+            [b.youngs_modulus, b.density],
+            rtol=1e-14,
+        )
+    corner = unc.beam_at(beam, [1, -1, 1, -1, -1])
+    assert corner.youngs_modulus == pytest.approx(1.875e11) and corner.damping.zeta == pytest.approx(0.005)
+    grid = sb.Uncertainty({"density": 0.1, "damping": (0.005, 0.02)}).grid(beam, 3)
+    assert len(grid) == 9 and sum(g.density == pytest.approx(1600) for g in grid) == 3
+
+
+def test_bad_boxes_name_the_field():
+    beam = sb.Beam.paper()
+    with pytest.raises(sb.InputError, match="^spec: unknown field 'stiffness'"):
+        sb.Uncertainty({"stiffness": 0.1})
+    with pytest.raises(sb.InputError, match="^density: a relative half-width of 1"):
+        sb.Uncertainty({"density": 1.0})
+    with pytest.raises(sb.InputError, match="^density"):
+        sb.Uncertainty({"density": -0.1})
+    with pytest.raises(sb.InputError, match="^density: low"):
+        sb.Uncertainty({"density": (2000.0, 1000.0)})
+    with pytest.raises(sb.InputError, match="^density"):
+        sb.Uncertainty({"density": (-1.0, 2000.0)})
+    with pytest.raises(sb.InputError, match="^density: the range .* does not contain"):
+        sb.Uncertainty({"density": (2000.0, 3000.0)}).ranges(beam)
+    with pytest.raises(sb.InputError, match="^youngs_modulus: scaled by 5"):
+        sb.Uncertainty({"youngs_modulus": 0.25}).scaled(5).ranges(beam)
+    with pytest.raises(sb.InputError, match="^damping: uncertain 'damping' is the modal ratio"):
+        sb.Uncertainty({"damping": 0.2}).ranges(beam.replace(damping=sb.RayleighDamping(1.0, 1e-6)))
+    with pytest.raises(sb.InputError, match="^n"):
+        sb.Uncertainty({"density": 0.1}).sample(beam, 0)
+    with pytest.raises(sb.InputError, match="^spec"):
+        sb.Uncertainty({})
+
+
+# ----------------------------------------------------------------------------- Monte Carlo
+
+
+def public_pipeline(beam, controller, weights):
+    """``assemble → plant → generalized_plant → lft → hinf_norm`` by the public API."""
+    plant = beam.assemble().plant()
+    return sb.hinf_norm(sb.lft(sb.generalized_plant(plant, weights), controller)).value
+
+
+def test_monte_carlo_equals_a_plain_loop_over_the_public_api(paper):
+    beam, P, full = paper
+    unc = sb.Uncertainty(FIVE)
+    beams = unc.sample(beam, 100, seed=11)
+    mc = sb.monte_carlo(beam, full, unc, beams=beams)
+    expected = np.array([public_pipeline(b, full.controller, P.weights) for b in beams])
+    assert mc.norms.shape == (100,)
+    finite = np.isfinite(expected)
+    assert np.array_equal(np.isfinite(mc.norms), finite)
+    np.testing.assert_allclose(mc.norms[finite], expected[finite], rtol=1e-9)
+    assert np.array_equal(mc.stable, mc.spectral_abscissa < 0)
+    assert mc.nominal.norm == pytest.approx(full.closed_loop_norm, rel=1e-9)
+    assert "‖T_zw‖∞" in mc.summary()
+
+
+def test_monte_carlo_with_loads_and_an_executor(paper, tmp_path):
+    from concurrent.futures import ProcessPoolExecutor
+
+    beam, P, full = paper
+    fe = beam.assemble()
+    unc = sb.Uncertainty({"youngs_modulus": 0.1, "density": 0.1})
+    load = sb.loads.step(fe, duration=0.01)
+    serial = sb.monte_carlo(beam, full, unc, n=6, seed=3, loads={"step": load}, chunk_size=2)
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        parallel = sb.monte_carlo(
+            beam, full, unc, n=6, seed=3, loads={"step": load}, chunk_size=2, executor=pool
+        )
+    assert np.array_equal(serial.norms, parallel.norms)
+    assert np.array_equal(serial.reduction["step"], parallel.reduction["step"])
+    # each sample's reduction is that of its own open and closed loop
+    plant = serial.beams[4].assemble().plant()
+    kwargs = {"t_final": 0.01, "dt": 1e-5, "noise": sb.Noise.paper(), "v_max": 500.0}
+    open_loop = sb.simulate(plant, None, load, **kwargs)
+    closed = sb.simulate(plant, full.controller, load, **kwargs)
+    assert serial.reduction["step"][4] == pytest.approx(
+        sb.reduction(open_loop, closed, metric="rms"), rel=1e-12
+    )
+    assert serial.max_voltage["step"][4] == pytest.approx(np.max(np.abs(closed.voltage)), rel=1e-12)
+    paths = serial.figures(tmp_path)
+    assert all(p.exists() and p.stat().st_size > 0 for p in paths)
+
+
+def test_an_unstable_nominal_loop_is_refused_before_sampling(paper):
+    beam, P, full = paper
+    wrong_sign = sb.Controller(full.controller.A, full.controller.B, -full.controller.C, -full.controller.D)
+    with pytest.raises(sb.InputError, match="^controller: the nominal closed loop is unstable"):
+        sb.monte_carlo(beam, wrong_sign, sb.Uncertainty({"density": 0.1}), n=10)
+    with pytest.raises(sb.InputError, match="^unc"):
+        sb.monte_carlo(beam, full, {"density": 0.1}, n=10)
+    with pytest.raises(sb.InputError, match="^controller: maps"):
+        sb.monte_carlo(beam, np.zeros((2, 2)), sb.Uncertainty({"density": 0.1}), n=10)
+
+
+# ----------------------------------------------------------------------------- worst case
+
+
+def test_worst_case_matches_a_dense_grid_on_three_parameters(paper):
+    beam, P, full = paper
+    unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25, "piezo_youngs_modulus": 0.25})
+    grid = np.linspace(-1, 1, 5)
+    values = [
+        public_pipeline(unc.beam_at(beam, [a, b, c]), full.controller, P.weights)
+        for a in grid
+        for b in grid
+        for c in grid
+    ]
+    wc = sb.worst_case(beam, full, unc)
+    assert math.isfinite(wc.value)
+    assert wc.value >= max(values) * (1 - 1e-3)
+    assert wc.value == pytest.approx(public_pipeline(wc.beam, full.controller, P.weights), rel=1e-12)
+    assert wc.value > wc.nominal
+
+
+def test_worst_case_reports_an_unstable_corner(paper):
+    beam, P, full = paper
+    wc = sb.worst_case(beam, full, sb.Uncertainty(FIVE))
+    assert wc.value == math.inf
+    plant = wc.beam.assemble().plant()
+    assert np.max(np.linalg.eigvals(sb.analysis.loop_matrix(plant, full.controller)).real) >= 0
