@@ -101,7 +101,9 @@ def _modal(K: Controller) -> Realisation | None:
         return None
     n = K.order
     # real basis: v (real λ), [Re v, Im v] (pair a ± jb, the one with b > 0)
-    columns, blocks, seen = [], [], np.zeros(n, dtype=bool)
+    columns: list[np.ndarray] = []
+    blocks: list[tuple[int, int]] = []
+    seen = np.zeros(n, dtype=bool)
     for i in np.argsort(-np.abs(lam), kind="stable"):
         if seen[i]:
             continue

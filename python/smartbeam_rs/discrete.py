@@ -102,8 +102,10 @@ def discretize(controller, fs: float, method: str = "tustin", prewarp: float | N
         return Controller(E[:n, :n], E[:n, n:], K.C, K.D, name=name, dt=T)
     if method == "tustin":
         warped = T if prewarp is None else 2.0 / prewarp * math.tan(prewarp * T / 2.0)
-        return Controller(*_tustin(K, warped), name=name, dt=T)
-    return Controller(*_matched(K, T), name=name, dt=T)
+        A, B, C, D = _tustin(K, warped)
+    else:
+        A, B, C, D = _matched(K, T)
+    return Controller(A, B, C, D, name=name, dt=T)
 
 
 def _tustin(K: Controller, T: float):

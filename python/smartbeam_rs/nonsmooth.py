@@ -92,7 +92,7 @@ def min_norm_element(G: np.ndarray) -> np.ndarray:
     scale = max(1.0, float(np.max(np.diag(Q))))
     tol = 1e-12 * scale
     S = [int(np.argmin(np.diag(Q)))]
-    lam = np.ones(1)
+    lam: np.ndarray = np.ones(1)
     for _ in range(5 * m + 20):
         x = lam @ G[S]
         proj = G @ x

@@ -76,7 +76,7 @@ class Study:
 
     controller: Controller
     weights: Weights | None = None
-    outputs: object = "displacement"
+    outputs: str | list = "displacement"
     n_modes: int | None = None
     loads: dict = field(default_factory=dict)
     dt: float = 1e-5
@@ -378,7 +378,8 @@ def _run(study: Study, beams: list, executor, chunk_size: int, report) -> list[E
     pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
     try:
         futures = [pool.submit(evaluate_chunk, (study, chunk)) for chunk in chunks]
-        results, done = [], 0
+        results: list[Evaluation] = []
+        done = 0
         for future, chunk in zip(futures, chunks, strict=True):
             results.extend(future.result())
             done += len(chunk)
