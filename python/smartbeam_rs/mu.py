@@ -461,7 +461,9 @@ class _Scalings:
         return Mh, E, Einv
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        r"""``(log β, ∇ log β)`` with :math:`\beta^2 = \lambda_{\max}(\hat M^*\hat M + j(\hat G\hat M - \hat M^*\hat G))`.
+        r"""``(log β, ∇ log β)`` at the scalings ``x``.
+
+        :math:`\beta^2 = \lambda_{\max}(\hat M^*\hat M + j(\hat G\hat M - \hat M^*\hat G))`.
 
         With :math:`v` the top eigenvector, :math:`u = \hat M v`, :math:`p = u - j\hat G v`,
         :math:`q = \hat M^* p`: :math:`d\lambda = 2\operatorname{Re}\operatorname{tr}(X(up^* - vq^*))`
@@ -932,7 +934,7 @@ def _polish(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps:
 def _realigned(
     S: BlockStructure, P: _Perturbation, M: np.ndarray, x: np.ndarray, y: np.ndarray
 ) -> _Perturbation:
-    """Full blocks turned to the current eigenvectors, :math:`Q_j = \hat y_j \hat a_j^*`, a = Mx."""
+    r"""Full blocks turned to the current eigenvectors, :math:`Q_j = \hat y_j \hat a_j^*`, a = Mx."""
     a = M @ x
     y = y * (np.vdot(x, y) / abs(np.vdot(x, y)))
     U, iu = [], 0
@@ -1044,8 +1046,9 @@ def mu_lower_bound(M, structure, *, starts: int = 4, polish: int = 4, seed: int 
     --------
     >>> import numpy as np
     >>> from smartbeam_rs.mu import mu_lower_bound
-    >>> lb = mu_lower_bound([[0.0, 2.0], [0.5, 0.0]], [("real", 1), ("real", 1)])
-    >>> round(lb.value, 12), round(abs(np.linalg.det(np.eye(2) - np.array([[0, 2], [0.5, 0]]) @ lb.delta)), 12)
+    >>> M = np.array([[0.0, 2.0], [0.5, 0.0]])
+    >>> lb = mu_lower_bound(M, [("real", 1), ("real", 1)])
+    >>> round(lb.value, 12), round(float(abs(np.linalg.det(np.eye(2) - M @ lb.delta))), 12)
     (1.0, 0.0)
     """
     S = _structure(structure)
@@ -1056,3 +1059,445 @@ def mu_lower_bound(M, structure, *, starts: int = 4, polish: int = 4, seed: int 
     if not np.any(Mp):
         return MuLowerBound(0.0, None, 0.0)
     return _lower(Mp, S, starts, seed, polish)
+
+
+# --------------------------------------------------------------------------------------------
+# Both bounds, with the regularised problem
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class MuBounds:
+    r""":math:`\text{lower.value} \le \mu(M) \le \text{upper.value}`, with both certificates.
+
+    Attributes
+    ----------
+    upper : MuUpperBound
+    lower : MuLowerBound
+    regularized_lower : float or None
+        Lower bound of the ε-complexified problem (structures with real blocks), an upper
+        estimate of what real μ tends to under arbitrarily small complex perturbations.
+    discontinuous : bool
+        True when ``regularized_lower`` exceeds ``lower.value`` by more than
+        :data:`DISCONTINUITY_RTOL`: real μ's discontinuity bites (the real bound is fragile, a
+        tiny complex or frequency change may raise it).
+    note : str
+        A sentence saying so, or ``""``.
+    """
+
+    upper: MuUpperBound
+    lower: MuLowerBound
+    regularized_lower: float | None
+    discontinuous: bool
+    note: str
+
+    @property
+    def gap(self) -> float:
+        """``(upper − lower) / lower`` (inf when the lower bound is 0)."""
+        lo, hi = self.lower.value, self.upper.value
+        return (hi - lo) / lo if lo > 0 else (0.0 if hi == 0 else math.inf)
+
+
+def _regularized_lower(M: np.ndarray, S: BlockStructure, epsilon: float, starts: int, seed: int, polish: int):
+    S_eps, M_eps = S.regularized(epsilon, M)
+    return _lower(M_eps, S_eps, starts, seed, polish).value
+
+
+def _discontinuity(lower: float, regularized: float | None) -> tuple[bool, str]:
+    if regularized is None or regularized <= lower * (1 + DISCONTINUITY_RTOL) + 1e-300:
+        return False, ""
+    return True, (
+        f"real μ is discontinuous here: the real lower bound is {lower:.6g} but {regularized:.6g} with a "
+        f"complex part of relative size {REGULARIZATION:g} on each real block"
+    )
+
+
+def mu(
+    M,
+    structure,
+    *,
+    regularization: float = REGULARIZATION,
+    starts: int = 4,
+    seed: int = 0,
+    max_iterations: int = 500,
+) -> MuBounds:
+    r"""Upper and lower bounds of :math:`\mu_{\mathbf\Delta}(M)` (see the module notes).
+
+    Parameters
+    ----------
+    M : array_like
+        The matrix, shape ``(Σ cols, Σ rows)`` of the structure.
+    structure : BlockStructure or sequence of block specs
+    regularization : float
+        ε of the complexified problem that checks real μ's continuity (0 skips it).
+    starts, seed
+        Of the lower bound (:func:`mu_lower_bound`).
+    max_iterations : int
+        Of the upper bound (:func:`mu_upper_bound`); it stops early once it meets the lower
+        bound to 1e-6.
+
+    Returns
+    -------
+    MuBounds
+
+    Raises
+    ------
+    InputError
+        Malformed input, negative ``regularization``.
+
+    Examples
+    --------
+    Rank one with real blocks: μ(a bᵀ) = Σ |a_i b_i| (Chen, Fan, Nett 1994).
+
+    >>> import numpy as np
+    >>> from smartbeam_rs.mu import mu
+    >>> a, b = np.array([1.0, -2.0, 0.5]), np.array([0.5, 1.0, 2.0])
+    >>> bounds = mu(np.outer(a, b), [("real", 1)] * 3)
+    >>> round(bounds.lower.value, 9), round(bounds.upper.value, 9)
+    (3.5, 3.5)
+    """
+    S = _structure(structure)
+    Mp = S._pad(S.check(M))
+    epsilon = positive_number("regularization", regularization, allow_zero=True)
+    starts = integer("starts", starts, minimum=1)
+    seed = integer("seed", seed, minimum=0)
+    max_iterations = integer("max_iterations", max_iterations, minimum=0)
+    lower = _lower(Mp, S, starts, seed, starts) if np.any(Mp) else MuLowerBound(0.0, None, 0.0)
+    upper = mu_upper_bound(M, S, target=lower.value * (1 + 1e-6), max_iterations=max_iterations)
+    regularized = None
+    if S.has_real and epsilon > 0 and np.any(Mp):
+        regularized = _regularized_lower(Mp, S, epsilon, starts, seed, starts)
+    discontinuous, note = _discontinuity(lower.value, regularized)
+    return MuBounds(upper, lower, regularized, discontinuous, note)
+
+
+# --------------------------------------------------------------------------------------------
+# Frequency sweep of a state-space loop
+# --------------------------------------------------------------------------------------------
+
+#: Poles with damping ratio below this get a frequency point of their own.
+LIGHT_DAMPING = 0.3
+#: Golden-section evaluations that refine the peak of the upper bound.
+PEAK_REFINEMENTS = 12
+
+
+@dataclass(frozen=True, eq=False)
+class MuSweep:
+    r"""μ bounds of a stable loop :math:`M(s)` along the frequency axis.
+
+    Attributes
+    ----------
+    omega : ndarray
+        Frequencies in rad/s, ascending (the grid, the lightly damped poles' frequencies, 0, the
+        points of the peak refinement, and ``inf`` for :math:`M(j\infty) = D` when ``D ≠ 0``).
+    upper, lower : ndarray
+        The bounds at each frequency.
+    peak : float
+        :math:`\max_\omega` of the upper bound.
+    peak_frequency : float
+        Where it is attained.
+    lower_peak : float
+        The largest certified lower bound found (the grid's, or better, one polished with the
+        frequency free).
+    destabilizing : ndarray or None
+        Its :math:`\Delta^\star`: :math:`\det(I - M(j\omega^\star)\Delta^\star) = 0`,
+        :math:`\bar\sigma(\Delta^\star) = 1/\text{lower\_peak}`.
+    destabilizing_frequency : float or None
+        :math:`\omega^\star`.
+    destabilizing_pole : complex or None
+        The eigenvalue of :math:`A + B\Delta^\star(I - D\Delta^\star)^{-1}C` nearest
+        :math:`j\omega^\star` (on the axis up to rounding: the perturbation destabilises).
+    notes : tuple of str
+        Where real μ's discontinuity showed, where the peak sits (ω = 0, ∞).
+    """
+
+    omega: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    peak: float
+    peak_frequency: float
+    lower_peak: float
+    destabilizing: np.ndarray | None
+    destabilizing_frequency: float | None
+    destabilizing_pole: complex | None
+    notes: tuple[str, ...]
+
+    @property
+    def margin_lower(self) -> float:
+        r""":math:`1/\sup_\omega \bar\mu`: the loop is stable for every :math:`\Delta` with
+        :math:`\bar\sigma(\Delta) < ` this (on the frequencies examined)."""
+        return 1.0 / self.peak if self.peak > 0 else math.inf
+
+    @property
+    def margin_upper(self) -> float:
+        r""":math:`1/\text{lower\_peak}`: :attr:`destabilizing` has this size."""
+        return 1.0 / self.lower_peak if self.lower_peak > 0 else math.inf
+
+
+def _default_grid(poles: np.ndarray, n_points: int) -> np.ndarray:
+    mags = np.abs(poles)
+    mags = mags[mags > 0]
+    if mags.size == 0:
+        lo, hi = 1e-2, 1e2
+    else:
+        lo, hi = 0.1 * float(mags.min()), 10.0 * float(mags.max())
+    grid = np.logspace(math.log10(lo), math.log10(hi), n_points)
+    light = poles[(np.abs(poles.imag) > 0) & (-poles.real < LIGHT_DAMPING * np.abs(poles))]
+    return np.unique(np.concatenate([[0.0], grid, np.abs(light.imag)]))
+
+
+def mu_sweep(
+    sys,
+    structure,
+    omega=None,
+    *,
+    n_points: int = 200,
+    refine: bool = True,
+    starts: int = 2,
+    seed: int = 0,
+    max_iterations: int = 300,
+) -> MuSweep:
+    r"""μ bounds of :math:`M(j\omega)` for a stable loop :math:`M(s) = C(sI - A)^{-1}B + D`.
+
+    :math:`M` is the system the perturbation closes (:math:`w = \Delta z`, e.g.
+    :meth:`smartbeam_rs.uncertain_lft.UncertainLFT.delta_loop` of a closed loop). The frequency
+    responses come from :func:`smartbeam_rs.frequency_response`. Along the grid the upper bound is
+    warm-started from the previous frequency; its peak is refined by golden-section search in
+    :math:`\log\omega`; the lower bound of the most promising frequencies is then polished with
+    the frequency as one more real parameter, which reaches the isolated frequencies where real μ
+    lives.
+
+    **Stability margin.** With :math:`M` stable, the loop closed by :math:`k\Delta` stays stable
+    for all :math:`\Delta \in \mathbf\Delta`, :math:`\bar\sigma(\Delta) \le 1`, exactly while
+    :math:`k < k_{\max} = 1/\sup_{\omega \in [0, \infty]} \mu(M(j\omega))`. For :math:`k = 0` the
+    poles are those of :math:`A`; they move continuously with :math:`\Delta` (the closed loop
+    :math:`A + B\Delta(I - D\Delta)^{-1}C` is continuous while :math:`I - D\Delta` is invertible),
+    and the set of perturbations of size :math:`\le k` is connected and contains 0, so the first
+    loss of stability puts a pole on the imaginary axis, :math:`j\omega^\star`, which is
+    :math:`\det(I - M(j\omega^\star)\Delta) = 0` — or makes the loop ill-posed,
+    :math:`\det(I - D\Delta) = 0`, the point :math:`\omega = \infty` (zero exclusion). Conversely
+    any such :math:`\Delta` puts a pole on the axis. :math:`\mu(\overline{M}) = \mu(M)` covers
+    negative frequencies. So the supremum is the margin, which is why ω = 0, ∞ and the lightly
+    damped poles' frequencies — where the peaks of a structural loop live, and where real μ may be
+    nonzero only at isolated points — are examined explicitly. :attr:`MuSweep.margin_lower` is
+    certified on the frequencies examined (as with every gridded μ analysis); the interval
+    :attr:`~MuSweep.margin_lower` – :attr:`~MuSweep.margin_upper` brackets :math:`k_{\max}`, the
+    upper end by a perturbation that destabilises.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or tuple (A, B, C, D)
+        Stable; outputs and inputs sized for the structure (``M`` is ``(Σ cols) × (Σ rows)``).
+    structure : BlockStructure or sequence of block specs
+    omega : array_like, optional
+        Frequencies (rad/s, ≥ 0). By default ``n_points`` log-spaced from a tenth of the slowest
+        pole's modulus to ten times the fastest, plus 0 and the lightly damped poles' frequencies.
+    n_points : int
+        Size of the default grid.
+    refine : bool
+        Refine the peak and polish the lower bound with the frequency free.
+    starts, seed
+        Of the lower bounds.
+    max_iterations : int
+        Upper-bound iterations per frequency.
+
+    Returns
+    -------
+    MuSweep
+
+    Raises
+    ------
+    InputError
+        A malformed or unstable model, a structure of the wrong size, bad frequencies.
+
+    Examples
+    --------
+    A mass on a spring with a ±δ stiffness: μ peaks at the resonance.
+
+    >>> from smartbeam_rs.mu import mu_sweep
+    >>> A = [[0.0, 1.0], [-4.0, -0.4]]; B = [[0.0], [-1.0]]; C = [[4.0, 0.0]]
+    >>> sweep = mu_sweep((A, B, C, [[0.0]]), [("real", 1)])
+    >>> round(sweep.lower_peak, 6), round(sweep.peak, 6)
+    (1.0, 1.0)
+    """
+    from .norms import frequency_response, state_space_matrices
+
+    A, B, C, D = state_space_matrices(sys)
+    S = _structure(structure)
+    S.check(D)
+    n_points = integer("n_points", n_points, minimum=2)
+    starts = integer("starts", starts, minimum=1)
+    seed = integer("seed", seed, minimum=0)
+    max_iterations = integer("max_iterations", max_iterations, minimum=0)
+    poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    if poles.size and poles.real.max() >= 0:
+        raise InputError(
+            f"sys: the nominal loop must be stable (spectral abscissa {poles.real.max():.3g} >= 0); "
+            "μ measures how far a stable loop is from instability"
+        )
+    if omega is None:
+        grid = _default_grid(poles, n_points)
+    else:
+        from .norms import _omega
+
+        grid = np.unique(_omega(omega))
+    grid = grid[np.isfinite(grid)]
+    loop = _Loop(sys=(A, B, C, D))
+
+    def bounds_at(w: float, start: MuUpperBound | None):
+        M = S._pad(frequency_response((A, B, C, D), [w])[0])
+        lower = _lower(M, S, starts, seed, 1) if np.any(M) else MuLowerBound(0.0, None, 0.0)
+        upper = _descend_from(M, S, start, lower.value, max_iterations)
+        return upper, MuLowerBound(lower.value, lower.delta, lower.residual, w)
+
+    points: dict[float, tuple[MuUpperBound, MuLowerBound]] = {}
+    previous = None
+    for w in grid:
+        points[float(w)] = bounds_at(float(w), previous)
+        previous = points[float(w)][0]
+    notes = []
+    if refine and len(grid) >= 3:
+        _refine_peak(points, bounds_at)
+    omegas = np.array(sorted(points))
+    upper = np.array([points[w][0].value for w in omegas])
+    lower_list = [points[w][1] for w in omegas]
+    if np.any(D):
+        Dp = S._pad(S.check(D))
+        lo_inf = _lower(Dp, S, starts, seed, 1)
+        hi_inf = _descend_from(Dp, S, None, lo_inf.value, max_iterations)
+        omegas = np.append(omegas, np.inf)
+        upper = np.append(upper, hi_inf.value)
+        lower_list.append(MuLowerBound(lo_inf.value, lo_inf.delta, lo_inf.residual, math.inf))
+    lower = np.array([lb.value for lb in lower_list])
+    best = max(lower_list, key=lambda lb: lb.value)
+    grid_best = best.value
+    if refine and S.has_real:
+        polished = _polish_with_frequency(loop, S, omegas, upper, lower, starts, seed)
+        if polished is not None and polished.value > best.value:
+            best = polished
+            if polished.value > grid_best * (1 + DISCONTINUITY_RTOL):
+                notes.append(
+                    f"real μ peaks at an isolated frequency: {polished.value:.6g} at ω = "
+                    f"{polished.frequency:.6g} rad/s (grid lower bounds reach {grid_best:.6g})"
+                )
+    k = int(np.argmax(upper))
+    if omegas[k] == 0:
+        notes.append("the upper bound peaks at ω = 0 (a static, real M)")
+    elif np.isinf(omegas[k]):
+        notes.append("the upper bound peaks at ω = ∞: the loop's well-posedness (D) limits the margin")
+    pole = None
+    if best.delta is not None:
+        pole = _closed_loop_pole(A, B, C, D, best.delta, best.frequency)
+    return MuSweep(
+        omega=omegas,
+        upper=upper,
+        lower=lower,
+        peak=float(upper[k]),
+        peak_frequency=float(omegas[k]),
+        lower_peak=float(best.value),
+        destabilizing=best.delta,
+        destabilizing_frequency=None if best.delta is None else best.frequency,
+        destabilizing_pole=pole,
+        notes=tuple(notes),
+    )
+
+
+def _descend_from(M: np.ndarray, S: BlockStructure, start, lower: float, max_iterations: int) -> MuUpperBound:
+    """The upper bound of an already padded ``M``, warm-started, stopping at the lower bound."""
+    exact = _exact_scalar_upper(M, S)
+    if exact is not None:
+        return exact
+    n = M.shape[0]
+    if not np.any(M):
+        return MuUpperBound(0.0, np.eye(n, dtype=complex), np.zeros((n, n), complex), 0, "zero")
+    problem = _Scalings(M, S)
+    x = problem.start()
+    if start is not None and start.reason != "closed form":
+        try:
+            warm = _vector_from_certificate(problem, start)
+            if problem(warm)[0] < problem(x)[0]:
+                x = warm
+        except _ZeroBound as zero:
+            x = zero.x
+    return _descend(problem, x, lower * (1 + 1e-6), max_iterations)
+
+
+def _refine_peak(points: dict, bounds_at) -> None:
+    """Golden-section search of the upper bound in log ω around its largest grid value."""
+    omegas = np.array(sorted(points))
+    values = np.array([points[w][0].value for w in omegas])
+    k = int(np.argmax(values))
+    if k == 0 or k == len(omegas) - 1 or omegas[k - 1] <= 0:
+        return
+    start = points[omegas[k]][0]
+    a, b = math.log(omegas[k - 1]), math.log(omegas[k + 1])
+    ratio = (math.sqrt(5) - 1) / 2
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+
+    def value(t):
+        w = math.exp(t)
+        if w not in points:
+            points[w] = bounds_at(w, start)
+        return points[w][0].value
+
+    fc, fd = value(c), value(d)
+    for _ in range(PEAK_REFINEMENTS - 2):
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = value(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = value(d)
+
+
+def _polish_with_frequency(
+    loop: _Loop, S, omegas, upper, lower, starts: int, seed: int
+) -> MuLowerBound | None:
+    """Lower bounds polished with ω free, from the frequencies where μ may peak."""
+    finite = np.isfinite(omegas)
+    order_u = np.argsort(-np.where(finite, upper, -np.inf))[:3]
+    order_l = np.argsort(-np.where(finite, lower, -np.inf))[:3]
+    rng = np.random.default_rng(seed)
+    best = None
+    for k in dict.fromkeys(list(order_l) + list(order_u)):
+        w0 = float(omegas[k])
+        M0, _ = loop.at(w0)
+        M0 = S._pad(M0)
+        padded = _Loop(sys=_padded_system(loop.sys, S))
+        for _, P in _candidates(M0, S, starts, rng)[:2]:
+            found = _polish(padded, S, P, omega=w0)
+            if found is None:
+                continue
+            M_star, _ = padded.at(found[2])
+            cert = _certify(M_star, S, found[0], found[1], frequency=found[2])
+            if cert is not None and (best is None or cert.value > best.value):
+                best = cert
+    return best
+
+
+def _padded_system(sys, S: BlockStructure):
+    """The state-space loop with the zero rows/columns of a padded structure."""
+    A, B, C, D = sys
+    if all(b.rows == b.cols for b in S.blocks):
+        return sys
+    n = sum(S._sizes)
+    rows, cols = S._padded_indices()
+    Bp = np.zeros((A.shape[0], n))
+    Cp = np.zeros((n, A.shape[0]))
+    Dp = np.zeros((n, n))
+    Bp[:, cols] = B
+    Cp[rows] = C
+    Dp[np.ix_(rows, cols)] = D
+    return A, Bp, Cp, Dp
+
+
+def _closed_loop_pole(A, B, C, D, Delta: np.ndarray, frequency: float) -> complex | None:
+    r"""The eigenvalue of :math:`A + B\Delta(I - D\Delta)^{-1}C` nearest :math:`j\omega`."""
+    if frequency is None or not np.isfinite(frequency) or A.size == 0:
+        return None
+    loop = np.eye(D.shape[0]) - D @ Delta
+    A_cl = A + B @ Delta @ np.linalg.solve(loop, C)
+    eig = np.linalg.eigvals(A_cl)
+    return complex(eig[np.argmin(np.abs(eig - 1j * frequency))])
