@@ -284,29 +284,31 @@ class BlockStructure:
         row_idx, col_idx = self._padded_indices()
         return Delta[np.ix_(col_idx, row_idx)]
 
-    def regularized(self, epsilon: float, M: np.ndarray) -> tuple[BlockStructure, np.ndarray]:
-        r"""The ε-complexified problem: each real :math:`\delta_i I` becomes
+    def _regularized(self, epsilon: float, Mp: np.ndarray) -> tuple[BlockStructure, np.ndarray]:
+        r"""The ε-complexified problem of a padded ``Mp``: each real :math:`\delta_i I` becomes
         :math:`(\delta_i + \varepsilon\gamma_i) I`, :math:`\gamma_i` a new complex scalar block.
 
         With :math:`S` selecting the real blocks' indices,
         :math:`\det(I - M(\Delta_0 + \varepsilon S\Gamma S^T)) = \det(I - M_\varepsilon
         \operatorname{diag}(\Delta_0, \Gamma))`,
         :math:`M_\varepsilon = \begin{bmatrix} M & MS \\ \varepsilon S^T M & \varepsilon S^T M S
-        \end{bmatrix}` (padded coordinates).
+        \end{bmatrix}`.
         """
-        Mp = self._pad(M)
-        idx = np.concatenate(
+        idx = self._real_indices()
+        top = np.hstack([Mp, Mp[:, idx]])
+        bottom = epsilon * np.hstack([Mp[idx], Mp[np.ix_(idx, idx)]])
+        square = [Block(b.kind, b.size, b.size) for b in self.blocks]
+        extra = [Block("complex", b.size, b.size) for b in self.blocks if b.kind == "real"]
+        return BlockStructure(square + extra), np.vstack([top, bottom])
+
+    def _real_indices(self) -> np.ndarray:
+        return np.concatenate(
             [
                 np.arange(off, off + b.size)
                 for b, off in zip(self.blocks, self._offsets, strict=False)
                 if b.kind == "real"
             ]
         )
-        top = np.hstack([Mp, Mp[:, idx]])
-        bottom = epsilon * np.hstack([Mp[idx], Mp[np.ix_(idx, idx)]])
-        square = [Block(b.kind, b.size, b.size) for b in self.blocks]
-        extra = [Block("complex", b.size, b.size) for b in self.blocks if b.kind == "real"]
-        return BlockStructure(square + extra), np.vstack([top, bottom])
 
 
 def _structure(structure) -> BlockStructure:
@@ -821,12 +823,23 @@ def _power_iteration(M: np.ndarray, S: BlockStructure, b: np.ndarray, w: np.ndar
 
 
 class _Loop:
-    """M as a function of the frequency (or a constant matrix) for the polish."""
+    """M as a function of the frequency (or a constant matrix) for the polish, optionally
+    ε-complexified (:meth:`BlockStructure._regularized`, linear in M so applied to dM too)."""
 
-    def __init__(self, M: np.ndarray | None = None, sys=None):
-        self.M, self.sys = M, sys
+    def __init__(self, M: np.ndarray | None = None, sys=None, S: BlockStructure | None = None, epsilon=0.0):
+        self.M, self.sys, self.S, self.epsilon = M, sys, S, epsilon
+
+    def regularized(self, S: BlockStructure, epsilon: float) -> _Loop:
+        return _Loop(self.M, self.sys, S, epsilon)
 
     def at(self, omega):
+        M, dM = self._at(omega)
+        if self.S is None:
+            return M, dM
+        M_eps = self.S._regularized(self.epsilon, M)[1]
+        return M_eps, None if dM is None else self.S._regularized(self.epsilon, dM)[1]
+
+    def _at(self, omega):
         if self.sys is None:
             return self.M, None
         A, B, C, D = self.sys
@@ -897,38 +910,66 @@ def _polish(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps:
             [np.array(grads, complex)[kinds == kind] for kind in KINDS]
             + ([np.array([np.vdot(y, Q @ (dM @ x)) / yx])] if free_omega else [])
         )
-        gr, gi = grads.real, grads.imag
-        free = np.ones(gr.size, bool)
-        free[:n_q] = ~(((P.q >= 1.0) & (gr[:n_q] > 0)) | ((P.q <= -1.0) & (gr[:n_q] < 0)))
-        gr, gi = gr * free, gi * free
-        gi2 = float(gi @ gi)
-        restore = -ev.imag * gi / gi2 if gi2 > 0 else np.zeros_like(gi)
-        tangent = gr - (gr @ gi / gi2) * gi if gi2 > 0 else gr
         polishing = step >= steps
-        tn = float(np.linalg.norm(tangent))
-        if polishing or tn <= 1e-12 * abs(ev):
-            if abs(ev.imag) <= 1e-14 * abs(ev):
-                break
-            d = restore
-        else:
-            d = restore + min(radius / tn, 1.0) * tangent
+        d = _step(grads, ev, P.q, radius, polishing)
+        if d is None:
+            break
         trial = P.moved(d[:n_q], d[n_q : n_q + n_phi], d[n_q + n_phi : n_q + n_phi + n_u])
         if free_omega:
             omega_new = max(0.0, omega + d[-1])
             M_new, dM_new = loop.at(omega_new)
         else:
             omega_new, M_new, dM_new = omega, M, dM
-        if not polishing:
-            lam_t = np.linalg.eigvals(trial.matrix() @ M_new)
-            et = lam_t[np.argmin(np.abs(lam_t - (ev + grads @ d)))]
-            if et.real < ev.real - abs(ev.imag) and abs(et.imag) > abs(ev.imag):
-                radius *= 0.5
-                if radius < 1e-8:
-                    steps = step + 1
-                continue
-            radius = min(1.0, 1.5 * radius)
+        lam_t = np.linalg.eigvals(trial.matrix() @ M_new)
+        et = lam_t[np.argmin(np.abs(lam_t - (ev + grads @ d)))]
+        if polishing:
+            if abs(et.imag) >= abs(ev.imag):
+                break
+        elif _merit(et) < _merit(ev) - 1e-12 * abs(ev):
+            radius *= 0.5
+            if radius < 1e-10:
+                steps = step + 1
+            continue
+        else:
+            radius = min(2.0, 1.5 * radius)
         P, omega, M, dM = trial, omega_new, M_new, dM_new
     return best
+
+
+def _step(grads: np.ndarray, ev: complex, q: np.ndarray, radius: float, polishing: bool) -> np.ndarray | None:
+    """Newton restoration of Im λ = 0 plus ascent of Re λ along it, within ``radius``.
+
+    The real parameters at a bound of [-1, 1] that the step would push out are held (an
+    active set, recomputed until the step is feasible). None: converged.
+    """
+    n_q = q.size
+    free = np.ones(grads.size, bool)
+    at_upper, at_lower = q >= 1.0, q <= -1.0
+    for _ in range(n_q + 1):
+        gr, gi = grads.real * free, grads.imag * free
+        gi2 = float(gi @ gi)
+        restore = -ev.imag * gi / gi2 if gi2 > 0 else np.zeros_like(gr)
+        tangent = gr - (gr @ gi / gi2) * gi if gi2 > 0 else gr
+        tn = float(np.linalg.norm(tangent))
+        if polishing or tn <= 1e-12 * abs(ev):
+            if abs(ev.imag) <= 1e-14 * abs(ev):
+                return None
+            d = restore
+        else:
+            d = restore + tangent * (radius / tn)
+            dn = float(np.linalg.norm(d))
+            if dn > radius:
+                d *= radius / dn
+        out = ((at_upper & (d[:n_q] > 0)) | (at_lower & (d[:n_q] < 0))) & free[:n_q]
+        if not out.any():
+            return d
+        free[:n_q] &= ~out
+    return d
+
+
+def _merit(ev: complex) -> float:
+    """Progress measure of the polish: a larger real part, a smaller imaginary one."""
+    return float(ev.real - 3.0 * abs(ev.imag))
 
 
 def _realigned(
@@ -945,6 +986,31 @@ def _realigned(
             U.append(np.outer(y[sl] / ny, (a[sl] / na).conj()) if na > 0 and ny > 0 else P.U[iu])
             iu += 1
     return _Perturbation(S, P.q, P.phi, U)
+
+
+#: The complex part of the real blocks along the homotopy of :func:`_homotopy` (relative size).
+HOMOTOPY = (0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
+
+
+def _homotopy(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps: int = 15):
+    r"""Polish along the ε-complexified problems, ε → 0 (structures with real blocks).
+
+    A real eigenvalue of :math:`QM` lies on a hypersurface of the real parameters, which a polish
+    from an arbitrary point may not reach; with a complex part :math:`\varepsilon\gamma_i` on each
+    real block it is reachable everywhere. Each stage starts from the previous one's perturbation
+    (the new phases :math:`\gamma_i` last in the phase vector); the last stage is the real problem.
+    """
+    n_c = P.phi.size
+    S_eps = S._regularized(1.0, np.zeros((int(S._offsets[-1]),) * 2))[0]
+    phases = np.concatenate([P.phi, np.zeros(sum(b.kind == "real" for b in S.blocks))])
+    current = _Perturbation(S_eps, P.q, phases, P.U)
+    for epsilon in HOMOTOPY:
+        found = _polish(loop.regularized(S, epsilon), S_eps, current, omega=omega, steps=steps)
+        if found is not None:
+            current, omega = found[1], found[2]
+    return _polish(
+        loop, S, _Perturbation(S, current.q, current.phi[:n_c], current.U), omega=omega, steps=2 * steps
+    )
 
 
 def _certify(
@@ -993,13 +1059,19 @@ def _candidates(M: np.ndarray, S: BlockStructure, starts: int, rng, iterations: 
     return sorted(found, key=lambda item: -item[0])
 
 
-def _lower(M: np.ndarray, S: BlockStructure, starts: int, seed: int, polish: int) -> MuLowerBound:
+def _lower(
+    M: np.ndarray, S: BlockStructure, starts: int, seed: int, polish: int, homotopy: bool = True
+) -> MuLowerBound:
     rng = np.random.default_rng(seed)
     best = MuLowerBound(0.0, None, 0.0)
     loop = _Loop(M)
     n_full = sum(b.kind == "full" for b in S.blocks)
     for _, P in _candidates(M, S, starts, rng)[: max(1, polish)]:
         found = _polish(loop, S, P)
+        if S.has_real and homotopy:
+            again = _homotopy(loop, S, P)
+            if again is not None and (found is None or again[0] > found[0]):
+                found = again
         for _ in range(3 if n_full else 0):
             if found is None:
                 break
@@ -1015,7 +1087,7 @@ def _lower(M: np.ndarray, S: BlockStructure, starts: int, seed: int, polish: int
     return best
 
 
-def mu_lower_bound(M, structure, *, starts: int = 4, polish: int = 4, seed: int = 0) -> MuLowerBound:
+def mu_lower_bound(M, structure, *, starts: int = 4, polish: int = 2, seed: int = 0) -> MuLowerBound:
     r"""Lower bound of :math:`\mu_{\mathbf\Delta}(M)` with a destabilising :math:`\Delta^\star`.
 
     Parameters
@@ -1099,12 +1171,15 @@ class MuBounds:
 
 
 def _regularized_lower(M: np.ndarray, S: BlockStructure, epsilon: float, starts: int, seed: int, polish: int):
-    S_eps, M_eps = S.regularized(epsilon, M)
-    return _lower(M_eps, S_eps, starts, seed, polish).value
+    S_eps, M_eps = S._regularized(epsilon, M)
+    return _lower(M_eps, S_eps, starts, seed, polish, homotopy=False).value
 
 
-def _discontinuity(lower: float, regularized: float | None) -> tuple[bool, str]:
-    if regularized is None or regularized <= lower * (1 + DISCONTINUITY_RTOL) + 1e-300:
+def _discontinuity(lower: float, regularized: float | None, scale: float) -> tuple[bool, str]:
+    """Disagreement beyond the O(ε‖M‖) by which the complex part moves a continuous μ."""
+    if regularized is None or regularized - lower <= max(
+        DISCONTINUITY_RTOL * lower, 10 * REGULARIZATION * scale
+    ):
         return False, ""
     return True, (
         f"real μ is discontinuous here: the real lower bound is {lower:.6g} but {regularized:.6g} with a "
@@ -1162,12 +1237,12 @@ def mu(
     starts = integer("starts", starts, minimum=1)
     seed = integer("seed", seed, minimum=0)
     max_iterations = integer("max_iterations", max_iterations, minimum=0)
-    lower = _lower(Mp, S, starts, seed, starts) if np.any(Mp) else MuLowerBound(0.0, None, 0.0)
+    lower = _lower(Mp, S, starts, seed, 2) if np.any(Mp) else MuLowerBound(0.0, None, 0.0)
     upper = mu_upper_bound(M, S, target=lower.value * (1 + 1e-6), max_iterations=max_iterations)
     regularized = None
     if S.has_real and epsilon > 0 and np.any(Mp):
-        regularized = _regularized_lower(Mp, S, epsilon, starts, seed, starts)
-    discontinuous, note = _discontinuity(lower.value, regularized)
+        regularized = _regularized_lower(Mp, S, epsilon, starts, seed, 2)
+    discontinuous, note = _discontinuity(lower.value, regularized, float(np.linalg.norm(Mp, 2)))
     return MuBounds(upper, lower, regularized, discontinuous, note)
 
 
@@ -1346,7 +1421,7 @@ def mu_sweep(
 
     def bounds_at(w: float, start: MuUpperBound | None):
         M = S._pad(frequency_response((A, B, C, D), [w])[0])
-        lower = _lower(M, S, starts, seed, 1) if np.any(M) else MuLowerBound(0.0, None, 0.0)
+        lower = _lower(M, S, starts, seed, 1, homotopy=False) if np.any(M) else MuLowerBound(0.0, None, 0.0)
         upper = _descend_from(M, S, start, lower.value, max_iterations)
         return upper, MuLowerBound(lower.value, lower.delta, lower.residual, w)
 
@@ -1468,6 +1543,9 @@ def _polish_with_frequency(
         padded = _Loop(sys=_padded_system(loop.sys, S))
         for _, P in _candidates(M0, S, starts, rng)[:2]:
             found = _polish(padded, S, P, omega=w0)
+            again = _homotopy(padded, S, P, omega=w0)
+            if again is not None and (found is None or again[0] > found[0]):
+                found = again
             if found is None:
                 continue
             M_star, _ = padded.at(found[2])
