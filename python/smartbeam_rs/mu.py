@@ -110,6 +110,8 @@ CERTIFY_RTOL = 1e-9
 #: The upper bound's BFGS stops when ``log β`` fell by less than ``STALL_RTOL`` over
 #: ``STALL_WINDOW`` iterations.
 STALL_RTOL, STALL_WINDOW = 1e-5, 25
+#: Scalings beyond e^±LOG_SCALE_LIMIT are out of range (the line search backs off).
+LOG_SCALE_LIMIT = 60.0
 #: Relative size of the complex part of each real block in the regularised problem.
 REGULARIZATION = 1e-3
 #: The regularised and the real lower bound "disagree" beyond this relative gap.
@@ -472,8 +474,12 @@ class _Scalings:
         for :math:`X = dE\,E^{-1}` and :math:`d\lambda = \operatorname{tr}(d\hat G\,j(uv^* - vu^*))`.
         """
         self.evaluations += 1
+        if not np.all(np.abs(x) < LOG_SCALE_LIMIT):
+            return math.inf, np.zeros_like(x)
         factors, Ghat = self._split(x)
         Mh, _, Einv = self._scaled_matrix(factors)
+        if not np.all(np.isfinite(Mh)):
+            return math.inf, np.zeros_like(x)
         GM = Ghat @ Mh
         H = Mh.conj().T @ Mh + 1j * (GM - GM.conj().T)
         n = H.shape[0]
@@ -864,7 +870,7 @@ def _pick(lam: np.ndarray, previous: complex | None) -> int:
     return int(np.argmax(score))
 
 
-def _polish(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps: int = 60):
+def _polish(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps: int = 40):
     r"""Make an eigenvalue of :math:`QM` real and push it up (module notes).
 
     Variables: the real :math:`q_i` (kept in :math:`[-1, 1]`), the phases of the complex scalars
@@ -1033,7 +1039,7 @@ def _random_unit(rng: np.random.Generator, n: int) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _candidates(M: np.ndarray, S: BlockStructure, starts: int, rng, iterations: int = 100):
+def _candidates(M: np.ndarray, S: BlockStructure, starts: int, rng, iterations: int = 30):
     """Power-iteration candidates ``(β estimate, perturbation)``, best first."""
     U, _, Vh = np.linalg.svd(M)
     pairs = [(Vh[0].conj(), U[:, 0])]
@@ -1175,15 +1181,13 @@ def _regularized_lower(M: np.ndarray, S: BlockStructure, epsilon: float, starts:
     return _lower(M_eps, S_eps, starts, seed, polish, homotopy=False).value
 
 
-def _discontinuity(lower: float, regularized: float | None, scale: float) -> tuple[bool, str]:
+def _discontinuity(lower: float, regularized: float | None, epsilon: float, scale: float) -> tuple[bool, str]:
     """Disagreement beyond the O(ε‖M‖) by which the complex part moves a continuous μ."""
-    if regularized is None or regularized - lower <= max(
-        DISCONTINUITY_RTOL * lower, 10 * REGULARIZATION * scale
-    ):
+    if regularized is None or regularized - lower <= max(DISCONTINUITY_RTOL * lower, 10 * epsilon * scale):
         return False, ""
     return True, (
         f"real μ is discontinuous here: the real lower bound is {lower:.6g} but {regularized:.6g} with a "
-        f"complex part of relative size {REGULARIZATION:g} on each real block"
+        f"complex part of relative size {epsilon:g} on each real block"
     )
 
 
@@ -1242,7 +1246,7 @@ def mu(
     regularized = None
     if S.has_real and epsilon > 0 and np.any(Mp):
         regularized = _regularized_lower(Mp, S, epsilon, starts, seed, 2)
-    discontinuous, note = _discontinuity(lower.value, regularized, float(np.linalg.norm(Mp, 2)))
+    discontinuous, note = _discontinuity(lower.value, regularized, epsilon, float(np.linalg.norm(Mp, 2)))
     return MuBounds(upper, lower, regularized, discontinuous, note)
 
 
@@ -1266,7 +1270,9 @@ class MuSweep:
         Frequencies in rad/s, ascending (the grid, the lightly damped poles' frequencies, 0, the
         points of the peak refinement, and ``inf`` for :math:`M(j\infty) = D` when ``D ≠ 0``).
     upper, lower : ndarray
-        The bounds at each frequency.
+        The bounds at each frequency. The upper bound's descent stops once it is below the best
+        lower bound of the whole sweep (such a frequency cannot hold the supremum), so away from
+        the peak the upper curve is a valid but not the tightest bound.
     peak : float
         :math:`\max_\omega` of the upper bound.
     peak_frequency : float
@@ -1328,9 +1334,9 @@ def mu_sweep(
     *,
     n_points: int = 200,
     refine: bool = True,
-    starts: int = 2,
+    starts: int = 1,
     seed: int = 0,
-    max_iterations: int = 300,
+    max_iterations: int = 100,
 ) -> MuSweep:
     r"""μ bounds of :math:`M(j\omega)` for a stable loop :math:`M(s) = C(sI - A)^{-1}B + D`.
 
@@ -1419,11 +1425,31 @@ def mu_sweep(
     grid = grid[np.isfinite(grid)]
     loop = _Loop(sys=(A, B, C, D))
 
-    def bounds_at(w: float, start: MuUpperBound | None):
+    def lower_at(w: float) -> MuLowerBound:
         M = S._pad(frequency_response((A, B, C, D), [w])[0])
-        lower = _lower(M, S, starts, seed, 1, homotopy=False) if np.any(M) else MuLowerBound(0.0, None, 0.0)
-        upper = _descend_from(M, S, start, lower.value, max_iterations)
-        return upper, MuLowerBound(lower.value, lower.delta, lower.residual, w)
+        if not np.any(M):
+            return MuLowerBound(0.0, None, 0.0, w)
+        lb = _lower(M, S, starts, seed, 1, homotopy=False)
+        return MuLowerBound(lb.value, lb.delta, lb.residual, w)
+
+    # Lower bounds first: an upper bound below the best of them cannot be the supremum, so its
+    # descent stops there (it stays a valid bound; the curve is exact only where it matters).
+    lowers = {float(w): lower_at(float(w)) for w in grid}
+    lower_inf = None
+    if np.any(D):
+        Dp = S._pad(S.check(D))
+        lb = _lower(Dp, S, starts, seed, 1)
+        lower_inf = MuLowerBound(lb.value, lb.delta, lb.residual, math.inf)
+    level = max([lb.value for lb in lowers.values()] + ([lower_inf.value] if lower_inf else []))
+
+    def upper_at(w: float, start: MuUpperBound | None) -> MuUpperBound:
+        M = S._pad(frequency_response((A, B, C, D), [w])[0])
+        return _descend_from(M, S, start, level, max_iterations)
+
+    def bounds_at(w: float, start: MuUpperBound | None):
+        if w not in lowers:
+            lowers[w] = lower_at(w)
+        return upper_at(w, start), lowers[w]
 
     points: dict[float, tuple[MuUpperBound, MuLowerBound]] = {}
     previous = None
@@ -1436,13 +1462,11 @@ def mu_sweep(
     omegas = np.array(sorted(points))
     upper = np.array([points[w][0].value for w in omegas])
     lower_list = [points[w][1] for w in omegas]
-    if np.any(D):
-        Dp = S._pad(S.check(D))
-        lo_inf = _lower(Dp, S, starts, seed, 1)
-        hi_inf = _descend_from(Dp, S, None, lo_inf.value, max_iterations)
+    if lower_inf is not None:
+        hi_inf = _descend_from(S._pad(S.check(D)), S, None, level, max_iterations)
         omegas = np.append(omegas, np.inf)
         upper = np.append(upper, hi_inf.value)
-        lower_list.append(MuLowerBound(lo_inf.value, lo_inf.delta, lo_inf.residual, math.inf))
+        lower_list.append(lower_inf)
     lower = np.array([lb.value for lb in lower_list])
     best = max(lower_list, key=lambda lb: lb.value)
     grid_best = best.value
@@ -1477,8 +1501,8 @@ def mu_sweep(
     )
 
 
-def _descend_from(M: np.ndarray, S: BlockStructure, start, lower: float, max_iterations: int) -> MuUpperBound:
-    """The upper bound of an already padded ``M``, warm-started, stopping at the lower bound."""
+def _descend_from(M: np.ndarray, S: BlockStructure, start, level: float, max_iterations: int) -> MuUpperBound:
+    """The upper bound of an already padded ``M``, warm-started, stopping at ``level``."""
     exact = _exact_scalar_upper(M, S)
     if exact is not None:
         return exact
@@ -1494,7 +1518,7 @@ def _descend_from(M: np.ndarray, S: BlockStructure, start, lower: float, max_ite
                 x = warm
         except _ZeroBound as zero:
             x = zero.x
-    return _descend(problem, x, lower * (1 + 1e-6), max_iterations)
+    return _descend(problem, x, level * (1 + 1e-6), max_iterations)
 
 
 def _refine_peak(points: dict, bounds_at) -> None:
