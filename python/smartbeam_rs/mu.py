@@ -1072,7 +1072,10 @@ def _lower(
     best = MuLowerBound(0.0, None, 0.0)
     loop = _Loop(M)
     n_full = sum(b.kind == "full" for b in S.blocks)
-    for _, P in _candidates(M, S, starts, rng)[: max(1, polish)]:
+    candidates = _candidates(M, S, starts, rng)
+    for index, (_, P) in enumerate(candidates):
+        if index >= polish and best.delta is not None:
+            break
         found = _polish(loop, S, P)
         if S.has_real and homotopy:
             again = _homotopy(loop, S, P)
@@ -1105,7 +1108,7 @@ def mu_lower_bound(M, structure, *, starts: int = 4, polish: int = 2, seed: int 
         Power-iteration starts (the first from the top singular vectors, the others random);
         with real blocks as many random points of the box are added.
     polish : int
-        How many of the best candidates are polished and certified.
+        How many of the best candidates are polished and certified (more while none is).
     seed : int
         Seed of the random starts (the result is reproducible).
 

@@ -55,12 +55,13 @@ def _largest_real_eigenvalue(M: np.ndarray, q: np.ndarray) -> float:
 def _crossings_on_line(M: np.ndarray, pts: np.ndarray, bisections: int = 40) -> float:
     """max |Re λ| over the points of a line where an eigenvalue of M diag(q) turns real."""
     lams = [np.linalg.eigvals(M * q[None, :]) for q in pts]
+    tiny = 1e-10 * (1.0 + np.abs(M).max())  # zero eigenvalues (a zero q_i) cross trivially
     best = 0.0
     for j in range(len(pts) - 1):
         lam0, lam1 = lams[j], lams[j + 1]
         for e0 in lam0:
             e1 = lam1[np.argmin(np.abs(lam1 - e0))]
-            if e0.imag == 0 or e0.imag * e1.imag > 0:
+            if e0.imag == 0 or e0.imag * e1.imag > 0 or abs(e0) < tiny or abs(e1) < tiny:
                 continue
             a, b, ea = 0.0, 1.0, e0
             for _ in range(bisections):
@@ -71,7 +72,8 @@ def _crossings_on_line(M: np.ndarray, pts: np.ndarray, bisections: int = 40) -> 
                     a, ea = mid, em
                 else:
                     b = mid
-            best = max(best, abs(ea.real))
+            if abs(ea) >= tiny:
+                best = max(best, abs(ea.real))
     return best
 
 
