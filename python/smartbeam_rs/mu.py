@@ -199,6 +199,8 @@ class BlockStructure:
         if not parsed:
             raise InputError("blocks: at least one block is needed")
         self.blocks: tuple[Block, ...] = tuple(parsed)
+        self._sizes = [b.size for b in self.blocks]
+        self._offsets = np.concatenate([[0], np.cumsum(self._sizes)]).astype(int)
 
     @classmethod
     def real(cls, sizes: Sequence[int]) -> BlockStructure:
@@ -255,13 +257,6 @@ class BlockStructure:
 
     # The square (padded) form used by the computations --------------------------------------
 
-    @property
-    def _sizes(self) -> list[int]:
-        return [b.size for b in self.blocks]
-
-    @property
-    def _offsets(self) -> np.ndarray:
-        return np.concatenate([[0], np.cumsum(self._sizes)])
 
     def _pad(self, M: np.ndarray) -> np.ndarray:
         """``M`` with zero rows/columns so every block is square (μ and Δ* unchanged)."""
