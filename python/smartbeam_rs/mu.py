@@ -52,9 +52,17 @@ one feasibility problem of the paper beam's size (:math:`n = 40`, five real bloc
 52 s, and a bisection needs ten of them per frequency. Its feasibility tests were also unreliable
 where the optimal :math:`G` is large (real blocks near a lightly damped resonance, where the
 infimum is approached only as :math:`G \to \infty`): on a 3×3 real problem its bisection stopped
-2 % above a certificate this module's descent finds and verifies. The descent costs one
+2 % above a certificate this module's descent finds and verifies, and on a 15×15 spring-chain loop at
+a resonance it returned 43.9 where the descent certifies 0.325. The descent costs one
 :math:`n \times n` Hermitian eigenvalue problem per step, needs no dependency, and each iterate
 is a certificate. (Clarabel remains the reference the tests compare with on small problems.)
+The price is convergence: BFGS is linear on this nonsmooth function, fast where the top eigenvalue
+is simple at the optimum (complex blocks, static problems) and slow at a lightly damped resonance
+with real blocks, where the optimal :math:`G` is large and the top eigenvalue highly multiple —
+measured on the 15×15 chain loop there: 6 % above the LMI optimum after 400 iterations, 3 %
+after 2000. A structure-exploiting interior-point method (Newton steps on the barrier of the
+LMI, whose Hessian the block structure makes cheap to assemble) would close that; the sweep does
+not need it, since it stops every descent once it is below the best lower bound of the sweep.
 
 **Lower bound** (Young & Doyle 1990, 1997): :math:`\mu(M) = \max_{Q \in \mathcal Q}
 \rho_R(QM)`, the largest real eigenvalue over
@@ -62,14 +70,21 @@ is a certificate. (Clarabel remains the reference the tests compare with on smal
 \Delta_j^*\Delta_j = I\}`. Any :math:`Q \in \mathcal Q` with a real eigenvalue :math:`\lambda`
 of :math:`QM` gives :math:`\Delta^\star = Q/\lambda`, :math:`\det(I - M\Delta^\star) = 0`,
 :math:`\mu \ge \lambda / \max_i \bar\sigma(Q_i)`. Candidates come from a power iteration
-(Packard & Doyle's alignment for the complex blocks; a real block takes the real part of the
-alignment of its two vectors, smoothed as in Young & Doyle so that it may act partly complex while
-the iteration moves), from several starts; each candidate is then *polished*: Newton steps on
-:math:`\operatorname{Im}\lambda = 0` in the real parameters and complex phases (the eigenvalue
-derivative :math:`\partial\lambda = y^*\,\partial Q\,Mx / y^*x`) and projected ascent of
-:math:`\operatorname{Re}\lambda` along that constraint, with the full blocks re-aligned
-(:math:`Q_j = \hat y_j \hat a_j^*`) at every step. A bound is reported only with its
-:math:`\Delta^\star`, and only when :math:`\sigma_{\min}(I - M\Delta^\star)` is at rounding level.
+(Packard & Doyle's alignment for the complex blocks; a real block takes the real part
+:math:`\tau_i` of the alignment of its two vectors and acts as
+:math:`\tau_i a_i + \sqrt{1 - \tau_i^2}\,|a_i|\hat w_i`, in the spirit of Young & Doyle's
+treatment, so that it may act partly complex while the iteration moves), from several starts, the
+sign patterns of their real parts and random points of the box. Each candidate is then
+*polished*: Newton steps on :math:`\operatorname{Im}\lambda = 0` in the real parameters and the
+phases (the eigenvalue derivative :math:`\partial\lambda = y^*\,\partial Q\,Mx / y^*x`) and
+projected ascent of :math:`\operatorname{Re}\lambda` along that constraint within a trust region,
+the parameters at a bound of the box held (an active set), the full blocks re-aligned
+(:math:`Q_j = \hat y_j \hat a_j^*`) between rounds. With real blocks the real eigenvalues lie on a
+hypersurface that a polish from an arbitrary point may not reach, so the candidate is also carried
+along the ε-complexified problems (below) with ε = 0.3 → 0.001 → 0, a homotopy. A bound is
+reported only with its :math:`\Delta^\star`, and only when
+:math:`\sigma_{\min}(I - M\Delta^\star)` is at rounding level; it is a local maximum, so a lower
+bound, never a claim of optimality.
 
 **Real μ is discontinuous.** With only real blocks, :math:`\det(I - M\Delta) = 0` is two real
 equations; for complex :math:`M` and one real block it generically has no solution (μ = 0) except
@@ -256,7 +271,6 @@ class BlockStructure:
         return array
 
     # The square (padded) form used by the computations --------------------------------------
-
 
     def _pad(self, M: np.ndarray) -> np.ndarray:
         """``M`` with zero rows/columns so every block is square (μ and Δ* unchanged)."""
@@ -581,7 +595,7 @@ def mu_upper_bound(
         Stop as soon as the bound is at most this (e.g. a known lower bound: the bracket is
         then closed, or a level that is enough for the question asked).
     max_iterations : int
-        BFGS iteration budget.
+        BFGS iteration budget (0: the D-only bound of the Osborne-balanced scaling).
     start : MuUpperBound, optional
         Warm start from the scalings of a nearby problem (the previous frequency of a sweep).
 
