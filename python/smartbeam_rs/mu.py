@@ -623,22 +623,7 @@ def mu_upper_bound(
     max_iterations = integer("max_iterations", max_iterations, minimum=0)
     if target is not None:
         target = positive_number("target", target, allow_zero=True)
-    exact = _exact_scalar_upper(Mp, S)
-    if exact is not None:
-        return exact
-    n = Mp.shape[0]
-    if not np.any(Mp):
-        return MuUpperBound(0.0, np.eye(n, dtype=complex), np.zeros((n, n), complex), 0, "zero")
-    problem = _Scalings(Mp, S)
-    x = problem.start()
-    if start is not None and start.D.shape == (n, n):
-        warm = _vector_from_certificate(problem, start)
-        try:
-            if problem(warm)[0] < problem(x)[0]:
-                x = warm
-        except _ZeroBound as zero:
-            x = zero.x
-    return _descend(problem, x, target, max_iterations)
+    return _descend_from(Mp, S, start, target, max_iterations)
 
 
 def _vector_from_certificate(problem: _Scalings, bound: MuUpperBound) -> np.ndarray:
@@ -1456,7 +1441,7 @@ def mu_sweep(
 
     def upper_at(w: float, start: MuUpperBound | None) -> MuUpperBound:
         M = S._pad(frequency_response((A, B, C, D), [w])[0])
-        return _descend_from(M, S, start, level, max_iterations)
+        return _descend_from(M, S, start, level * (1 + 1e-6), max_iterations)
 
     def bounds_at(w: float, start: MuUpperBound | None):
         if w not in lowers:
@@ -1475,7 +1460,7 @@ def mu_sweep(
     upper = np.array([points[w][0].value for w in omegas])
     lower_list = [points[w][1] for w in omegas]
     if lower_inf is not None:
-        hi_inf = _descend_from(S._pad(S.check(D)), S, None, level, max_iterations)
+        hi_inf = _descend_from(S._pad(S.check(D)), S, None, level * (1 + 1e-6), max_iterations)
         omegas = np.append(omegas, np.inf)
         upper = np.append(upper, hi_inf.value)
         lower_list.append(lower_inf)
@@ -1513,8 +1498,8 @@ def mu_sweep(
     )
 
 
-def _descend_from(M: np.ndarray, S: BlockStructure, start, level: float, max_iterations: int) -> MuUpperBound:
-    """The upper bound of an already padded ``M``, warm-started, stopping at ``level``."""
+def _descend_from(M: np.ndarray, S: BlockStructure, start, target, max_iterations: int) -> MuUpperBound:
+    """The upper bound of an already padded ``M``, warm-started from ``start`` when that helps."""
     exact = _exact_scalar_upper(M, S)
     if exact is not None:
         return exact
@@ -1523,14 +1508,14 @@ def _descend_from(M: np.ndarray, S: BlockStructure, start, level: float, max_ite
         return MuUpperBound(0.0, np.eye(n, dtype=complex), np.zeros((n, n), complex), 0, "zero")
     problem = _Scalings(M, S)
     x = problem.start()
-    if start is not None and start.reason != "closed form":
+    if start is not None and start.D.shape == (n, n) and start.reason != "closed form":
         try:
             warm = _vector_from_certificate(problem, start)
             if problem(warm)[0] < problem(x)[0]:
                 x = warm
         except _ZeroBound as zero:
             x = zero.x
-    return _descend(problem, x, level * (1 + 1e-6), max_iterations)
+    return _descend(problem, x, target, max_iterations)
 
 
 def _refine_peak(points: dict, bounds_at) -> None:

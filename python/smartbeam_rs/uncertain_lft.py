@@ -168,14 +168,17 @@ class UncertainModel:
 
     @property
     def n_states(self) -> int:
+        """Number of states ``n``."""
         return self.A.shape[0]
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs ``m``."""
         return self.B.shape[1]
 
     @property
     def n_outputs(self) -> int:
+        """Number of outputs ``p``."""
         return self.C.shape[0]
 
     @property
