@@ -117,7 +117,7 @@ import scipy.linalg
 
 from ._validate import integer, positive_number
 from .errors import InputError
-from .fixed_order import _weak_wolfe
+from .nonsmooth import weak_wolfe
 
 KINDS = ("real", "complex", "full")
 #: A lower-bound certificate needs ``σ_min(I − MΔ*) ≤ CERTIFY_RTOL · (1 + ‖M‖‖Δ*‖)``.
@@ -661,7 +661,7 @@ def _descend(problem: _Scalings, x: np.ndarray, target, max_iterations: int) -> 
             if not g @ p < 0:
                 H = np.eye(x.size)
                 p = -g
-            _, xn, fn, gn, status = _weak_wolfe(problem, x, f, g, p)
+            _, xn, fn, gn, status = weak_wolfe(problem, x, f, g, p)
             if status == 2:
                 reason = "linesearch"
                 break
