@@ -856,7 +856,7 @@ fn standard_2x2(mut a: f64, mut b: f64, mut c: f64, mut d: f64) -> [(f64, f64); 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::freq::tests::Rng;
+    use crate::testing::Rng;
     use faer::c64;
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::evd::hessenberg;

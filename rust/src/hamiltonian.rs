@@ -208,7 +208,7 @@ impl SquareReduced {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::freq::tests::Rng;
+    use crate::testing::Rng;
     use faer::Mat;
 
     fn random_hamiltonian(rng: &mut Rng, n: usize) -> [Mat<f64>; 3] {

@@ -50,8 +50,9 @@
 use crate::balance::balance;
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
-use crate::freq::{check_system, FreqWorkspace, HessenbergSystem, TopSingular};
+use crate::freq::{check_system, FreqWorkspace, HessenbergSystem};
 use crate::hamiltonian::SquareReduced;
+use crate::singular::{largest_singular_value, TopSingular};
 use crate::urv::UrvEigenvalues;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, MatRef, Side};
@@ -393,8 +394,7 @@ pub fn hinf_norm(
         return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
     }
     let d_is_zero = is_zero(d);
-    let sigma_d =
-        if d_is_zero { 0.0 } else { crate::freq::largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
+    let sigma_d = if d_is_zero { 0.0 } else { largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
     if n == 0 {
         return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
     }
@@ -611,7 +611,7 @@ pub fn hinf_gradient(
 mod tests {
     use super::*;
     use crate::freq::sigma_max;
-    use crate::freq::tests::{random_stable, Rng};
+    use crate::testing::{random_stable, Rng};
 
     fn norm(sys: &[Mat<f64>; 4], method: NormMethod) -> NormResult {
         let opts = NormOptions { method, ..Default::default() };

@@ -19,7 +19,8 @@
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
 //! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
 //! | [`eig`] | eigenvalues of small dense and Hessenberg matrices (Francis double-shift QR) |
-//! | [`freq`] | batched frequency responses and σ_max through one Hessenberg reduction |
+//! | [`freq`] | batched frequency responses through one Hessenberg reduction (the reduction, the per-frequency solve, the sweeps) |
+//! | [`singular`] | σ_max and its vectors of small complex matrices (Gram matrix, tridiagonalisation, implicit QL) |
 //! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
 //! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
@@ -37,7 +38,11 @@ pub mod hamiltonian;
 pub mod hinf;
 pub mod reflector;
 pub mod sim;
+pub mod singular;
 pub mod urv;
+
+#[cfg(test)]
+mod testing;
 
 #[cfg(feature = "python")]
 mod python;

@@ -505,7 +505,7 @@ fn right_rows<const W: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::freq::tests::Rng;
+    use crate::testing::Rng;
     use faer::Mat;
 
     fn hamiltonian(f: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>) -> Mat<f64> {

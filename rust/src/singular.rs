@@ -1,0 +1,357 @@
+//! Largest singular value (and its vectors) of small complex matrices, through the
+//! Gram matrix:
+//!
+//! ```text
+//!   σ_max(G) = √λ_max(M),   M = GᴴG (p ≥ m) or GGᴴ (p < m),   k = min(p, m),
+//!   T = Qᴴ M Q  (real symmetric tridiagonal, Householder),   λ(T) by implicit QL,
+//!   G v = σ u,   ‖u‖ = ‖v‖ = 1.
+//! ```
+//!
+//! Used by the frequency sweeps of [`crate::freq`] and by the H∞ norm and its gradient
+//! in [`crate::hinf`].
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use crate::error::Result;
+use faer::{c64, MatRef};
+
+/// Largest singular value (and optionally its vectors) of small complex matrices.
+///
+/// With `k = min(p, m)`, the `k × k` Gram matrix `M = GᴴG` (or `GGᴴ`) is reduced to a
+/// real symmetric tridiagonal `T = Qᴴ M Q` by Householder reflectors (LAPACK `zhetd2`)
+/// whose eigenvalues come from the implicit QL iteration with Wilkinson shifts
+/// (`tql2`, EISPACK; the rotations are accumulated into `Q` only when vectors are
+/// asked for, which leaves the eigenvalues bit-for-bit the same). Both steps are
+/// backward stable, so `σ_max = √λ_max(M)` has a relative error of a few ulps (Weyl:
+/// the perturbation of `λ_max` is at most `c k ε‖M‖ = c k ε σ_max²`). The vectors
+/// satisfy `G v = σ u`. The scratch space is reused across calls.
+#[derive(Debug, Clone, Default)]
+pub struct TopSingular {
+    gram: Vec<c64>,
+    q: Vec<c64>,
+    /// Diagonal and subdiagonal of the tridiagonal form (`e[k − 1]` is scratch).
+    d: Vec<f64>,
+    e: Vec<f64>,
+    /// Householder scratch (`τ M w`, then the rank-2 update vector).
+    work: Vec<c64>,
+    /// Left singular vector of the last [`TopSingular::compute`] with `vectors = true`.
+    pub u: Vec<c64>,
+    /// Right singular vector (`G v = σ u`).
+    pub v: Vec<c64>,
+}
+
+impl TopSingular {
+    /// `σ_max(g)`; with `vectors`, also fills [`Self::u`] and [`Self::v`].
+    pub fn compute(&mut self, g: MatRef<'_, c64>, vectors: bool) -> f64 {
+        let (p, m) = (g.nrows(), g.ncols());
+        let mut scale = 0.0f64;
+        for j in 0..m {
+            for i in 0..p {
+                scale = scale.max(g[(i, j)].re.abs()).max(g[(i, j)].im.abs());
+            }
+        }
+        if vectors {
+            self.u.clear();
+            self.u.resize(p, c64::new(0.0, 0.0));
+            self.v.clear();
+            self.v.resize(m, c64::new(0.0, 0.0));
+        }
+        if scale == 0.0 || !scale.is_finite() {
+            return if scale == 0.0 { 0.0 } else { f64::INFINITY };
+        }
+        let tall = m <= p;
+        let k = m.min(p);
+        let inv = 1.0 / scale;
+        // M = GᴴG (tall) or GGᴴ, of the scaled G, row-major.
+        self.gram.clear();
+        self.gram.resize(k * k, c64::new(0.0, 0.0));
+        for i in 0..k {
+            for j in i..k {
+                let mut acc = c64::new(0.0, 0.0);
+                if tall {
+                    for r in 0..p {
+                        acc += g[(r, i)].conj() * g[(r, j)];
+                    }
+                } else {
+                    for c in 0..m {
+                        acc += g[(i, c)] * g[(j, c)].conj();
+                    }
+                }
+                acc *= inv * inv;
+                self.gram[i * k + j] = acc;
+                self.gram[j * k + i] = acc.conj();
+            }
+        }
+        self.d.clear();
+        self.d.resize(k, 0.0);
+        self.e.clear();
+        self.e.resize(k, 0.0);
+        self.work.resize(k, c64::new(0.0, 0.0));
+        let q = if vectors {
+            self.q.clear();
+            self.q.resize(k * k, c64::new(0.0, 0.0));
+            for i in 0..k {
+                self.q[i * k + i] = c64::new(1.0, 0.0);
+            }
+            Some(&mut self.q[..])
+        } else {
+            None
+        };
+        let (d, e) = (&mut self.d[..], &mut self.e[..]);
+        let q = tridiagonalize(k, &mut self.gram, d, e, &mut self.work, q);
+        tridiagonal_ql(k, d, e, q);
+        let mut top = 0;
+        for i in 1..k {
+            if d[i] > d[top] {
+                top = i;
+            }
+        }
+        let sigma_scaled = d[top].max(0.0).sqrt();
+        let sigma = sigma_scaled * scale;
+        if vectors && sigma_scaled > 0.0 {
+            let w = 1.0 / sigma_scaled;
+            if tall {
+                for i in 0..m {
+                    self.v[i] = self.q[i * k + top];
+                }
+                for r in 0..p {
+                    let mut acc = c64::new(0.0, 0.0);
+                    for c in 0..m {
+                        acc += g[(r, c)] * self.v[c];
+                    }
+                    self.u[r] = acc * (w * inv);
+                }
+            } else {
+                for i in 0..p {
+                    self.u[i] = self.q[i * k + top];
+                }
+                for c in 0..m {
+                    let mut acc = c64::new(0.0, 0.0);
+                    for r in 0..p {
+                        acc += g[(r, c)].conj() * self.u[r];
+                    }
+                    self.v[c] = acc * (w * inv);
+                }
+            }
+        }
+        sigma
+    }
+}
+
+/// Reduces the Hermitian `k × k` matrix `a` (row-major, both triangles; overwritten) to
+/// the real tridiagonal `T = Qᴴ A Q` (diagonal `d`, subdiagonal `e[..k − 1]`) by the
+/// reflectors `H_j = I − τ w wᴴ` of LAPACK `zhetd2`/`zlarfg`, `Q = H₀ H₁ ⋯ H_{k−2}`;
+/// with `q` (the identity on entry, row-major) also forms `Q` in it and returns it.
+fn tridiagonalize<'q>(
+    k: usize,
+    a: &mut [c64],
+    d: &mut [f64],
+    e: &mut [f64],
+    work: &mut [c64],
+    mut q: Option<&'q mut [c64]>,
+) -> Option<&'q mut [c64]> {
+    let zero = c64::new(0.0, 0.0);
+    for j in 0..k.saturating_sub(1) {
+        let t = j + 1;
+        // Column j below the subdiagonal: x = a[t + 1.., j]; w = [1, x / (α − β)].
+        let alpha = a[t * k + j];
+        let xnorm2: f64 = (t + 1..k).map(|r| a[r * k + j].norm_sqr()).sum();
+        d[j] = a[j * k + j].re;
+        if xnorm2 == 0.0 && alpha.im == 0.0 {
+            e[j] = alpha.re;
+            continue;
+        }
+        let beta = -(alpha.norm_sqr() + xnorm2).sqrt().copysign(alpha.re);
+        let tau = c64::new((beta - alpha.re) / beta, -alpha.im / beta);
+        let shift = alpha - beta;
+        let scale = shift.conj() * (1.0 / shift.norm_sqr());
+        a[t * k + j] = c64::new(1.0, 0.0);
+        for r in t + 1..k {
+            a[r * k + j] *= scale;
+        }
+        e[j] = beta;
+        // p = τ A₂₂ w, then p ← p − ½ τ (pᴴ w) w, then A₂₂ ← A₂₂ − w pᴴ − p wᴴ.
+        let w = |r: usize, a: &[c64]| a[r * k + j];
+        let mut dot = zero;
+        for r in t..k {
+            let mut acc = zero;
+            for c in t..k {
+                acc += a[r * k + c] * w(c, a);
+            }
+            work[r] = tau * acc;
+            dot += work[r].conj() * w(r, a);
+        }
+        let coef = tau * dot * (-0.5);
+        for r in t..k {
+            work[r] += coef * w(r, a);
+        }
+        for r in t..k {
+            let (wr, pr) = (w(r, a), work[r]);
+            for c in t..k {
+                let (wc, pc) = (w(c, a), work[c]);
+                a[r * k + c] -= wr * pc.conj() + pr * wc.conj();
+            }
+        }
+        if let Some(q) = q.as_deref_mut() {
+            // Q ← Q H_j = Q − τ (Q w) wᴴ on columns t...
+            for r in 0..k {
+                let mut acc = zero;
+                for c in t..k {
+                    acc += q[r * k + c] * w(c, a);
+                }
+                let acc = acc * tau;
+                for c in t..k {
+                    q[r * k + c] -= acc * w(c, a).conj();
+                }
+            }
+        }
+    }
+    if k > 0 {
+        d[k - 1] = a[(k - 1) * k + k - 1].re;
+    }
+    q
+}
+
+/// Eigenvalues (into `d`) of the real symmetric tridiagonal `(d, e[..k − 1])` by the
+/// implicit QL iteration with Wilkinson shifts (EISPACK `tql2`); each rotation is also
+/// applied to the columns of `q` (row-major `k × k`) when given. `e` is destroyed.
+fn tridiagonal_ql(k: usize, d: &mut [f64], e: &mut [f64], mut q: Option<&mut [c64]>) {
+    if k == 0 {
+        return;
+    }
+    e[k - 1] = 0.0;
+    // Global convergence of the Wilkinson-shifted QL is guaranteed; the cap only bounds
+    // the work on pathological rounding.
+    let mut budget = 30 * k;
+    for l in 0..k {
+        loop {
+            let mut m = l;
+            while m + 1 < k {
+                let dd = d[m].abs() + d[m + 1].abs();
+                if e[m].abs() <= f64::EPSILON * dd {
+                    break;
+                }
+                m += 1;
+            }
+            if m == l || budget == 0 {
+                break;
+            }
+            budget -= 1;
+            let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
+            let mut r = (g * g + 1.0).sqrt();
+            g = d[m] - d[l] + e[l] / (g + r.copysign(g));
+            let (mut s, mut c, mut p) = (1.0, 1.0, 0.0);
+            let mut underflow = false;
+            for i in (l..m).rev() {
+                let f = s * e[i];
+                let b = c * e[i];
+                r = (f * f + g * g).sqrt();
+                e[i + 1] = r;
+                if r == 0.0 {
+                    // f and g underflowed: deflate here (an absolute change far below ε‖T‖).
+                    d[i + 1] -= p;
+                    e[m] = 0.0;
+                    underflow = true;
+                    break;
+                }
+                s = f / r;
+                c = g / r;
+                g = d[i + 1] - p;
+                r = (d[i] - g) * s + 2.0 * c * b;
+                p = s * r;
+                d[i + 1] = g + p;
+                g = c * r - b;
+                if let Some(q) = q.as_deref_mut() {
+                    for row in q.chunks_exact_mut(k) {
+                        let f = row[i + 1];
+                        row[i + 1] = row[i] * s + f * c;
+                        row[i] = row[i] * c - f * s;
+                    }
+                }
+            }
+            if underflow {
+                continue;
+            }
+            d[l] -= p;
+            e[l] = g;
+            e[m] = 0.0;
+        }
+    }
+}
+
+/// Largest singular value of a complex matrix (see [`TopSingular`]).
+pub fn largest_singular_value(g: MatRef<'_, c64>) -> Result<f64> {
+    Ok(TopSingular::default().compute(g, false))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+    use faer::Mat;
+
+    /// σ_max and its vectors against faer's SVD: random shapes, a graded matrix (column
+    /// scales down to 1e-160) and a repeated top singular value.
+    #[test]
+    fn top_singular_matches_the_svd() {
+        let mut rng = Rng(17);
+        let mut cases: Vec<Mat<c64>> = [(1usize, 1usize), (1, 5), (5, 1), (3, 3), (4, 4), (7, 3), (2, 9)]
+            .iter()
+            .map(|&(p, m)| Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal())))
+            .collect();
+        let scales = [1.0, 1e-8, 1e-160, 0.3];
+        cases.push(Mat::from_fn(5, 4, |_, j| c64::new(rng.normal(), rng.normal()) * scales[j]));
+        // U diag(2, 2, 1) Vᴴ with unitary U, V from QR of random matrices.
+        let q = |rng: &mut Rng| Mat::<c64>::from_fn(3, 3, |_, _| c64::new(rng.normal(), rng.normal())).qr().compute_Q();
+        let (u, v) = (q(&mut rng), q(&mut rng));
+        let sig = Mat::<c64>::from_fn(3, 3, |i, j| c64::new(if i == j { [2.0, 2.0, 1.0][i] } else { 0.0 }, 0.0));
+        cases.push(&u * &sig * v.adjoint());
+        let mut top = TopSingular::default();
+        for g in &cases {
+            let want = g.singular_values().unwrap()[0];
+            let got = top.compute(g.as_ref(), true);
+            assert!((got - want).abs() <= 1e-14 * want, "{got} vs {want}");
+            // G v = σ u with unit vectors.
+            let (uu, vv) = (
+                Mat::<c64>::from_fn(g.nrows(), 1, |i, _| top.u[i]),
+                Mat::<c64>::from_fn(g.ncols(), 1, |i, _| top.v[i]),
+            );
+            assert!((vv.norm_l2() - 1.0).abs() <= 1e-13);
+            assert!((g * &vv - &uu * faer::Scale(c64::new(got, 0.0))).norm_l2() <= 1e-13 * want);
+            assert_eq!(top.compute(g.as_ref(), false), got);
+        }
+    }
+
+    /// The top vectors are singular vectors (`Gᴴu = σ v` as well as `G v = σ u`) on wide,
+    /// tall, nearly rank-deficient and widely graded matrices of orders up to 8.
+    #[test]
+    fn top_vectors_are_singular_vectors() {
+        let mut rng = Rng(31);
+        let mut top = TopSingular::default();
+        for trial in 0..60 {
+            let (p, m) = (1 + trial % 8, 1 + (trial / 3) % 8);
+            let mut g = Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal()));
+            match trial % 3 {
+                // Nearly rank one: a dominant outer product plus 1e-9 noise.
+                1 => {
+                    let (x, y): (Vec<c64>, Vec<c64>) = (
+                        (0..p).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                        (0..m).map(|_| c64::new(rng.normal(), rng.normal())).collect(),
+                    );
+                    g = Mat::from_fn(p, m, |i, j| x[i] * y[j] + g[(i, j)] * 1e-9);
+                }
+                // Columns graded over 60 decades.
+                2 => g = Mat::from_fn(p, m, |i, j| g[(i, j)] * 10f64.powi(-(60 * j as i32) / m as i32)),
+                _ => {}
+            }
+            let want = g.singular_values().unwrap()[0];
+            let s = top.compute(g.as_ref(), true);
+            assert!((s - want).abs() <= 1e-14 * want, "trial {trial}: {s} vs {want}");
+            let (u, v) = (Mat::<c64>::from_fn(p, 1, |i, _| top.u[i]), Mat::<c64>::from_fn(m, 1, |i, _| top.v[i]));
+            let sc = faer::Scale(c64::new(s, 0.0));
+            assert!((g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
+            assert!((&g * &v - &u * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
+            assert_eq!(top.compute(g.as_ref(), false), s);
+        }
+    }
+}
