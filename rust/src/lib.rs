@@ -18,7 +18,7 @@
 //! | --- | --- |
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
 //! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
-//! | [`eig`] | eigenvalues of small dense and Hessenberg matrices (Francis double-shift QR) |
+//! | [`eig`] | eigenvalues of Hessenberg matrices (Francis double-shift QR) and of Hessenberg-triangular products (periodic QR) |
 //! | [`freq`] | batched frequency responses through one Hessenberg reduction (the reduction, the per-frequency solve, the sweeps) |
 //! | [`singular`] | σ_max and its vectors of small complex matrices (Gram matrix, tridiagonalisation, implicit QL) |
 //! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
