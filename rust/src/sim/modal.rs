@@ -269,11 +269,15 @@ fn half_step<const FMA: bool, const FIRST: bool>(half: &Half<'_>, out: &mut [f64
     for (((o, zo), zp), (((fc, a), b), g)) in slots.zip(terms) {
         let mut acc = [0.0; CHUNK];
         for l in 0..CHUNK {
-            acc[l] = if FIRST { super::fma::<FMA>(b[l], zp[l], super::fma::<FMA>(a[l], zo[l], fc[l])) } else { o[l] };
+            acc[l] = if FIRST {
+                super::kernels::fma::<FMA>(b[l], zp[l], super::kernels::fma::<FMA>(a[l], zo[l], fc[l]))
+            } else {
+                o[l]
+            };
         }
         for j in 0..GROUP {
             for l in 0..CHUNK {
-                acc[l] = super::fma::<FMA>(g[j][l], w[j], acc[l]);
+                acc[l] = super::kernels::fma::<FMA>(g[j][l], w[j], acc[l]);
             }
         }
         o.copy_from_slice(&acc);

@@ -1,6 +1,9 @@
 //! Unit tests of the closed-loop simulator on seeded random and analytic loops.
 
 use super::*;
+use crate::error::Error;
+use faer::Mat;
+use simulator::fused_step_available;
 
 struct Rand(Xoshiro256);
 
