@@ -26,6 +26,7 @@
 //! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
 //! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
+//! | [`simd`] | the one CPU-feature detection and dispatch of the explicit AVX2/FMA kernels |
 //! | [`error`] | the typed error enum every kernel returns |
 
 pub mod balance;
@@ -38,6 +39,7 @@ pub mod hamiltonian;
 pub mod hinf;
 pub mod reflector;
 pub mod sim;
+pub mod simd;
 pub mod singular;
 pub mod urv;
 

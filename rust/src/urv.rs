@@ -39,9 +39,10 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
-use crate::eig::product_eigenvalues;
+use crate::eig::product_eigenvalues_with;
 use crate::error::Result;
 use crate::reflector::householder;
+use crate::simd::{self, Simd, WithSimd};
 use faer::{c64, MatRef};
 
 /// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
@@ -128,76 +129,58 @@ fn rotation(a: f64, b: f64) -> (f64, f64, f64) {
     }
 }
 
-/// The kernels of the two half-steps: plain loops, or AVX2 registers with fused
-/// multiply-adds (four rows or entries per instruction; rounding differs from the plain
-/// loops by the fusion only).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Simd {
-    Plain,
+/// The left half-step on one column: `(xs, ys)` its rows `i..n` and `n+i..2n` (plain
+/// loops, or AVX2 registers with fused multiply-adds under an AVX2/FMA token: four rows
+/// or entries per instruction, rounding different from the plain loops by the fusion only).
+fn column_pair<S: Simd>(_simd: S, h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
+    assert!(h.len() == xs.len() && f.len() == xs.len() && ys.len() == xs.len(), "column pair");
     #[cfg(target_arch = "x86_64")]
-    Avx2Fma,
+    if S::AVX2_FMA {
+        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA; the
+        // lengths were checked above.
+        unsafe { column_pair_avx2(h, f, xs, ys, tr) };
+        return;
+    }
+    let (xh, xf) = dot2(h, f, xs);
+    let (yh, yf) = dot2(h, f, ys);
+    let [ax, bx, dx, ay, by, dy] = tr.coefficients([xh, xf, xs[0]], [yh, yf, ys[0]]);
+    update(xs, [ax, bx, dx], h, f);
+    update(ys, [ay, by, dy], h, f);
 }
 
-impl Simd {
-    fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            return Simd::Avx2Fma;
+/// The right half-step on rows `rows.0..rows.1` of the row pairs at columns
+/// `first_l..` and `first_r..` (`h.len()` each); blocks of eight rows in AVX2/FMA
+/// registers under an AVX2/FMA token.
+#[allow(clippy::too_many_arguments)]
+fn row_blocks<S: Simd>(
+    _simd: S,
+    x: &mut [f64],
+    ld: usize,
+    (start, end): (usize, usize),
+    (first_l, first_r): (usize, usize),
+    h: &[f64],
+    f: &[f64],
+    tr: &Triple,
+) {
+    let len = h.len();
+    assert!(f.len() == len && end <= ld && first_l + len <= first_r && (first_r + len) * ld <= x.len(), "rows");
+    let mut r = start;
+    #[cfg(target_arch = "x86_64")]
+    if S::AVX2_FMA {
+        while r + 8 <= end {
+            // SAFETY: the token as above; rows r..r+8 ≤ end ≤ ld of columns below
+            // first_r + len, checked above.
+            unsafe { row_block8_avx2(x, ld, r, (first_l, first_r), h, f, tr) };
+            r += 8;
         }
-        Simd::Plain
     }
-
-    /// The left half-step on one column: `(xs, ys)` its rows `i..n` and `n+i..2n`.
-    fn column_pair(self, h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
-        assert!(h.len() == xs.len() && f.len() == xs.len() && ys.len() == xs.len(), "column pair");
-        match self {
-            Simd::Plain => {
-                let (xh, xf) = dot2(h, f, xs);
-                let (yh, yf) = dot2(h, f, ys);
-                let [ax, bx, dx, ay, by, dy] = tr.coefficients([xh, xf, xs[0]], [yh, yf, ys[0]]);
-                update(xs, [ax, bx, dx], h, f);
-                update(ys, [ay, by, dy], h, f);
-            }
-            // SAFETY: `Avx2Fma` is only made by `detect` after the CPU check; the lengths
-            // were checked above.
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx2Fma => unsafe { column_pair_avx2(h, f, xs, ys, tr) },
-        }
+    while r + 4 <= end {
+        right_rows::<4>(x, ld, r, (first_l, first_r), h, f, tr);
+        r += 4;
     }
-
-    /// The right half-step on rows `rows.0..rows.1` of the row pairs at columns
-    /// `first_l..` and `first_r..` (`h.len()` each).
-    #[allow(clippy::too_many_arguments)]
-    fn row_blocks(
-        self,
-        x: &mut [f64],
-        ld: usize,
-        (start, end): (usize, usize),
-        (first_l, first_r): (usize, usize),
-        h: &[f64],
-        f: &[f64],
-        tr: &Triple,
-    ) {
-        let len = h.len();
-        assert!(f.len() == len && end <= ld && first_l + len <= first_r && (first_r + len) * ld <= x.len(), "rows");
-        let mut r = start;
-        #[cfg(target_arch = "x86_64")]
-        if self == Simd::Avx2Fma {
-            while r + 8 <= end {
-                // SAFETY: the CPU check as above; rows r..r+8 ≤ end ≤ ld of columns below
-                // first_r + len, checked above.
-                unsafe { row_block8_avx2(x, ld, r, (first_l, first_r), h, f, tr) };
-                r += 8;
-            }
-        }
-        while r + 4 <= end {
-            right_rows::<4>(x, ld, r, (first_l, first_r), h, f, tr);
-            r += 4;
-        }
-        while r < end {
-            right_rows::<1>(x, ld, r, (first_l, first_r), h, f, tr);
-            r += 1;
-        }
+    while r < end {
+        right_rows::<1>(x, ld, r, (first_l, first_r), h, f, tr);
+        r += 1;
     }
 }
 
@@ -209,7 +192,7 @@ fn hsum(v: std::arch::x86_64::__m256d) -> f64 {
     (a[0] + a[1]) + (a[2] + a[3])
 }
 
-/// [`Simd::column_pair`] in AVX2/FMA registers.
+/// [`column_pair`] in AVX2/FMA registers.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA; all four slices have the same length.
@@ -342,11 +325,17 @@ impl UrvEigenvalues {
     ///
     /// Errors: [`crate::Error::Numerical`] if the periodic QR iteration does not converge.
     pub fn compute(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Result<()> {
-        self.compute_with(f, g, q, Simd::detect())
+        simd::dispatch(UrvJob { urv: self, f, g, q })
     }
 
-    /// [`Self::compute`] with the given kernels.
-    fn compute_with(&mut self, f: MatRef<'_, f64>, g: MatRef<'_, f64>, q: MatRef<'_, f64>, simd: Simd) -> Result<()> {
+    /// [`Self::compute`] with the kernels of the token `simd`.
+    fn compute_with<S: Simd>(
+        &mut self,
+        f: MatRef<'_, f64>,
+        g: MatRef<'_, f64>,
+        q: MatRef<'_, f64>,
+        simd: S,
+    ) -> Result<()> {
         let n = self.n;
         assert!(f.nrows() == n && f.ncols() == n && g.nrows() == n && q.nrows() == n, "shapes");
         let ld = 2 * n;
@@ -366,7 +355,7 @@ impl UrvEigenvalues {
                 self.s[i + j * n] = self.x[n + j + (n + i) * ld];
             }
         }
-        product_eigenvalues(&mut self.s, &mut self.t, n, &mut self.nu_re, &mut self.nu_im)?;
+        product_eigenvalues_with(&mut self.s, &mut self.t, n, &mut self.nu_re, &mut self.nu_im, simd)?;
         for k in 0..n {
             let lam = c64::new(-self.nu_re[k], -self.nu_im[k]).sqrt();
             (self.re[2 * k], self.im[2 * k]) = (lam.re, lam.im);
@@ -382,7 +371,7 @@ impl UrvEigenvalues {
     }
 
     /// The URV reduction of `x`.
-    fn reduce(&mut self, simd: Simd) {
+    fn reduce<S: Simd>(&mut self, simd: S) {
         for i in 0..self.n {
             self.left_step(i, simd);
             if i + 1 < self.n {
@@ -392,7 +381,7 @@ impl UrvEigenvalues {
     }
 
     /// Column `i`: rows `i..n` and `n+i..2n` from the left.
-    fn left_step(&mut self, i: usize, simd: Simd) {
+    fn left_step<S: Simd>(&mut self, i: usize, simd: S) {
         let (n, ld) = (self.n, 2 * self.n);
         let len = n - i;
         let (h, f) = (&mut self.h[..len], &mut self.f[..len]);
@@ -417,12 +406,12 @@ impl UrvEigenvalues {
         let tr = Triple { tau_h, c, s, tau_f, hf };
         for j in (i + 1..n).chain(n..ld) {
             let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
-            simd.column_pair(h, f, &mut upper[i..], &mut lower[i..], &tr);
+            column_pair(simd, h, f, &mut upper[i..], &mut lower[i..], &tr);
         }
     }
 
     /// Row `n + i`: columns `i+1..n` and `n+i+1..2n` from the right (`i + 1 < n`).
-    fn right_step(&mut self, i: usize, simd: Simd) {
+    fn right_step<S: Simd>(&mut self, i: usize, simd: S) {
         let (n, ld) = (self.n, 2 * self.n);
         let len = n - i - 1;
         let pivot = n + i;
@@ -449,13 +438,29 @@ impl UrvEigenvalues {
         let tr = Triple { tau_h, c, s: -s, tau_f, hf };
         // Pivot row excluded (set below): rows 0..n and n+i+1..2n.
         for (start, end) in [(0, n), (pivot + 1, ld)] {
-            simd.row_blocks(x, ld, (start, end), (first_l, first_r), h, f, &tr);
+            row_blocks(simd, x, ld, (start, end), (first_l, first_r), h, f, &tr);
         }
         for k in 0..len {
             x[pivot + (first_l + k) * ld] = 0.0;
             x[pivot + (first_r + k) * ld] = 0.0;
         }
         x[pivot + first_r * ld] = beta_f;
+    }
+}
+
+/// [`UrvEigenvalues::compute`] as a [`WithSimd`] job.
+struct UrvJob<'a, 'm> {
+    urv: &'a mut UrvEigenvalues,
+    f: MatRef<'m, f64>,
+    g: MatRef<'m, f64>,
+    q: MatRef<'m, f64>,
+}
+
+impl WithSimd for UrvJob<'_, '_> {
+    type Output = Result<()>;
+
+    fn with_simd<S: Simd>(self, simd: S) -> Result<()> {
+        self.urv.compute_with(self.f, self.g, self.q, simd)
     }
 }
 
@@ -540,9 +545,9 @@ mod tests {
             let (g, q) = (&g0 + g0.transpose(), &q0 + q0.transpose());
             let scale = hamiltonian(&f, &g, &q).norm_l2();
             let mut plain = UrvEigenvalues::new(n);
-            plain.compute_with(f.as_ref(), g.as_ref(), q.as_ref(), Simd::Plain).unwrap();
+            plain.compute_with(f.as_ref(), g.as_ref(), q.as_ref(), simd::Scalar).unwrap();
             let mut simd = UrvEigenvalues::new(n);
-            simd.compute_with(f.as_ref(), g.as_ref(), q.as_ref(), Simd::detect()).unwrap();
+            simd.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
             let theirs = simd.pairs().map(|(re, im)| c64::new(re, im)).collect();
             assert_matched(plain.pairs(), theirs, 1e-11 * scale);
         }

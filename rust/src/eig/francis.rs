@@ -6,11 +6,12 @@
 //!   h[k, k−1] ← 0   when negligible (Ahues & Kressner 2004): 1×1 and 2×2 blocks split off.
 //! ```
 
-use super::kernels::{apply_reflector, Kernel, Side};
+use super::kernels::{apply_reflector, Side};
 use super::shifts::{francis_shifts, shift_vector, standard_2x2};
 use super::zero_below_subdiagonal;
 use crate::error::{Error, Result};
 use crate::reflector::householder;
+use crate::simd::{self, Simd, WithSimd};
 use faer::MatRef;
 
 /// Eigenvalues of an upper Hessenberg `h` (entries below the subdiagonal are ignored),
@@ -34,20 +35,36 @@ pub fn hessenberg_eigenvalues(h: MatRef<'_, f64>, wr: &mut [f64], wi: &mut [f64]
 /// [`hessenberg_eigenvalues`] on `hs`, the `n × n` matrix stored column-major and
 /// contiguously, overwritten (entries below the subdiagonal are set to zero first).
 pub(super) fn hessenberg_eigenvalues_in_place(hs: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
-    hessenberg_eigenvalues_with(hs, n, wr, wi, Kernel::detect())
+    simd::dispatch(HessenbergJob { hs, n, wr, wi })
 }
 
-/// [`hessenberg_eigenvalues_in_place`] with the given reflector kernel.
-pub(super) fn hessenberg_eigenvalues_with(
+/// [`hessenberg_eigenvalues_with`] as a [`WithSimd`] job.
+struct HessenbergJob<'a> {
+    hs: &'a mut [f64],
+    n: usize,
+    wr: &'a mut [f64],
+    wi: &'a mut [f64],
+}
+
+impl WithSimd for HessenbergJob<'_> {
+    type Output = Result<()>;
+
+    fn with_simd<S: Simd>(self, simd: S) -> Result<()> {
+        hessenberg_eigenvalues_with(self.hs, self.n, self.wr, self.wi, simd)
+    }
+}
+
+/// [`hessenberg_eigenvalues_in_place`] with the reflector kernels of the token `simd`.
+pub(super) fn hessenberg_eigenvalues_with<S: Simd>(
     hs: &mut [f64],
     n: usize,
     wr: &mut [f64],
     wi: &mut [f64],
-    kernel: Kernel,
+    simd: S,
 ) -> Result<()> {
     assert!(hs.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
     zero_below_subdiagonal(hs, n);
-    francis_iteration(&mut Single { hs, n }, wr, wi, kernel)
+    francis_iteration(&mut Single { hs, n }, wr, wi, simd)
 }
 
 /// A matrix the Francis iteration runs on: a Hessenberg matrix ([`Single`]) or the
@@ -59,7 +76,7 @@ pub(super) trait FrancisProblem {
     /// split the problem.
     fn hessenberg(&mut self) -> &mut [f64];
     /// One implicit double-shift step on the window `l..=i` (`i ≥ l + 2`).
-    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel);
+    fn step<S: Simd>(&mut self, l: usize, i: usize, since_deflation: usize, simd: S);
     /// The 2×2 block of the matrix (or of the product) at rows and columns `k, k + 1`
     /// of a split-off window, `[[a, b], [c, d]]` (`a` alone for a 1×1 block).
     fn block(&self, k: usize) -> [f64; 4];
@@ -72,7 +89,7 @@ pub(super) fn francis_iteration(
     p: &mut impl FrancisProblem,
     wr: &mut [f64],
     wi: &mut [f64],
-    kernel: Kernel,
+    simd: impl Simd,
 ) -> Result<()> {
     let n = p.order();
     let max_iterations = 30 * n.max(10);
@@ -99,7 +116,7 @@ pub(super) fn francis_iteration(
                 break;
             }
             since_deflation += 1;
-            p.step(l, iu, since_deflation, kernel);
+            p.step(l, iu, since_deflation, simd);
         }
         if !converged {
             return Err(Error::Numerical(format!(
@@ -135,8 +152,8 @@ impl FrancisProblem for Single<'_> {
         self.hs
     }
 
-    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
-        double_shift_step(self.hs, self.n, l, i, since_deflation, kernel);
+    fn step<S: Simd>(&mut self, l: usize, i: usize, since_deflation: usize, simd: S) {
+        double_shift_step(self.hs, self.n, l, i, since_deflation, simd);
     }
 
     fn block(&self, k: usize) -> [f64; 4] {
@@ -189,7 +206,7 @@ fn subdiagonal_negligible(hs: &[f64], n: usize, k: usize) -> bool {
 }
 
 /// One implicit double-shift QR step on the window `l..=i` (`i ≥ l + 2`).
-fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
+fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflation: usize, simd: S) {
     let ulp = f64::EPSILON;
     macro_rules! at {
         ($i:expr, $j:expr) => {
@@ -231,8 +248,8 @@ fn double_shift_step(hs: &mut [f64], n: usize, l: usize, i: usize, since_deflati
         } else if m > l {
             at!(k, k - 1) *= 1.0 - tau;
         }
-        apply_reflector(kernel, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
-        apply_reflector(kernel, hs, n, k, Side::Cols(l, (k + 3).min(i)), &v[..nr], tau);
+        apply_reflector(simd, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
+        apply_reflector(simd, hs, n, k, Side::Cols(l, (k + 3).min(i)), &v[..nr], tau);
     }
 }
 
@@ -362,7 +379,7 @@ mod tests {
                 // The same Hessenberg matrix through the scalar kernel.
                 eig.reduce(a.as_ref());
                 let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
-                hessenberg_eigenvalues_with(&mut eig.h, n, &mut re, &mut im, Kernel::Scalar).unwrap();
+                hessenberg_eigenvalues_with(&mut eig.h, n, &mut re, &mut im, simd::Scalar).unwrap();
                 assert_eq!((&simd_re, &simd_im), (&re, &im), "n = {n}, graded = {graded}");
             }
         }

@@ -6,9 +6,11 @@
 //!   paired (periodic QR):              H ← Z₂ Z₁ H  or  H ← H Z₁ Z₂  in one pass,
 //! ```
 //!
-//! in scalar loops, or in AVX2 registers (four columns or rows per instruction) with the
-//! scalar loop's operations in the scalar loop's order, so both give bit-identical
-//! eigenvalues.
+//! in scalar loops, or in AVX2 registers (four columns or rows per instruction, with an
+//! AVX2/FMA token of [`crate::simd`]) with the scalar loop's operations in the scalar
+//! loop's order, so both give bit-identical eigenvalues.
+
+use crate::simd::Simd;
 
 /// Where [`apply_reflector`] acts: `Rows(j0, j1)` — from the left on rows `k..k+len`,
 /// columns `j0..=j1`; `Cols(r0, r1)` — from the right on columns `k..k+len`, rows `r0..=r1`.
@@ -19,56 +21,38 @@ pub(super) enum Side {
 }
 
 /// Applies the 2×2 or 3×3 reflector `I − τ w wᵀ`, `w = (1, v[1..])`, at offset `k`.
-pub(super) fn apply_reflector(kernel: Kernel, hs: &mut [f64], n: usize, k: usize, side: Side, v: &[f64], tau: f64) {
+pub(super) fn apply_reflector<S: Simd>(simd: S, hs: &mut [f64], n: usize, k: usize, side: Side, v: &[f64], tau: f64) {
     match (side, v.len()) {
-        (Side::Rows(j0, j1), 3) => kernel.apply(&REFLECT3_ROWS, hs, n, k, (j0, j1), ([v[1], v[2]], tau)),
-        (Side::Cols(r0, r1), 3) => kernel.apply(&REFLECT3_COLS, hs, n, k, (r0, r1), ([v[1], v[2]], tau)),
+        (Side::Rows(j0, j1), 3) => apply(simd, &REFLECT3_ROWS, hs, n, k, (j0, j1), ([v[1], v[2]], tau)),
+        (Side::Cols(r0, r1), 3) => apply(simd, &REFLECT3_COLS, hs, n, k, (r0, r1), ([v[1], v[2]], tau)),
         (Side::Rows(j0, j1), 2) => reflect2_rows(hs, n, k, (j0, j1), v[1], tau),
         (Side::Cols(r0, r1), 2) => reflect2_cols(hs, n, k, (r0, r1), v[1], tau),
         _ => unreachable!("reflectors of order 2 or 3"),
     }
 }
 
-/// How the 3×3 reflectors of a bulge chase are applied: plain scalar loops, or AVX2
-/// registers with the same operations in the same order (no FMA contraction), so both
-/// give bit-identical eigenvalues (up to the sign of zeros).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Kernel {
-    Scalar,
+/// Runs `kernels` (the AVX2 one with an AVX2/FMA token, the scalar one otherwise: the
+/// same operations in the same order, no FMA contraction, so both give bit-identical
+/// eigenvalues up to the sign of zeros) on the window `range` of the column-major
+/// `n × n` matrix `hs` at offset `k` (`k + 2 < n`, `range.1 < n`).
+#[inline]
+pub(super) fn apply<S: Simd, R>(
+    _simd: S,
+    kernels: &Kernels<R>,
+    hs: &mut [f64],
+    n: usize,
+    k: usize,
+    range: (usize, usize),
+    r: R,
+) {
+    assert!(k + 2 < n && range.1 < n && hs.len() == n * n, "reflector window");
     #[cfg(target_arch = "x86_64")]
-    Avx2,
-}
-
-impl Kernel {
-    /// The fastest kernel this CPU runs.
-    pub(super) fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Kernel::Avx2;
-        }
-        Kernel::Scalar
+    if S::AVX2_FMA {
+        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 (and FMA); the
+        // window was checked above.
+        return unsafe { (kernels.avx2)(hs, n, k, range, r) };
     }
-
-    /// Runs `kernels` (the scalar or the AVX2 one) on the window `range` of the
-    /// column-major `n × n` matrix `hs` at offset `k` (`k + 2 < n`, `range.1 < n`).
-    pub(super) fn apply<R>(
-        self,
-        kernels: &Kernels<R>,
-        hs: &mut [f64],
-        n: usize,
-        k: usize,
-        range: (usize, usize),
-        r: R,
-    ) {
-        assert!(k + 2 < n && range.1 < n && hs.len() == n * n, "reflector window");
-        match self {
-            Kernel::Scalar => (kernels.scalar)(hs, n, k, range, r),
-            // SAFETY: `Avx2` is only made by `detect` after the CPU check; the window was
-            // checked above.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { (kernels.avx2)(hs, n, k, range, r) },
-        }
-    }
+    (kernels.scalar)(hs, n, k, range, r)
 }
 
 /// A 3×3 reflector `I − τ w wᵀ`, `w = (1, v₂, v₃)`, as `([v₂, v₃], τ)`.

@@ -21,8 +21,9 @@
 //! drivers. The computed eigenvalues are exact for `H + E` with `‖E‖ ≈ ε‖H‖`.
 //!
 //! The 3×3 reflectors, nearly all of the work, are applied in AVX2 registers where the
-//! CPU has them (four columns or rows per instruction), with the scalar loop's
-//! operations in the scalar loop's order, so the eigenvalues are bit-identical either way.
+//! CPU has them (four columns or rows per instruction; [`crate::simd`] dispatches), with
+//! the scalar loop's operations in the scalar loop's order, so the eigenvalues are
+//! bit-identical either way.
 //!
 //! [`hessenberg_eigenvalues`] works on a Hessenberg matrix in place (e.g. the one of
 //! [`crate::freq::HessenbergSystem`], or Van Loan's square-reduced form in
@@ -45,6 +46,7 @@ mod shifts;
 
 pub use francis::hessenberg_eigenvalues;
 pub use periodic::product_eigenvalues;
+pub(crate) use periodic::product_eigenvalues_with;
 
 /// Sets the entries of the column-major `n × n` matrix `hs` below its subdiagonal to zero.
 fn zero_below_subdiagonal(hs: &mut [f64], n: usize) {

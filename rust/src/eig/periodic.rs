@@ -8,11 +8,12 @@
 //! the Francis iteration of [`super::francis`] on `S T`.
 
 use super::francis::{francis_iteration, FrancisProblem};
-use super::kernels::{apply_reflector, reflect3_rows_scalar, Kernel, Side, REFLECT32_COLS, REFLECT32_ROWS};
+use super::kernels::{apply, apply_reflector, reflect3_rows_scalar, Side, REFLECT32_COLS, REFLECT32_ROWS};
 use super::shifts::{francis_shifts, shift_vector};
 use super::zero_below_subdiagonal;
 use crate::error::Result;
 use crate::reflector::householder;
+use crate::simd::{self, Simd, WithSimd};
 
 /// Eigenvalues of the product `S T` of an upper Hessenberg `s` and an upper triangular
 /// `t` (both `n × n`, column-major, contiguous; overwritten, entries outside the two
@@ -31,24 +32,42 @@ use crate::reflector::householder;
 ///
 /// Errors: [`Error::Numerical`] as for [`hessenberg_eigenvalues`].
 pub fn product_eigenvalues(s: &mut [f64], t: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
-    product_eigenvalues_with(s, t, n, wr, wi, Kernel::detect())
+    simd::dispatch(ProductJob { s, t, n, wr, wi })
 }
 
-/// [`product_eigenvalues`] with the given reflector kernel.
-fn product_eigenvalues_with(
+/// [`product_eigenvalues_with`] as a [`WithSimd`] job.
+struct ProductJob<'a> {
+    s: &'a mut [f64],
+    t: &'a mut [f64],
+    n: usize,
+    wr: &'a mut [f64],
+    wi: &'a mut [f64],
+}
+
+impl WithSimd for ProductJob<'_> {
+    type Output = Result<()>;
+
+    fn with_simd<S: Simd>(self, simd: S) -> Result<()> {
+        product_eigenvalues_with(self.s, self.t, self.n, self.wr, self.wi, simd)
+    }
+}
+
+/// [`product_eigenvalues`] with the reflector kernels of the token `simd` (for a caller
+/// that already runs under [`simd::dispatch`]).
+pub(crate) fn product_eigenvalues_with<S: Simd>(
     s: &mut [f64],
     t: &mut [f64],
     n: usize,
     wr: &mut [f64],
     wi: &mut [f64],
-    kernel: Kernel,
+    simd: S,
 ) -> Result<()> {
     assert!(s.len() == n * n && t.len() == n * n && wr.len() == n && wi.len() == n, "shapes");
     zero_below_subdiagonal(s, n);
     for j in 0..n {
         t[j + 1 + j * n..(j + 1) * n].fill(0.0);
     }
-    francis_iteration(&mut Product { s, t, n }, wr, wi, kernel)
+    francis_iteration(&mut Product { s, t, n }, wr, wi, simd)
 }
 
 /// The product of an upper Hessenberg `s` and an upper triangular `t` (column-major).
@@ -75,7 +94,7 @@ impl FrancisProblem for Product<'_> {
         self.s
     }
 
-    fn step(&mut self, l: usize, i: usize, since_deflation: usize, kernel: Kernel) {
+    fn step<S: Simd>(&mut self, l: usize, i: usize, since_deflation: usize, simd: S) {
         let n = self.n;
         let shifts = francis_shifts(|r, c| self.entry(l, r, c), l, i, since_deflation);
         let mut v = shift_vector(|r, c| self.entry(l, r, c), l, shifts);
@@ -96,8 +115,8 @@ impl FrancisProblem for Product<'_> {
                 }
             }
             let last = k + nr - 1;
-            apply_reflector(kernel, s, n, k, Side::Rows(k, i), &v[..nr], tau);
-            apply_reflector(kernel, t, n, k, Side::Cols(l, last), &v[..nr], tau);
+            apply_reflector(simd, s, n, k, Side::Rows(k, i), &v[..nr], tau);
+            apply_reflector(simd, t, n, k, Side::Cols(l, last), &v[..nr], tau);
             // Z_k: make T upper triangular again from the left, column k then k + 1.
             let mut w = [0.0; 3];
             w[..nr].copy_from_slice(&t[k + k * n..k + nr + k * n]);
@@ -105,8 +124,8 @@ impl FrancisProblem for Product<'_> {
             t[k + k * n] = beta;
             t[k + 1 + k * n..k + nr + k * n].fill(0.0);
             if nr == 2 {
-                apply_reflector(kernel, t, n, k, Side::Rows(k + 1, i), &w[..2], tau);
-                apply_reflector(kernel, s, n, k, Side::Cols(l, i), &w[..2], tau);
+                apply_reflector(simd, t, n, k, Side::Rows(k + 1, i), &w[..2], tau);
+                apply_reflector(simd, s, n, k, Side::Cols(l, i), &w[..2], tau);
                 continue;
             }
             // Column k + 1 of T through the 3×3 reflector gives the 2×2 one; both then
@@ -118,8 +137,8 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            kernel.apply(&REFLECT32_ROWS, t, n, k, (k + 2, i), (z1, z2));
-            kernel.apply(&REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
+            apply(simd, &REFLECT32_ROWS, t, n, k, (k + 2, i), (z1, z2));
+            apply(simd, &REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
         }
     }
 
@@ -194,7 +213,7 @@ mod tests {
         let mut rng = Rng(51);
         for n in [3usize, 4, 5, 6, 7, 8, 9, 13, 30, 57, 72] {
             let (s, t) = hessenberg_triangular(&mut rng, n, [1.0, 1.0]);
-            let run = |kernel: Kernel| {
+            let run = |dispatched: bool| {
                 let (mut sv, mut tv) = (vec![0.0; n * n], vec![0.0; n * n]);
                 for j in 0..n {
                     for i in 0..n {
@@ -202,10 +221,14 @@ mod tests {
                     }
                 }
                 let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
-                product_eigenvalues_with(&mut sv, &mut tv, n, &mut re, &mut im, kernel).unwrap();
+                if dispatched {
+                    product_eigenvalues(&mut sv, &mut tv, n, &mut re, &mut im).unwrap();
+                } else {
+                    product_eigenvalues_with(&mut sv, &mut tv, n, &mut re, &mut im, simd::Scalar).unwrap();
+                }
                 (re, im)
             };
-            assert_eq!(run(Kernel::detect()), run(Kernel::Scalar), "n = {n}");
+            assert_eq!(run(true), run(false), "n = {n}");
         }
     }
 

@@ -14,6 +14,7 @@
 //! memory.
 
 use crate::error::{Error, Result};
+use crate::simd::{self, Simd, WithSimd};
 use faer::c64;
 
 /// Scratch space for [`HessenbergSystem::response_into`]; reuse it across frequencies.
@@ -399,10 +400,8 @@ impl FreqWorkspace {
 
     /// Factors `jωI − H`, computes `X = (jωI − H)⁻¹ B̃` and writes `C̃ X` into `gr, gi`
     /// (`neg_h_rows`: `−H` row-major; `b_rows`: `B̃` row-major with stride `s`;
-    /// `c_rows`: `C̃` row-major, `p` rows).
-    ///
-    /// Dispatches to an AVX2 build of [`Self::factor_and_solve_generic`] when the CPU
-    /// has it (same operations, wider registers).
+    /// `c_rows`: `C̃` row-major, `p` rows), with the AVX2/FMA back substitution when the
+    /// CPU has it ([`simd::dispatch`]; same operations, wider registers).
     pub(super) fn factor_and_solve(
         &mut self,
         neg_h_rows: &[f64],
@@ -410,42 +409,7 @@ impl FreqWorkspace {
         c_rows: &[f64],
         omega: f64,
     ) -> Result<()> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-            return unsafe { self.factor_and_solve_avx2(neg_h_rows, b_rows, c_rows, omega) };
-        }
-        self.factor_and_solve_generic::<false>(neg_h_rows, b_rows, c_rows, omega)
-    }
-
-    /// # Safety
-    /// The CPU must support AVX2 and FMA.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn factor_and_solve_avx2(
-        &mut self,
-        neg_h_rows: &[f64],
-        b_rows: &[f64],
-        c_rows: &[f64],
-        omega: f64,
-    ) -> Result<()> {
-        self.factor_and_solve_generic::<true>(neg_h_rows, b_rows, c_rows, omega)
-    }
-
-    /// The kernel; `AVX` selects the explicit AVX2 loops (only instantiated as `true`
-    /// inside [`Self::factor_and_solve_avx2`], i.e. after the CPU check).
-    #[inline(always)]
-    fn factor_and_solve_generic<const AVX: bool>(
-        &mut self,
-        neg_h_rows: &[f64],
-        b_rows: &[f64],
-        c_rows: &[f64],
-        omega: f64,
-    ) -> Result<()> {
-        self.factor(neg_h_rows, b_rows, omega)?;
-        self.back_substitute::<AVX>();
-        self.output(c_rows);
-        Ok(())
+        simd::dispatch(FactorAndSolve { ws: self, neg_h_rows, b_rows, c_rows, omega })
     }
 
     /// Hessenberg LU of `jωI − H` with partial pivoting between rows `k` and `k + 1`,
@@ -512,7 +476,7 @@ impl FreqWorkspace {
 
     /// `X ← U⁻¹ X` (all right-hand sides in one pass over `U`) and `d_i = 1 / U_ii`.
     #[inline(always)]
-    fn back_substitute<const AVX: bool>(&mut self) {
+    fn back_substitute<S: Simd>(&mut self, _simd: S) {
         let (n, s) = (self.n, self.s);
         let (ur, ui) = (&self.ur[..n * n], &self.ui[..n * n]);
         for i in 0..n {
@@ -525,8 +489,8 @@ impl FreqWorkspace {
         let (xr, xi) = (&mut self.xr[..n * s], &mut self.xi[..n * s]);
         if s != 1 {
             #[cfg(target_arch = "x86_64")]
-            if AVX {
-                // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
+            if S::AVX2_FMA {
+                // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA.
                 unsafe { back_substitute_blocks_avx2(n, s, (ur, ui), (dr, di), xr, xi) };
                 return;
             }
@@ -539,8 +503,8 @@ impl FreqWorkspace {
             let (ar, ai) = (&row_r[i + 1..], &row_i[i + 1..]);
             let (br, bi) = (&xr[i + 1..], &xi[i + 1..]);
             #[cfg(target_arch = "x86_64")]
-            let (sr, si) = if AVX {
-                // SAFETY: `AVX` is true only after the CPU check of `factor_and_solve`.
+            let (sr, si) = if S::AVX2_FMA {
+                // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA.
                 unsafe { dot_complex_avx2(ar, ai, br, bi) }
             } else {
                 dot_complex(ar, ai, br, bi)
@@ -585,6 +549,28 @@ impl FreqWorkspace {
     }
 }
 
+/// One frequency of [`FreqWorkspace::factor_and_solve`] as a [`WithSimd`] job.
+struct FactorAndSolve<'a> {
+    ws: &'a mut FreqWorkspace,
+    neg_h_rows: &'a [f64],
+    b_rows: &'a [f64],
+    c_rows: &'a [f64],
+    omega: f64,
+}
+
+impl WithSimd for FactorAndSolve<'_> {
+    type Output = Result<()>;
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> Result<()> {
+        let FactorAndSolve { ws, neg_h_rows, b_rows, c_rows, omega } = self;
+        ws.factor(neg_h_rows, b_rows, omega)?;
+        ws.back_substitute(simd);
+        ws.output(c_rows);
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -614,28 +600,23 @@ mod tests {
         ] {
             let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
             let sys = HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
-            let mut kernels: Vec<bool> = vec![false];
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                kernels.push(true);
-            }
+            let kernels: &[bool] = if simd::avx2_fma_available() { &[false, true] } else { &[false] };
             for &w in &[0.0, 0.37, 2.0, 55.0] {
                 // Dense reference in the Hessenberg coordinates: X = (jωI − H)⁻¹ B̃.
                 let z = Mat::<c64>::from_fn(n, n, |i, j| c64::new(-sys.h[(i, j)], if i == j { w } else { 0.0 }));
                 let bc = Mat::<c64>::from_fn(n, m, |i, j| c64::new(sys.b[(i, j)], 0.0));
                 let x = z.partial_piv_lu().solve(&bc);
                 let want = dense_response(&a, &b, &c, &d, w);
-                for &avx in &kernels {
+                for &avx in kernels {
                     let mut ws = sys.workspace();
-                    if avx {
-                        #[cfg(target_arch = "x86_64")]
-                        // SAFETY: AVX2 and FMA were detected above.
-                        unsafe {
-                            ws.factor_and_solve_avx2(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w).unwrap()
-                        };
-                    } else {
-                        ws.factor_and_solve_generic::<false>(&sys.neg_h_rows, &sys.b_rows, &sys.c_rows, w).unwrap();
-                    }
+                    let job = FactorAndSolve {
+                        ws: &mut ws,
+                        neg_h_rows: &sys.neg_h_rows,
+                        b_rows: &sys.b_rows,
+                        c_rows: &sys.c_rows,
+                        omega: w,
+                    };
+                    if avx { simd::dispatch(job) } else { simd::scalar(job) }.unwrap();
                     let got_x = Mat::<c64>::from_fn(n, m, |i, q| ws.solution(i, q));
                     let err = (&got_x - &x).norm_l2();
                     assert!(

@@ -8,6 +8,7 @@
 //! eight independent sums per row (fused multiply-adds in the AVX2 instance), or four
 //! rows at a time in AVX2/FMA registers.
 
+use crate::simd::Simd;
 use faer::MatRef;
 
 /// Width of a SIMD block; every padded row is a multiple of it.
@@ -51,19 +52,20 @@ impl Padded {
 
 /// `a·x` for slices of equal length, a multiple of [`LANES`], with eight independent sums.
 #[inline(always)]
-pub(super) fn dot<const FMA: bool>(a: &[f64], x: &[f64]) -> f64 {
+pub(super) fn dot<S: Simd>(simd: S, a: &[f64], x: &[f64]) -> f64 {
     let mut acc = [0.0f64; LANES];
     for (ca, cx) in a.chunks_exact(LANES).zip(x.chunks_exact(LANES)) {
         for l in 0..LANES {
-            acc[l] = fma::<FMA>(ca[l], cx[l], acc[l]);
+            acc[l] = fma(simd, ca[l], cx[l], acc[l]);
         }
     }
     lane_sum(&acc)
 }
 
+/// `a·b + c`: one fused multiply-add with an AVX2/FMA token, a product and a sum otherwise.
 #[inline(always)]
-pub(super) fn fma<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
-    if FMA {
+pub(super) fn fma<S: Simd>(_simd: S, a: f64, b: f64, c: f64) -> f64 {
+    if S::AVX2_FMA {
         a.mul_add(b, c)
     } else {
         c + a * b
@@ -77,35 +79,34 @@ pub(super) fn lane_sum(acc: &[f64; LANES]) -> f64 {
 
 /// Rows of `m` applied to `x` (length `m.stride`), into `out[..m.rows]`.
 ///
-/// The `FMA = true` instance (only reached through [`Simulator::run`] on a CPU with
-/// AVX2 and FMA) uses the explicit AVX2 kernel [`avx2::gemv`]; the portable one takes
-/// one [`dot`] per row.
+/// With an AVX2/FMA token (the step loop under [`crate::simd::dispatch`]) the explicit
+/// AVX2 kernel [`avx2::gemv`]; the portable one takes one [`dot`] per row.
 #[inline(always)]
-pub(super) fn gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut [f64]) {
+pub(super) fn gemv<S: Simd>(simd: S, m: &Padded, x: &[f64], out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
-    if FMA {
-        // SAFETY: `FMA = true` is only instantiated by `Simulator::run_steps_avx2`, which
-        // `Simulator::run` calls after detecting AVX2 and FMA.
-        unsafe { avx2::gemv(m, x, out) };
+    if S::AVX2_FMA {
+        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA, inside
+        // a function compiled with both (so the kernel's intrinsics inline).
+        unsafe { avx2::gemv(simd, m, x, out) };
         return;
     }
     let x = &x[..m.stride];
     for (i, o) in out[..m.rows].iter_mut().enumerate() {
-        *o = dot::<FMA>(m.row(i), x);
+        *o = dot(simd, m.row(i), x);
     }
 }
 
 /// Appends `m·x` (its `m.rows` values) to `out`.
 #[inline(always)]
-pub(super) fn append_gemv<const FMA: bool>(m: &Padded, x: &[f64], out: &mut Vec<f64>) {
+pub(super) fn append_gemv<S: Simd>(simd: S, m: &Padded, x: &[f64], out: &mut Vec<f64>) {
     let start = out.len();
     out.resize(start + m.rows, 0.0);
-    gemv::<FMA>(m, x, &mut out[start..]);
+    gemv(simd, m, x, &mut out[start..]);
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{dot, Padded, LANES};
+    use super::{dot, Padded, Simd, LANES};
     use std::arch::x86_64::{
         _mm256_add_pd, _mm256_fmadd_pd, _mm256_hadd_pd, _mm256_loadu_pd, _mm256_permute2f128_pd, _mm256_setzero_pd,
         _mm256_storeu_pd,
@@ -120,10 +121,10 @@ mod avx2 {
     /// `m.stride` values and `out` `m.rows`, else this panics.)
     ///
     /// Always inlined rather than `#[target_feature]`: it is compiled into its only
-    /// caller, `Simulator::run_steps_avx2` (AVX2 + FMA enabled), so the intrinsics inline
+    /// caller, the step loop under `simd::dispatch` (AVX2 + FMA enabled), so the intrinsics inline
     /// there and the call overhead (a third of the kernel at these sizes) goes away.
     #[inline(always)]
-    pub unsafe fn gemv(m: &Padded, x: &[f64], out: &mut [f64]) {
+    pub unsafe fn gemv<S: Simd>(simd: S, m: &Padded, x: &[f64], out: &mut [f64]) {
         let stride = m.stride;
         let x = &x[..stride];
         let out = &mut out[..m.rows];
@@ -162,7 +163,7 @@ mod avx2 {
             i += 4;
         }
         for (i, o) in out.iter_mut().enumerate().skip(full) {
-            *o = dot::<true>(m.row(i), x);
+            *o = dot(simd, m.row(i), x);
         }
     }
 }

@@ -41,6 +41,8 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
+use super::kernels::fma;
+use crate::simd::Simd;
 use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, MatRef};
 
@@ -210,7 +212,7 @@ impl Modal {
     /// with the inputs): the first half of the slots, then the second (each with the
     /// other half as partner), each in one pass per [`GROUP`] of inputs.
     #[inline(always)]
-    pub fn step<const FMA: bool>(&self, z: &[f64], w: &[f64], f: &[f64], out: &mut [f64]) {
+    pub fn step<S: Simd>(&self, simd: S, z: &[f64], w: &[f64], f: &[f64], out: &mut [f64]) {
         let (h, chunks) = (self.half, self.half / CHUNK);
         let w = &w[..self.inputs];
         let (z1, z2) = z[..2 * h].split_at(h);
@@ -226,11 +228,11 @@ impl Modal {
             let first = Half { d1: d1.0, d2: d2.0, gamma: g1, own: z1, partner: z2, f: f1, w: &wg };
             let second = Half { d1: d1.1, d2: d2.1, gamma: g2, own: z2, partner: z1, f: f2, w: &wg };
             if g == 0 {
-                half_step::<FMA, true>(&first, out1);
-                half_step::<FMA, true>(&second, out2);
+                half_step::<S, true>(simd, &first, out1);
+                half_step::<S, true>(simd, &second, out2);
             } else {
-                half_step::<FMA, false>(&first, out1);
-                half_step::<FMA, false>(&second, out2);
+                half_step::<S, false>(simd, &first, out1);
+                half_step::<S, false>(simd, &second, out2);
             }
         }
     }
@@ -251,15 +253,15 @@ struct Half<'a> {
 /// One half of [`Modal::step`] for one group of inputs `w`, [`CHUNK`] slots at a time:
 /// `out = d₁∘own + d₂∘partner + f + Γ̃ w` (`FIRST`) or `out += Γ̃ w` (further groups).
 ///
-/// The `FMA = true` instance (only reached through `Simulator::run` on a CPU with AVX2
-/// and FMA) uses the explicit kernel [`avx2::half_step`]: left to itself the compiler
+/// With an AVX2/FMA token (the step loop under [`crate::simd::dispatch`]) the explicit
+/// kernel [`avx2::half_step`]: left to itself the compiler
 /// vectorises the 4×4 input block across the inputs and gathers.
 #[inline(always)]
-fn half_step<const FMA: bool, const FIRST: bool>(half: &Half<'_>, out: &mut [f64]) {
+fn half_step<S: Simd, const FIRST: bool>(simd: S, half: &Half<'_>, out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
-    if FMA {
-        // SAFETY: `FMA = true` is only instantiated from `Simulator::run_steps_avx2`,
-        // which `Simulator::run` calls after detecting AVX2 and FMA.
+    if S::AVX2_FMA {
+        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA, inside
+        // a function compiled with both (so the kernel's intrinsics inline).
         unsafe { avx2::half_step::<FIRST>(half, out) };
         return;
     }
@@ -269,15 +271,11 @@ fn half_step<const FMA: bool, const FIRST: bool>(half: &Half<'_>, out: &mut [f64
     for (((o, zo), zp), (((fc, a), b), g)) in slots.zip(terms) {
         let mut acc = [0.0; CHUNK];
         for l in 0..CHUNK {
-            acc[l] = if FIRST {
-                super::kernels::fma::<FMA>(b[l], zp[l], super::kernels::fma::<FMA>(a[l], zo[l], fc[l]))
-            } else {
-                o[l]
-            };
+            acc[l] = if FIRST { fma(simd, b[l], zp[l], fma(simd, a[l], zo[l], fc[l])) } else { o[l] };
         }
         for j in 0..GROUP {
             for l in 0..CHUNK {
-                acc[l] = super::kernels::fma::<FMA>(g[j][l], w[j], acc[l]);
+                acc[l] = fma(simd, g[j][l], w[j], acc[l]);
             }
         }
         o.copy_from_slice(&acc);
@@ -296,7 +294,7 @@ mod avx2 {
     /// the chunks of `out`, else this panics.)
     ///
     /// Always inlined rather than `#[target_feature]`: it is compiled into its only
-    /// caller, `Simulator::run_steps_avx2` (AVX2 + FMA enabled), so the intrinsics inline
+    /// caller, the step loop under `simd::dispatch` (AVX2 + FMA enabled), so the intrinsics inline
     /// there and the call overhead (a third of the kernel at these sizes) goes away.
     #[inline(always)]
     pub(super) unsafe fn half_step<const FIRST: bool>(half: &Half<'_>, out: &mut [f64]) {

@@ -17,6 +17,7 @@ use super::spec::{Dims, Form, Load, LoopSpec, Method, OutputSpec, Samples};
 use super::step::{Dynamics, Stepper};
 use super::Xoshiro256;
 use crate::error::{Error, Result};
+use crate::simd::{self, Scalar, Simd, WithSimd};
 use faer::{Mat, MatRef};
 
 /// A closed loop ready to run, carrying its state between [`Simulator::run`] calls.
@@ -250,7 +251,7 @@ fn fused_step(
 ) -> Option<fused::Fused> {
     match (plant, controller) {
         (Dynamics::Modal { map: plant_map, .. }, Dynamics::Modal { map: controller_map, .. })
-            if !outputs.state && fused_step_available() =>
+            if !outputs.state && simd::avx2_fma_available() =>
         {
             let (m, p, ks) = (dims.m, dims.p, controller_map.len());
             let control =
@@ -424,20 +425,20 @@ impl Simulator {
         let (q, start) = (self.q, self.load_index * self.q);
         self.load_sample[..q].copy_from_slice(&self.load.forces[start..start + q]);
         for i in 0..self.ns {
-            self.load_term[i] = dot::<false>(self.load_map.row(i), &self.load_sample);
+            self.load_term[i] = dot(Scalar, self.load_map.row(i), &self.load_sample);
         }
     }
 
     /// Runs `steps` steps: between load samples, [`Self::run_segment`].
     #[inline(always)]
-    fn run_steps<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
+    fn run_steps<S: Simd>(&mut self, simd: S, steps: u64, out: &mut Samples) {
         let mut done = 0;
         while done < steps {
             if self.step == self.next_load_step && self.seek_load(self.step) {
                 self.update_load_term();
             }
             let segment = (steps - done).min(self.next_load_step - self.step);
-            self.run_segment::<FMA>(segment, out);
+            self.run_segment(simd, segment, out);
             done += segment;
         }
     }
@@ -506,15 +507,15 @@ impl Simulator {
     /// Steps 1, 2 and 4 of the module docs `steps` times with the load term fixed,
     /// keeping every `decimate`-th sample.
     #[inline(always)]
-    fn run_segment<const FMA: bool>(&mut self, steps: u64, out: &mut Samples) {
+    fn run_segment<S: Simd>(&mut self, simd: S, steps: u64, out: &mut Samples) {
         let decimate = self.decimate;
         #[cfg(target_arch = "x86_64")]
-        if FMA {
+        if S::AVX2_FMA {
             let Simulator { fused, work, next, load_term, noise, phase, step, node_values, .. } = self;
             if let Some(fused) = fused {
                 let segment = fused::Segment { work, next, load_term, noise, phase, decimate, node_values };
-                // SAFETY: `FMA = true` is only instantiated by `run_steps_avx2` (AVX2 + FMA
-                // detected by `run`), and `fused` was made for these work vectors.
+                // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA,
+                // and `fused` was made for these work vectors.
                 unsafe { fused.run_segment(steps, segment, out) };
                 *step += steps;
                 return;
@@ -523,11 +524,11 @@ impl Simulator {
         let (mut stepper, work, next, step, phase) = self.split();
         let (mut cur, mut nxt): (&mut [f64], &mut [f64]) = (work, next);
         for _ in 0..steps {
-            stepper.evaluate::<FMA>(cur);
+            stepper.evaluate(simd, cur);
             if *phase == 0 {
-                stepper.record::<FMA>(cur, out);
+                stepper.record(simd, cur, out);
             }
-            stepper.advance::<FMA>(cur, nxt);
+            stepper.advance(simd, cur, nxt);
             std::mem::swap(&mut cur, &mut nxt);
             *step += 1;
             *phase += 1;
@@ -540,12 +541,6 @@ impl Simulator {
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn run_steps_avx2(&mut self, steps: u64, out: &mut Samples) {
-        self.run_steps::<true>(steps, out);
-    }
-
     /// Runs up to `max_steps` more steps, appending the kept samples to `out`;
     /// returns the number of steps done. After the last step, call [`Simulator::finish`]
     /// for the final sample.
@@ -554,17 +549,7 @@ impl Simulator {
     /// [`Error::Numerical`] when the state stops being finite (a diverging loop).
     pub fn run(&mut self, max_steps: u64, out: &mut Samples) -> Result<u64> {
         let steps = max_steps.min(self.n_steps - self.step);
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: the CPU supports the features enabled on `run_steps_avx2`.
-                unsafe { self.run_steps_avx2(steps, out) };
-            } else {
-                self.run_steps::<false>(steps, out);
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        self.run_steps::<false>(steps, out);
+        simd::dispatch(RunSteps { sim: self, steps, out });
         self.check_finite()?;
         Ok(steps)
     }
@@ -592,9 +577,9 @@ impl Simulator {
         }
         self.finished = true;
         let (mut stepper, work, _, _, phase) = self.split();
-        stepper.evaluate::<false>(work);
+        stepper.evaluate(Scalar, work);
         if *phase == 0 {
-            stepper.record::<false>(work, out);
+            stepper.record(Scalar, work, out);
         }
         Ok(())
     }
@@ -603,20 +588,24 @@ impl Simulator {
     /// coordinates where used).
     pub fn state(&self) -> (Vec<f64>, Vec<f64>) {
         let (mut x, mut xk) = (Vec::with_capacity(self.n), Vec::with_capacity(self.k));
-        self.plant.push_state::<false>(&self.work, self.n, &mut x);
-        self.controller.push_state::<false>(&self.work[self.k0..], self.k, &mut xk);
+        self.plant.push_state(Scalar, &self.work, self.n, &mut x);
+        self.controller.push_state(Scalar, &self.work[self.k0..], self.k, &mut xk);
         (x, xk)
     }
 }
 
-/// Whether the CPU runs the fused step (module `fused` needs AVX2 and FMA).
-pub(super) fn fused_step_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+/// [`Simulator::run_steps`] as a [`WithSimd`] job.
+struct RunSteps<'a> {
+    sim: &'a mut Simulator,
+    steps: u64,
+    out: &'a mut Samples,
+}
+
+impl WithSimd for RunSteps<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        self.sim.run_steps(simd, self.steps, self.out);
     }
 }

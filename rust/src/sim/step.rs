@@ -13,6 +13,7 @@ use super::kernels::{append, append_gemv, gemv, Padded};
 use super::modal::Modal;
 use super::spec::{Form, Samples, StepForm};
 use super::Xoshiro256;
+use crate::simd::Simd;
 use faer::{Mat, MatRef};
 
 /// The one-step map of a subsystem in the coordinates it runs in.
@@ -73,10 +74,10 @@ impl Dynamics {
 
     /// Appends the physical state `x` of the running state `z` (its `n` values).
     #[inline(always)]
-    pub(super) fn push_state<const FMA: bool>(&self, z: &[f64], n: usize, out: &mut Vec<f64>) {
+    pub(super) fn push_state<S: Simd>(&self, simd: S, z: &[f64], n: usize, out: &mut Vec<f64>) {
         match self {
             Dynamics::Dense(_) => out.extend_from_slice(&z[..n]),
-            Dynamics::Modal { to_state, .. } => append_gemv::<FMA>(to_state, z, out),
+            Dynamics::Modal { to_state, .. } => append_gemv(simd, to_state, z, out),
         }
     }
 }
@@ -113,16 +114,16 @@ pub(super) struct Stepper<'a> {
 impl Stepper<'_> {
     /// Steps 1–2 of the module docs: measurements and saturated voltages in `cur`.
     #[inline(always)]
-    pub(super) fn evaluate<const FMA: bool>(&mut self, cur: &mut [f64]) {
+    pub(super) fn evaluate<S: Simd>(&mut self, simd: S, cur: &mut [f64]) {
         let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
-        gemv::<FMA>(self.output, cur, &mut self.scratch[..p]);
+        gemv(simd, self.output, cur, &mut self.scratch[..p]);
         for (i, &clean) in self.scratch[..p].iter().enumerate() {
             cur[k0 + ks + i] = match self.noise {
                 Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
                 None => clean,
             };
         }
-        gemv::<FMA>(self.control, &cur[k0..], &mut self.scratch[..m]);
+        gemv(simd, self.control, &cur[k0..], &mut self.scratch[..m]);
         for (u, (&v, &limit)) in cur[ns..ns + m].iter_mut().zip(self.scratch[..m].iter().zip(self.v_max)) {
             // sat(v) by two comparisons (`f64::clamp` also asserts its bounds every call);
             // a NaN passes through, so a diverging loop is still reported.
@@ -138,10 +139,10 @@ impl Stepper<'_> {
 
     /// Appends the sample of `cur` to `out`.
     #[inline(always)]
-    pub(super) fn record<const FMA: bool>(&mut self, cur: &[f64], out: &mut Samples) {
+    pub(super) fn record<S: Simd>(&mut self, simd: S, cur: &[f64], out: &mut Samples) {
         let (ns, k0, ks, rows_d) = (self.ns, self.k0, self.ks, self.rows_d);
         out.count += 1;
-        gemv::<FMA>(self.node_maps, cur, self.node_values);
+        gemv(simd, self.node_maps, cur, self.node_values);
         append(&mut out.displacement, &self.node_values[..rows_d]);
         append(&mut out.rotation, &self.node_values[rows_d..rows_d + self.rows_r]);
         if self.keep_voltage {
@@ -151,28 +152,28 @@ impl Stepper<'_> {
             append(&mut out.measured, &cur[k0 + ks..k0 + ks + self.p]);
         }
         if self.keep_state {
-            self.plant.push_state::<FMA>(cur, self.n, &mut out.state);
-            self.controller.push_state::<FMA>(&cur[k0..], self.k, &mut out.state);
+            self.plant.push_state(simd, cur, self.n, &mut out.state);
+            self.controller.push_state(simd, &cur[k0..], self.k, &mut out.state);
         }
     }
 
     /// Step 4: advances plant and controller from `cur` into `nxt` with `u`, `d`, `y` held.
     #[inline(always)]
-    pub(super) fn advance<const FMA: bool>(&self, cur: &[f64], nxt: &mut [f64]) {
+    pub(super) fn advance<S: Simd>(&self, simd: S, cur: &[f64], nxt: &mut [f64]) {
         let (ns, m, p, k0, ks) = (self.ns, self.m, self.p, self.k0, self.ks);
         match self.plant {
             Dynamics::Dense(step) => {
-                gemv::<FMA>(step, cur, &mut nxt[..ns]);
+                gemv(simd, step, cur, &mut nxt[..ns]);
                 for (x, d) in nxt[..ns].iter_mut().zip(self.load_term) {
                     *x += d;
                 }
             }
-            Dynamics::Modal { map, .. } => map.step::<FMA>(cur, &cur[ns..ns + m], self.load_term, nxt),
+            Dynamics::Modal { map, .. } => map.step(simd, cur, &cur[ns..ns + m], self.load_term, nxt),
         }
         let (segment, next_segment) = (&cur[k0..], &mut nxt[k0..]);
         match self.controller {
-            Dynamics::Dense(step) => gemv::<FMA>(step, segment, &mut next_segment[..ks]),
-            Dynamics::Modal { map, .. } => map.step::<FMA>(segment, &segment[ks..ks + p], self.no_load, next_segment),
+            Dynamics::Dense(step) => gemv(simd, step, segment, &mut next_segment[..ks]),
+            Dynamics::Modal { map, .. } => map.step(simd, segment, &segment[ks..ks + p], self.no_load, next_segment),
         }
     }
 }

@@ -3,7 +3,6 @@
 use super::*;
 use crate::error::Error;
 use faer::Mat;
-use simulator::fused_step_available;
 
 struct Rand(Xoshiro256);
 
@@ -400,7 +399,7 @@ fn modal_form_reproduces_the_map_and_rejects_a_jordan_block() {
     let zs: Vec<f64> = (0..modal.len()).map(|i| z[(i, 0)]).collect();
     let x = &modal.to_state * &z;
     let mut next = vec![0.0; modal.len()];
-    modal.step::<false>(&zs, &[w[(0, 0)], w[(1, 0)]], &vec![0.0; modal.len()], &mut next);
+    modal.step(crate::simd::Scalar, &zs, &[w[(0, 0)], w[(1, 0)]], &vec![0.0; modal.len()], &mut next);
     let back = &modal.to_state * Mat::from_fn(modal.len(), 1, |i, _| next[i]);
     let expected = &phi * &x + &gamma * &w;
     let err = (0..9).map(|i| (back[(i, 0)] - expected[(i, 0)]).abs()).fold(0.0, f64::max);
@@ -453,7 +452,7 @@ fn fused_and_general_steps_agree_to_rounding() {
             let sim = Simulator::new(&spec, load.clone(), &outputs, steps as u64, Some(&x0), None).unwrap();
             let mut sim = if fused { sim } else { sim.without_fused_step() };
             assert_eq!(sim.forms(), (Form::Modal, Form::Modal));
-            assert_eq!(sim.fused.is_some(), fused && fused_step_available());
+            assert_eq!(sim.fused.is_some(), fused && crate::simd::avx2_fma_available());
             let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
             for chunk in [1, 5, 64, 10_000] {
                 sim.run(chunk, &mut out).unwrap();
