@@ -22,9 +22,10 @@
 //! | [`freq`] | batched frequency responses through one Hessenberg reduction (the reduction, the per-frequency solve, the sweeps) |
 //! | [`singular`] | σ_max and its vectors of small complex matrices (Gram matrix, tridiagonalisation, implicit QL) |
 //! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
+//! | [`urv`] | Hamiltonian eigenvalues by the symplectic URV decomposition and periodic QR (backward stable) |
 //! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
 //! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
-//! | [`sim`] | fixed-step closed-loop simulation: exact ZOH (balanced Padé matrix exponential) or RK4, saturation, seeded noise |
+//! | [`sim`] | fixed-step closed-loop simulation: specification and checks, exact ZOH (balanced Padé matrix exponential) or RK4 maps, dense/modal/fused step loops, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
 //! | [`simd`] | the one CPU-feature detection and dispatch of the explicit AVX2/FMA kernels |
 //! | [`error`] | the typed error enum every kernel returns |

@@ -32,10 +32,10 @@
 //!
 //! | module | owns |
 //! | --- | --- |
-//! | [`francis`] | the Francis driver: deflation, the double-shift step on a Hessenberg matrix, [`hessenberg_eigenvalues`] |
-//! | [`shifts`] | the 2×2 algebra: the (exceptional) shifts, the bulge's first column, a deflated block's eigenvalues |
-//! | [`periodic`] | the periodic QR step on a Hessenberg-triangular product, [`product_eigenvalues`] |
-//! | [`kernels`] | the 2×2, 3×3 and paired reflectors of the bulge chases (scalar and AVX2) |
+//! | `francis` | the Francis driver: deflation, the double-shift step on a Hessenberg matrix, [`hessenberg_eigenvalues`] |
+//! | `shifts` | the 2×2 algebra: the (exceptional) shifts, the bulge's first column, a deflated block's eigenvalues |
+//! | `periodic` | the periodic QR step on a Hessenberg-triangular product, [`product_eigenvalues`] |
+//! | `kernels` | the 2×2, 3×3 and paired reflectors of the bulge chases (scalar and AVX2) |
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 

@@ -17,7 +17,7 @@ use crate::simd::{self, Simd, WithSimd};
 
 /// Eigenvalues of the product `S T` of an upper Hessenberg `s` and an upper triangular
 /// `t` (both `n × n`, column-major, contiguous; overwritten, entries outside the two
-/// shapes are set to zero first), written to `wr`, `wi` as in [`hessenberg_eigenvalues`],
+/// shapes are set to zero first), written to `wr`, `wi` as in [`hessenberg_eigenvalues`](super::hessenberg_eigenvalues),
 /// without forming the product: the periodic QR algorithm.
 ///
 /// A double-shift step transforms `S ← Qᵀ S Z`, `T ← Zᵀ T Q` (so `S T ← Qᵀ (S T) Q`):
@@ -30,7 +30,7 @@ use crate::simd::{self, Simd, WithSimd};
 /// Deflation tests the subdiagonal of `S` against `S` alone. The computed eigenvalues are
 /// exact for `(S + E)(T + F)` with `‖E‖ ≈ ε‖S‖`, `‖F‖ ≈ ε‖T‖`.
 ///
-/// Errors: [`Error::Numerical`] as for [`hessenberg_eigenvalues`].
+/// Errors: [`Error::Numerical`](crate::Error::Numerical) as for [`hessenberg_eigenvalues`](super::hessenberg_eigenvalues).
 pub fn product_eigenvalues(s: &mut [f64], t: &mut [f64], n: usize, wr: &mut [f64], wi: &mut [f64]) -> Result<()> {
     simd::dispatch(ProductJob { s, t, n, wr, wi })
 }

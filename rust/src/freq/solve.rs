@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::simd::{self, Simd, WithSimd};
 use faer::c64;
 
-/// Scratch space for [`HessenbergSystem::response_into`]; reuse it across frequencies.
+/// Scratch space for [`HessenbergSystem::response_into`](super::HessenbergSystem::response_into); reuse it across frequencies.
 ///
 /// Complex numbers are stored as separate real and imaginary arrays so that the inner
 /// loops vectorise: `U` is row-major; the solution `X` is row-major too (`n × s` with
@@ -378,7 +378,7 @@ impl FreqWorkspace {
     }
 
     /// Solves `(jωI − H) y = rhs` in place with the factors of the last
-    /// [`HessenbergSystem::response_into`] call.
+    /// [`HessenbergSystem::response_into`](super::HessenbergSystem::response_into) call.
     pub fn solve_vector(&self, y: &mut [c64]) {
         let n = self.n;
         for k in 0..n.saturating_sub(1) {

@@ -46,7 +46,7 @@ impl HessenbergSystem {
     /// Reduces an already validated (and typically balanced) model.
     ///
     /// Up to order [`UNBLOCKED_MAX`] an unblocked Householder reduction
-    /// ([`hessenberg_unblocked`], LAPACK `dgehd2`); beyond it faer's blocked one.
+    /// ([`hessenberg_unblocked`](super::hessenberg_unblocked), LAPACK `dgehd2`); beyond it faer's blocked one.
     pub fn from_balanced(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
         let (h, b, c) = if a.nrows() <= UNBLOCKED_MAX { reduce_unblocked(a, b, c) } else { reduce_blocked(a, b, c) };
         Self::from_hessenberg(h, b, c, d)
@@ -109,7 +109,7 @@ impl HessenbergSystem {
 
     /// Writes `G(jω)` into `g` (p × m). `ω = ∞` gives `D`.
     ///
-    /// Fails with [`Error::Numerical`] if `jω` is an eigenvalue of `A` (a zero pivot).
+    /// Fails with [`Error::Numerical`](crate::Error::Numerical) if `jω` is an eigenvalue of `A` (a zero pivot).
     pub fn response_into(&self, omega: f64, ws: &mut FreqWorkspace, mut g: MatMut<'_, c64>) -> Result<()> {
         let (n, m, p) = (self.n_states(), self.n_inputs(), self.n_outputs());
         for j in 0..m {

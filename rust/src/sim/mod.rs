@@ -19,7 +19,7 @@
 //!
 //! with `(Φ, [Γ_u Γ_d])` and `(Φ_K, Γ_K)` the one-step maps of the plant and of the
 //! controller with their inputs held over the step: the exact zero-order hold
-//! (default, exact at any `h` for the held inputs) or classical RK4 (see [`expm`]).
+//! (default, exact at any `h` for the held inputs) or classical RK4 (see [`expm`](mod@expm)).
 //! RK4 is refused up front when the spectral radius of its closed-loop step matrix
 //!
 //! ```text
@@ -62,7 +62,7 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`spec`] | the loop, output and load specifications, the kept samples, the argument checks |
-//! | [`expm`] | the matrix exponential and the one-step maps (ZOH, RK4) |
+//! | [`expm`](mod@expm) | the matrix exponential and the one-step maps (ZOH, RK4) |
 //! | [`modal`] | block-diagonal coordinates of a one-step map and its step |
 //! | `kernels` | padded row-major matrices and their products with a vector (portable and AVX2) |
 //! | `step` | one step of the general loop (dense or modal subsystems) and the recording of a sample |

@@ -23,7 +23,7 @@ pub enum Method {
 /// Which coordinates the step loop may use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum StepForm {
-    /// Modal coordinates for each subsystem whose basis passes the tests of [`modal`],
+    /// Modal coordinates for each subsystem whose basis passes the tests of [`modal`](super::modal),
     /// the dense map otherwise (the default).
     #[default]
     Auto,
@@ -36,7 +36,7 @@ pub enum StepForm {
 pub enum Form {
     /// `x⁺ = Φ x + Γ w` with dense `Φ`.
     Dense,
-    /// Block-diagonal coordinates `z = V⁻¹x` (see [`modal`]).
+    /// Block-diagonal coordinates `z = V⁻¹x` (see [`modal`](super::modal)).
     Modal,
 }
 
