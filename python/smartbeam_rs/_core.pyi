@@ -11,10 +11,25 @@ _C = npt.NDArray[np.complex128]
 _U = npt.NDArray[np.uintp]
 _Coo = tuple[_U, _U, _F]
 
+_I = npt.NDArray[np.int64]
+# A patch: an element index (the paper's pair), or {"start", "length", "side", "role",
+# "thickness", "width"} (m; side both/top/bottom; role pair/actuator/sensor).
+_Patch = int | dict[str, float | str]
+
 def assemble_beam(
-    properties: dict[str, float], n_elements: int, patches: list[int]
+    properties: dict[str, float], n_elements: int, patches: list[_Patch], boundary: str = "clamped-free"
 ) -> tuple[_F, _F, _Coo, _Coo]:
     """Mass band, stiffness band (n_dof × 4, band[j, k] = A[j+k, j]), actuator and sensor triplets."""
+
+def beam_mesh(
+    properties: dict[str, float], n_elements: int, patches: list[_Patch], boundary: str = "clamped-free"
+) -> tuple[_F, _F, _I, _F, _U]:
+    """(positions, lengths, dofs [w, ψ] per node or -1, rigid-body modes n_dof × r, patch element spans)."""
+
+def assemble_parts(
+    properties: dict[str, float], n_elements: int, patches: list[_Patch], boundary: str = "clamped-free"
+) -> tuple[_F, _F, _F, _F, bool]:
+    """Bands of M_host, M_patch, K_host, K_patch, and whether K is affine in E and E_p."""
 
 _Chunk = tuple[_F, _F, _F, _F, _F]
 
@@ -73,8 +88,15 @@ def discretize(a: _F, b: _F, dt: float, method: str = "zoh") -> tuple[_F, _F]:
 def noise_stream(seed: int, count: int) -> _F:
     """The first ``count`` uniform draws in [-1, 1) of the xoshiro256** stream of ``seed``."""
 
-def solve_stiffness(rhs: _F, properties: dict[str, float], n_elements: int, patches: list[int]) -> _F:
-    """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G."""
+def solve_stiffness(
+    rhs: _F,
+    properties: dict[str, float],
+    n_elements: int,
+    patches: list[_Patch],
+    boundary: str = "clamped-free",
+) -> _F:
+    """Solve K X = rhs (n_dof × k) by the flexibility sweeps K = Gᵀ W G and the force method
+    (in the complement of the rigid-body modes where the supports leave some)."""
 
 def hinf_norm(
     a: _F,

@@ -1,7 +1,7 @@
-//! Euler–Bernoulli finite elements of a cantilever with embedded piezo patches.
+//! Euler–Bernoulli finite elements of a beam with piezo patches, on any supports.
 //!
-//! Each element of length `l` has the nodal vector `q_e = [w₁, ψ₁, w₂, ψ₂]` and
-//! cubic Hermite shape functions, which give
+//! Each element of length `l` (the mesh need not be uniform, see [`mesh`]) has the
+//! nodal vector `q_e = [w₁, ψ₁, w₂, ψ₂]` and cubic Hermite shape functions, which give
 //!
 //! ```text
 //!   K_e = EI/l³ ⎡ 12   6l  −12   6l ⎤      M_e = ρA·l/420 ⎡ 156   22l   54   −13l ⎤
@@ -10,22 +10,50 @@
 //!               ⎣ 6l  2l²  −6l  4l² ⎦                     ⎣−13l  −3l² −22l    4l² ⎦
 //! ```
 //!
-//! Where a sensor/actuator pair sits (one patch on each face) the section is the
-//! laminate of classical bending theory,
+//! **Sections.** A cross-section is a stack of layers `i` (modulus `E_i`, density `ρ_i`,
+//! width `b_i`, thickness `t_i`, centroid `z_i` above the host mid-plane): the host
+//! `(E, ρ, W, h, 0)` and a patch layer on the top face (`z = (h + t)/2`) and/or the
+//! bottom face (`z = −(h + t)/2`). It bends about its neutral axis
 //!
 //! ```text
-//!   EI = E W h³/12 + 2 E_p b (h_p³/12 + h_p ((h + h_p)/2)²),    ρA = ρ W h + 2 ρ_p b h_p.
+//!   z_n = Σ E_i b_i t_i z_i / Σ E_i b_i t_i,
+//!   EI  = E W h³/12 + E W h z_n²  +  Σ_patch E_p b (t³/12 + t (z − z_n)²)  =  EI_host + EI_patch,
+//!   ρA  = ρ W h  +  Σ_patch ρ_p b t                                        =  ρA_host + ρA_patch.
 //! ```
 //!
-//! An actuator voltage `V` on the patch over element `e` produces the moment couple
-//! `E_p d₃₁ b (h + h_p)/2 · V · [0, −1, 0, 1]ᵀ` on the element's rotations, and the
-//! sensor patch gives the voltage `V_s = E_p g₃₁ h_p (h + h_p)/(2 l) · (ψ₂ − ψ₁)`
-//! (charge `E_p d₃₁ b z̄ (ψ₂ − ψ₁)` over the capacitance `ε₃₃ b l / h_p`, `g₃₁ = d₃₁/ε₃₃`).
+//! With the same layer on both faces `z_n = 0`, and this is the paper's laminate
+//! `EI = E W h³/12 + 2 E_p b (h_p³/12 + h_p ((h + h_p)/2)²)`, `ρA = ρ W h + 2 ρ_p b h_p`.
 //!
-//! Node 0 is clamped, so its two DOFs are removed: free DOF `2(i−1)` is `w` of node
-//! `i` and `2(i−1)+1` is `ψ` of node `i`, for nodes `i = 1..=n_elements`.
-//! Global matrices are stored as their lower band (half-bandwidth 3, see
-//! [`BandedMatrix`]), so a mesh of 10⁵ elements needs only 8·10⁵ numbers each.
+//! **Actuators and sensors.** A layer over element `e` has the lever arm `a = |z − z_n|`.
+//! An actuator voltage `V` on it produces the moment couple `E_p d₃₁ b a · V · [0, −1, 0, 1]ᵀ`
+//! on the element's rotations. A sensor patch of length `L_p` over elements `e` gives the
+//! voltage `V_s = E_p g₃₁ t / L_p · Σ_e a_e (ψ₂ − ψ₁)_e` (charge `E_p d₃₁ b Σ_e a_e (ψ₂ − ψ₁)_e`
+//! over the capacitance `ε₃₃ b L_p / t`, `g₃₁ = d₃₁/ε₃₃`). Every patch is taken as poled
+//! and wired so that a positive voltage bends the beam to positive curvature (`ψ` growing
+//! with `x`) and a positive curvature reads positive, on either face. A `pair` is the
+//! paper's sensor on the top face and actuator on the bottom face; an `actuator` (`sensor`)
+//! with `side = both` drives (reads in series) both of its layers as one channel.
+//! Actuator `k` (column `k` of `F`) is the `k`-th patch with an actuator, in patch order;
+//! likewise for the sensors (rows of the sensor map).
+//!
+//! **Affine parts.** `M = M_host + M_patch` with `M_host ∝ ρ` and `M_patch ∝ ρ_p`, exactly.
+//! `K = K_host + K_patch` is linear in `E` and `E_p` separately only where every section is
+//! symmetric (`Σ_patch b t z = 0`, so `z_n = 0`): a one-sided patch moves `z_n` with `E/E_p`
+//! and then `K` is not affine in them ([`AffineParts::stiffness_affine`]). Where it is, `F`
+//! is proportional to `E_p d₃₁` and the sensor map to `E_p g₃₁`.
+//!
+//! **Supports and DOFs.** Node `i` carries `w_i` and `ψ_i`; a clamped end holds both, a
+//! pinned end `w`, a free end none. The free DOFs are numbered in node order (see
+//! [`mesh`]); the clamped-free beam of the paper has free DOF `2(i−1)` = `w_i` and
+//! `2(i−1)+1` = `ψ_i` for nodes `i = 1..=N`. Global matrices are stored as their lower
+//! band (half-bandwidth 3, see [`BandedMatrix`]), so a mesh of 10⁵ elements needs only
+//! 8·10⁵ numbers each. [`solve_stiffness`] solves `K x = f` without factoring `K`.
+
+pub mod mesh;
+mod solve;
+
+pub use mesh::{Boundary, Layout, Mesh, Patch, Role, Side, Span, Support, BOTTOM, SNAP_TOLERANCE, TOP};
+pub use solve::solve_stiffness;
 
 use crate::error::{ensure_positive, Error, Result};
 use nalgebra::Matrix4;
@@ -121,29 +149,64 @@ impl BeamProperties {
             rho_a: self.density * self.width * self.thickness,
         }
     }
+}
 
-    /// Distance from the neutral axis to the mid-plane of a patch, `(h + h_p)/2`.
-    pub fn patch_lever_arm(&self) -> f64 {
-        0.5 * (self.thickness + self.piezo_thickness)
+/// The section of an element split into its host and patch parts (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Laminate {
+    /// `EI_host = E W h³/12 + E W h z_n²` and `ρA_host = ρ W h`.
+    pub host: Section,
+    /// `EI_patch = Σ E_p b (t³/12 + t (z − z_n)²)` and `ρA_patch = Σ ρ_p b t`.
+    pub patch: Section,
+    /// Neutral-axis height `z_n` above the host mid-plane (m).
+    pub neutral_axis: f64,
+    /// Lever arm `|z − z_n|` of the layer on the `[top, bottom]` face (0 where there is none).
+    pub lever: [f64; 2],
+    /// Whether `Σ b t z = 0` over the patch layers, so that `z_n = 0` whatever the moduli.
+    pub symmetric: bool,
+}
+
+impl Laminate {
+    /// The section of the host with the layers `faces = [top, bottom]` on it.
+    pub fn new(props: &BeamProperties, faces: [Option<&Patch>; 2]) -> Self {
+        let h = props.thickness;
+        let centroid = |face: usize, t: f64| if face == TOP { 0.5 * (h + t) } else { -0.5 * (h + t) };
+        let host_axial = props.youngs_modulus * props.width * h;
+        let (mut first_moment, mut axial, mut geometric, mut geometric_abs) = (0.0, host_axial, 0.0, 0.0);
+        for (face, layer) in faces.iter().enumerate() {
+            if let Some(p) = layer {
+                let z = centroid(face, p.thickness);
+                first_moment += props.piezo_youngs_modulus * p.width * p.thickness * z;
+                axial += props.piezo_youngs_modulus * p.width * p.thickness;
+                geometric += p.width * p.thickness * z;
+                geometric_abs += (p.width * p.thickness * z).abs();
+            }
+        }
+        let zn = first_moment / axial;
+        let bare = props.bare_section();
+        let mut patch = Section { ei: 0.0, rho_a: 0.0 };
+        let mut lever = [0.0; 2];
+        for (face, layer) in faces.iter().enumerate() {
+            if let Some(p) = layer {
+                let t = p.thickness;
+                let d = centroid(face, t) - zn;
+                patch.ei += props.piezo_youngs_modulus * p.width * (t.powi(3) / 12.0 + t * d * d);
+                patch.rho_a += props.piezo_density * p.width * t;
+                lever[face] = d.abs();
+            }
+        }
+        Laminate {
+            host: Section { ei: bare.ei + host_axial * zn * zn, rho_a: bare.rho_a },
+            patch,
+            neutral_axis: zn,
+            lever,
+            symmetric: geometric.abs() <= 1e-12 * geometric_abs,
+        }
     }
 
-    /// The laminate section of beam plus a patch on each face.
-    pub fn laminate_section(&self) -> Section {
-        let bare = self.bare_section();
-        let hp = self.piezo_thickness;
-        let z = self.patch_lever_arm();
-        let patch_ei = self.piezo_youngs_modulus * self.piezo_width * (hp.powi(3) / 12.0 + hp * z * z);
-        Section { ei: bare.ei + 2.0 * patch_ei, rho_a: bare.rho_a + 2.0 * self.piezo_density * self.piezo_width * hp }
-    }
-
-    /// Moment per volt of one actuator patch, `E_p d₃₁ b (h + h_p)/2` (N·m/V).
-    pub fn actuator_moment_per_volt(&self) -> f64 {
-        self.piezo_youngs_modulus * self.piezo_d31 * self.piezo_width * self.patch_lever_arm()
-    }
-
-    /// Sensor voltage per radian of slope difference over a patch of length `l` (V/rad).
-    pub fn sensor_volts_per_radian(&self, patch_length: f64) -> f64 {
-        self.piezo_youngs_modulus * self.piezo_g31 * self.piezo_thickness * self.patch_lever_arm() / patch_length
+    /// The whole section, host plus patches.
+    pub fn total(&self) -> Section {
+        Section { ei: self.host.ei + self.patch.ei, rho_a: self.host.rho_a + self.patch.rho_a }
     }
 }
 
@@ -225,153 +288,188 @@ impl Triplets {
     }
 }
 
-/// The assembled model on the free DOFs (clamp removed).
+impl BandedMatrix {
+    /// `A x` for a vector `x` of length `n`.
+    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; self.n];
+        for j in 0..self.n {
+            y[j] += self.data[j * BAND] * x[j];
+            for k in 1..BAND.min(self.n - j) {
+                let a = self.data[j * BAND + k];
+                y[j + k] += a * x[j];
+                y[j] += a * x[j + k];
+            }
+        }
+        y
+    }
+
+    /// Adds the 4×4 element matrix `ke` on the element DOFs `dofs` (held DOFs skipped).
+    fn scatter(&mut self, dofs: &[Option<usize>; 4], ke: &Matrix4<f64>) {
+        for a in 0..4 {
+            let Some(ga) = dofs[a] else { continue };
+            for b in 0..=a {
+                let Some(gb) = dofs[b] else { continue };
+                self.add(ga, gb, ke[(a, b)]);
+            }
+        }
+    }
+}
+
+/// The mesh of a layout and the laminate of each of its elements.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The refined mesh and its DOFs.
+    pub mesh: Mesh,
+    /// Section of each element.
+    pub sections: Vec<Laminate>,
+}
+
+impl Model {
+    /// Validates `props` and `layout` and builds the mesh and the sections.
+    ///
+    /// # Errors
+    /// As [`Mesh::new`].
+    pub fn new(props: &BeamProperties, layout: &Layout) -> Result<Self> {
+        let mesh = Mesh::new(props, layout)?;
+        let sections =
+            mesh.faces.iter().map(|faces| Laminate::new(props, faces.map(|p| p.map(|k| &layout.patches[k])))).collect();
+        Ok(Model { mesh, sections })
+    }
+
+    /// Bending stiffness `EI` of each element.
+    pub fn bending_stiffness(&self) -> Vec<f64> {
+        self.sections.iter().map(|s| s.total().ei).collect()
+    }
+
+    /// Assembles `Σ_e` of `element(section_e, l_e)` over the mesh.
+    fn assemble_band(
+        &self,
+        section: impl Fn(&Laminate) -> Section,
+        element: fn(Section, f64) -> Matrix4<f64>,
+    ) -> BandedMatrix {
+        let mut band = BandedMatrix::zeros(self.mesh.n_dof);
+        for (e, (laminate, &l)) in self.sections.iter().zip(&self.mesh.lengths).enumerate() {
+            band.scatter(&self.mesh.element_dofs(e), &element(section(laminate), l));
+        }
+        band
+    }
+
+    /// The global mass matrix `M`.
+    pub fn mass(&self) -> BandedMatrix {
+        self.assemble_band(Laminate::total, element_mass)
+    }
+
+    /// The global stiffness matrix `K`.
+    pub fn stiffness(&self) -> BandedMatrix {
+        self.assemble_band(Laminate::total, element_stiffness)
+    }
+
+    /// Per-volt rotation moments (`faces` = actuator layers) or per-radian sensor
+    /// volts (sensor layers) of patch `k`, summed over its elements onto its nodes:
+    /// `(free ψ DOF, coefficient)` pairs, zero coefficients left out.
+    fn coupling(&self, k: usize, per_lever: f64, faces: &[usize]) -> Vec<(usize, f64)> {
+        let (first, end) = self.mesh.spans[k];
+        let mut nodal = vec![0.0; end - first + 1];
+        for e in first..end {
+            let lever: f64 = faces.iter().map(|&f| self.sections[e].lever[f]).sum();
+            let c = per_lever * lever;
+            nodal[e - first] -= c;
+            nodal[e - first + 1] += c;
+        }
+        nodal
+            .iter()
+            .enumerate()
+            .filter(|&(_, &c)| c != 0.0)
+            .filter_map(|(i, &c)| self.mesh.dofs[first + i][1].map(|d| (d, c)))
+            .collect()
+    }
+}
+
+/// The assembled model on the free DOFs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Assembly {
-    /// Number of free DOFs, `2·n_elements`.
+    /// Number of free DOFs.
     pub n_dof: usize,
     /// Global mass matrix `M`.
     pub mass: BandedMatrix,
     /// Global stiffness matrix `K`.
     pub stiffness: BandedMatrix,
-    /// Actuator influence `F` (`n_dof × n_patches`): generalised force per volt.
+    /// Actuator influence `F` (`n_dof × n_actuators`): generalised force per volt.
     pub actuator: Triplets,
-    /// Sensor map (`n_patches × n_dof`): sensor volts per unit nodal DOF.
+    /// Sensor map (`n_sensors × n_dof`): sensor volts per unit nodal DOF.
     pub sensor: Triplets,
+    /// Number of actuator channels (patches with role `pair` or `actuator`).
+    pub n_actuators: usize,
+    /// Number of sensor channels (patches with role `pair` or `sensor`).
+    pub n_sensors: usize,
 }
 
-/// Free-DOF index of the rotation of node `node`, or `None` at the clamp.
-fn rotation_dof(node: usize) -> Option<usize> {
-    (node > 0).then(|| 2 * node - 1)
-}
-
-/// Checks the properties, the element count and the patch layout; returns which
-/// elements carry a patch.
-fn validate_layout(props: &BeamProperties, n_elements: usize, patches: &[usize]) -> Result<Vec<bool>> {
-    props.validate()?;
-    if n_elements == 0 {
-        return Err(Error::input("n_elements", "must be at least 1"));
-    }
-    let mut has_patch = vec![false; n_elements];
-    for &e in patches {
-        if e >= n_elements {
-            return Err(Error::input("patches", format!("element index {e} is outside the beam (0..{n_elements})")));
-        }
-        if has_patch[e] {
-            return Err(Error::input("patches", format!("element {e} carries two overlapping patches")));
-        }
-        has_patch[e] = true;
-    }
-    Ok(has_patch)
-}
-
-/// Assembles the cantilever of `n_elements` equal elements with a sensor/actuator
-/// pair on each element listed in `patches` (in that order: patch `k` is actuator
-/// and sensor number `k`).
+/// Assembles the beam of `layout`: `M`, `K` and the actuator and sensor maps.
 ///
 /// # Errors
-/// [`Error::InvalidInput`] for non-positive or non-finite properties, zero
-/// elements, a patch index outside `0..n_elements` or the same element twice.
-pub fn assemble(props: &BeamProperties, n_elements: usize, patches: &[usize]) -> Result<Assembly> {
-    let has_patch = validate_layout(props, n_elements, patches)?;
-    let l = props.length / n_elements as f64;
-    let n_dof = 2 * n_elements;
-    let bare = props.bare_section();
-    let laminate = props.laminate_section();
-    let (k_bare, m_bare) = (element_stiffness(bare, l), element_mass(bare, l));
-    let (k_lam, m_lam) = (element_stiffness(laminate, l), element_mass(laminate, l));
-
-    let mut mass = BandedMatrix::zeros(n_dof);
-    let mut stiffness = BandedMatrix::zeros(n_dof);
-    for (e, &patched) in has_patch.iter().enumerate() {
-        let (ke, me) = if patched { (&k_lam, &m_lam) } else { (&k_bare, &m_bare) };
-        // Global DOF 2e + a of the element; free index is that minus the 2 clamped DOFs.
-        for a in 0..4 {
-            let Some(ga) = (2 * e + a).checked_sub(2) else { continue };
-            for b in 0..=a {
-                let Some(gb) = (2 * e + b).checked_sub(2) else { continue };
-                stiffness.add(ga, gb, ke[(a, b)]);
-                mass.add(ga, gb, me[(a, b)]);
+/// [`Error::InvalidInput`] as [`Mesh::new`]: non-positive or non-finite properties,
+/// zero elements, a patch outside the beam, overlapping or too wide, no free DOF.
+pub fn assemble(props: &BeamProperties, layout: &Layout) -> Result<Assembly> {
+    let model = Model::new(props, layout)?;
+    let (mut actuator, mut sensor) = (Triplets::default(), Triplets::default());
+    let (mut n_actuators, mut n_sensors) = (0, 0);
+    for (k, patch) in layout.patches.iter().enumerate() {
+        if patch.acts() {
+            let moment = props.piezo_youngs_modulus * props.piezo_d31 * patch.width;
+            for (d, c) in model.coupling(k, moment, patch.actuator_faces()) {
+                actuator.push(d, n_actuators, c);
             }
+            n_actuators += 1;
+        }
+        if patch.senses() {
+            let (first, end) = model.mesh.spans[k];
+            let electrode: f64 = model.mesh.lengths[first..end].iter().sum();
+            let gain = props.piezo_youngs_modulus * props.piezo_g31 * patch.thickness;
+            for (d, c) in model.coupling(k, gain, patch.sensor_faces()) {
+                sensor.push(n_sensors, d, c / electrode);
+            }
+            n_sensors += 1;
         }
     }
-
-    let moment = props.actuator_moment_per_volt();
-    let gain = props.sensor_volts_per_radian(l);
-    let mut actuator = Triplets::default();
-    let mut sensor = Triplets::default();
-    for (k, &e) in patches.iter().enumerate() {
-        if let Some(d) = rotation_dof(e) {
-            actuator.push(d, k, -moment);
-            sensor.push(k, d, -gain);
-        }
-        let d = 2 * e + 1; // rotation of node e + 1, never the clamp
-        actuator.push(d, k, moment);
-        sensor.push(k, d, gain);
-    }
-    Ok(Assembly { n_dof, mass, stiffness, actuator, sensor })
+    Ok(Assembly {
+        n_dof: model.mesh.n_dof,
+        mass: model.mass(),
+        stiffness: model.stiffness(),
+        actuator,
+        sensor,
+        n_actuators,
+        n_sensors,
+    })
 }
 
-/// Solves `K x = f` for each column of `rhs` (row-major `n_dof × n_rhs`, overwritten by `x`).
-///
-/// The assembled `K` of a fine mesh is too ill-conditioned to factor (`κ(K) ~ n³`,
-/// so at 10⁵ elements a banded Cholesky keeps no correct digit). Instead this uses
-/// the exact factorisation of the clamped beam in deformation modes,
-///
-/// ```text
-///   K = Gᵀ W G,   θ_e = [ψ₁ − (w₂ − w₁)/l,  ψ₂ − (w₂ − w₁)/l]ᵀ = G_e q_e,   W_e = EI_e/l [4 2; 2 4],
-/// ```
-///
-/// where `G` is square and block lower-bidiagonal. `Gᵀ z = f` is the equilibrium of
-/// the element end moments swept from the tip, `W⁻¹` the element flexibilities and
-/// `G x = W⁻¹ z` the integration of the rotations from the clamp: three O(n) sweeps
-/// whose rounding errors stay at the level of the solution itself.
+/// `M` and `K` split into the parts that scale with one material constant each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AffineParts {
+    /// `M_host`, proportional to `ρ`.
+    pub mass_host: BandedMatrix,
+    /// `M_patch`, proportional to `ρ_p`.
+    pub mass_patch: BandedMatrix,
+    /// `K_host` (`E W h³/12 + E W h z_n²` per element): proportional to `E` where `stiffness_affine`.
+    pub stiffness_host: BandedMatrix,
+    /// `K_patch`: proportional to `E_p` where `stiffness_affine`.
+    pub stiffness_patch: BandedMatrix,
+    /// Whether every section is symmetric, so that `z_n = 0` for any `E`, `E_p`.
+    pub stiffness_affine: bool,
+}
+
+/// Assembles the host and patch parts of `M` and `K` separately (see the module docs).
 ///
 /// # Errors
-/// As [`assemble`], plus a `rhs` whose length is not a multiple of `n_dof`.
-pub fn solve_stiffness(props: &BeamProperties, n_elements: usize, patches: &[usize], rhs: &mut [f64]) -> Result<()> {
-    let has_patch = validate_layout(props, n_elements, patches)?;
-    let n_dof = 2 * n_elements;
-    if rhs.len() % n_dof != 0 {
-        return Err(Error::input("rhs", format!("{} values do not form columns of length n_dof = {n_dof}", rhs.len())));
-    }
-    crate::error::ensure_finite("rhs", rhs)?;
-    let n_rhs = rhs.len() / n_dof;
-    let l = props.length / n_elements as f64;
-    let (bare, laminate) = (props.bare_section().ei, props.laminate_section().ei);
-    let ei: Vec<f64> = has_patch.iter().map(|&p| if p { laminate } else { bare }).collect();
-    let at = |node: usize, k: usize, c: usize| (2 * (node - 1) + k) * n_rhs + c;
-    let mut z = vec![0.0; 2 * n_elements];
-    for c in 0..n_rhs {
-        // Gᵀ z = f, from the tip: D_ᵀ z_{j−1} = f_j − E_ᵀ z_j with
-        // D = [−1/l 0; −1/l 1] (node e+1 of element e), E = [1/l 1; 1/l 0] (node e).
-        for j in (1..=n_elements).rev() {
-            let (mut fw, mut fpsi) = (rhs[at(j, 0, c)], rhs[at(j, 1, c)]);
-            if j < n_elements {
-                let (za, zb) = (z[2 * j], z[2 * j + 1]);
-                fw -= (za + zb) / l;
-                fpsi -= za;
-            }
-            // z_{j−1} = D⁻ᵀ [fw; fpsi],  D⁻ᵀ = [−l −1; 0 1].
-            z[2 * (j - 1)] = -l * fw - fpsi;
-            z[2 * (j - 1) + 1] = fpsi;
-        }
-        // m = W⁻¹ z,  W_e⁻¹ = l/(12 EI_e) [4 −2; −2 4]; then G x = m from the clamp:
-        // x_{e+1} = D⁻¹ (m_e − E x_e),  D⁻¹ = [−l 0; −1 1].
-        let (mut w, mut psi) = (0.0, 0.0);
-        for (e, &ei_e) in ei.iter().enumerate() {
-            let f = l / (12.0 * ei_e);
-            let (za, zb) = (z[2 * e], z[2 * e + 1]);
-            let ma = f * (4.0 * za - 2.0 * zb) - (w / l + psi);
-            let mb = f * (-2.0 * za + 4.0 * zb) - w / l;
-            let (w_next, psi_next) = (-l * ma, -ma + mb);
-            w = w_next;
-            psi = psi_next;
-            rhs[at(e + 1, 0, c)] = w;
-            rhs[at(e + 1, 1, c)] = psi;
-        }
-    }
-    Ok(())
+/// As [`assemble`].
+pub fn assemble_parts(props: &BeamProperties, layout: &Layout) -> Result<AffineParts> {
+    let model = Model::new(props, layout)?;
+    Ok(AffineParts {
+        mass_host: model.assemble_band(|s| s.host, element_mass),
+        mass_patch: model.assemble_band(|s| s.patch, element_mass),
+        stiffness_host: model.assemble_band(|s| s.host, element_stiffness),
+        stiffness_patch: model.assemble_band(|s| s.patch, element_stiffness),
+        stiffness_affine: model.sections.iter().all(|s| s.symmetric),
+    })
 }
 
 #[cfg(test)]
@@ -382,10 +480,48 @@ mod tests {
         BeamProperties::paper()
     }
 
+    fn cantilever(n: usize, elements: &[usize]) -> Layout {
+        Layout::cantilever(&paper(), n, elements)
+    }
+
+    fn interval(start: f64, length: f64, side: Side, role: Role) -> Patch {
+        let props = paper();
+        Patch {
+            span: Span::Interval { start, length },
+            side,
+            role,
+            thickness: props.piezo_thickness,
+            width: props.piezo_width,
+        }
+    }
+
+    fn dense(band: &BandedMatrix) -> faer::Mat<f64> {
+        faer::Mat::from_fn(band.n, band.n, |i, j| band.get(i, j))
+    }
+
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+
+    /// Seeded pseudo-random values in [−0.5, 0.5).
+    fn random(count: usize, mut state: u64) -> Vec<f64> {
+        (0..count)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect()
+    }
+
     #[test]
-    fn actuator_moment_matches_design_value() {
-        let m = paper().actuator_moment_per_volt();
+    fn paper_actuator_moment_matches_design_value() {
+        let asm = assemble(&paper(), &cantilever(4, &[0, 1, 2, 3])).unwrap();
+        // E_p d31 b (h + h_p)/2 on the rotations of the patch's ends (DESIGN.md §4).
+        let m = asm.actuator.values[0];
         assert!((m - 7.4676e-3).abs() < 1e-7, "{m}");
+        assert_eq!((asm.n_actuators, asm.n_sensors), (4, 4));
     }
 
     #[test]
@@ -408,72 +544,217 @@ mod tests {
     fn tip_load_gives_pl3_over_3ei() {
         // Dense solve of the 2n system for a tip force P.
         let props = paper();
-        let n = 8;
-        let asm = assemble(&props, n, &[]).unwrap();
+        let asm = assemble(&props, &cantilever(8, &[])).unwrap();
         let nd = asm.n_dof;
-        let mut a = faer::Mat::<f64>::zeros(nd, nd);
-        for i in 0..nd {
-            for j in 0..nd {
-                a[(i, j)] = asm.stiffness.get(i, j);
-            }
-        }
         let mut f = faer::Mat::<f64>::zeros(nd, 1);
         f[(nd - 2, 0)] = 1.0;
-        let x = faer::linalg::solvers::Solve::solve(&a.full_piv_lu(), &f);
-        let ei = props.bare_section().ei;
-        let exact = props.length.powi(3) / (3.0 * ei);
+        let x = faer::linalg::solvers::Solve::solve(&dense(&asm.stiffness).full_piv_lu(), &f);
+        let exact = props.length.powi(3) / (3.0 * props.bare_section().ei);
         assert!((x[(nd - 2, 0)] - exact).abs() <= 1e-10 * exact);
     }
 
     #[test]
-    fn flexibility_solve_inverts_the_assembled_stiffness() {
+    fn stiffness_solve_inverts_the_assembled_stiffness_on_every_support() {
         let props = paper();
-        let n = 7;
-        let patches = [0, 3, 6];
-        let asm = assemble(&props, n, &patches).unwrap();
-        let nd = asm.n_dof;
-        // Seeded pseudo-random right-hand sides (two columns, row-major).
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut f: Vec<f64> = (0..2 * nd)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-            })
-            .collect();
-        let f0 = f.clone();
-        solve_stiffness(&props, n, &patches, &mut f).unwrap();
-        for c in 0..2 {
-            for i in 0..nd {
-                let kx: f64 = (0..nd).map(|j| asm.stiffness.get(i, j) * f[j * 2 + c]).sum();
-                let scale: f64 = (0..nd).map(|j| (asm.stiffness.get(i, j) * f[j * 2 + c]).abs()).sum();
-                assert!((kx - f0[i * 2 + c]).abs() <= 1e-12 * scale, "row {i} col {c}");
+        let patches = vec![
+            Patch::on_element(0, &props),
+            interval(0.1, 0.05, Side::Top, Role::Actuator),
+            interval(0.13, 0.1, Side::Bottom, Role::Sensor),
+        ];
+        for name in [
+            "clamped-free",
+            "clamped-clamped",
+            "clamped-pinned",
+            "pinned-pinned",
+            "free-clamped",
+            "pinned-free",
+            "free-free",
+        ] {
+            let layout = Layout { n_elements: 7, boundary: Boundary::parse(name).unwrap(), patches: patches.clone() };
+            let asm = assemble(&props, &layout).unwrap();
+            let model = Model::new(&props, &layout).unwrap();
+            let rigid = model.mesh.rigid_modes();
+            let nd = asm.n_dof;
+            let mut x = random(2 * nd, 0x2545_f491_4f6c_dd1d);
+            let f = x.clone();
+            solve_stiffness(&props, &layout, &mut x, 2).unwrap();
+            // The load without its rigid-body part: f − M R (Rᵀ M R)⁻¹ Rᵀ f (R empty: f itself).
+            let mut relieved = f.clone();
+            if !rigid.is_empty() {
+                let mr: Vec<Vec<f64>> = rigid.iter().map(|r| asm.mass.mul_vec(r)).collect();
+                let gram = nalgebra::DMatrix::from_fn(rigid.len(), rigid.len(), |i, j| dot(&rigid[i], &mr[j]));
+                let gi = gram.try_inverse().unwrap();
+                for c in 0..2 {
+                    let column: Vec<f64> = (0..nd).map(|i| f[i * 2 + c]).collect();
+                    let coef =
+                        &gi * nalgebra::DVector::from_iterator(rigid.len(), rigid.iter().map(|r| dot(r, &column)));
+                    for i in 0..nd {
+                        relieved[i * 2 + c] -= (0..rigid.len()).map(|j| mr[j][i] * coef[j]).sum::<f64>();
+                    }
+                    let xc: Vec<f64> = (0..nd).map(|i| x[i * 2 + c]).collect();
+                    for m in &mr {
+                        assert!(
+                            dot(m, &xc).abs() <= 1e-12 * dot(m, m).sqrt() * xc.iter().map(|v| v.abs()).sum::<f64>(),
+                            "{name}: not M-orthogonal to R"
+                        );
+                    }
+                }
             }
+            for c in 0..2 {
+                for i in 0..nd {
+                    let kx: f64 = (0..nd).map(|j| asm.stiffness.get(i, j) * x[j * 2 + c]).sum();
+                    let scale: f64 = (0..nd).map(|j| (asm.stiffness.get(i, j) * x[j * 2 + c]).abs()).sum();
+                    assert!(
+                        (kx - relieved[i * 2 + c]).abs() <= 1e-11 * scale,
+                        "{name}: row {i} col {c}: {kx} vs {}",
+                        relieved[i * 2 + c]
+                    );
+                }
+            }
+            assert_eq!(
+                rigid.len(),
+                match name {
+                    "free-free" => 2,
+                    "pinned-free" => 1,
+                    _ => 0,
+                },
+                "{name}"
+            );
         }
-        assert!(solve_stiffness(&props, n, &patches, &mut [0.0; 3]).is_err());
+        assert!(solve_stiffness(&props, &cantilever(7, &[]), &mut [0.0; 3], 1).is_err());
     }
 
     #[test]
-    fn bad_patches_are_rejected_with_the_field_name() {
+    fn a_patch_by_position_on_a_whole_element_is_that_element() {
         let props = paper();
-        let err = assemble(&props, 4, &[4]).unwrap_err();
+        let by_index = assemble(&props, &cantilever(4, &[1, 3])).unwrap();
+        let l = props.length / 4.0;
+        let by_position = Layout {
+            n_elements: 4,
+            boundary: Boundary::CLAMPED_FREE,
+            patches: vec![
+                interval(l, l, Side::Both, Role::Pair),
+                interval(3.0 * l + 1e-12, l - 1e-12, Side::Both, Role::Pair),
+            ],
+        };
+        assert_eq!(assemble(&props, &by_position).unwrap(), by_index);
+    }
+
+    #[test]
+    fn a_patch_edge_inside_an_element_splits_it() {
+        let props = paper();
+        let layout = Layout {
+            n_elements: 4,
+            boundary: Boundary::CLAMPED_FREE,
+            patches: vec![interval(0.0, 0.05, Side::Both, Role::Pair)],
+        };
+        let mesh = Mesh::new(&props, &layout).unwrap();
+        assert_eq!(mesh.n_elements(), 5);
+        assert_eq!(mesh.positions[1], 0.05);
+        assert!((mesh.lengths[0] - 0.05).abs() < 1e-15 && (mesh.lengths[1] - 0.025).abs() < 1e-15);
+        assert_eq!(mesh.spans, vec![(0, 1)]);
+        assert_eq!(mesh.lengths[2], 0.075);
+    }
+
+    #[test]
+    fn a_one_sided_patch_shifts_the_neutral_axis() {
+        let props = paper();
+        let top = interval(0.0, 0.075, Side::Top, Role::Actuator);
+        let lam = Laminate::new(&props, [Some(&top), None]);
+        let (h, t) = (props.thickness, props.piezo_thickness);
+        let (ewh, epbt) = (props.youngs_modulus * props.width * h, props.piezo_youngs_modulus * props.piezo_width * t);
+        let zn = epbt * 0.5 * (h + t) / (ewh + epbt);
+        assert!((lam.neutral_axis - zn).abs() <= 1e-15 * zn && !lam.symmetric);
+        assert!((lam.lever[TOP] - (0.5 * (h + t) - zn)).abs() <= 1e-15);
+        // The bending stiffness about z_n is the smallest over all axes (parallel-axis theorem).
+        let about = |z: f64| {
+            props.youngs_modulus * props.width * (h.powi(3) / 12.0 + h * z * z)
+                + props.piezo_youngs_modulus * props.piezo_width * (t.powi(3) / 12.0 + t * (0.5 * (h + t) - z).powi(2))
+        };
+        let ei = lam.total().ei;
+        assert!((ei - about(zn)).abs() <= 1e-12 * ei && ei < about(0.0) && ei < about(2.0 * zn));
+        let both = Laminate::new(&props, [Some(&top), Some(&top)]);
+        assert!(both.symmetric && both.neutral_axis == 0.0);
+    }
+
+    #[test]
+    fn parts_add_up_and_flag_asymmetric_sections() {
+        let props = paper();
+        let mut layout = cantilever(6, &[0, 2]);
+        let parts = assemble_parts(&props, &layout).unwrap();
+        let asm = assemble(&props, &layout).unwrap();
+        assert!(parts.stiffness_affine);
+        for (whole, host, patch) in [
+            (&asm.mass, &parts.mass_host, &parts.mass_patch),
+            (&asm.stiffness, &parts.stiffness_host, &parts.stiffness_patch),
+        ] {
+            for (i, w) in whole.data.iter().enumerate() {
+                assert!((host.data[i] + patch.data[i] - w).abs() <= 1e-15 * w.abs().max(1.0));
+            }
+        }
+        layout.patches.push(interval(0.25, 0.05, Side::Top, Role::Sensor));
+        assert!(!assemble_parts(&props, &layout).unwrap().stiffness_affine);
+    }
+
+    #[test]
+    fn bad_layouts_are_rejected_with_the_field_name() {
+        let props = paper();
+        let err = assemble(&props, &cantilever(4, &[4])).unwrap_err();
         assert!(err.to_string().starts_with("patches:"), "{err}");
-        let err = assemble(&props, 4, &[1, 1]).unwrap_err();
+        let err = assemble(&props, &cantilever(4, &[1, 1])).unwrap_err();
         assert!(err.to_string().contains("overlapping"), "{err}");
         let mut bad = props;
         bad.thickness = -1.0;
-        let err = assemble(&bad, 4, &[]).unwrap_err();
+        let err = assemble(&bad, &cantilever(4, &[])).unwrap_err();
         assert!(err.to_string().starts_with("thickness:"), "{err}");
-        assert!(assemble(&props, 0, &[]).is_err());
+        assert!(assemble(&props, &cantilever(0, &[])).is_err());
+        let with = |patches: Vec<Patch>| Layout { n_elements: 4, boundary: Boundary::CLAMPED_FREE, patches };
+        let past_end = interval(0.28, 0.05, Side::Both, Role::Pair);
+        let err = assemble(&props, &with(vec![past_end])).unwrap_err().to_string();
+        assert!(err.starts_with("patches: patch 0") && err.contains("length"), "{err}");
+        let mut wide = interval(0.0, 0.05, Side::Top, Role::Sensor);
+        wide.width = 0.05;
+        let err = assemble(&props, &with(vec![wide])).unwrap_err().to_string();
+        assert!(err.contains("width 0.05 m exceeds"), "{err}");
+        let lapped =
+            vec![interval(0.0, 0.05, Side::Top, Role::Sensor), interval(0.04, 0.05, Side::Both, Role::Actuator)];
+        let err = assemble(&props, &with(lapped)).unwrap_err().to_string();
+        assert!(
+            err.contains("patch 1 (start 0.04 m, length 0.05 m) overlaps patch 0") && err.contains("top face"),
+            "{err}"
+        );
+        let faces =
+            vec![interval(0.0, 0.05, Side::Top, Role::Sensor), interval(0.0, 0.05, Side::Bottom, Role::Actuator)];
+        assert!(assemble(&props, &with(faces)).is_ok());
+        let one_sided_pair = interval(0.0, 0.05, Side::Top, Role::Pair);
+        assert!(assemble(&props, &with(vec![one_sided_pair])).unwrap_err().to_string().contains("side 'both'"));
+        let no_dof = Layout { n_elements: 1, boundary: Boundary::parse("clamped-clamped").unwrap(), patches: vec![] };
+        assert!(assemble(&props, &no_dof).unwrap_err().to_string().starts_with("n_elements:"));
+        assert!(Boundary::parse("clamped").unwrap_err().to_string().starts_with("boundary:"));
+        assert!(Boundary::parse("fixed-free").is_err());
     }
 
     #[test]
     fn actuator_and_sensor_touch_the_patch_rotations() {
-        let asm = assemble(&paper(), 4, &[0, 2]).unwrap();
+        let asm = assemble(&paper(), &cantilever(4, &[0, 2])).unwrap();
         // Patch 0 sits on element 0: only node 1's rotation (free DOF 1) is free.
         assert_eq!(asm.actuator.rows, vec![1, 3, 5]);
         assert_eq!(asm.actuator.cols, vec![0, 1, 1]);
         assert_eq!(asm.sensor.rows, vec![0, 1, 1]);
+        // A patch over two elements acts only on its end rotations (the inner ones cancel).
+        let props = paper();
+        let layout = Layout {
+            n_elements: 4,
+            boundary: Boundary::parse("pinned-pinned").unwrap(),
+            patches: vec![
+                interval(0.0, 0.15, Side::Both, Role::Actuator),
+                interval(0.15, 0.15, Side::Top, Role::Sensor),
+            ],
+        };
+        let asm = assemble(&props, &layout).unwrap();
+        // Pinned node 0 keeps ψ₀ (free DOF 0); node 2's ψ is free DOF 4.
+        assert_eq!(asm.actuator.rows, vec![0, 4]);
+        assert_eq!((asm.n_actuators, asm.n_sensors), (1, 1));
+        assert_eq!(asm.sensor.rows, vec![0, 0]);
     }
 }

@@ -36,7 +36,7 @@ mod _core {
     use super::NumericalError;
 
     #[pymodule_export]
-    use super::fem::assemble_beam;
+    use super::fem::{assemble_beam, assemble_parts, beam_mesh};
 
     #[pymodule_export]
     use super::sim::{discretize, expm, noise_stream, ClosedLoop};
