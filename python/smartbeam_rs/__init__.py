@@ -9,7 +9,7 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
 from . import loads
-from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
+from .beam import DENSE_LIMIT, AffineParts, Beam, FEModel, ModalDamping, Patch, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
 from .fixed_order import hifoo
@@ -40,6 +40,7 @@ from .simulate import SimResult, reduction, simulate
 from .weights import ClosedLoopMaps, DiagonalWeight, Weights, closed_loop_maps, generalized_plant
 
 __all__ = [
+    "AffineParts",
     "Beam",
     "ClosedLoopMaps",
     "Controller",
@@ -57,6 +58,7 @@ __all__ = [
     "Noise",
     "NumericalError",
     "Observer",
+    "Patch",
     "Plant",
     "RayleighDamping",
     "SimResult",

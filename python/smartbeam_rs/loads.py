@@ -254,7 +254,7 @@ def _shares(fe, distribution, default_name: str) -> np.ndarray:
         if distribution == "uniform":
             return np.ones_like(x)
         if distribution == "tip":
-            return np.eye(x.size)[-1]
+            return np.eye(x.size)[fe.tip_node]
         raise InputError(
             f"distribution: must be 'linear', 'uniform', 'tip' or per-node weights, got {distribution!r}"
         )
@@ -269,12 +269,12 @@ def _nodal(fe, weights: np.ndarray, history: np.ndarray) -> np.ndarray:
 
 
 def _tributary_lengths(fe) -> np.ndarray:
-    x = np.concatenate([[0.0], fe.node_positions])
-    lengths = np.zeros(fe.n_nodes)
-    element = np.diff(x)
-    lengths += element / 2
-    lengths[:-1] += element[1:] / 2
-    return lengths
+    """Half of each adjacent element, at every node of the model (supports carry theirs away)."""
+    element = np.diff(fe.mesh.positions)
+    lengths = np.zeros(element.size + 1)
+    lengths[1:] += element / 2
+    lengths[:-1] += element / 2
+    return lengths[fe.nodes]
 
 
 def _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, name) -> Load:

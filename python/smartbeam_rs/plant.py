@@ -10,10 +10,19 @@ With :math:`x = [q; \dot q]`,
     \qquad y = C x,
 
 where :math:`u` are the actuator voltages, :math:`d` the nodal forces and moments and
-:math:`y` the nodal displacements (eq. 7) or the piezo-sensor voltages. A modal
-plant keeps the first :math:`r` mass-normalised modes, :math:`q \approx \Phi\eta`,
-:math:`x = [\eta; \dot\eta]`, with :math:`A = [0, I; -\Omega^2, -2Z\Omega]`,
-:math:`B = [0; \Phi^T F]`, :math:`G = [0; \Phi^T]`, and outputs mapped back to the nodes.
+:math:`y` the nodal displacements (eq. 7), the piezo-sensor voltages, the free-end
+displacement or displacements at chosen abscissae. A modal plant keeps the first
+:math:`r` mass-normalised modes, :math:`q \approx \Phi\eta`, :math:`x = [\eta; \dot\eta]`,
+with :math:`A = [0, I; -\Omega^2, -2Z\Omega]`, :math:`B = [0; \Phi^T F]`,
+:math:`G = [0; \Phi^T]`, and outputs mapped back to the nodes.
+
+Rigid-body modes (free-free, pinned-free beams) are double poles at :math:`s = 0`:
+the piezo patches only apply self-equilibrated moment couples, so :math:`\Phi_r^T F = 0`
+and the actuators can neither move nor stop the rigid motion. Such a plant is not
+stabilisable: H∞ norms of anything it feeds are infinite and no synthesis applies.
+``fe.plant(n_modes=r, rigid_modes=False)`` keeps the elastic modes only, so that the
+outputs measure the deflection relative to the rigid motion (the :math:`M`-orthogonal
+complement of the rigid modes), which is what a controller on the beam can act on.
 """
 
 from __future__ import annotations
@@ -23,14 +32,15 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
-from ._validate import real_matrix
+from ._validate import integer, real_matrix
 from .errors import InputError
 
 #: Largest number of DOFs for which a full nodal (non-modal) plant is built.
 NODAL_PLANT_LIMIT = 2000
 
-_OUTPUTS = ("displacement", "sensor")
+_OUTPUTS = ("displacement", "sensor", "tip")
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +62,13 @@ class Plant:
     node_positions : ndarray, shape (n_nodes,), optional
         Abscissae of the nodes of the maps (m).
     output_kind : str
-        ``"displacement"``, ``"sensor"`` or ``"custom"``.
+        ``"displacement"``, ``"sensor"``, ``"tip"``, ``"positions"`` or ``"custom"``.
+    tip_node : int
+        Row of the maps that is the beam's reference point: the free end, or the node
+        nearest the midspan of a beam supported at both ends (see
+        :attr:`FEModel.tip_node`). Default ``-1``, the last node.
+    disturbance_units : tuple of str, optional
+        Unit of each disturbance input, ``"N"`` (a force) or ``"N·m"`` (a moment).
 
     Raises
     ------
@@ -68,6 +84,8 @@ class Plant:
     rotation_map: np.ndarray | None = None
     node_positions: np.ndarray | None = None
     output_kind: str = "custom"
+    tip_node: int = -1
+    disturbance_units: tuple[str, ...] | None = None
 
     def __post_init__(self):
         A = real_matrix("A", self.A)
@@ -96,6 +114,23 @@ class Plant:
         if positions.shape != (n_nodes,):
             raise InputError(f"node_positions: expected shape ({n_nodes},), got {positions.shape}")
         set_(self, "node_positions", positions)
+        if n_nodes and not -n_nodes <= self.tip_node < n_nodes:
+            raise InputError(f"tip_node: must index one of the {n_nodes} nodes, got {self.tip_node}")
+        if self.disturbance_units is not None:
+            units = tuple(self.disturbance_units)
+            if len(units) != self.G.shape[1]:
+                raise InputError(
+                    f"disturbance_units: expected {self.G.shape[1]} entries (one per column of G), "
+                    f"got {len(units)}"
+                )
+            set_(self, "disturbance_units", units)
+
+    @property
+    def tip_map(self) -> np.ndarray:
+        """The reference-point displacement from the state, shape (1, n) (row ``tip_node``)."""
+        if self.n_nodes == 0:
+            raise InputError("plant: has no displacement map to take the tip from")
+        return self.displacement_map[[self.tip_node]]
 
     @property
     def n_states(self) -> int:
@@ -139,35 +174,45 @@ class Plant:
         )
 
 
-def plant_from_fe(fe, n_modes: int | None = None, outputs: str = "displacement") -> Plant:
+def plant_from_fe(fe, n_modes: int | None = None, outputs="displacement", rigid_modes: bool = True) -> Plant:
     """Build the state-space plant of an assembled beam.
 
     Parameters
     ----------
     fe : FEModel
     n_modes : int, optional
-        Keep only the first ``n_modes`` modes (modal coordinates). Default: the full
-        nodal model (eqs. 6–7), allowed up to :data:`NODAL_PLANT_LIMIT` DOFs.
-    outputs : {"displacement", "sensor"}
-        Measure the nodal displacements (eq. 7) or the piezo-sensor voltages.
+        Keep only the first ``n_modes`` modes (modal coordinates; rigid-body modes
+        count). Default: the full nodal model (eqs. 6–7), allowed up to
+        :data:`NODAL_PLANT_LIMIT` DOFs.
+    outputs : {"displacement", "sensor", "tip"} or array_like of float
+        The measurements: the nodal displacements (eq. 7), the piezo-sensor voltages
+        (sensor ``k`` is the ``k``-th patch with a sensor), the displacement of the
+        reference point (:attr:`FEModel.tip_node`: the free end, or the node nearest the
+        midspan of a beam supported at both ends), or the displacements at these
+        abscissae (m), Hermite-interpolated inside the elements.
+    rigid_modes : bool
+        ``False`` drops the rigid-body modes from a modal plant (``n_modes`` then
+        counts elastic modes only); see the module docs for what they mean for control.
 
     Returns
     -------
     Plant
+        With ``tip_node`` and ``disturbance_units`` (``"N"`` on the displacement DOFs,
+        ``"N·m"`` on the rotations) filled in.
 
     Raises
     ------
     InputError
-        Unknown ``outputs``, sensor outputs without patches, a model too large for
-        a nodal plant, or a bad ``n_modes``.
+        Unknown ``outputs``, sensor outputs without sensors, a position outside the
+        beam, a model too large for a nodal plant, a bad ``n_modes``, or
+        ``rigid_modes=False`` on a nodal plant.
     """
-    if outputs not in _OUTPUTS:
-        raise InputError(f"outputs: must be one of {_OUTPUTS}, got {outputs!r}")
-    if outputs == "sensor" and fe.n_actuators == 0:
-        raise InputError("outputs: 'sensor' needs at least one patch on the beam")
+    rows, kind = _output_rows(fe, outputs)
     n = fe.n_dof
     w, psi = fe.displacement_dofs, fe.rotation_dofs
     if n_modes is None:
+        if not rigid_modes:
+            raise InputError("rigid_modes: only a modal plant (n_modes=r) can leave the rigid-body modes out")
         if n > NODAL_PLANT_LIMIT:
             raise InputError(
                 f"n_modes: a nodal plant of {n} DOFs is too large (limit {NODAL_PLANT_LIMIT}); "
@@ -182,20 +227,63 @@ def plant_from_fe(fe, n_modes: int | None = None, outputs: str = "displacement")
         G = np.vstack([np.zeros((n, n)), minv])
         basis = np.eye(n)
     else:
-        omega, basis = fe.modes(n_modes)
-        zeta = fe.beam.damping.modal_ratios(omega)
+        n_rigid = 0 if rigid_modes else fe.rigid_modes.shape[1]
+        omega, basis = fe.modes(integer("n_modes", n_modes, minimum=1) + n_rigid)
+        omega, basis = omega[n_rigid:], basis[:, n_rigid:]
         r = omega.size
-        A = np.block([[np.zeros((r, r)), np.eye(r)], [-np.diag(omega**2), -np.diag(2 * zeta * omega)]])
+        damping = fe.beam.damping.modal_coefficients(omega)
+        A = np.block([[np.zeros((r, r)), np.eye(r)], [-np.diag(omega**2), -np.diag(damping)]])
         B = np.vstack([np.zeros((r, fe.n_actuators)), np.asarray(fe.F_sparse.T @ basis).T])
         G = np.vstack([np.zeros((r, n)), basis.T])
     zeros = np.zeros((fe.n_nodes, basis.shape[1]))
     displacement_map = np.hstack([basis[w], zeros])
     rotation_map = np.hstack([basis[psi], zeros])
-    if outputs == "displacement":
-        C = displacement_map
-    else:
-        C = np.hstack([np.asarray(fe.S_sparse @ basis), np.zeros((fe.n_actuators, basis.shape[1]))])
-    return Plant(A, B, G, C, displacement_map, rotation_map, fe.node_positions, outputs)
+    C = np.hstack([np.asarray(rows @ basis), np.zeros((rows.shape[0], basis.shape[1]))])
+    units = np.full(n, "N·m", dtype=object)
+    units[fe.mesh.dofs[fe.mesh.dofs[:, 0] >= 0, 0]] = "N"
+    return Plant(
+        A,
+        B,
+        G,
+        C,
+        displacement_map,
+        rotation_map,
+        fe.node_positions,
+        kind,
+        tip_node=fe.tip_node,
+        disturbance_units=tuple(units),
+    )
+
+
+def _output_rows(fe, outputs):
+    """The rows reading the measurements from the DOFs, and the plant's ``output_kind``."""
+    if isinstance(outputs, str):
+        if outputs not in _OUTPUTS:
+            raise InputError(
+                f"outputs: must be one of {_OUTPUTS} or a list of positions (m), got {outputs!r}"
+            )
+        if outputs == "sensor":
+            if fe.n_sensors == 0:
+                raise InputError("outputs: 'sensor' needs at least one patch with a sensor on the beam")
+            return fe.S_sparse, "sensor"
+        if outputs == "tip":
+            return scipy.sparse.csr_array(
+                ([1.0], ([0], [fe.displacement_dofs[fe.tip_node]])), shape=(1, fe.n_dof)
+            ), "tip"
+        return scipy.sparse.csr_array(
+            (np.ones(fe.n_nodes), (np.arange(fe.n_nodes), fe.displacement_dofs)), shape=(fe.n_nodes, fe.n_dof)
+        ), "displacement"
+    try:
+        positions = np.asarray(outputs, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"outputs: must be one of {_OUTPUTS} or a list of positions (m), got {outputs!r}"
+        ) from None
+    if positions.ndim != 1 or positions.size == 0:
+        raise InputError(
+            f"outputs: a list of positions must be 1-D and nonempty, got shape {positions.shape}"
+        )
+    return fe.displacement_rows(positions), "positions"
 
 
 @dataclass(frozen=True, eq=False)
