@@ -166,3 +166,76 @@ def test_closed_loop_maps_weighted_is_lft(paper_plant):
     direct = sb.lft(sb.generalized_plant(paper_plant, w), K)
     omega = [2e3]
     assert np.allclose(freq(maps.weighted, omega), freq(direct, omega))
+
+
+def test_for_plant_follows_its_rules_on_the_paper_beam(paper_plant):
+    fe = sb.Beam.paper().assemble()
+    w = sb.Weights.for_plant(paper_plant)
+    assert (w.W_d.size, w.W_u.size, w.W_n.size, w.W_y.size) == (8, 4, 4, 1)
+    np.testing.assert_array_equal(w.performance, paper_plant.tip_map)
+    hz = fe.natural_frequencies()
+    corner = {name: getattr(w, name).corner[0] / (2 * np.pi) for name in ("W_d", "W_u", "W_n", "W_y")}
+    # The patches reach modes 1 and 2 at the free end (the second's peak gain is ~15 % of the
+    # first's, the third's ~5 %): band 1.25 f2, loads in band to twice the next mode.
+    assert corner["W_y"] == pytest.approx(1.25 * hz[1], rel=1e-6)
+    assert corner["W_d"] == pytest.approx(2 * hz[2], rel=1e-6)
+    assert corner["W_u"] == pytest.approx(1.5 * corner["W_d"]) and corner["W_n"] == pytest.approx(
+        2.5 * corner["W_d"]
+    )
+    # Unit loads: 1 N forces, moments of the node spacing / 12; the static responses to them
+    # computed independently by the FE solve.
+    scale = np.where(np.arange(8) % 2 == 0, 1.0, 0.075 / 12)
+    np.testing.assert_allclose(w.W_d.low, scale, rtol=1e-12)
+    static = fe.solve_stiffness(np.diag(scale))  # column j: the DOFs under unit load j
+    tip = np.linalg.norm(static[fe.displacement_dofs[-1]])
+    np.testing.assert_allclose(w.W_y.low, 1 / (0.1 * tip), rtol=1e-8)
+    noise = sb.Noise.paper()
+    levels = np.linalg.norm(static[fe.displacement_dofs], axis=1)
+    np.testing.assert_allclose(w.W_n.low, noise.absolute + noise.relative * levels, rtol=1e-8)
+    np.testing.assert_allclose(w.W_u.low, 1 / 500)
+    # γ ≈ 1 asks for the quasi-static free-end response to drop to `target` of its open-loop level.
+    assert w.W_y.response([0.0])[0, 0].real * tip == pytest.approx(10.0, rel=1e-8)
+    P = sb.generalized_plant(paper_plant, w)
+    assert (P.nz, P.nw, P.ny, P.nu) == (5, 12, 4, 4)
+
+
+def test_for_plant_options(paper_plant):
+    base = sb.Weights.for_plant(paper_plant)
+    halved = sb.Weights.for_plant(paper_plant, target=0.05, v_max=250.0, band=300.0)
+    np.testing.assert_allclose(halved.W_y.low, 2 * base.W_y.low)
+    np.testing.assert_allclose(halved.W_u.low, 2 * base.W_u.low)
+    assert halved.W_y.corner[0] == pytest.approx(2 * np.pi * 300.0)
+    every = sb.Weights.for_plant(
+        paper_plant, performance="displacement", noise=sb.Noise(relative=0, absolute=1e-6)
+    )
+    assert every.W_y.size == 4 and np.all(every.W_y.low[:-1] > every.W_y.low[-1])
+    np.testing.assert_allclose(every.W_n.low, 1e-6)
+    custom = sb.Weights.for_plant(paper_plant, performance=paper_plant.displacement_map[[1, 3]])
+    assert custom.W_y.size == 2
+    assert sb.generalized_plant(paper_plant, custom).nz == 4 + 2  # the weights carry their J
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"v_max": 0.0}, "^v_max"),
+        ({"target": -0.1}, "^target"),
+        ({"band": 0.0}, "^band"),
+        ({"noise": sb.Noise(relative=0.0, absolute=0.0)}, "^noise: needs a nonzero"),
+        ({"noise": 1e-6}, "^noise: expected a Noise"),
+        ({"performance": "free end"}, "^performance"),
+        ({"performance": np.eye(3)}, "^performance"),
+    ],
+)
+def test_for_plant_bad_input(paper_plant, kwargs, match):
+    with pytest.raises(sb.InputError, match=match):
+        sb.Weights.for_plant(paper_plant, **kwargs)
+
+
+def test_for_plant_refuses_rigid_body_modes():
+    fe = sb.Beam(n_elements=6, patches=(1, 4), boundary="free-free").assemble()
+    with pytest.raises(sb.InputError, match="^plant: has poles on or right of the imaginary axis"):
+        sb.Weights.for_plant(fe.plant(n_modes=5))
+    elastic = fe.plant(n_modes=4, rigid_modes=False)
+    w = sb.Weights.for_plant(elastic)
+    assert w.W_d.size == fe.n_dof and w.W_y.size == 1

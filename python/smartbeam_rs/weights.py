@@ -123,13 +123,18 @@ class Weights:
     W_n : DiagonalWeight
         One per measurement: the sensor-noise level.
     W_y : DiagonalWeight
-        One per nodal displacement: the performance requirement.
+        One per performance output: the performance requirement.
+    performance : ndarray, shape (n_performance, n_states), optional
+        The performance outputs :math:`J x_F` the weights were sized for (see
+        :meth:`for_plant`); :func:`generalized_plant` uses it when it is given no
+        ``performance`` of its own. Default: none (the plant's displacement map).
     """
 
     W_d: DiagonalWeight
     W_u: DiagonalWeight
     W_n: DiagonalWeight
     W_y: DiagonalWeight
+    performance: np.ndarray | None = None
 
     def __post_init__(self):
         for name in ("W_d", "W_u", "W_n", "W_y"):
@@ -137,6 +142,9 @@ class Weights:
                 raise InputError(
                     f"{name}: expected a DiagonalWeight, got {type(getattr(self, name)).__name__}"
                 )
+        if self.performance is not None:
+            J = real_matrix("performance", self.performance, (self.W_y.size, None))
+            object.__setattr__(self, "performance", J)
 
     @classmethod
     def paper(
@@ -208,6 +216,148 @@ class Weights:
             W_y=DiagonalWeight.uniform(n_performance, low=1.0 / 5e-6, high=1e2, corner=two_pi * 150.0),
         )
 
+    @classmethod
+    def for_plant(
+        cls,
+        plant,
+        v_max: float = 500.0,
+        noise=None,
+        band: float | None = None,
+        target: float = 0.1,
+        performance="tip",
+    ) -> Weights:
+        r"""Weights sized from the plant itself: :meth:`paper`'s reasoning, for any beam.
+
+        Let :math:`\lambda_i = -\zeta_i\omega_i \pm j\omega_i\sqrt{1-\zeta_i^2}` be the
+        plant's modes (eigenvalues of ``A``), :math:`J` the performance outputs, and
+        :math:`S = \mathrm{diag}(s_j)` the unit load on each disturbance channel:
+        :math:`s_j = 1` N on a force and :math:`\ell/12` N·m on a moment (the couple a
+        1 N load spread over an element of the mean node spacing :math:`\ell` puts on its
+        node). With the static gains :math:`H_0 = -CA^{-1}GS`, :math:`H_{J,0} = -JA^{-1}GS`:
+
+        * **Controllable modes.** The actuators control mode :math:`i` when its peak gain
+          from the voltages to :math:`J`, :math:`h_i = \|R_i\|/(\zeta_i\omega_i)` with the
+          residue :math:`R_i = J v_i w_i^H B / (w_i^H v_i)`, is at least 10 % of the largest
+          :math:`h_i` (modes the patches barely reach, or whose response at :math:`J` is
+          small, do not count). ``band`` defaults to :math:`1.25\,f_c`, :math:`f_c` the
+          highest controllable mode (Hz).
+        * :math:`W_y` — per performance output :math:`k`: :math:`1/(t\,y_{0,k})` up to
+          ``band``, rolling off to :math:`1/2000` of that, with
+          :math:`y_{0,k} = \|(H_{J,0})_k\|_2` the uncontrolled static response to the unit
+          loads and :math:`t` = ``target``: γ ≈ 1 asks for the quasi-static response (the
+          part below the first mode, where step and wind loads live) to drop to
+          ``target`` of its uncontrolled level, and through the same weight for heavy
+          damping of the controllable resonances.
+        * :math:`W_d` — :math:`s_j` up to the load band :math:`f_d = 2 f_{next}`,
+          :math:`f_{next}` the first mode above ``band`` (``2·band`` without one), then 5 %:
+          the loads excite every mode the controller acts on and the first it must not
+          spill over into.
+        * :math:`W_u` — :math:`1/v_{max}` up to :math:`1.5 f_d`, rising ×20: full voltage
+          is affordable in the load band, expensive above, so the controller rolls off.
+        * :math:`W_n` — per measurement :math:`i`: :math:`\alpha + \rho\,\|(H_0)_i\|_2`
+          (``noise.absolute`` plus ``noise.relative`` of the uncontrolled output level)
+          up to :math:`2.5 f_d`, rising ×10 where the model is no longer trusted.
+
+        On the paper's beam the first two modes count (the second's peak gain at the free
+        end is 15 % of the first's, the third's 5 %): band 1.27 kHz, :math:`f_d` = 5.7 kHz
+        (twice the third mode), :math:`W_u` and :math:`W_n` corners 8.6 and 14.3 kHz —
+        higher than the corners :meth:`paper` picked by hand (150 Hz; 2, 3, 5 kHz), with
+        one performance channel instead of four; its designs cut the free-end response
+        at least as much under the three loads of §5 (``benches/any_beam.py``).
+
+        Parameters
+        ----------
+        plant : Plant
+            The beam (``A``, ``B``, ``G``, ``C``); stable (a rigid-body mode has an
+            unbounded static response: build the plant with ``rigid_modes=False``).
+        v_max : float
+            Actuator voltage limit (V).
+        noise : Noise, optional
+            Sensor noise, in the units of the measurements. Default :meth:`Noise.paper`.
+        band : float, optional
+            Performance band (Hz); default from the controllable modes as above.
+        target : float
+            Quasi-static response asked for, as a fraction of the uncontrolled one.
+        performance : {"tip", "displacement"} or ndarray, shape (r, n_states)
+            The performance outputs :math:`J`: the reference point (``plant.tip_map``:
+            the free end, or the midspan node), every node (``plant.displacement_map``),
+            or any matrix. The weights carry it (:attr:`performance`).
+
+        Returns
+        -------
+        Weights
+
+        Raises
+        ------
+        InputError
+            Non-positive ``v_max``, ``band`` or ``target``, a noise without any level, an
+            unknown ``performance``, a plant with poles on or right of the imaginary axis,
+            or without oscillatory modes.
+
+        Examples
+        --------
+        >>> import smartbeam_rs as sb
+        >>> plant = sb.Beam.paper().assemble().plant()
+        >>> W = sb.Weights.for_plant(plant)
+        >>> P = sb.generalized_plant(plant, W)   # z = [u_w; the weighted free end]
+        """
+        from .loads import Noise
+
+        v_max = positive_number("v_max", v_max)
+        target = positive_number("target", target)
+        noise = Noise.paper() if noise is None else noise
+        if not isinstance(noise, Noise):
+            raise InputError(f"noise: expected a Noise, got {type(noise).__name__}")
+        if noise.relative == 0 and noise.absolute == 0:
+            raise InputError("noise: needs a nonzero relative or absolute level (W_n must be > 0)")
+        A, B, G, C = (np.asarray(getattr(plant, name), dtype=float) for name in ("A", "B", "G", "C"))
+        J = _performance_rows(plant, performance)
+        lam, right = scipy.linalg.eig(A)
+        if np.max(lam.real) >= 0:
+            raise InputError(
+                "plant: has poles on or right of the imaginary axis (rigid-body modes?), so the "
+                "uncontrolled level is unbounded; use fe.plant(n_modes=r, rigid_modes=False)"
+            )
+        modes = np.flatnonzero(lam.imag > 0)
+        if modes.size == 0:
+            raise InputError("plant: has no oscillatory modes to size the weights from")
+        modes = modes[np.argsort(np.abs(lam[modes]))]
+        left = np.linalg.inv(right)  # rows: left eigenvectors w_iᴴ normalised to w_iᴴ v_i = 1
+        peak = np.array(
+            [np.linalg.norm(np.outer(J @ right[:, i], left[i] @ B)) / -lam[i].real for i in modes]
+        )
+        hz = np.abs(lam[modes]) / (2 * np.pi)
+        controllable = hz[peak >= 0.1 * peak.max()] if peak.max() > 0 else hz[:1]
+        band = 1.25 * controllable.max() if band is None else positive_number("band", band)
+        above = hz[hz > band]
+        load_band = 2.0 * (above[0] if above.size else band)
+
+        scale = np.ones(G.shape[1])
+        units = getattr(plant, "disturbance_units", None)
+        if units is not None:
+            spacing = np.diff(np.concatenate([[0.0], np.sort(np.asarray(plant.node_positions, dtype=float))]))
+            moment = np.array([u == "N·m" for u in units])
+            scale[moment] = spacing.mean() / 12.0 if spacing.size else 1.0
+        static = np.linalg.solve(A, G * scale)
+        level_y = np.linalg.norm(J @ static, axis=1)
+        level_n = np.linalg.norm(C @ static, axis=1)
+        two_pi = 2.0 * np.pi
+        return cls(
+            W_d=DiagonalWeight(low=scale, high=0.05 * scale, corner=two_pi * load_band),
+            W_u=DiagonalWeight.uniform(
+                B.shape[1], low=1.0 / v_max, high=20.0 / v_max, corner=two_pi * 1.5 * load_band
+            ),
+            W_n=DiagonalWeight(
+                low=noise.absolute + noise.relative * level_n,
+                high=10.0 * (noise.absolute + noise.relative * level_n),
+                corner=two_pi * 2.5 * load_band,
+            ),
+            W_y=DiagonalWeight(
+                low=1.0 / (target * level_y), high=5e-4 / (target * level_y), corner=two_pi * band
+            ),
+            performance=J,
+        )
+
     @property
     def n_states(self) -> int:
         """Total number of weight states."""
@@ -230,6 +380,18 @@ class Weights:
         return {name: np.abs(getattr(self, name).response(omega)) for name in ("W_d", "W_u", "W_n", "W_y")}
 
 
+def _performance_rows(plant, performance) -> np.ndarray:
+    """The matrix :math:`J` named by ``performance`` (see :meth:`Weights.for_plant`)."""
+    n = np.shape(plant.A)[0]
+    if isinstance(performance, str):
+        if performance == "tip":
+            return np.asarray(plant.tip_map, dtype=float)
+        if performance == "displacement":
+            return np.asarray(plant.displacement_map, dtype=float)
+        raise InputError(f"performance: must be 'tip', 'displacement' or a matrix, got {performance!r}")
+    return real_matrix("performance", performance, (None, n))
+
+
 def generalized_plant(plant, weights: Weights | None = None, performance=None) -> GeneralizedPlant:
     r"""The two-port generalized plant of the weighted beam (eqs. 30–32).
 
@@ -240,8 +402,9 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
     weights : Weights, optional
         Default: :meth:`Weights.paper` sized for the plant.
     performance : ndarray, shape (r, n), optional
-        The matrix :math:`J` of the performance outputs :math:`J x_F`. Default: the
-        plant's displacement map (its measured outputs ``C`` if it has none).
+        The matrix :math:`J` of the performance outputs :math:`J x_F`. Default: the one
+        the weights carry (:meth:`Weights.for_plant`), else the plant's displacement map
+        (its measured outputs ``C`` if it has none).
 
     Returns
     -------
@@ -267,6 +430,8 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
     G = np.asarray(plant.G, dtype=float)
     C = np.asarray(plant.C, dtype=float)
     n = A.shape[0]
+    if performance is None and isinstance(weights, Weights) and weights.performance is not None:
+        performance = weights.performance
     if performance is None:
         J = getattr(plant, "displacement_map", None)
         J = C if J is None or np.shape(J)[0] == 0 else np.asarray(J, dtype=float)
