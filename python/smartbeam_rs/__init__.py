@@ -9,6 +9,7 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 """
 
 from . import loads
+from .assessment import ControllerAssessment, assess_controller, paper_controller
 from .beam import DENSE_LIMIT, AffineParts, Beam, FEModel, ModalDamping, Patch, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError, NumericalError
@@ -43,6 +44,7 @@ __all__ = [
     "AffineParts",
     "Beam",
     "ClosedLoopMaps",
+    "ControllerAssessment",
     "Controller",
     "DENSE_LIMIT",
     "DiagonalWeight",
@@ -64,6 +66,7 @@ __all__ = [
     "SimResult",
     "Weights",
     "as_controller",
+    "assess_controller",
     "bryson_weights",
     "closed_loop_maps",
     "default_observer_poles",
@@ -80,6 +83,7 @@ __all__ = [
     "loads",
     "lqr_design",
     "observer_controller",
+    "paper_controller",
     "paper_noise_intensities",
     "plant_from_fe",
     "reduce",
