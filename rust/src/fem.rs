@@ -289,20 +289,6 @@ impl Triplets {
 }
 
 impl BandedMatrix {
-    /// `A x` for a vector `x` of length `n`.
-    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
-        let mut y = vec![0.0; self.n];
-        for j in 0..self.n {
-            y[j] += self.data[j * BAND] * x[j];
-            for k in 1..BAND.min(self.n - j) {
-                let a = self.data[j * BAND + k];
-                y[j + k] += a * x[j];
-                y[j] += a * x[j + k];
-            }
-        }
-        y
-    }
-
     /// Adds the 4×4 element matrix `ke` on the element DOFs `dofs` (held DOFs skipped).
     fn scatter(&mut self, dofs: &[Option<usize>; 4], ke: &Matrix4<f64>) {
         for a in 0..4 {
@@ -315,13 +301,13 @@ impl BandedMatrix {
     }
 }
 
-/// The mesh of a layout and the laminate of each of its elements.
+/// The mesh of a layout and the laminate of each of its layer stacks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     /// The refined mesh and its DOFs.
     pub mesh: Mesh,
-    /// Section of each element.
-    pub sections: Vec<Laminate>,
+    /// Section of each layer stack of the mesh ([`Mesh::stacks`]).
+    pub laminates: Vec<Laminate>,
 }
 
 impl Model {
@@ -331,37 +317,61 @@ impl Model {
     /// As [`Mesh::new`].
     pub fn new(props: &BeamProperties, layout: &Layout) -> Result<Self> {
         let mesh = Mesh::new(props, layout)?;
-        let sections =
-            mesh.faces.iter().map(|faces| Laminate::new(props, faces.map(|p| p.map(|k| &layout.patches[k])))).collect();
-        Ok(Model { mesh, sections })
+        let laminates = mesh
+            .stacks
+            .iter()
+            .map(|faces| Laminate::new(props, faces.map(|p| p.map(|k| &layout.patches[k]))))
+            .collect();
+        Ok(Model { mesh, laminates })
+    }
+
+    /// Section of element `e`.
+    pub fn section(&self, e: usize) -> &Laminate {
+        &self.laminates[self.mesh.element_stack[e] as usize]
     }
 
     /// Bending stiffness `EI` of each element.
     pub fn bending_stiffness(&self) -> Vec<f64> {
-        self.sections.iter().map(|s| s.total().ei).collect()
+        self.mesh.element_stack.iter().map(|&k| self.laminates[k as usize].total().ei).collect()
     }
 
-    /// Assembles `Σ_e` of `element(section_e, l_e)` over the mesh.
-    fn assemble_band(
-        &self,
-        section: impl Fn(&Laminate) -> Section,
-        element: fn(Section, f64) -> Matrix4<f64>,
-    ) -> BandedMatrix {
-        let mut band = BandedMatrix::zeros(self.mesh.n_dof);
-        for (e, (laminate, &l)) in self.sections.iter().zip(&self.mesh.lengths).enumerate() {
-            band.scatter(&self.mesh.element_dofs(e), &element(section(laminate), l));
+    /// Assembles `(M, K)` from the element sections `section(laminate)`; the element
+    /// matrices are computed again only where the section or the length changes.
+    fn assemble_pair(&self, section: impl Fn(&Laminate) -> Section) -> (BandedMatrix, BandedMatrix) {
+        let mut mass = BandedMatrix::zeros(self.mesh.n_dof);
+        let mut stiffness = BandedMatrix::zeros(self.mesh.n_dof);
+        let mut cached = None;
+        let (mut me, mut ke) = (Matrix4::zeros(), Matrix4::zeros());
+        for (e, (&stack, &l)) in self.mesh.element_stack.iter().zip(&self.mesh.lengths).enumerate() {
+            if cached != Some((stack, l)) {
+                let s = section(&self.laminates[stack as usize]);
+                (me, ke) = (element_mass(s, l), element_stiffness(s, l));
+                cached = Some((stack, l));
+            }
+            let dofs = self.mesh.element_dofs(e);
+            mass.scatter(&dofs, &me);
+            stiffness.scatter(&dofs, &ke);
         }
-        band
+        (mass, stiffness)
     }
 
-    /// The global mass matrix `M`.
-    pub fn mass(&self) -> BandedMatrix {
-        self.assemble_band(Laminate::total, element_mass)
+    /// `M x` summed element by element, without assembling `M`.
+    pub fn mass_times(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; self.mesh.n_dof];
+        for (e, (&stack, &l)) in self.mesh.element_stack.iter().zip(&self.mesh.lengths).enumerate() {
+            let me = element_mass(self.laminates[stack as usize].total(), l);
+            let dofs = self.mesh.element_dofs(e);
+            for (a, da) in dofs.iter().enumerate() {
+                let Some(i) = *da else { continue };
+                y[i] += dofs.iter().enumerate().filter_map(|(b, db)| db.map(|j| me[(a, b)] * x[j])).sum::<f64>();
+            }
+        }
+        y
     }
 
-    /// The global stiffness matrix `K`.
-    pub fn stiffness(&self) -> BandedMatrix {
-        self.assemble_band(Laminate::total, element_stiffness)
+    /// The global mass and stiffness matrices `(M, K)`.
+    pub fn mass_and_stiffness(&self) -> (BandedMatrix, BandedMatrix) {
+        self.assemble_pair(Laminate::total)
     }
 
     /// Per-volt rotation moments (`faces` = actuator layers) or per-radian sensor
@@ -371,7 +381,7 @@ impl Model {
         let (first, end) = self.mesh.spans[k];
         let mut nodal = vec![0.0; end - first + 1];
         for e in first..end {
-            let lever: f64 = faces.iter().map(|&f| self.sections[e].lever[f]).sum();
+            let lever: f64 = faces.iter().map(|&f| self.section(e).lever[f]).sum();
             let c = per_lever * lever;
             nodal[e - first] -= c;
             nodal[e - first + 1] += c;
@@ -380,7 +390,7 @@ impl Model {
             .iter()
             .enumerate()
             .filter(|&(_, &c)| c != 0.0)
-            .filter_map(|(i, &c)| self.mesh.dofs[first + i][1].map(|d| (d, c)))
+            .filter_map(|(i, &c)| self.mesh.dof(first + i, 1).map(|d| (d, c)))
             .collect()
     }
 }
@@ -431,15 +441,8 @@ pub fn assemble(props: &BeamProperties, layout: &Layout) -> Result<Assembly> {
             n_sensors += 1;
         }
     }
-    Ok(Assembly {
-        n_dof: model.mesh.n_dof,
-        mass: model.mass(),
-        stiffness: model.stiffness(),
-        actuator,
-        sensor,
-        n_actuators,
-        n_sensors,
-    })
+    let (mass, stiffness) = model.mass_and_stiffness();
+    Ok(Assembly { n_dof: model.mesh.n_dof, mass, stiffness, actuator, sensor, n_actuators, n_sensors })
 }
 
 /// `M` and `K` split into the parts that scale with one material constant each.
@@ -463,12 +466,14 @@ pub struct AffineParts {
 /// As [`assemble`].
 pub fn assemble_parts(props: &BeamProperties, layout: &Layout) -> Result<AffineParts> {
     let model = Model::new(props, layout)?;
+    let (mass_host, stiffness_host) = model.assemble_pair(|s| s.host);
+    let (mass_patch, stiffness_patch) = model.assemble_pair(|s| s.patch);
     Ok(AffineParts {
-        mass_host: model.assemble_band(|s| s.host, element_mass),
-        mass_patch: model.assemble_band(|s| s.patch, element_mass),
-        stiffness_host: model.assemble_band(|s| s.host, element_stiffness),
-        stiffness_patch: model.assemble_band(|s| s.patch, element_stiffness),
-        stiffness_affine: model.sections.iter().all(|s| s.symmetric),
+        mass_host,
+        mass_patch,
+        stiffness_host,
+        stiffness_patch,
+        stiffness_affine: model.laminates.iter().all(|s| s.symmetric),
     })
 }
 
@@ -581,7 +586,13 @@ mod tests {
             // The load without its rigid-body part: f − M R (Rᵀ M R)⁻¹ Rᵀ f (R empty: f itself).
             let mut relieved = f.clone();
             if !rigid.is_empty() {
-                let mr: Vec<Vec<f64>> = rigid.iter().map(|r| asm.mass.mul_vec(r)).collect();
+                let mr: Vec<Vec<f64>> = rigid.iter().map(|r| model.mass_times(r)).collect();
+                // M r element by element equals the assembled band times r.
+                for (r, m) in rigid.iter().zip(&mr) {
+                    let banded: Vec<f64> = (0..nd).map(|i| (0..nd).map(|j| asm.mass.get(i, j) * r[j]).sum()).collect();
+                    let scale = banded.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+                    assert!(m.iter().zip(&banded).all(|(a, b)| (a - b).abs() <= 1e-14 * scale), "{name}: M r");
+                }
                 let gram = nalgebra::DMatrix::from_fn(rigid.len(), rigid.len(), |i, j| dot(&rigid[i], &mr[j]));
                 let gi = gram.try_inverse().unwrap();
                 for c in 0..2 {

@@ -128,8 +128,9 @@ def mesh(beam):
         ]
     )
 
-    def node(x):
-        return int(np.argmin(np.abs(positions - x)))
+    def node(x):  # nearest node (edges were merged onto it within the tolerance)
+        k = int(np.clip(np.searchsorted(positions, x), 1, positions.size - 1))
+        return k if abs(positions[k] - x) < abs(positions[k - 1] - x) else k - 1
 
     spans = []
     faces = -np.ones((lengths.size, 2), dtype=int)
@@ -178,29 +179,21 @@ def _sections(beam, faces):
     ]
 
 
-def _to_band(dense: np.ndarray) -> np.ndarray:
-    n = dense.shape[0]
-    band = np.zeros((n, 4))
-    for k in range(min(4, n)):
-        band[: n - k, k] = np.diagonal(dense, -k)
-    return band
-
-
-def _assemble_dense(beam, pick):
-    """Dense global matrices on the free DOFs of ``Σ_e`` ``pick(section, l)`` → (M_e, K_e)."""
-    positions, lengths, dofs, _, faces = mesh(beam)
-    free = dofs.ravel()
-    n = int(free.max()) + 1
-    M, K = np.zeros((n, n)), np.zeros((n, n))
+def _assemble_bands(beam, pick):
+    """Lower bands (n_dof × 4) of ``Σ_e`` ``pick(section, l) = (M_e, K_e)`` on the free DOFs."""
+    _, lengths, dofs, _, faces = mesh(beam)
+    n = int(dofs.max()) + 1
+    mass, stiffness = np.zeros((n, 4)), np.zeros((n, 4))
     for e, (section, l) in enumerate(zip(_sections(beam, faces), lengths, strict=True)):
         me, ke = pick(section, l)
         index = np.concatenate([dofs[e], dofs[e + 1]])
         for a in range(4):
-            for c in range(4):
-                if index[a] >= 0 and index[c] >= 0:
-                    M[index[a], index[c]] += me[a, c]
-                    K[index[a], index[c]] += ke[a, c]
-    return M, K
+            for c in range(a + 1):
+                ga, gc = index[a], index[c]
+                if ga >= 0 and gc >= 0:
+                    mass[gc, ga - gc] += me[a, c]
+                    stiffness[gc, ga - gc] += ke[a, c]
+    return mass, stiffness
 
 
 def _total(section, l):
@@ -208,33 +201,52 @@ def _total(section, l):
     return element_mass(ra_h + ra_p, l), element_stiffness(ei_h + ei_p, l)
 
 
-def couplings(beam) -> tuple[np.ndarray, np.ndarray]:
-    """Dense ``F`` (n_dof × n_actuators) and sensor map ``S`` (n_sensors × n_dof)."""
+def _coupling_triplets(beam):
+    """``(actuator, sensor)`` as ``{(row, col): value}`` of ``F`` and of the sensor map."""
     _, lengths, dofs, spans, faces = mesh(beam)
     sections = _sections(beam, faces)
-    n = int(dofs.max()) + 1
-    F_cols, S_rows = [], []
+    F, S = {}, {}
+    n_act = n_sen = 0
     for p, (first, end) in zip(_patches(beam), spans, strict=True):
-        for which, layers, per_lever in (
-            ("act", p["act"], beam.piezo_youngs_modulus * beam.piezo_d31 * p["b"]),
+        for layers, per_lever, entries, column in (
+            (p["act"], beam.piezo_youngs_modulus * beam.piezo_d31 * p["b"], F, n_act),
             (
-                "sense",
                 p["sense"],
                 beam.piezo_youngs_modulus * beam.piezo_g31 * p["t"] / lengths[first:end].sum(),
+                S,
+                n_sen,
             ),
         ):
             if not layers:
                 continue
-            column = np.zeros(n)
             for e in range(first, end):
                 c = per_lever * sum(sections[e][4][f] for f in layers)
                 for node, sign in ((e, -1.0), (e + 1, 1.0)):
                     if dofs[node, 1] >= 0:
-                        column[dofs[node, 1]] += sign * c
-            (F_cols if which == "act" else S_rows).append(column)
-    F = np.array(F_cols).T if F_cols else np.zeros((n, 0))
-    S = np.array(S_rows) if S_rows else np.zeros((0, n))
+                        key = (dofs[node, 1], column) if entries is F else (column, dofs[node, 1])
+                        entries[key] = entries.get(key, 0.0) + sign * c
+        n_act += bool(p["act"])
+        n_sen += bool(p["sense"])
+    return F, S, n_act, n_sen
+
+
+def couplings(beam) -> tuple[np.ndarray, np.ndarray]:
+    """Dense ``F`` (n_dof × n_actuators) and sensor map ``S`` (n_sensors × n_dof)."""
+    F_entries, S_entries, n_act, n_sen = _coupling_triplets(beam)
+    n = int(mesh(beam)[2].max()) + 1
+    F, S = np.zeros((n, n_act)), np.zeros((n_sen, n))
+    for entries, matrix in ((F_entries, F), (S_entries, S)):
+        for (i, j), value in entries.items():
+            matrix[i, j] = value
     return F, S
+
+
+def _dense(band: np.ndarray) -> np.ndarray:
+    n = band.shape[0]
+    dense = np.diag(band[:, 0])
+    for k in range(1, min(4, n)):
+        dense += np.diag(band[: n - k, k], -k) + np.diag(band[: n - k, k], k)
+    return dense
 
 
 def assemble_beam(beam):
@@ -242,22 +254,24 @@ def assemble_beam(beam):
 
     Returns ``(mass_band, stiffness_band, actuator_coo, sensor_coo)``.
     """
-    M, K = _assemble_dense(beam, _total)
-    F, S = couplings(beam)
+    mass, stiffness = _assemble_bands(beam, _total)
+    F, S, _, _ = _coupling_triplets(beam)
 
-    def coo(matrix):
-        rows, cols = np.nonzero(matrix)
-        return rows.astype(np.uintp), cols.astype(np.uintp), matrix[rows, cols]
+    def coo(entries):
+        keys = [k for k, v in entries.items() if v != 0.0]
+        rows = np.array([k[0] for k in keys], dtype=np.uintp)
+        cols = np.array([k[1] for k in keys], dtype=np.uintp)
+        return rows, cols, np.array([entries[k] for k in keys])
 
-    return _to_band(M), _to_band(K), coo(F), coo(S)
+    return mass, stiffness, coo(F), coo(S)
 
 
 def assemble_parts(beam):
     """``(mass_host, mass_patch, stiffness_host, stiffness_patch, stiffness_affine)`` bands."""
-    Mh, Kh = _assemble_dense(beam, lambda s, l: (element_mass(s[1], l), element_stiffness(s[0], l)))
-    Mp, Kp = _assemble_dense(beam, lambda s, l: (element_mass(s[3], l), element_stiffness(s[2], l)))
+    Mh, Kh = _assemble_bands(beam, lambda s, l: (element_mass(s[1], l), element_stiffness(s[0], l)))
+    Mp, Kp = _assemble_bands(beam, lambda s, l: (element_mass(s[3], l), element_stiffness(s[2], l)))
     affine = all(section[5] for section in _sections(beam, mesh(beam)[4]))
-    return _to_band(Mh), _to_band(Mp), _to_band(Kh), _to_band(Kp), affine
+    return Mh, Mp, Kh, Kp, affine
 
 
 def rigid_modes(beam) -> np.ndarray:
@@ -286,7 +300,7 @@ def solve_stiffness(beam, rhs: np.ndarray) -> np.ndarray:
     (none: plain ``K x = f``), i.e. ``K x = f − M R (Rᵀ M R)⁻¹ Rᵀ f``, ``Rᵀ M x = 0``.
     """
     if beam.boundary != "clamped-free":
-        M, K = _assemble_dense(beam, _total)
+        M, K = (_dense(band) for band in _assemble_bands(beam, _total))
         R = rigid_modes(beam)
         MR = M @ R
         r = R.shape[1]

@@ -242,12 +242,14 @@ pub struct Mesh {
     pub positions: Vec<f64>,
     /// Element lengths `l_e = x_{e+1} − x_e` (exactly `L/n_elements` where no edge splits).
     pub lengths: Vec<f64>,
-    /// Free-DOF index of `[w, ψ]` of each node, `None` where a support holds it.
-    pub dofs: Vec<[Option<usize>; 2]>,
+    /// Whether the supports hold `[w, ψ]` at `[x = 0, x = L]`.
+    pub held: [[bool; 2]; 2],
     /// Number of free DOFs.
     pub n_dof: usize,
-    /// The patch on the `[top, bottom]` face of each element.
-    pub faces: Vec<[Option<usize>; 2]>,
+    /// The distinct layer stacks: the patch on the `[top, bottom]` face; `stacks[0]` is the bare host.
+    pub stacks: Vec<[Option<usize>; 2]>,
+    /// Index into `stacks` of each element.
+    pub element_stack: Vec<u32>,
     /// The elements `first..end` each patch covers.
     pub spans: Vec<(usize, usize)>,
 }
@@ -300,39 +302,32 @@ impl Mesh {
             });
         }
 
-        // Split points inside each element of the uniform mesh, ascending, merged within `tol`.
-        let mut inside: Vec<Vec<f64>> = vec![Vec::new(); n];
-        for &(a, b) in &edges {
-            for edge in [a, b] {
-                if let Edge::Inside(e, x) = edge {
-                    inside[e].push(x);
-                }
-            }
-        }
-        for points in &mut inside {
-            points.sort_by(f64::total_cmp);
-            points.dedup_by(|later, kept| *later - *kept <= tol);
-        }
-        let mut positions = Vec::with_capacity(n + 1 + edges.len() * 2);
-        let mut lengths = Vec::with_capacity(positions.capacity());
+        // Split points inside the elements of the uniform mesh, by element and abscissa, merged within `tol`.
+        let mut inside: Vec<(usize, f64)> = edges
+            .iter()
+            .flat_map(|&(a, b)| [a, b])
+            .filter_map(|edge| match edge {
+                Edge::Inside(e, x) => Some((e, x)),
+                Edge::Node(_) => None,
+            })
+            .collect();
+        inside.sort_by(|(e, x), (f, y)| e.cmp(f).then(x.total_cmp(y)));
+        inside.dedup_by(|later, kept| later.0 == kept.0 && later.1 - kept.1 <= tol);
+        let mut positions = Vec::with_capacity(n + 1 + inside.len());
+        let mut lengths = Vec::with_capacity(n + inside.len());
         let mut first_node = Vec::with_capacity(n + 1);
-        for (e, points) in inside.iter().enumerate() {
+        let mut points = inside.iter().peekable();
+        for e in 0..n {
             let start = l * e as f64;
             first_node.push(positions.len());
             positions.push(start);
-            if points.is_empty() {
-                lengths.push(l);
-                continue;
-            }
-            let end = l * (e + 1) as f64;
             let mut previous = start;
-            for &x in points.iter().chain(std::iter::once(&end)) {
+            while let Some(&(_, x)) = points.next_if(|&&(pe, _)| pe == e) {
                 lengths.push(x - previous);
-                if x != end {
-                    positions.push(x);
-                }
+                positions.push(x);
                 previous = x;
             }
+            lengths.push(if previous == start { l } else { l * (e + 1) as f64 - previous });
         }
         first_node.push(positions.len());
         positions.push(l * n as f64);
@@ -340,12 +335,14 @@ impl Mesh {
         let node_of = |edge: Edge| match edge {
             Edge::Node(k) => first_node[k],
             Edge::Inside(e, x) => {
-                let offset = inside[e].iter().position(|&p| (p - x).abs() <= tol).unwrap_or(0);
+                let first = inside.partition_point(|&(pe, _)| pe < e);
+                let offset = inside[first..].iter().position(|&(_, p)| (p - x).abs() <= tol).unwrap_or(0);
                 first_node[e] + 1 + offset
             }
         };
-        let n_el = lengths.len();
-        let mut faces = vec![[None, None]; n_el];
+        // The patch on each face of each element (NONE: bare), then the distinct stacks.
+        const NONE: u32 = u32::MAX;
+        let mut faces = vec![[NONE; 2]; lengths.len()];
         let mut spans = Vec::with_capacity(edges.len());
         for (index, (&(a, b), patch)) in edges.iter().zip(&layout.patches).enumerate() {
             let (first, end) = (node_of(a), node_of(b));
@@ -357,36 +354,38 @@ impl Mesh {
             }
             for element_faces in &mut faces[first..end] {
                 for &face in patch.side.faces() {
-                    if let Some(other) = element_faces[face] {
-                        return Err(overlap_error(layout, other, index, face));
+                    if element_faces[face] != NONE {
+                        return Err(overlap_error(layout, element_faces[face] as usize, index, face));
                     }
-                    element_faces[face] = Some(index);
+                    element_faces[face] = index as u32;
                 }
             }
             spans.push((first, end));
         }
-
-        let last = positions.len() - 1;
-        let mut n_dof = 0;
-        let dofs = (0..=last)
-            .map(|node| {
-                let held = match node {
-                    0 => layout.boundary.left.holds(),
-                    _ if node == last => layout.boundary.right.holds(),
-                    _ => [false, false],
-                };
-                held.map(|h| {
-                    (!h).then(|| {
-                        n_dof += 1;
-                        n_dof - 1
-                    })
-                })
+        let mut stacks = vec![[None, None]];
+        let mut known = std::collections::HashMap::from([([NONE; 2], 0u32)]);
+        let mut previous = ([NONE; 2], 0u32);
+        let element_stack = faces
+            .iter()
+            .map(|&pair| {
+                if pair != previous.0 {
+                    let next = stacks.len() as u32;
+                    let index = *known.entry(pair).or_insert(next);
+                    if index == next {
+                        stacks.push(pair.map(|p| (p != NONE).then_some(p as usize)));
+                    }
+                    previous = (pair, index);
+                }
+                previous.1
             })
             .collect();
+
+        let held = [layout.boundary.left.holds(), layout.boundary.right.holds()];
+        let n_dof = 2 * positions.len() - held.iter().flatten().filter(|&&h| h).count();
         if n_dof == 0 {
             return Err(Error::input("n_elements", format!("{n} element(s) between these supports leave no free DOF")));
         }
-        Ok(Mesh { positions, lengths, dofs, n_dof, faces, spans })
+        Ok(Mesh { positions, lengths, held, n_dof, stacks, element_stack, spans })
     }
 
     /// Number of elements of the refined mesh.
@@ -394,10 +393,40 @@ impl Mesh {
         self.lengths.len()
     }
 
+    /// Free-DOF index of `[w, ψ][k]` of `node`, or `None` where a support holds it.
+    ///
+    /// The free DOFs are numbered in node order, `w` before `ψ`: `2·node + k` less the
+    /// held DOFs before it (only the end nodes have any).
+    pub fn dof(&self, node: usize, k: usize) -> Option<usize> {
+        let last = self.positions.len() - 1;
+        if node > 0 && node < last {
+            return Some(2 * node + k - self.held[0][0] as usize - self.held[0][1] as usize);
+        }
+        let end = if node == 0 { Some(0) } else { (node == last).then_some(1) };
+        if end.is_some_and(|side| self.held[side][k]) {
+            return None;
+        }
+        let held_before = |side: usize, upto: usize| self.held[side][..upto].iter().filter(|&&h| h).count();
+        let before = match end {
+            Some(0) => held_before(0, k),
+            Some(_) => held_before(0, 2) + held_before(1, k),
+            None => held_before(0, 2),
+        };
+        Some(2 * node + k - before)
+    }
+
     /// Free-DOF indices of element `e`'s `[w₁, ψ₁, w₂, ψ₂]`.
     pub fn element_dofs(&self, e: usize) -> [Option<usize>; 4] {
-        let ([a, b], [c, d]) = (self.dofs[e], self.dofs[e + 1]);
-        [a, b, c, d]
+        if e > 0 && e + 1 < self.lengths.len() {
+            let first = 2 * e - self.held[0][0] as usize - self.held[0][1] as usize;
+            return [Some(first), Some(first + 1), Some(first + 2), Some(first + 3)];
+        }
+        [self.dof(e, 0), self.dof(e, 1), self.dof(e + 1, 0), self.dof(e + 1, 1)]
+    }
+
+    /// The `[top, bottom]` patches of element `e`.
+    pub fn faces(&self, e: usize) -> [Option<usize>; 2] {
+        self.stacks[self.element_stack[e] as usize]
     }
 
     /// The rigid-body motions the supports allow, on the free DOFs (`0`, `1` or `2` vectors).
@@ -408,9 +437,9 @@ impl Mesh {
     pub fn rigid_modes(&self) -> Vec<Vec<f64>> {
         // Each held DOF asks `a·t_d + b·r_d = 0`; accumulate the 2×2 normal matrix of these rows.
         let mut normal = [[0.0; 2]; 2];
-        for (node, held) in self.dofs.iter().enumerate() {
-            for (k, dof) in held.iter().enumerate() {
-                if dof.is_none() {
+        for node in [0, self.positions.len() - 1] {
+            for k in 0..2 {
+                if self.dof(node, k).is_none() {
                     let row = self.rigid_values(node, k);
                     for i in 0..2 {
                         for j in 0..2 {
@@ -437,9 +466,9 @@ impl Mesh {
             .iter()
             .map(|&[a, b]| {
                 let mut mode = vec![0.0; self.n_dof];
-                for (node, dofs) in self.dofs.iter().enumerate() {
-                    for (k, dof) in dofs.iter().enumerate() {
-                        if let Some(d) = *dof {
+                for node in 0..self.positions.len() {
+                    for k in 0..2 {
+                        if let Some(d) = self.dof(node, k) {
                             let [t, r] = self.rigid_values(node, k);
                             mode[d] = a * t + b * r;
                         }

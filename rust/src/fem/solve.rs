@@ -38,7 +38,7 @@
 //!
 //! so that shift-invert about 0 finds the elastic modes (the rigid ones map to 0).
 
-use super::{BandedMatrix, BeamProperties, Boundary, Layout, Model};
+use super::{BeamProperties, Boundary, Layout, Model};
 use crate::error::{ensure_finite, Error, Result};
 use nalgebra::{DMatrix, DVector};
 
@@ -116,12 +116,13 @@ fn cantilever(lengths: &[f64], ei: &[f64], rhs: &mut [f64], n_rhs: usize) {
 fn force_method(model: &Model, ei: &[f64], n_rigid: usize, rhs: &mut [f64], n_rhs: usize) -> Result<()> {
     let mesh = &model.mesh;
     let nodes = mesh.positions.len();
-    let held: Vec<(usize, usize)> = (0..nodes)
+    let held: Vec<(usize, usize)> = [0, nodes - 1]
+        .into_iter()
         .flat_map(|node| (0..2).map(move |k| (node, k)))
-        .filter(|&(node, k)| mesh.dofs[node][k].is_none())
+        .filter(|&(node, k)| mesh.dof(node, k).is_none())
         .collect();
     let free: Vec<(usize, usize, usize)> =
-        (0..nodes).flat_map(|node| (0..2).filter_map(move |k| mesh.dofs[node][k].map(|d| (node, k, d)))).collect();
+        (0..nodes).flat_map(|node| (0..2).filter_map(move |k| mesh.dof(node, k).map(|d| (node, k, d)))).collect();
 
     // Cantilever responses to the loads (columns 0..n_rhs) and to a unit load at each held DOF.
     let cols = n_rhs + held.len();
@@ -257,8 +258,7 @@ impl RigidModes {
         if modes.is_empty() {
             return Ok(None);
         }
-        let mass: BandedMatrix = model.mass();
-        let mass_modes: Vec<Vec<f64>> = modes.iter().map(|r| mass.mul_vec(r)).collect();
+        let mass_modes: Vec<Vec<f64>> = modes.iter().map(|r| model.mass_times(r)).collect();
         let gram = DMatrix::from_fn(modes.len(), modes.len(), |i, j| dot(&modes[i], &mass_modes[j]));
         let gram_inverse = gram
             .try_inverse()

@@ -161,7 +161,7 @@ pub fn beam_mesh<'py>(
     let props = BeamProperties::from(properties);
     let layout = layout(&props, n_elements, patches, boundary)?;
     let mesh = py.detach(|| Mesh::new(&props, &layout))?;
-    let dofs = Array2::from_shape_fn((mesh.dofs.len(), 2), |(i, k)| mesh.dofs[i][k].map_or(-1, |d| d as i64));
+    let dofs = Array2::from_shape_fn((mesh.positions.len(), 2), |(i, k)| mesh.dof(i, k).map_or(-1, |d| d as i64));
     let rigid = mesh.rigid_modes();
     let rigid = Array2::from_shape_fn((mesh.n_dof, rigid.len()), |(i, j)| rigid[j][i]);
     let spans =
