@@ -6,7 +6,6 @@ full-length numbers.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import smartbeam_rs as sb
@@ -17,18 +16,8 @@ V_MAX = 500.0
 
 def reductions(plant, controller, loads, t_final):
     """``{load: (peak %, RMS %, max |V|)}`` at the plant's free end, with the paper's noise."""
-    out = {}
-    for name, load in loads.items():
-        runs = [
-            sb.simulate(plant, K, load, t_final, DT, noise=sb.Noise.paper(), v_max=V_MAX)
-            for K in (None, controller)
-        ]
-        out[name] = (
-            sb.reduction(*runs, node=plant.tip_node, metric="peak"),
-            sb.reduction(*runs, node=plant.tip_node, metric="rms"),
-            float(np.max(np.abs(runs[1].voltage))),
-        )
-    return out
+    outcome = sb.assess_controller(plant, controller, loads, t_final, dt=DT, v_max=V_MAX)
+    return {name: (o.peak_reduction, o.rms_reduction, o.max_voltage) for name, o in outcome.loads.items()}
 
 
 def designs(P, hifoo_time):
@@ -57,10 +46,9 @@ def test_for_plant_designs_on_the_paper_beam_match_the_paper_weights():
             assert derived[2] <= V_MAX
 
 
-@pytest.fixture(scope="module")
-def aluminium():
+def aluminium_beam() -> sb.Beam:
     """0.5 m × 30 mm × 2 mm aluminium, 20 elements, the paper's PZT pairs on the two root elements."""
-    beam = sb.Beam(
+    return sb.Beam(
         length=0.5,
         width=0.03,
         thickness=0.002,
@@ -71,7 +59,11 @@ def aluminium():
         patches=(0, 1),
         damping=0.005,
     )
-    return beam.assemble()
+
+
+@pytest.fixture(scope="module")
+def aluminium():
+    return aluminium_beam().assemble()
 
 
 def test_for_plant_designs_control_the_aluminium_beam(aluminium):
@@ -84,6 +76,7 @@ def test_for_plant_designs_control_the_aluminium_beam(aluminium):
     t_final = 1.0
     impulse = sb.loads.impulse(fe, duration=t_final)
     for K in (full.controller, fixed.controller):
-        assert sb.assess_controller(plant, K).stable
-        (peak, rms, volts) = reductions(plant, K, {"impulse": impulse}, t_final)["impulse"]
-        assert rms >= 30.0 and volts <= V_MAX
+        outcome = sb.assess_controller(plant, K, {"impulse": impulse}, t_final, dt=DT, v_max=V_MAX)
+        assert outcome.stable
+        assert outcome.loads["impulse"].rms_reduction >= 30.0
+        assert outcome.loads["impulse"].max_voltage <= V_MAX

@@ -424,11 +424,6 @@ impl Mesh {
         [self.dof(e, 0), self.dof(e, 1), self.dof(e + 1, 0), self.dof(e + 1, 1)]
     }
 
-    /// The `[top, bottom]` patches of element `e`.
-    pub fn faces(&self, e: usize) -> [Option<usize>; 2] {
-        self.stacks[self.element_stack[e] as usize]
-    }
-
     /// The rigid-body motions the supports allow, on the free DOFs (`0`, `1` or `2` vectors).
     ///
     /// Every rigid motion is `a·t + b·r` with the translation `t` (`w = 1`, `ψ = 0`) and

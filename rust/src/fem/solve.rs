@@ -25,7 +25,11 @@
 //! ```
 //!
 //! a system of `2 + c` unknowns (`c ≤ 4` held DOFs) whose matrix needs one extra sweep
-//! per held DOF (loads at node 0 go straight into the cantilever's clamp).
+//! per held DOF (loads at node 0 go straight into the cantilever's clamp). The supports'
+//! reactions cancel part of the cantilever's (larger) deflection, so a load shaped like
+//! mode `k` of the supported beam loses about `log10(λ_k / λ_1,cantilever)` digits more than
+//! the cantilever sweeps: at 2·10⁴ elements the first six clamped-clamped frequencies
+//! from shift-invert stay within 1.3·10⁻⁸ of beam theory (the cantilever's within 2·10⁻¹¹).
 //!
 //! Where the supports leave rigid-body modes `R` (free-free: translation and rotation;
 //! pinned-free: rotation about the pin), `K` is singular and the solve is taken in the
