@@ -10,7 +10,8 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 
 from . import loads, noise
 from .analysis import ClosedLoopMaps, closed_loop_maps
-from .beam import DENSE_LIMIT, Beam, FEModel, ModalDamping, RayleighDamping
+from .assessment import ControllerAssessment, assess_controller, paper_controller
+from .beam import DENSE_LIMIT, AffineParts, Beam, FEModel, ModalDamping, Patch, RayleighDamping
 from .codegen import export_c
 from .controller import Controller, as_controller
 from .design import HinfDesign
@@ -46,8 +47,10 @@ from .uncertainty import Uncertainty
 from .weights import DiagonalWeight, Weights, generalized_plant
 
 __all__ = [
+    "AffineParts",
     "Beam",
     "ClosedLoopMaps",
+    "ControllerAssessment",
     "Controller",
     "DENSE_LIMIT",
     "DiagonalWeight",
@@ -64,6 +67,7 @@ __all__ = [
     "Noise",
     "NumericalError",
     "Observer",
+    "Patch",
     "Plant",
     "RayleighDamping",
     "SimResult",
@@ -71,6 +75,7 @@ __all__ = [
     "Weights",
     "WorstCase",
     "as_controller",
+    "assess_controller",
     "bryson_weights",
     "closed_loop_maps",
     "discretize",
@@ -91,6 +96,7 @@ __all__ = [
     "lqr_design",
     "monte_carlo",
     "observer_controller",
+    "paper_controller",
     "paper_noise_intensities",
     "plant_from_fe",
     "reduce",
