@@ -269,3 +269,26 @@ def test_non_finite_entries_are_named_by_every_entry_point_and_inputs_are_copied
     assert np.array_equal(A, good[0]) and not np.shares_memory(A, good[0])
     r = sb.hinf_norm(([[-2]], [[1]], [[1]], [[0]]))
     assert r.value == pytest.approx(0.5, rel=1e-14)
+
+
+def test_complex_systems_are_refused_by_name_and_exactly_real_ones_read():
+    # issue 16: (1+1j) was cast to 1 with only a ComplexWarning, giving 1.0 instead of √2
+    sys = (np.array([[-1 + 0j]]), np.array([[1 + 1j]]), np.array([[1 + 0j]]), np.array([[0j]]))
+    for function in (sb.hinf_norm, sb.hinf_norm_gradient, lambda s: sb.sigma(s, [0.0])):
+        with pytest.raises(
+            sb.InputError, match=r"^sys\.B: has complex entries \(\(1\+1j\) at index \(0, 0\)\)"
+        ):
+            function(sys)
+    real = tuple(np.array(M, dtype=complex) for M in ([[-1.0]], [[2.0]], [[1.0]], [[0.0]]))
+    assert sb.hinf_norm(real).value == pytest.approx(2.0, rel=1e-12)
+    with pytest.raises(sb.InputError, match="^omega: has complex entries"):
+        sb.sigma(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [1j])
+    with pytest.raises(sb.InputError, match="^sys.A: expected a real matrix, got entries of type <U"):
+        sb.hinf_norm(([["-1"]], [[1.0]], [[1.0]], [[0.0]]))
+
+
+def test_numpy_scalars_are_numbers():
+    sys = ([[-1.0]], [[1.0]], [[2.0]], [[0.0]])
+    assert sb.hinf_norm(sys, tol=np.float32(1e-8)).value == pytest.approx(2.0)
+    gradient = sb.hinf_norm_gradient(sys, peak_frequency=np.float32(0.0))
+    assert gradient.peak_frequency == 0.0 and float(gradient.C[0, 0]) == pytest.approx(1.0)

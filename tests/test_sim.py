@@ -540,3 +540,23 @@ def test_a_diverging_loop_raises_numerical_error():
     load = random_load(72, 3, 20.0, 1.0)
     with pytest.raises(sb.NumericalError, match="diverged"):
         sb.simulate(unstable, None, load, 20.0, 0.01)
+
+
+def test_malformed_controllers_and_limits_get_their_own_message(fe, paper_plant):
+    load = sb.loads.step(fe, duration=0.01)
+    # issue 16: a NaN gain said "expected a Controller … got ndarray"
+    with pytest.raises(sb.InputError, match="^controller: contains NaN or infinite entries"):
+        sb.simulate(paper_plant, np.full((4, 4), np.nan), load, 0.01, 1e-4)
+    with pytest.raises(sb.InputError, match=r"^controller: has complex entries"):
+        sb.simulate(paper_plant, np.full((4, 4), 1j), load, 0.01, 1e-4)
+    with pytest.raises(sb.InputError, match=r"^controller\.B: expected shape \(3, 4\)"):
+        sb.simulate(
+            paper_plant, (-np.eye(3), np.zeros((2, 4)), np.zeros((4, 3)), np.zeros((4, 4))), load, 0.01, 1e-4
+        )
+    with pytest.raises(sb.InputError, match="^controller: expected a Controller"):
+        sb.simulate(paper_plant, "K", load, 0.01, 1e-4)
+    # issue 16: a bare ValueError
+    with pytest.raises(sb.InputError, match="^v_max: expected a limit or array of limits"):
+        sb.simulate(paper_plant, None, load, 0.01, 1e-4, v_max="big")
+    run = sb.simulate(paper_plant, None, load, np.float32(0.0025), np.float64(1e-4), decimate=np.int64(5))
+    assert run.t.tolist() == pytest.approx([0.0, 5e-4, 1e-3, 1.5e-3, 2e-3, 2.5e-3])

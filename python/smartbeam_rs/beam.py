@@ -164,7 +164,7 @@ class Beam:
         object.__setattr__(self, "patches", self._checked_patches(n_elements))
         damping = self.damping
         if isinstance(damping, bool) or not isinstance(damping, (ModalDamping, RayleighDamping)):
-            if isinstance(damping, (int, float)) and not isinstance(damping, bool):
+            if isinstance(damping, (int, float, np.integer, np.floating)) and not isinstance(damping, bool):
                 damping = ModalDamping(zeta=damping)
             else:
                 raise InputError(

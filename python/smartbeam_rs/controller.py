@@ -23,6 +23,7 @@ and the controller :math:`v \mapsto u` of :math:`u = K(v + D_{22} u)`
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import control
@@ -139,16 +140,19 @@ def as_controller(value, name: str = "controller") -> Controller:
     if isinstance(value, control.StateSpace):
         return Controller.from_control(value, name)
     if isinstance(value, tuple) and len(value) == 4:
-        return Controller(*value, name=name)
+        try:
+            return Controller(*value, name=name)
+        except InputError as exc:  # "A: …" → "controller.A: …"
+            raise InputError(f"{name}.{exc}") from None
     if hasattr(value, "controller") and isinstance(value.controller, (Controller, control.StateSpace)):
         return as_controller(value.controller, name)
-    try:
-        return Controller.static(value, name)
-    except InputError:
-        raise InputError(
-            f"{name}: expected a Controller, control.StateSpace, (A, B, C, D) or a static gain "
-            f"matrix, got {type(value).__name__}"
-        ) from None
+    if isinstance(value, np.ndarray | list | numbers.Number):
+        # a static gain: its own errors (NaN entries, a complex gain, a 1-D array) say more
+        return Controller.static(real_matrix(name, value), name)
+    raise InputError(
+        f"{name}: expected a Controller, control.StateSpace, (A, B, C, D) or a static gain "
+        f"matrix, got {type(value).__name__}"
+    )
 
 
 def loop_transform(controller: Controller, F) -> Controller:

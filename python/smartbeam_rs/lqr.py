@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._riccati import hidden_modes, solve_care
-from ._validate import format_values, plant_matrices, positive_number, symmetric_matrix
+from ._validate import format_values, plant_matrices, positive_number, real_matrix, symmetric_matrix
 from .controller import Controller
 from .errors import InputError, NumericalError
 
@@ -106,8 +106,8 @@ def bryson_weights(
     u_max = positive_number("max_voltage", max_voltage)
     D = getattr(plant, "displacement_map", None)
     if D is None or np.shape(D)[0] == 0:
-        D = np.asarray(plant.C, dtype=float)
-    D = np.asarray(D, dtype=float)
+        D = real_matrix("plant.C", getattr(plant, "C", None), (None, A.shape[0]))
+    D = real_matrix("plant.displacement_map", D, (None, A.shape[0]))
     return D.T @ D / x_max**2, np.eye(B.shape[1]) / u_max**2
 
 

@@ -34,6 +34,7 @@ and :math:`u, v` the top singular vectors of :math:`G(j\omega)`:
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -41,7 +42,7 @@ import control
 import numpy as np
 
 from . import _core
-from ._validate import positive_number, real_matrix
+from ._validate import positive_number, real_array, real_matrix
 from .errors import InputError
 
 _METHODS = ("levelset", "bisection")
@@ -244,7 +245,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
             raise InputError("sys: the model is unstable, its H∞ norm has no gradient")
         peak_frequency = result.peak_frequency
     else:
-        if isinstance(peak_frequency, bool) or not isinstance(peak_frequency, int | float):
+        if isinstance(peak_frequency, bool) or not isinstance(peak_frequency, numbers.Real):
             raise InputError(f"peak_frequency: must be a real number, got {peak_frequency!r}")
         peak_frequency = float(peak_frequency)
         if np.isnan(peak_frequency) or peak_frequency < 0:
@@ -254,10 +255,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
 
 
 def _omega(omega) -> np.ndarray:
-    try:
-        w = np.atleast_1d(np.asarray(omega, dtype=float))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"omega: cannot be read as real frequencies ({exc})") from None
+    w = np.atleast_1d(real_array("omega", omega, what="vector of real frequencies"))
     if w.ndim != 1:
         raise InputError(f"omega: must be 1-D, got shape {w.shape}")
     if np.any(np.isnan(w)) or np.any(w < 0):

@@ -24,7 +24,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._validate import real_matrix
+from ._validate import real_array, real_matrix
 from .errors import InputError
 
 #: Largest number of DOFs for which a full nodal (non-modal) plant is built.
@@ -91,7 +91,7 @@ class Plant:
         positions = (
             np.arange(1, n_nodes + 1, dtype=float)
             if self.node_positions is None
-            else (np.asarray(self.node_positions, dtype=float))
+            else real_array("node_positions", self.node_positions)
         )
         if positions.shape != (n_nodes,):
             raise InputError(f"node_positions: expected shape ({n_nodes},), got {positions.shape}")
@@ -329,16 +329,21 @@ def lft_matrices(P: GeneralizedPlant, K) -> tuple[np.ndarray, np.ndarray, np.nda
     """
     from .controller import as_controller, loop_transform
 
-    K = as_controller(K)
+    if not isinstance(P, GeneralizedPlant):
+        raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
+    K = as_controller(K, "K")
     if (K.nu, K.ny) != (P.nu, P.ny):
-        raise InputError(f"controller: must map {P.ny} measurements to {P.nu} inputs, got {K.ny} → {K.nu}")
+        raise InputError(f"K: must map {P.ny} measurements to {P.nu} inputs, got {K.ny} → {K.nu}")
     if K.dt:
         raise InputError(
-            f"controller: is discrete-time (dt = {K.dt:g} s) but the plant is continuous; "
+            f"K: is discrete-time (dt = {K.dt:g} s) but the plant is continuous; "
             "close it around the discretised plant"
         )
     if np.any(P.D22):
-        K = loop_transform(K, P.D22)
+        try:
+            K = loop_transform(K, P.D22)
+        except InputError:
+            raise InputError("K: the feedback loop is ill-posed (I - D_K D22 is singular)") from None
     A = np.block([[P.A + P.B2 @ K.D @ P.C2, P.B2 @ K.C], [K.B @ P.C2, K.A]])
     B = np.vstack([P.B1 + P.B2 @ K.D @ P.D21, K.B @ P.D21])
     C = np.hstack([P.C1 + P.D12 @ K.D @ P.C2, P.D12 @ K.C])

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
-from ._validate import integer, positive_number, real_vector
+from ._validate import integer, positive_number, real_array, real_vector
 from .controller import Controller, as_controller
 from .errors import InputError
 from .loads import Load
@@ -161,7 +161,7 @@ def reduction(
 def _limits(v_max, m: int) -> np.ndarray:
     if v_max is None:
         return np.full(m, np.inf)
-    values = np.asarray(v_max, dtype=float)
+    values = real_array("v_max", v_max, what="limit or array of limits")
     if values.ndim == 0:
         values = np.full(m, float(values))
     values = values.reshape(-1)
