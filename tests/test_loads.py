@@ -142,7 +142,7 @@ def test_csv_record_is_read_validated_and_converted(fe, tmp_path):
     load = loads.from_csv(fe, path, speed_unit="km/h")
     np.testing.assert_allclose(load.t, [0.0, 0.5, 1.0])
     np.testing.assert_allclose(load.speed, [10.0, 12.0, 8.0])
-    same = gusts._wind_load(fe, load.t, load.speed, "linear", 1.5, 1.225, "x")
+    same = gusts.wind_load(fe, load.t, load.speed, "linear", 1.5, 1.225, "x", "path")
     np.testing.assert_allclose(load.forces, same.forces, rtol=1e-15)
     spaced = tmp_path / "wind.txt"
     spaced.write_text("0 10\n1 11\n")
@@ -184,3 +184,106 @@ def test_noise_parameters():
         sb.Noise(seed=2**64)
     with pytest.raises(sb.InputError, match="^seed"):
         sb.Noise(seed=1.5)
+
+
+def test_loads_above_nyquist_are_refused(fe):
+    # issue 16: a 100 kHz sine sampled at 10 kHz peaked at 1.1e-12 N instead of 1 N
+    with pytest.raises(sb.InputError, match=r"^frequency: 100000 Hz is at or above the Nyquist frequency"):
+        loads.sine(fe, frequency=1e5, dt=1e-4, duration=0.01)
+    with pytest.raises(sb.InputError, match="^frequency"):
+        loads.sine(fe, frequency=5000.0, dt=1e-4, duration=0.01)  # at Nyquist: sin(πk) = 0
+    with pytest.raises(sb.InputError, match=r"^dt: the default frequency \(the first natural frequency"):
+        loads.sine(fe, dt=1e-2, duration=1.0)  # 162 Hz sampled at 100 Hz
+    below = loads.sine(fe, frequency=4000.0, dt=1e-4, duration=0.01, phase=np.pi / 2)
+    assert np.max(np.abs(below.forces)) == pytest.approx(1.0)
+
+
+def test_loads_refuse_overflow_and_oversized_records_by_name(fe):
+    with pytest.raises(sb.InputError, match="^turbulence_intensity: the spectrum overflows"):
+        loads.wind(fe, turbulence_intensity=1e200, duration=0.1)
+    with pytest.raises(sb.InputError, match="^mean_speed: .* too large"):
+        loads.wind(fe, mean_speed=1e200, duration=0.1)
+    with pytest.raises(sb.InputError, match="^amplitude: the nodal forces"):
+        loads.sine(fe, amplitude=1e308, duration=0.1, distribution=[1.0, 1.0, 1.0, 10.0])
+    with pytest.raises(sb.InputError, match="^impulse: the nodal forces"):
+        loads.impulse(fe, impulse=1e300, width=1e-10)
+    with pytest.raises(sb.InputError, match="^duration: a record of duration / dt"):
+        loads.sine(fe, frequency=1.0, duration=1e300, dt=1e-300)
+    # 10¹⁰ samples of 8 DOF: refused before any allocation, with the size it would need
+    with pytest.raises(sb.InputError, match=r"^duration: a record of 1e\+10 samples .* would need 1\.\d+ TB"):
+        loads.sine(fe, frequency=1.0, duration=1e5, dt=1e-5)
+    with pytest.raises(sb.InputError, match="^duration: a record of"):
+        loads.wind(fe, duration=1e5, dt=1e-5)
+
+
+def _read(fe, tmp_path, data: bytes, **options):
+    path = tmp_path / "record.csv"
+    path.write_bytes(data)
+    return loads.from_csv(fe, path, **options)
+
+
+@pytest.mark.parametrize(
+    ("data", "t", "speed"),
+    [
+        # issue 16: read 10, 11, 12 (the decimal comma taken as a separator)
+        (b"Zeit;Wind\n0;10,5\n1;11,5", [0, 1], [10.5, 11.5]),
+        # issue 16: the byte-order mark made line 1 the "header" (one sample lost, time re-zeroed)
+        ("\ufeff5,10\n6,11\n7,12\n".encode(), [0, 1, 2], [10, 11, 12]),
+        (b"t,v\r\n0,10\r\n1,11\r\n", [0, 1], [10, 11]),
+        (b"t,v\r0,10\r1,11\r", [0, 1], [10, 11]),
+        ("Zeit;Wind (m/s)\r\n0;10,5\r\n1;11,5\r\n".encode("utf-16"), [0, 1], [10.5, 11.5]),
+        ("t;v\n0;1\n1;2\n".encode("utf-32"), [0, 1], [1, 2]),
+        ("Zeit;Windgeschwindigkeit (m/s) ä°\n0;10,5\n1;11,5".encode("latin-1"), [0, 1], [10.5, 11.5]),
+        ("Zeit;Wind €\n0;10,5\n1;11,5".encode("cp1252"), [0, 1], [10.5, 11.5]),
+        (b"t\tv\n0\t10,5\n1\t11,5\n", [0, 1], [10.5, 11.5]),
+        (b"0 10,5\n1 11,5\n", [0, 1], [10.5, 11.5]),
+        (b"0, 10.5\n1, 11.5\n", [0, 1], [10.5, 11.5]),
+        (b'"t";"v"\n"0";"10,5"\n"1";"11,5"\n', [0, 1], [10.5, 11.5]),
+    ],
+)
+def test_csv_reads_what_spreadsheets_write(fe, tmp_path, data, t, speed):
+    load = _read(fe, tmp_path, data)
+    np.testing.assert_array_equal(load.t, t)
+    np.testing.assert_array_equal(load.speed, speed)
+
+
+@pytest.mark.parametrize(
+    ("data", "options", "message"),
+    [
+        (b"a,b\nc,d\n0,1\n1,2\n", {}, r"^path: line 2 of record.csv .* \(only one header line is allowed\)"),
+        (
+            b"0;1\n1,2\n2;3\n",
+            {},
+            "^path: mixed column separators in record.csv: line 2 uses ',', line 3 uses ';'",
+        ),
+        (b"0,1\n1;2\n2;3\n", {}, "^path: mixed column separators in record.csv: line 1 uses ','"),
+        # issue 16: said "fewer than two samples"
+        (
+            b"t,v\n0,1\n1,2\n",
+            {"speed_column": 5},
+            "^speed_column: column 5 is beyond the 2 column.s. of line 2",
+        ),
+        (b"0,1\n1,2\n", {"time_column": 3}, "^time_column: column 3 is beyond the 2 column.s. of line 1"),
+        (b"0,10,5\n1,11\n", {}, "^path: line 2 of record.csv has 2 columns but line 1 has 3"),
+        (b"0;1.000,5\n1;2\n", {}, r"^path: line 1 .* \('1.000,5': decimal and thousands separators"),
+        (b'0,"10,5"\n1,"11,5"\n', {}, "a comma inside a field of a comma-separated file is ambiguous"),
+        (b"0,1\n1,1_0\n", {}, r"^path: line 2 .* \('1_0' is not a number\)"),
+        (b"t,v\n0,1\n1,inf\n", {}, "^path: line 3 of record.csv holds a NaN or infinite value"),
+        (b"0\x00,\x001\x00", {}, "^path: record.csv holds NUL bytes"),
+        (b"\xff\xfe\x00\xd8", {}, "^path: record.csv starts with a UTF-16 byte-order mark but is not"),
+        (b"# only a comment\n", {}, "^path: record.csv holds no samples"),
+        (b"0,1\n", {}, "^path: record.csv holds fewer than two samples"),
+        (b"0,1\n1,2\n", {"delimiter": ";;"}, "^delimiter: must be one character"),
+        (b"0,1e200\n1,2\n", {}, "^path: the nodal forces it gives"),
+    ],
+)
+def test_csv_refuses_what_is_ambiguous_with_the_line(fe, tmp_path, data, options, message):
+    with pytest.raises(sb.InputError, match=message):
+        _read(fe, tmp_path, data, **options)
+
+
+def test_csv_path_must_be_a_readable_file(fe, tmp_path):
+    with pytest.raises(sb.InputError, match="^path: expected a file path, got int"):
+        loads.from_csv(fe, 5)
+    with pytest.raises(sb.InputError, match="^path: cannot read .*Is a directory"):
+        loads.from_csv(fe, tmp_path)

@@ -5,15 +5,17 @@ the rotation DOFs of the free nodes, held constant from each sample to the next.
 
 * :func:`step`, :func:`sine`, :func:`impulse` — deterministic loads
   (:mod:`smartbeam_rs.loads.deterministic`);
-* :func:`wind`, :func:`wind_spectrum`, :func:`from_csv` — wind pressure from seeded
-  synthetic gusts or a measured record (eq. 13; :mod:`smartbeam_rs.loads.gusts`).
+* :func:`wind`, :func:`wind_spectrum` — wind pressure from seeded synthetic gusts (eq. 13;
+  :mod:`smartbeam_rs.loads.gusts`);
+* :func:`from_csv` — the same from a measured record (:mod:`smartbeam_rs.loads.records`).
 
 Measurement noise is not a load: see :mod:`smartbeam_rs.noise`.
 """
 
 from .deterministic import impulse, sine, step
-from .gusts import AIR_DENSITY, DRAG_COEFFICIENT, from_csv, wind, wind_spectrum
+from .gusts import AIR_DENSITY, DRAG_COEFFICIENT, wind, wind_spectrum
 from .load import Load
+from .records import from_csv
 
 __all__ = [
     "AIR_DENSITY",

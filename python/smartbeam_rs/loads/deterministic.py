@@ -9,7 +9,7 @@ import numpy as np
 
 from .._validate import positive_number
 from ..errors import InputError
-from .load import Load, nodal_forces, node_weights
+from .load import Load, load_bytes_per_sample, nodal_forces, node_weights, sample_times
 
 
 def sine(
@@ -40,17 +40,40 @@ def sine(
     Returns
     -------
     Load
+
+    Raises
+    ------
+    InputError
+        A frequency at or above the Nyquist frequency :math:`1/(2\,dt)` of the sampling
+        (whose samples would show an alias), non-finite or non-positive values, forces that
+        overflow, a record too large for the available memory.
     """
     amplitude = _real("amplitude", amplitude)
-    frequency = fe.natural_frequencies(1)[0] if frequency is None else positive_number("frequency", frequency)
+    phase = _real("phase", phase)
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
-    n = int(math.floor(duration / dt + 1e-9)) + 1
-    t = dt * np.arange(n)
-    history = amplitude * np.sin(2 * math.pi * frequency * t + _real("phase", phase))
+    nyquist = 0.5 / dt
+    if frequency is None:
+        frequency = float(fe.natural_frequencies(1)[0])
+        if frequency >= nyquist:
+            raise InputError(
+                f"dt: the default frequency (the first natural frequency, {frequency:g} Hz) is at or "
+                f"above the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz of the sampling"
+            )
+    else:
+        frequency = positive_number("frequency", frequency)
+        if frequency >= nyquist:
+            raise InputError(
+                f"frequency: {frequency:g} Hz is at or above the Nyquist frequency 1/(2 dt) = "
+                f"{nyquist:g} Hz of the sampling, whose samples would alias it; lower it or decrease dt"
+            )
     weights = node_weights(fe, distribution, "tip")
+    t = sample_times(duration, dt, load_bytes_per_sample(fe))
+    history = amplitude * np.sin(2 * math.pi * frequency * t + phase)
     return Load(
-        t=t, forces=nodal_forces(fe, weights, history), name=f"sine {frequency:g} Hz, {amplitude:g} N"
+        t=t,
+        forces=nodal_forces(fe, weights, history, "amplitude"),
+        name=f"sine {frequency:g} Hz, {amplitude:g} N",
     )
 
 
@@ -83,7 +106,7 @@ def step(fe, amplitude: float = 1.0, duration: float = 1.0, start: float = 0.0, 
     if start > 0:
         history[0] = 0.0
     weights = node_weights(fe, distribution, "tip")
-    return Load(t=t, forces=nodal_forces(fe, weights, history), name=f"step {amplitude:g} N")
+    return Load(t=t, forces=nodal_forces(fe, weights, history, "amplitude"), name=f"step {amplitude:g} N")
 
 
 def impulse(
@@ -128,7 +151,7 @@ def impulse(
         t = np.concatenate([[0.0], t])
         history = np.concatenate([[0.0], history])
     weights = node_weights(fe, distribution, "tip")
-    return Load(t=t, forces=nodal_forces(fe, weights, history), name=f"impulse {area:g} N·s")
+    return Load(t=t, forces=nodal_forces(fe, weights, history, "impulse"), name=f"impulse {area:g} N·s")
 
 
 def _real(name: str, value) -> float:

@@ -36,19 +36,19 @@ both integrating to :math:`\sigma^2`. The default integral length scale is IEC's
 :math:`L = 8.1\Lambda` (Kaimal) or :math:`3.5\Lambda` (von Kármán) with
 :math:`\Lambda = 0.7 z` below 60 m height and 42 m above.
 
-**Measured records** (:func:`from_csv`): a (time, speed) file converted the same way.
+**Measured records** (:func:`smartbeam_rs.loads.from_csv`, :mod:`smartbeam_rs.loads.records`):
+a (time, speed) file converted the same way.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
-from .._validate import integer, positive_number
+from .._validate import integer, positive_number, real_array
 from ..errors import InputError
-from .load import Load, nodal_forces, node_weights, tributary_lengths
+from .load import Load, load_bytes_per_sample, nodal_forces, node_weights, sample_times, tributary_lengths
 
 #: Drag (pressure) coefficient of eq. 13.
 DRAG_COEFFICIENT = 1.5
@@ -56,7 +56,9 @@ DRAG_COEFFICIENT = 1.5
 AIR_DENSITY = 1.225
 
 _SPECTRA = ("kaimal", "von_karman")
-_SPEED_UNITS = {"m/s": 1.0, "km/h": 1.0 / 3.6, "knots": 1852.0 / 3600.0}
+#: Memory per sample of the gust synthesis beyond the load itself: the spectral lines
+#: (frequency, spectrum, amplitude, phase), the complex coefficients and their FFT.
+_GUST_BYTES_PER_SAMPLE = 4 * 8 + 2 * 16
 
 
 def _length_scale(spectrum: str, height: float) -> float:
@@ -93,10 +95,21 @@ def wind_spectrum(
     v = positive_number("mean_speed", mean_speed)
     sigma = positive_number("turbulence_intensity", turbulence_intensity, allow_zero=True) * v
     scale = positive_number("length_scale", length_scale) / v
-    f = np.asarray(frequency, dtype=float)
-    if spectrum == "kaimal":
-        return sigma**2 * 4 * scale / (1 + 6 * f * scale) ** (5 / 3)
-    return sigma**2 * 4 * scale / (1 + 70.8 * (f * scale) ** 2) ** (5 / 6)
+    f = real_array("frequency", frequency)
+    if np.any(np.isnan(f)) or np.any(f < 0):
+        raise InputError("frequency: must be >= 0 (Hz)")
+    if not math.isfinite(v * v):
+        raise InputError(f"mean_speed: {v:g} m/s is too large (its square overflows)")
+    peak = sigma * sigma * 4 * scale  # S_f(0), the largest value (float products do not raise)
+    if not math.isfinite(peak):
+        raise InputError(
+            f"turbulence_intensity: the spectrum overflows: S(0) = 4 σ² L / V̄ with σ = "
+            f"turbulence_intensity · mean_speed = {sigma:.3g} m/s and L / V̄ = {scale:.3g} s"
+        )
+    with np.errstate(over="ignore"):  # a huge f·L/V̄ only sends S to 0
+        if spectrum == "kaimal":
+            return peak / (1 + 6 * f * scale) ** (5 / 3)
+        return peak / (1 + 70.8 * (f * scale) ** 2) ** (5 / 6)
 
 
 def wind(
@@ -145,7 +158,8 @@ def wind(
     Raises
     ------
     InputError
-        Non-positive sizes, an unknown spectrum, ``dt > duration``.
+        Non-positive sizes, an unknown spectrum, ``dt > duration``, gusts or forces that
+        overflow the float range, a record too large for the available memory.
 
     Examples
     --------
@@ -167,12 +181,22 @@ def wind(
         if length_scale is None
         else positive_number("length_scale", length_scale)
     )
-    n = int(math.floor(duration / dt + 1e-9)) + 1
-    t = dt * np.arange(n)
-    gust = _gust(n, dt, mean_speed, turbulence_intensity, spectrum, scale, seed)
-    speed = positive_number("mean_speed", mean_speed) + gust
+    mean_speed = positive_number("mean_speed", mean_speed)
+    turbulence_intensity = positive_number("turbulence_intensity", turbulence_intensity, allow_zero=True)
+    t = sample_times(duration, dt, wind_bytes_per_sample(fe))
+    gust = _gust(t.size, dt, mean_speed, turbulence_intensity, spectrum, scale, seed)
+    speed = mean_speed + gust
+    if not np.isfinite(speed).all():
+        raise InputError(
+            f"turbulence_intensity: the gusts of σ = {turbulence_intensity * mean_speed:.3g} m/s overflow"
+        )
     label = f"wind ({spectrum}, {mean_speed:g} m/s, I = {turbulence_intensity:g}, seed {seed})"
-    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, label)
+    return wind_load(fe, t, speed, distribution, drag_coefficient, air_density, label, "mean_speed")
+
+
+def wind_bytes_per_sample(fe) -> int:
+    """Memory per sample while :func:`wind` builds a record on ``fe``."""
+    return load_bytes_per_sample(fe) + _GUST_BYTES_PER_SAMPLE
 
 
 def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
@@ -189,86 +213,12 @@ def _gust(n, dt, mean_speed, intensity, spectrum, scale, seed) -> np.ndarray:
     return n * np.fft.ifft(coefficients).real
 
 
-def from_csv(
-    fe,
-    path,
-    time_column: int = 0,
-    speed_column: int = 1,
-    speed_unit: str = "m/s",
-    delimiter: str | None = None,
-    distribution="linear",
-    drag_coefficient: float = DRAG_COEFFICIENT,
-    air_density: float = AIR_DENSITY,
-) -> Load:
-    """A measured wind record, converted to nodal forces like :func:`wind`.
-
-    The file has one sample per line: time in seconds and wind speed (in
-    ``speed_unit``), separated by commas, semicolons or whitespace; a header line
-    and ``#`` comments are allowed. Times are shifted so the record starts at 0.
-
-    Parameters
-    ----------
-    fe : FEModel
-    path : str or Path
-    time_column, speed_column : int
-        Zero-based columns of the time (s) and speed.
-    speed_unit : {"m/s", "km/h", "knots"}
-    delimiter : str, optional
-        Column separator; default: comma, semicolon or whitespace.
-    distribution, drag_coefficient, air_density
-        As in :func:`wind`.
-
-    Returns
-    -------
-    Load
-        With ``.speed`` the record in m/s.
-
-    Raises
-    ------
-    InputError
-        A missing or unreadable file, non-numeric values after the header, NaN,
-        non-increasing time, an unknown unit.
-    """
-    if speed_unit not in _SPEED_UNITS:
-        raise InputError(f"speed_unit: must be one of {tuple(_SPEED_UNITS)}, got {speed_unit!r}")
-    time_column = integer("time_column", time_column, minimum=0)
-    speed_column = integer("speed_column", speed_column, minimum=0)
-    file = Path(path)
-    try:
-        text = file.read_text()
-    except OSError as exc:
-        raise InputError(f"path: cannot read {file} ({exc.strerror})") from None
-    rows = []
-    for number, line in enumerate(text.splitlines(), start=1):
-        line = line.split("#", 1)[0].strip()
-        if not line:
-            continue
-        fields = line.split(delimiter) if delimiter else line.replace(";", ",").replace(",", " ").split()
-        try:
-            rows.append([float(fields[time_column]), float(fields[speed_column])])
-        except (ValueError, IndexError):
-            if not rows:
-                continue  # header line
-            raise InputError(
-                f"path: line {number} of {file.name} is not a (time, speed) sample: {line!r}"
-            ) from None
-    if len(rows) < 2:
-        raise InputError(f"path: {file.name} holds fewer than two samples")
-    data = np.array(rows)
-    if not np.all(np.isfinite(data)):
-        raise InputError(f"path: {file.name} contains NaN or infinite values")
-    t = data[:, 0] - data[0, 0]
-    if np.any(np.diff(t) <= 0):
-        i = int(np.argmax(np.diff(t) <= 0))
-        raise InputError(f"path: time must increase, but sample {i + 1} of {file.name} does not")
-    speed = data[:, 1] * _SPEED_UNITS[speed_unit]
-    return _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, f"wind record {file.name}")
-
-
-def _wind_load(fe, t, speed, distribution, drag_coefficient, air_density, name) -> Load:
+def wind_load(fe, t, speed, distribution, drag_coefficient, air_density, name, source) -> Load:
+    """Eq. 13 on the speed record ``speed``; overflowing forces name ``source``."""
     drag = positive_number("drag_coefficient", drag_coefficient)
     rho = positive_number("air_density", air_density)
     shares = node_weights(fe, distribution, "linear")
-    pressure = 0.5 * rho * drag * speed * np.abs(speed)
+    with np.errstate(over="ignore"):
+        pressure = 0.5 * rho * drag * speed * np.abs(speed)
     area = fe.beam.width * tributary_lengths(fe)
-    return Load(t=t, forces=nodal_forces(fe, shares * area, pressure), speed=speed, name=name)
+    return Load(t=t, forces=nodal_forces(fe, shares * area, pressure, source), speed=speed, name=name)

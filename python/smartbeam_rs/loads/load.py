@@ -7,11 +7,12 @@ only (``"tip"``), equal (``"uniform"``), growing away from the clamp as :math:`x
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import real_matrix, real_vector
+from .._validate import fits_in_memory, real_array, real_matrix, real_vector
 from ..errors import InputError
 
 
@@ -82,7 +83,10 @@ class Load:
 
     def at(self, time) -> np.ndarray:
         """The forces in effect at ``time`` (the last sample at or before it)."""
-        index = np.searchsorted(self.t, np.asarray(time, dtype=float), side="right") - 1
+        time = real_array("time", time)
+        if np.any(np.isnan(time)):
+            raise InputError("time: contains NaN")
+        index = np.searchsorted(self.t, time, side="right") - 1
         if np.any(index < 0):
             raise InputError(f"time: before the first sample at t = {self.t[0]}")
         return self.forces[index]
@@ -112,11 +116,46 @@ def node_weights(fe, distribution, default_name: str) -> np.ndarray:
     return real_vector("distribution", distribution, x.size)
 
 
-def nodal_forces(fe, weights: np.ndarray, history: np.ndarray) -> np.ndarray:
-    """Forces ``history[j]·weights[i]`` on the displacement DOFs, zero on the rotations."""
+def sample_times(duration: float, dt: float, bytes_per_sample: float) -> np.ndarray:
+    """The sample times ``0, dt, 2 dt, …`` up to ``duration`` (validated ``> 0``).
+
+    Refuses, naming ``duration``, a record whose samples (``bytes_per_sample`` each, for
+    everything the caller builds from them) do not fit in the available memory.
+    """
+    if not duration / dt < 2**62:
+        raise InputError(
+            f"duration: a record of duration / dt = {duration:g} s / {dt:g} s samples is too long "
+            "to count; shorten duration or raise dt"
+        )
+    count = math.floor(duration / dt + 1e-9) + 1
+    fits_in_memory(
+        "duration",
+        count,
+        bytes_per_sample,
+        f"a record of {count:.4g} samples (duration {duration:g} s at dt = {dt:g} s)",
+        "shorten duration or raise dt",
+    )
+    return dt * np.arange(count)
+
+
+def nodal_forces(fe, weights: np.ndarray, history: np.ndarray, source: str) -> np.ndarray:
+    """Forces ``history[j]·weights[i]`` on the displacement DOFs, zero on the rotations.
+
+    Refuses forces that overflow the float range, naming ``source`` (the argument the
+    history comes from).
+    """
     forces = np.zeros((history.size, fe.n_dof))
-    forces[:, fe.displacement_dofs] = history[:, None] * weights[None, :]
+    with np.errstate(over="ignore", invalid="ignore"):
+        forces[:, fe.displacement_dofs] = history[:, None] * weights[None, :]
+    if not np.isfinite(forces).all():
+        raise InputError(f"{source}: the nodal forces it gives (times the distribution) overflow")
     return forces
+
+
+def load_bytes_per_sample(fe) -> int:
+    """Memory per sample of a :class:`Load` on ``fe`` while it is built: the forces twice
+    (built, then validated), the time and one history value."""
+    return 8 * (2 * fe.n_dof + 2)
 
 
 def tributary_lengths(fe) -> np.ndarray:
