@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import stat
+from pathlib import Path
+
 import pytest
 
 import smartbeam_rs as sb
 from smartbeam_rs.config import DEFAULTS, load_config
-from smartbeam_rs.output import atomic_output_dir, check_output_dir
+from smartbeam_rs.output import atomic_output_dir, check_output_dir, write_text_atomic
 
 
 def write(tmp_path, text: str):
@@ -87,3 +91,87 @@ def test_occupied_output_dir_needs_force(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(sb.InputError, match="not a folder"):
         check_output_dir(tmp_path / "file", force=True)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        # issue 16: each of these passed the check and failed later under another name
+        ("[simulation]\ndt = nan\n", "'simulation.dt' must be finite, got nan"),
+        ("[simulation]\nt_final = inf\n", "'simulation.t_final' must be finite, got inf"),
+        ("[loads]\nwind_mean_speed = 0.0\n", "'loads.wind_mean_speed' must be > 0.0"),
+        ("[noise]\nseed = -1\n", "'noise.seed' must be >= 0"),
+        ("[hifoo]\nseed = -3\n", "'hifoo.seed' must be >= 0"),
+        ("[loads]\nwind_seed = -1\n", "'loads.wind_seed' must be >= 0"),
+        ("[lqr]\nmax_voltage = -inf\n", "'lqr.max_voltage' must be finite"),
+        ("[simulation]\nv_max = nan\n", "'simulation.v_max' must be finite"),
+    ],
+)
+def test_config_values_are_checked_as_the_objects_check_them(tmp_path, text, message):
+    with pytest.raises(sb.InputError, match=f"^config: {message}"):
+        load_config(write(tmp_path, text))
+
+
+def test_an_infinite_actuator_limit_is_allowed(tmp_path):
+    assert load_config(write(tmp_path, "[simulation]\nv_max = inf\n"))["simulation"]["v_max"] == float("inf")
+
+
+def test_config_must_be_utf8_and_may_start_with_a_byte_order_mark(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_bytes("[beam]\n# Länge in m\nlength = 0.5\n".encode("latin-1"))
+    with pytest.raises(
+        sb.InputError, match=r"^config: .*run.toml is not UTF-8 text \(byte 0xe4 at offset 10\)"
+    ):
+        load_config(path)
+    path.write_bytes("\ufeff[beam]\nlength = 0.5\n".encode())
+    assert load_config(path)["beam"]["length"] == 0.5
+
+
+def test_a_config_built_in_code_is_checked_like_a_file():
+    from smartbeam_rs.config import check_config
+
+    config = load_config()
+    assert check_config(config) is config
+    config["noise"]["seed"] = 2**64
+    with pytest.raises(sb.InputError, match=r"^config: 'noise.seed' must be below 2\*\*64"):
+        check_config(config)
+    del config["noise"]["seed"]
+    with pytest.raises(sb.InputError, match="^config: missing key 'noise.seed'"):
+        check_config(config)
+    with pytest.raises(sb.InputError, match="^config: expected a dict"):
+        check_config([])
+
+
+def test_output_dir_must_be_creatable_and_writable(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(
+        sb.InputError, match="^--out: cannot create .*afile/sub/deeper: .*afile is not a folder"
+    ):
+        check_output_dir(tmp_path / "afile" / "sub" / "deeper", force=False)
+    if Path("/proc/self").is_dir():  # a file system nobody can create folders in, root included
+        with pytest.raises(
+            sb.InputError, match="^--out: cannot create /proc/smartbeam-out: /proc is not writable"
+        ):
+            check_output_dir("/proc/smartbeam-out", force=False)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if not os.access(locked, os.W_OK):  # (root may write anywhere)
+            with pytest.raises(sb.InputError, match="is not writable"):
+                check_output_dir(locked / "out", force=False)
+    finally:
+        locked.chmod(0o700)
+    assert check_output_dir(tmp_path / "new" / "out", force=False) == tmp_path / "new" / "out"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "locked"]  # the probe left nothing
+
+
+def test_output_files_get_the_umask_permissions(tmp_path):
+    previous = os.umask(0o022)
+    try:
+        with atomic_output_dir(tmp_path / "out") as staging:
+            write_text_atomic(staging / "report.md", "text")
+    finally:
+        os.umask(previous)
+    assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == 0o755
+    assert stat.S_IMODE((tmp_path / "out" / "report.md").stat().st_mode) == 0o644

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
+import stat
+import subprocess
+import sys
 from html.parser import HTMLParser
 
 import pytest
@@ -137,3 +143,113 @@ def test_modes_subcommand(capsys):
     assert main(["modes"]) == 0
     text = capsys.readouterr().out
     assert "4 elements" in text and "166.84" in text
+
+
+def test_output_permissions_follow_the_umask(quick_run):
+    # issue 16: the folder was 0700 and the md/html/json files 0600 (mkdtemp/mkstemp), the PNGs 0644
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE(quick_run.stat().st_mode) == 0o777 & ~umask
+    for name in ("comparison.md", "report.html", "results.json", EXPECTED_FIGURES[0]):
+        assert stat.S_IMODE((quick_run / name).stat().st_mode) == 0o666 & ~umask, name
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        # issue 16: a MemoryError traceback
+        (
+            "[simulation]\nt_final = 1e4\n",
+            r"config: simulation.t_final: 10000 s at simulation.dt = 1e-05 s .* TB",
+        ),
+        (
+            "[loads]\nsine_frequency = 1e5\n",
+            "config: loads.sine_frequency: 100000 Hz is at or above the Nyquist",
+        ),
+        (
+            "[loads]\nwind_turbulence_intensity = 1e200\n",
+            "config: loads.wind_turbulence_intensity: the spectrum",
+        ),
+        (
+            "[loads]\nwind_mean_speed = 1e200\n",
+            "config: loads.wind_mean_speed: 1e\\+200 m/s is too large",
+        ),
+        (
+            "[beam]\nn_elements = 5000\n",
+            "config: beam.n_elements: the pipeline's nodal plant allows at most 1000",
+        ),
+        ("[noise]\nrelative = inf\n", "config: 'noise.relative' must be finite"),
+    ],
+)
+def test_values_that_pass_the_types_are_checked_before_any_work(tmp_path, capsys, text, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    out = tmp_path / "out"
+    assert main(["reproduce", "--quick", "--config", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert "LQR" not in err  # refused before the designs
+    assert not out.exists()
+
+
+def test_an_unusable_output_folder_is_refused_before_any_work(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    # issue 16: a traceback after the whole pipeline ran
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "afile" / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "--out: cannot create" in err and "is not a folder" in err and "beam model" not in err
+
+
+#: A faster --quick run (shorter simulations).
+FAST = "[simulation]\nt_final = 0.005\n"
+
+
+def _reproduce_in_subprocess(tmp_path, prelude: str = ""):
+    config = tmp_path / "fast.toml"
+    config.write_text(FAST)
+    out = tmp_path / "out"
+    script = (
+        f"{prelude}\nfrom smartbeam_rs.cli import main\n"
+        f"arguments = ['reproduce', '--quick', '--config', {str(config)!r}, '--out', {str(out)!r}]\n"
+        "raise SystemExit(main(arguments))"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    return process, out
+
+
+def test_sigterm_while_writing_cleans_up_like_ctrl_c(tmp_path):
+    # issue 16: SIGTERM left a hidden .OUT.partial-* folder. The run signals itself once a
+    # file is in the staging folder (the figures replaced by one stand-in), so the signal
+    # arrives inside it every time.
+    prelude = (
+        "import os, signal\n"
+        "from smartbeam_rs import reproduce\n"
+        "def write_then_terminate(folder, *args, **kwargs):\n"
+        "    (folder / 'fig03_wind_load.png').write_bytes(b'partial')\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    return []\n"
+        "reproduce.write_figures = write_then_terminate\n"
+    )
+    process, _ = _reproduce_in_subprocess(tmp_path, prelude)
+    _, err = process.communicate(timeout=600)
+    assert process.returncode == 143, err
+    assert "terminated; nothing was written" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fast.toml"]
+
+
+def test_sigterm_from_outside_stops_the_run_and_writes_nothing(tmp_path):
+    process, _ = _reproduce_in_subprocess(tmp_path)
+    for line in process.stderr:  # the stage lines
+        if "full-order H∞ synthesis" in line:
+            process.send_signal(signal.SIGTERM)
+            break
+    _, err = process.communicate(timeout=600)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    if process.returncode == 143:
+        assert "terminated; nothing was written" in err
+        assert left == ["fast.toml"], err
+    else:  # all or nothing: had the run finished first, it would have written everything
+        assert process.returncode == 0, err
+        assert left == ["fast.toml", "out"]

@@ -13,16 +13,33 @@ Subcommands
     print the free-end peak/RMS reductions and peak voltages.
 
 Every subcommand accepts ``--config FILE`` (TOML overrides of the paper's case).
-Errors in the input are reported in one line with exit status 2; Ctrl-C stops
-with exit status 130 and leaves no partial output.
+Errors in the input are reported in one line with exit status 2, failures of the
+machine (a write error, memory exhausted) with status 1; Ctrl-C stops with exit status
+130 and SIGTERM with 143, both leaving no partial output.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 from .errors import InputError, NumericalError
+
+#: Exit statuses of an interrupted run: 128 + the signal number, as a shell reports it.
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+#: Set when SIGTERM arrived (the KeyboardInterrupt it raises may be re-raised as a plain one).
+_terminated = threading.Event()
+
+
+def _on_sigterm(signum, frame):
+    """SIGTERM raises KeyboardInterrupt, so that every Ctrl-C path (hifoo's early stop,
+    the output folder's clean-up) handles it the same way."""
+    _terminated.set()
+    raise KeyboardInterrupt
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -53,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     from . import reproduce as pipeline
     from .config import load_config
 
+    _terminated.clear()
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
     try:
         config = load_config(args.config, quick=args.quick)
         if args.command == "reproduce":
@@ -68,9 +88,23 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, NumericalError) as exc:
         print(f"smartbeam {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(
+            f"smartbeam {args.command}: error: out of memory; shorten simulation.t_final, raise "
+            "simulation.dt or use fewer beam.n_elements",
+            file=sys.stderr,
+        )
+        return 1
+    except OSError as exc:
+        print(f"smartbeam {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print(f"\nsmartbeam {args.command}: interrupted; nothing was written", file=sys.stderr)
-        return 130
+        what = "terminated" if _terminated.is_set() else "interrupted"
+        print(f"\nsmartbeam {args.command}: {what}; nothing was written", file=sys.stderr)
+        return EXIT_TERMINATED if _terminated.is_set() else EXIT_INTERRUPTED
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 

@@ -1,9 +1,12 @@
 """Run configuration of ``smartbeam reproduce`` and friends.
 
-The embedded default is the paper's case. A TOML file may override any value;
-its tables and keys must exist in the default, with the same types (an integer
-is accepted where a float is expected), and values are checked for range where a
-range is physical. Errors name the offending key as ``section.key``.
+The embedded default is the paper's case. A TOML file (UTF-8) may override any value;
+its tables and keys must exist in the default, with the same types (an integer is
+accepted where a float is expected). Every float must be finite (``simulation.v_max``
+may be ``inf``: no actuator limit), seeds lie in ``[0, 2**64)``, and values are checked
+for range where a range is physical. Errors name the offending key as ``section.key``;
+the pipeline (:mod:`smartbeam_rs.reproduce`) also builds the beam, the loads and the
+noise before any design, and names the key behind any error they raise.
 
 Example override file::
 
@@ -25,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 import tomllib
 from pathlib import Path
 
@@ -90,16 +94,25 @@ _LOWER_BOUNDS = {
     "simulation.dt": (0.0, False),
     "simulation.v_max": (0.0, False),
     "loads.sine_frequency": (0.0, True),
-    "loads.wind_mean_speed": (0.0, True),
+    "loads.wind_mean_speed": (0.0, False),
     "loads.wind_turbulence_intensity": (0.0, True),
+    "loads.wind_seed": (0, True),
     "noise.relative": (0.0, True),
     "noise.absolute": (0.0, True),
+    "noise.seed": (0, True),
     "lqr.max_displacement": (0.0, False),
     "lqr.max_voltage": (0.0, False),
     "hifoo.order": (0, True),
+    "hifoo.seed": (0, True),
     "hifoo.starts": (1, True),
     "hifoo.max_time": (0.0, False),
 }
+
+#: Float values that may be infinite (every other float must be finite).
+_MAY_BE_INFINITE = {"simulation.v_max"}  # no actuator limit
+
+#: Seeds are 64-bit unsigned integers (xoshiro256**'s splitmix64 seed, NumPy's generators).
+_SEEDS = ("loads.wind_seed", "noise.seed", "hifoo.seed")
 
 _CHOICES = {
     "simulation.method": ("zoh", "rk4"),
@@ -137,12 +150,44 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> dict:
         return config
     path = Path(path)
     try:
-        overrides = tomllib.loads(path.read_text(encoding="utf-8"))
+        overrides = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as exc:
         raise InputError(f"config: cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"config: {path} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            "TOML files are UTF-8: save it as UTF-8"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"config: {path} is not valid TOML ({exc})") from None
     merge_overrides(config, overrides)
+    return config
+
+
+def check_config(config) -> dict:
+    """Check a whole configuration (e.g. one built in code) as :func:`load_config` checks a
+    file: the sections and keys of :data:`DEFAULTS`, each value of its type and range.
+
+    Returns
+    -------
+    dict
+        ``config`` itself.
+
+    Raises
+    ------
+    InputError
+        A missing or unknown section or key, a wrong type or an impossible value; the
+        message names ``section.key``.
+    """
+    if not isinstance(config, dict):
+        raise InputError(f"config: expected a dict shaped like DEFAULTS, got {type(config).__name__}")
+    for section, values in DEFAULTS.items():
+        if not isinstance(config.get(section), dict):
+            raise InputError(f"config: missing section [{section}]")
+        missing = [key for key in values if key not in config[section]]
+        if missing:
+            raise InputError(f"config: missing key '{section}.{missing[0]}'")
+    merge_overrides(copy.deepcopy(DEFAULTS), config)
     return config
 
 
@@ -170,6 +215,10 @@ def _checked(name: str, default, value):
         value = float(value)
     if type(value) is not type(default):
         raise InputError(f"config: '{name}' must be {type(default).__name__}, got {value!r}")
+    if isinstance(value, float) and not (math.isfinite(value) or (name in _MAY_BE_INFINITE and value > 0)):
+        raise InputError(f"config: '{name}' must be finite, got {value!r}")
+    if name in _SEEDS and isinstance(value, int) and value >= 2**64:
+        raise InputError(f"config: '{name}' must be below 2**64, got {value}")
     if name in _CHOICES and value not in _CHOICES[name]:
         raise InputError(f"config: '{name}' must be one of {_CHOICES[name]}, got {value!r}")
     if name in _LOWER_BOUNDS:

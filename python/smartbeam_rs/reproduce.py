@@ -14,8 +14,10 @@ one output folder:
 from __future__ import annotations
 
 import json
+import math
 import platform
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -23,7 +25,7 @@ from typing import TextIO
 import numpy as np
 
 from .beam import Beam, FEModel
-from .config import load_config
+from .config import check_config, load_config
 from .errors import InputError
 from .output import atomic_output_dir, check_output_dir, write_text_atomic
 from .plant import Plant
@@ -47,40 +49,140 @@ class DesignRecord:
     extras: dict = field(default_factory=dict)
 
 
+#: The loads every controller is simulated under, and the designs besides the open loop.
+LOAD_NAMES = ("constant", "sinusoidal", "wind")
+N_DESIGNS = 3
+#: Sample spacing of the wind record (s) when the simulation step is finer.
+WIND_DT = 1e-4
+
+
+@contextmanager
+def config_keys(**keys: str):
+    """Re-raise an :class:`InputError` of the block whose message starts with one of the
+    argument names ``keys`` as ``config: <section.key>: …`` (the key that fed the argument)."""
+    try:
+        yield
+    except InputError as exc:
+        name, _, rest = str(exc).partition(": ")
+        if name not in keys:
+            raise
+        raise InputError(f"config: {keys[name]}: {rest}") from None
+
+
 def build_model(config: dict) -> tuple[Beam, FEModel, Plant]:
     """The beam of ``config['beam']``, its FE model and its plant (eqs. 6–7)."""
+    from .plant import NODAL_PLANT_LIMIT
+
     try:
         beam = Beam(**config["beam"])
     except InputError as exc:
         raise InputError(f"config: beam.{exc}") from None
+    if 2 * beam.n_elements > NODAL_PLANT_LIMIT:
+        raise InputError(
+            f"config: beam.n_elements: the pipeline's nodal plant allows at most {NODAL_PLANT_LIMIT // 2} "
+            f"elements ({NODAL_PLANT_LIMIT} DOF), got {beam.n_elements}"
+        )
     fe = beam.assemble()
     if fe.n_actuators == 0:
         raise InputError("config: beam has no sensor/actuator patches to control with")
     return beam, fe, fe.plant()
 
 
+def check_run_size(config: dict, fe: FEModel, plant: Plant) -> None:
+    """Refuse, before any work, a run whose loads and kept simulation samples do not fit in
+    the available memory (every controller and the open loop under every load, every step)."""
+    from ._validate import fits_in_memory
+    from .loads.gusts import wind_bytes_per_sample
+    from .loads.load import load_bytes_per_sample
+
+    sim = config["simulation"]
+    t_final, dt = sim["t_final"], sim["dt"]
+    steps = t_final / dt
+    if not steps < 2**62:
+        raise InputError(
+            f"config: simulation.t_final: {t_final:g} s at simulation.dt = {dt:g} s is too many steps "
+            "to count"
+        )
+    samples = math.ceil(steps - 1e-9) + 1  # as simulate keeps them
+    runs = len(LOAD_NAMES) * (1 + N_DESIGNS)
+    channels = 2 * plant.n_nodes + plant.nu + plant.ny + 1  # displacement, rotation, voltage, y, t
+    wind_samples = t_final / min(max(dt, WIND_DT), t_final) + 1
+    need = (
+        runs * samples * channels * 8
+        + samples * load_bytes_per_sample(fe)
+        + wind_samples * wind_bytes_per_sample(fe)
+    )
+    fits_in_memory(
+        "config: simulation.t_final",
+        1,
+        need,
+        f"{t_final:g} s at simulation.dt = {dt:g} s ({runs} simulations of {samples:.3g} samples, "
+        "and their loads)",
+        "shorten simulation.t_final or raise simulation.dt",
+    )
+
+
+def build_noise(config: dict):
+    """The sensor noise of ``config['noise']``."""
+    from .noise import Noise
+
+    ncfg = config["noise"]
+    with config_keys(relative="noise.relative", absolute="noise.absolute", seed="noise.seed"):
+        return Noise(relative=ncfg["relative"], absolute=ncfg["absolute"], seed=ncfg["seed"])
+
+
 def build_loads(fe: FEModel, config: dict) -> dict:
-    """The paper's three inputs (§5): constant, sinusoidal and wind, on the configured horizon."""
+    """The paper's three inputs (§5): constant, sinusoidal and wind, on the configured horizon.
+
+    The sine is sampled at the simulation step, so a frequency at or above its Nyquist
+    frequency is refused (naming ``loads.sine_frequency``); the wind record is sampled at
+    ``max(simulation.dt, WIND_DT)``.
+    """
     from . import loads
 
     cfg, sim = config["loads"], config["simulation"]
     duration, dt = sim["t_final"], sim["dt"]
     frequency = cfg["sine_frequency"] or None  # 0 selects the first natural frequency
-    return {
-        "constant": loads.step(fe, amplitude=cfg["step_amplitude"], duration=duration),
-        "sinusoidal": loads.sine(
+    timing = {"duration": "simulation.t_final", "dt": "simulation.dt"}
+    with config_keys(amplitude="loads.step_amplitude", **timing):
+        constant = loads.step(fe, amplitude=cfg["step_amplitude"], duration=duration)
+    with config_keys(amplitude="loads.sine_amplitude", frequency="loads.sine_frequency", **timing):
+        sinusoidal = loads.sine(
             fe, amplitude=cfg["sine_amplitude"], frequency=frequency, duration=duration, dt=dt
-        ),
-        "wind": loads.wind(
+        )
+    with config_keys(
+        mean_speed="loads.wind_mean_speed",
+        turbulence_intensity="loads.wind_turbulence_intensity",
+        spectrum="loads.wind_spectrum",
+        seed="loads.wind_seed",
+        **timing,
+    ):
+        wind = loads.wind(
             fe,
             mean_speed=cfg["wind_mean_speed"],
             turbulence_intensity=cfg["wind_turbulence_intensity"],
             spectrum=cfg["wind_spectrum"],
             duration=duration,
-            dt=max(dt, 1e-4),
+            dt=min(max(dt, WIND_DT), duration),
             seed=cfg["wind_seed"],
-        ),
-    }
+        )
+    return dict(zip(LOAD_NAMES, (constant, sinusoidal, wind), strict=True))
+
+
+def prepare(config: dict, stages: Stages) -> tuple[Beam, FEModel, Plant, dict, object]:
+    """Everything the run builds from ``config`` before the designs — the beam, its FE
+    model and plant, the noise and the loads — each checked, with errors naming the key
+    that fed them, and the run's memory checked: no invalid value is found after work.
+
+    Returns ``(beam, fe, plant, loads, noise)``.
+    """
+    with stages.stage("beam model and plant"):
+        beam, fe, plant = build_model(config)
+        check_run_size(config, fe, plant)
+        noise = build_noise(config)
+    with stages.stage("loads (constant, sinusoidal, wind)"):
+        load_set = build_loads(fe, config)
+    return beam, fe, plant, load_set, noise
 
 
 def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[object, object, list]:
@@ -145,13 +247,11 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
     return weights, P, records
 
 
-def run_simulations(plant: Plant, records: list, load_set: dict, config: dict, stages: Stages) -> dict:
+def run_simulations(plant: Plant, records: list, load_set: dict, noise, config: dict, stages: Stages) -> dict:
     """Open loop and every controller under every load: ``{load: {name: SimResult}}``."""
-    from .noise import Noise
     from .simulate import simulate
 
-    sim, ncfg = config["simulation"], config["noise"]
-    noise = Noise(relative=ncfg["relative"], absolute=ncfg["absolute"], seed=ncfg["seed"])
+    sim = config["simulation"]
     runs: dict = {}
     for load_name, load in load_set.items():
         runs[load_name] = {}
@@ -360,17 +460,14 @@ def reproduce(
     InputError
         Occupied output folder (checked before any work) or an invalid configuration.
     """
-    config = load_config() if config is None else config
+    config = load_config() if config is None else check_config(config)
     check_output_dir(out, force)
     stages = Stages(total=9, stream=stream)
     start = time.perf_counter()
-    with stages.stage("beam model and plant"):
-        beam, fe, plant = build_model(config)
-    with stages.stage("loads (constant, sinusoidal, wind)"):
-        load_set = build_loads(fe, config)
+    beam, fe, plant, load_set, noise = prepare(config, stages)
     weights, P, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
-        runs = run_simulations(plant, records, load_set, config, stages)
+        runs = run_simulations(plant, records, load_set, noise, config, stages)
     rows = _finite(comparison_rows(records, runs))
     markdown = comparison_markdown(rows)
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
@@ -447,7 +544,7 @@ def _json_value(value):
 
 def modes_table(config: dict) -> str:
     """``smartbeam modes``: FE natural frequencies beside the bare-beam analytical values."""
-    beam, fe, _ = build_model(config)
+    beam, fe, _ = build_model(check_config(config))
     freqs = fe.natural_frequencies()
     exact = beam.replace(patches=()).analytical_frequencies(min(5, freqs.size))
     lines = [
@@ -462,7 +559,7 @@ def modes_table(config: dict) -> str:
 
 def design_table(config: dict, stream: TextIO | None = None) -> str:
     """``smartbeam design``: the three designs with their certified closed-loop norms."""
-    _, _, plant = build_model(config)
+    _, _, plant = build_model(check_config(config))
     _, P, records = design_controllers(plant, config, Stages(total=4, stream=stream))
     lines = [
         f"generalized plant: order {P.n_states}, nw={P.nw}, nz={P.nz}, ny={P.ny}, nu={P.nu}",
@@ -478,10 +575,9 @@ def design_table(config: dict, stream: TextIO | None = None) -> str:
 
 def simulation_table(config: dict, stream: TextIO | None = None) -> str:
     """``smartbeam simulate``: reductions and peak voltages of every design and load."""
-    _, fe, plant = build_model(config)
-    stages = Stages(total=6, stream=stream)
-    load_set = build_loads(fe, config)
+    stages = Stages(total=7, stream=stream)
+    _, _, plant, load_set, noise = prepare(check_config(config), stages)
     _, _, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
-        runs = run_simulations(plant, records, load_set, config, stages)
+        runs = run_simulations(plant, records, load_set, noise, config, stages)
     return comparison_markdown(comparison_rows(records, runs))
