@@ -316,3 +316,24 @@ def test_max_time_returns_best_so_far_and_progress_is_reported():
     assert calls and calls[-1][0] == calls[-1][1]
     if design.info["stable"]:
         assert np.isfinite(design.closed_loop_norm)
+
+
+@pytest.mark.parametrize("order", [0, 1])
+def test_static_plant(order):
+    # issue 16: "ValueError: zero-size array"; the optimum is 0.5 at K = 0
+    empty = np.zeros
+    P = sb.GeneralizedPlant.from_matrices(
+        empty((0, 0)), empty((0, 2)), empty((0, 1)), empty((2, 0)), empty((1, 0)),
+        np.diag([0.5, 0.0]), [[0.0], [1.0]], [[1.0, 1.0]],
+    )  # fmt: skip
+    design = sb.hifoo(P, order=order, seed=0, starts=1, max_time=10.0)
+    assert design.order == order and design.controller.order == order
+    assert design.closed_loop_norm == pytest.approx(0.5, rel=1e-6)
+    assert design.closed_loop_norm == pytest.approx(sb.hinf_norm(sb.lft_matrices(P, design.controller)).value)
+    # z = w + u, y = w + u/2 (D22 ≠ 0): K = −2 cancels w
+    P = sb.GeneralizedPlant.from_matrices(
+        empty((0, 0)), empty((0, 1)), empty((0, 1)), empty((1, 0)), empty((1, 0)),
+        [[1.0]], [[1.0]], [[1.0]], [[0.5]],
+    )  # fmt: skip
+    design = sb.hifoo(P, order=order, seed=0, starts=1, max_time=10.0)
+    assert design.closed_loop_norm < 1e-6

@@ -3,6 +3,7 @@
 import control
 import numpy as np
 import pytest
+import scipy.optimize
 from peers import independent_norm, slycot
 
 import smartbeam_rs as sb
@@ -244,3 +245,52 @@ def test_reduce_keeps_unstable_part():
         sb.reduce(K, 0)
     with pytest.raises(sb.InputError, match="order: must be <="):
         sb.reduce(K, 5)
+
+
+def static_plant(D11, D12, D21, D22=None):
+    """A plant without states: ``z = D11 w + D12 u``, ``y = D21 w + D22 u``."""
+    D11, D12, D21 = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (D11, D12, D21))
+    (nz, nw), nu, ny = D11.shape, D12.shape[1], D21.shape[0]
+    empty = np.zeros
+    return sb.GeneralizedPlant.from_matrices(
+        empty((0, 0)), empty((0, nw)), empty((0, nu)), empty((nz, 0)), empty((ny, 0)), D11, D12, D21, D22
+    )
+
+
+def test_static_plant_is_the_static_hinf_problem():
+    # issue 16: "no feasible gamma up to 2.6e120"; the optimum is 0.5 at K = 0
+    design = sb.hinfsyn(static_plant(np.diag([0.5, 0.0]), [[0.0], [1.0]], [[1.0, 1.0]]))
+    assert design.order == 0 and design.controller.D == pytest.approx(0.0, abs=1e-6)
+    assert design.gamma == pytest.approx(0.5, rel=2e-4) and design.closed_loop_norm == pytest.approx(0.5)
+    # z = w + u, y = w + u/2: K = −2 cancels w exactly (loop shift of D22)
+    design = sb.hinfsyn(static_plant([[1.0]], [[1.0]], [[1.0]], [[0.5]]))
+    assert design.controller.D == pytest.approx(-2.0)
+    assert design.closed_loop_norm == pytest.approx(0, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_static_plant_optimum_matches_a_scan_over_the_gain(seed):
+    rng = np.random.default_rng(seed)
+    P = static_plant(rng.standard_normal((3, 3)), rng.standard_normal((3, 1)), rng.standard_normal((1, 3)))
+    design = sb.hinfsyn(P)
+
+    def norm(k):
+        return np.linalg.norm(P.D11 + k * P.D12 @ P.D21, 2)
+
+    gains = np.linspace(-20, 20, 2001)
+    best = gains[np.argmin([norm(k) for k in gains])]
+    optimum = scipy.optimize.minimize_scalar(norm, bounds=(best - 0.04, best + 0.04), method="bounded").fun
+    assert optimum * (1 - 1e-9) <= design.closed_loop_norm <= optimum * (1 + 2e-4)
+    assert design.gamma >= optimum * (1 - 1e-9)
+    D = sb.lft_matrices(P, design.controller)[3]
+    assert design.closed_loop_norm == pytest.approx(np.linalg.norm(D, 2))
+
+
+def test_a_disturbance_that_reaches_nothing_has_optimum_zero():
+    # B1 = 0, D11 = 0: every γ > 0 is feasible; the iteration used to halve γ forever
+    one, zero = [[1.0]], [[0.0]]
+    P = sb.GeneralizedPlant.from_matrices([[-1.0]], zero, one, one, one, zero, one, one)
+    design = sb.hinfsyn(P)
+    assert design.closed_loop_norm == 0.0 and design.gamma < 1e-6
+    design = sb.hinfsyn(static_plant(np.zeros((2, 2)), [[0.0], [1.0]], [[1.0, 1.0]]))
+    assert design.closed_loop_norm == 0.0

@@ -31,6 +31,7 @@ The solution is mapped back to the caller's coordinates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,9 @@ def solve_care(
     n = A.shape[0]
     G = 0.5 * (np.asarray(G, dtype=float) + np.asarray(G, dtype=float).T)
     Q = 0.5 * (np.asarray(Q, dtype=float) + np.asarray(Q, dtype=float).T)
+    if n == 0:  # no states: the empty X solves the equation and "stabilises" the empty A − GX
+        empty = np.zeros((0, 0))
+        return CareSolution(empty, np.zeros(0, dtype=complex), 0.0, 0.0, math.inf)
     t = symplectic_scaling(A, G, Q)
     As = A * t[None, :] / t[:, None]
     Gs = G / np.outer(t, t)

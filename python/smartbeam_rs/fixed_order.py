@@ -32,6 +32,9 @@ so that good controller entries are O(1). The controller found is mapped back,
 :math:`A_K = \omega_0 \tilde A_K,\ B_K = \omega_0 \tilde B_K S_y,\ C_K = S_u \tilde C_K,\
 D_K = S_u \tilde D_K S_y`. A plant with :math:`D_{22} \ne 0` is first reduced to
 :math:`D_{22} = 0` by the loop transformation :math:`\tilde K = (I - K D_{22})^{-1} K`.
+
+A static plant (no states) gets one decoupled state at :math:`s = -1` (neither driven nor
+seen: every closed loop keeps its transfer function), for the objective's kernel.
 """
 
 from __future__ import annotations
@@ -439,7 +442,7 @@ def hifoo(
         max_time = positive_number("max_time", max_time)
     report = _progress_callback(progress, order)
     budget = nonsmooth.Budget(max_time)
-    norm = _Normalisation.of(P)
+    norm = _Normalisation.of(_with_states(P))
     if not isinstance(stable_controller, bool):
         raise InputError(f"stable_controller: must be a bool, got {stable_controller!r}")
     backend = _backend(norm, order, eps, stable_controller)
@@ -556,6 +559,28 @@ def hifoo(
         history=history,
         design_time=budget.elapsed(),
         info=info,
+    )
+
+
+def _with_states(P: GeneralizedPlant) -> GeneralizedPlant:
+    """``P``, or for a static plant (no states) ``P`` with one decoupled state at ``s = −1``.
+
+    The state is neither driven (zero rows of ``B1``, ``B2``) nor seen (zero columns of
+    ``C1``, ``C2``), so every closed loop has the same transfer function and one more pole at
+    −1 (stable, and a stabilisation target met at once); the objective's kernel needs a state.
+    """
+    if P.n_states:
+        return P
+    return GeneralizedPlant.from_matrices(
+        -np.eye(1),
+        np.zeros((1, P.nw)),
+        np.zeros((1, P.nu)),
+        np.zeros((P.nz, 1)),
+        np.zeros((P.ny, 1)),
+        P.D11,
+        P.D12,
+        P.D21,
+        P.D22,
     )
 
 

@@ -39,7 +39,14 @@ solved by the ordered Hamiltonian Schur method (:mod:`smartbeam_rs._riccati`). �
 feasible iff :math:`\gamma > \max(\bar\sigma[D_{1111}, D_{1112}],
 \bar\sigma[D_{1111}^T, D_{1121}^T])`, both stabilising solutions exist, :math:`X_\infty \succeq 0`,
 :math:`Y_\infty \succeq 0` and :math:`\rho(X_\infty Y_\infty) < \gamma^2`; γ is bisected
-(geometrically) on these conditions.
+(geometrically) on these conditions. When every γ tried is feasible down to
+:math:`4^{-200}` (a disturbance that reaches nothing) the optimum is 0 to working precision
+and the iteration stops there.
+
+**Static plants** (no states, :math:`n = 0`) are the static problem
+:math:`\min_K \bar\sigma(D_{11} + D_{12} K D_{21})`: the Riccati solutions are empty, the
+conditions reduce to :math:`\gamma > \gamma_{min}` (Parrott's bound, the optimum) and the central
+controller is the static gain :math:`\hat D_{11}`.
 
 **Central controller.** With :math:`F = -R^{-1}(D_{1\bullet}^T C_1 + B^T X_\infty)`,
 :math:`L = -(B_1 D_{\bullet 1}^T + Y_\infty C^T)\tilde R^{-1}`, partitioned conformally
@@ -353,6 +360,8 @@ def _iterate(p: _Normalized, tol: float, history: list) -> _Solution:
                 lo = g_next
                 break
             best, g = s, g_next
+        if lo <= 0:
+            return best  # every γ tried was feasible: the optimum is 0 to working precision
     hi = best.gamma
     while hi - lo > tol * hi:
         mid = np.sqrt(lo * hi) if lo > 0 else 0.5 * hi
