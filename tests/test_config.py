@@ -6,6 +6,7 @@ import os
 import stat
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import smartbeam_rs as sb
@@ -131,6 +132,8 @@ def test_a_config_built_in_code_is_checked_like_a_file():
     from smartbeam_rs.config import check_config
 
     config = load_config()
+    assert check_config(config) is config
+    config["simulation"]["dt"], config["hifoo"]["starts"] = np.float32(1e-4), np.int64(2)  # NumPy scalars
     assert check_config(config) is config
     config["noise"]["seed"] = 2**64
     with pytest.raises(sb.InputError, match=r"^config: 'noise.seed' must be below 2\*\*64"):

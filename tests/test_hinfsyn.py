@@ -294,3 +294,10 @@ def test_a_disturbance_that_reaches_nothing_has_optimum_zero():
     assert design.closed_loop_norm == 0.0 and design.gamma < 1e-6
     design = sb.hinfsyn(static_plant(np.zeros((2, 2)), [[0.0], [1.0]], [[1.0, 1.0]]))
     assert design.closed_loop_norm == 0.0
+
+
+def test_a_tolerance_below_rounding_ends_the_bisection():
+    # found by tests/test_fuzz.py: tol = 5e-324 bisected forever between adjacent floats
+    P = random_plant(3)
+    fine = sb.hinfsyn(P, tol=5e-324)
+    assert fine.gamma == pytest.approx(sb.hinfsyn(P, tol=1e-9).gamma, rel=1e-8)

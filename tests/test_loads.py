@@ -239,6 +239,7 @@ def _read(fe, tmp_path, data: bytes, **options):
         (b"0 10,5\n1 11,5\n", [0, 1], [10.5, 11.5]),
         (b"0, 10.5\n1, 11.5\n", [0, 1], [10.5, 11.5]),
         (b'"t";"v"\n"0";"10,5"\n"1";"11,5"\n', [0, 1], [10.5, 11.5]),
+        (b'"0.0", "10.5"\n"1.0", "11.5"\n', [0, 1], [10.5, 11.5]),  # (found by test_fuzz.py)
     ],
 )
 def test_csv_reads_what_spreadsheets_write(fe, tmp_path, data, t, speed):

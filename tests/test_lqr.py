@@ -288,3 +288,12 @@ def test_observer_controller_mismatch():
         sb.observer_controller(lq, obs)
     with pytest.raises(sb.InputError, match="lq: expected an LQRDesign"):
         sb.observer_controller(obs, obs)
+
+
+def test_empty_sizes():
+    # found by tests/test_fuzz.py: NumPy's "zero-size array" from the weight checks and the poles
+    no_states = sb.Plant(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((1, 0)))
+    assert sb.lqr_design(no_states, np.zeros((0, 0)), np.eye(1)).gain.shape == (1, 0)
+    no_inputs = sb.Plant([[-1.0]], np.zeros((1, 0)), [[1.0]], [[1.0]])
+    design = sb.lqr_design(no_inputs, np.eye(1), np.zeros((0, 0)))
+    assert design.gain.shape == (0, 1) and design.riccati == pytest.approx(0.5)  # −2X + 1 = 0

@@ -128,35 +128,6 @@ def test_occupied_output_folder_is_refused_and_untouched(tmp_path, capsys):
         ("[beam]\nthickness = -0.01\n", "config: beam.thickness"),
         ("[beam]\ncolour = 'red'\n", "unknown key 'beam.colour'"),
         ("[simulation]\ndt = 'small'\n", "'simulation.dt' must be float"),
-    ],
-)
-def test_config_errors_are_reported_and_nothing_is_written(tmp_path, capsys, text, message):
-    config = tmp_path / "bad.toml"
-    config.write_text(text)
-    out = tmp_path / "out"
-    assert main(["reproduce", "--quick", "--config", str(config), "--out", str(out)]) == 2
-    assert message in capsys.readouterr().err
-    assert not out.exists()
-
-
-def test_modes_subcommand(capsys):
-    assert main(["modes"]) == 0
-    text = capsys.readouterr().out
-    assert "4 elements" in text and "166.84" in text
-
-
-def test_output_permissions_follow_the_umask(quick_run):
-    # issue 16: the folder was 0700 and the md/html/json files 0600 (mkdtemp/mkstemp), the PNGs 0644
-    umask = os.umask(0o022)
-    os.umask(umask)
-    assert stat.S_IMODE(quick_run.stat().st_mode) == 0o777 & ~umask
-    for name in ("comparison.md", "report.html", "results.json", EXPECTED_FIGURES[0]):
-        assert stat.S_IMODE((quick_run / name).stat().st_mode) == 0o666 & ~umask, name
-
-
-@pytest.mark.parametrize(
-    ("text", "message"),
-    [
         # issue 16: a MemoryError traceback
         (
             "[simulation]\nt_final = 1e4\n",
@@ -181,7 +152,7 @@ def test_output_permissions_follow_the_umask(quick_run):
         ("[noise]\nrelative = inf\n", "config: 'noise.relative' must be finite"),
     ],
 )
-def test_values_that_pass_the_types_are_checked_before_any_work(tmp_path, capsys, text, message):
+def test_config_errors_are_reported_before_any_work_and_nothing_is_written(tmp_path, capsys, text, message):
     config = tmp_path / "bad.toml"
     config.write_text(text)
     out = tmp_path / "out"
@@ -190,6 +161,21 @@ def test_values_that_pass_the_types_are_checked_before_any_work(tmp_path, capsys
     assert re.search(message, err), err
     assert "LQR" not in err  # refused before the designs
     assert not out.exists()
+
+
+def test_modes_subcommand(capsys):
+    assert main(["modes"]) == 0
+    text = capsys.readouterr().out
+    assert "4 elements" in text and "166.84" in text
+
+
+def test_output_permissions_follow_the_umask(quick_run):
+    # issue 16: the folder was 0700 and the md/html/json files 0600 (mkdtemp/mkstemp), the PNGs 0644
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE(quick_run.stat().st_mode) == 0o777 & ~umask
+    for name in ("comparison.md", "report.html", "results.json", EXPECTED_FIGURES[0]):
+        assert stat.S_IMODE((quick_run / name).stat().st_mode) == 0o666 & ~umask, name
 
 
 def test_an_unusable_output_folder_is_refused_before_any_work(tmp_path, capsys):

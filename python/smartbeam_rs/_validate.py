@@ -136,11 +136,11 @@ def plant_matrices(plant, need_c: bool = False):
 def symmetric_matrix(name: str, value, size: int, *, definite: bool) -> np.ndarray:
     """A symmetric ``size × size`` matrix, positive definite (``definite``) or semidefinite."""
     M = real_matrix(name, value, (size, size))
-    scale = max(np.max(np.abs(M)), np.finfo(float).tiny)
-    if np.max(np.abs(M - M.T)) > 1e-10 * scale:
+    scale = max(np.max(np.abs(M), initial=0.0), np.finfo(float).tiny)
+    if np.max(np.abs(M - M.T), initial=0.0) > 1e-10 * scale:
         raise InputError(f"{name}: must be symmetric")
     M = 0.5 * (M + M.T)
-    low = np.min(np.linalg.eigvalsh(M)) if size else 0.0
+    low = np.min(np.linalg.eigvalsh(M)) if size else np.inf  # (the empty matrix is definite)
     if definite and low <= 1e-14 * scale:
         raise InputError(f"{name}: must be positive definite (smallest eigenvalue {low:.3e})")
     if not definite and low < -1e-12 * scale:

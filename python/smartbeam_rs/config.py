@@ -32,6 +32,8 @@ import math
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from .errors import InputError
 
 
@@ -207,6 +209,8 @@ def merge_overrides(config: dict, overrides: dict) -> None:
 
 
 def _checked(name: str, default, value):
+    if isinstance(value, np.generic):  # a NumPy scalar in a configuration built in code
+        value = value.item()
     if isinstance(default, bool) or isinstance(value, bool):
         if type(default) is not type(value):
             raise InputError(f"config: '{name}' must be {type(default).__name__}, got {value!r}")

@@ -364,7 +364,9 @@ def _iterate(p: _Normalized, tol: float, history: list) -> _Solution:
             return best  # every γ tried was feasible: the optimum is 0 to working precision
     hi = best.gamma
     while hi - lo > tol * hi:
-        mid = np.sqrt(lo * hi) if lo > 0 else 0.5 * hi
+        mid = np.sqrt(lo) * np.sqrt(hi) if lo > 0 else 0.5 * hi  # (lo·hi may overflow)
+        if not lo < mid < hi:
+            break  # the bracket is as narrow as floating point allows (tol below rounding)
         s = attempt(mid)
         if s is None:
             lo = mid

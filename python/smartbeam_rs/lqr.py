@@ -170,7 +170,7 @@ def lqr_design(plant, Q=None, R=None) -> LQRDesign:
     sol = solve_care(A, G, Q, what="LQR Riccati equation")
     gain = np.linalg.solve(R, B.T @ sol.X)
     poles = np.linalg.eigvals(A - B @ gain)
-    if np.max(poles.real) >= 0:
+    if poles.size and np.max(poles.real) >= 0:
         raise NumericalError("LQR: the computed gain does not stabilise the plant")
     return LQRDesign(
         gain=gain, Q=Q, R=R, riccati=sol.X, closed_loop_poles=poles, residual=sol.residual_original

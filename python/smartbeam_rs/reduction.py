@@ -47,6 +47,9 @@ def reduce(controller, order: int) -> Controller:
     the SVD :math:`R_o^T R_c = U \Sigma V^T`, and truncated to its largest Hankel singular
     values: :math:`T_l = \Sigma_1^{-1/2}U_1^TR_o^T`, :math:`T_r = R_cV_1\Sigma_1^{-1/2}`.
     The error bound is :math:`\|K - K_r\|_\infty \le 2\sum_{i > k}\sigma_i`. ``D`` is kept.
+    States whose Hankel singular value is 0 (neither reachable nor observable) carry nothing
+    and are always dropped, so the result has fewer than ``order`` states when fewer than
+    ``order`` values are nonzero.
 
     Parameters
     ----------
@@ -57,6 +60,7 @@ def reduce(controller, order: int) -> Controller:
     Returns
     -------
     Controller
+        Of order ``order``, or less when fewer Hankel singular values are nonzero.
 
     Raises
     ------
@@ -86,7 +90,7 @@ def reduce(controller, order: int) -> Controller:
     A = scipy.linalg.block_diag(Ar, Au)
     B = np.vstack([Br, Bu])
     C = np.hstack([Cr, Cu])
-    return Controller(A, B, C, K.D.copy(), name=f"{K.name} (balanced truncation, order {order})")
+    return Controller(A, B, C, K.D.copy(), name=f"{K.name} (balanced truncation, order {A.shape[0]})")
 
 
 def _stable_unstable_split(K: Controller):

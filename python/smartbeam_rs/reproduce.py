@@ -73,15 +73,16 @@ def build_model(config: dict) -> tuple[Beam, FEModel, Plant]:
     """The beam of ``config['beam']``, its FE model and its plant (eqs. 6–7)."""
     from .plant import NODAL_PLANT_LIMIT
 
+    n_elements = config["beam"]["n_elements"]
+    if isinstance(n_elements, int) and 2 * n_elements > NODAL_PLANT_LIMIT:  # (before Beam builds them)
+        raise InputError(
+            f"config: beam.n_elements: the pipeline's nodal plant allows at most {NODAL_PLANT_LIMIT // 2} "
+            f"elements ({NODAL_PLANT_LIMIT} DOF), got {n_elements}"
+        )
     try:
         beam = Beam(**config["beam"])
     except InputError as exc:
         raise InputError(f"config: beam.{exc}") from None
-    if 2 * beam.n_elements > NODAL_PLANT_LIMIT:
-        raise InputError(
-            f"config: beam.n_elements: the pipeline's nodal plant allows at most {NODAL_PLANT_LIMIT // 2} "
-            f"elements ({NODAL_PLANT_LIMIT} DOF), got {beam.n_elements}"
-        )
     fe = beam.assemble()
     if fe.n_actuators == 0:
         raise InputError("config: beam has no sensor/actuator patches to control with")

@@ -229,7 +229,7 @@ def _separator(lines: list[tuple[int, str]], name: str) -> str:
 def _fields(line: str, separator: str) -> list[str]:
     if separator == " ":
         return line.split()
-    return [field.strip() for field in next(csv.reader([line], delimiter=separator))]
+    return [field.strip() for field in next(csv.reader([line], delimiter=separator, skipinitialspace=True))]
 
 
 def _number(field: str, separator: str) -> float:
