@@ -1,7 +1,10 @@
 """Exceptions raised by smartbeam_rs.
 
 Both are created by the Rust core, so an error raised inside a Rust kernel and one
-raised by Python-side validation are the same class.
+raised by Python-side validation are the same class. They are declared in this module
+(``InputError.__module__ == "smartbeam_rs.errors"``), so they pickle by reference: an
+error raised in a worker process (``concurrent.futures``, Dask) arrives in the parent as
+the same class with the same message.
 
 ``InputError``
     Subclass of :class:`ValueError`: an argument is malformed (shape, NaN, range,

@@ -15,8 +15,15 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
 use pyo3::PyErr;
 
-create_exception!(_core, InputError, PyValueError, "An argument is malformed (shape, value, range).");
-create_exception!(_core, NumericalError, PyArithmeticError, "A computation could not be carried out reliably.");
+// Declared in module `smartbeam_rs.errors` (which re-exports them), so that they pickle by
+// reference and an error raised in a worker process arrives as the same class.
+create_exception!(smartbeam_rs.errors, InputError, PyValueError, "An argument is malformed (shape, value, range).");
+create_exception!(
+    smartbeam_rs.errors,
+    NumericalError,
+    PyArithmeticError,
+    "A computation could not be carried out reliably."
+);
 
 impl From<Error> for PyErr {
     fn from(err: Error) -> PyErr {
