@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import re
 
 import control
 import numpy as np
@@ -540,3 +541,44 @@ def test_a_diverging_loop_raises_numerical_error():
     load = random_load(72, 3, 20.0, 1.0)
     with pytest.raises(sb.NumericalError, match="diverged"):
         sb.simulate(unstable, None, load, 20.0, 0.01)
+
+
+# ------------------------------------------------------------------- runs too long to keep
+
+
+@pytest.mark.parametrize(
+    ("t_final", "dt", "samples"),
+    [(1e5, 1e-5, "10000000001"), (1e9, 1e-10, "10000000000000000001")],
+)
+def test_kept_samples_that_cannot_be_allocated_are_refused_with_their_size(
+    fe, paper_plant, t_final, dt, samples
+):
+    load = sb.loads.step(fe, duration=t_final)
+    with pytest.raises(
+        sb.InputError, match=rf"^decimate: .* keeps {samples} samples of 16 values \(.* bytes\)"
+    ) as info:
+        sb.simulate(paper_plant, None, load, t_final=t_final, dt=dt)
+    # The suggested decimation fits (about 1 GiB).
+    assert re.search(r"decimate = \d+ keeps 1\.07\de9 bytes", str(info.value))
+    with pytest.raises(sb.InputError, match="the state alone is 16 values"):
+        sb.simulate(paper_plant, None, load, t_final=t_final, dt=dt, store_state=True)
+
+
+def test_more_steps_than_a_run_can_count_are_refused_by_name(fe, paper_plant):
+    load = sb.loads.step(fe, duration=1e10)
+    with pytest.raises(sb.InputError, match=r"^t_final: t_final / dt = 1e\+20 steps"):
+        sb.simulate(paper_plant, None, load, t_final=1e10, dt=1e-10)
+
+
+def test_a_decimation_beyond_the_run_keeps_the_first_sample(fe, paper_plant):
+    load = sb.loads.step(fe, duration=0.01)
+    r = sb.simulate(paper_plant, None, load, t_final=0.01, dt=1e-4, decimate=10**30)
+    assert r.t.tolist() == [0.0] and r.displacement.shape == (1, paper_plant.n_nodes)
+    every = sb.simulate(paper_plant, None, load, t_final=0.01, dt=1e-4)
+    np.testing.assert_array_equal(r.displacement, every.displacement[:1])
+
+
+@pytest.mark.parametrize("count", [2**62, 10**12])
+def test_noise_draws_that_cannot_be_allocated_are_refused(count):
+    with pytest.raises(sb.InputError, match=rf"^count: {count} draws need .* bytes"):
+        sb.Noise().draws(count)

@@ -47,6 +47,8 @@ _STEP_FORMS = ("auto", "dense")
 _QUANTITIES = ("displacement", "rotation", "voltage", "y")
 #: Steps per call into the Rust core (≈ 10–50 ms for the paper loop).
 CHUNK_STEPS = 1 << 17
+#: Most steps a run can count (the core counts in 64 bits; keeps ``n_steps + 1`` countable).
+MAX_STEPS = 2**64 - 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,6 +173,17 @@ def _limits(v_max, m: int) -> np.ndarray:
     return values
 
 
+def _step_count(t_final: float, dt: float) -> int:
+    """:math:`N = \\lceil t_{final}/h \\rceil` (at least 1), refused beyond what the core counts."""
+    ratio = t_final / dt
+    if not ratio <= MAX_STEPS:
+        raise InputError(
+            f"t_final: t_final / dt = {ratio:.3g} steps, more than a run can count ({MAX_STEPS:.3g}); "
+            "use a larger dt or a shorter t_final"
+        )
+    return max(1, math.ceil(ratio - 1e-9))
+
+
 def _progress_printer() -> Callable[[int, int], None]:
     def show(done: int, total: int) -> None:
         width = 30
@@ -221,7 +234,9 @@ def simulate(
     method : {"zoh", "rk4"}
     decimate : int
         Keep every ``decimate``-th sample (memory: a 10⁷-step run of the paper loop
-        keeps 16 numbers per sample).
+        keeps 16 numbers per sample). The kept samples are reserved up front; a run
+        whose samples cannot be allocated is refused before any work, with their
+        number, their size and a decimation that fits.
     store_state : bool
         Also keep ``[x; x_K]`` (large for long runs).
     progress : bool or callable, optional
@@ -246,7 +261,8 @@ def simulate(
     ------
     InputError
         Mismatched dimensions, ``dt <= 0``, a load that is NaN or shorter than the
-        run, an unknown method or step form, RK4 unstable at this ``dt`` — all before any work.
+        run, an unknown method or step form, RK4 unstable at this ``dt``, more than
+        ``MAX_STEPS`` steps, kept samples that cannot be allocated — all before any work.
     NumericalError
         The loop diverged (non-finite state).
 
@@ -286,7 +302,9 @@ def simulate(
         raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
     decimate = integer("decimate", decimate, minimum=1)
     limits = _limits(v_max, m)
-    n_steps = max(1, math.ceil(t_final / dt - 1e-9))
+    n_steps = _step_count(t_final, dt)
+    # A decimation beyond the run keeps sample 0 alone, as n_steps + 1 does (and fits the core's integers).
+    decimate = min(decimate, n_steps + 1)
     if x0 is not None:
         x0 = real_vector("x0", x0, plant.n_states)
     if progress is True:

@@ -123,7 +123,7 @@ impl ClosedLoop {
             let load = Load::new(load_t, forces, q)?;
             Simulator::new(&spec, load, &outputs, n_steps, x0.as_deref(), None)
         })?;
-        let samples = Samples::with_capacity(inner.n_samples(), inner.widths());
+        let samples = inner.samples()?;
         Ok(ClosedLoop { inner, samples })
     }
 
@@ -148,7 +148,7 @@ impl ClosedLoop {
 
     /// Samples kept by the whole run.
     #[getter]
-    fn n_samples(&self) -> usize {
+    fn n_samples(&self) -> u64 {
         self.inner.n_samples()
     }
 
@@ -216,8 +216,15 @@ pub fn discretize<'py>(
 
 /// The first ``count`` uniform draws in ``[-1, 1)`` of the noise stream of ``seed``.
 #[pyfunction]
-pub fn noise_stream<'py>(py: Python<'py>, seed: u64, count: usize) -> Bound<'py, PyArray1<f64>> {
+pub fn noise_stream<'py>(py: Python<'py>, seed: u64, count: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mut draws: Vec<f64> = Vec::new();
+    if draws.try_reserve_exact(count).is_err() {
+        let bytes = count as f64 * 8.0;
+        return Err(
+            Error::input("count", format!("{count} draws need {bytes:.3e} bytes, more than can be allocated")).into()
+        );
+    }
     let mut rng = Xoshiro256::from_seed(seed);
-    let draws: Vec<f64> = (0..count).map(|_| rng.uniform_pm1()).collect();
-    draws.into_pyarray(py)
+    py.detach(|| draws.extend((0..count).map(|_| rng.uniform_pm1())));
+    Ok(draws.into_pyarray(py))
 }

@@ -202,6 +202,7 @@ impl Fused {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Chunks, Columns, Destination, Fused, Segment, WIDTH};
+    use crate::sim::simulator::kept_samples;
     use crate::sim::Samples;
     use std::arch::x86_64::{
         __m256d, _mm256_add_pd, _mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd,
@@ -351,9 +352,8 @@ mod avx2 {
             let needed = (ns + WIDTH * m.div_ceil(WIDTH)).max(k0 + ks + WIDTH * p.div_ceil(WIDTH));
             assert!(work.len() >= needed && next.len() >= needed && load_term.len() >= ns);
             assert!(k0 >= ns + WIDTH * m.div_ceil(WIDTH) && node_values.len() >= WIDTH * self.nodes.groups);
-            // Samples kept in this segment: steps j with (phase + j) mod decimate = 0.
-            let first = (decimate - *phase) % decimate;
-            let kept = if steps > first { ((steps - first - 1) / decimate + 1) as usize } else { 0 };
+            // At most the samples `Simulator::run` reserved room for (so they fit in memory).
+            let kept = kept_samples(*phase, steps, decimate) as usize;
             let (rows_d, rows_r) = (self.rows_d, self.rows_r);
             let (wv, wy) = (if self.keep_voltage { m } else { 0 }, if self.keep_measured { p } else { 0 });
             out.displacement.reserve(kept * rows_d);

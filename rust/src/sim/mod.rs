@@ -83,7 +83,7 @@ pub use expm::{discretize, expm};
 pub use modal::Modal;
 pub use rng::Xoshiro256;
 pub use simulator::Simulator;
-pub use spec::{Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, StepForm};
+pub use spec::{Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, StepForm, Widths, MAX_STEPS};
 
 use crate::error::Result;
 
@@ -99,7 +99,7 @@ pub fn simulate(
     x0: Option<&[f64]>,
 ) -> Result<Samples> {
     let mut sim = Simulator::new(spec, load, outputs, n_steps, x0, None)?;
-    let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
+    let mut out = sim.samples()?;
     sim.run(n_steps, &mut out)?;
     sim.finish(&mut out)?;
     Ok(out)

@@ -13,7 +13,7 @@
 use super::expm::discretize;
 use super::fused;
 use super::kernels::{dot, pad, Padded};
-use super::spec::{Dims, Form, Load, LoopSpec, Method, OutputSpec, Samples};
+use super::spec::{Dims, Form, Load, LoopSpec, Method, OutputSpec, Samples, Widths};
 use super::step::{Dynamics, Stepper};
 use super::Xoshiro256;
 use crate::error::{Error, Result};
@@ -375,12 +375,51 @@ impl Simulator {
     }
 
     /// Number of samples the whole run keeps: `⌊n_steps / decimate⌋ + 1`.
-    pub fn n_samples(&self) -> usize {
-        (self.n_steps / self.decimate) as usize + 1
+    pub fn n_samples(&self) -> u64 {
+        self.n_steps / self.decimate + 1
+    }
+
+    /// Empty samples with room for every sample of the whole run (so the run never
+    /// reallocates).
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] (argument `decimate`) when the kept samples cannot be
+    /// allocated: the message gives their number and size and a decimation that fits.
+    pub fn samples(&self) -> Result<Samples> {
+        let mut out = Samples::default();
+        self.reserve(&mut out, self.n_samples())?;
+        Ok(out)
+    }
+
+    /// Reserves room in `out` for `count` more samples, or says why it cannot.
+    fn reserve(&self, out: &mut Samples, count: u64) -> Result<()> {
+        if out.try_reserve(count, self.widths()) {
+            return Ok(());
+        }
+        let (d, r, v, y, x) = self.widths();
+        let values = d + r + v + y + x;
+        let per_sample = values as f64 * 8.0;
+        // The decimation that keeps the buffers near 1 GiB (⌊n_steps / decimate⌋ + 1 samples).
+        let fitting = ((1u64 << 30) as f64 / per_sample).floor().max(2.0);
+        let suggested = ((self.n_steps as f64 / (fitting - 1.0)).ceil() as u64).max(self.decimate.saturating_add(1));
+        let kept_then = (self.n_steps / suggested + 1) as f64 * per_sample;
+        let state = if x > 0 { format!(" (the state alone is {x} values per sample)") } else { String::new() };
+        Err(Error::input(
+            "decimate",
+            format!(
+                "with decimate = {} the run of {} steps keeps {} samples of {values} values ({:.3e} bytes), more \
+                 than can be allocated; decimate = {suggested} keeps {:.3e} bytes, or keep fewer quantities{state}",
+                self.decimate,
+                self.n_steps,
+                self.n_samples(),
+                self.n_samples() as f64 * per_sample,
+                kept_then,
+            ),
+        ))
     }
 
     /// Widths of the kept quantities: (displacement, rotation, voltage, measured, state).
-    pub fn widths(&self) -> (usize, usize, usize, usize, usize) {
+    pub fn widths(&self) -> Widths {
         (
             self.rows_d,
             self.rows_r,
@@ -405,9 +444,11 @@ impl Simulator {
             self.load_index += 1;
         }
         let next = self.load_index + 1;
-        self.next_load_step = if next < self.load.t.len() {
-            // A guess from the sample time, then the exact test (monotone in the step).
-            let mut s = ((self.load.t[next] / self.dt - 1e-6).ceil().max(0.0) as u64).max(step + 1);
+        let last = self.n_steps - 1;
+        self.next_load_step = if next < self.load.t.len() && self.load_started(next, last) {
+            // A guess from the sample time, then the exact test (monotone in the step); the
+            // sample takes over within the run, so the search stays in step + 1..=last.
+            let mut s = ((self.load.t[next] / self.dt - 1e-6).ceil().max(0.0) as u64).clamp(step + 1, last);
             while s > step + 1 && self.load_started(next, s - 1) {
                 s -= 1;
             }
@@ -416,6 +457,7 @@ impl Simulator {
             }
             s
         } else {
+            // No further sample takes over before the last step.
             u64::MAX
         };
         self.load_index != start
@@ -549,6 +591,7 @@ impl Simulator {
     /// [`Error::Numerical`] when the state stops being finite (a diverging loop).
     pub fn run(&mut self, max_steps: u64, out: &mut Samples) -> Result<u64> {
         let steps = max_steps.min(self.n_steps - self.step);
+        self.reserve(out, kept_samples(self.phase, steps, self.decimate))?;
         simd::dispatch(RunSteps { sim: self, steps, out });
         self.check_finite()?;
         Ok(steps)
@@ -575,6 +618,7 @@ impl Simulator {
         if self.step != self.n_steps || self.finished {
             return Err(Error::input("t_final", "finish() needs a completed run, called once"));
         }
+        self.reserve(out, u64::from(self.phase == 0))?;
         self.finished = true;
         let (mut stepper, work, _, _, phase) = self.split();
         stepper.evaluate(Scalar, work);
@@ -591,6 +635,17 @@ impl Simulator {
         self.plant.push_state(Scalar, &self.work, self.n, &mut x);
         self.controller.push_state(Scalar, &self.work[self.k0..], self.k, &mut xk);
         (x, xk)
+    }
+}
+
+/// Samples kept by `steps` steps starting at `phase` (`step mod decimate`): the steps `j`
+/// with `(phase + j) mod decimate = 0`.
+pub(super) fn kept_samples(phase: u64, steps: u64, decimate: u64) -> u64 {
+    let first = (decimate - phase) % decimate;
+    if steps > first {
+        (steps - first - 1) / decimate + 1
+    } else {
+        0
     }
 }
 

@@ -172,21 +172,31 @@ pub struct Samples {
     pub state: Vec<f64>,
 }
 
+/// Values per sample of each kept quantity: (displacement, rotation, voltage, measured, state).
+pub type Widths = (usize, usize, usize, usize, usize);
+
 impl Samples {
-    /// Empty samples with room for `count` samples of the given widths
-    /// (displacement, rotation, voltage, measured, state), so a run never reallocates.
-    pub fn with_capacity(count: usize, widths: (usize, usize, usize, usize, usize)) -> Self {
-        let (d, r, v, y, x) = widths;
-        Samples {
-            count: 0,
-            displacement: Vec::with_capacity(count * d),
-            rotation: Vec::with_capacity(count * r),
-            voltage: Vec::with_capacity(count * v),
-            measured: Vec::with_capacity(count * y),
-            state: Vec::with_capacity(count * x),
-        }
+    /// Reserves room for `count` more samples of the given widths, so that appending them
+    /// never reallocates; `false` (nothing reserved beyond what fits) when the sizes
+    /// overflow or the memory cannot be allocated. Never aborts.
+    pub fn try_reserve(&mut self, count: u64, (d, r, v, y, x): Widths) -> bool {
+        let Ok(count) = usize::try_from(count) else {
+            return false;
+        };
+        [
+            (&mut self.displacement, d),
+            (&mut self.rotation, r),
+            (&mut self.voltage, v),
+            (&mut self.measured, y),
+            (&mut self.state, x),
+        ]
+        .into_iter()
+        .all(|(values, width)| count.checked_mul(width).is_some_and(|more| values.try_reserve_exact(more).is_ok()))
     }
 }
+
+/// Most steps a run may have (so that the `n_steps + 1` samples of `decimate = 1` count in 64 bits).
+pub const MAX_STEPS: u64 = u64::MAX - 1;
 
 /// The sizes of a loop whose arguments passed [`Dims::check`].
 #[derive(Debug, Clone, Copy)]
@@ -240,6 +250,9 @@ impl Dims {
         }
         if n_steps == 0 {
             return Err(Error::input("t_final", "the run must have at least one step"));
+        }
+        if n_steps > MAX_STEPS {
+            return Err(Error::input("t_final", format!("the run may have at most {MAX_STEPS} steps, got {n_steps}")));
         }
         if outputs.decimate == 0 {
             return Err(Error::input("decimate", "must be >= 1"));

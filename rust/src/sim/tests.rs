@@ -196,7 +196,7 @@ fn chunked_runs_equal_one_run_bit_for_bit() {
     }
     sim.finish(&mut parts).unwrap();
     assert_eq!(whole, parts);
-    assert_eq!(whole.count, sim.n_samples());
+    assert_eq!(whole.count as u64, sim.n_samples());
     assert!(sim.finish(&mut parts).is_err());
 }
 
@@ -331,7 +331,7 @@ fn modal_and_dense_runs_agree_with_saturation_noise_and_odd_orders() {
         let run = |form| {
             let spec = LoopSpec { form, ..case.spec(&v_max, dt, method, noise) };
             let mut sim = Simulator::new(&spec, load.clone(), &keep_all(&maps), steps as u64, Some(&x0), None).unwrap();
-            let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
+            let mut out = sim.samples().unwrap();
             sim.run(steps as u64, &mut out).unwrap();
             let end = sim.state();
             sim.finish(&mut out).unwrap();
@@ -453,7 +453,7 @@ fn fused_and_general_steps_agree_to_rounding() {
             let mut sim = if fused { sim } else { sim.without_fused_step() };
             assert_eq!(sim.forms(), (Form::Modal, Form::Modal));
             assert_eq!(sim.fused.is_some(), fused && crate::simd::avx2_fma_available());
-            let mut out = Samples::with_capacity(sim.n_samples(), sim.widths());
+            let mut out = sim.samples().unwrap();
             for chunk in [1, 5, 64, 10_000] {
                 sim.run(chunk, &mut out).unwrap();
             }
@@ -478,4 +478,55 @@ fn fused_and_general_steps_agree_to_rounding() {
             assert!(diff < 1e-12, "case {seed}: {name} differs by {diff:e}");
         }
     }
+}
+
+#[test]
+fn kept_samples_that_cannot_be_allocated_are_refused_with_their_size() {
+    let (n, m, q, p) = (3, 1, 1, 1);
+    let case = Case::uncontrolled(Case::new(21, n, m, q, p, 0).a, Mat::zeros(n, m), Mat::zeros(n, q), Mat::zeros(p, n));
+    let spec = case.spec(&[f64::INFINITY], 1e-5, Method::Zoh, None);
+    let maps = Mat::<f64>::identity(n, n);
+    let load = Load::new(vec![0.0, 1e300], vec![0.0, 0.0], q).unwrap();
+    // 10¹⁸ steps: every sample would need 8.8e19 bytes; 2⁶⁴ − 2 steps overflow the sizes.
+    for n_steps in [1_000_000_000_000_000_000u64, MAX_STEPS] {
+        let sim = Simulator::new(&spec, load.clone(), &keep_all(&maps), n_steps, None, None).unwrap();
+        let err = sim.samples().unwrap_err();
+        let Error::InvalidInput { argument: "decimate", reason } = &err else { panic!("{err}") };
+        let count = u128::from(n_steps) + 1;
+        assert!(reason.contains(&format!("keeps {count} samples of 11 values")), "{reason}");
+        assert!(reason.contains("bytes") && reason.contains("the state alone is 3 values"), "{reason}");
+        // The suggested decimation fits.
+        let suggested: u64 = reason.split("decimate = ").nth(2).unwrap().split(' ').next().unwrap().parse().unwrap();
+        let outputs = OutputSpec { decimate: suggested as usize, ..keep_all(&maps) };
+        let sim = Simulator::new(&spec, load.clone(), &outputs, n_steps, None, None).unwrap();
+        assert!(sim.samples().is_ok() && sim.n_samples() * 11 * 8 <= 1 << 31, "{}", sim.n_samples());
+    }
+    let err = Simulator::new(&spec, load.clone(), &keep_all(&maps), u64::MAX, None, None).unwrap_err();
+    assert!(matches!(err, Error::InvalidInput { argument: "t_final", .. }), "{err}");
+    // A run whose samples fit is never refused, however long: 10¹⁸ steps, one sample in 10¹⁷.
+    let outputs = OutputSpec { decimate: 100_000_000_000_000_000, ..keep_all(&maps) };
+    let sim = Simulator::new(&spec, load, &outputs, 1_000_000_000_000_000_000, None, None).unwrap();
+    assert_eq!(sim.samples().unwrap().count, 0);
+    assert_eq!(sim.n_samples(), 11);
+}
+
+#[test]
+fn a_load_sample_beyond_the_run_does_not_stall_the_set_up() {
+    // The second sample starts at 1e300 s (after 1e305 steps of 1e-5 s): it never takes
+    // over, and the run equals one with the first sample alone.
+    let (n, m, q, p) = (4, 1, 2, 1);
+    let case = Case::new(17, n, m, q, p, 2);
+    let spec = case.spec(&[1.0], 1e-5, Method::Zoh, None);
+    let maps = no_maps(n);
+    let forces = vec![0.5, -1.0, 7.0, 7.0];
+    let far = Load::new(vec![-1e300, 1e300], forces.clone(), q).unwrap();
+    let held = Load::new(vec![0.0, 1.0], [&forces[..q], &forces[..q]].concat(), q).unwrap();
+    let a = simulate(&spec, far, &keep_all(&maps), 500, None).unwrap();
+    let b = simulate(&spec, held, &keep_all(&maps), 500, None).unwrap();
+    assert_eq!(a, b);
+    // Likewise with a step so small that t / dt overflows every integer.
+    let tiny = case.spec(&[1.0], 1e-300, Method::Zoh, None);
+    let far = Load::new(vec![0.0, 1.0], forces, q).unwrap();
+    let c = simulate(&tiny, far, &keep_all(&maps), 50, None).unwrap();
+    assert_eq!(c.count, 51);
 }
