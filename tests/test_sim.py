@@ -141,7 +141,9 @@ def test_open_loop_paper_plant_matches_lsim(fe, paper_plant):
     U = held_inputs(load, n_steps, dt)
     system = scipy.signal.StateSpace(paper_plant.A, paper_plant.G, paper_plant.C, np.zeros((4, 8)))
     _, y, _ = scipy.signal.lsim(system, U, res.t, interp=False)
-    assert relative(res.y, y) < 1e-9
+    # Two exact ZOH discretisations (ours and scipy's expm) over 1000 steps: 1.04e-9 was seen
+    # with multithreaded BLAS, ~1e-10 single-threaded.
+    assert relative(res.y, y) < 1e-8
     assert np.all(res.voltage == 0)
     # lsim itself is off by ~1e-9 on this stiff plant; the well-scaled modal form is exact.
     omega, modes = fe.modes()
