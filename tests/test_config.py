@@ -12,6 +12,7 @@ import pytest
 import smartbeam_rs as sb
 from smartbeam_rs.config import DEFAULTS, load_config
 from smartbeam_rs.output import atomic_output_dir, check_output_dir, write_text_atomic
+from smartbeam_rs.reproduce import beam_arguments
 
 
 def write(tmp_path, text: str):
@@ -23,8 +24,7 @@ def write(tmp_path, text: str):
 def test_defaults_are_the_paper_case():
     config = load_config()
     assert config == DEFAULTS and config is not DEFAULTS
-    beam = sb.Beam(**config["beam"])
-    assert beam == sb.Beam.paper()
+    assert sb.Beam(**beam_arguments(config)) == sb.Beam.paper()
 
 
 def test_overrides_are_applied_and_ints_promote_to_floats(tmp_path):

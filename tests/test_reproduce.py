@@ -16,6 +16,7 @@ from PIL import Image
 
 from smartbeam_rs.cli import main
 from smartbeam_rs.report.document import TABLE_COLUMNS, format_cell
+from smartbeam_rs.reproduce import PAPER_CONTROLLER
 
 EXPECTED_FIGURES = [
     "fig03_wind_load.png",
@@ -35,6 +36,7 @@ EXPECTED_FIGURES = [
     "free_end_constant.png",
     "free_end_sinusoidal.png",
     "free_end_wind.png",
+    "modes.png",
 ]
 
 
@@ -88,7 +90,7 @@ def test_every_promised_file_exists_and_pngs_are_images(quick_run):
 def test_report_table_equals_json(quick_run):
     results = json.loads((quick_run / "results.json").read_text())
     rows = results["rows"]
-    assert len(rows) == 9  # three controllers × three loads
+    assert len(rows) == 12  # three designs and the paper's own controller × three loads
     assert {row["controller"] for row in rows} == {d["controller"] for d in results["designs"]}
     expected = [[format_cell(row.get(key), fmt) for key, _, fmt in TABLE_COLUMNS] for row in rows]
     parser = _TableCells()
@@ -104,7 +106,9 @@ def test_report_table_equals_json(quick_run):
 def test_designs_are_certified_and_sized_like_the_paper(quick_run):
     results = json.loads((quick_run / "results.json").read_text())
     orders = [d["order"] for d in results["designs"]]
-    assert orders == [12, 36, 2]
+    assert orders == [12, 36, 2, 2]  # LQR + observer, hinfsyn, hifoo, the paper's §7.3 controller
+    assert results["designs"][3]["controller"] == PAPER_CONTROLLER
+    assert results["designs"][3]["design_time_s"] is None
     for design in results["designs"]:
         assert 0 < design["closed_loop_norm"] < float("inf")
     full = results["designs"][1]
@@ -147,7 +151,7 @@ def test_occupied_output_folder_is_refused_and_untouched(tmp_path, capsys):
         ),
         (
             "[beam]\nn_elements = 5000\n",
-            "config: beam.n_elements: the pipeline's nodal plant allows at most 1000",
+            "config: beam.n_elements: a nodal plant allows at most 1000 elements",
         ),
         ("[noise]\nrelative = inf\n", "config: 'noise.relative' must be finite"),
     ],

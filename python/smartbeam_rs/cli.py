@@ -7,7 +7,9 @@ Subcommands
 ``modes``
     Natural frequencies of the configured beam, with the analytical bare-beam values.
 ``design``
-    Design the three controllers and print their certified closed-loop norms.
+    Design the three controllers and print their certified closed-loop norms; with
+    ``--out DIR`` run the whole pipeline for the configured beam (``--config FILE``) and
+    write the same report as ``reproduce``.
 ``simulate``
     Simulate the open loop and each controller under the configured loads and
     print the free-end peak/RMS reductions and peak voltages.
@@ -59,7 +61,13 @@ def _parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--out", metavar="DIR", default="reproduce-out", help="output folder")
     reproduce.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     add("modes", "print the natural frequencies of the beam")
-    add("design", "design LQR + observer, full-order H∞ and fixed-order H∞ controllers")
+    design = add(
+        "design",
+        "design LQR + observer, full-order H∞ and fixed-order H∞ controllers; with --out, run the "
+        "whole pipeline for the configured beam and write its report",
+    )
+    design.add_argument("--out", metavar="DIR", help="write the full report (figures, table, JSON) here")
+    design.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     add("simulate", "simulate the open and closed loops under the configured loads")
     return parser
 
@@ -81,6 +89,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {summary['out']}")
         elif args.command == "modes":
             print(pipeline.modes_table(config), end="")
+        elif args.command == "design" and args.out is not None:
+            title = f"smartbeam_rs — design report for {args.config or 'the paper beam'}"
+            summary = pipeline.reproduce(args.out, config=config, force=args.force, title=title)
+            print(summary["markdown"], end="")
+            print(f"wrote {summary['out']}")
         elif args.command == "design":
             print(pipeline.design_table(config), end="")
         else:

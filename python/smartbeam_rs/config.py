@@ -43,6 +43,10 @@ def _defaults_of(function, **names: str) -> dict:
     return {key: parameters[name].default for key, name in names.items()}
 
 
+#: The loads a run can simulate (``loads.cases`` picks among them, in this order).
+LOAD_CASES = ("constant", "sinusoidal", "wind", "impulse")
+
+
 def _paper_case() -> dict:
     """The paper's case, read off the objects that own each value (nothing re-typed)."""
     from . import loads
@@ -50,7 +54,9 @@ def _paper_case() -> dict:
     from .fixed_order import hifoo
     from .lqr import bryson_weights
     from .noise import Noise
+    from .plant import plant_from_fe
     from .simulate import simulate
+    from .weights import Weights
 
     beam = Beam.paper()
     noise = Noise.paper()
@@ -59,6 +65,20 @@ def _paper_case() -> dict:
             **{name: getattr(beam, name) for name in Beam.numeric_fields()},
             "n_elements": beam.n_elements,
             "damping": beam.damping.zeta,
+            **_defaults_of(Beam, boundary="boundary"),
+            "patches": "all",  # Beam.paper(): a sensor/actuator pair on every element
+        },
+        "plant": {
+            **_defaults_of(plant_from_fe, outputs="outputs"),
+            "n_modes": 0,  # 0: the full nodal plant (eqs. 6-7); r > 0: the first r modes
+        },
+        "weights": {
+            "kind": "paper",  # Weights.paper() sized for the plant, or "for_plant"
+            **_defaults_of(Weights.for_plant, target="target"),
+            "band": 0.0,  # Weights.for_plant's band (Hz); 0 selects its default
+        },
+        "designs": {
+            "paper_controller": True,  # also evaluate the paper's own order-2 controller (§7.3)
         },
         "simulation": {
             # the paper's horizon and step (§5: 0.5 s at 10 µs)
@@ -67,6 +87,7 @@ def _paper_case() -> dict:
             **_defaults_of(simulate, v_max="v_max", method="method"),
         },
         "loads": {
+            "cases": list(LOAD_CASES[:3]),  # the paper's three loads (§5)
             **_defaults_of(loads.step, step_amplitude="amplitude"),
             **_defaults_of(loads.sine, sine_amplitude="amplitude"),
             "sine_frequency": 0.0,  # 0 selects the beam's first natural frequency
@@ -77,6 +98,7 @@ def _paper_case() -> dict:
                 wind_spectrum="spectrum",
                 wind_seed="seed",
             ),
+            **_defaults_of(loads.impulse, impulse="impulse", impulse_width="width"),
         },
         "noise": {"relative": noise.relative, "absolute": noise.absolute, "seed": noise.seed},
         "lqr": _defaults_of(bryson_weights, max_displacement="max_displacement", max_voltage="max_voltage"),
@@ -108,6 +130,10 @@ _LOWER_BOUNDS = {
     "hifoo.seed": (0, True),
     "hifoo.starts": (1, True),
     "hifoo.max_time": (0.0, False),
+    "plant.n_modes": (0, True),
+    "weights.target": (0.0, False),
+    "weights.band": (0.0, True),
+    "loads.impulse_width": (0.0, False),
 }
 
 #: Float values that may be infinite (every other float must be finite).
@@ -119,6 +145,7 @@ _SEEDS = ("loads.wind_seed", "noise.seed", "hifoo.seed")
 _CHOICES = {
     "simulation.method": ("zoh", "rk4"),
     "loads.wind_spectrum": ("kaimal", "von_karman"),
+    "weights.kind": ("paper", "for_plant"),
 }
 
 
@@ -211,6 +238,8 @@ def merge_overrides(config: dict, overrides: dict) -> None:
 def _checked(name: str, default, value):
     if isinstance(value, np.generic):  # a NumPy scalar in a configuration built in code
         value = value.item()
+    if name in _FLEXIBLE:
+        return _FLEXIBLE[name](name, value)
     if isinstance(default, bool) or isinstance(value, bool):
         if type(default) is not type(value):
             raise InputError(f"config: '{name}' must be {type(default).__name__}, got {value!r}")
@@ -231,3 +260,72 @@ def _checked(name: str, default, value):
             relation = ">=" if inclusive else ">"
             raise InputError(f"config: '{name}' must be {relation} {bound}, got {value!r}")
     return value
+
+
+def _patches(name: str, value):
+    """``"all"``, a list of element indices, or a list of patch tables (:class:`Patch` fields)."""
+    from .beam import Patch
+
+    if value == "all":
+        return value
+    if not isinstance(value, list):
+        raise InputError(
+            f"config: '{name}' must be \"all\" or a list of element indices or patch tables, got {value!r}"
+        )
+    fields = set(Patch.__dataclass_fields__)
+    out = []
+    for i, item in enumerate(value):
+        if isinstance(item, bool) or not isinstance(item, (int, dict)):
+            raise InputError(f"config: '{name}[{i}]' must be an element index or a table, got {item!r}")
+        if isinstance(item, dict):
+            unknown = sorted(set(item) - fields)
+            if unknown:
+                raise InputError(
+                    f"config: '{name}[{i}]' has unknown key '{unknown[0]}' "
+                    f"(known: {', '.join(sorted(fields))})"
+                )
+            try:
+                Patch(**item)
+            except (InputError, TypeError) as exc:
+                raise InputError(f"config: {name}[{i}].{exc}") from None
+        out.append(item)
+    return out
+
+
+def _outputs(name: str, value):
+    """A measurement kind, or a list of sensor positions (m)."""
+    from .plant import OUTPUT_KINDS
+
+    if isinstance(value, str):
+        if value not in OUTPUT_KINDS:
+            raise InputError(
+                f"config: '{name}' must be one of {OUTPUT_KINDS} or a list of positions, got {value!r}"
+            )
+        return value
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    ):
+        return [float(v) for v in value]
+    raise InputError(
+        f"config: '{name}' must be one of {OUTPUT_KINDS} or a non-empty list of positions (m), got {value!r}"
+    )
+
+
+def _cases(name: str, value):
+    """A non-empty list of distinct load names of :data:`LOAD_CASES`."""
+    if (
+        not isinstance(value, list)
+        or not value
+        or any(v not in LOAD_CASES for v in value)
+        or len(set(value)) < len(value)
+    ):
+        raise InputError(
+            f"config: '{name}' must be a non-empty list of distinct loads among {LOAD_CASES}, got {value!r}"
+        )
+    return [case for case in LOAD_CASES if case in value]
+
+
+#: Keys whose values are not plain scalars: ``key -> checker(name, value) -> value``.
+_FLEXIBLE = {"beam.patches": _patches, "plant.outputs": _outputs, "loads.cases": _cases}

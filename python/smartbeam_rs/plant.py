@@ -40,7 +40,8 @@ from .errors import InputError
 #: Largest number of DOFs for which a full nodal (non-modal) plant is built.
 NODAL_PLANT_LIMIT = 2000
 
-_OUTPUTS = ("displacement", "sensor", "tip")
+#: The measurement kinds of :func:`plant_from_fe` (besides a list of positions).
+OUTPUT_KINDS = ("displacement", "sensor", "tip")
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,9 +264,9 @@ def plant_from_fe(fe, n_modes: int | None = None, outputs="displacement", rigid_
 def _output_rows(fe, outputs):
     """The rows reading the measurements from the DOFs, and the plant's ``output_kind``."""
     if isinstance(outputs, str):
-        if outputs not in _OUTPUTS:
+        if outputs not in OUTPUT_KINDS:
             raise InputError(
-                f"outputs: must be one of {_OUTPUTS} or a list of positions (m), got {outputs!r}"
+                f"outputs: must be one of {OUTPUT_KINDS} or a list of positions (m), got {outputs!r}"
             )
         if outputs == "sensor":
             if fe.n_sensors == 0:
@@ -282,7 +283,7 @@ def _output_rows(fe, outputs):
         positions = np.asarray(outputs, dtype=float)
     except (TypeError, ValueError):
         raise InputError(
-            f"outputs: must be one of {_OUTPUTS} or a list of positions (m), got {outputs!r}"
+            f"outputs: must be one of {OUTPUT_KINDS} or a list of positions (m), got {outputs!r}"
         ) from None
     if positions.ndim != 1 or positions.size == 0:
         raise InputError(

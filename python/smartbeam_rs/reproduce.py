@@ -1,14 +1,19 @@
-"""The paper end to end: model, loads, three controllers, simulations, figures, table.
+"""The pipeline end to end: model, loads, controllers, simulations, figures, table.
 
-:func:`reproduce` runs every stage of the pipeline on a configuration (the paper's
-case by default, see :mod:`smartbeam_rs.config`) and writes, all or nothing, into
-one output folder:
+:func:`reproduce` runs every stage on a configuration — the paper's case by default
+(``smartbeam reproduce``), or a user's own beam (``smartbeam design --config FILE --out
+DIR``; see :mod:`smartbeam_rs.config`) — and writes, all or nothing, into one output
+folder:
 
 * ``figNN_*.png`` — figures analogous to the paper's Figures 3–19;
 * ``comparison.md`` and ``report.html`` — the comparison table (free-end peak and
   RMS reduction against the open loop, peak voltage, closed-loop H∞ norm on the
   weighted plant, γ, controller order, design time) and, in the HTML, the figures;
-* ``results.json`` — every number of the table plus the run's metadata.
+* ``results.json`` — every number of the table plus the run's metadata, the beam's
+  natural frequencies and the configuration.
+
+The reference point of every reduction is the plant's ``tip_node``: the free end, or
+the node nearest the midspan of a beam supported at both ends.
 """
 
 from __future__ import annotations
@@ -32,9 +37,6 @@ from .plant import Plant
 from .progress import Stages
 from .report import comparison_markdown, html_report
 
-#: The free end is the last node; its displacement is the figure of merit.
-FREE_END = -1
-
 
 @dataclass
 class DesignRecord:
@@ -43,17 +45,18 @@ class DesignRecord:
     name: str
     controller: object
     order: int
-    design_time: float
+    design_time: float | None  # None: not designed here (the paper's controller)
     closed_loop_norm: float
     gamma: float | None = None
     extras: dict = field(default_factory=dict)
 
 
-#: The loads every controller is simulated under, and the designs besides the open loop.
-LOAD_NAMES = ("constant", "sinusoidal", "wind")
+#: The designs of every run besides the open loop (the paper's controller may be added).
 N_DESIGNS = 3
 #: Sample spacing of the wind record (s) when the simulation step is finer.
 WIND_DT = 1e-4
+#: Name of the paper's own controller in the table.
+PAPER_CONTROLLER = "paper's HIFOO order 2 (§7.3)"
 
 
 @contextmanager
@@ -69,24 +72,38 @@ def config_keys(**keys: str):
         raise InputError(f"config: {keys[name]}: {rest}") from None
 
 
+def beam_arguments(config: dict) -> dict:
+    """The keyword arguments of :class:`Beam` from ``config['beam']``."""
+    from .beam import Patch
+
+    args = dict(config["beam"])
+    patches = args.pop("patches")
+    if patches != "all":
+        args["patches"] = tuple(p if isinstance(p, int) else Patch(**p) for p in patches)
+    return args
+
+
 def build_model(config: dict) -> tuple[Beam, FEModel, Plant]:
-    """The beam of ``config['beam']``, its FE model and its plant (eqs. 6–7)."""
+    """The beam of ``config['beam']``, its FE model and its plant (``config['plant']``)."""
     from .plant import NODAL_PLANT_LIMIT
 
     n_elements = config["beam"]["n_elements"]
-    if isinstance(n_elements, int) and 2 * n_elements > NODAL_PLANT_LIMIT:  # (before Beam builds them)
+    n_modes = config["plant"]["n_modes"] or None
+    if n_modes is None and isinstance(n_elements, int) and 2 * n_elements > NODAL_PLANT_LIMIT:
         raise InputError(
-            f"config: beam.n_elements: the pipeline's nodal plant allows at most {NODAL_PLANT_LIMIT // 2} "
-            f"elements ({NODAL_PLANT_LIMIT} DOF), got {n_elements}"
+            f"config: beam.n_elements: a nodal plant allows at most {NODAL_PLANT_LIMIT // 2} "
+            f"elements ({NODAL_PLANT_LIMIT} DOF), got {n_elements}; set plant.n_modes for a modal plant"
         )
     try:
-        beam = Beam(**config["beam"])
+        beam = Beam(**beam_arguments(config))
     except InputError as exc:
         raise InputError(f"config: beam.{exc}") from None
     fe = beam.assemble()
     if fe.n_actuators == 0:
-        raise InputError("config: beam has no sensor/actuator patches to control with")
-    return beam, fe, fe.plant()
+        raise InputError("config: beam.patches: the beam has no actuator to control with")
+    with config_keys(n_modes="plant.n_modes", outputs="plant.outputs"):
+        plant = fe.plant(n_modes=n_modes, outputs=config["plant"]["outputs"])
+    return beam, fe, plant
 
 
 def check_run_size(config: dict, fe: FEModel, plant: Plant) -> None:
@@ -105,9 +122,9 @@ def check_run_size(config: dict, fe: FEModel, plant: Plant) -> None:
             "to count"
         )
     samples = math.ceil(steps - 1e-9) + 1  # as simulate keeps them
-    runs = len(LOAD_NAMES) * (1 + N_DESIGNS)
+    runs = len(config["loads"]["cases"]) * (2 + N_DESIGNS)
     channels = 2 * plant.n_nodes + plant.nu + plant.ny + 1  # displacement, rotation, voltage, y, t
-    wind_samples = t_final / min(max(dt, WIND_DT), t_final) + 1
+    wind_samples = (t_final / min(max(dt, WIND_DT), t_final) + 1) if "wind" in config["loads"]["cases"] else 0
     need = (
         runs * samples * channels * 8
         + samples * load_bytes_per_sample(fe)
@@ -133,41 +150,53 @@ def build_noise(config: dict):
 
 
 def build_loads(fe: FEModel, config: dict) -> dict:
-    """The paper's three inputs (§5): constant, sinusoidal and wind, on the configured horizon.
+    """The loads of ``config['loads']['cases']`` (the paper's three by default, §5), on the
+    configured horizon: ``{name: Load}``.
 
-    The sine is sampled at the simulation step, so a frequency at or above its Nyquist
-    frequency is refused (naming ``loads.sine_frequency``); the wind record is sampled at
-    ``max(simulation.dt, WIND_DT)``.
+    The constant, sinusoidal and impulse loads act at the plant's reference point
+    (:attr:`FEModel.tip_node`); the sine is sampled at the simulation step, so a frequency
+    at or above its Nyquist frequency is refused (naming ``loads.sine_frequency``); the wind
+    record is sampled at ``max(simulation.dt, WIND_DT)``.
     """
     from . import loads
 
     cfg, sim = config["loads"], config["simulation"]
     duration, dt = sim["t_final"], sim["dt"]
-    frequency = cfg["sine_frequency"] or None  # 0 selects the first natural frequency
     timing = {"duration": "simulation.t_final", "dt": "simulation.dt"}
-    with config_keys(amplitude="loads.step_amplitude", **timing):
-        constant = loads.step(fe, amplitude=cfg["step_amplitude"], duration=duration)
-    with config_keys(amplitude="loads.sine_amplitude", frequency="loads.sine_frequency", **timing):
-        sinusoidal = loads.sine(
-            fe, amplitude=cfg["sine_amplitude"], frequency=frequency, duration=duration, dt=dt
-        )
-    with config_keys(
-        mean_speed="loads.wind_mean_speed",
-        turbulence_intensity="loads.wind_turbulence_intensity",
-        spectrum="loads.wind_spectrum",
-        seed="loads.wind_seed",
-        **timing,
-    ):
-        wind = loads.wind(
-            fe,
-            mean_speed=cfg["wind_mean_speed"],
-            turbulence_intensity=cfg["wind_turbulence_intensity"],
-            spectrum=cfg["wind_spectrum"],
-            duration=duration,
-            dt=min(max(dt, WIND_DT), duration),
-            seed=cfg["wind_seed"],
-        )
-    return dict(zip(LOAD_NAMES, (constant, sinusoidal, wind), strict=True))
+    built = {}
+    for case in cfg["cases"]:
+        if case == "constant":
+            with config_keys(amplitude="loads.step_amplitude", **timing):
+                built[case] = loads.step(fe, amplitude=cfg["step_amplitude"], duration=duration)
+        elif case == "sinusoidal":
+            frequency = cfg["sine_frequency"] or None  # 0 selects the first natural frequency
+            with config_keys(amplitude="loads.sine_amplitude", frequency="loads.sine_frequency", **timing):
+                built[case] = loads.sine(
+                    fe, amplitude=cfg["sine_amplitude"], frequency=frequency, duration=duration, dt=dt
+                )
+        elif case == "wind":
+            with config_keys(
+                mean_speed="loads.wind_mean_speed",
+                turbulence_intensity="loads.wind_turbulence_intensity",
+                spectrum="loads.wind_spectrum",
+                seed="loads.wind_seed",
+                **timing,
+            ):
+                built[case] = loads.wind(
+                    fe,
+                    mean_speed=cfg["wind_mean_speed"],
+                    turbulence_intensity=cfg["wind_turbulence_intensity"],
+                    spectrum=cfg["wind_spectrum"],
+                    duration=duration,
+                    dt=min(max(dt, WIND_DT), duration),
+                    seed=cfg["wind_seed"],
+                )
+        else:
+            with config_keys(impulse="loads.impulse", width="loads.impulse_width", **timing):
+                built[case] = loads.impulse(
+                    fe, impulse=cfg["impulse"], width=cfg["impulse_width"], duration=duration
+                )
+    return built
 
 
 def prepare(config: dict, stages: Stages) -> tuple[Beam, FEModel, Plant, dict, object]:
@@ -181,7 +210,7 @@ def prepare(config: dict, stages: Stages) -> tuple[Beam, FEModel, Plant, dict, o
         beam, fe, plant = build_model(config)
         check_run_size(config, fe, plant)
         noise = build_noise(config)
-    with stages.stage("loads (constant, sinusoidal, wind)"):
+    with stages.stage(f"loads ({', '.join(config['loads']['cases'])})"):
         load_set = build_loads(fe, config)
     return beam, fe, plant, load_set, noise
 
@@ -196,11 +225,11 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
     from .hinf import hinfsyn
     from .lqr import bryson_weights, lqr_design
     from .observers import observer_controller, reduced_order_observer
-    from .weights import Weights, generalized_plant
+    from .weights import generalized_plant
 
     records = []
     with stages.stage("weights and generalized plant"):
-        weights = Weights.paper()
+        weights = build_weights(plant, config)
         P = generalized_plant(plant, weights)
     with stages.stage("LQR with a reduced-order observer"):
         start = time.perf_counter()
@@ -245,7 +274,43 @@ def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[obje
                 fixed.gamma,
             )
         )
+    if config["designs"]["paper_controller"]:
+        records.append(paper_controller_record(plant, P))
     return weights, P, records
+
+
+def build_weights(plant: Plant, config: dict):
+    """The H∞ weights of ``config['weights']``: :meth:`Weights.paper` sized for the plant, or
+    :meth:`Weights.for_plant` (with ``simulation.v_max`` and the configured noise)."""
+    from .weights import Weights
+
+    cfg = config["weights"]
+    if cfg["kind"] == "paper":
+        J = plant.displacement_map if plant.displacement_map.shape[0] else plant.C
+        return Weights.paper(plant.nd, plant.nu, plant.ny, J.shape[0])
+    with config_keys(target="weights.target", band="weights.band", v_max="simulation.v_max", noise="noise"):
+        return Weights.for_plant(
+            plant,
+            v_max=config["simulation"]["v_max"],
+            noise=build_noise(config),
+            band=cfg["band"] or None,
+            target=cfg["target"],
+        )
+
+
+def paper_controller_record(plant: Plant, P) -> DesignRecord:
+    """The paper's own order-2 controller (§7.3) closed around our plant (``u = −K y``, the
+    stabilising sign: :func:`smartbeam_rs.paper_controller`)."""
+    from .assessment import paper_controller
+    from .design import closed_loop_norm
+
+    K = paper_controller()
+    if (plant.nu, plant.ny) != (K.nu, K.ny):
+        raise InputError(
+            f"config: designs.paper_controller: the paper's controller maps {K.ny} measurements to "
+            f"{K.nu} voltages (the paper's beam); this plant has {plant.ny} and {plant.nu}: set it to false"
+        )
+    return DesignRecord(PAPER_CONTROLLER, K, K.order, None, closed_loop_norm(P, K))
 
 
 def run_simulations(plant: Plant, records: list, load_set: dict, noise, config: dict, stages: Stages) -> dict:
@@ -271,8 +336,9 @@ def run_simulations(plant: Plant, records: list, load_set: dict, noise, config: 
     return runs
 
 
-def comparison_rows(records: list, runs: dict) -> list[dict]:
-    """One row per controller and load: the numbers of the comparison table."""
+def comparison_rows(records: list, runs: dict, tip: int) -> list[dict]:
+    """One row per controller and load: the numbers of the comparison table (reductions of
+    node ``tip``, the plant's reference point)."""
     from .simulate import reduction
 
     rows = []
@@ -287,16 +353,37 @@ def comparison_rows(records: list, runs: dict) -> list[dict]:
                     "gamma": record.gamma,
                     "design_time_s": record.design_time,
                     "load": load_name,
-                    "peak_reduction_pct": reduction(open_loop, closed, node=FREE_END, metric="peak"),
-                    "rms_reduction_pct": reduction(open_loop, closed, node=FREE_END, metric="rms"),
+                    "peak_reduction_pct": reduction(open_loop, closed, node=tip, metric="peak"),
+                    "rms_reduction_pct": reduction(open_loop, closed, node=tip, metric="rms"),
                     "max_voltage_v": float(np.max(np.abs(closed.voltage))),
                 }
             )
     return rows
 
 
+def mode_shapes(fe: FEModel, count: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x, shapes, frequencies)``: the displacement of the first ``count`` modes at every
+    node of the mesh (supports included), each scaled to a unit peak, and their frequencies (Hz)."""
+    omega, phi = fe.modes(None if fe.is_dense else count)
+    count = min(count, omega.size)
+    x = fe.mesh.positions
+    shapes = np.zeros((count, x.size))
+    shapes[:, fe.nodes] = phi[fe.displacement_dofs, :count].T
+    peak = np.max(np.abs(shapes), axis=1, keepdims=True)
+    shapes /= np.where(peak > 0, peak, 1.0)
+    return x, shapes, omega[:count] / (2 * np.pi)
+
+
 def write_figures(
-    folder: Path, plant: Plant, weights, P, records: list, runs: dict, load_set: dict, config: dict
+    folder: Path,
+    fe: FEModel,
+    plant: Plant,
+    weights,
+    P,
+    records: list,
+    runs: dict,
+    load_set: dict,
+    config: dict,
 ) -> list[tuple[str, Path]]:
     """Every figure of the run, as ``(caption, path)`` pairs in the report's order."""
     from . import report
@@ -305,8 +392,10 @@ def write_figures(
     from .plant import lft_matrices
 
     v_max = config["simulation"]["v_max"]
-    wind = load_set["wind"]
-    wind_runs = runs["wind"]
+    tip = plant.tip_node
+    # the paper's figures show the wind response; a run without wind shows its first load
+    reference = "wind" if "wind" in runs else next(iter(runs))
+    wind_runs = runs[reference]
     open_wind = wind_runs["open loop"]
     figures: list[tuple[str, Path]] = []
 
@@ -314,16 +403,23 @@ def write_figures(
         figures.append((caption, path))
 
     add(
-        "Figure 3 — wind load: gust speed and free-end force",
-        report.plot_load(wind.t, wind.speed, wind.forces[:, -2], folder / "fig03_wind_load.png"),
+        f"Mode shapes of the beam ({fe.beam.boundary}): the first natural frequencies",
+        report.plot_mode_shapes(*mode_shapes(fe), folder / "modes.png"),
     )
+    if reference == "wind":
+        wind = load_set["wind"]
+        tip_force = wind.forces[:, fe.displacement_dofs[tip]]
+        add(
+            "Figure 3 — wind load: gust speed and free-end force",
+            report.plot_load(wind.t, wind.speed, tip_force, folder / "fig03_wind_load.png"),
+        )
     by_name = {record.name: record for record in records}
-    lqr_name, full_name, fixed_name = (record.name for record in records)
+    lqr_name, full_name, fixed_name = (record.name for record in records[:N_DESIGNS])
     numbered = ((lqr_name, 4, 5, 6), (full_name, 15, 16, 17))
     for name, fig_w, fig_psi, fig_v in numbered:
         run = wind_runs[name]
         add(
-            f"Figure {fig_w} — nodal displacements under wind, with and without {name}",
+            f"Figure {fig_w} — nodal displacements under {reference}, with and without {name}",
             report.plot_nodal_response(
                 run.t,
                 open_wind.displacement,
@@ -335,7 +431,7 @@ def write_figures(
             ),
         )
         add(
-            f"Figure {fig_psi} — nodal rotations under wind, with and without {name}",
+            f"Figure {fig_psi} — nodal rotations under {reference}, with and without {name}",
             report.plot_nodal_response(
                 run.t,
                 open_wind.rotation,
@@ -347,7 +443,7 @@ def write_figures(
             ),
         )
         add(
-            f"Figure {fig_v} — actuator voltages under wind with {name}",
+            f"Figure {fig_v} — actuator voltages under {reference} with {name}",
             report.plot_voltages(
                 run.t, run.voltage, v_max, name, folder / f"fig{fig_v:02d}_voltage_{_slug(name)}.png"
             ),
@@ -393,20 +489,20 @@ def write_figures(
 
     fixed = wind_runs[fixed_name]
     add(
-        f"Figure 18 — free-end displacement under wind, without control, with {full_name} "
+        f"Figure 18 — free-end displacement under {reference}, without control, with {full_name} "
         f"and with {fixed_name}",
         report.plot_free_end(
             fixed.t,
-            open_wind.displacement[:, FREE_END],
+            open_wind.displacement[:, tip],
             {
-                full_name: wind_runs[full_name].displacement[:, FREE_END],
-                fixed_name: fixed.displacement[:, FREE_END],
+                full_name: wind_runs[full_name].displacement[:, tip],
+                fixed_name: fixed.displacement[:, tip],
             },
             folder / "fig18_free_end_fixed_order.png",
         ),
     )
     add(
-        f"Figure 19 — actuator voltages under wind with {fixed_name}",
+        f"Figure 19 — actuator voltages under {reference} with {fixed_name}",
         report.plot_voltages(
             fixed.t, fixed.voltage, v_max, fixed_name, folder / "fig19_voltage_fixed_order.png"
         ),
@@ -417,9 +513,9 @@ def write_figures(
             f"Free-end displacement under the {load_name} load, every controller",
             report.plot_free_end(
                 base.t,
-                base.displacement[:, FREE_END],
+                base.displacement[:, tip],
                 {
-                    name: run.displacement[:, FREE_END]
+                    name: run.displacement[:, tip]
                     for name, run in by_controller.items()
                     if name != "open loop"
                 },
@@ -436,9 +532,13 @@ def _slug(name: str) -> str:
 
 
 def reproduce(
-    out: str | Path, config: dict | None = None, force: bool = False, stream: TextIO | None = None
+    out: str | Path,
+    config: dict | None = None,
+    force: bool = False,
+    stream: TextIO | None = None,
+    title: str | None = None,
 ) -> dict:
-    """Run the paper end to end and write every output into ``out``, all or nothing.
+    """Run the pipeline end to end and write every output into ``out``, all or nothing.
 
     Parameters
     ----------
@@ -450,6 +550,8 @@ def reproduce(
         Replace a non-empty ``out``.
     stream : file-like, optional
         Where the stage timings and progress go (default: standard error).
+    title : str, optional
+        Title of the report (default: the paper's).
 
     Returns
     -------
@@ -462,6 +564,7 @@ def reproduce(
         Occupied output folder (checked before any work) or an invalid configuration.
     """
     config = load_config() if config is None else check_config(config)
+    title = TITLE if title is None else title
     check_output_dir(out, force)
     stages = Stages(total=9, stream=stream)
     start = time.perf_counter()
@@ -469,13 +572,13 @@ def reproduce(
     weights, P, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
         runs = run_simulations(plant, records, load_set, noise, config, stages)
-    rows = _finite(comparison_rows(records, runs))
+    rows = _finite(comparison_rows(records, runs, plant.tip_node))
     markdown = comparison_markdown(rows)
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
-        figures = write_figures(staging, plant, weights, P, records, runs, load_set, config)
-        notes = run_notes(beam, fe, P, records, config)
+        figures = write_figures(staging, fe, plant, weights, P, records, runs, load_set, config)
+        notes = run_notes(beam, fe, plant, P, records, config)
         results = {
-            "title": TITLE,
+            "title": title,
             "notes": notes,
             "natural_frequencies_hz": fe.natural_frequencies().tolist(),
             "designs": [
@@ -493,8 +596,8 @@ def reproduce(
             "stage_times_s": dict(stages.times),
             "environment": {"python": platform.python_version(), "machine": platform.machine()},
         }
-        write_text_atomic(staging / "comparison.md", f"# {TITLE}\n\n" + markdown)
-        write_text_atomic(staging / "report.html", html_report(TITLE, rows, figures, notes))
+        write_text_atomic(staging / "comparison.md", f"# {title}\n\n" + markdown)
+        write_text_atomic(staging / "report.html", html_report(title, rows, figures, notes))
         results["stage_times_s"]["total"] = time.perf_counter() - start
         text = json.dumps(_finite(results), indent=2, default=_json_value, allow_nan=False)
         write_text_atomic(staging / "results.json", text)
@@ -506,16 +609,19 @@ def reproduce(
 TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilever"
 
 
-def run_notes(beam: Beam, fe: FEModel, P, records: list, config: dict) -> list[str]:
+def run_notes(beam: Beam, fe: FEModel, plant: Plant, P, records: list, config: dict) -> list[str]:
     """Short facts about the run shown on top of the report."""
     sim = config["simulation"]
     freqs = ", ".join(f"{f:.1f}" for f in fe.natural_frequencies()[:4])
     notes = [
-        f"Beam: {beam.n_elements} elements, {len(beam.patches)} sensor/actuator pairs, "
-        f"{fe.n_dof} DOF, first natural frequencies {freqs} Hz.",
+        f"Beam: {beam.boundary}, {fe.mesh.n_elements} elements, {fe.n_actuators} actuators and "
+        f"{fe.n_sensors} sensor patches, {fe.n_dof} DOF, first natural frequencies {freqs} Hz.",
+        f"Plant: {plant.n_states} states, outputs '{plant.output_kind}' ({plant.ny}), reductions measured at "
+        f"x = {plant.node_positions[plant.tip_node]:.4g} m.",
         f"Generalized plant: order {P.n_states}, w = {P.nw}, z = {P.nz}, y = {P.ny}, u = {P.nu}.",
         f"Simulations: {sim['t_final']} s at dt = {sim['dt']} s ({sim['method']}), "
-        f"actuators saturated at ±{sim['v_max']} V, §5 sensor noise.",
+        f"actuators saturated at ±{sim['v_max']} V, sensor noise ±{config['noise']['relative']:.0%} of the "
+        f"signal + {config['noise']['absolute']:.3g}; weights: {config['weights']['kind']}.",
         "Reductions compare the free-end displacement with and without control; "
         "the norms are ‖F_l(P, K)‖∞ recomputed on the weighted plant for every design.",
     ]
@@ -549,7 +655,7 @@ def modes_table(config: dict) -> str:
     freqs = fe.natural_frequencies()
     exact = beam.replace(patches=()).analytical_frequencies(min(5, freqs.size))
     lines = [
-        f"{beam.n_elements} elements, {len(beam.patches)} patch pairs, {fe.n_dof} DOF",
+        f"{beam.boundary}, {fe.mesh.n_elements} elements, {fe.n_actuators} actuators, {fe.n_dof} DOF",
         f"{'mode':>4} {'FE (Hz)':>12} {'bare beam, exact (Hz)':>22}",
     ]
     for k, f in enumerate(freqs):
@@ -568,9 +674,8 @@ def design_table(config: dict, stream: TextIO | None = None) -> str:
     ]
     for r in records:
         gamma = "—" if r.gamma is None else f"{r.gamma:.4g}"
-        lines.append(
-            f"{r.name:<28} {r.order:>5} {r.closed_loop_norm:>12.4g} {gamma:>10} {r.design_time:>9.2f}"
-        )
+        seconds = "—" if r.design_time is None else f"{r.design_time:.2f}"
+        lines.append(f"{r.name:<28} {r.order:>5} {r.closed_loop_norm:>12.4g} {gamma:>10} {seconds:>9}")
     return "\n".join(lines) + "\n"
 
 
@@ -581,4 +686,4 @@ def simulation_table(config: dict, stream: TextIO | None = None) -> str:
     _, _, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
         runs = run_simulations(plant, records, load_set, noise, config, stages)
-    return comparison_markdown(comparison_rows(records, runs))
+    return comparison_markdown(comparison_rows(records, runs, plant.tip_node))

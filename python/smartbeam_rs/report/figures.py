@@ -138,3 +138,17 @@ def plot_histogram(values, nominal: float, quantity: str, title: str, path) -> P
     ax.set_ylabel("samples")
     ax.set_title(title, fontsize=10)
     return _save(fig, path)
+
+
+def plot_mode_shapes(x, shapes, frequencies, path) -> Path:
+    """The first mode shapes along the beam (unit peak), labelled by frequency."""
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    for shape, frequency in zip(shapes, frequencies, strict=True):
+        label = "rigid" if frequency < 1e-6 * max(1.0, float(np.max(frequencies))) else f"{frequency:.4g} Hz"
+        ax.plot(x, shape, marker=".", lw=1.1, label=label)
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("displacement (unit peak)")
+    ax.set_title("Mode shapes")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
