@@ -43,7 +43,7 @@ import traceback
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import HealthCheck, Phase, assume, event, example, given, settings
+from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import smartbeam_rs as sb
@@ -70,9 +70,6 @@ def fuzz(examples: int, **options):
         **options,
     )
 
-
-#: For tests that are expected to fail (marked xfail until the fix lands): no shrinking.
-NO_SHRINK = (Phase.explicit, Phase.generate)
 
 # ------------------------------------------------------------------ the outcome of a call
 
@@ -309,8 +306,7 @@ def test_hinf_norm_scales_exactly(system, exponent, which):
     assert big == pytest.approx(base * s, rel=1e-7, abs=1e-300)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch rust: TopSingular scales before the Gram matrix")
-@fuzz(20, phases=NO_SHRINK)
+@fuzz(20)
 @example(system=(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])), exponent=-155)
 @example(system=(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[1.0]])), exponent=200)
 @given(system=systems(max_n=3), exponent=st.sampled_from([-300, -250, -200, -155, 155, 200, 250, 300]))

@@ -16,6 +16,39 @@
 
 use faer::{Mat, MatRef};
 
+/// `2^k` for `−1022 ≤ k ≤ 1023` (a normal number, exact).
+pub const fn power_of_two(k: i32) -> f64 {
+    debug_assert!(-1022 <= k && k <= 1023, "a normal power of two");
+    f64::from_bits(((1023 + k) as u64) << 52)
+}
+
+/// `⌊log₂ x⌋` for finite `x > 0`, clamped to `−1022..=1022` (so that both `2^e` and
+/// `2^−e` are [`power_of_two`]s): `x · 2^(−binary_exponent(x))` is near 1, or for
+/// subnormal `x` at least `2⁻⁵²`.
+pub fn binary_exponent(x: f64) -> i32 {
+    (x.log2().floor() as i32).clamp(-1022, 1022)
+}
+
+/// `x · 2^k` for any `k`, in factors within the normal range (scaling up is exact until
+/// overflow; scaling down rounds once, where the result is subnormal, for `|x| ≥ 2⁻⁹⁰⁰`).
+pub fn times_power_of_two(mut x: f64, mut k: i32) -> f64 {
+    const STEP: i32 = 1000;
+    if k < 0 {
+        // The remainder first, so that the value stays normal until the last factors.
+        x *= power_of_two(k % STEP);
+        k -= k % STEP;
+    }
+    while k > STEP {
+        x *= power_of_two(STEP);
+        k -= STEP;
+    }
+    while k < 0 {
+        x *= power_of_two(-STEP);
+        k += STEP;
+    }
+    x * power_of_two(k)
+}
+
 /// A balanced model and its scaling `t` (`A_b = T⁻¹ A T`, `B_b = T⁻¹ B`, `C_b = C T`).
 #[derive(Debug, Clone)]
 pub struct Balanced {

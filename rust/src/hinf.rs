@@ -40,6 +40,10 @@
 //! model with `B` and `C` scaled by `β, 1/β` so that its off-diagonal blocks have
 //! comparable norms (both leave `G` unchanged).
 //!
+//! Extreme scales are exact: a model whose gain lies outside `2^±300` is computed as
+//! `2^g ‖(A, B, 2^−g C, 2^−g D)‖∞`, and one whose poles lie outside `2^±200` in the
+//! frequency unit `ω₀ = 2^f` (`G(ω₀ s)`: `A/ω₀`, `B/ω₀`), both scalings by powers of two.
+//!
 //! **Gradient** at the peak `ω`, with `Z = jωI − A` and `u`, `v` the top singular
 //! vectors of `G(jω)`:
 //! `∂σ/∂A = Re((CZ⁻¹)ᴴ u vᴴ (Z⁻¹B)ᴴ)`, `∂σ/∂B = Re((CZ⁻¹)ᴴ u vᴴ)`,
@@ -47,7 +51,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
-use crate::balance::balance;
+use crate::balance::{balance, binary_exponent, power_of_two};
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, FreqWorkspace, HessenbergSystem};
@@ -388,8 +392,46 @@ pub fn hinf_norm(
     d: MatRef<'_, f64>,
     opts: &NormOptions,
 ) -> Result<NormResult> {
-    let (n, m, p) = check_system(a, b, c, d)?;
+    check_system(a, b, c, d)?;
     check_options(opts)?;
+    search(a, b, c, d, opts, true)
+}
+
+/// Gains (the largest σ_max at the test frequencies) inside which the Hamiltonian is
+/// formed as given: `γ²` and `γ⁻¹ CᵀC` stay far from overflow and underflow.
+const GAIN_RANGE: (f64, f64) = (power_of_two(-300), power_of_two(300));
+
+/// Poles (by the balanced `A`'s largest entry) inside which the frequencies are kept:
+/// the squared spectra and `‖H‖²` stay in range.
+const FREQUENCY_RANGE: (f64, f64) = (power_of_two(-200), power_of_two(200));
+
+/// 1, or the power of two nearest `x > 0` when `x` lies outside `range`.
+fn unit_outside(x: f64, (lo, hi): (f64, f64)) -> f64 {
+    if x > 0.0 && x.is_finite() && !(lo..=hi).contains(&x) {
+        power_of_two(binary_exponent(x))
+    } else {
+        1.0
+    }
+}
+
+/// Largest entry magnitude of `m` (0 for an empty matrix).
+fn max_abs(m: MatRef<'_, f64>) -> f64 {
+    (0..m.ncols()).flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)].abs())).fold(0.0, f64::max)
+}
+
+/// [`hinf_norm`] on a validated model. Outside [`FREQUENCY_RANGE`] the balanced model runs
+/// in the frequency unit `ω₀ = 2^f` (`A/ω₀`, `B/ω₀`: `G'(s) = G(ω₀ s)`, the same norm);
+/// outside [`GAIN_RANGE`] (when `rescale`) the norm is that of `2^−g (C, D)` times `2^g`.
+/// Both scalings are exact, and neither applies to models inside the ranges.
+fn search(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    opts: &NormOptions,
+    rescale: bool,
+) -> Result<NormResult> {
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
     if m == 0 || p == 0 {
         return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
     }
@@ -399,6 +441,13 @@ pub fn hinf_norm(
         return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
     }
     let mut bal = balance(a, b, c);
+    let unit = unit_outside(max_abs(bal.a.as_ref()), FREQUENCY_RANGE);
+    if unit != 1.0 {
+        let inv = 1.0 / unit;
+        bal.a = &bal.a * faer::Scale(inv);
+        bal.b = &bal.b * faer::Scale(inv);
+    }
+    let warm_frequency = opts.warm_frequency.map(|w| w / unit);
     // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
     let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
     let beta = if nb > 0.0 && nc > 0.0 { (nc / nb).sqrt() } else { 1.0 };
@@ -425,7 +474,7 @@ pub fn hinf_norm(
     let rightmost =
         poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| if re > acc.0 { (re, im.abs()) } else { acc });
     if rightmost.0 >= 0.0 {
-        return Ok(NormResult { value: f64::INFINITY, peak_frequency: rightmost.1, iterations: 0 });
+        return Ok(NormResult { value: f64::INFINITY, peak_frequency: rightmost.1 * unit, iterations: 0 });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
         return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
@@ -442,7 +491,7 @@ pub fn hinf_norm(
             }
         }
     }
-    if let Some(w) = opts.warm_frequency {
+    if let Some(w) = warm_frequency {
         tests.push(w);
     }
     tests.sort_by(f64::total_cmp);
@@ -455,6 +504,22 @@ pub fn hinf_norm(
     samples.push((sigma_d, f64::INFINITY));
     samples.sort_by(|x, y| y.0.total_cmp(&x.0));
     let (mut lower, mut peak) = samples[0];
+    if rescale {
+        // The gain's binary exponent: from `lower`, or, when σ_max underflowed at every
+        // test frequency or overflowed at one, from the entries (|C|·|B|/|A|).
+        let g = if lower > 0.0 && lower.is_finite() {
+            (!(GAIN_RANGE.0..=GAIN_RANGE.1).contains(&lower)).then(|| binary_exponent(lower))
+        } else {
+            let e = |m: MatRef<'_, f64>| binary_exponent(max_abs(m).max(f64::MIN_POSITIVE));
+            (!is_zero(c) && !is_zero(b)).then(|| (e(c) + e(b) - e(a)).clamp(-1022, 1022))
+        };
+        if let Some(g) = g.filter(|&g| g != 0) {
+            let down = power_of_two(-g);
+            let (cs, ds) = (c * faer::Scale(down), d * faer::Scale(down));
+            let r = search(a, b, cs.as_ref(), ds.as_ref(), opts, false)?;
+            return Ok(NormResult { value: r.value * power_of_two(g), ..r });
+        }
+    }
     if lower == 0.0 {
         return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
     }
@@ -472,7 +537,7 @@ pub fn hinf_norm(
             // Hamiltonian test at γ = lower·(1 + 2 tol) certifies the bound either way.
             let gain_tol = 1e-4 * opts.tol;
             let mut starts: Vec<f64> = samples.iter().take(2).map(|s| s.1).collect();
-            if let Some(w) = opts.warm_frequency {
+            if let Some(w) = warm_frequency {
                 starts.push(w);
             }
             for w in starts {
@@ -530,7 +595,7 @@ pub fn hinf_norm(
             }
         }
     }
-    Ok(NormResult { value: lower, peak_frequency: peak, iterations: iterations + ham.fallbacks })
+    Ok(NormResult { value: lower, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks })
 }
 
 /// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0 prepended).
@@ -778,6 +843,45 @@ mod tests {
             hinf_gradient(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), f64::INFINITY).unwrap();
         assert_eq!(g.a[(0, 0)], 0.0);
         assert!((g.d[(0, 0)] - 1.0).abs() < 1e-15);
+    }
+
+    /// `‖(A, B, 2ᵏC, 2ᵏD)‖∞ = 2ᵏ‖G‖∞` (and likewise for `B`), and `‖(2ᵏA, 2ᵏB, C, D)‖∞ =
+    /// ‖G‖∞` at the peak `2ᵏω`, for `k = ±600`: far beyond the range where `γ²`, `CᵀC` or
+    /// `|λ|²` can be formed, and by powers of two, so that the scaled data are exact.
+    #[test]
+    fn norms_scale_exactly_by_powers_of_two() {
+        let mut rng = Rng(77);
+        for trial in 0..8 {
+            let (n, m, p) = (1 + trial % 5, 1 + trial % 2, 1 + trial % 3);
+            let mut sys = random_stable(&mut rng, n, m, p, 1e-2);
+            if trial % 2 == 0 {
+                sys[3] = Mat::zeros(p, m);
+            }
+            for method in [NormMethod::LevelSet, NormMethod::Bisection] {
+                let base = norm(&sys, method);
+                for k in [-600, -300, 300, 600] {
+                    let s = 2f64.powi(k);
+                    let [a, b, c, d] = &sys;
+                    let outputs = [a.clone(), b.clone(), c * faer::Scale(s), d * faer::Scale(s)];
+                    let inputs = [a.clone(), b * faer::Scale(s), c.clone(), d * faer::Scale(s)];
+                    for (side, scaled) in [("C, D", outputs), ("B, D", inputs)] {
+                        let r = norm(&scaled, method);
+                        let want = base.value * s;
+                        assert!((r.value - want).abs() <= 1e-9 * want, "trial {trial} {side} 2^{k}: {r:?} vs {base:?}");
+                    }
+                    let faster = [a * faer::Scale(s), b * faer::Scale(s), c.clone(), d.clone()];
+                    let r = norm(&faster, method);
+                    assert!((r.value - base.value).abs() <= 1e-9 * base.value, "trial {trial} A, B 2^{k}: {r:?}");
+                    let at_peak = |sys: &[Mat<f64>; 4], w: f64| {
+                        let [a, b, c, d] = sys;
+                        sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &[w]).unwrap()[0]
+                    };
+                    // The peak is attained: σ_max of the scaled model at it is the norm.
+                    let attained = at_peak(&faster, r.peak_frequency);
+                    assert!((attained - r.value).abs() <= 1e-9 * r.value, "trial {trial} 2^{k}: {attained} vs {r:?}");
+                }
+            }
+        }
     }
 
     #[test]

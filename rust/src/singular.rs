@@ -12,8 +12,17 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
+use crate::balance::{binary_exponent, power_of_two};
 use crate::error::Result;
 use faer::{c64, MatRef};
+
+/// Largest entry magnitude for which the Gram products of the entries as given can
+/// neither overflow nor lose accuracy to underflow (products ≥ 2⁻⁹⁶⁰, sums of up to 2⁶³
+/// terms ≤ 2¹⁰²³); outside `[SAFE_MIN, SAFE_MAX]` the entries are first scaled by a power
+/// of two.
+const SAFE_MAX: f64 = power_of_two(480);
+/// See [`SAFE_MAX`].
+const SAFE_MIN: f64 = power_of_two(-480);
 
 /// Largest singular value (and optionally its vectors) of small complex matrices.
 ///
@@ -44,10 +53,12 @@ impl TopSingular {
     /// `σ_max(g)`; with `vectors`, also fills [`Self::u`] and [`Self::v`].
     pub fn compute(&mut self, g: MatRef<'_, c64>, vectors: bool) -> f64 {
         let (p, m) = (g.nrows(), g.ncols());
-        let mut scale = 0.0f64;
+        let (mut scale, mut nan) = (0.0f64, false);
         for j in 0..m {
             for i in 0..p {
-                scale = scale.max(g[(i, j)].re.abs()).max(g[(i, j)].im.abs());
+                let z = g[(i, j)];
+                scale = scale.max(z.re.abs()).max(z.im.abs());
+                nan |= z.re.is_nan() || z.im.is_nan();
             }
         }
         if vectors {
@@ -56,12 +67,21 @@ impl TopSingular {
             self.v.clear();
             self.v.resize(m, c64::new(0.0, 0.0));
         }
-        if scale == 0.0 || !scale.is_finite() {
-            return if scale == 0.0 { 0.0 } else { f64::INFINITY };
+        if nan || scale == 0.0 || !scale.is_finite() {
+            return if nan {
+                f64::NAN
+            } else if scale == 0.0 {
+                0.0
+            } else {
+                f64::INFINITY
+            };
         }
         let tall = m <= p;
         let k = m.min(p);
-        let inv = 1.0 / scale;
+        // The entries enter every product times `unit`: 1 inside the safe range, otherwise
+        // the power of two (exact) that brings the largest near 1.
+        let unit = if (SAFE_MIN..=SAFE_MAX).contains(&scale) { 1.0 } else { power_of_two(-binary_exponent(scale)) };
+        let inv = 1.0 / (scale * unit);
         // M = GᴴG (tall) or GGᴴ, of the scaled G, row-major.
         self.gram.clear();
         self.gram.resize(k * k, c64::new(0.0, 0.0));
@@ -70,11 +90,11 @@ impl TopSingular {
                 let mut acc = c64::new(0.0, 0.0);
                 if tall {
                     for r in 0..p {
-                        acc += g[(r, i)].conj() * g[(r, j)];
+                        acc += (g[(r, i)] * unit).conj() * (g[(r, j)] * unit);
                     }
                 } else {
                     for c in 0..m {
-                        acc += g[(i, c)] * g[(j, c)].conj();
+                        acc += (g[(i, c)] * unit) * (g[(j, c)] * unit).conj();
                     }
                 }
                 acc *= inv * inv;
@@ -117,7 +137,7 @@ impl TopSingular {
                 for r in 0..p {
                     let mut acc = c64::new(0.0, 0.0);
                     for c in 0..m {
-                        acc += g[(r, c)] * self.v[c];
+                        acc += (g[(r, c)] * unit) * self.v[c];
                     }
                     self.u[r] = acc * (w * inv);
                 }
@@ -128,7 +148,7 @@ impl TopSingular {
                 for c in 0..m {
                     let mut acc = c64::new(0.0, 0.0);
                     for r in 0..p {
-                        acc += g[(r, c)].conj() * self.u[r];
+                        acc += (g[(r, c)] * unit).conj() * self.u[r];
                     }
                     self.v[c] = acc * (w * inv);
                 }
@@ -320,6 +340,39 @@ mod tests {
             assert!((g * &vv - &uu * faer::Scale(c64::new(got, 0.0))).norm_l2() <= 1e-13 * want);
             assert_eq!(top.compute(g.as_ref(), false), got);
         }
+    }
+
+    /// σ_max(2ᵏG) = 2ᵏσ_max(G) to rounding, and the same vectors, for `k` from −1040 (entries
+    /// near the subnormal floor) to 1020 (near overflow), where the Gram matrix of the
+    /// entries as given would overflow or underflow; NaN entries give NaN.
+    #[test]
+    fn top_singular_value_scales_exactly() {
+        use crate::balance::times_power_of_two;
+        let times = |z: c64, k: i32| c64::new(times_power_of_two(z.re, k), times_power_of_two(z.im, k));
+        let mut rng = Rng(43);
+        let mut top = TopSingular::default();
+        for &(p, m) in &[(1usize, 1usize), (3, 2), (2, 4), (4, 4)] {
+            let g = Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal()));
+            for k in [-1040, -1000, -600, -481, 481, 600, 1000, 1020] {
+                let scaled = Mat::from_fn(p, m, |i, j| times(g[(i, j)], k));
+                // Below 2⁻¹⁰²² the entries are rounded to subnormals: the reference is the
+                // σ_max of the rounded entries scaled back (exactly) by 2⁻ᵏ.
+                let back = Mat::from_fn(p, m, |i, j| times(scaled[(i, j)], -k));
+                let base = top.compute(back.as_ref(), true);
+                let (u, v) = (top.u.clone(), top.v.clone());
+                let got = top.compute(scaled.as_ref(), true);
+                let want = times_power_of_two(base, k);
+                // (σ_max itself may be subnormal: up to an ulp of the subnormals apart.)
+                let ulp = f64::from_bits(1);
+                assert!((got - want).abs() <= 1e-14 * want + ulp, "{p}×{m} 2^{k}: {got} vs {want}");
+                for (x, y) in top.u.iter().zip(&u).chain(top.v.iter().zip(&v)) {
+                    assert!((x - y).norm() <= 1e-13, "{p}×{m} 2^{k}: vectors");
+                }
+            }
+        }
+        let mut g = Mat::from_fn(2, 2, |_, _| c64::new(1e300, 0.0));
+        g[(1, 0)].im = f64::NAN;
+        assert!(top.compute(g.as_ref(), false).is_nan());
     }
 
     /// The top vectors are singular vectors (`Gᴴu = σ v` as well as `G v = σ u`) on wide,

@@ -13,6 +13,7 @@
 //! are stored in split real/imaginary arrays so that every loop runs on contiguous
 //! memory.
 
+use crate::balance::{binary_exponent, power_of_two};
 use crate::error::{Error, Result};
 use crate::simd::{self, Simd, WithSimd};
 use faer::c64;
@@ -222,11 +223,39 @@ unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f
     (r, i)
 }
 
-/// `1 / z` (no overflow protection: the entries of a balanced `jωI − H` are moderate).
+/// `1 / z = z̄ / |z|²`, directly while `|z|²` is a normal number (the entries of a
+/// balanced `jωI − H` are moderate), otherwise by [`recip_scaled`].
 #[inline(always)]
 fn recip(re: f64, im: f64) -> c64 {
-    let d = 1.0 / (re * re + im * im);
-    c64::new(re * d, -im * d)
+    let norm2 = re * re + im * im;
+    if norm2.is_normal() {
+        let d = 1.0 / norm2;
+        return c64::new(re * d, -im * d);
+    }
+    recip_scaled(re, im)
+}
+
+/// `1 / z = (s z̄) s / |s z|²` with the power of two `s` that brings `max(|Re z|, |Im z|)`
+/// near 1 (exact), so that `|z|²` can neither overflow nor underflow (`z = 0`: `∞`/NaN).
+#[cold]
+fn recip_scaled(re: f64, im: f64) -> c64 {
+    let big = re.abs().max(im.abs());
+    let s = if big > 0.0 && big.is_finite() { power_of_two(-binary_exponent(big)) } else { 1.0 };
+    let (a, b) = (re * s, im * s);
+    let d = 1.0 / (a * a + b * b);
+    c64::new(a * d * s, -b * d * s)
+}
+
+/// Whether the fresh row's entry `f` (real) is larger in magnitude than the pivot `c`:
+/// by their squares while both are normal numbers, otherwise by `|f|` and `hypot`.
+#[inline(always)]
+fn fresh_row_is_larger(f: f64, c: c64) -> bool {
+    let (f2, c2) = (f * f, c.re * c.re + c.im * c.im);
+    if f2.is_normal() && c2.is_normal() {
+        f2 > c2
+    } else {
+        f.abs() > c.re.hypot(c.im)
+    }
 }
 
 /// `y ← f − l x` for real `f` and complex `l`, `x`, `y` in split storage (equal lengths).
@@ -442,7 +471,7 @@ impl FreqWorkspace {
             let (xk_r, xn_r) = xr[k * s..(k + 2) * s].split_at_mut(s);
             let (xk_i, xn_i) = xi[k * s..(k + 2) * s].split_at_mut(s);
             let c_k = c64::new(rk_r[0], rk_i[0]);
-            let swap = f_k * f_k > c_k.re * c_k.re + c_k.im * c_k.im;
+            let swap = fresh_row_is_larger(f_k, c_k);
             self.swapped[k] = swap;
             let l = if swap {
                 // f_k ≠ 0 here (it is larger than |c_k|).
