@@ -712,16 +712,12 @@ def test_simulate_matches_the_twin_or_refuses_by_name(loop, data):
 _DECAY = sb.Plant([[-1.0]], [[0.0]], [[1.0]], [[1.0]])  # ẋ = −x + d, y = x
 
 
-@pytest.mark.xfail(
-    strict=True, reason="Rust side (found by the fuzz): the ZOH maps at |A·dt| ≳ 1e100 give Γ = 0"
-)
 def test_simulate_at_extreme_steps_is_right():
     # x₁ = ∫₀^dt e^{−s} ds · d = (1 − e^{−dt}) d = d for dt ≫ 1; the run gives y₁ = 0
     run = sb.simulate(_DECAY, None, sb.Load(t=[0.0], forces=[[1.0]]), 0.05, 1e100, v_max=None)
     assert run.y[1, 0] == pytest.approx(1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="Rust side (found by the fuzz): a subnormal dt fails in expm, unnamed")
 def test_simulate_at_subnormal_steps_names_dt():
     load = sb.Load(t=[0.0], forces=[[1.0]])
     result = attempt(sb.simulate, _DECAY, None, load, 1e-320, 1e-320, v_max=None)

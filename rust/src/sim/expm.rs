@@ -22,6 +22,7 @@
 //! rounding growth) small. The input columns of the augmented matrix are scaled to the
 //! balanced state block's norm the same way.
 
+use crate::balance::{binary_exponent, power_of_two, times_power_of_two};
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef};
@@ -100,15 +101,6 @@ pub(super) fn balance(m: &mut Mat<f64>) -> Vec<f64> {
     d
 }
 
-/// The largest power of two not above `x > 0` (`x` itself when it is not a positive finite number).
-fn pow2_floor(x: f64) -> f64 {
-    if x > 0.0 && x.is_finite() {
-        2f64.powi(x.log2().floor() as i32)
-    } else {
-        1.0
-    }
-}
-
 /// `r₁₃(M)` for `‖M‖₁ ≤ θ₁₃`.
 fn pade13(m: &Mat<f64>) -> Result<Mat<f64>> {
     let n = m.nrows();
@@ -129,17 +121,27 @@ fn pade13(m: &Mat<f64>) -> Result<Mat<f64>> {
     Ok(r)
 }
 
-/// `e^M` by balanced scaling and squaring with the [13/13] Padé approximant.
+/// `e^M` by balanced scaling and squaring with the [13/13] Padé approximant, for
 ///
-/// Indices `n_states..` of `m` are treated as held inputs (their rows are zero in
-/// the augmented ZOH matrix): they are excluded from balancing and scaled to the
-/// balanced norm of the leading block instead. Pass `n_states = m.nrows()` for a
-/// plain exponential.
+/// ```text
+///   M = ⎡X  s Y⎤   (n_states rows, then held inputs),   e^M = ⎡Φ  s Γ⎤ ,   s = input_scale,
+///       ⎣0   0 ⎦                                             ⎣0    I ⎦
+/// ```
+///
+/// given `m = [X Y; 0 0]`: the held inputs are excluded from balancing, their columns are
+/// scaled to the balanced norm of the leading block instead, and their rows of `e^M̃` are
+/// set to exactly `[0 I]` before the squarings (rounded, `(1 + δ)^(2ˢ)` would vanish or
+/// overflow and take `Γ` with it). The diagonal similarity is kept as binary exponents and
+/// `s` enters only at the end, so that neither a huge nor a subnormal step (`s = h`)
+/// leaves the range of `f64` before the result does. `n_states = m.nrows()`: a plain
+/// exponential.
+///
+/// Entries of the result are infinite when `e^M` overflows (the callers refuse them).
 ///
 /// # Errors
-/// [`Error::InvalidInput`] for a non-square or non-finite `m`; [`Error::Numerical`]
-/// when the Padé denominator is singular.
-pub fn expm_partitioned(m: MatRef<'_, f64>, n_states: usize) -> Result<Mat<f64>> {
+/// [`Error::InvalidInput`] for a non-square or non-finite `m` or nonzero rows of held
+/// inputs; [`Error::Numerical`] when the Padé denominator is singular.
+fn exponential(m: MatRef<'_, f64>, n_states: usize, input_scale: f64) -> Result<Mat<f64>> {
     let n = m.nrows();
     if m.ncols() != n {
         return Err(Error::input("a", format!("must be square, got {}×{}", n, m.ncols())));
@@ -147,94 +149,131 @@ pub fn expm_partitioned(m: MatRef<'_, f64>, n_states: usize) -> Result<Mat<f64>>
     if (0..n).any(|j| (0..n).any(|i| !m[(i, j)].is_finite())) {
         return Err(Error::input("a", "contains NaN or infinite entries"));
     }
+    let ns = n_states.min(n);
+    if (ns..n).any(|i| (0..n).any(|j| m[(i, j)] != 0.0)) {
+        return Err(Error::input("a", format!("rows {ns}.. are held inputs and must be zero")));
+    }
     if n == 0 {
         return Ok(Mat::zeros(0, 0));
     }
-    let ns = n_states.min(n);
+    // M̃ = T⁻¹ M T with T = diag(2^t). Inputs first to unit scale (so they do not dominate
+    // the state rows), then balance the states, then bring the inputs to the balanced
+    // state scale.
     let mut work = m.to_owned();
-    // Inputs first to unit scale (so they do not dominate the state rows), then balance
-    // the states, then bring the inputs to the balanced state scale.
-    let mut d = vec![1.0; n];
-    for j in ns..n {
+    let mut t = vec![0i32; n];
+    let column_exponent = |work: &Mat<f64>, j: usize| {
         let col: f64 = (0..n).map(|i| work[(i, j)].abs()).sum();
-        let f = 1.0 / pow2_floor(col);
-        d[j] = f;
+        (col > 0.0).then(|| binary_exponent(col))
+    };
+    let scale_column = |work: &mut Mat<f64>, t: &mut [i32], j: usize, k: i32| {
+        t[j] += k;
         for i in 0..n {
-            work[(i, j)] *= f;
+            work[(i, j)] = times_power_of_two(work[(i, j)], k);
+        }
+    };
+    for j in ns..n {
+        if let Some(e) = column_exponent(&work, j) {
+            scale_column(&mut work, &mut t, j, -e);
         }
     }
     let mut states = work.as_ref().submatrix(0, 0, ns, ns).to_owned();
     let ds = balance(&mut states);
+    let target = binary_exponent(norm1(states.as_ref()).max(1.0));
     for (i, &f) in ds.iter().enumerate() {
-        d[i] = f;
+        t[i] = binary_exponent(f);
         for j in 0..n {
             work[(i, j)] /= f;
             work[(j, i)] *= f;
         }
     }
-    let target = norm1(work.as_ref().submatrix(0, 0, ns, ns)).max(1.0);
     for j in ns..n {
-        let col: f64 = (0..n).map(|i| work[(i, j)].abs()).sum();
-        let f = pow2_floor(target) / pow2_floor(col);
-        d[j] *= f;
-        for i in 0..n {
-            work[(i, j)] *= f;
+        if let Some(e) = column_exponent(&work, j) {
+            scale_column(&mut work, &mut t, j, target - e);
         }
     }
     let norm = norm1(work.as_ref());
-    let squarings = if norm > THETA_13 { (norm / THETA_13).log2().ceil() as i32 } else { 0 };
-    let scale = 2f64.powi(-squarings);
-    let mut e = pade13(&(scale * &work))?;
+    // (At most 1022: a norm whose sum overflowed gives an overflowing result.)
+    let squarings = if norm > THETA_13 { ((norm / THETA_13).log2().ceil() as i32).min(1022) } else { 0 };
+    let mut e = pade13(&(power_of_two(-squarings) * &work))?;
+    for i in ns..n {
+        for j in 0..n {
+            e[(i, j)] = if i == j { 1.0 } else { 0.0 };
+        }
+    }
     for _ in 0..squarings {
         e = &e * &e;
     }
-    // e^M = D e^{M̃} D⁻¹.
+    // e^M = T e^{M̃} T⁻¹, and s Γ with s = σ·2^q (σ near 1, exact).
+    let q = if input_scale != 0.0 && input_scale.is_finite() { binary_exponent(input_scale.abs()) } else { 0 };
+    let sigma = input_scale * power_of_two(-q);
     for j in 0..n {
         for i in 0..n {
-            e[(i, j)] *= d[i] / d[j];
+            let (x, k) = if i < ns && j >= ns { (e[(i, j)] * sigma, q) } else { (e[(i, j)], 0) };
+            e[(i, j)] = times_power_of_two(x, t[i] - t[j] + k);
         }
     }
-    if e.col_iter().any(|c| c.iter().any(|x| !x.is_finite())) {
+    Ok(e)
+}
+
+/// Whether every entry of `m` is finite.
+fn all_finite(m: MatRef<'_, f64>) -> bool {
+    m.col_iter().all(|c| c.iter().all(|x| x.is_finite()))
+}
+
+/// `e^M` (see [`exponential`]).
+///
+/// # Errors
+/// [`Error::InvalidInput`] for a non-square or non-finite `m`; [`Error::Numerical`]
+/// when the Padé denominator is singular or `e^M` overflows.
+pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let e = exponential(m, m.nrows(), 1.0)?;
+    if !all_finite(e.as_ref()) {
         return Err(Error::Numerical("matrix exponential overflowed: h·A is too large".into()));
     }
     Ok(e)
 }
 
-/// `e^M` (see [`expm_partitioned`]).
-pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>> {
-    expm_partitioned(m, m.nrows())
-}
-
 /// One-step maps `(Φ, Γ)` of `ẋ = A x + B w` with `w` held over a step `h`, by the
-/// exact zero-order hold (`exact = true`) or classical RK4.
+/// exact zero-order hold (`exact = true`: `Γ` is exact also where `e^{Ah}` underflows,
+/// at `h|λ| ≫ 1`, and for subnormal `h`) or classical RK4.
 ///
 /// # Errors
-/// As [`expm_partitioned`].
+/// [`Error::InvalidInput`] naming `a` or `b` for non-finite entries, and `dt` when `hA`
+/// or the maps overflow (the state grows beyond the range of `f64` over one step: no map
+/// can be represented); otherwise as [`expm`].
 pub fn discretize(a: MatRef<'_, f64>, b: MatRef<'_, f64>, h: f64, exact: bool) -> Result<(Mat<f64>, Mat<f64>)> {
     let (n, r) = (a.nrows(), b.ncols());
-    if exact {
+    let overflow = || {
+        Error::input(
+            "dt",
+            format!("the one-step maps overflow at dt = {h:e} s (the state grows beyond 1e308 over a step)"),
+        )
+    };
+    for (name, m) in [("a", a), ("b", b)] {
+        if !all_finite(m) {
+            return Err(Error::input(name, "contains NaN or infinite entries"));
+        }
+    }
+    let z = h * a.to_owned();
+    if !all_finite(z.as_ref()) {
+        return Err(Error::input("dt", format!("{h:e} s times the state matrix overflows")));
+    }
+    let (phi, gamma) = if exact {
         let mut aug = Mat::<f64>::zeros(n + r, n + r);
-        for j in 0..n {
-            for i in 0..n {
-                aug[(i, j)] = h * a[(i, j)];
-            }
-        }
-        for j in 0..r {
-            for i in 0..n {
-                aug[(i, n + j)] = h * b[(i, j)];
-            }
-        }
-        let e = expm_partitioned(aug.as_ref(), n)?;
-        Ok((e.as_ref().submatrix(0, 0, n, n).to_owned(), e.as_ref().submatrix(0, n, n, r).to_owned()))
+        aug.as_mut().submatrix_mut(0, 0, n, n).copy_from(&z);
+        aug.as_mut().submatrix_mut(0, n, n, r).copy_from(b);
+        let e = exponential(aug.as_ref(), n, h)?;
+        (e.as_ref().submatrix(0, 0, n, n).to_owned(), e.as_ref().submatrix(0, n, n, r).to_owned())
     } else {
         // Horner: S = I + Z/2 (I + Z/3 (I + Z/4)),  R = I + Z S,  Z = hA.
         let eye = Mat::<f64>::identity(n, n);
-        let z = h * a.to_owned();
         let s = &eye + 0.5 * &z * (&eye + (1.0 / 3.0) * &z * (&eye + 0.25 * &z));
-        let phi = &eye + &z * &s;
-        let gamma = h * (&s * b);
-        Ok((phi, gamma))
+        (&eye + &z * &s, h * (&s * b))
+    };
+    if !(all_finite(phi.as_ref()) && all_finite(gamma.as_ref())) {
+        return Err(overflow());
     }
+    Ok((phi, gamma))
 }
 
 #[cfg(test)]
@@ -341,6 +380,59 @@ mod tests {
         let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), 0.7, true).unwrap();
         let expected = a.partial_piv_lu().solve((&phi - Mat::<f64>::identity(n, n)) * &b);
         assert!(max_abs((gamma - expected).as_ref()) < 1e-13);
+    }
+
+    /// At `h|λ| ≫ 1` (here up to 10²⁰⁰) `Φ = e^{Ah}` underflows to 0 and `Γ = −A⁻¹B`: the
+    /// rounded input rows of the Padé approximant, squared hundreds of times, took `Γ`
+    /// to 0 from `h ≈ 10⁵⁰` on (and lost seven digits at `h = 10¹⁰`).
+    #[test]
+    fn zoh_maps_are_exact_at_huge_steps() {
+        let mut rng = Xoshiro256::from_seed(9);
+        let n = 4;
+        let a = random(&mut rng, n, n, 1.0) - 3.0 * Mat::<f64>::identity(n, n);
+        let b = random(&mut rng, n, 2, 1.0);
+        let expected = -1.0 * a.partial_piv_lu().solve(&b);
+        for h in [1e3, 1e10, 1e50, 1e100, 1e200] {
+            let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), h, true).unwrap();
+            assert_eq!(max_abs(phi.as_ref()), 0.0, "h = {h}");
+            let err = max_abs((&gamma - &expected).as_ref()) / max_abs(expected.as_ref());
+            assert!(err < 1e-13, "h = {h}: {err}");
+        }
+    }
+
+    /// A subnormal step: `Φ = I + hA` and `Γ = hB` to the subnormals' resolution (an ulp
+    /// of 2⁻¹⁰⁷⁴); a tiny normal step: the same to rounding (the next terms are `O(h²)`).
+    #[test]
+    fn zoh_maps_are_exact_at_tiny_steps() {
+        let mut rng = Xoshiro256::from_seed(13);
+        let n = 3;
+        let a = random(&mut rng, n, n, 1.0);
+        let b = random(&mut rng, n, 2, 1.0);
+        for (h, tol) in [(1e-320, 2.0 * f64::from_bits(1)), (1e-300, 1e-315)] {
+            let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), h, true).unwrap();
+            for i in 0..n {
+                for j in 0..n {
+                    // (1 + hAᵢᵢ rounds to 1.)
+                    let (want, tol) = if i == j { (1.0, f64::EPSILON) } else { (h * a[(i, j)], tol) };
+                    assert!((phi[(i, j)] - want).abs() <= tol, "h = {h}: Φ[{i}, {j}] = {}", phi[(i, j)]);
+                }
+            }
+            let err = max_abs((&gamma - h * &b).as_ref());
+            assert!(err <= tol, "h = {h}: Γ {err}");
+        }
+    }
+
+    /// Maps that cannot be represented are refused naming `dt`: `hA` overflows, or the
+    /// state grows beyond `f64` over one step (unstable `A`, either method).
+    #[test]
+    fn overflowing_maps_name_the_step() {
+        let (stable, b) = (Mat::from_fn(1, 1, |_, _| -1e10), Mat::from_fn(1, 1, |_, _| 1.0));
+        let unstable = Mat::from_fn(1, 1, |_, _| 1.0);
+        for (a, h, exact) in [(&stable, 1e300, true), (&unstable, 1e3, true), (&unstable, 1e80, false)] {
+            let e = discretize(a.as_ref(), b.as_ref(), h, exact).unwrap_err();
+            assert!(matches!(e, Error::InvalidInput { argument: "dt", .. }), "{e}");
+        }
+        assert!(matches!(expm((1e3 * &unstable).as_ref()), Err(Error::Numerical(_))));
     }
 
     #[test]
