@@ -595,9 +595,6 @@ def test_beam_assembly_and_plant(data):
             assert P is None or (P.nu == plant.nu and P.ny == plant.ny)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="beam helper (beam.py): Beam builds tuple(range(n_elements)), MemoryError"
-)
 def test_a_huge_element_count_is_refused():
     attempt(sb.Beam, n_elements=2**63 - 1)  # found by test_config_files_are_refused_by_key…
 
@@ -917,17 +914,6 @@ HUGE_CASES = {
         ("n_elements",),
     ),
 }
-#: Cases in the beam helper's files (beam.py, fem.rs), found by this suite.
-BEAM_FIXES = {"beam of 2**40 elements": "fem.rs: assemble_beam allocates 2**40 elements infallibly (abort)"}
-
-
-def _huge_case(name: str):
-    """The parameter of a case, marked xfail (strict: the mark goes when the fix lands)."""
-    if name in BEAM_FIXES:
-        reason = f"beam helper: {BEAM_FIXES[name]}"
-        return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=reason))
-    return name
-
 
 _CHILD = textwrap.dedent(
     """
@@ -984,7 +970,7 @@ def huge_verdicts(tmp_path_factory):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("case", [_huge_case(name) for name in HUGE_CASES])
+@pytest.mark.parametrize("case", HUGE_CASES)
 def test_huge_sizes_do_not_kill_the_process(huge_verdicts, case):
     expected, _, names = HUGE_CASES[case]
     verdict = huge_verdicts[case]

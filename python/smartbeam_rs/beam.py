@@ -334,7 +334,12 @@ class Beam:
 
     def _checked_patches(self, n_elements: int) -> tuple[int | Patch, ...]:
         if self.patches is None:
-            return tuple(range(n_elements))
+            try:
+                return tuple(range(n_elements))
+            except MemoryError:  # the mesh itself is checked by the Rust kernels
+                raise InputError(
+                    f"n_elements: a patch pair on each of {n_elements} elements is more than can be allocated"
+                ) from None
         if isinstance(self.patches, (str, bytes, Patch)) or not hasattr(self.patches, "__iter__"):
             raise InputError(
                 f"patches: must be a sequence of element indices and Patch objects, got {self.patches!r}"

@@ -248,8 +248,12 @@ pub struct BandedMatrix {
 }
 
 impl BandedMatrix {
-    fn zeros(n: usize) -> Self {
-        BandedMatrix { n, data: vec![0.0; n * BAND] }
+    /// The zero matrix of order `n` (the DOFs of a mesh of `elements` elements), reserved
+    /// fallibly (see [`mesh::reserve`]).
+    fn zeros(n: usize, elements: usize) -> Result<Self> {
+        let mut data = mesh::reserve(n.saturating_mul(BAND), elements, "mass and stiffness bands")?;
+        data.resize(n * BAND, 0.0);
+        Ok(BandedMatrix { n, data })
     }
 
     /// Adds `value` to `A[i, j]` (and, by symmetry, `A[j, i]`); requires `|i − j| < BAND`.
@@ -337,9 +341,13 @@ impl Model {
 
     /// Assembles `(M, K)` from the element sections `section(laminate)`; the element
     /// matrices are computed again only where the section or the length changes.
-    fn assemble_pair(&self, section: impl Fn(&Laminate) -> Section) -> (BandedMatrix, BandedMatrix) {
-        let mut mass = BandedMatrix::zeros(self.mesh.n_dof);
-        let mut stiffness = BandedMatrix::zeros(self.mesh.n_dof);
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] naming `n_elements` when the matrices cannot be allocated.
+    fn assemble_pair(&self, section: impl Fn(&Laminate) -> Section) -> Result<(BandedMatrix, BandedMatrix)> {
+        let elements = self.mesh.n_elements();
+        let mut mass = BandedMatrix::zeros(self.mesh.n_dof, elements)?;
+        let mut stiffness = BandedMatrix::zeros(self.mesh.n_dof, elements)?;
         let mut cached = None;
         let (mut me, mut ke) = (Matrix4::zeros(), Matrix4::zeros());
         for (e, (&stack, &l)) in self.mesh.element_stack.iter().zip(&self.mesh.lengths).enumerate() {
@@ -352,7 +360,7 @@ impl Model {
             mass.scatter(&dofs, &me);
             stiffness.scatter(&dofs, &ke);
         }
-        (mass, stiffness)
+        Ok((mass, stiffness))
     }
 
     /// `M x` summed element by element, without assembling `M`.
@@ -370,7 +378,10 @@ impl Model {
     }
 
     /// The global mass and stiffness matrices `(M, K)`.
-    pub fn mass_and_stiffness(&self) -> (BandedMatrix, BandedMatrix) {
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] naming `n_elements` when they cannot be allocated.
+    pub fn mass_and_stiffness(&self) -> Result<(BandedMatrix, BandedMatrix)> {
         self.assemble_pair(Laminate::total)
     }
 
@@ -441,7 +452,7 @@ pub fn assemble(props: &BeamProperties, layout: &Layout) -> Result<Assembly> {
             n_sensors += 1;
         }
     }
-    let (mass, stiffness) = model.mass_and_stiffness();
+    let (mass, stiffness) = model.mass_and_stiffness()?;
     Ok(Assembly { n_dof: model.mesh.n_dof, mass, stiffness, actuator, sensor, n_actuators, n_sensors })
 }
 
@@ -466,8 +477,8 @@ pub struct AffineParts {
 /// As [`assemble`].
 pub fn assemble_parts(props: &BeamProperties, layout: &Layout) -> Result<AffineParts> {
     let model = Model::new(props, layout)?;
-    let (mass_host, stiffness_host) = model.assemble_pair(|s| s.host);
-    let (mass_patch, stiffness_patch) = model.assemble_pair(|s| s.patch);
+    let (mass_host, stiffness_host) = model.assemble_pair(|s| s.host)?;
+    let (mass_patch, stiffness_patch) = model.assemble_pair(|s| s.patch)?;
     Ok(AffineParts {
         mass_host,
         mass_patch,
@@ -741,6 +752,13 @@ mod tests {
         assert!(assemble(&props, &with(vec![one_sided_pair])).unwrap_err().to_string().contains("side 'both'"));
         let no_dof = Layout { n_elements: 1, boundary: Boundary::parse("clamped-clamped").unwrap(), patches: vec![] };
         assert!(assemble(&props, &no_dof).unwrap_err().to_string().starts_with("n_elements:"));
+        // Meshes beyond the address space are refused by name before any allocation
+        // (the node positions alone would be 2⁶³ bytes; usize::MAX elements overflow).
+        for n_elements in [1usize << 60, usize::MAX] {
+            let huge = Layout { n_elements, boundary: Boundary::CLAMPED_FREE, patches: vec![] };
+            let err = assemble(&props, &huge).unwrap_err().to_string();
+            assert!(err.starts_with("n_elements: a mesh of") && err.contains("bytes"), "{err}");
+        }
         assert!(Boundary::parse("clamped").unwrap_err().to_string().starts_with("boundary:"));
         assert!(Boundary::parse("fixed-free").is_err());
     }

@@ -19,6 +19,28 @@ use crate::error::{Error, Result};
 /// other) are taken to coincide with it.
 pub const SNAP_TOLERANCE: f64 = 1e-9;
 
+/// The face of an element without a patch (so a layout has fewer patches than this).
+const NONE: u32 = u32::MAX;
+
+/// The refusal of a mesh of `elements` elements whose `what` needs `bytes`.
+fn too_large(elements: usize, what: &str, bytes: f64) -> Error {
+    Error::input(
+        "n_elements",
+        format!("a mesh of {elements} elements is more than can be allocated ({what}: {bytes:.3e} bytes)"),
+    )
+}
+
+/// An empty vector with room for `len` values of the mesh of `elements` elements,
+/// reserved fallibly: a mesh too large for the memory is refused naming `n_elements`
+/// (with the bytes it asked for) instead of aborting the process.
+pub(crate) fn reserve<T>(len: usize, elements: usize, what: &str) -> Result<Vec<T>> {
+    let mut values = Vec::new();
+    values
+        .try_reserve_exact(len)
+        .map_err(|_| too_large(elements, what, len as f64 * std::mem::size_of::<T>() as f64))?;
+    Ok(values)
+}
+
 /// How one end of the beam is supported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Support {
@@ -275,6 +297,9 @@ impl Mesh {
         if n == 0 {
             return Err(Error::input("n_elements", "must be at least 1"));
         }
+        if layout.patches.len() >= NONE as usize {
+            return Err(Error::input("patches", format!("at most {} patches, got {}", NONE - 1, layout.patches.len())));
+        }
         let l = props.length / n as f64;
         let tol = SNAP_TOLERANCE * props.length;
         let locate = |x: f64| {
@@ -313,9 +338,16 @@ impl Mesh {
             .collect();
         inside.sort_by(|(e, x), (f, y)| e.cmp(f).then(x.total_cmp(y)));
         inside.dedup_by(|later, kept| later.0 == kept.0 && later.1 - kept.1 <= tol);
-        let mut positions = Vec::with_capacity(n + 1 + inside.len());
-        let mut lengths = Vec::with_capacity(n + inside.len());
-        let mut first_node = Vec::with_capacity(n + 1);
+        // Sizes checked and reserved before any per-element work.
+        let Some(nodes) = n.checked_add(inside.len()).and_then(|e| e.checked_add(1)) else {
+            return Err(too_large(n, "node positions", 8.0 * (n as f64 + inside.len() as f64 + 1.0)));
+        };
+        let elements = nodes - 1;
+        let mut positions = reserve(nodes, elements, "node positions")?;
+        let mut lengths = reserve(elements, elements, "element lengths")?;
+        let mut first_node = reserve(n + 1, elements, "nodes of the uniform mesh")?;
+        let mut faces = reserve(elements, elements, "element faces")?;
+        let mut element_stack = reserve(elements, elements, "element sections")?;
         let mut points = inside.iter().peekable();
         for e in 0..n {
             let start = l * e as f64;
@@ -341,8 +373,7 @@ impl Mesh {
             }
         };
         // The patch on each face of each element (NONE: bare), then the distinct stacks.
-        const NONE: u32 = u32::MAX;
-        let mut faces = vec![[NONE; 2]; lengths.len()];
+        faces.resize(lengths.len(), [NONE; 2]);
         let mut spans = Vec::with_capacity(edges.len());
         for (index, (&(a, b), patch)) in edges.iter().zip(&layout.patches).enumerate() {
             let (first, end) = (node_of(a), node_of(b));
@@ -365,20 +396,17 @@ impl Mesh {
         let mut stacks = vec![[None, None]];
         let mut known = std::collections::HashMap::from([([NONE; 2], 0u32)]);
         let mut previous = ([NONE; 2], 0u32);
-        let element_stack = faces
-            .iter()
-            .map(|&pair| {
-                if pair != previous.0 {
-                    let next = stacks.len() as u32;
-                    let index = *known.entry(pair).or_insert(next);
-                    if index == next {
-                        stacks.push(pair.map(|p| (p != NONE).then_some(p as usize)));
-                    }
-                    previous = (pair, index);
+        element_stack.extend(faces.iter().map(|&pair| {
+            if pair != previous.0 {
+                let next = stacks.len() as u32;
+                let index = *known.entry(pair).or_insert(next);
+                if index == next {
+                    stacks.push(pair.map(|p| (p != NONE).then_some(p as usize)));
                 }
-                previous.1
-            })
-            .collect();
+                previous = (pair, index);
+            }
+            previous.1
+        }));
 
         let held = [layout.boundary.left.holds(), layout.boundary.right.holds()];
         let n_dof = 2 * positions.len() - held.iter().flatten().filter(|&&h| h).count();
