@@ -220,7 +220,7 @@ fn all_finite(m: MatRef<'_, f64>) -> bool {
     m.col_iter().all(|c| c.iter().all(|x| x.is_finite()))
 }
 
-/// `e^M` (see [`exponential`]).
+/// `e^M` by balanced scaling and squaring with the [13/13] Padé approximant (see the module docs).
 ///
 /// # Errors
 /// [`Error::InvalidInput`] for a non-square or non-finite `m`; [`Error::Numerical`]
