@@ -11,6 +11,11 @@ are block-diagonal modal forms (ζ down to 1e-4) behind a random similarity, 4 i
 4 outputs; the paper's open loop is ``[u; d] → y`` of ``sb.Beam.paper().assemble().plant()``
 and its closed loop ``T_zw`` with the full-order ``sb.hinfsyn`` controller (AB13DD gets the
 balanced paper models: unbalanced it is off by ~1e-6 on the open loop).
+
+A second table times discrete-time models (``dt > 0``, AB13DD with ``DICO = "D"``): the
+random modal systems sampled exactly at 1 kHz (``reference.systems.random_discrete_system``,
+poles from next to ``z = 1`` to beyond the Nyquist frequency) and the paper's open loop
+sampled (ZOH) at 5 kHz.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+import control
 import numpy as np
 import scipy.linalg
 import slycot
@@ -29,7 +35,7 @@ from _timing import interleaved_best_times  # noqa: E402
 
 import smartbeam_rs as sb  # noqa: E402
 from smartbeam_rs.reference import norms as ref  # noqa: E402
-from smartbeam_rs.reference.systems import random_modal_system  # noqa: E402
+from smartbeam_rs.reference.systems import random_discrete_system, random_modal_system  # noqa: E402
 
 
 def best_time(fn, repeat):
@@ -42,11 +48,31 @@ def best_time(fn, repeat):
     return best, out
 
 
-def ab13dd(A, B, C, D):
+def ab13dd(A, B, C, D, dico="C"):
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    return slycot.ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C, D, tol=1e-10)[
-        0
+    jobd = "D" if np.any(D) else "Z"
+    return slycot.ab13dd(dico, "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=1e-10)[0]
+
+
+def discrete_rows():
+    """Discrete-time norms, Rust vs AB13DD (``DICO = "D"``), same run, interleaved."""
+    rng = np.random.default_rng(2)
+    dt = 1e-3
+    cases = [
+        (f"random n={n}, dt=1 ms", dt, random_discrete_system(rng, n, 4, 4, dt)) for n in (10, 36, 72, 100)
     ]
+    plant = sb.Beam.paper().assemble().plant()
+    sysd = control.sample_system(plant.to_control(disturbance=True), 2e-4, method="zoh")
+    cases.append(("paper open loop, ZOH 5 kHz (n=16)", 2e-4, (sysd.A, sysd.B, sysd.C, sysd.D)))
+    header = f"{'rust ms':>9s} {'ab13dd ms':>10s} {'ratio':>7s} {'rel. diff':>10s} {'iters':>5s}"
+    print(f"\n{'discrete system':34s} {header}")
+    for name, dt, (A, B, C, D) in cases:
+        (t_rs, t_ab), (res, gpeak) = interleaved_best_times(
+            [lambda: sb.hinf_norm((A, B, C, D), dt=dt), lambda: ab13dd(A, B, C, D, "D")]  # noqa: B023
+        )
+        rel = (res.value - gpeak) / gpeak
+        times = f"{t_rs * 1e3:9.3f} {t_ab * 1e3:10.3f} {t_rs / t_ab:7.2f}"
+        print(f"{name:34s} {times} {rel:10.1e} {res.iterations:5d}")
 
 
 def main():
@@ -90,6 +116,7 @@ def main():
         f"2000-point sigma sweep, n=72: rust {t_rs * 1e3:.2f} ms, numpy loop {t_np * 1e3:.1f} ms,"
         f" speed-up {t_np / t_rs:.0f}x"
     )
+    discrete_rows()
 
 
 if __name__ == "__main__":

@@ -107,17 +107,21 @@ def hinf_norm(
     tol: float = 1e-10,
     method: str = "levelset",
     warm_frequency: float | None = None,
+    dt: float | None = None,
 ) -> tuple[float, float, int]:
-    """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞; value = inf for unstable a."""
+    """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞ (with dt: of the discrete
+    model on the unit circle); value = inf for unstable a."""
 
-def hinf_gradient(a: _F, b: _F, c: _F, d: _F, peak_frequency: float) -> tuple[_F, _F, _F, _F]:
-    """(dA, dB, dC, dD): gradient of σ_max(G(jω)) at ω = peak_frequency."""
+def hinf_gradient(
+    a: _F, b: _F, c: _F, d: _F, peak_frequency: float, *, dt: float | None = None
+) -> tuple[_F, _F, _F, _F]:
+    """(dA, dB, dC, dD): gradient of σ_max(G(jω)) (with dt: G(e^{jω dt})) at ω = peak_frequency."""
 
-def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _C:
-    """G(jω_k), complex array of shape (len(omega), p, m)."""
+def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F, *, dt: float | None = None) -> _C:
+    """G(jω_k) (with dt: G(e^{jω_k dt})), complex array of shape (len(omega), p, m)."""
 
-def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _F:
-    """σ_max(G(jω_k)), shape (len(omega),)."""
+def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F, *, dt: float | None = None) -> _F:
+    """σ_max(G(jω_k)) (with dt: of G(e^{jω_k dt})), shape (len(omega),)."""
 
 class FixedOrderObjective:
     """HIFOO objective of a generalized plant (D22 = 0) for one controller order.

@@ -30,6 +30,23 @@ and :math:`u, v` the top singular vectors of :math:`G(j\omega)`:
     \partial_B = \mathrm{Re}\bigl((CZ^{-1})^H u v^H\bigr),\;
     \partial_C = \mathrm{Re}\bigl(u v^H (Z^{-1}B)^H\bigr),\;
     \partial_D = \mathrm{Re}(u v^H).
+
+**Discrete-time models** (``dt > 0``: a ``control.StateSpace`` with a numeric ``dt``, a
+discrete :class:`~smartbeam_rs.Controller`, or any model with the ``dt=`` argument):
+:math:`G(z) = C (zI - A)^{-1} B + D` on the unit circle, :math:`z = e^{j\omega T}`,
+
+.. math::
+
+    \|G\|_\infty = \max_{0 \le \omega \le \pi/T} \sigma_{\max}\bigl(G(e^{j\omega T})\bigr)
+    \quad (= \infty \text{ if } \rho(A) \ge 1),
+
+with ω in rad/s up to the Nyquist frequency :math:`\pi/T`. The crossings of a level γ are
+those of the continuous Hamiltonian of the Cayley transform
+:math:`G((1 + s)/(1 - s))` (an exact map of the imaginary axis onto the unit circle,
+:math:`\theta = 2\arctan\nu`; of :math:`G(-z)` when a pole is nearer :math:`z = -1` than
+:math:`z = 1`), and every σ value is evaluated on the unit circle itself
+(``rust/src/hinf/discrete.rs`` argues the choice). The gradient is the one above with
+:math:`Z = e^{j\omega T} I - A`.
 """
 
 from __future__ import annotations
@@ -59,7 +76,9 @@ class NormResult:
     peak_frequency : float
         Frequency (rad/s) where :math:`\\sigma_{\\max}(G(j\\omega))` equals ``value``;
         ``inf`` when the supremum is at :math:`\\omega = \\infty`. For an unstable ``A``,
-        :math:`|\\mathrm{Im}\\,\\lambda|` of its rightmost pole.
+        :math:`|\\mathrm{Im}\\,\\lambda|` of its rightmost pole. For a discrete model
+        :math:`\\theta/T` with :math:`\\theta \\in [0, \\pi]` the angle of the peak on the
+        unit circle (of the largest pole for an unstable ``A``).
     iterations : int
         Number of Hamiltonian eigenvalue problems solved.
     """
@@ -93,6 +112,25 @@ class NormGradient:
         return iter((self.A, self.B, self.C, self.D))
 
 
+def _sample_time(sys, dt) -> float:
+    """The sample time of ``sys`` (s): ``dt`` if given, else the model's own (a
+    ``control.StateSpace`` or an object with a ``dt`` attribute, e.g. a discrete
+    :class:`~smartbeam_rs.Controller`); 0 for a continuous model."""
+    own = 0.0
+    if isinstance(sys, control.StateSpace):
+        if sys.dt is True:
+            raise InputError("sys: a discrete-time model needs a numeric sample time, got dt=True")
+        own = float(sys.dt or 0.0)
+    elif not isinstance(sys, tuple | list):
+        own = float(getattr(sys, "dt", 0.0) or 0.0)
+    if dt is None:
+        return own
+    dt = positive_number("dt", dt)
+    if own and own != dt:
+        raise InputError(f"dt: {dt:g} s contradicts the model's own sample time {own:g} s")
+    return dt
+
+
 def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return ``(A, B, C, D)`` of a continuous-time model as validated float arrays.
 
@@ -115,11 +153,12 @@ def state_space_matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return _matrices(sys, copy=True, finite=True)
 
 
-def _matrices(sys, *, copy: bool, finite: bool):
+def _matrices(sys, *, copy: bool, finite: bool, discrete: bool = False):
     """:func:`state_space_matrices`; with ``copy=False`` float64 arrays are not copied,
-    with ``finite=False`` their entries are not checked (see :func:`_kernel`)."""
+    with ``finite=False`` their entries are not checked (see :func:`_kernel`), with
+    ``discrete=True`` a discrete-time ``control.StateSpace`` is accepted too."""
     if isinstance(sys, control.StateSpace):
-        if sys.dt not in (0, None):
+        if not discrete and sys.dt not in (0, None):
             raise InputError(f"sys: must be continuous-time, got dt={sys.dt}")
         mats = (sys.A, sys.B, sys.C, sys.D)
     elif isinstance(sys, tuple | list):
@@ -150,19 +189,32 @@ def _kernel(sys, call):
     try:
         return call()
     except InputError:
-        _matrices(sys, copy=False, finite=True)
+        _matrices(sys, copy=False, finite=True, discrete=True)
         raise
 
 
+def _model(sys, dt):
+    """``(A, B, C, D, T)`` of a continuous (``T = None``, as the kernels take it) or a
+    discrete-time model (``T`` its sample time)."""
+    T = _sample_time(sys, dt)
+    A, B, C, D = _matrices(sys, copy=False, finite=False, discrete=True)
+    return A, B, C, D, (T or None)
+
+
 def hinf_norm(
-    sys, tol: float = 1e-10, method: str = "levelset", warm_frequency: float | None = None
+    sys,
+    tol: float = 1e-10,
+    method: str = "levelset",
+    warm_frequency: float | None = None,
+    dt: float | None = None,
 ) -> NormResult:
-    """H∞ norm of a continuous-time model, with its peak frequency.
+    """H∞ norm of a continuous- or discrete-time model, with its peak frequency.
 
     Parameters
     ----------
-    sys : control.StateSpace or tuple (A, B, C, D)
-        The model; ``D`` may be nonzero.
+    sys : control.StateSpace, tuple (A, B, C, D), or object with ``A, B, C, D``
+        The model; ``D`` may be nonzero. A ``control.StateSpace`` with a numeric ``dt``
+        or a discrete :class:`~smartbeam_rs.Controller` is discrete-time.
     tol : float, default 1e-10
         Relative tolerance: the true norm lies in ``[value, value·(1 + 2 tol)]``.
     method : {"levelset", "bisection"}
@@ -170,12 +222,16 @@ def hinf_norm(
     warm_frequency : float, optional
         A previous peak frequency (rad/s) added to the test frequencies, to speed up
         repeated calls on slowly changing models (optimisation loops).
+    dt : float, optional
+        Sample time (s) of a discrete-time model given by its matrices; must agree with
+        the model's own ``dt`` when it has one.
 
     Returns
     -------
     NormResult
-        ``value``, ``peak_frequency`` (rad/s) and ``iterations``; ``value = inf`` when
-        ``A`` has an eigenvalue with nonnegative real part.
+        ``value``, ``peak_frequency`` (rad/s; for a discrete model ``θ/dt`` with
+        ``θ ∈ [0, π]``) and ``iterations``; ``value = inf`` when ``A`` has an eigenvalue
+        with nonnegative real part (discrete: on or outside the unit circle).
 
     Raises
     ------
@@ -190,33 +246,42 @@ def hinf_norm(
     >>> r = sb.hinf_norm(([[-1.0]], [[1.0]], [[2.0]], [[0.0]]))
     >>> round(r.value, 12), r.peak_frequency
     (2.0, 0.0)
+
+    A discrete lag ``1/(z + 0.5)`` peaks at the Nyquist frequency ``π/dt``:
+
+    >>> r = sb.hinf_norm(([[-0.5]], [[1.0]], [[1.0]], [[0.0]]), dt=1e-3)
+    >>> round(r.value, 12), round(r.peak_frequency, 6)
+    (2.0, 3141.592654)
     """
-    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    A, B, C, D, T = _model(sys, dt)
     tol = positive_number("tol", tol)
     if method not in _METHODS:
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     if warm_frequency is not None:
         warm_frequency = positive_number("warm_frequency", warm_frequency, allow_zero=True)
     value, peak, iterations = _kernel(
-        sys, lambda: _core.hinf_norm(A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency)
+        sys, lambda: _core.hinf_norm(A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency, dt=T)
     )
     return NormResult(value=value, peak_frequency=peak, iterations=iterations)
 
 
-def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient:
+def hinf_norm_gradient(sys, peak_frequency: float | None = None, dt: float | None = None) -> NormGradient:
     """Gradient of the H∞ norm with respect to ``A, B, C, D``.
 
-    The gradient of :math:`\\sigma_{\\max}(G(j\\omega))` at ``ω = peak_frequency``: where the
+    The gradient of :math:`\\sigma_{\\max}(G(j\\omega))` (discrete:
+    :math:`\\sigma_{\\max}(G(e^{j\\omega T}))`) at ``ω = peak_frequency``: where the
     peak is unique and its singular value simple, this is the gradient of
     :math:`\\|G\\|_\\infty` (the formulas are in the module docstring).
 
     Parameters
     ----------
-    sys : control.StateSpace or tuple (A, B, C, D)
-        The model.
+    sys : control.StateSpace, tuple (A, B, C, D), or object with ``A, B, C, D``
+        The model (discrete-time as in :func:`hinf_norm`).
     peak_frequency : float, optional
-        Where to differentiate (rad/s, ``inf`` allowed); by default the peak found by
-        :func:`hinf_norm` with ``tol=1e-13``.
+        Where to differentiate (rad/s, ``inf`` allowed for a continuous model); by
+        default the peak found by :func:`hinf_norm` with ``tol=1e-13``.
+    dt : float, optional
+        Sample time (s) of a discrete-time model given by its matrices.
 
     Returns
     -------
@@ -236,11 +301,11 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
     >>> float(dC[0, 0])   # ‖G‖∞ = |c b / a| = c at ω = 0
     1.0
     """
-    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    A, B, C, D, T = _model(sys, dt)
     if peak_frequency is None:
         # The gradient is that of σ_max at a stationary point: locate it tightly (the
         # default tolerance polishes the peak only as far as the norm's value needs).
-        result = hinf_norm((A, B, C, D), tol=1e-13)
+        result = hinf_norm((A, B, C, D), tol=1e-13, dt=T)
         if not np.isfinite(result.value):
             raise InputError("sys: the model is unstable, its H∞ norm has no gradient")
         peak_frequency = result.peak_frequency
@@ -250,7 +315,7 @@ def hinf_norm_gradient(sys, peak_frequency: float | None = None) -> NormGradient
         peak_frequency = float(peak_frequency)
         if np.isnan(peak_frequency) or peak_frequency < 0:
             raise InputError(f"peak_frequency: must be >= 0 (inf allowed), got {peak_frequency}")
-    dA, dB, dC, dD = _kernel(sys, lambda: _core.hinf_gradient(A, B, C, D, peak_frequency))
+    dA, dB, dC, dD = _kernel(sys, lambda: _core.hinf_gradient(A, B, C, D, peak_frequency, dt=T))
     return NormGradient(A=dA, B=dB, C=dC, D=dD, peak_frequency=peak_frequency)
 
 
@@ -263,15 +328,17 @@ def _omega(omega) -> np.ndarray:
     return np.ascontiguousarray(w)
 
 
-def frequency_response(sys, omega) -> np.ndarray:
-    """Frequency response :math:`G(j\\omega_k)` at many frequencies.
+def frequency_response(sys, omega, dt: float | None = None) -> np.ndarray:
+    """Frequency response :math:`G(j\\omega_k)` (discrete: :math:`G(e^{j\\omega_k T})`) at many frequencies.
 
     Parameters
     ----------
-    sys : control.StateSpace or tuple (A, B, C, D)
-        The model.
+    sys : control.StateSpace, tuple (A, B, C, D), or object with ``A, B, C, D``
+        The model (discrete-time as in :func:`hinf_norm`).
     omega : array_like, shape (k,)
-        Frequencies in rad/s (``>= 0``; ``inf`` gives ``D``).
+        Frequencies in rad/s (``>= 0``; ``inf`` gives ``D`` for a continuous model).
+    dt : float, optional
+        Sample time (s) of a discrete-time model given by its matrices.
 
     Returns
     -------
@@ -290,20 +357,24 @@ def frequency_response(sys, omega) -> np.ndarray:
     >>> sb.frequency_response(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [1.0])[0, 0, 0]
     np.complex128(0.5-0.5j)
     """
-    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    A, B, C, D, T = _model(sys, dt)
     w = _omega(omega)
-    return _kernel(sys, lambda: _core.frequency_response(A, B, C, D, w))
+    return _kernel(sys, lambda: _core.frequency_response(A, B, C, D, w, dt=T))
 
 
-def sigma(sys, omega) -> np.ndarray:
-    """Largest singular value :math:`\\sigma_{\\max}(G(j\\omega_k))` at many frequencies.
+def sigma(sys, omega, dt: float | None = None) -> np.ndarray:
+    """Largest singular value :math:`\\sigma_{\\max}(G(j\\omega_k))` at many frequencies
+    (discrete: of :math:`G(e^{j\\omega_k T})`).
 
     Parameters
     ----------
-    sys : control.StateSpace or tuple (A, B, C, D)
-        The model.
+    sys : control.StateSpace, tuple (A, B, C, D), or object with ``A, B, C, D``
+        The model (discrete-time as in :func:`hinf_norm`).
     omega : array_like, shape (k,)
-        Frequencies in rad/s (``>= 0``; ``inf`` gives :math:`\\sigma_{\\max}(D)`).
+        Frequencies in rad/s (``>= 0``; ``inf`` gives :math:`\\sigma_{\\max}(D)` for a
+        continuous model).
+    dt : float, optional
+        Sample time (s) of a discrete-time model given by its matrices.
 
     Returns
     -------
@@ -320,9 +391,9 @@ def sigma(sys, omega) -> np.ndarray:
     >>> float(sb.sigma(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), [0.0])[0])
     1.0
     """
-    A, B, C, D = _matrices(sys, copy=False, finite=False)
+    A, B, C, D, T = _model(sys, dt)
     w = _omega(omega)
-    return _kernel(sys, lambda: _core.sigma_max(A, B, C, D, w))
+    return _kernel(sys, lambda: _core.sigma_max(A, B, C, D, w, dt=T))
 
 
 __all__ = [

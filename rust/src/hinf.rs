@@ -44,18 +44,22 @@
 //! vectors of `G(jω)`:
 //! `∂σ/∂A = Re((CZ⁻¹)ᴴ u vᴴ (Z⁻¹B)ᴴ)`, `∂σ/∂B = Re((CZ⁻¹)ᴴ u vᴴ)`,
 //! `∂σ/∂C = Re(u vᴴ (Z⁻¹B)ᴴ)`, `∂σ/∂D = Re(u vᴴ)` (only the last at `ω = ∞`).
+//!
+//! Discrete-time models (the unit circle instead of the imaginary axis): [`discrete`].
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
-use crate::balance::balance;
+use crate::balance::{balance, Balanced};
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
-use crate::freq::{check_system, FreqWorkspace, HessenbergSystem};
+use crate::freq::{check_system, Domain, FreqWorkspace, HessenbergSystem};
 use crate::hamiltonian::SquareReduced;
 use crate::singular::{largest_singular_value, TopSingular};
 use crate::urv::UrvEigenvalues;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, MatRef, Side};
+
+pub mod discrete;
 
 /// How [`hinf_norm`] searches for the norm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -112,9 +116,10 @@ pub struct NormGradient {
 
 const MAX_ITERATIONS: usize = 100;
 
-/// σ_max evaluations (with slopes) on the Hessenberg form.
+/// σ_max evaluations (with slopes) on the Hessenberg form, at `jω` or (discrete) `e^{jωT}`.
 struct Evaluator {
     sys: HessenbergSystem,
+    domain: Domain,
     ws: FreqWorkspace,
     g: Mat<c64>,
     y: Vec<c64>,
@@ -122,21 +127,29 @@ struct Evaluator {
 }
 
 impl Evaluator {
-    fn new(sys: HessenbergSystem) -> Self {
+    fn new(sys: HessenbergSystem, domain: Domain) -> Self {
         let ws = sys.workspace();
         let g = Mat::zeros(sys.n_outputs(), sys.n_inputs());
         let y = vec![c64::new(0.0, 0.0); sys.n_states()];
-        Evaluator { sys, ws, g, y, top: TopSingular::default() }
+        Evaluator { sys, domain, ws, g, y, top: TopSingular::default() }
+    }
+
+    /// The largest frequency of the search: `∞`, or the Nyquist frequency `π/T`.
+    fn limit(&self) -> f64 {
+        match self.domain {
+            Domain::Continuous => f64::INFINITY,
+            Domain::Discrete { dt } => std::f64::consts::PI / dt,
+        }
     }
 
     fn sigma(&mut self, omega: f64) -> Result<f64> {
-        self.sys.response_into(omega, &mut self.ws, self.g.as_mut())?;
+        self.sys.response_in(self.domain, omega, &mut self.ws, self.g.as_mut())?;
         Ok(self.top.compute(self.g.as_ref(), false))
     }
 
-    /// σ_max(G(jω)) and dσ/dω.
+    /// σ_max(G(jω)) and dσ/dω (discrete: σ_max(G(e^{jωT})) and its slope in ω).
     fn sigma_and_slope(&mut self, omega: f64) -> Result<(f64, f64)> {
-        self.sys.response_into(omega, &mut self.ws, self.g.as_mut())?;
+        self.sys.response_in(self.domain, omega, &mut self.ws, self.g.as_mut())?;
         let s = self.top.compute(self.g.as_ref(), true);
         let (u, v) = (&self.top.u, &self.top.v);
         let (n, m, p) = (self.sys.n_states(), self.sys.n_inputs(), self.sys.n_outputs());
@@ -149,7 +162,8 @@ impl Evaluator {
             self.y[i] = acc;
         }
         self.ws.solve_vector(&mut self.y);
-        // dσ/dω = Re(−j uᴴ C̃ y) = Im(uᴴ C̃ y).
+        // dσ/dω = Re(uᴴ (dG/dω) v) with dG/dω = −C̃ Z⁻² B̃ · ds/dω: ds/dω = j gives
+        // Re(−j uᴴ C̃ y) = Im(uᴴ C̃ y); for z = e^{jωT}, dz/dω = jTz gives T·Im(z uᴴ C̃ y).
         let mut acc = c64::new(0.0, 0.0);
         for r in 0..p {
             let mut cy = c64::new(0.0, 0.0);
@@ -158,21 +172,31 @@ impl Evaluator {
             }
             acc += u[r].conj() * cy;
         }
-        Ok((s, acc.im))
+        let slope = match self.domain {
+            Domain::Continuous => acc.im,
+            Domain::Discrete { dt } => {
+                let theta = omega * dt;
+                dt * (c64::new(theta.cos(), theta.sin()) * acc).im
+            }
+        };
+        Ok((s, slope))
     }
 
     /// Polishes a local maximum of σ_max near `omega` (safeguarded secant on dσ/dω),
     /// stopping once the quadratic model predicts a further gain below `gain_tol · σ`
     /// (and the slope is shrinking) or the step is at rounding level.
+    /// The search stays in `(0, limit)` (`limit` = ∞ or the Nyquist frequency, where
+    /// σ_max is stationary by symmetry).
     fn refine(&mut self, omega: f64, gain_tol: f64) -> Result<(f64, f64)> {
-        if omega == 0.0 || !omega.is_finite() || self.sys.n_states() == 0 {
+        let limit = self.limit();
+        if omega == 0.0 || !omega.is_finite() || omega >= limit || self.sys.n_states() == 0 {
             return Ok((omega, self.sigma(omega)?));
         }
         let (mut w0, (mut f0, mut d0)) = (omega, self.sigma_and_slope(omega)?);
         if d0 == 0.0 || !d0.is_finite() {
             return Ok((w0, f0));
         }
-        let mut w1 = w0 * (1.0 + 1e-6 * d0.signum());
+        let mut w1 = (w0 * (1.0 + 1e-6 * d0.signum())).min(limit);
         let (mut f1, mut d1) = self.sigma_and_slope(w1)?;
         if f1 < f0 {
             std::mem::swap(&mut w0, &mut w1);
@@ -188,7 +212,7 @@ impl Evaluator {
             if !step.is_finite() {
                 break;
             }
-            step = step.clamp(-0.5 * w1, w1);
+            step = step.clamp(-0.5 * w1, w1.min(0.5 * (limit - w1)));
             if curvature >= 0.0 && (d1 * step).abs() <= gain_tol * f1 {
                 // No concave model and a first-order gain over the next (expanding) step
                 // below the tolerance: a plateau (e.g. an all-pass closed loop), where the
@@ -398,26 +422,8 @@ pub fn hinf_norm(
     if n == 0 {
         return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
     }
-    let mut bal = balance(a, b, c);
-    // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
-    let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
-    let beta = if nb > 0.0 && nc > 0.0 { (nc / nb).sqrt() } else { 1.0 };
-    let (bb, cc) = (&mut bal.b, &mut bal.c);
-    let inv_beta = 1.0 / beta;
-    for j in 0..m {
-        for i in 0..n {
-            bb[(i, j)] *= beta;
-        }
-    }
-    for j in 0..n {
-        for i in 0..p {
-            cc[(i, j)] *= inv_beta;
-        }
-    }
-    let sys = HessenbergSystem::from_balanced(bal.a.clone(), bal.b.clone(), bal.c.clone(), d.to_owned());
-    // σ_max and dσ/dω of Gᵀ are those of G: evaluate with min(m, p) right-hand sides.
-    let sys = if p < m { sys.transposed() } else { sys };
-    let mut ev = Evaluator::new(sys);
+    let bal = balance_sides(a, b, c);
+    let mut ev = Evaluator::of_balanced(&bal, d, Domain::Continuous);
     // The poles, from the Hessenberg form the frequency evaluations use.
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
     hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
@@ -445,25 +451,74 @@ pub fn hinf_norm(
     if let Some(w) = opts.warm_frequency {
         tests.push(w);
     }
-    tests.sort_by(f64::total_cmp);
-    tests.dedup_by(|x, y| (*x - *y).abs() <= 1e-9 * x.abs().max(*y));
-
-    let mut samples = Vec::with_capacity(tests.len() + 1);
-    for &w in &tests {
-        samples.push((ev.sigma(w)?, w));
-    }
-    samples.push((sigma_d, f64::INFINITY));
-    samples.sort_by(|x, y| y.0.total_cmp(&x.0));
-    let (mut lower, mut peak) = samples[0];
-    if lower == 0.0 {
-        return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
-    }
     // Bisection (the conservative reference) always takes the structured eigen-solve: its γ
     // come arbitrarily close to ‖G‖∞ from below, where the square-reduced error of a
     // low-frequency crossing pair is largest.
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
     let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
+    let (value, peak, iterations) = search(&mut ev, tests, Some(sigma_d), |gamma| ham.crossings(gamma), opts)?;
+    Ok(NormResult { value, peak_frequency: peak, iterations: iterations + ham.fallbacks })
+}
+
+/// `(A, B, C)` balanced ([`balance`]) with the input and output sides scaled by `β, 1/β`
+/// so that `‖βB‖ = ‖C/β‖` (both leave `G` unchanged).
+fn balance_sides(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Balanced {
+    let mut bal = balance(a, b, c);
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
+    // β-balance the input and output sides: ‖βB‖ = ‖C/β‖.
+    let (nb, nc) = (bal.b.norm_l2(), bal.c.norm_l2());
+    let beta = if nb > 0.0 && nc > 0.0 { (nc / nb).sqrt() } else { 1.0 };
+    let (bb, cc) = (&mut bal.b, &mut bal.c);
+    let inv_beta = 1.0 / beta;
+    for j in 0..m {
+        for i in 0..n {
+            bb[(i, j)] *= beta;
+        }
+    }
+    for j in 0..n {
+        for i in 0..p {
+            cc[(i, j)] *= inv_beta;
+        }
+    }
+    bal
+}
+
+impl Evaluator {
+    /// The evaluator of a [`balance_sides`] model in `domain`: σ_max and its slope of `Gᵀ`
+    /// are those of `G`, so it evaluates with `min(m, p)` right-hand sides.
+    fn of_balanced(bal: &Balanced, d: MatRef<'_, f64>, domain: Domain) -> Self {
+        let sys = HessenbergSystem::from_balanced(bal.a.clone(), bal.b.clone(), bal.c.clone(), d.to_owned());
+        let sys = if d.nrows() < d.ncols() { sys.transposed() } else { sys };
+        Evaluator::new(sys, domain)
+    }
+}
+
+/// The level-set or bisection search of the module docs from the σ_max samples at the
+/// test frequencies `tests` (and `at_infinity` = σ_max(D) at `ω = ∞`, if given), with
+/// `crossings(γ)` the sorted frequencies at which γ is a singular value of the response:
+/// `(value, peak frequency, Hamiltonian tests)`.
+fn search(
+    ev: &mut Evaluator,
+    mut tests: Vec<f64>,
+    at_infinity: Option<f64>,
+    mut crossings: impl FnMut(f64) -> Result<Vec<f64>>,
+    opts: &NormOptions,
+) -> Result<(f64, f64, usize)> {
+    tests.sort_by(f64::total_cmp);
+    tests.dedup_by(|x, y| (*x - *y).abs() <= 1e-9 * x.abs().max(*y));
+    let mut samples = Vec::with_capacity(tests.len() + 1);
+    for &w in &tests {
+        samples.push((ev.sigma(w)?, w));
+    }
+    if let Some(sigma_d) = at_infinity {
+        samples.push((sigma_d, f64::INFINITY));
+    }
+    samples.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let (mut lower, mut peak) = samples[0];
+    if lower == 0.0 {
+        return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
+    }
     let mut iterations = 0;
 
     match opts.method {
@@ -483,9 +538,9 @@ pub fn hinf_norm(
             }
             while iterations < MAX_ITERATIONS {
                 let gamma = lower * (1.0 + 2.0 * opts.tol);
-                let crossings = ham.crossings(gamma)?;
+                let crossings = crossings(gamma)?;
                 iterations += 1;
-                let Some((s_mid, w_mid)) = best_midpoint(&mut ev, &crossings)? else {
+                let Some((s_mid, w_mid)) = best_midpoint(ev, &crossings)? else {
                     break;
                 };
                 if s_mid <= lower * (1.0 + opts.tol) {
@@ -509,9 +564,9 @@ pub fn hinf_norm(
             // Bracket: double γ until the test fails.
             let mut upper = 2.0 * lower;
             while iterations < MAX_ITERATIONS {
-                let crossings = ham.crossings(upper)?;
+                let crossings = crossings(upper)?;
                 iterations += 1;
-                match best_midpoint(&mut ev, &crossings)? {
+                match best_midpoint(ev, &crossings)? {
                     Some((s, w)) if s >= upper => {
                         (lower, peak) = (s, w);
                         upper = 2.0 * s;
@@ -521,26 +576,29 @@ pub fn hinf_norm(
             }
             while upper - lower > 2.0 * opts.tol * lower && iterations < MAX_ITERATIONS {
                 let gamma = 0.5 * (lower + upper);
-                let crossings = ham.crossings(gamma)?;
+                let crossings = crossings(gamma)?;
                 iterations += 1;
-                match best_midpoint(&mut ev, &crossings)? {
+                match best_midpoint(ev, &crossings)? {
                     Some((s, w)) if s >= gamma => (lower, peak) = (s, w),
                     _ => upper = gamma,
                 }
             }
         }
     }
-    Ok(NormResult { value: lower, peak_frequency: peak, iterations: iterations + ham.fallbacks })
+    Ok((lower, peak, iterations))
 }
 
-/// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0 prepended).
+/// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0
+/// prepended, and the Nyquist frequency appended for a discrete model).
 fn best_midpoint(ev: &mut Evaluator, crossings: &[f64]) -> Result<Option<(f64, f64)>> {
     if crossings.is_empty() {
         return Ok(None);
     }
     let mut best: Option<(f64, f64)> = None;
     let mut left = 0.0;
-    for &w in crossings {
+    let limit = ev.limit();
+    let nyquist = limit.is_finite().then_some(limit);
+    for &w in crossings.iter().chain(nyquist.iter()) {
         if w > left {
             let mid = 0.5 * (left + w);
             let s = ev.sigma(mid)?;
@@ -564,25 +622,38 @@ pub fn hinf_gradient(
     d: MatRef<'_, f64>,
     peak_frequency: f64,
 ) -> Result<NormGradient> {
-    let (n, m, p) = check_system(a, b, c, d)?;
+    check_system(a, b, c, d)?;
     if peak_frequency.is_nan() || peak_frequency < 0.0 {
         return Err(Error::input("peak_frequency", format!("must be ≥ 0 (∞ allowed), got {peak_frequency}")));
     }
+    gradient_at(a, b, c, d, Domain::Continuous.point(peak_frequency))
+}
+
+/// The gradient of σ_max(G(s)) at the point `s` (`None`: `s = ∞`, where only `∂/∂D`
+/// is nonzero) with respect to `(A, B, C, D)`, `Z = sI − A` in the module docs' formulas.
+fn gradient_at(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    point: Option<c64>,
+) -> Result<NormGradient> {
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
     let mut grad = NormGradient { a: Mat::zeros(n, n), b: Mat::zeros(n, m), c: Mat::zeros(p, n), d: Mat::zeros(p, m) };
     if m == 0 || p == 0 {
         return Ok(grad);
     }
     let to_c = |x: &f64| c64::new(*x, 0.0);
-    if peak_frequency.is_infinite() || n == 0 {
+    let Some(point) = point.filter(|_| n > 0) else {
         let (u, _, v) = top_singular_triplet(d.map(to_c).as_ref())?;
         grad.d = Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re);
         return Ok(grad);
-    }
+    };
     let bal = balance(a, b, c);
     let z = Mat::<c64>::from_fn(n, n, |i, j| {
         let x = c64::new(-bal.a[(i, j)], 0.0);
         if i == j {
-            x + c64::new(0.0, peak_frequency)
+            x + point
         } else {
             x
         }
@@ -598,7 +669,7 @@ pub fn hinf_gradient(
     let f: Vec<c64> = (0..n).map(|i| fb[(i, 0)] * bal.t[i]).collect();
     let gv: Vec<c64> = (0..n).map(|i| gb[(i, 0)] / bal.t[i]).collect();
     if f.iter().chain(gv.iter()).any(|z| !z.re.is_finite() || !z.im.is_finite()) {
-        return Err(Error::Numerical(format!("jω = {peak_frequency}j is (numerically) an eigenvalue of a")));
+        return Err(Error::Numerical(format!("s = {point} is (numerically) an eigenvalue of a")));
     }
     grad.a = Mat::from_fn(n, n, |k, l| (gv[k].conj() * f[l]).re);
     grad.b = Mat::from_fn(n, m, |k, j| (gv[k].conj() * v[j]).re);

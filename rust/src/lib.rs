@@ -19,11 +19,11 @@
 //! | [`fem`] | Hermite beam elements, laminate sections, banded global M and K, actuator and sensor maps |
 //! | [`balance`] | diagonal similarity scaling of state-space models (gebal/TB01ID style) |
 //! | [`eig`] | eigenvalues of Hessenberg matrices (Francis double-shift QR) and of Hessenberg-triangular products (periodic QR) |
-//! | [`freq`] | batched frequency responses through one Hessenberg reduction (the reduction, the per-frequency solve, the sweeps) |
+//! | [`freq`] | batched frequency responses through one Hessenberg reduction (the reduction, the per-frequency solve, the sweeps), on the imaginary axis or the unit circle |
 //! | [`singular`] | σ_max and its vectors of small complex matrices (Gram matrix, tridiagonalisation, implicit QL) |
 //! | [`hamiltonian`] | Hamiltonian eigenvalues by Van Loan's square-reduced method (PVL reduction of `H²`) |
 //! | [`urv`] | Hamiltonian eigenvalues by the symplectic URV decomposition and periodic QR (backward stable) |
-//! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient |
+//! | [`hinf`] | H∞ norm (level set, bisection), peak frequency, gradient; discrete-time models through a Cayley transform ([`hinf::discrete`]) |
 //! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
 //! | [`sim`] | fixed-step closed-loop simulation: specification and checks, exact ZOH (balanced Padé matrix exponential) or RK4 maps, dense/modal/fused step loops, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |

@@ -55,11 +55,13 @@ pub(crate) fn random_stable(rng: &mut Rng, n: usize, m: usize, p: usize, zeta_mi
 
 /// `G(jω)` by a dense complex LU solve of `(jωI − A) X = B`.
 pub(crate) fn dense_response(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, d: &Mat<f64>, w: f64) -> Mat<c64> {
+    dense_response_at(a, b, c, d, c64::new(0.0, w))
+}
+
+/// `C (sI − A)⁻¹ B + D` at a complex point `s` by a dense complex LU.
+pub(crate) fn dense_response_at(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, d: &Mat<f64>, s: c64) -> Mat<c64> {
     let n = a.nrows();
-    let z = Mat::<c64>::from_fn(n, n, |i, j| {
-        c64::new(if i == j { 0.0 } else { -a[(i, j)] }, 0.0)
-            + if i == j { c64::new(-a[(i, i)], w) } else { c64::new(0.0, 0.0) }
-    });
+    let z = Mat::<c64>::from_fn(n, n, |i, j| if i == j { s - a[(i, i)] } else { c64::new(-a[(i, j)], 0.0) });
     let bc = Mat::<c64>::from_fn(n, b.ncols(), |i, j| c64::new(b[(i, j)], 0.0));
     let x = z.partial_piv_lu().solve(&bc);
     Mat::<c64>::from_fn(c.nrows(), b.ncols(), |i, j| {

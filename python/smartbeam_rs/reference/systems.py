@@ -35,3 +35,33 @@ def random_modal_system(
     C = rng.standard_normal((p, n))
     D = rng.standard_normal((p, m)) if with_d else np.zeros((p, m))
     return A, B, C, D
+
+
+def random_discrete_system(
+    rng: np.random.Generator,
+    n: int,
+    m: int,
+    p: int,
+    dt: float,
+    with_d: bool = False,
+    zeta_min: float = 1e-4,
+    delay: bool = False,
+    near_nyquist: bool = False,
+):
+    r"""A stable discrete ``(A, B, C, D)``: :func:`random_modal_system` sampled exactly,
+    :math:`A = e^{A_c\,dt}`, so lightly damped modes give poles close to the unit circle
+    (near :math:`z = 1` when :math:`\omega\,dt \ll 1`).
+
+    ``delay`` adds a one-sample delay on every input (``m`` extra states, poles at
+    :math:`z = 0`, a singular ``A``); ``near_nyquist`` negates ``A`` and ``C``
+    (:math:`G(-z)`: the poles move next to :math:`z = -1`).
+    """
+    A, B, C, D = random_modal_system(rng, n, m, p, with_d, zeta_min)
+    A = scipy.linalg.expm(A * dt)
+    if near_nyquist:
+        A, C = -A, -C
+    if delay:
+        A = np.block([[A, B], [np.zeros((m, n)), np.zeros((m, m))]])
+        B = np.vstack([np.zeros((n, m)), np.eye(m)])
+        C = np.hstack([C, np.zeros((p, m))])
+    return A, B, C, D

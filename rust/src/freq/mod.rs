@@ -18,6 +18,23 @@
 //! sides per frequency. σ_max(G(jω)) is that of the small response matrix
 //! ([`crate::singular`]).
 //!
+//! A discrete model (sample time `T`) is evaluated on the unit circle in its *delta form*
+//! ([`Domain::Discrete`]): the Hessenberg model is made of `N = A − I` and evaluated at
+//! `w = z − 1 = −2 sin²(ωT/2) + j sin ωT`,
+//!
+//! ```text
+//!   G(e^{jωT}) = C̃ (wI − H_N)⁻¹ B̃ + D,   H_N = S⁻¹ (A − I) S,
+//! ```
+//!
+//! the same Hessenberg LU at a complex instead of an imaginary shift. At fast sampling the
+//! poles crowd `z = 1` (`λ = e^{pT} ≈ 1 + pT`): `zI − A` is then a small difference of
+//! numbers near 1, and both the rounding of `cos ωT` and the backward error `ε‖A‖` of the
+//! reduction of `A` are of the size of `ε` *absolute*, i.e. `ε/|pT|` relative to the
+//! quantities that set the response. In the delta form `A − I` is formed exactly (the
+//! diagonal subtraction is exact for entries in `[½, 2]`), the reduction's error is
+//! `ε‖A − I‖`, and `w` is computed without cancellation, so the response keeps its
+//! relative accuracy however fast the sampling.
+//!
 //! | module | owns |
 //! | --- | --- |
 //! | [`system`] | [`HessenbergSystem`]: the reduced model, its transpose, `G(jω)` into a caller's matrix |
@@ -75,11 +92,62 @@ pub fn check_system(
     Ok((n, m, p))
 }
 
-fn check_omega(omega: &[f64]) -> Result<()> {
-    match omega.iter().position(|w| w.is_nan() || *w < 0.0) {
-        None => Ok(()),
-        Some(i) => Err(Error::input("omega", format!("entry {i} must be ≥ 0 (∞ allowed), got {}", omega[i]))),
+/// Where a model's frequency response lives.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Domain {
+    /// Continuous time: `G(s)` at `s = jω`.
+    #[default]
+    Continuous,
+    /// Discrete time with sample time `dt` (s): `G(z)` at `z = e^{jω·dt}` (periodic in ω
+    /// with period `2π/dt`; the Nyquist frequency is `π/dt`), evaluated in the delta form
+    /// of the module docs (the Hessenberg model holds `A − I`).
+    Discrete {
+        /// Sample time (s), `> 0`.
+        dt: f64,
+    },
+}
+
+impl Domain {
+    /// The shift of frequency `omega` (rad/s) for the Hessenberg model of this domain:
+    /// `jω`, or `z − 1 = −2 sin²(ω·dt/2) + j sin(ω·dt)` (the delta form); `None` for `ω = ∞`
+    /// of a continuous model (where `G = D`).
+    pub fn point(self, omega: f64) -> Option<c64> {
+        match self {
+            Domain::Continuous => omega.is_finite().then_some(c64::new(0.0, omega)),
+            Domain::Discrete { dt } => {
+                let theta = omega * dt;
+                let half = (0.5 * theta).sin();
+                Some(c64::new(-2.0 * half * half, theta.sin()))
+            }
+        }
     }
+
+    /// The state matrix the Hessenberg model of this domain is made of: `A`, or `A − I`.
+    pub fn state_matrix(self, a: MatRef<'_, f64>) -> Mat<f64> {
+        match self {
+            Domain::Continuous => a.to_owned(),
+            Domain::Discrete { .. } => delta_form(a),
+        }
+    }
+
+    /// Checks the sample time and the frequencies (`≥ 0`; `∞` only for a continuous model).
+    pub fn check(self, omega: &[f64]) -> Result<()> {
+        if let Domain::Discrete { dt } = self {
+            crate::error::ensure_positive("dt", dt)?;
+            if let Some(i) = omega.iter().position(|w| w.is_infinite()) {
+                return Err(Error::input("omega", format!("entry {i} is infinite: a discrete model needs finite ω")));
+            }
+        }
+        match omega.iter().position(|w| w.is_nan() || *w < 0.0) {
+            None => Ok(()),
+            Some(i) => Err(Error::input("omega", format!("entry {i} must be ≥ 0 (∞ allowed), got {}", omega[i]))),
+        }
+    }
+}
+
+/// `A − I`: the state matrix of the delta form of a discrete model (see the module docs).
+pub fn delta_form(a: MatRef<'_, f64>) -> Mat<f64> {
+    Mat::from_fn(a.nrows(), a.ncols(), |i, j| if i == j { a[(i, j)] - 1.0 } else { a[(i, j)] })
 }
 
 /// `G(jω_k)` for every `ω_k` of `omega` (rad/s, `≥ 0`, `∞` gives `D`): one p×m matrix each.
@@ -92,14 +160,26 @@ pub fn frequency_response(
     d: MatRef<'_, f64>,
     omega: &[f64],
 ) -> Result<Vec<Mat<c64>>> {
-    check_omega(omega)?;
-    let (sys, transposed) = HessenbergSystem::new(a, b, c, d)?.with_fewer_inputs();
+    frequency_response_in(Domain::Continuous, a, b, c, d, omega)
+}
+
+/// The frequency response of `domain` at every `ω_k` (rad/s): `G(jω_k)` or `G(e^{jω_k T})`.
+pub fn frequency_response_in(
+    domain: Domain,
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    omega: &[f64],
+) -> Result<Vec<Mat<c64>>> {
+    domain.check(omega)?;
+    let (sys, transposed) = HessenbergSystem::new(domain.state_matrix(a).as_ref(), b, c, d)?.with_fewer_inputs();
     let mut ws = sys.workspace();
     let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
     omega
         .iter()
         .map(|&w| {
-            sys.response_into(w, &mut ws, g.as_mut())?;
+            sys.response_in(domain, w, &mut ws, g.as_mut())?;
             Ok(if transposed { g.transpose().to_owned() } else { g.clone() })
         })
         .collect()
@@ -113,16 +193,28 @@ pub fn sigma_max(
     d: MatRef<'_, f64>,
     omega: &[f64],
 ) -> Result<Vec<f64>> {
-    check_omega(omega)?;
+    sigma_max_in(Domain::Continuous, a, b, c, d, omega)
+}
+
+/// σ_max of the frequency response of `domain` at every `ω_k` of `omega`.
+pub fn sigma_max_in(
+    domain: Domain,
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    omega: &[f64],
+) -> Result<Vec<f64>> {
+    domain.check(omega)?;
     // σ_max(Gᵀ) = σ_max(G): sweep whichever has fewer right-hand sides.
-    let (sys, _) = HessenbergSystem::new(a, b, c, d)?.with_fewer_inputs();
+    let (sys, _) = HessenbergSystem::new(domain.state_matrix(a).as_ref(), b, c, d)?.with_fewer_inputs();
     let mut ws = sys.workspace();
     let mut top = TopSingular::default();
     let mut g = Mat::<c64>::zeros(sys.n_outputs(), sys.n_inputs());
     omega
         .iter()
         .map(|&w| {
-            sys.response_into(w, &mut ws, g.as_mut())?;
+            sys.response_in(domain, w, &mut ws, g.as_mut())?;
             Ok(top.compute(g.as_ref(), false))
         })
         .collect()
@@ -132,7 +224,7 @@ pub fn sigma_max(
 mod tests {
     use super::*;
     use crate::singular::largest_singular_value;
-    use crate::testing::{dense_response, random_stable, Rng};
+    use crate::testing::{dense_response, dense_response_at, random_stable, Rng};
 
     #[test]
     fn hessenberg_response_matches_dense_solves() {
@@ -154,6 +246,32 @@ mod tests {
                 assert!((s[k] - sv).abs() <= 1e-9 * sv.max(1.0), "n={n} ω={w}");
             }
         }
+    }
+
+    #[test]
+    fn discrete_responses_are_on_the_unit_circle() {
+        let mut rng = Rng(17);
+        let dt = 1e-3;
+        for &(n, m, p) in &[(1usize, 1usize, 1usize), (4, 3, 2), (12, 2, 5), (40, 4, 4)] {
+            let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
+            let omega = [0.0, 150.0, 1000.0, std::f64::consts::PI / dt, 9000.0];
+            let domain = Domain::Discrete { dt };
+            let g = frequency_response_in(domain, a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).unwrap();
+            let s = sigma_max_in(domain, a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega).unwrap();
+            for (k, &w) in omega.iter().enumerate() {
+                let want = dense_response_at(&a, &b, &c, &d, c64::new((w * dt).cos(), (w * dt).sin()));
+                let err = (&g[k] - &want).norm_l2();
+                assert!(err <= 1e-9 * want.norm_l2().max(1.0), "n={n} ω={w}: {err} of {}", want.norm_l2());
+                let sv = largest_singular_value(want.as_ref()).unwrap();
+                assert!((s[k] - sv).abs() <= 1e-9 * sv.max(1.0), "n={n} ω={w}");
+            }
+        }
+        let [a, b, c, d] = random_stable(&mut rng, 3, 1, 1, 1e-2);
+        let (a, b, c, d) = (a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref());
+        let e = sigma_max_in(Domain::Discrete { dt }, a, b, c, d, &[f64::INFINITY]).unwrap_err();
+        assert!(matches!(e, Error::InvalidInput { argument: "omega", .. }), "{e}");
+        let e = sigma_max_in(Domain::Discrete { dt: 0.0 }, a, b, c, d, &[1.0]).unwrap_err();
+        assert!(matches!(e, Error::InvalidInput { argument: "dt", .. }), "{e}");
     }
 
     #[test]

@@ -1,8 +1,9 @@
-//! One frequency of a Hessenberg model: factor `jωI − H` and solve for all inputs,
+//! One frequency of a Hessenberg model: factor `sI − H` at a complex point `s` (`jω` for a
+//! continuous model, `e^{jωT}` for a discrete one) and solve for all inputs,
 //!
 //! ```text
-//!   P (jωI − H) = L U   (L unit lower bidiagonal, U upper triangular),
-//!   X = U⁻¹ L⁻¹ P B̃,    G(jω) − D = C̃ X,
+//!   P (sI − H) = L U   (L unit lower bidiagonal, U upper triangular),
+//!   X = U⁻¹ L⁻¹ P B̃,    G(s) − D = C̃ X,
 //! ```
 //!
 //! by Gaussian elimination with partial pivoting between neighbouring rows (`U` stays
@@ -29,7 +30,7 @@ pub struct FreqWorkspace {
     pub(super) m: usize,
     /// Row stride of `X` and `C̃X` ([`row_stride`]`(m)`); padding columns stay zero.
     pub(super) s: usize,
-    /// `U` of the LU factors of `jωI − H`, row-major (on and above the diagonal).
+    /// `U` of the LU factors of `sI − H`, row-major (on and above the diagonal).
     ur: Vec<f64>,
     ui: Vec<f64>,
     /// The multiplier of elimination step `k`.
@@ -40,7 +41,7 @@ pub struct FreqWorkspace {
     di: Vec<f64>,
     /// Whether rows `k` and `k + 1` were swapped at step `k`.
     swapped: Vec<bool>,
-    /// The `n × m` solution `(jωI − H)⁻¹ B̃`, row-major with stride `s`.
+    /// The `n × m` solution `(sI − H)⁻¹ B̃`, row-major with stride `s`.
     xr: Vec<f64>,
     xi: Vec<f64>,
     /// `C̃ X` (`p × m`, row-major with stride `s`), grown on first use.
@@ -222,7 +223,7 @@ unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f
     (r, i)
 }
 
-/// `1 / z` (no overflow protection: the entries of a balanced `jωI − H` are moderate).
+/// `1 / z` (no overflow protection: the entries of a balanced `sI − H` are moderate).
 #[inline(always)]
 fn recip(re: f64, im: f64) -> c64 {
     let d = 1.0 / (re * re + im * im);
@@ -371,13 +372,13 @@ impl FreqWorkspace {
         }
     }
 
-    /// Entry `(i, q)` of the last solution `X = (jωI − H)⁻¹ B̃`.
+    /// Entry `(i, q)` of the last solution `X = (sI − H)⁻¹ B̃`.
     pub fn solution(&self, i: usize, q: usize) -> c64 {
         debug_assert!(q < self.m);
         c64::new(self.xr[i * self.s + q], self.xi[i * self.s + q])
     }
 
-    /// Solves `(jωI − H) y = rhs` in place with the factors of the last
+    /// Solves `(sI − H) y = rhs` in place with the factors of the last
     /// [`HessenbergSystem::response_into`](super::HessenbergSystem::response_into) call.
     pub fn solve_vector(&self, y: &mut [c64]) {
         let n = self.n;
@@ -398,40 +399,48 @@ impl FreqWorkspace {
         }
     }
 
-    /// Factors `jωI − H`, computes `X = (jωI − H)⁻¹ B̃` and writes `C̃ X` into `gr, gi`
-    /// (`neg_h_rows`: `−H` row-major; `b_rows`: `B̃` row-major with stride `s`;
-    /// `c_rows`: `C̃` row-major, `p` rows), with the AVX2/FMA back substitution when the
-    /// CPU has it ([`simd::dispatch`]; same operations, wider registers).
+    /// Factors `sI − H` at the point `shift = s`, computes `X = (sI − H)⁻¹ B̃` and writes
+    /// `C̃ X` into `gr, gi` (`neg_h_rows`: `−H` row-major; `b_rows`: `B̃` row-major with
+    /// stride `s`; `c_rows`: `C̃` row-major, `p` rows), with the AVX2/FMA back substitution
+    /// when the CPU has it ([`simd::dispatch`]; same operations, wider registers).
     pub(super) fn factor_and_solve(
         &mut self,
         neg_h_rows: &[f64],
         b_rows: &[f64],
         c_rows: &[f64],
-        omega: f64,
+        shift: c64,
     ) -> Result<()> {
-        simd::dispatch(FactorAndSolve { ws: self, neg_h_rows, b_rows, c_rows, omega })
+        simd::dispatch(FactorAndSolve { ws: self, neg_h_rows, b_rows, c_rows, shift })
     }
 
-    /// Hessenberg LU of `jωI − H` with partial pivoting between rows `k` and `k + 1`,
-    /// applied to `B̃` on the fly (`X ← L⁻¹ P B̃`).
+    /// Hessenberg LU of `sI − H` (`s = shift`) with partial pivoting between rows `k` and
+    /// `k + 1`, applied to `B̃` on the fly (`X ← L⁻¹ P B̃`).
     ///
-    /// Row `k + 1` of `jωI − H` is read from `−H` when step `k` needs it, so the
+    /// Row `k + 1` of `sI − H` is read from `−H` when step `k` needs it, so the
     /// elimination is a single streaming pass: without a swap, row `k` (already in
     /// `U`) is the pivot and `row_{k+1} ← f − l row_k`; with a swap the fresh row `f`
-    /// becomes row `k` of `U` and `row_{k+1} ← row_k − l f`.
+    /// becomes row `k` of `U` and `row_{k+1} ← row_k − l f`. (For `s = jω` the real part
+    /// adds exact zeros: the continuous responses are those of a purely imaginary shift.)
     #[inline(always)]
-    fn factor(&mut self, neg_h_rows: &[f64], b_rows: &[f64], omega: f64) -> Result<()> {
+    fn factor(&mut self, neg_h_rows: &[f64], b_rows: &[f64], shift: c64) -> Result<()> {
         let (n, s) = (self.n, self.s);
         let (ur, ui) = (&mut self.ur[..n * n], &mut self.ui[..n * n]);
         let (xr, xi) = (&mut self.xr[..n * s], &mut self.xi[..n * s]);
         ur[..n].copy_from_slice(&neg_h_rows[..n]);
+        ur[0] += shift.re;
         ui[..n].fill(0.0);
-        ui[0] = omega;
+        ui[0] = shift.im;
         xr[..s].copy_from_slice(&b_rows[..s]);
         xi[..s].fill(0.0);
-        let singular = || Error::Numerical(format!("jω = {omega}j is an eigenvalue of a"));
+        let singular = || {
+            Error::Numerical(if shift.re == 0.0 {
+                format!("jω = {}j is an eigenvalue of a", shift.im)
+            } else {
+                format!("z = {} + {}j is an eigenvalue of a", shift.re, shift.im)
+            })
+        };
         for k in 0..n - 1 {
-            // The fresh row k + 1 of jωI − H: f_k = −H_{k+1,k} (real), then columns k + 1...
+            // The fresh row k + 1 of sI − H: f_k = −H_{k+1,k} (real), then columns k + 1...
             let f_k = neg_h_rows[(k + 1) * n + k];
             let f = &neg_h_rows[(k + 1) * n + k + 1..(k + 2) * n];
             let fb = &b_rows[(k + 1) * s..(k + 2) * s];
@@ -448,10 +457,11 @@ impl FreqWorkspace {
                 // f_k ≠ 0 here (it is larger than |c_k|).
                 let l = c_k * (1.0 / f_k);
                 swap_minus_scaled(rn_r, rn_i, &mut rk_r[1..], &mut rk_i[1..], f, l);
-                // The jω of column k + 1 of f: row_{k+1} −= l jω, row_k gains jω.
-                rn_r[0] += l.im * omega;
-                rn_i[0] -= l.re * omega;
-                rk_i[1] = omega;
+                // The shift s of column k + 1 of f: row_{k+1} −= l s, row_k gains s.
+                rn_r[0] -= l.re * shift.re - l.im * shift.im;
+                rn_i[0] -= l.re * shift.im + l.im * shift.re;
+                rk_r[1] += shift.re;
+                rk_i[1] = shift.im;
                 (rk_r[0], rk_i[0]) = (f_k, 0.0);
                 swap_minus_scaled(xn_r, xn_i, xk_r, xk_i, fb, l);
                 l
@@ -461,7 +471,8 @@ impl FreqWorkspace {
                 }
                 let l = recip(c_k.re, c_k.im) * f_k;
                 real_minus_scaled(rn_r, rn_i, f, &rk_r[1..], &rk_i[1..], l);
-                rn_i[0] += omega;
+                rn_r[0] += shift.re;
+                rn_i[0] += shift.im;
                 real_minus_scaled(xn_r, xn_i, fb, xk_r, xk_i, l);
                 l
             };
@@ -555,7 +566,7 @@ struct FactorAndSolve<'a> {
     neg_h_rows: &'a [f64],
     b_rows: &'a [f64],
     c_rows: &'a [f64],
-    omega: f64,
+    shift: c64,
 }
 
 impl WithSimd for FactorAndSolve<'_> {
@@ -563,8 +574,8 @@ impl WithSimd for FactorAndSolve<'_> {
 
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) -> Result<()> {
-        let FactorAndSolve { ws, neg_h_rows, b_rows, c_rows, omega } = self;
-        ws.factor(neg_h_rows, b_rows, omega)?;
+        let FactorAndSolve { ws, neg_h_rows, b_rows, c_rows, shift } = self;
+        ws.factor(neg_h_rows, b_rows, shift)?;
         ws.back_substitute(simd);
         ws.output(c_rows);
         Ok(())
@@ -575,7 +586,7 @@ impl WithSimd for FactorAndSolve<'_> {
 mod tests {
     use super::*;
     use crate::freq::HessenbergSystem;
-    use crate::testing::{dense_response, random_stable, Rng};
+    use crate::testing::{dense_response_at, random_stable, Rng};
     use faer::linalg::solvers::Solve;
     use faer::Mat;
 
@@ -601,12 +612,18 @@ mod tests {
             let [a, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
             let sys = HessenbergSystem::new(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref()).unwrap();
             let kernels: &[bool] = if simd::avx2_fma_available() { &[false, true] } else { &[false] };
-            for &w in &[0.0, 0.37, 2.0, 55.0] {
-                // Dense reference in the Hessenberg coordinates: X = (jωI − H)⁻¹ B̃.
-                let z = Mat::<c64>::from_fn(n, n, |i, j| c64::new(-sys.h[(i, j)], if i == j { w } else { 0.0 }));
+            // Imaginary points jω (continuous) and points e^{jθ} of the unit circle (discrete).
+            let points = [0.0, 0.37, 2.0, 55.0]
+                .map(|w| c64::new(0.0, w))
+                .into_iter()
+                .chain([0.0, 0.4, 2.0, std::f64::consts::PI].map(|theta: f64| c64::new(theta.cos(), theta.sin())));
+            for point in points {
+                // Dense reference in the Hessenberg coordinates: X = (sI − H)⁻¹ B̃.
+                let z = Mat::<c64>::from_fn(n, n, |i, j| if i == j { point } else { c64::new(0.0, 0.0) })
+                    - Mat::<c64>::from_fn(n, n, |i, j| c64::new(sys.h[(i, j)], 0.0));
                 let bc = Mat::<c64>::from_fn(n, m, |i, j| c64::new(sys.b[(i, j)], 0.0));
                 let x = z.partial_piv_lu().solve(&bc);
-                let want = dense_response(&a, &b, &c, &d, w);
+                let want = dense_response_at(&a, &b, &c, &d, point);
                 for &avx in kernels {
                     let mut ws = sys.workspace();
                     let job = FactorAndSolve {
@@ -614,14 +631,14 @@ mod tests {
                         neg_h_rows: &sys.neg_h_rows,
                         b_rows: &sys.b_rows,
                         c_rows: &sys.c_rows,
-                        omega: w,
+                        shift: point,
                     };
                     if avx { simd::dispatch(job) } else { simd::scalar(job) }.unwrap();
                     let got_x = Mat::<c64>::from_fn(n, m, |i, q| ws.solution(i, q));
                     let err = (&got_x - &x).norm_l2();
                     assert!(
                         err <= 1e-12 * x.norm_l2(),
-                        "X: n={n} m={m} p={p} ω={w} avx={avx}: {err:e} of {:e}",
+                        "X: n={n} m={m} p={p} s={point} avx={avx}: {err:e} of {:e}",
                         x.norm_l2()
                     );
                     let got_g = Mat::<c64>::from_fn(p, m, |r, q| {
@@ -630,7 +647,7 @@ mod tests {
                     let err = (&got_g - &want).norm_l2();
                     assert!(
                         err <= 1e-11 * want.norm_l2(),
-                        "G: n={n} m={m} p={p} ω={w} avx={avx}: {err:e} of {:e}",
+                        "G: n={n} m={m} p={p} s={point} avx={avx}: {err:e} of {:e}",
                         want.norm_l2()
                     );
                     for q in 0..m {
@@ -643,7 +660,7 @@ mod tests {
                 }
                 // The public path (with the CPU dispatch) gives the same G.
                 let mut g = Mat::<c64>::zeros(p, m);
-                sys.response_into(w, &mut sys.workspace(), g.as_mut()).unwrap();
+                sys.response_at_into(point, &mut sys.workspace(), g.as_mut()).unwrap();
                 assert!((&g - &want).norm_l2() <= 1e-11 * want.norm_l2());
             }
         }

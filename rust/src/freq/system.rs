@@ -5,9 +5,9 @@
 //!   transposed (J the flip, J² = I):    G(jω)ᵀ = (B̃ᵀ J) (jωI − J Hᵀ J)⁻¹ (J C̃ᵀ) + Dᵀ.
 //! ```
 
-use super::check_system;
 use super::reduction::{reduce_blocked, reduce_unblocked, UNBLOCKED_MAX};
 use super::solve::{row_stride, FreqWorkspace};
+use super::{check_system, Domain};
 use crate::balance::balance;
 use crate::error::Result;
 use faer::{c64, Mat, MatMut, MatRef};
@@ -110,20 +110,46 @@ impl HessenbergSystem {
     /// Writes `G(jω)` into `g` (p × m). `ω = ∞` gives `D`.
     ///
     /// Fails with [`Error::Numerical`](crate::Error::Numerical) if `jω` is an eigenvalue of `A` (a zero pivot).
-    pub fn response_into(&self, omega: f64, ws: &mut FreqWorkspace, mut g: MatMut<'_, c64>) -> Result<()> {
+    pub fn response_into(&self, omega: f64, ws: &mut FreqWorkspace, g: MatMut<'_, c64>) -> Result<()> {
+        self.response_in(Domain::Continuous, omega, ws, g)
+    }
+
+    /// Writes the response at frequency `omega` (rad/s) of `domain` into `g`: `G(jω)`, or
+    /// `G(e^{jωT})` for a discrete model with sample time `T` whose Hessenberg form was
+    /// made of [`Domain::state_matrix`] (`A − I`, evaluated at [`Domain::point`] `z − 1`).
+    pub fn response_in(
+        &self,
+        domain: Domain,
+        omega: f64,
+        ws: &mut FreqWorkspace,
+        mut g: MatMut<'_, c64>,
+    ) -> Result<()> {
+        match domain.point(omega) {
+            Some(point) => self.response_at_into(point, ws, g),
+            None => {
+                g.copy_from(self.d.map(|&x| c64::new(x, 0.0)));
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes `G(s) = C̃ (sI − H)⁻¹ B̃ + D` at a complex point `s` into `g` (p × m).
+    ///
+    /// Fails with [`Error::Numerical`](crate::Error::Numerical) if `s` is an eigenvalue of `A` (a zero pivot).
+    pub fn response_at_into(&self, point: c64, ws: &mut FreqWorkspace, mut g: MatMut<'_, c64>) -> Result<()> {
         let (n, m, p) = (self.n_states(), self.n_inputs(), self.n_outputs());
         for j in 0..m {
             for i in 0..p {
                 g[(i, j)] = c64::new(self.d[(i, j)], 0.0);
             }
         }
-        if omega.is_infinite() || n == 0 {
+        if n == 0 {
             return Ok(());
         }
         if ws.n != n || ws.m != m {
             *ws = self.workspace();
         }
-        ws.factor_and_solve(&self.neg_h_rows, &self.b_rows, &self.c_rows, omega)?;
+        ws.factor_and_solve(&self.neg_h_rows, &self.b_rows, &self.c_rows, point)?;
         let s = ws.s;
         for q in 0..m {
             for r in 0..p {

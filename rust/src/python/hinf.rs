@@ -1,6 +1,7 @@
 //! Bindings of [`crate::hinf`] and [`crate::freq`].
 
-use crate::freq::{frequency_response as freq_response, sigma_max as freq_sigma_max};
+use crate::freq::{frequency_response_in as freq_response, sigma_max_in as freq_sigma_max, Domain};
+use crate::hinf::discrete::{discrete_hinf_gradient, discrete_hinf_norm};
 use crate::hinf::{hinf_gradient as grad_kernel, hinf_norm as norm_kernel, NormMethod, NormOptions};
 use crate::Error;
 use numpy::ndarray::Array3;
@@ -9,9 +10,15 @@ use pyo3::prelude::*;
 
 use super::convert::{state_space_to_pyarrays, to_mat, StateSpaceArrays};
 
-/// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞`; `value = inf` for unstable `a`.
+/// The frequency domain of a model: continuous for `dt = None`, else discrete with sample time `dt`.
+fn domain(dt: Option<f64>) -> Domain {
+    dt.map_or(Domain::Continuous, |dt| Domain::Discrete { dt })
+}
+
+/// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞` (or, with `dt`, of the
+/// discrete model on the unit circle); `value = inf` for unstable `a`.
 #[pyfunction]
-#[pyo3(signature = (a, b, c, d, *, tol=1e-10, method="levelset", warm_frequency=None))]
+#[pyo3(signature = (a, b, c, d, *, tol=1e-10, method="levelset", warm_frequency=None, dt=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn hinf_norm(
     py: Python<'_>,
@@ -22,6 +29,7 @@ pub fn hinf_norm(
     tol: f64,
     method: &str,
     warm_frequency: Option<f64>,
+    dt: Option<f64>,
 ) -> PyResult<(f64, f64, usize)> {
     let method = match method {
         "levelset" => NormMethod::LevelSet,
@@ -30,12 +38,17 @@ pub fn hinf_norm(
     };
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
     let opts = NormOptions { tol, method, warm_frequency };
-    let r = py.detach(|| norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts))?;
+    let r = py.detach(|| match dt {
+        None => norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts),
+        Some(dt) => discrete_hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), dt, &opts),
+    })?;
     Ok((r.value, r.peak_frequency, r.iterations))
 }
 
-/// `(dA, dB, dC, dD)`: the gradient of σ_max(G(jω)) at `ω = peak_frequency`.
+/// `(dA, dB, dC, dD)`: the gradient of σ_max(G(jω)) at `ω = peak_frequency` (with `dt`: of
+/// σ_max(G(e^{jω dt}))).
 #[pyfunction]
+#[pyo3(signature = (a, b, c, d, peak_frequency, *, dt=None))]
 pub fn hinf_gradient<'py>(
     py: Python<'py>,
     a: PyReadonlyArray2<'py, f64>,
@@ -43,14 +56,19 @@ pub fn hinf_gradient<'py>(
     c: PyReadonlyArray2<'py, f64>,
     d: PyReadonlyArray2<'py, f64>,
     peak_frequency: f64,
+    dt: Option<f64>,
 ) -> PyResult<StateSpaceArrays<'py>> {
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
-    let g = py.detach(|| grad_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), peak_frequency))?;
+    let g = py.detach(|| match dt {
+        None => grad_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), peak_frequency),
+        Some(dt) => discrete_hinf_gradient(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), dt, peak_frequency),
+    })?;
     Ok(state_space_to_pyarrays(py, [&g.a, &g.b, &g.c, &g.d]))
 }
 
-/// `G(jω_k)` as a complex array of shape `(len(omega), p, m)`.
+/// `G(jω_k)` (with `dt`: `G(e^{jω_k dt})`) as a complex array of shape `(len(omega), p, m)`.
 #[pyfunction]
+#[pyo3(signature = (a, b, c, d, omega, *, dt=None))]
 pub fn frequency_response<'py>(
     py: Python<'py>,
     a: PyReadonlyArray2<'py, f64>,
@@ -58,19 +76,21 @@ pub fn frequency_response<'py>(
     c: PyReadonlyArray2<'py, f64>,
     d: PyReadonlyArray2<'py, f64>,
     omega: PyReadonlyArray1<'py, f64>,
+    dt: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray3<Complex64>>> {
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
     let (p, m) = (d.nrows(), d.ncols());
     let omega = omega.as_array().to_vec();
     let out = py.detach(|| -> crate::Result<Array3<Complex64>> {
-        let g = freq_response(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega)?;
+        let g = freq_response(domain(dt), a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega)?;
         Ok(Array3::from_shape_fn((omega.len(), p, m), |(k, i, j)| g[k][(i, j)]))
     })?;
     Ok(out.into_pyarray(py))
 }
 
-/// σ_max(G(jω_k)) for every `ω_k`, shape `(len(omega),)`.
+/// σ_max(G(jω_k)) (with `dt`: of `G(e^{jω_k dt})`) for every `ω_k`, shape `(len(omega),)`.
 #[pyfunction]
+#[pyo3(signature = (a, b, c, d, omega, *, dt=None))]
 pub fn sigma_max<'py>(
     py: Python<'py>,
     a: PyReadonlyArray2<'py, f64>,
@@ -78,9 +98,10 @@ pub fn sigma_max<'py>(
     c: PyReadonlyArray2<'py, f64>,
     d: PyReadonlyArray2<'py, f64>,
     omega: PyReadonlyArray1<'py, f64>,
+    dt: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
     let omega = omega.as_array().to_vec();
-    let s = py.detach(|| freq_sigma_max(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega))?;
+    let s = py.detach(|| freq_sigma_max(domain(dt), a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &omega))?;
     Ok(s.into_pyarray(py))
 }
