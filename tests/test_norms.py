@@ -242,8 +242,8 @@ def test_bad_options_name_the_argument():
         sb.sigma(sys, [[1.0, 2.0]])
     with pytest.raises(sb.InputError, match="^peak_frequency"):
         sb.hinf_norm_gradient(sys, peak_frequency=np.nan)
-    with pytest.raises(sb.InputError, match="^sys"):
-        sb.hinf_norm(control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 0.1))
+    with pytest.raises(sb.InputError, match="^sys"):  # discrete, but without a sample time
+        sb.hinf_norm(control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], True))
     # The Rust kernels check shapes themselves too.
     with pytest.raises(sb.InputError, match="^a"):
         sb._core.hinf_norm(np.zeros((2, 3)), np.zeros((2, 1)), np.zeros((1, 2)), np.zeros((1, 1)))
