@@ -241,3 +241,19 @@ def test_matlab_and_json_round_trips(tmp_path):
         sb.Controller.from_json("{nope")
     with pytest.raises(sb.InputError, match="^data: missing"):
         sb.Controller.from_dict({"A": [], "B": []})
+
+
+@pytest.mark.parametrize("precision, tol", [("double", 1e-12), ("float", 1e-5)])
+def test_exported_c_matches_the_sampled_data_simulation(tmp_path, paper_designs, precision, tol):
+    """The exported C, driven with the 10⁵ measurements a sampled-data ``simulate`` run
+    recorded (wind and sensor noise, the order-2 design by ZOH at 20 kHz, no delay so that
+    ``u_k`` answers ``y_k``), reproduces that run's voltages."""
+    fe = sb.Beam.paper().assemble()
+    fs = 20_000.0
+    Kd = sb.discretize(paper_designs["order 2"], fs, "zoh")
+    load = sb.loads.wind(fe, duration=5.0, dt=1e-3)
+    t_final = (100_000 - 1) / fs
+    res = sb.simulate(fe.plant(), Kd, load, t_final=t_final, dt=1 / fs, noise=sb.Noise.paper(), delay=0)
+    assert res.y.shape == (100_000, 4)
+    got = run_exported(tmp_path, Kd, res.y, precision, 500.0)
+    assert np.max(np.abs(got - res.voltage)) <= tol * np.max(np.abs(res.voltage))

@@ -33,6 +33,35 @@ def assemble_parts(
 
 _Chunk = tuple[_F, _F, _F, _F, _F]
 
+def sampled_loop(
+    *,
+    a: _F,
+    b: _F,
+    g: _F,
+    c: _F,
+    ak: _F,
+    bk: _F,
+    ck: _F,
+    dk: _F,
+    v_max: _F,
+    dt: float,
+    ratio: int,
+    delay: int,
+    adc: tuple[int, _F] | None,
+    dac_bits: int | None,
+    noise: tuple[float, float, int] | None,
+    load_t: _F,
+    load_forces: _F,
+    displacement_map: _F,
+    rotation_map: _F,
+    state: bool,
+    decimate: int,
+    n_steps: int,
+    x0: _F | None = None,
+) -> _Chunk:
+    """The sampled-data loop (discrete controller every ``ratio`` steps, ``delay`` samples late,
+    quantised converters): ``(displacement, rotation, voltage, measured, state)``."""
+
 class ClosedLoop:
     """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
 

@@ -212,6 +212,10 @@ def simulate(
     progress=None,
     x0=None,
     step_form: str = "auto",
+    delay: int = 1,
+    adc_bits: int | None = None,
+    dac_bits: int | None = None,
+    adc_range=None,
 ) -> SimResult:
     r"""Simulate the beam under ``load`` with ``controller`` in the loop.
 
@@ -253,6 +257,26 @@ def simulate(
         in exact arithmetic, :math:`O(n)` instead of :math:`O(n^2)` per step), and the
         dense :math:`\Phi` otherwise; ``"dense"`` always uses the dense maps.
         ``SimResult.step_form`` reports the choice.
+    delay : int, default 1
+        For a discrete controller (``controller.dt > 0``): the computation delay in whole
+        controller samples between sampling ``y`` and applying ``u`` (0: at once).
+    adc_bits, dac_bits : int, optional
+        For a discrete controller: resolution of the measurement converter (over
+        ``±adc_range``) and of the voltage converter (over ``±v_max``, which must then be
+        finite); ``None`` passes the values through.
+    adc_range : float or array_like, optional
+        Full scale of the measurement converter per output (required with ``adc_bits``).
+
+    **Discrete controllers** run as a sampled-data loop (the Rust kernel
+    ``rust/src/sim/sampled.rs``, twin :func:`smartbeam_rs.reference.sim.simulate_sampled`):
+    the plant is integrated exactly (ZOH) at ``dt``; every ``controller.dt`` (a whole
+    number :math:`r` of steps) the controller samples :math:`y_j = Q_{adc}(Cx + n)`,
+    updates, and its command :math:`Q_{dac}(\operatorname{sat}(C_K\xi_j + D_K y_j))` is
+    held on the actuators from sample :math:`j + \delta` on; with :math:`b` bits over
+    :math:`\pm R`, :math:`Q(v) = q\,\mathrm{clip}(\lfloor v/q + 1/2\rfloor, -2^{b-1},
+    2^{b-1} - 1)`, :math:`q = 2R/2^b`. ``method``, ``step_form`` and ``progress`` do not
+    apply (one call, dense maps); the recorded ``y`` is the measurement the controller
+    holds.
 
     Returns
     -------
@@ -263,7 +287,9 @@ def simulate(
     InputError
         Mismatched dimensions, ``dt <= 0``, a load that is NaN or shorter than the
         run, an unknown method or step form, RK4 unstable at this ``dt``, more than
-        ``MAX_STEPS`` steps, kept samples that cannot be allocated — all before any work.
+        ``MAX_STEPS`` steps, kept samples that cannot be allocated, a discrete
+        controller whose ``dt`` is not a whole number of steps, converters without a
+        discrete controller — all before any work.
     NumericalError
         The loop diverged (non-finite state).
 
@@ -307,11 +333,44 @@ def simulate(
     decimate = min(decimate, n_steps + 1)
     if x0 is not None:
         x0 = real_vector("x0", x0, plant.n_states)
+    if controller.dt > 0:
+        ratio = _controller_ratio(controller.dt, dt)
+        sampled = _sampled_arguments(plant, limits, delay, adc_bits, dac_bits, adc_range)
+    elif (adc_bits, dac_bits, adc_range) != (None, None, None):
+        raise InputError(
+            "adc_bits: converters are simulated with a discrete controller (controller.dt > 0); "
+            "discretize it first (sb.discretize)"
+        )
     if progress is True:
         progress = _progress_printer()
     elif progress is not None and progress is not False and not callable(progress):
         raise InputError(f"progress: expected None, a bool or a callable, got {type(progress).__name__}")
 
+    if controller.dt > 0:
+        kept = _core.sampled_loop(
+            a=plant.A,
+            b=plant.B,
+            g=plant.G,
+            c=plant.C,
+            ak=controller.A,
+            bk=controller.B,
+            ck=controller.C,
+            dk=controller.D,
+            v_max=limits,
+            dt=dt,
+            ratio=ratio,
+            noise=None if noise is None else (noise.relative, noise.absolute, noise.seed),
+            load_t=load.t,
+            load_forces=load.forces,
+            displacement_map=plant.displacement_map,
+            rotation_map=plant.rotation_map,
+            state=bool(store_state),
+            decimate=decimate,
+            n_steps=n_steps,
+            x0=x0,
+            **sampled,
+        )
+        return _result(plant, controller, kept, decimate, dt, "zoh", ("dense", "dense"), store_state)
     loop = _core.ClosedLoop(
         a=plant.A,
         b=plant.B,
@@ -341,8 +400,13 @@ def simulate(
         loop.run(CHUNK_STEPS)
         if progress:
             progress(loop.steps_done, n_steps)
-    displacement, rotation, voltage, y, state = loop.finish()
-    t = np.arange(0, decimate * loop.n_samples, decimate, dtype=float)  # exact integers
+    return _result(plant, controller, loop.finish(), decimate, dt, method, loop.forms, store_state)
+
+
+def _result(plant, controller, kept, decimate, dt, method, step_form, store_state) -> SimResult:
+    """The :class:`SimResult` of the kept samples ``(displacement, rotation, voltage, y, state)``."""
+    displacement, rotation, voltage, y, state = kept
+    t = np.arange(0, decimate * displacement.shape[0], decimate, dtype=float)  # exact integers
     t *= dt  # in place: one array for the sample times of a long run
     return SimResult(
         t=t,
@@ -355,5 +419,39 @@ def simulate(
         dt=dt,
         method=method,
         controller=controller.name,
-        step_form=loop.forms,
+        step_form=step_form,
     )
+
+
+def _controller_ratio(controller_dt: float, dt: float) -> int:
+    """Simulation steps per controller sample, ``controller_dt / dt`` as a whole number."""
+    ratio = controller_dt / dt
+    whole = round(ratio)
+    if whole < 1 or abs(ratio - whole) > 1e-9 * ratio:
+        raise InputError(
+            f"dt: the controller's sample time {controller_dt:g} s must be a whole multiple of "
+            f"dt = {dt:g} s (ratio {ratio:.6g})"
+        )
+    return whole
+
+
+def _sampled_arguments(plant: Plant, limits, delay, adc_bits, dac_bits, adc_range) -> dict:
+    """The converter and delay arguments of the sampled-data kernel, checked."""
+    delay = integer("delay", delay, minimum=0)
+    adc = None
+    if adc_bits is not None:
+        adc_bits = integer("adc_bits", adc_bits, minimum=1)
+        if adc_range is None:
+            raise InputError("adc_range: the measurement converter's full scale is needed with adc_bits")
+        ranges = real_array("adc_range", adc_range, what="range or array of ranges")
+        ranges = np.broadcast_to(ranges, (plant.ny,)) if ranges.ndim == 0 else ranges.reshape(-1)
+        if ranges.size != plant.ny or not np.all(np.isfinite(ranges) & (ranges > 0)):
+            raise InputError(f"adc_range: expected {plant.ny} finite ranges > 0, got {ranges}")
+        adc = (adc_bits, np.ascontiguousarray(ranges, dtype=float))
+    elif adc_range is not None:
+        raise InputError("adc_range: given without adc_bits")
+    if dac_bits is not None:
+        dac_bits = integer("dac_bits", dac_bits, minimum=1)
+        if not np.all(np.isfinite(limits)):
+            raise InputError("dac_bits: the voltage converter's range is v_max, which must be finite")
+    return {"delay": delay, "adc": adc, "dac_bits": dac_bits}

@@ -46,7 +46,7 @@ mod _core {
     use super::fem::{assemble_beam, assemble_parts, beam_mesh};
 
     #[pymodule_export]
-    use super::sim::{discretize, expm, noise_stream, ClosedLoop};
+    use super::sim::{discretize, expm, noise_stream, sampled_loop, ClosedLoop};
 
     #[pymodule_export]
     use super::fem::solve_stiffness;

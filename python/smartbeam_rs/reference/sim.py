@@ -160,3 +160,78 @@ def _rk4(M, w, z, h):
     k3 = M @ (z + h / 2 * k2) + w
     k4 = M @ (z + h * k3) + w
     return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def quantise(values, bits: int, ranges) -> np.ndarray:
+    """The ``bits``-bit two's-complement converter over ``±ranges``:
+    ``q·clip(⌊v/q + ½⌋, −2^{b−1}, 2^{b−1} − 1)``, ``q = 2R/2^b``."""
+    half = 2.0 ** (bits - 1)
+    q = 2.0 * np.asarray(ranges, dtype=float) / (2.0 * half)
+    return q * np.clip(np.floor(np.asarray(values) / q + 0.5), -half, half - 1.0)
+
+
+def simulate_sampled(
+    A,
+    B,
+    G,
+    C,
+    AK,
+    BK,
+    CK,
+    DK,
+    load_t,
+    load_forces,
+    n_steps,
+    dt,
+    ratio,
+    delay,
+    v_max,
+    adc=None,
+    dac_bits=None,
+    noise=None,
+    x0=None,
+):
+    """The sampled-data loop of ``rust/src/sim/sampled.rs``: the plant by exact ZOH steps of
+    ``dt``, the discrete controller ``(AK, BK, CK, DK)`` every ``ratio`` steps, its command
+    applied ``delay`` controller samples later; ``adc = (bits, ranges)``, ``dac_bits`` over
+    ``±v_max``.
+
+    Returns
+    -------
+    dict
+        ``x`` (n_steps+1, n), ``xk``, ``u`` (applied), ``y`` (held measurement), one row
+        per step ``k = 0..n_steps``.
+    """
+    A, B, G, C = (np.asarray(a, dtype=float) for a in (A, B, G, C))
+    AK, BK, CK, DK = (np.asarray(a, dtype=float) for a in (AK, BK, CK, DK))
+    n, m, k, p = A.shape[0], B.shape[1], AK.shape[0], C.shape[0]
+    load_t = np.asarray(load_t, dtype=float)
+    load_forces = np.asarray(load_forces, dtype=float)
+    v_max = np.asarray(v_max, dtype=float)
+    phi, gamma = zoh(A, np.hstack([B, G]), dt)
+    rng = Xoshiro256(noise[2]) if noise is not None else None
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
+    xk, y, u = np.zeros(k), np.zeros(p), np.zeros(m)
+    queue = [np.zeros(m) for _ in range(delay)]
+    out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
+    j = 0
+    for step in range(n_steps + 1):
+        if step % ratio == 0:
+            y = C @ x
+            if rng is not None:
+                y = np.array([yi + (noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+            if adc is not None:
+                y = quantise(y, *adc)
+            v = np.clip(CK @ xk + DK @ y, -v_max, v_max)
+            xk = AK @ xk + BK @ y
+            if dac_bits is not None:
+                v = quantise(v, dac_bits, v_max)
+            queue.append(v)
+            u = queue.pop(0)
+        out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = x, xk, u, y
+        if step == n_steps:
+            break
+        while j + 1 < load_t.size and load_t[j + 1] <= step * dt + 1e-6 * dt:
+            j += 1
+        x = phi @ x + gamma @ np.concatenate([u, load_forces[j]])
+    return out

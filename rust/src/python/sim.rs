@@ -228,3 +228,92 @@ pub fn noise_stream<'py>(py: Python<'py>, seed: u64, count: usize) -> PyResult<B
     py.detach(|| draws.extend((0..count).map(|_| rng.uniform_pm1())));
     Ok(draws.into_pyarray(py))
 }
+
+/// The sampled-data loop of [`crate::sim::sampled`] in one call (GIL released): a discrete
+/// controller every `ratio` steps of `dt`, `delay` controller samples late, optional
+/// converters (`adc = (bits, ranges)`, `dac_bits` over `v_max`). Returns
+/// ``(displacement, rotation, voltage, measured, state)`` of every kept sample.
+#[pyfunction]
+#[pyo3(signature = (*, a, b, g, c, ak, bk, ck, dk, v_max, dt, ratio, delay, adc, dac_bits, noise, load_t,
+    load_forces, displacement_map, rotation_map, state, decimate, n_steps, x0=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn sampled_loop<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    g: PyReadonlyArray2<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    ak: PyReadonlyArray2<'py, f64>,
+    bk: PyReadonlyArray2<'py, f64>,
+    ck: PyReadonlyArray2<'py, f64>,
+    dk: PyReadonlyArray2<'py, f64>,
+    v_max: PyReadonlyArray1<'py, f64>,
+    dt: f64,
+    ratio: u64,
+    delay: usize,
+    adc: Option<(u32, PyReadonlyArray1<'py, f64>)>,
+    dac_bits: Option<u32>,
+    noise: Option<(f64, f64, u64)>,
+    load_t: PyReadonlyArray1<'py, f64>,
+    load_forces: PyReadonlyArray2<'py, f64>,
+    displacement_map: PyReadonlyArray2<'py, f64>,
+    rotation_map: PyReadonlyArray2<'py, f64>,
+    state: bool,
+    decimate: usize,
+    n_steps: u64,
+    x0: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<Kept<'py>> {
+    let mats = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map].map(to_mat);
+    let v_max = v_max.as_array().to_vec();
+    let x0 = x0.map(|v| v.as_array().to_vec());
+    let adc = adc.map(|(bits, range)| sim::Converter { bits, range: range.as_array().to_vec() });
+    let forces = load_forces.as_array();
+    let q = forces.ncols();
+    let load_t = load_t.as_array().to_vec();
+    if forces.nrows() != load_t.len() {
+        return Err(
+            Error::input("load", format!("{} force rows for {} sample times", forces.nrows(), load_t.len())).into()
+        );
+    }
+    let forces: Vec<f64> = forces.iter().copied().collect();
+    let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
+    let (n, m, p, k) = (mats[0].nrows(), mats[1].ncols(), mats[3].nrows(), mats[4].nrows());
+    let out = py.detach(|| {
+        let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = &mats;
+        let base = LoopSpec {
+            a: a.as_ref(),
+            b: b.as_ref(),
+            g: g.as_ref(),
+            c: c.as_ref(),
+            ak: ak.as_ref(),
+            bk: bk.as_ref(),
+            ck: ck.as_ref(),
+            dk: dk.as_ref(),
+            v_max: &v_max,
+            noise,
+            dt,
+            method: Method::Zoh,
+            form: StepForm::Dense,
+        };
+        let outputs = OutputSpec {
+            displacement_map: dmap.as_ref(),
+            rotation_map: rmap.as_ref(),
+            voltage: true,
+            measured: true,
+            state,
+            decimate,
+        };
+        let load = Load::new(load_t, forces, q)?;
+        let spec = sim::SampledSpec { base, ratio, delay, adc, dac_bits };
+        sim::simulate_sampled(&spec, &load, &outputs, n_steps, x0.as_deref())
+    })?;
+    let count = out.count;
+    let (wd, wr) = (mats[8].nrows(), mats[9].nrows());
+    Ok((
+        rows(py, count, wd, out.displacement)?,
+        rows(py, count, wr, out.rotation)?,
+        rows(py, count, m, out.voltage)?,
+        rows(py, count, p, out.measured)?,
+        rows(py, count, if state { n + k } else { 0 }, out.state)?,
+    ))
+}

@@ -69,12 +69,14 @@
 //! | `fused` | the fused AVX2 step of a modal/modal loop |
 //! | [`simulator`] | [`Simulator`]: the set-up in named steps, the chunked run, the final sample |
 //! | [`rng`] | the seeded measurement-noise generator |
+//! | [`sampled`] | the sampled-data loop: a discrete controller every `r` steps, its delay, quantised converters |
 
 pub mod expm;
 mod fused;
 mod kernels;
 pub mod modal;
 pub mod rng;
+pub mod sampled;
 pub mod simulator;
 pub mod spec;
 mod step;
@@ -82,6 +84,7 @@ mod step;
 pub use expm::{discretize, expm};
 pub use modal::Modal;
 pub use rng::Xoshiro256;
+pub use sampled::{simulate_sampled, Converter, SampledSpec};
 pub use simulator::Simulator;
 pub use spec::{Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, StepForm, Widths, MAX_STEPS};
 
