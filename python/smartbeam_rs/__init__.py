@@ -15,6 +15,7 @@ from .beam import DENSE_LIMIT, AffineParts, Beam, FEModel, ModalDamping, Patch, 
 from .codegen import export_c
 from .controller import Controller, as_controller
 from .design import HinfDesign
+from .digital import SampleRateStudy, sample_rate_study
 from .discrete import discretize
 from .errors import InputError, NumericalError
 from .fixed_order import hifoo
@@ -79,6 +80,8 @@ __all__ = [
     "bryson_weights",
     "closed_loop_maps",
     "discretize",
+    "sample_rate_study",
+    "SampleRateStudy",
     "export_c",
     "default_observer_poles",
     "generalized_plant",

@@ -344,6 +344,8 @@ def hifoo(
     max_time: float | None = None,
     progress=None,
     stable_controller: bool = True,
+    dt: float | None = None,
+    delay: int = 1,
 ):
     r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO).
 
@@ -388,6 +390,13 @@ def hifoo(
         Require :math:`A_K` stable (the default). ``False`` constrains only the closed loop,
         which is what HIFOO 3.5 does by default (its COMPleib results need unstable
         controllers, e.g. HE1 at orders 1–2).
+    dt : float, optional
+        Design a **discrete** controller with this sample time (s) for the continuous
+        ``P`` sampled exactly (ZOH) with ``delay`` samples of computation delay: the
+        Cayley-transform route of :mod:`smartbeam_rs.digital`
+        (:func:`~smartbeam_rs.digital.discrete_hifoo`), certified by the discrete norm.
+    delay : int, default 1
+        With ``dt``: whole samples between sampling ``y`` and applying ``u``.
 
     Returns
     -------
@@ -420,6 +429,13 @@ def hifoo(
     >>> design.order, design.closed_loop_norm <= design.gamma * (1 + 1e-3)
     (0, True)
     """
+    if dt is not None:
+        from .digital import discrete_hifoo
+
+        return discrete_hifoo(
+            P, order, dt, delay, seed=seed, starts=starts, init=init, eps=eps, max_time=max_time,
+            progress=progress, stable_controller=stable_controller,
+        )  # fmt: skip
     if not isinstance(P, GeneralizedPlant):
         raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
     order = integer("order", order, minimum=0)

@@ -138,3 +138,20 @@ def plot_histogram(values, nominal: float, quantity: str, title: str, path) -> P
     ax.set_ylabel("samples")
     ax.set_title(title, fontsize=10)
     return _save(fig, path)
+
+
+def plot_sample_rate_study(studies: dict, path) -> Path:
+    """Sampled-data loop's spectral radius and free-end RMS reduction against the rate, one
+    line per :class:`~smartbeam_rs.SampleRateStudy` (label → study)."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for label, study in studies.items():
+        rates = np.asarray(study.rates) / 1e3
+        top.semilogx(rates, study.spectral_radius, "o-", lw=0.9, label=label)
+        bottom.semilogx(rates, study.reduction, "o-", lw=0.9, label=label)
+    top.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    top.set_ylabel("spectral radius")
+    top.set_title("Sampled-data loop against the sample rate")
+    top.legend(fontsize=8)
+    bottom.set_xlabel("sample rate (kHz)")
+    bottom.set_ylabel("free-end RMS reduction (%)")
+    return _save(fig, path)
