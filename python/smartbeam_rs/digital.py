@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg
 
 from . import _core
 from ._validate import integer, positive_number
@@ -172,14 +173,20 @@ def spectral_radius(A) -> float:
 
 
 def _cayley(A, B, C, D):
-    """``(A_c, B_c, C_c, D_c)`` of :math:`G((1 + s)/(1 - s))` (module docs)."""
+    """``(A_c, B_c, C_c, D_c)`` of :math:`G((1 + s)/(1 - s))` (module docs), computed in the
+    balanced coordinates of ``A`` (a diagonal similarity: structural models with weights
+    are scaled over many decades, which the solves with :math:`I + A` would amplify)."""
     n = A.shape[0]
-    M = np.eye(n) + A
-    if n and np.linalg.cond(M) > 1e12:
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)), D.copy()
+    if np.min(np.abs(1.0 + np.linalg.eigvals(A))) <= 1e-10:
         raise NumericalError("a pole at (or next to) z = -1: the Cayley map is singular")
-    MinvB = np.linalg.solve(M, B) if n else np.zeros((0, B.shape[1]))
-    CMinv = np.linalg.solve(M.T, C.T).T if n else np.zeros((C.shape[0], 0))
-    Ac = np.linalg.solve(M, A - np.eye(n)) if n else np.zeros((0, 0))
+    _, (t, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    A, B, C = A * t[None, :] / t[:, None], B / t[:, None], C * t[None, :]
+    M = np.eye(n) + A
+    MinvB = np.linalg.solve(M, B)
+    CMinv = np.linalg.solve(M.T, C.T).T
+    Ac = np.linalg.solve(M, A - np.eye(n))
     return Ac, math.sqrt(2) * MinvB, math.sqrt(2) * CMinv, D - C @ MinvB
 
 
@@ -189,7 +196,7 @@ def cayley_plant(Pd: GeneralizedPlant) -> GeneralizedPlant:
     Raises
     ------
     NumericalError
-        :math:`I + A` is singular (a pole at :math:`z = -1`).
+        A pole at :math:`z = -1` (:math:`I + A` singular).
     """
     nw, nz = Pd.B1.shape[1], Pd.C1.shape[0]
     D = np.block([[Pd.D11, Pd.D12], [Pd.D21, Pd.D22]])
@@ -210,7 +217,7 @@ def controller_from_cayley(Kc: Controller, dt: float, name: str | None = None) -
     """
     k = Kc.order
     N = np.eye(k) - Kc.A
-    if k and np.linalg.cond(N) > 1e12:
+    if k and np.min(np.abs(1.0 - np.linalg.eigvals(Kc.A))) <= 1e-10:
         raise NumericalError("the controller has a pole at s = 1 (z = ∞); it has no discrete counterpart")
     NinvB = np.linalg.solve(N, Kc.B) if k else np.zeros((0, Kc.ny))
     CNinv = np.linalg.solve(N.T, Kc.C.T).T if k else np.zeros((Kc.nu, 0))
@@ -382,6 +389,7 @@ def sample_rate_study(
     weights=None,
     v_max: float = 500.0,
     node: int = -1,
+    t_final: float | None = None,
 ) -> SampleRateStudy:
     r"""Run ``controller`` at each rate: stability, discrete norm and a simulation.
 
@@ -407,12 +415,15 @@ def sample_rate_study(
     method : {"tustin", "zoh", "matched"}
     delay : int
         Computation delay in samples.
-    weights : Weights, optional
-        For the norm (default: :func:`smartbeam_rs.generalized_plant`'s).
+    weights : Weights or GeneralizedPlant, optional
+        For the norm: the weights (default: :func:`smartbeam_rs.generalized_plant`'s), or
+        the continuous weighted plant itself.
     v_max : float
         Actuator limit of the simulations (V).
     node : int
         Node of the RMS reduction (default the free end).
+    t_final : float, optional
+        Length of the simulations (s); default the load's last sample time.
 
     Returns
     -------
@@ -442,10 +453,12 @@ def sample_rate_study(
     delay = integer("delay", delay, minimum=0)
     if load is not None and not isinstance(load, Load):
         raise InputError(f"load: expected a smartbeam_rs.Load or None, got {type(load).__name__}")
+    if load is not None:
+        t_final = float(load.t[-1]) if t_final is None else positive_number("t_final", t_final)
     flags = _controller_flags(K, rates)
     for flag in flags:
         warnings.warn(flag, UserWarning, stacklevel=2)
-    P = generalized_plant(plant, weights)
+    P = weights if isinstance(weights, GeneralizedPlant) else generalized_plant(plant, weights)
     out = {k: np.full(rates.size, np.nan) for k in ("spectral_radius", "norm", "reduction", "max_voltage")}
     stable = np.zeros(rates.size, dtype=bool)
     for i, fs in enumerate(rates):
@@ -458,7 +471,6 @@ def sample_rate_study(
         A, B, C, D = discrete_closed_loop(sampled_generalized_plant(P, 1 / fs, delay), Kd)
         out["norm"][i] = hinf_norm((A, B, C, D), dt=1 / fs).value
         if load is not None:
-            t_final = float(load.t[-1])
             open_loop = simulate(plant, None, load, t_final, 1 / fs)
             try:
                 closed = simulate(plant, Kd, load, t_final, 1 / fs, v_max=v_max, delay=delay)
