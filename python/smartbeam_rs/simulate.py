@@ -346,32 +346,8 @@ def simulate(
     elif progress is not None and progress is not False and not callable(progress):
         raise InputError(f"progress: expected None, a bool or a callable, got {type(progress).__name__}")
 
-    if controller.dt > 0:
-        kept = _core.sampled_loop(
-            a=plant.A,
-            b=plant.B,
-            g=plant.G,
-            c=plant.C,
-            ak=controller.A,
-            bk=controller.B,
-            ck=controller.C,
-            dk=controller.D,
-            v_max=limits,
-            dt=dt,
-            ratio=ratio,
-            noise=None if noise is None else (noise.relative, noise.absolute, noise.seed),
-            load_t=load.t,
-            load_forces=load.forces,
-            displacement_map=plant.displacement_map,
-            rotation_map=plant.rotation_map,
-            state=bool(store_state),
-            decimate=decimate,
-            n_steps=n_steps,
-            x0=x0,
-            **sampled,
-        )
-        return _result(plant, controller, kept, decimate, dt, "zoh", ("dense", "dense"), store_state)
-    loop = _core.ClosedLoop(
+    # The loop, as both kernels take it.
+    spec = dict(
         a=plant.A,
         b=plant.B,
         g=plant.G,
@@ -382,20 +358,20 @@ def simulate(
         dk=controller.D,
         v_max=limits,
         dt=dt,
-        method=method,
         noise=None if noise is None else (noise.relative, noise.absolute, noise.seed),
         load_t=load.t,
         load_forces=load.forces,
         displacement_map=plant.displacement_map,
         rotation_map=plant.rotation_map,
-        voltage=True,
-        measured=True,
         state=bool(store_state),
         decimate=decimate,
         n_steps=n_steps,
         x0=x0,
-        step_form=step_form,
     )
+    if controller.dt > 0:
+        kept = _core.sampled_loop(**spec, ratio=ratio, **sampled)
+        return _result(plant, controller, kept, decimate, dt, "zoh", ("dense", "dense"), store_state)
+    loop = _core.ClosedLoop(**spec, method=method, voltage=True, measured=True, step_form=step_form)
     while loop.steps_done < n_steps:
         loop.run(CHUNK_STEPS)
         if progress:

@@ -113,6 +113,12 @@ def hinf_norm_bisection(A, B, C, D, tol: float = 1e-10, n_grid: int = 400):
         j = int(np.argmax(s))
         return float(s[j]), float(mids[j])
 
+    return _bisect(witness, lower, peak, tol)
+
+
+def _bisect(witness, lower: float, peak: float, tol: float):
+    """``(value, peak, iterations)``: bracket by doubling γ from the attained ``lower``, then
+    bisect, with ``witness(γ)`` the best ``(σ, ω)`` at the crossings' midpoints (or None)."""
     iterations = 0
     upper = 2.0 * lower
     while True:
@@ -189,21 +195,4 @@ def discrete_hinf_norm_bisection(A, B, C, D, dt: float, tol: float = 1e-10, n_gr
         j = int(np.argmax(s))
         return float(s[j]), float(mids[j])
 
-    iterations = 0
-    upper = 2.0 * lower
-    while True:
-        iterations += 1
-        found = witness(upper)
-        if found is None or found[0] < upper:
-            break
-        lower, peak = found
-        upper = 2.0 * lower
-    while upper - lower > 2 * tol * lower:
-        gamma = 0.5 * (lower + upper)
-        iterations += 1
-        found = witness(gamma)
-        if found is not None and found[0] >= gamma:
-            lower, peak = found
-        else:
-            upper = gamma
-    return lower, peak, iterations
+    return _bisect(witness, lower, peak, tol)
