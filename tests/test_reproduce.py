@@ -243,3 +243,23 @@ def test_sigterm_from_outside_stops_the_run_and_writes_nothing(tmp_path):
     else:  # all or nothing: had the run finished first, it would have written everything
         assert process.returncode == 0, err
         assert left == ["fast.toml", "out"]
+
+
+def test_digital_implementation_section(quick_run):
+    """Every design at the six sample rates (Tustin, one-sample delay) and the discrete
+    fixed-order design at 5 kHz, in digital.md, comparison.md, results.json and a figure."""
+    results = json.loads((quick_run / "results.json").read_text())
+    digital = results["digital"]
+    names = [d["controller"] for d in results["designs"]]
+    assert list(digital)[: len(names)] == names
+    for name in names:
+        assert [row["rates"] for row in digital[name]] == [1e3, 2e3, 5e3, 1e4, 2e4, 5e4]
+        for row in digital[name]:
+            assert row["stable"] == (row["spectral_radius"] < 1)
+    (discrete,) = digital[list(digital)[-1]]
+    assert discrete["rates"] == 5e3 and discrete["stable"] and discrete["reduction"] > 0
+    text = (quick_run / "digital.md").read_text()
+    assert text.startswith("## Digital implementation") and text in (quick_run / "comparison.md").read_text()
+    assert text.count("| 50 |") == len(names)
+    with Image.open(quick_run / "sample_rates.png") as image:
+        image.verify()

@@ -249,7 +249,8 @@ def discrete_hifoo(P: GeneralizedPlant, order: int, dt: float, delay: int = 1, *
         init = as_controller(options["init"], "init")
         if not math.isclose(init.dt, dt, rel_tol=1e-12):
             raise InputError(f"init: with dt, a discrete controller at dt = {dt:g} s, got dt = {init.dt:g}")
-        options["init"] = Controller(*_cayley(init.A, init.B, init.C, init.D), name=init.name)
+        Ac, Bc, Cc, Dc = _cayley(init.A, init.B, init.C, init.D)
+        options["init"] = Controller(Ac, Bc, Cc, Dc, name=init.name)
     design = hifoo(cayley_plant(Pd), order, **options)
     Kd = controller_from_cayley(design.controller, dt, name=f"hifoo order {order} at {1 / dt:g} Hz")
     A, B, C, D = discrete_closed_loop(Pd, Kd)
@@ -453,8 +454,9 @@ def sample_rate_study(
     delay = integer("delay", delay, minimum=0)
     if load is not None and not isinstance(load, Load):
         raise InputError(f"load: expected a smartbeam_rs.Load or None, got {type(load).__name__}")
+    duration = 0.0
     if load is not None:
-        t_final = float(load.t[-1]) if t_final is None else positive_number("t_final", t_final)
+        duration = float(load.t[-1]) if t_final is None else positive_number("t_final", t_final)
     flags = _controller_flags(K, rates)
     for flag in flags:
         warnings.warn(flag, UserWarning, stacklevel=2)
@@ -471,9 +473,9 @@ def sample_rate_study(
         A, B, C, D = discrete_closed_loop(sampled_generalized_plant(P, 1 / fs, delay), Kd)
         out["norm"][i] = hinf_norm((A, B, C, D), dt=1 / fs).value
         if load is not None:
-            open_loop = simulate(plant, None, load, t_final, 1 / fs)
+            open_loop = simulate(plant, None, load, duration, 1 / fs)
             try:
-                closed = simulate(plant, Kd, load, t_final, 1 / fs, v_max=v_max, delay=delay)
+                closed = simulate(plant, Kd, load, duration, 1 / fs, v_max=v_max, delay=delay)
             except NumericalError:
                 continue
             out["reduction"][i] = reduction(open_loop, closed, node=node, metric="rms")

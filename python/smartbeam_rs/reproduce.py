@@ -10,7 +10,12 @@ folder:
   RMS reduction against the open loop, peak voltage, closed-loop H∞ norm on the
   weighted plant, γ, controller order, design time) and, in the HTML, the figures;
 * ``results.json`` — every number of the table plus the run's metadata, the beam's
-  natural frequencies and the configuration.
+  natural frequencies and the configuration;
+* ``digital.md`` and ``sample_rates.png`` — the digital implementation: every design run
+  at :data:`DIGITAL_RATES` (Tustin, a one-sample computation delay; the sampled-data
+  loop's spectral radius, discrete ‖T_zw‖∞, free-end RMS reduction and peak voltage under
+  the wind load, :func:`smartbeam_rs.sample_rate_study`) and a discrete fixed-order design
+  at :data:`DIGITAL_RATE` (``sb.hifoo(P, order, dt=1/DIGITAL_RATE, delay=1)``).
 
 The reference point of every reduction is the plant's ``tip_node``: the free end, or
 the node nearest the midspan of a beam supported at both ends.
@@ -18,6 +23,7 @@ the node nearest the midspan of a beam supported at both ends.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import platform
@@ -55,6 +61,10 @@ class DesignRecord:
 N_DESIGNS = 3
 #: Sample spacing of the wind record (s) when the simulation step is finer.
 WIND_DT = 1e-4
+#: Sample rates (Hz) of the digital-implementation section.
+DIGITAL_RATES = (1e3, 2e3, 5e3, 1e4, 2e4, 5e4)
+#: Rate (Hz) of the section's discrete fixed-order design.
+DIGITAL_RATE = 5e3
 #: Name of the paper's own controller in the table.
 PAPER_CONTROLLER = "paper's HIFOO order 2 (§7.3)"
 
@@ -563,20 +573,34 @@ def reproduce(
     InputError
         Occupied output folder (checked before any work) or an invalid configuration.
     """
+    from .report.figures import plot_sample_rate_study
+
     config = load_config() if config is None else check_config(config)
     title = TITLE if title is None else title
     check_output_dir(out, force)
-    stages = Stages(total=9, stream=stream)
+    stages = Stages(total=10, stream=stream)
     start = time.perf_counter()
     beam, fe, plant, load_set, noise = prepare(config, stages)
     weights, P, records = design_controllers(plant, config, stages)
     with stages.stage("closed-loop simulations"):
         runs = run_simulations(plant, records, load_set, noise, config, stages)
+    with stages.stage(
+        f"digital implementation ({len(DIGITAL_RATES)} rates, discrete order {config['hifoo']['order']})"
+    ):
+        studies = digital_implementation(plant, P, records, load_set, config, stages)
     rows = _finite(comparison_rows(records, runs, plant.tip_node))
     markdown = comparison_markdown(rows)
+    digital = digital_markdown(studies)
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
         figures = write_figures(staging, fe, plant, weights, P, records, runs, load_set, config)
-        notes = run_notes(beam, fe, plant, P, records, config)
+        figures.append(
+            (
+                "Digital implementation — sampled-data loop's spectral radius and free-end RMS reduction "
+                "against the sample rate (Tustin, one-sample delay)",
+                plot_sample_rate_study(studies, staging / "sample_rates.png"),
+            )
+        )
+        notes = run_notes(beam, fe, plant, P, records, config) + digital_notes(studies)
         results = {
             "title": title,
             "notes": notes,
@@ -592,11 +616,13 @@ def reproduce(
                 for r in records
             ],
             "rows": rows,
+            "digital": {name: study.rows() for name, study in studies.items()},
             "config": config,
             "stage_times_s": dict(stages.times),
             "environment": {"python": platform.python_version(), "machine": platform.machine()},
         }
-        write_text_atomic(staging / "comparison.md", f"# {title}\n\n" + markdown)
+        write_text_atomic(staging / "comparison.md", f"# {title}\n\n" + markdown + "\n\n" + digital)
+        write_text_atomic(staging / "digital.md", digital)
         write_text_atomic(staging / "report.html", html_report(title, rows, figures, notes))
         results["stage_times_s"]["total"] = time.perf_counter() - start
         text = json.dumps(_finite(results), indent=2, default=_json_value, allow_nan=False)
@@ -607,6 +633,68 @@ def reproduce(
 
 
 TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilever"
+
+
+def digital_implementation(
+    plant: Plant, P, records: list, load_set: dict, config: dict, stages: Stages
+) -> dict:
+    """``{name: SampleRateStudy}``: every design at :data:`DIGITAL_RATES` (Tustin, a
+    one-sample delay), then the discrete fixed-order design at :data:`DIGITAL_RATE` (started
+    from the Tustin sampling of the continuous one) at its own rate; the wind load (the
+    first load of a run without wind) over ``simulation.t_final``."""
+    import warnings
+
+    from .digital import sample_rate_study
+    from .discrete import discretize
+    from .fixed_order import hifoo
+
+    load = load_set["wind"] if "wind" in load_set else next(iter(load_set.values()))
+    sim = config["simulation"]
+    study = dict(load=load, delay=1, weights=P, v_max=sim["v_max"], t_final=sim["t_final"])
+    studies = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # each study keeps its own warnings
+        for record in records:
+            studies[record.name] = sample_rate_study(plant, record.controller, rates=DIGITAL_RATES, **study)
+        cfg = config["hifoo"]
+        continuous = next(r for r in records if r.name.endswith("(HIFOO-style)")).controller
+        fixed = hifoo(
+            P,
+            order=cfg["order"],
+            dt=1 / DIGITAL_RATE,
+            delay=1,
+            seed=cfg["seed"],
+            starts=cfg["starts"],
+            max_time=cfg["max_time"],
+            init=discretize(continuous, DIGITAL_RATE, "tustin"),
+            progress=stages.progress("discrete fixed-order search"),
+        )
+        if fixed.info.get("stopped") == "interrupted":
+            raise KeyboardInterrupt
+        name = f"discrete H∞ order {fixed.order} at {DIGITAL_RATE / 1e3:g} kHz"
+        studies[name] = sample_rate_study(
+            plant, dataclasses.replace(fixed.controller, name=name), rates=(DIGITAL_RATE,), **study
+        )
+    return studies
+
+
+def digital_markdown(studies: dict) -> str:
+    """The digital-implementation section: one sample-rate table per design."""
+    parts = ["## Digital implementation", ""]
+    for study in studies.values():
+        parts += [study.to_markdown(), ""]
+        parts += [f"- warning: {w}" for w in study.warnings] + ([""] if study.warnings else [])
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def digital_notes(studies: dict) -> list[str]:
+    """One line per design: the slowest rate (of those studied) with a stable sampled loop."""
+    notes = []
+    for name, study in studies.items():
+        stable = study.rates[study.stable]
+        where = f"stable from {stable.min() / 1e3:g} kHz" if stable.size else "unstable at every rate studied"
+        notes.append(f"Digital ({study.method}, one-sample delay): {name} is {where}.")
+    return notes
 
 
 def run_notes(beam: Beam, fe: FEModel, plant: Plant, P, records: list, config: dict) -> list[str]:
