@@ -43,7 +43,7 @@ import traceback
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import HealthCheck, Phase, assume, event, example, given, settings
+from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import smartbeam_rs as sb
@@ -70,9 +70,6 @@ def fuzz(examples: int, **options):
         **options,
     )
 
-
-#: For tests that are expected to fail (marked xfail until the fix lands): no shrinking.
-NO_SHRINK = (Phase.explicit, Phase.generate)
 
 # ------------------------------------------------------------------ the outcome of a call
 
@@ -309,8 +306,7 @@ def test_hinf_norm_scales_exactly(system, exponent, which):
     assert big == pytest.approx(base * s, rel=1e-7, abs=1e-300)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch rust: TopSingular scales before the Gram matrix")
-@fuzz(20, phases=NO_SHRINK)
+@fuzz(20)
 @example(system=(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[0.0]])), exponent=-155)
 @example(system=(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[1.0]])), exponent=200)
 @given(system=systems(max_n=3), exponent=st.sampled_from([-300, -250, -200, -155, 155, 200, 250, 300]))
@@ -599,9 +595,6 @@ def test_beam_assembly_and_plant(data):
             assert P is None or (P.nu == plant.nu and P.ny == plant.ny)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="beam helper (beam.py): Beam builds tuple(range(n_elements)), MemoryError"
-)
 def test_a_huge_element_count_is_refused():
     attempt(sb.Beam, n_elements=2**63 - 1)  # found by test_config_files_are_refused_by_key…
 
@@ -716,16 +709,12 @@ def test_simulate_matches_the_twin_or_refuses_by_name(loop, data):
 _DECAY = sb.Plant([[-1.0]], [[0.0]], [[1.0]], [[1.0]])  # ẋ = −x + d, y = x
 
 
-@pytest.mark.xfail(
-    strict=True, reason="Rust side (found by the fuzz): the ZOH maps at |A·dt| ≳ 1e100 give Γ = 0"
-)
 def test_simulate_at_extreme_steps_is_right():
     # x₁ = ∫₀^dt e^{−s} ds · d = (1 − e^{−dt}) d = d for dt ≫ 1; the run gives y₁ = 0
     run = sb.simulate(_DECAY, None, sb.Load(t=[0.0], forces=[[1.0]]), 0.05, 1e100, v_max=None)
     assert run.y[1, 0] == pytest.approx(1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="Rust side (found by the fuzz): a subnormal dt fails in expm, unnamed")
 def test_simulate_at_subnormal_steps_names_dt():
     load = sb.Load(t=[0.0], forces=[[1.0]])
     result = attempt(sb.simulate, _DECAY, None, load, 1e-320, 1e-320, v_max=None)
@@ -925,17 +914,6 @@ HUGE_CASES = {
         ("n_elements",),
     ),
 }
-#: Cases in the beam helper's files (beam.py, fem.rs), found by this suite.
-BEAM_FIXES = {"beam of 2**40 elements": "fem.rs: assemble_beam allocates 2**40 elements infallibly (abort)"}
-
-
-def _huge_case(name: str):
-    """The parameter of a case, marked xfail (strict: the mark goes when the fix lands)."""
-    if name in BEAM_FIXES:
-        reason = f"beam helper: {BEAM_FIXES[name]}"
-        return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=reason))
-    return name
-
 
 _CHILD = textwrap.dedent(
     """
@@ -992,7 +970,7 @@ def huge_verdicts(tmp_path_factory):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("case", [_huge_case(name) for name in HUGE_CASES])
+@pytest.mark.parametrize("case", HUGE_CASES)
 def test_huge_sizes_do_not_kill_the_process(huge_verdicts, case):
     expected, _, names = HUGE_CASES[case]
     verdict = huge_verdicts[case]

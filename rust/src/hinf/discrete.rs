@@ -66,7 +66,8 @@
 //! since `∂G/∂A = C Z⁻¹ (∂A) Z⁻¹ B` whatever the point (computed in the delta form,
 //! `Z = (z − 1)I − N`).
 
-use super::{balance_sides, check_options, gradient_at, is_zero, search, Evaluator, Hamiltonian, NormGradient};
+use super::NormGradient;
+use super::{balance_sides, check_options, gradient_at, is_zero, level_set, sample, Evaluator, Hamiltonian};
 use super::{NormMethod, NormOptions, NormResult};
 use crate::balance::Balanced;
 use crate::eig::hessenberg_eigenvalues;
@@ -157,7 +158,8 @@ pub fn discrete_hinf_norm(
         omegas.sort_by(f64::total_cmp);
         Ok(omegas)
     };
-    let (value, peak, iterations) = search(&mut model.evaluator, tests, None, crossings, opts)?;
+    let samples = sample(&mut model.evaluator, tests, None)?;
+    let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, opts)?;
     Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks })
 }
 
