@@ -40,6 +40,7 @@ from .observers import (
     reduced_order_observer,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
+from .margin import StabilityMargin, matrix_stability_margin, stability_margin, uncertain_model
 from .reduction import hankel_singular_values, reduce
 from .robustness import MonteCarloResult, WorstCase, monte_carlo, worst_case
 from .simulate import SimResult, reduction, simulate
@@ -62,6 +63,7 @@ __all__ = [
     "Load",
     "ModalDamping",
     "MonteCarloResult",
+    "StabilityMargin",
     "NormGradient",
     "NormResult",
     "Noise",
@@ -94,6 +96,7 @@ __all__ = [
     "loads",
     "noise",
     "lqr_design",
+    "matrix_stability_margin",
     "monte_carlo",
     "observer_controller",
     "paper_controller",
@@ -105,6 +108,8 @@ __all__ = [
     "state_space_matrices",
     "reduction",
     "simulate",
+    "stability_margin",
+    "uncertain_model",
     "worst_case",
 ]
 

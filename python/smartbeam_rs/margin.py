@@ -1,0 +1,532 @@
+r"""Robust stability margin of a design: the largest uncertainty box the closed loop survives.
+
+For a beam, a controller :math:`u = K(s)\,y` and an :class:`~smartbeam_rs.Uncertainty`, the
+stability margin is
+
+.. math::
+
+    k_{\max} = \sup\{k \ge 0 : \text{the loop is stable for every beam in } \texttt{unc.scaled}(k)\}.
+
+**The uncertain beam as an LFT.** The nodal model :math:`M\ddot q + D\dot q + Kq = Fu`,
+:math:`y = C_q q` is affine in the Beam fields of :data:`~smartbeam_rs.beam.AFFINE_FIELDS`
+(:meth:`FEModel.parts`): with normalised :math:`\delta_i \in [-1, 1]` and the half-width
+:math:`r_i` of field :math:`p_i`,
+
+.. math::
+
+    M(\delta) = M_0 + \sum_i \delta_i r_i \frac{\partial M}{\partial p_i}, \qquad
+    K(\delta) = K_0 + \sum_i \delta_i r_i \frac{\partial K}{\partial p_i}, \qquad
+    F(\delta),\ C_q(\delta) \text{ likewise,}
+
+so :func:`~smartbeam_rs.uncertain_lft.second_order_model` pulls the :math:`\delta_i` out
+exactly, each a repeated real scalar block of the size of the rank of its part (8 for a
+density or a modulus of the paper beam), and closing the loop gives the :math:`M(s)` of a
+mixed μ analysis (:func:`~smartbeam_rs.mu.mu_sweep`). With :math:`\mu` computed over the
+frequencies,
+
+.. math::
+
+    \text{lower} = 1 / \sup_\omega \bar\mu(M(j\omega)) \;\le\; k_{\max} \;\le\; \text{upper},
+
+the lower end certified by the D–G scalings of the upper bound :math:`\bar\mu` (on the
+frequencies examined: a grid, the lightly damped poles' frequencies, 0, and a golden-section
+refinement of the peak), the upper end by a beam of ``unc.scaled(upper)`` whose closed loop —
+built by the public pipeline, ``assemble → plant → loop`` — has an eigenvalue in the closed
+right half-plane (:attr:`StabilityMargin.spectral_abscissa` ≥ 0). That beam is searched
+along the direction of μ's lower-bound perturbation :math:`\Delta^\star` (and, when that ray
+meets no unstable beam, along the corners of the box), bisecting on the scale.
+
+**Damping.** Rayleigh damping :math:`D = \alpha M + \beta K` follows :math:`M(\delta)` and
+:math:`K(\delta)` affinely: the LFT is exact. Modal damping
+:math:`D = M\Phi\,2Z\Omega\,\Phi^T M` is not a rational function of :math:`M` and :math:`K`
+(it is :math:`2\zeta M^{1/2}(M^{-1/2}KM^{-1/2})^{1/2}M^{1/2}`), so the LFT **freezes** it: the
+nominal :math:`D_0`, scaled by :math:`\zeta/\zeta_0` when ``"damping"`` is uncertain (exact
+in :math:`\zeta` alone). The lower bound is then certified for that frozen-damping model, not
+for the beams, whose modal damping moves with their frequencies; the upper bound is always a
+real beam. :attr:`StabilityMargin.notes` says so when it applies.
+
+**Asymmetric ranges** (``"damping": (0.005, 0.02)`` about 0.01) are covered symmetrically:
+the LFT's :math:`r_i` is the larger side, so its box at scale :math:`k` contains
+``unc.scaled(k)`` and the lower bound stays valid (conservative by up to the ratio of the
+sides); the destabilising beam's scale is measured on the side it lies on.
+
+**The matrix-level form** of the authors' later work, :math:`M = M_0(1 + m\delta_M)`,
+:math:`D = D_0(1 + d\delta_D)`, :math:`K = K_0(1 + k\delta_K)`
+(:func:`matrix_stability_margin`), is exact for either damping: it is the beam with both
+densities scaled by :math:`a = 1 + m\delta_M`, both moduli by :math:`b = 1 + k\delta_K`,
+:math:`d_{31}, g_{31}` by :math:`1/b` (so that :math:`F`, :math:`S` stay put) and the modal
+ratio by :math:`(1 + d\delta_D)/\sqrt{ab}` (Rayleigh: :math:`\alpha/a`, :math:`\beta/b`
+times :math:`1 + d\delta_D`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import integer
+from .analysis import loop_matrix
+from .beam import AFFINE_FIELDS, Beam, ModalDamping, RayleighDamping
+from .controller import Controller, as_controller
+from .errors import InputError
+from .mu import LIGHT_DAMPING, _descend_from, _refine_peak, mu_lower_bound
+from .norms import frequency_response
+from .uncertain_lft import UncertainModel, relative_mdk_model, second_order_model
+from .uncertainty import DAMPING, Uncertainty
+
+#: Bisection on the scale stops at this relative width.
+BISECTION_RTOL = 1e-6
+#: The ray search for an unstable beam looks up to this scale, in this many steps, then bisects.
+RAY_LIMIT, RAY_STEPS = 4.0, 16
+#: Frequencies about each lightly damped pole: ``Im λ + c·|Re λ|`` for these ``c``.
+STENCIL = np.array([-8.0, -4.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 4.0, 8.0])
+
+
+@dataclass(frozen=True, eq=False)
+class StabilityMargin:
+    r"""Bounds on the largest box ``unc.scaled(k)`` over which the loop stays stable.
+
+    Attributes
+    ----------
+    lower : float
+        :math:`1/\sup_\omega\bar\mu`: stable on ``unc.scaled(k)`` for every ``k < lower``
+        (see the module notes for what is certified).
+    upper : float
+        The scale of :attr:`destabilizing` (``inf`` when no unstable beam was found).
+    frequency : float
+        Where the μ upper bound peaks (rad/s), the frequency that limits :attr:`lower`.
+    destabilizing : Beam or None
+        A beam of ``unc.scaled(upper)`` whose closed loop is unstable.
+    spectral_abscissa : float
+        :math:`\max\operatorname{Re}\lambda` of that beam's closed loop (≥ 0), NaN without one.
+    fields : tuple of str
+        The uncertain parameters, in the order of :attr:`coordinates`.
+    coordinates : ndarray or None
+        The destabilising beam's normalised coordinates (in the box of scale 1).
+    omega : ndarray
+        The frequencies examined (rad/s, ascending).
+    mu_upper : ndarray
+        The certified μ upper bound at each (each descent stops once below ``1/upper``, which
+        cannot hold the supremum, so away from the peak the curve is valid but not tight).
+    crossing_frequency : float or None
+        :math:`|\operatorname{Im}\lambda|` of the destabilising beam's rightmost pole.
+    notes : tuple of str
+        What the lower bound is certified for (frozen modal damping, symmetric cover).
+    """
+
+    lower: float
+    upper: float
+    frequency: float
+    destabilizing: Beam | None
+    spectral_abscissa: float
+    fields: tuple
+    coordinates: np.ndarray | None
+    omega: np.ndarray
+    mu_upper: np.ndarray
+    crossing_frequency: float | None
+    notes: tuple
+
+    @property
+    def gap(self) -> float:
+        """``(upper − lower) / lower``."""
+        return (self.upper - self.lower) / self.lower if self.lower > 0 else math.inf
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """An uncertain loop and the beams it stands for."""
+
+    model: UncertainModel
+    beam_of: Callable  # normalised δ (LFT units) -> Beam (InputError outside the fields' domain)
+    scale_of: Callable  # normalised δ -> the smallest k with that beam in unc.scaled(k)
+    coordinates_of: Callable  # normalised δ -> coordinates in the box of scale 1
+    notes: tuple
+
+
+def _nodal(beam: Beam, outputs):
+    fe = beam.assemble()
+    plant = fe.plant(outputs=outputs)
+    parts = fe.parts()
+    M0, K0, D0, F0 = (np.asarray(x, dtype=float) for x in (fe.M, fe.K, fe.D, fe.F))
+    return fe, plant, parts, M0, K0, D0, F0, plant.C[:, : fe.n_dof]
+
+
+def uncertain_model(beam: Beam, unc: Uncertainty, outputs="displacement") -> UncertainModel:
+    r"""The nodal model of ``beam`` with the fields of ``unc`` as normalised real parameters.
+
+    Parameter :math:`\delta_i \in [-1, 1]` moves field :math:`i` by :math:`\delta_i r_i`, with
+    :math:`r_i` the larger side of its range (the symmetric cover; see the module notes, also
+    for the frozen modal damping).
+
+    Parameters
+    ----------
+    beam : Beam
+        The nominal beam (its nodal plant, ``fe.plant(outputs=outputs)``).
+    unc : Uncertainty
+        Fields among :data:`~smartbeam_rs.beam.AFFINE_FIELDS` and ``"damping"``.
+    outputs
+        As in :meth:`FEModel.plant`.
+
+    Returns
+    -------
+    UncertainModel
+        Parameters named after the fields; :meth:`UncertainModel.evaluate` at
+        :math:`\delta` is the plant ``(A, B, C, D)`` of that beam (exactly for Rayleigh damping).
+
+    Raises
+    ------
+    InputError
+        A field the matrices are not linear in, a one-sided patch with an uncertain modulus,
+        uncertain damping at a zero ratio.
+    """
+    return _field_problem(beam, unc, outputs).model
+
+
+def _field_problem(beam: Beam, unc: Uncertainty, outputs) -> _Problem:
+    if not isinstance(unc, Uncertainty):
+        raise InputError(f"unc: expected a smartbeam_rs.Uncertainty, got {type(unc).__name__}")
+    ranges = unc.ranges(beam)
+    exact = tuple(AFFINE_FIELDS) + (DAMPING,)
+    for r in ranges:
+        if r.field not in exact:
+            raise InputError(
+                f"unc: the stability margin needs fields the FE matrices are linear in "
+                f"({', '.join(exact)}); {r.field!r} is not"
+            )
+    fe, plant, parts, M0, K0, D0, F0, Cq = _nodal(beam, outputs)
+    damping = beam.damping
+    sensor = plant.output_kind == "sensor"
+    terms, notes = {}, []
+    widths = [max(r.high - r.nominal, r.nominal - r.low) for r in ranges]
+    for r, width in zip(ranges, widths, strict=True):
+        if r.field == DAMPING:
+            if r.nominal == 0:
+                raise InputError("unc: uncertain damping needs a nonzero nominal ratio (D₀ = 0 is frozen)")
+            terms[r.field] = {"damping": D0 * (width / r.nominal)}
+            continue
+        try:
+            per_unit = parts.sensitivity(r.field)
+        except InputError as error:
+            raise InputError(f"unc: {str(error).removeprefix('name: ')}") from None
+        term = {}
+        if "M" in per_unit:
+            term["mass"] = width * per_unit["M"]
+        if "K" in per_unit:
+            term["stiffness"] = width * per_unit["K"]
+        if "F" in per_unit:
+            term["inputs"] = width * np.asarray(per_unit["F"])
+        if "S" in per_unit and sensor:
+            term["displacement_outputs"] = width * np.asarray(per_unit["S"])
+        if isinstance(damping, RayleighDamping):
+            extra = damping.alpha * term.get("mass", 0.0) + damping.beta * term.get("stiffness", 0.0)
+            if np.any(extra):
+                term["damping"] = extra
+        if any(np.any(v) for v in term.values()):
+            terms[r.field] = term
+        else:
+            raise InputError(f"unc: {r.field!r} changes nothing in this beam's plant")
+    moving = ("density", "piezo_density", "youngs_modulus", "piezo_youngs_modulus")
+    if isinstance(damping, ModalDamping) and any(r.field in moving for r in ranges):
+        notes.append(
+            "modal damping is frozen in the LFT (D₀, scaled by ζ/ζ₀): the lower bound is certified for "
+            "that model; the destabilising beam has its own modal damping"
+        )
+    if not all(r.symmetric for r in ranges):
+        notes.append(
+            "asymmetric ranges are covered symmetrically (the larger side): the lower bound is conservative"
+        )
+    model = second_order_model(M0, D0, K0, F0, Cq, terms=terms)
+
+    def beam_of(delta) -> Beam:
+        values = {r.field: r.nominal + d * w for r, d, w in zip(ranges, delta, widths, strict=True)}
+        if DAMPING in values:
+            values[DAMPING] = ModalDamping(values[DAMPING])
+        return beam.replace(**values)
+
+    def sides(delta):
+        return np.array(
+            [
+                (r.high - r.nominal) if d >= 0 else (r.nominal - r.low)
+                for r, d in zip(ranges, delta, strict=True)
+            ]
+        )
+
+    def scale_of(delta) -> float:
+        moved = np.abs(np.asarray(delta)) * widths
+        side = sides(delta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(moved == 0, 0.0, moved / side)
+        return float(ratio.max())
+
+    def coordinates_of(delta) -> np.ndarray:
+        side = sides(delta) / unc.scale if unc.scale > 0 else sides(delta)
+        return np.asarray(delta) * widths / side
+
+    return _Problem(model, beam_of, scale_of, coordinates_of, tuple(notes))
+
+
+def stability_margin(
+    beam: Beam,
+    controller,
+    unc: Uncertainty,
+    *,
+    outputs="displacement",
+    n_points: int = 30,
+    max_iterations: int = 60,
+    seed: int = 0,
+) -> StabilityMargin:
+    r"""Bounds on the largest scale :math:`k` with the loop stable on every beam of ``unc.scaled(k)``.
+
+    See the module notes for the LFT, what the bounds certify, the damping and asymmetric ranges.
+
+    Parameters
+    ----------
+    beam : Beam
+        The nominal beam; the loop is closed around its nodal plant.
+    controller : Controller, HinfDesign, or anything :func:`~smartbeam_rs.as_controller` takes
+        ``u = K(s) y``.
+    unc : Uncertainty
+        Fields among :data:`~smartbeam_rs.beam.AFFINE_FIELDS` and ``"damping"``.
+    outputs
+        The controller's measurements, as in :meth:`FEModel.plant`.
+    n_points, max_iterations, seed
+        Of the μ sweep (:func:`~smartbeam_rs.mu.mu_sweep`): log-spaced grid points (the
+        lightly damped poles' frequencies are added), upper-bound iterations per frequency
+        (more tighten :attr:`~StabilityMargin.lower`), seed of the lower bound.
+
+    Returns
+    -------
+    StabilityMargin
+
+    Raises
+    ------
+    InputError
+        Bad arguments, a field the matrices are not linear in, a controller that does not fit
+        the plant, or an unstable nominal loop (before any μ computation).
+
+    Examples
+    --------
+    >>> import smartbeam_rs as sb
+    >>> beam = sb.Beam.paper()
+    >>> design = sb.hinfsyn(sb.generalized_plant(beam.assemble().plant()))
+    >>> sm = sb.stability_margin(beam, design, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=8)
+    >>> sm.lower <= sm.upper
+    True
+    """
+    if not isinstance(beam, Beam):
+        raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
+    problem = _field_problem(beam, unc, outputs)
+    return _margin(beam, controller, problem, unc.fields, outputs, n_points, max_iterations, seed)
+
+
+def matrix_stability_margin(
+    beam: Beam,
+    controller,
+    mass: float = 0.25,
+    damping: float = 0.25,
+    stiffness: float = 0.25,
+    *,
+    outputs="displacement",
+    n_points: int = 30,
+    max_iterations: int = 60,
+    seed: int = 0,
+) -> StabilityMargin:
+    r"""The stability margin under the authors' matrix-level uncertainty
+    :math:`M = M_0(1 + m\delta_M)`, :math:`D = D_0(1 + d\delta_D)`, :math:`K = K_0(1 + k\delta_K)`.
+
+    The scale :math:`k` multiplies the three relative widths (``mass``, ``damping``,
+    ``stiffness``); the LFT is exact for either damping and the destabilising model is a beam
+    (see the module notes). :attr:`StabilityMargin.fields` are ``"mass"``, ``"damping"``,
+    ``"stiffness"`` (those with a nonzero width).
+
+    Parameters
+    ----------
+    beam, controller, outputs, n_points, max_iterations, seed
+        As in :func:`stability_margin`.
+    mass, damping, stiffness : float
+        The relative half-widths :math:`m, d, k` in ``[0, 1)``.
+
+    Returns
+    -------
+    StabilityMargin
+
+    Raises
+    ------
+    InputError
+        As :func:`stability_margin`; a width outside ``[0, 1)``, all widths zero, or a
+        one-sided patch (the stiffness is then not proportional to the moduli).
+    """
+    if not isinstance(beam, Beam):
+        raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
+    problem = _matrix_problem(beam, mass, damping, stiffness, outputs)
+    return _margin(beam, controller, problem, problem.model.names, outputs, n_points, max_iterations, seed)
+
+
+def _matrix_problem(beam: Beam, mass, damping, stiffness, outputs) -> _Problem:
+    fe, plant, parts, M0, K0, D0, F0, Cq = _nodal(beam, outputs)
+    if not parts.stiffness_affine:
+        raise InputError(
+            "beam: a one-sided patch moves the neutral axis, so K is not proportional to the moduli"
+        )
+    model = relative_mdk_model(M0, D0, K0, F0, Cq, m=mass, d=damping, k=stiffness)
+    widths = {"mass": float(mass), "damping": float(damping), "stiffness": float(stiffness)}
+    names = model.names
+
+    def beam_of(delta) -> Beam:
+        d = dict(zip(names, delta, strict=True))
+        a = 1.0 + widths["mass"] * d.get("mass", 0.0)
+        b = 1.0 + widths["stiffness"] * d.get("stiffness", 0.0)
+        c = 1.0 + widths["damping"] * d.get("damping", 0.0)
+        if isinstance(beam.damping, ModalDamping):
+            new_damping = ModalDamping(beam.damping.zeta * c / math.sqrt(a * b))
+        else:
+            new_damping = RayleighDamping(beam.damping.alpha * c / a, beam.damping.beta * c / b)
+        return beam.replace(
+            density=a * beam.density,
+            piezo_density=a * beam.piezo_density,
+            youngs_modulus=b * beam.youngs_modulus,
+            piezo_youngs_modulus=b * beam.piezo_youngs_modulus,
+            piezo_d31=beam.piezo_d31 / b,
+            piezo_g31=beam.piezo_g31 / b,
+            damping=new_damping,
+        )
+
+    def scale_of(delta) -> float:
+        return float(np.max(np.abs(delta)))
+
+    return _Problem(model, beam_of, scale_of, lambda d: np.asarray(d, dtype=float), ())
+
+
+def _margin(beam, controller, problem: _Problem, fields, outputs, n_points, max_iterations, seed):
+    n_points = integer("n_points", n_points, minimum=2)
+    max_iterations = integer("max_iterations", max_iterations, minimum=0)
+    seed = integer("seed", seed, minimum=0)
+    K = as_controller(controller)
+    plant = beam.assemble().plant(outputs=outputs)
+    alpha = _abscissa(plant, K)
+    if alpha >= 0:
+        raise InputError(
+            f"controller: the nominal closed loop is unstable (spectral abscissa {alpha:.4g} 1/s); "
+            "its stability margin is not defined"
+        )
+    lft = problem.model.lft().close(K, control=range(plant.nu), measured=range(plant.ny))
+    system, structure = lft.delta_loop(), lft.structure
+    p = len(fields)
+    corners = [2.0 * np.array(c, dtype=float) - 1.0 for c in np.ndindex(*(2,) * p)]
+    rays = corners + list(np.vstack([np.eye(p), -np.eye(p)]))
+    found = _destabilizing(problem, K, outputs, rays)
+    level = 1.0 / problem.scale_of(found[0]) if found else 0.0
+    omega = _frequencies(system[0], n_points, found[3] if found else None)
+    upper = _upper_sweep(system, structure, omega, level, max_iterations)
+    k = int(np.argmax([b.value for b in upper.values()]))
+    peak_frequency = sorted(upper)[k]
+    lower_bound = mu_lower_bound(frequency_response(system, [peak_frequency])[0], structure, seed=seed)
+    if lower_bound.delta is not None:
+        star = np.diag(lower_bound.delta).real[np.cumsum((0,) + lft.sizes[:-1])]
+        if np.any(star):
+            better = _destabilizing(problem, K, outputs, [star / np.max(np.abs(star))])
+            if better and (not found or problem.scale_of(better[0]) < problem.scale_of(found[0])):
+                found = better
+    omegas = np.array(sorted(upper))
+    values = np.array([upper[w].value for w in omegas])
+    peak = float(values.max())
+    if found is None:
+        upper_margin, bad, abscissa, coordinates, crossing = math.inf, None, math.nan, None, None
+    else:
+        delta, bad, abscissa, crossing = found
+        upper_margin, coordinates = problem.scale_of(delta), problem.coordinates_of(delta)
+    return StabilityMargin(
+        lower=1.0 / peak if peak > 0 else math.inf,
+        upper=upper_margin,
+        frequency=float(omegas[int(np.argmax(values))]),
+        destabilizing=bad,
+        spectral_abscissa=abscissa,
+        fields=tuple(fields),
+        coordinates=coordinates,
+        omega=omegas,
+        mu_upper=values,
+        crossing_frequency=crossing,
+        notes=problem.notes,
+    )
+
+
+def _abscissa(plant, K: Controller) -> float:
+    A = loop_matrix(plant, K)
+    return float(np.max(np.linalg.eigvals(A).real)) if A.size else -math.inf
+
+
+def _frequencies(A: np.ndarray, n_points: int, crossing: float | None) -> np.ndarray:
+    """A log grid over the loop's poles, a stencil about each lightly damped pole, 0 and the crossing."""
+    poles = np.linalg.eigvals(A)
+    mags = np.abs(poles[poles != 0])
+    grid = np.logspace(math.log10(0.1 * mags.min()), math.log10(10 * mags.max()), n_points)
+    light = poles[(poles.imag > 0) & (-poles.real < LIGHT_DAMPING * np.abs(poles))]
+    stencil = (light.imag[:, None] + np.abs(light.real)[:, None] * STENCIL[None, :]).ravel()
+    extra = [0.0] + ([crossing] if crossing is not None else [])
+    points = np.concatenate([extra, grid, stencil[stencil > 0]])
+    return np.unique(points)
+
+
+def _upper_sweep(system, structure, omega: np.ndarray, level: float, max_iterations: int) -> dict:
+    """μ upper bounds at ``omega``, each descent stopped once below ``level``, the peak refined."""
+    responses = frequency_response(system, omega)
+    bounds, previous = {}, None
+    for w, M in zip(omega, responses, strict=True):
+        previous = _descend_from(M, structure, previous, level, max_iterations)
+        bounds[float(w)] = previous
+
+    def at(w: float, start):
+        return _descend_from(frequency_response(system, [w])[0], structure, start, level, max_iterations)
+
+    points = {w: (b, None) for w, b in bounds.items()}
+    _refine_peak(points, lambda w, start: (at(w, start), None))
+    return {w: b for w, (b, _) in points.items()}
+
+
+def _destabilizing(problem: _Problem, K, outputs, directions):
+    """The least-scale unstable beam found along ``directions`` (rays from the nominal point):
+    ``(delta, beam, spectral abscissa, crossing frequency)`` or None."""
+
+    def unstable(delta):
+        try:
+            candidate = problem.beam_of(delta)
+        except InputError:
+            return None  # the ray left the fields' domain (a non-positive value)
+        A = loop_matrix(candidate.assemble().plant(outputs=outputs), K)
+        poles = np.linalg.eigvals(A)
+        k = int(np.argmax(poles.real))
+        return (candidate, float(poles[k].real), abs(float(poles[k].imag))) if poles[k].real >= 0 else False
+
+    best = None
+    for direction in directions:
+        direction = np.asarray(direction, dtype=float)
+        unit = problem.scale_of(direction)
+        if not unit > 0:
+            continue
+        limit = RAY_LIMIT / unit if best is None else problem.scale_of(best[0]) / unit
+        lo, hit = 0.0, None
+        for t in np.linspace(0.0, limit, RAY_STEPS + 1)[1:]:
+            result = unstable(t * direction)
+            if result is None:
+                break
+            if result is not False:
+                hit = (t, *result)
+                break
+            lo = t
+        if hit is None:
+            continue
+        hi, bad, alpha, crossing = hit
+        while hi - lo > BISECTION_RTOL * hi:
+            mid = 0.5 * (lo + hi)
+            result = unstable(mid * direction)
+            if result:
+                hi, (bad, alpha, crossing) = mid, result
+            else:
+                lo = mid
+        delta = hi * direction
+        if best is None or problem.scale_of(delta) < problem.scale_of(best[0]):
+            best = (delta, bad, alpha, crossing)
+    return best
