@@ -186,3 +186,54 @@ def test_worst_case_reports_an_unstable_corner(paper):
     assert wc.value == math.inf
     plant = wc.beam.assemble().plant()
     assert np.max(np.linalg.eigvals(sb.analysis.loop_matrix(plant, full.controller)).real) >= 0
+
+
+# ----------------------------------------------------------------------------- the stacked loops
+
+
+@pytest.mark.parametrize("damping", [sb.ModalDamping(0.01), sb.RayleighDamping(2.0, 2e-6)])
+def test_stacked_closed_loops_are_those_of_the_public_pipeline(damping):
+    from smartbeam_rs.loop_stack import LoopStack
+
+    beam = sb.Beam.paper().replace(damping=damping)
+    plant = beam.assemble().plant()
+    weights = sb.Weights.paper()
+    K = sb.hinfsyn(sb.generalized_plant(plant, weights)).controller
+    spec = dict(FIVE) if isinstance(damping, sb.ModalDamping) else {k: FIVE[k] for k in list(FIVE)[:4]}
+    spec["piezo_d31"] = 0.2
+    beams = sb.Uncertainty(spec).sample(beam, 6, seed=5)
+    stack = LoopStack.build(beam, K, weights, "displacement", None)
+    assert all(stack.covers(b) for b in beams) and not stack.covers(beam.replace(length=0.31))
+    for got, b in zip(zip(*stack.closed_loops(beams), strict=True), beams, strict=True):
+        want = sb.lft_matrices(sb.generalized_plant(b.assemble().plant(), weights), K)
+        for x, y in zip(got, want, strict=True):
+            assert np.abs(x - y).max() <= 1e-12 * max(1.0, np.abs(y).max())
+    # no stack where the nodal form does not apply
+    assert LoopStack.build(beam, K, weights, "displacement", 4) is None
+
+
+def test_batch_kernels_equal_the_single_ones_and_report_bad_samples():
+    from smartbeam_rs import _core
+
+    rng = np.random.default_rng(3)
+    n, m, p, count = 6, 2, 3, 7
+    A = rng.standard_normal((count, n, n)) - 4.0 * np.eye(n)
+    A[2] += 10.0 * np.eye(n)  # unstable: norm inf
+    B, C = rng.standard_normal((count, n, m)), rng.standard_normal((count, p, n))
+    D = rng.standard_normal((count, p, m))
+    A[5, 0, 0] = np.nan
+    values, peaks, errors = _core.hinf_norm_batch(A, B, C, D, threads=2)
+    alpha, alpha_errors = _core.spectral_abscissa_batch(A, threads=3)
+    for k in range(count):
+        if k == 5:
+            assert errors[k] and alpha_errors[k] and math.isnan(values[k]) and math.isnan(alpha[k])
+            continue
+        assert errors[k] is None and alpha_errors[k] is None
+        value, peak, _ = _core.hinf_norm(A[k], B[k], C[k], D[k])
+        assert values[k] == value and peaks[k] == peak
+        assert alpha[k] == pytest.approx(np.linalg.eigvals(A[k]).real.max(), rel=1e-12, abs=1e-12)
+    assert values[2] == math.inf
+    with pytest.raises(sb.InputError, match="^b: must stack as many models"):
+        _core.hinf_norm_batch(A, B[:3], C, D)
+    with pytest.raises(sb.InputError, match="^threads"):
+        _core.spectral_abscissa_batch(A, threads=0)

@@ -21,6 +21,7 @@ from .fixed_order import hifoo
 from .hinf import hinfsyn
 from .loads import Load
 from .lqr import LQRDesign, bryson_weights, lqr_design
+from .margin import StabilityMargin, matrix_stability_margin, stability_margin, uncertain_model
 from .noise import Noise
 from .norms import (
     NormGradient,
@@ -40,7 +41,6 @@ from .observers import (
     reduced_order_observer,
 )
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
-from .margin import StabilityMargin, matrix_stability_margin, stability_margin, uncertain_model
 from .reduction import hankel_singular_values, reduce
 from .robustness import MonteCarloResult, WorstCase, monte_carlo, worst_case
 from .simulate import SimResult, reduction, simulate

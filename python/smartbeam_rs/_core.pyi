@@ -110,6 +110,21 @@ def hinf_norm(
 ) -> tuple[float, float, int]:
     """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞; value = inf for unstable a."""
 
+def hinf_norm_batch(
+    a: _F,
+    b: _F,
+    c: _F,
+    d: _F,
+    *,
+    tol: float = 1e-10,
+    warm_frequency: float | None = None,
+    threads: int | None = None,
+) -> tuple[_F, _F, list[str | None]]:
+    """(values, peak_frequencies, errors) of N models stacked along the first axis, across threads."""
+
+def spectral_abscissa_batch(a: _F, *, threads: int | None = None) -> tuple[_F, list[str | None]]:
+    """(max Re λ(a_k) for each k, errors) of N stacked square matrices, across threads."""
+
 def hinf_gradient(a: _F, b: _F, c: _F, d: _F, peak_frequency: float) -> tuple[_F, _F, _F, _F]:
     """(dA, dB, dC, dD): gradient of σ_max(G(jω)) at ω = peak_frequency."""
 

@@ -72,6 +72,7 @@ from .analysis import loop_matrix
 from .beam import AFFINE_FIELDS, Beam, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError
+from .loop_stack import LoopStack
 from .mu import LIGHT_DAMPING, _descend_from, _refine_peak, mu_lower_bound
 from .norms import frequency_response
 from .uncertain_lft import UncertainModel, relative_mdk_model, second_order_model
@@ -412,12 +413,30 @@ def _margin(beam, controller, problem: _Problem, fields, outputs, n_points, max_
             f"controller: the nominal closed loop is unstable (spectral abscissa {alpha:.4g} 1/s); "
             "its stability margin is not defined"
         )
+    stack = LoopStack.build(beam, K, None, outputs, None)
+
+    def abscissae(deltas) -> np.ndarray:
+        """The loop's spectral abscissa at each δ (NaN outside the fields' domain)."""
+        out = np.full(len(deltas), np.nan)
+        beams, index = [], []
+        for k, delta in enumerate(deltas):
+            try:
+                beams.append(problem.beam_of(delta))
+                index.append(k)
+            except InputError:
+                continue  # a non-positive value: the ray left the domain
+        if beams and stack is not None and all(stack.covers(b) for b in beams):
+            out[index] = stack.abscissae(beams)
+        elif beams:
+            out[index] = [_abscissa(b.assemble().plant(outputs=outputs), K) for b in beams]
+        return out
+
     lft = problem.model.lft().close(K, control=range(plant.nu), measured=range(plant.ny))
     system, structure = lft.delta_loop(), lft.structure
     p = len(fields)
     corners = [2.0 * np.array(c, dtype=float) - 1.0 for c in np.ndindex(*(2,) * p)]
     rays = corners + list(np.vstack([np.eye(p), -np.eye(p)]))
-    found = _destabilizing(problem, K, outputs, rays)
+    found = _destabilizing(problem, abscissae, K, outputs, rays)
     level = 1.0 / problem.scale_of(found[0]) if found else 0.0
     omega = _frequencies(system[0], n_points, found[3] if found else None)
     upper = _upper_sweep(system, structure, omega, level, max_iterations)
@@ -427,7 +446,7 @@ def _margin(beam, controller, problem: _Problem, fields, outputs, n_points, max_
     if lower_bound.delta is not None:
         star = np.diag(lower_bound.delta).real[np.cumsum((0,) + lft.sizes[:-1])]
         if np.any(star):
-            better = _destabilizing(problem, K, outputs, [star / np.max(np.abs(star))])
+            better = _destabilizing(problem, abscissae, K, outputs, [star / np.max(np.abs(star))])
             if better and (not found or problem.scale_of(better[0]) < problem.scale_of(found[0])):
                 found = better
     omegas = np.array(sorted(upper))
@@ -486,47 +505,48 @@ def _upper_sweep(system, structure, omega: np.ndarray, level: float, max_iterati
     return {w: b for w, (b, _) in points.items()}
 
 
-def _destabilizing(problem: _Problem, K, outputs, directions):
+def _destabilizing(problem: _Problem, abscissae, K, outputs, directions):
     """The least-scale unstable beam found along ``directions`` (rays from the nominal point):
-    ``(delta, beam, spectral abscissa, crossing frequency)`` or None."""
+    ``(delta, beam, spectral abscissa, crossing frequency)`` or None.
 
-    def unstable(delta):
-        try:
-            candidate = problem.beam_of(delta)
-        except InputError:
-            return None  # the ray left the fields' domain (a non-positive value)
-        A = loop_matrix(candidate.assemble().plant(outputs=outputs), K)
-        poles = np.linalg.eigvals(A)
-        k = int(np.argmax(poles.real))
-        return (candidate, float(poles[k].real), abs(float(poles[k].imag))) if poles[k].real >= 0 else False
-
-    best = None
-    for direction in directions:
-        direction = np.asarray(direction, dtype=float)
-        unit = problem.scale_of(direction)
-        if not unit > 0:
-            continue
-        limit = RAY_LIMIT / unit if best is None else problem.scale_of(best[0]) / unit
-        lo, hit = 0.0, None
-        for t in np.linspace(0.0, limit, RAY_STEPS + 1)[1:]:
-            result = unstable(t * direction)
-            if result is None:
-                break
-            if result is not False:
-                hit = (t, *result)
-                break
-            lo = t
-        if hit is None:
-            continue
-        hi, bad, alpha, crossing = hit
-        while hi - lo > BISECTION_RTOL * hi:
-            mid = 0.5 * (lo + hi)
-            result = unstable(mid * direction)
-            if result:
-                hi, (bad, alpha, crossing) = mid, result
+    Each ray is scanned at :data:`RAY_STEPS` scales up to :data:`RAY_LIMIT` (stopping where
+    it leaves the fields' domain), then bisected between its last stable and first unstable
+    point; all rays move together, their loops evaluated as one stack."""
+    directions = [np.asarray(d, dtype=float) for d in directions]
+    directions = [d for d in directions if problem.scale_of(d) > 0]
+    if not directions:
+        return None
+    limits = np.array([RAY_LIMIT / problem.scale_of(d) for d in directions])
+    steps = np.linspace(0.0, 1.0, RAY_STEPS + 1)[1:]
+    alpha = abscissae([t * limit * d for d, limit in zip(directions, limits, strict=True) for t in steps])
+    alpha = alpha.reshape(len(directions), RAY_STEPS)
+    lo, hi = [], []
+    for k, row in enumerate(alpha):
+        inside = np.cumprod(~np.isnan(row)).astype(bool)  # up to where the ray leaves the domain
+        hits = np.flatnonzero(inside & (row >= 0))
+        if hits.size:
+            lo.append(0.0 if hits[0] == 0 else steps[hits[0] - 1] * limits[k])
+            hi.append(steps[hits[0]] * limits[k])
+        else:
+            lo.append(math.nan)
+            hi.append(math.nan)
+    active = [k for k in range(len(directions)) if not math.isnan(hi[k])]
+    if not active:
+        return None
+    while True:
+        pending = [k for k in active if hi[k] - lo[k] > BISECTION_RTOL * hi[k]]
+        if not pending:
+            break
+        mids = [0.5 * (lo[k] + hi[k]) for k in pending]
+        values = abscissae([m * directions[k] for m, k in zip(mids, pending, strict=True)])
+        for k, m, a in zip(pending, mids, values, strict=True):
+            if a >= 0:
+                hi[k] = m
             else:
-                lo = mid
-        delta = hi * direction
-        if best is None or problem.scale_of(delta) < problem.scale_of(best[0]):
-            best = (delta, bad, alpha, crossing)
-    return best
+                lo[k] = m
+    best = min(active, key=lambda k: problem.scale_of(hi[k] * directions[k]))
+    delta = hi[best] * directions[best]
+    bad = problem.beam_of(delta)
+    poles = np.linalg.eigvals(loop_matrix(bad.assemble().plant(outputs=outputs), K))
+    rightmost = poles[int(np.argmax(poles.real))]
+    return delta, bad, float(rightmost.real), abs(float(rightmost.imag))

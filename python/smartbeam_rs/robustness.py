@@ -20,6 +20,7 @@ maximiser by recomputing its norm through the public pipeline
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from concurrent.futures import Executor, ThreadPoolExecutor
@@ -34,6 +35,7 @@ from .beam import Beam
 from .controller import Controller, as_controller
 from .errors import InputError
 from .loads import Load
+from .loop_stack import LoopStack
 from .noise import Noise
 from .norms import hinf_norm
 from .plant import lft_matrices
@@ -72,6 +74,9 @@ class Study:
         Simulated under each, with and without control.
     dt, noise, v_max
         Simulation settings; each run lasts as long as its load.
+    stack : LoopStack or None
+        The nominal beam's shared parts: beams it covers are evaluated together
+        (:mod:`smartbeam_rs.loop_stack`) when there are no loads to simulate.
     """
 
     controller: Controller
@@ -82,6 +87,14 @@ class Study:
     dt: float = 1e-5
     noise: Noise | None = None
     v_max: float = 500.0
+    stack: LoopStack | None = None
+
+    def evaluate_many(self, beams: list) -> list[Evaluation]:
+        """The loops of ``beams``: together by the :attr:`stack` where it covers them all and
+        nothing is simulated, else one by one (:meth:`evaluate`)."""
+        if self.stack is not None and not self.loads and all(self.stack.covers(b) for b in beams):
+            return self.stack.evaluate(beams)
+        return [self.evaluate(beam) for beam in beams]
 
     def evaluate(self, beam: Beam) -> Evaluation:
         """The loop of ``beam`` with the controller, by the public pipeline."""
@@ -119,7 +132,7 @@ def evaluate_chunk(work: tuple[Study, list]) -> list[Evaluation]:
     """One work item of :func:`monte_carlo`: ``(study, beams) ↦ evaluations`` (module level, so
     process pools and Dask workers can import it)."""
     study, beams = work
-    return [study.evaluate(beam) for beam in beams]
+    return study.evaluate_many(beams)
 
 
 @dataclass(frozen=True, eq=False)
@@ -354,6 +367,9 @@ def monte_carlo(
         if not beams or not all(isinstance(b, Beam) for b in beams):
             raise InputError("beams: expected a non-empty list of smartbeam_rs.Beam")
         nominal = _nominal_loop(study, beam)
+    if not study.loads:
+        stack = LoopStack.build(beam, study.controller, study.weights, outputs, n_modes)
+        study = dataclasses.replace(study, stack=stack)
     report = as_callback(progress, "monte carlo")
     evaluations = _run(study, beams, executor, chunk_size, report)
     loads_names = list(study.loads)

@@ -4,6 +4,7 @@
 //! interpreter for the work, convert results out. Kernel errors become
 //! `InputError` (a `ValueError`) or `NumericalError` (an `ArithmeticError`).
 
+mod batch;
 mod convert;
 mod fem;
 mod fixed_order;
@@ -42,6 +43,8 @@ mod _core {
     #[pymodule_export]
     use super::NumericalError;
 
+    #[pymodule_export]
+    use super::batch::{hinf_norm_batch, spectral_abscissa_batch};
     #[pymodule_export]
     use super::fem::{assemble_beam, assemble_parts, beam_mesh};
 
