@@ -237,3 +237,20 @@ def test_batch_kernels_equal_the_single_ones_and_report_bad_samples():
         _core.hinf_norm_batch(A, B[:3], C, D)
     with pytest.raises(sb.InputError, match="^threads"):
         _core.spectral_abscissa_batch(A, threads=0)
+
+
+def test_bad_input_to_the_analyses_names_it_before_any_sampling(paper):
+    beam, P, full = paper
+    with pytest.raises(sb.InputError, match="^spec: unknown field 'modulus'"):
+        sb.monte_carlo(beam, full, sb.Uncertainty({"modulus": 0.1}), n=10)
+    far = sb.Uncertainty({"youngs_modulus": 0.25}).scaled(5)
+    for analysis in (sb.monte_carlo, sb.worst_case, sb.stability_margin):
+        with pytest.raises(sb.InputError, match="^youngs_modulus: scaled by 5 the range reaches"):
+            analysis(beam, full, far)
+    for n in (0, -3):
+        with pytest.raises(sb.InputError, match="^n: "):
+            sb.monte_carlo(beam, full, sb.Uncertainty({"density": 0.1}), n=n)
+    wrong_sign = sb.Controller(full.controller.A, full.controller.B, -full.controller.C, -full.controller.D)
+    for analysis in (sb.worst_case, sb.stability_margin):
+        with pytest.raises(sb.InputError, match="^controller: the nominal closed loop is unstable"):
+            analysis(beam, wrong_sign, sb.Uncertainty({"density": 0.1}))
