@@ -79,7 +79,7 @@ def test_the_matrix_level_form_is_a_beam_for_either_damping():
             np.testing.assert_allclose(moved.D, d * fe.D, rtol=1e-9, atol=1e-12 * np.abs(fe.D).max())
 
 
-def test_the_margin_brackets_a_dense_grid_with_two_parameters(small):
+def test_the_margin_brackets_a_dense_grid_with_two_parameters(small, tmp_path):
     beam, K = small
     unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25})
     sm = sb.stability_margin(beam, K, unc, n_points=16, max_iterations=40)
@@ -95,6 +95,7 @@ def test_the_margin_brackets_a_dense_grid_with_two_parameters(small):
     inside = unc.beam_at(beam, sm.coordinates * (sm.lower / sm.upper) * (1 - 1e-3))
     assert abscissa(inside, K) < 0
     assert sm.mu_upper.max() == pytest.approx(1 / sm.lower)
+    assert sm.figure(tmp_path / "mu.png").stat().st_size > 0
 
 
 def test_the_margin_brackets_a_dense_grid_with_three_parameters(small):

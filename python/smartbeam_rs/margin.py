@@ -33,8 +33,10 @@ frequencies examined: a grid, the lightly damped poles' frequencies, 0, and a go
 refinement of the peak), the upper end by a beam of ``unc.scaled(upper)`` whose closed loop —
 built by the public pipeline, ``assemble → plant → loop`` — has an eigenvalue in the closed
 right half-plane (:attr:`StabilityMargin.spectral_abscissa` ≥ 0). That beam is searched
-along the direction of μ's lower-bound perturbation :math:`\Delta^\star` (and, when that ray
-meets no unstable beam, along the corners of the box), bisecting on the scale.
+along rays from the nominal point — to the corners of the box, along its axes, and along
+μ's lower-bound perturbation :math:`\Delta^\star` at the peak — scanned, then bisected on the
+scale. Each μ upper-bound descent stops once below :math:`1/\text{upper}` (such a frequency
+cannot hold the supremum), so the curve is tight only near its peak.
 
 **Damping.** Rayleigh damping :math:`D = \alpha M + \beta K` follows :math:`M(\delta)` and
 :math:`K(\delta)` affinely: the LFT is exact. Modal damping
@@ -134,6 +136,13 @@ class StabilityMargin:
     def gap(self) -> float:
         """``(upper − lower) / lower``."""
         return (self.upper - self.lower) / self.lower if self.lower > 0 else math.inf
+
+    def figure(self, path, title: str = "Robust stability: μ against frequency"):
+        """The μ upper bound against frequency, ``1/upper`` and the crossing marked; its path."""
+        from .report.figures import plot_mu_bounds
+
+        level = 1.0 / self.upper if self.upper > 0 else None
+        return plot_mu_bounds(self.omega, self.mu_upper, level, self.crossing_frequency, title, path)
 
 
 @dataclass(frozen=True, eq=False)
@@ -294,9 +303,9 @@ def stability_margin(
     outputs
         The controller's measurements, as in :meth:`FEModel.plant`.
     n_points, max_iterations, seed
-        Of the μ sweep (:func:`~smartbeam_rs.mu.mu_sweep`): log-spaced grid points (the
-        lightly damped poles' frequencies are added), upper-bound iterations per frequency
-        (more tighten :attr:`~StabilityMargin.lower`), seed of the lower bound.
+        Of the μ sweep: log-spaced grid points (a stencil of :data:`STENCIL` about each lightly
+        damped pole, 0 and the crossing frequency are added), D–G iterations per frequency (more
+        tighten :attr:`~StabilityMargin.lower`), seed of the lower bound at the peak.
 
     Returns
     -------

@@ -140,6 +140,24 @@ def plot_histogram(values, nominal: float, quantity: str, title: str, path) -> P
     return _save(fig, path)
 
 
+def plot_mu_bounds(omega, upper, level: float | None, crossing: float | None, title: str, path) -> Path:
+    """The μ upper bound against frequency (rad/s), with the level ``1/upper margin`` of a
+    destabilising beam and its crossing frequency marked."""
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    omega, upper = np.asarray(omega, dtype=float), np.asarray(upper, dtype=float)
+    shown = omega > 0
+    ax.semilogx(omega[shown], upper[shown], marker=".", ms=3, lw=1.0, label="μ upper bound (D–G scalings)")
+    if level is not None and np.isfinite(level) and level > 0:
+        ax.axhline(level, color="tab:red", lw=1.0, ls="--", label=f"1 / upper margin = {level:.4g}")
+    if crossing is not None and crossing > 0:
+        ax.axvline(crossing, color="0.5", lw=0.8, ls=":", label=f"crossing {crossing:.4g} rad/s")
+    ax.set_xlabel("ω (rad/s)")
+    ax.set_ylabel("μ")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
 def plot_mode_shapes(x, shapes, frequencies, path) -> Path:
     """The first mode shapes along the beam (unit peak), labelled by frequency."""
     fig, ax = plt.subplots(figsize=(7, 3.4))
