@@ -127,9 +127,8 @@ where
             .map(|w| {
                 let range = (w * per).min(count)..((w + 1) * per).min(count);
                 let len = range.len();
-                let handle = scope.spawn(move || -> Outcomes {
-                    range.map(|k| kernel(k).map_err(|e| e.to_string())).collect()
-                });
+                let handle =
+                    scope.spawn(move || -> Outcomes { range.map(|k| kernel(k).map_err(|e| e.to_string())).collect() });
                 (handle, len)
             })
             .collect();
