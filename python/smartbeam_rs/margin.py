@@ -319,12 +319,16 @@ def stability_margin(
 
     Examples
     --------
+    A two-element beam with Rayleigh damping (the LFT is exact), ±25 % on E and ρ:
+
     >>> import smartbeam_rs as sb
-    >>> beam = sb.Beam.paper()
-    >>> design = sb.hinfsyn(sb.generalized_plant(beam.assemble().plant()))
-    >>> sm = sb.stability_margin(beam, design, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=8)
-    >>> sm.lower <= sm.upper
-    True
+    >>> beam = sb.Beam.paper().replace(n_elements=2, patches=(0, 1), damping=sb.RayleighDamping(5.0, 2e-6))
+    >>> plant = beam.assemble().plant()
+    >>> design = sb.hinfsyn(sb.generalized_plant(plant, sb.Weights.for_plant(plant)))
+    >>> unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25})
+    >>> sm = sb.stability_margin(beam, design, unc, n_points=8, max_iterations=20)
+    >>> bool(sm.lower <= sm.upper), bool(sm.spectral_abscissa >= 0)
+    (True, True)
     """
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
