@@ -22,6 +22,7 @@ from .fixed_order import hifoo
 from .hinf import hinfsyn
 from .loads import Load
 from .lqr import LQRDesign, bryson_weights, lqr_design
+from .margin import StabilityMargin, matrix_stability_margin, stability_margin, uncertain_model
 from .noise import Noise
 from .norms import (
     NormGradient,
@@ -63,6 +64,7 @@ __all__ = [
     "Load",
     "ModalDamping",
     "MonteCarloResult",
+    "StabilityMargin",
     "NormGradient",
     "NormResult",
     "Noise",
@@ -97,6 +99,7 @@ __all__ = [
     "loads",
     "noise",
     "lqr_design",
+    "matrix_stability_margin",
     "monte_carlo",
     "observer_controller",
     "paper_controller",
@@ -108,6 +111,8 @@ __all__ = [
     "state_space_matrices",
     "reduction",
     "simulate",
+    "stability_margin",
+    "uncertain_model",
     "worst_case",
 ]
 

@@ -141,6 +141,21 @@ def hinf_norm(
     """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞ (with dt: of the discrete
     model on the unit circle); value = inf for unstable a."""
 
+def hinf_norm_batch(
+    a: _F,
+    b: _F,
+    c: _F,
+    d: _F,
+    *,
+    tol: float = 1e-10,
+    warm_frequency: float | None = None,
+    threads: int | None = None,
+) -> tuple[_F, _F, list[str | None]]:
+    """(values, peak_frequencies, errors) of N models stacked along the first axis, across threads."""
+
+def spectral_abscissa_batch(a: _F, *, threads: int | None = None) -> tuple[_F, list[str | None]]:
+    """(max Re λ(a_k) for each k, errors) of N stacked square matrices, across threads."""
+
 def hinf_gradient(
     a: _F, b: _F, c: _F, d: _F, peak_frequency: float, *, dt: float | None = None
 ) -> tuple[_F, _F, _F, _F]:
