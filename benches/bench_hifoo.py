@@ -46,7 +46,7 @@ def rate(evaluate, xs, min_time=1.0):
 def objective_speed(label, P, design):
     norm = fo._Normalisation.of(P)
     order = design.order
-    rust = fo._backend(norm, order, 0.0, False)
+    rust = fo._backend([norm], order, 0.0, False)
     p = norm.plant
     twin = ref.Objective(*[getattr(p, k) for k in KEYS], order=order, stable_controller=False)
     x0 = norm.to_normalised(sb.Controller.from_control(design.controller))

@@ -192,7 +192,7 @@ def test_normalisation_preserves_the_closed_loop_norm():
         np.linalg.eigvals(sb.lft_matrices(P, K)[0]).real.max(),
         rtol=1e-9,
     )
-    rust = fo._backend(norm, 1, 0.0, False)
+    rust = fo._backend([norm], 1, 0.0, False)
     f_norm = rust.evaluate(x, "hinf")[0]
     f_phys = ref.hinf_norm(*sb.lft_matrices(P, K))[0]
     assert f_norm == pytest.approx(f_phys, rel=1e-7)

@@ -155,5 +155,38 @@ class FixedOrderObjective:
     def closed_loop(self, x: _F) -> tuple[_F, _F, _F, _F]:
         """Closed-loop (A, B, C, D) at x."""
 
+class FamilyObjective:
+    """max_j of the HIFOO objectives of a family of generalized plants (D22 = 0) sharing one
+    controller; the plants are evaluated on ``threads`` threads (0: every core).
+
+    ``plants``: one list ``[A, B1, B2, C1, C2, D11, D12, D21, D22]`` per plant.
+    """
+
+    def __init__(
+        self,
+        plants: list[list[_F]],
+        *,
+        order: int,
+        eps: float = 0.0,
+        tol: float = 1e-10,
+        stable_controller: bool = True,
+        controller_scaling: tuple[list[float], list[float]] | None = None,
+        threads: int = 0,
+    ) -> None: ...
+    @property
+    def n_variables(self) -> int: ...
+    @property
+    def n_plants(self) -> int: ...
+    def evaluate(
+        self, x: _F, phase: str, warm_frequencies: list[float] | None = None
+    ) -> tuple[float, _F, _F]:
+        """(max value, active plant's gradient, every plant's peak frequency)."""
+    def evaluate_batch(
+        self, xs: _F, phase: str, warm_frequencies: list[float] | None = None
+    ) -> tuple[_F, _F, _F]:
+        """(values, gradients (one row per point), peak frequencies (points × plants))."""
+    def plant_values(self, x: _F, phase: str) -> _F:
+        """Every plant's objective value at x."""
+
 def spectral_abscissa(a: _F) -> tuple[float, _F]:
     """(max Re λ(a), its gradient Re(ū vᵀ / uᴴv))."""

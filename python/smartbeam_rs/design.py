@@ -54,7 +54,12 @@ class HinfDesign:
     info : dict
         Method-specific extras (e.g. Riccati residuals, optimiser statistics).
     plant : GeneralizedPlant or None
-        The plant the design was made on (its ``weights`` say how it was weighted).
+        The plant the design was made on (its ``weights`` say how it was weighted); the
+        first plant of a multi-model design.
+    closed_loop_norms : tuple of float
+        ``‖F_l(P_j, K)‖∞`` recomputed for every plant of a multi-model design
+        (:func:`~smartbeam_rs.hifoo` on a family; :attr:`closed_loop_norm` is their maximum);
+        ``(closed_loop_norm,)`` for a single plant.
     """
 
     controller: Controller
@@ -65,6 +70,12 @@ class HinfDesign:
     design_time: float = 0.0
     info: dict = field(default_factory=dict)
     plant: object = None
+    closed_loop_norms: tuple = ()
+
+    def __post_init__(self):
+        if not self.closed_loop_norms:
+            object.__setattr__(self, "closed_loop_norms", (self.closed_loop_norm,))
+        object.__setattr__(self, "closed_loop_norms", tuple(float(v) for v in self.closed_loop_norms))
 
     def __repr__(self) -> str:
         return (

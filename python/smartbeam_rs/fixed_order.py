@@ -17,9 +17,10 @@ by gradient sampling (Burke, Lewis, Overton 2005), whose stopping test is HIFOO'
 measure: the norm of the smallest vector in the convex hull of the gradients sampled within
 ``evaldist`` of the point, at most ``normtol``.
 
-The objective and its gradient come from the Rust kernel ``smartbeam_rs._core.FixedOrderObjective``
+The objective and its gradient come from the Rust kernel ``smartbeam_rs._core.FamilyObjective``
 (closed-loop assembly, eigenvectors of the active eigenvalue, H∞ norm with the gradient at its
-peak frequency, warm-started from the last peak).
+peak frequency, warm-started from the last peak; for a family of plants the maximum of their
+objectives, evaluated on parallel threads).
 
 **Scaling decides success.** Structural plants are badly scaled: in SI units the useful gains of
 the beam are ~1e7 V/m, where O(1) random starts make no progress at all. Before optimising, the
@@ -63,17 +64,20 @@ STABILITY_MARGIN = 1e-6
 
 
 class _Function:
-    """One phase's objective ``x ↦ (f, ∇f)``: warm peak frequency, counter, best point."""
+    """One phase's objective ``x ↦ (f, ∇f)``: warm peak frequencies (one per plant), counter,
+    best point."""
 
     def __init__(self, backend, phase: str, budget: nonsmooth.Budget):
         self.backend, self.phase, self.budget = backend, phase, budget
-        self.warm = None
+        self.warm: list | None = None
         self.evaluations = 0
         self.best = (np.inf, None, None)
 
-    def _note(self, f, x, g, peak):
-        if np.isfinite(peak):
-            self.warm = float(peak)
+    def _note(self, f, x, g, peaks):
+        finite = np.isfinite(peaks)
+        if np.any(finite):
+            previous = np.full(peaks.shape, np.nan) if self.warm is None else np.array(self.warm)
+            self.warm = np.where(finite, peaks, previous).tolist()
         if f < self.best[0]:
             self.best = (f, x.copy(), g.copy())
 
@@ -106,7 +110,9 @@ class _Normalisation:
     reference_gain: np.ndarray
 
     @classmethod
-    def of(cls, P: GeneralizedPlant) -> _Normalisation:
+    def of(cls, P: GeneralizedPlant, scales: tuple | None = None) -> _Normalisation:
+        """The normalisation of ``P``; ``scales = (ω₀, s_u, s_y)`` imposes the controller's
+        scalings (a family's), else they are ``P``'s own."""
         A = P.A
         _, (t, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
         Ab = A * t[None, :] / t[:, None]
@@ -114,6 +120,8 @@ class _Normalisation:
         mags = np.abs(lam)
         nonzero = mags[mags > 1e-9 * max(1.0, float(np.max(mags)))]
         omega0 = float(np.exp(np.mean(np.log(nonzero)))) if nonzero.size else 1.0
+        if scales is not None:
+            omega0 = scales[0]
         A_n = Ab / omega0
         B1 = P.B1 / t[:, None] / omega0
         B2 = P.B2 / t[:, None] / omega0
@@ -132,6 +140,8 @@ class _Normalisation:
         su = np.where(col > 0, 1.0 / np.sqrt(np.where(col > 0, col, 1.0)), 1.0)
         row = np.max(M * su[None, :], axis=1)
         sy = np.where(row > 0, 1.0 / np.where(row > 0, row, 1.0), 1.0)
+        if scales is not None:
+            su, sy = scales[1], scales[2]
         plant = GeneralizedPlant.from_matrices(
             A_n,
             B1,
@@ -144,6 +154,25 @@ class _Normalisation:
         )
         reference = sy[:, None] * gains[0] * su[None, :]
         return cls(plant, t, omega0, su, sy, P.D22, reference)
+
+    @classmethod
+    def family(cls, plants: list[GeneralizedPlant]) -> list[_Normalisation]:
+        r"""The plants normalised with common controller scalings: the geometric means of their
+        own :math:`\omega_0`, :math:`S_u`, :math:`S_y` (one plant: its own), so that one
+        normalised controller is one physical controller for every plant."""
+        own = [cls.of(P) for P in plants]
+        if len(own) == 1:
+            return own
+
+        def geometric_mean(values):
+            return np.exp(np.mean(np.log(np.array(values)), axis=0))
+
+        scales = (
+            float(geometric_mean([n.omega0 for n in own])),
+            geometric_mean([n.su for n in own]),
+            geometric_mean([n.sy for n in own]),
+        )
+        return [cls.of(P, scales) for P in plants]
 
     def to_physical(self, x: np.ndarray, order: int) -> Controller:
         nu, ny = self.su.size, self.sy.size
@@ -335,7 +364,7 @@ def _riccati_start(P: GeneralizedPlant, norm: _Normalisation, order: int):
 
 
 def hifoo(
-    P: GeneralizedPlant,
+    P,
     order: int = 2,
     seed: int = 0,
     starts: int = 3,
@@ -345,13 +374,27 @@ def hifoo(
     progress=None,
     stable_controller: bool = True,
 ):
-    r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO).
+    r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO), for one plant or a family.
 
     Minimises :math:`\max(\|F_l(P, K)\|_\infty, \varepsilon\|K\|_\infty)` over the controllers
     :math:`K` of the given order, :math:`u = C_K x_K + D_K y`,
     :math:`\dot x_K = A_K x_K + B_K y`, requiring the closed loop and :math:`A_K` stable.
     Works on any plant, including those where Riccati synthesis cannot run
     (:math:`D_{12}` or :math:`D_{21}` rank deficient).
+
+    Given plants :math:`P_1, \dots, P_m` (HIFOO 2.0's multi-model form), one controller
+    minimises :math:`\max_j \max(\|F_l(P_j, K)\|_\infty, \varepsilon\|K\|_\infty)` with every
+    closed loop stable (phase 1 minimises :math:`\max_j \alpha(A_{cl,j})`); the :math:`m`
+    objectives and gradients are evaluated in Rust on parallel threads
+    (:mod:`smartbeam_rs._core` ``FamilyObjective``). The search works on an active set of
+    plants (a cutting-plane scheme): the first plant alone, then, after each search, the
+    plant worst for the controller found is added and the search continues from that
+    controller, until no plant outside the set exceeds the set's maximum by more than
+    ``CERTIFY_TOL`` (relative); gradient sampling polishes the last round, and ``gamma`` is
+    the maximum over **all** plants. A box's worst case is usually held by a few corners, so
+    few plants are ever optimised over. The plants are normalised with common
+    controller scalings (the geometric means of their own). The full-order start is built on the
+    first plant (e.g. the nominal one of :func:`~smartbeam_rs.plant_family`).
 
     Starts: ``starts`` seeded random controllers, the best of a sweep of scaled static gains
     (embedded with a stable :math:`A_K`), ``init`` if given, and the balanced truncation of the
@@ -364,7 +407,9 @@ def hifoo(
 
     Parameters
     ----------
-    P : GeneralizedPlant
+    P : GeneralizedPlant or sequence of GeneralizedPlant
+        The plant, or a family of plants with the same control inputs and measurements
+        (``nu``, ``ny``) and the same ``D22``.
     order : int
         Controller order :math:`k \ge 0` (0: static output feedback).
     seed : int
@@ -393,7 +438,9 @@ def hifoo(
     -------
     HinfDesign
         ``controller`` (a :class:`~smartbeam_rs.Controller`), ``gamma`` (the objective
-        reached), ``closed_loop_norm`` (recomputed independently on ``lft(P, K)``), ``order``,
+        reached), ``closed_loop_norm`` (recomputed independently on ``lft(P, K)``; for a
+        family the maximum over the plants), ``closed_loop_norms`` (one recomputed norm per
+        plant), ``plant`` (the first plant), ``order``,
         ``history`` (``(value, stable)`` per iterate of the best start: spectral abscissa
         while unstable, then H∞ norm) and ``info``: ``optimality`` (the min-norm element of
         the sampled gradients), ``evaluations``, ``stable``, ``start`` (which start won),
@@ -402,11 +449,13 @@ def hifoo(
     Raises
     ------
     InputError
-        ``P`` is not a GeneralizedPlant, ``order < 0``, bad ``starts``/``eps``/``max_time``,
-        or ``init`` of the wrong size.
+        ``P`` is not a GeneralizedPlant or a non-empty sequence of them with the same ``nu``,
+        ``ny`` and ``D22``, ``order < 0``, bad ``starts``/``eps``/``max_time``, or ``init`` of
+        the wrong size.
     NumericalError
-        No start stabilised the closed loop (within ``max_time``), or the recomputed
-        closed-loop norm exceeds the objective reached by more than ``CERTIFY_TOL``.
+        No start stabilised the closed loop (of every plant: the message names those left
+        unstable) within ``max_time``, or a recomputed closed-loop norm exceeds the objective
+        reached by more than ``CERTIFY_TOL``.
 
     Examples
     --------
@@ -420,8 +469,8 @@ def hifoo(
     >>> design.order, design.closed_loop_norm <= design.gamma * (1 + 1e-3)
     (0, True)
     """
-    if not isinstance(P, GeneralizedPlant):
-        raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
+    plants = _plants(P)
+    P = plants[0]
     order = integer("order", order, minimum=0)
     seed = integer("seed", seed, minimum=0)
     starts = integer("starts", starts, minimum=0)
@@ -430,10 +479,13 @@ def hifoo(
         max_time = positive_number("max_time", max_time)
     report = as_callback(progress, f"hifoo order {order}")
     budget = nonsmooth.Budget(max_time)
-    norm = _Normalisation.of(_with_states(P))
+    norms = _Normalisation.family([_with_states(p) for p in plants])
+    norm = norms[0]
     if not isinstance(stable_controller, bool):
         raise InputError(f"stable_controller: must be a bool, got {stable_controller!r}")
-    backend = _backend(norm, order, eps, stable_controller)
+    settings = (order, eps, stable_controller)
+    full = _backend(norms, *settings)
+    backend = full if len(plants) == 1 else _backend(norms[:1], *settings)  # a family starts on plant 0
     rng = np.random.default_rng(seed)
     nv = (order + P.nu) * (order + P.ny)
 
@@ -483,47 +535,31 @@ def hifoo(
 
         return tick
 
-    outcomes = _run_starts(candidates, backend, budget, ticker)
-    stable = [o for o in outcomes if o.stable]
-    measure = np.nan
-    evaluations = sum(o.evaluations for o in outcomes)
-    if stable:
-        best = min(stable, key=lambda o: o.value)
-        x, value, measure = best.x, best.value, best.measure
-        gs_history: list = []
-        if not budget.stop.is_set():
-            fun = _Function(backend, "hinf", budget)
-            try:
-                f, g = fun(x)
-                r = nonsmooth.gradient_sampling(fun, x, f, g, rng=gs_rng)
-                x, value, measure, gs_history = r.x, r.f, r.measure, r.history
-            except (nonsmooth.Stopped, KeyboardInterrupt):
-                budget.reason = budget.reason or "interrupted"
-                f, xb, _ = fun.best
-                if xb is not None and f <= value:
-                    x, value = xb, f
-            evaluations += fun.evaluations
-        best.history["gradient_sampling"] = gs_history
-    else:
-        best = min(outcomes, key=lambda o: o.value)
-        x, value = best.x, np.inf
-        best.history["gradient_sampling"] = []
+    search = first = _search(candidates, backend, budget, ticker, gs_rng, polish=len(plants) == 1)
+    evaluations = search.evaluations
+    rounds: list = []
+    if len(plants) > 1:
+        search, rounds, evaluations = _active_set(search, norms, full, budget, ticker, gs_rng, settings)
+    best, stable, x, value, measure = search.best, search.stable, search.x, search.value, search.measure
+    outcomes = first.outcomes
     if report is not None:
         report(total, total)
     K = norm.to_physical(x, order)
     if not stable:
         raise NumericalError(
             f"hifoo: no stabilising order-{order} controller found (best spectral abscissa "
-            f"{best.value:.3g} in normalised time, stopped by {budget.reason or 'convergence'}); "
-            "try a higher order, more starts or a longer max_time"
+            f"{best.value:.3g} in normalised time{_unstable_plants(full, x, len(plants))}, stopped by "
+            f"{budget.reason or 'convergence'}); try a higher order, more starts or a longer max_time"
         )
-    closed = closed_loop_norm(P, K)
-    if not certifies(closed, value, floor=_rounding_floor(norm.plant)):
+    closed_norms = tuple(closed_loop_norm(p, K) for p in plants)
+    closed = max(closed_norms)
+    if not certifies(closed, value, floor=max(_rounding_floor(n.plant) for n in norms)):
         raise NumericalError(
             f"hifoo: the order-{order} controller does not certify: its recomputed closed-loop norm "
-            f"{closed:.6g} exceeds the objective reached {value:.6g} by more than {CERTIFY_TOL:g} (relative)"
+            f"{closed:.6g}{_worst_plant(closed_norms)} exceeds the objective reached {value:.6g} by more "
+            f"than {CERTIFY_TOL:g} (relative)"
         )
-    message = f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}"
+    message = f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}{_worst_plant(closed_norms)}"
     history = tuple((float(v), False) for v in best.history["stabilize"]) + tuple(
         (float(v), True) for v in best.history["hinf"] + best.history["gradient_sampling"]
     )
@@ -538,17 +574,128 @@ def hifoo(
         "message": message,
         "normalisation": {"omega0": norm.omega0, "su": norm.su, "sy": norm.sy},
         "full_order_norm": full_norm,
+        "plants": len(plants),
+        "rounds": rounds,
     }
     return HinfDesign(
         controller=K,
         gamma=float(value),
         closed_loop_norm=float(closed),
+        closed_loop_norms=closed_norms,
         order=order,
         history=history,
         design_time=budget.elapsed(),
         info=info,
         plant=P,
     )
+
+
+@dataclass
+class _Search:
+    """Where one search (raced starts, then gradient sampling) ended, in normalised coordinates."""
+
+    outcomes: list
+    best: _Outcome
+    stable: bool
+    x: np.ndarray
+    value: float
+    measure: float
+    evaluations: int
+
+
+def _search(candidates, backend, budget, ticker, gs_rng, polish: bool) -> _Search:
+    """Races ``candidates`` on ``backend``; the best stable end point polished by gradient
+    sampling when ``polish`` (and time remains)."""
+    outcomes = _run_starts(candidates, backend, budget, ticker)
+    stable = [o for o in outcomes if o.stable]
+    measure = np.nan
+    evaluations = sum(o.evaluations for o in outcomes)
+    if not stable:
+        best = min(outcomes, key=lambda o: o.value)
+        best.history["gradient_sampling"] = []
+        return _Search(outcomes, best, False, best.x, np.inf, measure, evaluations)
+    best = min(stable, key=lambda o: o.value)
+    x, value, measure = best.x, best.value, best.measure
+    gs_history: list = []
+    if polish and not budget.stop.is_set():
+        fun = _Function(backend, "hinf", budget)
+        try:
+            f, g = fun(x)
+            r = nonsmooth.gradient_sampling(fun, x, f, g, rng=gs_rng)
+            x, value, measure, gs_history = r.x, r.f, r.measure, r.history
+        except (nonsmooth.Stopped, KeyboardInterrupt):
+            budget.reason = budget.reason or "interrupted"
+            f, xb, _ = fun.best
+            if xb is not None and f <= value:
+                x, value = xb, f
+        evaluations += fun.evaluations
+    best.history["gradient_sampling"] = gs_history
+    return _Search(outcomes, best, True, x, value, measure, evaluations)
+
+
+def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
+    """The cutting-plane rounds of a family (see :func:`hifoo`), from the first plant's search.
+
+    Returns the last search (its value replaced by the objective over every plant), the rounds
+    ``(active plants, value on them, worst value over all plants)`` and the evaluations spent.
+    """
+    active, rounds, polish = [0], [], False
+    evaluations = search.evaluations
+    while search.stable:
+        values = full.plant_values(search.x, "hinf")
+        worst = int(np.argmax(values))
+        rounds.append((tuple(active), float(search.value), float(values[worst])))
+        search.value = float(values[worst])
+        if budget.stop.is_set() or len(active) == len(norms):
+            break
+        if values[worst] <= rounds[-1][1] * (1.0 + CERTIFY_TOL):
+            if polish:
+                break
+            polish = True
+        else:
+            active = sorted({*active, worst})
+        sub = full if len(active) == len(norms) else _backend([norms[j] for j in active], *settings)
+        search = _search([("previous round", search.x)], sub, budget, ticker, gs_rng, polish)
+        evaluations += search.evaluations
+    return search, rounds, evaluations
+
+
+def _plants(P) -> list[GeneralizedPlant]:
+    """``[P]`` for a plant; a family checked: non-empty, same ``nu``, ``ny`` and ``D22``."""
+    if isinstance(P, GeneralizedPlant):
+        return [P]
+    if isinstance(P, (str, bytes)) or not hasattr(P, "__iter__"):
+        raise InputError(
+            f"P: expected a GeneralizedPlant or a sequence of them (plants), got {type(P).__name__}"
+        )
+    plants = list(P)
+    if not plants:
+        raise InputError("P: the list of plants is empty; give at least one GeneralizedPlant")
+    for j, p in enumerate(plants):
+        if not isinstance(p, GeneralizedPlant):
+            raise InputError(f"P: plants[{j}] is a {type(p).__name__}, not a GeneralizedPlant")
+        if (p.nu, p.ny) != (plants[0].nu, plants[0].ny):
+            raise InputError(
+                f"P: plants[{j}] has {p.nu} inputs and {p.ny} measurements, plants[0] has "
+                f"{plants[0].nu} and {plants[0].ny}; one controller needs the same channels on every plant"
+            )
+        if not np.array_equal(p.D22, plants[0].D22):
+            raise InputError(f"P: plants[{j}] has another D22 than plants[0]; a family must share D22")
+    return plants
+
+
+def _unstable_plants(backend, x: np.ndarray, count: int) -> str:
+    """``"; unstable: plants[3] (α = 0.12), …"`` at ``x`` for a family, ``""`` for one plant."""
+    if count == 1:
+        return ""
+    alphas = backend.plant_values(x, "stabilize")
+    bad = [f"plants[{j}] (α = {a:.3g})" for j, a in enumerate(alphas) if a >= -STABILITY_MARGIN]
+    return f"; left unstable: {', '.join(bad)}" if bad else ""
+
+
+def _worst_plant(norms: tuple) -> str:
+    """``" (plants[j])"``: where a family's closed-loop norm is reached; ``""`` for one plant."""
+    return f" (plants[{int(np.argmax(norms))}])" if len(norms) > 1 else ""
 
 
 def _with_states(P: GeneralizedPlant) -> GeneralizedPlant:
@@ -607,23 +754,15 @@ def _rounding_floor(p: GeneralizedPlant) -> float:
     return 1e-12 * (np.linalg.norm(p.D11, 2) + np.linalg.norm(p.C1, 2) * np.linalg.norm(p.B1, 2))
 
 
-def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bool):
-    """The Rust objective of the normalised plant."""
-    from ._core import FixedOrderObjective
+def _backend(norms: list[_Normalisation], order: int, eps: float, stable_controller: bool):
+    """The Rust objective of the normalised plants (their maximum)."""
+    from ._core import FamilyObjective
 
-    p = norm.plant
-    return FixedOrderObjective(
-        p.A,
-        p.B1,
-        p.B2,
-        p.C1,
-        p.C2,
-        p.D11,
-        p.D12,
-        p.D21,
-        p.D22,
+    keys = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
+    return FamilyObjective(
+        [[getattr(n.plant, k) for k in keys] for n in norms],
         order=order,
         eps=eps,
         stable_controller=stable_controller,
-        controller_scaling=(norm.su.tolist(), norm.sy.tolist()),
+        controller_scaling=(norms[0].su.tolist(), norms[0].sy.tolist()),
     )

@@ -27,6 +27,7 @@
 //! | [`reflector`] | applying a Householder reflector to column-major blocks (shared by the unblocked reductions) |
 //! | [`sim`] | fixed-step closed-loop simulation: specification and checks, exact ZOH (balanced Padé matrix exponential) or RK4 maps, dense/modal/fused step loops, saturation, seeded noise |
 //! | [`fixed_order`] | HIFOO-style objective: closed-loop assembly, spectral abscissa, H∞ norm and their gradients w.r.t. the controller |
+//! | [`multi_model`] | the multi-model objective: one controller, the maximum over a family of plants, evaluated on scoped threads |
 //! | [`simd`] | the one CPU-feature detection and dispatch of the explicit AVX2/FMA kernels |
 //! | [`error`] | the typed error enum every kernel returns |
 
@@ -38,6 +39,7 @@ pub mod fixed_order;
 pub mod freq;
 pub mod hamiltonian;
 pub mod hinf;
+pub mod multi_model;
 pub mod reflector;
 pub mod sim;
 pub mod simd;

@@ -8,6 +8,7 @@ mod convert;
 mod fem;
 mod fixed_order;
 mod hinf;
+mod multi;
 mod sim;
 
 use crate::error::Error;
@@ -52,6 +53,8 @@ mod _core {
     use super::fem::solve_stiffness;
     #[pymodule_export]
     use super::fixed_order::{spectral_abscissa, FixedOrderObjective};
+    #[pymodule_export]
+    use super::multi::FamilyObjective;
 
     #[pymodule_export]
     use super::hinf::frequency_response;

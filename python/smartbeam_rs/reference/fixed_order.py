@@ -243,3 +243,35 @@ class Objective:
                 return self.eps * k_norm, grad, peak
         grads = hinf_gradient(Acl, Bcl, Ccl, Dcl, peak)
         return value, self._chain(list(grads)), peak
+
+
+class FamilyObjective:
+    """NumPy twin of ``smartbeam_rs._core.FamilyObjective``: the maximum of :class:`Objective`
+    over the plants, the gradient of the first plant reaching it.
+
+    Parameters
+    ----------
+    plants : list of list of ndarray
+        ``[A, B1, B2, C1, C2, D11, D12, D21, D22]`` per plant.
+    order, eps, stable_controller, controller_scaling
+        As for :class:`Objective`.
+    """
+
+    def __init__(self, plants, order, eps=0.0, stable_controller=True, controller_scaling=None):
+        self.objectives = [
+            Objective(
+                *p, order, eps=eps, stable_controller=stable_controller, controller_scaling=controller_scaling
+            )
+            for p in plants
+        ]
+        self.n_variables = self.objectives[0].n_variables
+
+    def plant_values(self, x, phase):
+        """Every plant's objective value."""
+        return np.array([o.evaluate(x, phase)[0] for o in self.objectives])
+
+    def evaluate(self, x, phase):
+        """``(value, gradient, peak_frequencies)``: the maximum, its plant's gradient, every peak."""
+        results = [o.evaluate(x, phase) for o in self.objectives]
+        active = int(np.argmax([r[0] for r in results]))
+        return results[active][0], results[active][1], np.array([r[2] for r in results])

@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 
 use super::convert::{state_space_to_pyarrays, to_mat, to_pyarray, StateSpaceArrays};
 
-fn phase_of(phase: &str) -> Result<Phase, Error> {
+pub(super) fn phase_of(phase: &str) -> Result<Phase, Error> {
     match phase {
         "stabilize" => Ok(Phase::Stabilize),
         "hinf" => Ok(Phase::Hinf),
