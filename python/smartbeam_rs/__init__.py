@@ -17,6 +17,7 @@ from .controller import Controller, as_controller
 from .design import HinfDesign
 from .discrete import discretize
 from .errors import InputError, NumericalError
+from .family import plant_family
 from .fixed_order import hifoo
 from .hinf import hinfsyn
 from .loads import Load
@@ -39,6 +40,7 @@ from .observers import (
     paper_noise_intensities,
     reduced_order_observer,
 )
+from .placement import Layout, PlacementResult, placement_study
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 from .reduction import hankel_singular_values, reduce
 from .robustness import MonteCarloResult, WorstCase, monte_carlo, worst_case
@@ -59,6 +61,7 @@ __all__ = [
     "HinfDesign",
     "InputError",
     "LQRDesign",
+    "Layout",
     "Load",
     "ModalDamping",
     "MonteCarloResult",
@@ -68,6 +71,7 @@ __all__ = [
     "NumericalError",
     "Observer",
     "Patch",
+    "PlacementResult",
     "Plant",
     "RayleighDamping",
     "SimResult",
@@ -97,6 +101,8 @@ __all__ = [
     "monte_carlo",
     "observer_controller",
     "paper_controller",
+    "placement_study",
+    "plant_family",
     "paper_noise_intensities",
     "plant_from_fe",
     "reduce",

@@ -21,13 +21,13 @@ maximiser by recomputing its norm through the public pipeline
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import Executor, ThreadPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize
 
+from ._executor import run_chunks
 from ._validate import integer, positive_number
 from .analysis import loop_matrix
 from .beam import Beam
@@ -373,26 +373,7 @@ def monte_carlo(
 
 def _run(study: Study, beams: list, executor, chunk_size: int, report) -> list[Evaluation]:
     """The evaluations of ``beams`` in order, chunk by chunk on ``executor``."""
-    chunks = [beams[i : i + chunk_size] for i in range(0, len(beams), chunk_size)]
-    own = executor is None
-    pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
-    try:
-        futures = [pool.submit(evaluate_chunk, (study, chunk)) for chunk in chunks]
-        results: list[Evaluation] = []
-        done = 0
-        for future, chunk in zip(futures, chunks, strict=True):
-            results.extend(future.result())
-            done += len(chunk)
-            if report is not None:
-                report(done, len(beams))
-    except BaseException:
-        for future in futures:
-            future.cancel()
-        raise
-    finally:
-        if own:
-            pool.shutdown(wait=True, cancel_futures=True)
-    return results
+    return run_chunks(evaluate_chunk, study, beams, executor, chunk_size, report)
 
 
 @dataclass(frozen=True, eq=False)

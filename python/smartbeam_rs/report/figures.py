@@ -138,3 +138,18 @@ def plot_histogram(values, nominal: float, quantity: str, title: str, path) -> P
     ax.set_ylabel("samples")
     ax.set_title(title, fontsize=10)
     return _save(fig, path)
+
+
+def plot_ranking_along_beam(centres, score, marked, quantity: str, title: str, path) -> Path:
+    """A score per element along the beam (bars at the element centres, m), ``marked``
+    positions highlighted (e.g. the best layout's pairs)."""
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    centres = np.asarray(centres, dtype=float)
+    width = 0.8 * (centres[1] - centres[0]) if centres.size > 1 else 0.8 * max(abs(centres[0]), 1.0)
+    ax.bar(centres, np.asarray(score, dtype=float), width=width, color="tab:blue", alpha=0.8)
+    for x in np.asarray(marked, dtype=float):
+        ax.axvline(x, color="tab:red", lw=1.2)
+    ax.set_xlabel("element centre along the beam (m)")
+    ax.set_ylabel(quantity, fontsize=8)
+    ax.set_title(title, fontsize=10)
+    return _save(fig, path)
