@@ -1,0 +1,39 @@
+"""Studies on a real Dask cluster (``pip install smartbeam_rs[cluster]``): a
+``distributed.LocalCluster`` of two worker processes runs ``monte_carlo`` and
+``placement_study`` through ``client.get_executor()`` and gets the serial results bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smartbeam_rs as sb
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_monte_carlo_and_placement_study_on_a_local_cluster():
+    beam = sb.Beam.paper()
+    design = sb.hinfsyn(sb.generalized_plant(beam.assemble().plant()))
+    unc = sb.Uncertainty({"youngs_modulus": 0.1, "density": 0.1})
+    small = sb.Beam(n_elements=4)
+
+    def studies(executor):
+        mc = sb.monte_carlo(beam, design, unc, n=6, seed=2, chunk_size=2, executor=executor)
+        placement = sb.placement_study(small, n_pairs=1, n_modes=4, chunk_size=1, executor=executor)
+        return mc, placement
+
+    serial = studies(None)
+    with (
+        distributed.LocalCluster(
+            processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        assert len(client.scheduler_info()["workers"]) == 2
+        remote = studies(client.get_executor())
+    for field in ("stable", "spectral_abscissa", "norms", "peak_frequencies", "coordinates"):
+        np.testing.assert_array_equal(getattr(remote[0], field), getattr(serial[0], field), err_msg=field)
+    key = [(s.elements, s.gamma, s.closed_loop_norm, s.certified) for s in serial[1].layouts]
+    assert [(s.elements, s.gamma, s.closed_loop_norm, s.certified) for s in remote[1].layouts] == key
+    assert len(key) == 4 and all(k[3] for k in key)
