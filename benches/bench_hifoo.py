@@ -9,6 +9,12 @@ Run after ``maturin develop -r``::
    recorded ones (seed 0, 3 random starts plus the static-gain and balanced-truncation
    candidates, unconstrained controller stability as HIFOO);
 3. the order-2 design of the paper plant, same candidates (wall time, norm vs full order).
+
+``python benches/bench_hifoo.py --multi-model`` prints the multi-model row instead: one order-2
+controller for the 27 plants of a 3×3×3 grid of ±25 % beams (host and patch moduli, host
+density), its certified worst case against max_j γ_j (the full-order optimum of each plant,
+a lower bound for any single controller; the 27 ``hinfsyn`` runs are the baseline), and its
+Monte Carlo worst case over 10⁴ samples of the same box against the grid's.
 """
 
 from __future__ import annotations
@@ -101,5 +107,35 @@ def main():
     objective_speed("paper order 2 (38 states)", P, d)
 
 
+def multi_model(samples: int = 10_000):
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25, "piezo_youngs_modulus": 0.25})
+    plants = sb.plant_family(beam, unc, grid=3)
+    print(f"Multi-model: {len(plants)} plants of a ±25 % box (E, ρ, E_p), order 2, seed 0 (2 cores)")
+    start = time.perf_counter()
+    gammas = [sb.hinfsyn(P).closed_loop_norm for P in plants]
+    baseline = time.perf_counter() - start
+    start = time.perf_counter()
+    d = sb.hifoo(plants, order=2, seed=0)
+    wall = time.perf_counter() - start
+    worst = d.closed_loop_norm
+    print(
+        f"  27 × hinfsyn {baseline:.1f} s: γ_j in [{min(gammas):.4g}, {max(gammas):.4g}]\n"
+        f"  hifoo on the family {wall:.1f} s ({wall / baseline:.1f}× the 27 hinfsyn), certified worst case "
+        f"{worst:.5g} = {worst / max(gammas):.3f} × max_j γ_j; {len(d.info['rounds'])} rounds, "
+        f"active set {d.info['rounds'][-1][0]}, {d.info['evaluations']} evaluations"
+    )
+    start = time.perf_counter()
+    mc = sb.monte_carlo(beam, d, unc, n=samples, seed=0)
+    mc_wall = time.perf_counter() - start
+    mc_worst = float(np.max(mc.norms))
+    print(
+        f"  Monte Carlo {samples} samples {mc_wall:.1f} s: {int(mc.stable.sum())} stable, worst "
+        f"{mc_worst:.5g} = {mc_worst / worst:.4f} × the grid's worst case"
+    )
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    multi_model() if "--multi-model" in sys.argv else main()

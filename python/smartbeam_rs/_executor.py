@@ -13,16 +13,20 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 
 
-def run_chunks(function, head, items: list, executor, chunk_size: int, report) -> list:
+def run_chunks(
+    function, head, items: list, executor, chunk_size: int, report, local=ThreadPoolExecutor
+) -> list:
     """``function((head, chunk))`` for consecutive chunks of ``chunk_size`` items, concatenated.
 
-    ``executor=None`` runs them on a thread pool of this machine's cores (the Rust kernels
-    release the interpreter). ``report(done, total)`` is called as chunks finish, in order.
+    ``executor=None`` runs them on a ``local`` pool (class) of this machine's cores: threads
+    where the work is in the Rust kernels, which release the interpreter, a
+    ``ProcessPoolExecutor`` where it is Python's. ``report(done, total)`` is called as chunks
+    finish, in order.
     Pending chunks are cancelled if one fails or the caller is interrupted.
     """
     chunks = [items[i : i + chunk_size] for i in range(0, len(items), chunk_size)]
     own = executor is None
-    pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
+    pool = local(max_workers=os.cpu_count() or 1) if own else executor
     futures: list = []
     try:
         futures = [pool.submit(function, (head, chunk)) for chunk in chunks]

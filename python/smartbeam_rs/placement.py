@@ -15,7 +15,8 @@ evaluation: ``assemble → plant → generalized_plant → lft → hinf_norm``),
 the loads with and without control for the free-end RMS reductions.
 
 The layouts are evaluated in chunks on any ``concurrent.futures.Executor`` (the work items
-are plain picklable data); the result does not depend on the executor.
+are plain picklable data; by default a process pool of this machine's cores); the result
+does not depend on the executor.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import dataclasses
 import itertools
 import math
 import time
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -291,8 +292,9 @@ def placement_study(
         voltage).
     executor : concurrent.futures.Executor, optional
         Runs the work items (chunks of ``chunk_size`` layouts): a process pool,
-        ``distributed.Client(...).get_executor()``, …. Default: a thread pool on this
-        machine.
+        ``distributed.Client(...).get_executor()``, …. Default: a process pool of this
+        machine's cores (the synthesis is mostly Python and LAPACK, which a thread pool
+        would serialise).
     order : int
         Controller order of ``design="hifoo"``.
     n_modes : int, optional
@@ -365,6 +367,8 @@ def placement_study(
     placement = dataclasses.replace(placement, weights=weights)
     generalized_plant(first, dataclasses.replace(weights, performance=first.tip_map))  # refuses bad weights
     report = as_callback(progress, "placement")
-    results = run_chunks(evaluate_layouts, placement, layouts, executor, chunk_size, report)
+    results = run_chunks(
+        evaluate_layouts, placement, layouts, executor, chunk_size, report, local=ProcessPoolExecutor
+    )
     ranked = sorted(results, key=lambda s: (not s.certified, _finite_or(s.gamma, math.inf), s.elements))
     return PlacementResult(ranked, beam, n_pairs, candidates, tuple(placement.loads))

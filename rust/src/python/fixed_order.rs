@@ -19,6 +19,26 @@ pub(super) fn phase_of(phase: &str) -> Result<Phase, Error> {
     }
 }
 
+/// The objective's options, checked: `eps >= 0`, `tol > 0`, one scale per input and measurement.
+pub(super) fn hinf_options(
+    eps: f64,
+    tol: f64,
+    stable_controller: bool,
+    controller_scaling: Option<(Vec<f64>, Vec<f64>)>,
+    nu: usize,
+    ny: usize,
+) -> Result<HinfOptions, Error> {
+    if !(eps.is_finite() && eps >= 0.0) {
+        return Err(Error::input("eps", format!("must be finite and >= 0, got {eps}")));
+    }
+    crate::error::ensure_positive("tol", tol)?;
+    let scaling = controller_scaling.unwrap_or_default();
+    if !scaling.0.is_empty() && (scaling.0.len() != nu || scaling.1.len() != ny) {
+        return Err(Error::input("controller_scaling", format!("expected ({nu} input, {ny} output) scales")));
+    }
+    Ok(HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling })
+}
+
 /// The fixed-order objective of one generalized plant (`D22 = 0`) and controller order.
 ///
 /// `evaluate(x, phase, warm_frequency=None) -> (value, gradient, peak_frequency)` with
@@ -69,23 +89,8 @@ impl FixedOrderObjective {
             to_mat(&d21).as_ref(),
             to_mat(&d22).as_ref(),
         )?;
-        if !(eps.is_finite() && eps >= 0.0) {
-            return Err(Error::input("eps", format!("must be finite and >= 0, got {eps}")).into());
-        }
-        crate::error::ensure_positive("tol", tol)?;
-        let scaling = controller_scaling.unwrap_or_default();
-        if !scaling.0.is_empty() && (scaling.0.len() != plant.nu() || scaling.1.len() != plant.ny()) {
-            return Err(Error::input(
-                "controller_scaling",
-                format!("expected ({} input, {} output) scales", plant.nu(), plant.ny()),
-            )
-            .into());
-        }
-        Ok(Self {
-            plant,
-            order,
-            options: HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling },
-        })
+        let options = hinf_options(eps, tol, stable_controller, controller_scaling, plant.nu(), plant.ny())?;
+        Ok(Self { plant, order, options })
     }
 
     /// Number of optimisation variables `(order + nu)(order + ny)`.

@@ -8,7 +8,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::prelude::*;
 
 use super::convert::to_mat;
-use super::fixed_order::phase_of;
+use super::fixed_order::{hinf_options, phase_of};
 
 fn plant_of(j: usize, matrices: &[PyReadonlyArray2<'_, f64>]) -> Result<FixedOrderPlant, Error> {
     let [a, b1, b2, c1, c2, d11, d12, d21, d22] = matrices else {
@@ -62,19 +62,7 @@ impl FamilyObjective {
     ) -> PyResult<Self> {
         let plants = plants.iter().enumerate().map(|(j, m)| plant_of(j, m)).collect::<Result<Vec<_>, _>>()?;
         let family = PlantFamily::new(plants)?;
-        if !(eps.is_finite() && eps >= 0.0) {
-            return Err(Error::input("eps", format!("must be finite and >= 0, got {eps}")).into());
-        }
-        crate::error::ensure_positive("tol", tol)?;
-        let scaling = controller_scaling.unwrap_or_default();
-        if !scaling.0.is_empty() && (scaling.0.len() != family.nu() || scaling.1.len() != family.ny()) {
-            return Err(Error::input(
-                "controller_scaling",
-                format!("expected ({} input, {} output) scales", family.nu(), family.ny()),
-            )
-            .into());
-        }
-        let options = HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling };
+        let options = hinf_options(eps, tol, stable_controller, controller_scaling, family.nu(), family.ny())?;
         Ok(Self { family, order, options, threads })
     }
 
