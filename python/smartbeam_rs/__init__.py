@@ -18,6 +18,7 @@ from .design import HinfDesign
 from .digital import SampleRateStudy, sample_rate_study
 from .discrete import discretize
 from .errors import InputError, NumericalError
+from .family import plant_family
 from .fixed_order import hifoo
 from .hinf import hinfsyn
 from .loads import Load
@@ -41,6 +42,7 @@ from .observers import (
     paper_noise_intensities,
     reduced_order_observer,
 )
+from .placement import Layout, PlacementResult, placement_study
 from .plant import GeneralizedPlant, Plant, lft, lft_matrices, plant_from_fe
 from .reduction import hankel_singular_values, reduce
 from .robustness import MonteCarloResult, WorstCase, monte_carlo, worst_case
@@ -61,6 +63,7 @@ __all__ = [
     "HinfDesign",
     "InputError",
     "LQRDesign",
+    "Layout",
     "Load",
     "ModalDamping",
     "MonteCarloResult",
@@ -71,6 +74,7 @@ __all__ = [
     "NumericalError",
     "Observer",
     "Patch",
+    "PlacementResult",
     "Plant",
     "RayleighDamping",
     "SimResult",
@@ -103,6 +107,8 @@ __all__ = [
     "monte_carlo",
     "observer_controller",
     "paper_controller",
+    "placement_study",
+    "plant_family",
     "paper_noise_intensities",
     "plant_from_fe",
     "reduce",
