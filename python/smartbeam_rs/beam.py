@@ -304,7 +304,7 @@ class Beam:
     piezo_thickness: float = 0.0002
     piezo_density: float = 7600.0
     n_elements: int = 4
-    patches: tuple[int | Patch, ...] | None = None
+    patches: tuple[int | Patch, ...] = None  # type: ignore[assignment]  # a pair per element (__post_init__)
     damping: ModalDamping | RayleighDamping = field(default_factory=ModalDamping)
     boundary: str = "clamped-free"
 
@@ -344,7 +344,7 @@ class Beam:
             raise InputError(
                 f"patches: must be a sequence of element indices and Patch objects, got {self.patches!r}"
             )
-        checked = []
+        checked: list[int | Patch] = []
         for item in self.patches:
             if isinstance(item, Patch):
                 checked.append(item)
@@ -810,8 +810,7 @@ class FEModel:
         See :class:`AffineParts`: each part is linear in one material constant, which
         is what an exact linear-fractional model of parametric uncertainty needs.
         """
-        *bands, affine = _core.assemble_parts(**self.beam._kernel_arguments())
-        return AffineParts(self, *bands, stiffness_affine=affine)
+        return AffineParts(self, *_core.assemble_parts(**self.beam._kernel_arguments()))
 
     def plant(self, n_modes: int | None = None, outputs="displacement", rigid_modes: bool = True):
         """The state-space plant (eqs. 6–7); see :func:`smartbeam_rs.plant.plant_from_fe`."""

@@ -81,9 +81,10 @@ class Plant:
     B: np.ndarray
     G: np.ndarray
     C: np.ndarray
-    displacement_map: np.ndarray | None = None
-    rotation_map: np.ndarray | None = None
-    node_positions: np.ndarray | None = None
+    # None is the default of the argument only: __post_init__ stores the array it stands for.
+    displacement_map: np.ndarray = None  # type: ignore[assignment]  # zeros((0, n))
+    rotation_map: np.ndarray = None  # type: ignore[assignment]  # zeros((0, n))
+    node_positions: np.ndarray = None  # type: ignore[assignment]  # 1, 2, …, n_nodes
     output_kind: str = "custom"
     tip_node: int = -1
     disturbance_units: tuple[str, ...] | None = None

@@ -25,7 +25,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -33,9 +33,12 @@ from .beam import Beam, FEModel
 from .config import check_config, load_config
 from .errors import InputError
 from .output import atomic_output_dir, check_output_dir, write_text_atomic
-from .plant import Plant
+from .plant import GeneralizedPlant, Plant
 from .progress import Stages
 from .report import comparison_markdown, html_report
+
+if TYPE_CHECKING:
+    from .weights import Weights
 
 
 @dataclass
@@ -215,7 +218,9 @@ def prepare(config: dict, stages: Stages) -> tuple[Beam, FEModel, Plant, dict, o
     return beam, fe, plant, load_set, noise
 
 
-def design_controllers(plant: Plant, config: dict, stages: Stages) -> tuple[object, object, list]:
+def design_controllers(
+    plant: Plant, config: dict, stages: Stages
+) -> tuple[Weights, GeneralizedPlant, list[DesignRecord]]:
     """LQR + reduced-order observer, full-order H∞ and fixed-order H∞ designs.
 
     Returns the weights, the generalized plant and the :class:`DesignRecord` list.

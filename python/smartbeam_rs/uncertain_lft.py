@@ -61,6 +61,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -131,7 +132,7 @@ class UncertainModel:
     C: np.ndarray
     D: np.ndarray
     terms: tuple[AffineTerm, ...]
-    E: np.ndarray | None = None
+    E: np.ndarray = None  # type: ignore[assignment]  # the identity (__post_init__)
 
     def __post_init__(self):
         A = real_matrix("A", self.A)
@@ -242,7 +243,8 @@ class UncertainModel:
         n, m, p = self.n_states, self.n_inputs, self.n_outputs
         lefts, rights, sizes = [], [], []
         for term in self.terms:
-            T = np.block([[term.A, term.B, -term.E], [term.C, term.D, np.zeros((p, n))]])
+            E_i = cast(np.ndarray, term.E)  # __post_init__ replaced each None part with zeros
+            T = np.block([[term.A, term.B, -E_i], [term.C, term.D, np.zeros((p, n))]])
             U, s, Vt = np.linalg.svd(T, full_matrices=False)
             r = int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
             if r == 0:

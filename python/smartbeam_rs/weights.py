@@ -27,8 +27,10 @@ The paper does not print its weights (Figure 10 shows their Bode plots only), so
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from ._validate import positive_number, real_matrix, real_vector
@@ -60,6 +62,10 @@ class DiagonalWeight:
     low: np.ndarray
     high: np.ndarray
     corner: np.ndarray
+
+    if TYPE_CHECKING:  # the arguments are array_like (a scalar too); __post_init__ stores vectors
+
+        def __init__(self, low: npt.ArrayLike, high: npt.ArrayLike, corner: npt.ArrayLike) -> None: ...
 
     def __post_init__(self):
         low = real_vector("low", np.atleast_1d(self.low))
