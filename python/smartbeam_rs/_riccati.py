@@ -244,7 +244,9 @@ def hidden_modes(A: np.ndarray, B: np.ndarray, *, region: str, tol: float = 1e-9
     col = np.linalg.norm(Bs, axis=0)
     Bs = Bs[:, col > 0] / col[col > 0]
     scale = (
-        max(np.linalg.norm(As, 2), 1.0) if Bs.size == 0 else max(np.linalg.norm(np.hstack([As, Bs]), 2), 1.0)
+        max(float(np.linalg.norm(As, 2)), 1.0)
+        if Bs.size == 0
+        else max(float(np.linalg.norm(np.hstack([As, Bs]), 2)), 1.0)
     )
     hidden = []
     for lam in np.linalg.eigvals(As):

@@ -212,11 +212,13 @@ def assess_controller(
     outcomes = {}
     for name, load in (loads or {}).items():
         horizon = float(load.t[-1]) if t_final is None else positive_number("t_final", t_final)
-        runs = [simulate(plant, k, load, horizon, dt, noise=noise, v_max=v_max) for k in (None, K)]
+        open_loop, closed_loop = (
+            simulate(plant, k, load, horizon, dt, noise=noise, v_max=v_max) for k in (None, K)
+        )
         outcomes[name] = LoadOutcome(
-            peak_reduction=reduction(*runs, node=plant.tip_node, metric="peak"),
-            rms_reduction=reduction(*runs, node=plant.tip_node, metric="rms"),
-            max_voltage=float(np.max(np.abs(runs[1].voltage))),
+            peak_reduction=reduction(open_loop, closed_loop, node=plant.tip_node, metric="peak"),
+            rms_reduction=reduction(open_loop, closed_loop, node=plant.tip_node, metric="rms"),
+            max_voltage=float(np.max(np.abs(closed_loop.voltage))),
         )
     return ControllerAssessment(
         name=K.name,

@@ -31,6 +31,7 @@ import inspect
 import math
 import tomllib
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -50,7 +51,7 @@ LOAD_CASES = ("constant", "sinusoidal", "wind", "impulse")
 def _paper_case() -> dict:
     """The paper's case, read off the objects that own each value (nothing re-typed)."""
     from . import loads
-    from .beam import Beam
+    from .beam import Beam, ModalDamping
     from .fixed_order import hifoo
     from .lqr import bryson_weights
     from .noise import Noise
@@ -64,7 +65,7 @@ def _paper_case() -> dict:
         "beam": {
             **{name: getattr(beam, name) for name in Beam.numeric_fields()},
             "n_elements": beam.n_elements,
-            "damping": beam.damping.zeta,
+            "damping": cast(ModalDamping, beam.damping).zeta,  # Beam.paper() damps each mode alike
             **_defaults_of(Beam, boundary="boundary"),
             "patches": "all",  # Beam.paper(): a sensor/actuator pair on every element
         },

@@ -67,7 +67,7 @@ class _Function:
 
     def __init__(self, backend, phase: str, budget: nonsmooth.Budget):
         self.backend, self.phase, self.budget = backend, phase, budget
-        self.warm = None
+        self.warm: float | None = None
         self.evaluations = 0
         self.best = (np.inf, None, None)
 
@@ -204,7 +204,7 @@ class _Start:
         self.label, self.x0, self.budget, self.tick = label, x0, budget, tick
         self.stab = _Function(backend, "stabilize", budget)
         self.perf = _Function(backend, "hinf", budget)
-        self.history = {"stabilize": [], "hinf": []}
+        self.history: dict[str, list[float]] = {"stabilize": [], "hinf": []}
         self.bfgs: nonsmooth.BFGS | None = None
         self.unstable: _Outcome | None = None
         self.stopped = False
@@ -242,7 +242,7 @@ class _Start:
         try:
             if self.bfgs is None:
                 self._phase1()
-                if self.unstable is not None:
+                if self.bfgs is None:  # not stabilised (self.unstable)
                     return
             self.history["hinf"] = self.bfgs.run(iterations).history
         except nonsmooth.Stopped:
@@ -296,7 +296,7 @@ def _static_start(norm: _Normalisation, order: int, backend, rng, budget) -> np.
     D0 = -np.linalg.pinv(norm.reference_gain)
     D0 /= max(float(np.max(np.abs(D0))), 1e-300)
     tail = _embed(np.zeros_like(D0), order, rng)[: -D0.size]
-    best_key, best_x = None, None
+    candidates = []
     for t in np.concatenate([np.logspace(-2, 2, 9), -np.logspace(-2, 2, 9)]):
         budget.check()
         x = np.concatenate([tail, (t * D0).ravel()])
@@ -306,9 +306,8 @@ def _static_start(norm: _Normalisation, order: int, backend, rng, budget) -> np.
             key = (0, value)
         else:
             key = (1, alpha)
-        if best_key is None or key < best_key:
-            best_key, best_x = key, x
-    return best_x
+        candidates.append((key, x))
+    return min(candidates, key=lambda candidate: candidate[0])[1]
 
 
 def _riccati_start(P: GeneralizedPlant, norm: _Normalisation, order: int):
@@ -604,7 +603,7 @@ def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
 def _rounding_floor(p: GeneralizedPlant) -> float:
     """Absolute size of rounding errors in a closed-loop norm of the normalised plant ``p``
     (``A`` of order 1 there): ``10⁻¹² (‖D11‖ + ‖C1‖‖B1‖)``."""
-    return 1e-12 * (np.linalg.norm(p.D11, 2) + np.linalg.norm(p.C1, 2) * np.linalg.norm(p.B1, 2))
+    return 1e-12 * float(np.linalg.norm(p.D11, 2) + np.linalg.norm(p.C1, 2) * np.linalg.norm(p.B1, 2))
 
 
 def _backend(norm: _Normalisation, order: int, eps: float, stable_controller: bool):

@@ -262,9 +262,9 @@ def _normalize(P: GeneralizedPlant) -> _Normalized:
     nz1, nw1 = nz - nu, nw - ny
     bound = 0.0
     if nz1 and nw:
-        bound = max(bound, np.linalg.norm(D11[:nz1, :], 2))
+        bound = max(bound, float(np.linalg.norm(D11[:nz1, :], 2)))
     if nw1 and nz:
-        bound = max(bound, np.linalg.norm(D11[:, :nw1], 2))
+        bound = max(bound, float(np.linalg.norm(D11[:, :nw1], 2)))
     return _Normalized(A, B1, B2, C1, C2, D11, S_u, S_y, P.D22.copy(), float(bound))
 
 

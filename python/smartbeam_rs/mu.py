@@ -284,7 +284,8 @@ class BlockStructure:
 
     def _padded_indices(self) -> tuple[np.ndarray, np.ndarray]:
         """Where ``M``'s rows (Δ's columns) and columns (Δ's rows) sit in the padded matrix."""
-        rows, cols = [], []
+        rows: list[int] = []
+        cols: list[int] = []
         for b, off in zip(self.blocks, self._offsets, strict=False):
             rows.extend(range(off, off + b.cols))
             cols.extend(range(off, off + b.rows))
@@ -800,7 +801,7 @@ def _power_iteration(M: np.ndarray, S: BlockStructure, b: np.ndarray, w: np.ndar
     Q = None
     for _ in range(iterations):
         a = M @ b
-        na = np.linalg.norm(a)
+        na = float(np.linalg.norm(a))
         if na == 0:
             break
         a /= na
@@ -897,17 +898,17 @@ def _polish(loop: _Loop, S: BlockStructure, P: _Perturbation, omega=None, steps:
         if abs(ev.imag) <= 1e-13 * abs(ev) and (best is None or ev.real > best[0]):
             best = (float(ev.real), P.copy(), omega, x, y)
         Mx = M @ x
-        grads = []
+        block_grads = []
         for blk, off in zip(S.blocks, S._offsets, strict=False):
             sl = slice(off, off + blk.size)
             if blk.kind == "real":
-                grads.append(np.vdot(y[sl], Mx[sl]) / yx)
+                block_grads.append(np.vdot(y[sl], Mx[sl]) / yx)
             else:
-                grads.append(1j * np.vdot(y[sl], Q[sl, sl] @ Mx[sl]) / yx)
+                block_grads.append(1j * np.vdot(y[sl], Q[sl, sl] @ Mx[sl]) / yx)
         # order of the variables: q, complex phases, full-block phases (, omega)
         kinds = np.array([blk.kind for blk in S.blocks])
         grads = np.concatenate(
-            [np.array(grads, complex)[kinds == kind] for kind in KINDS]
+            [np.array(block_grads, complex)[kinds == kind] for kind in KINDS]
             + ([np.array([np.vdot(y, Q @ (dM @ x)) / yx])] if free_omega else [])
         )
         polishing = step >= steps
@@ -1022,7 +1023,7 @@ def _certify(
     if norm_delta <= 0:
         return None
     s_min = float(np.linalg.svd(np.eye(M.shape[0]) - M @ Delta, compute_uv=False)[-1])
-    residual = s_min / (1.0 + np.linalg.norm(M, 2) * norm_delta)
+    residual = s_min / (1.0 + float(np.linalg.norm(M, 2)) * norm_delta)
     if residual > CERTIFY_RTOL:
         return None
     return MuLowerBound(1.0 / norm_delta, S._crop(Delta), residual, frequency)
@@ -1592,7 +1593,7 @@ def _padded_system(sys, S: BlockStructure):
     return A, Bp, Cp, Dp
 
 
-def _closed_loop_pole(A, B, C, D, Delta: np.ndarray, frequency: float) -> complex | None:
+def _closed_loop_pole(A, B, C, D, Delta: np.ndarray, frequency: float | None) -> complex | None:
     r"""The eigenvalue of :math:`A + B\Delta(I - D\Delta)^{-1}C` nearest :math:`j\omega`."""
     if frequency is None or not np.isfinite(frequency) or A.size == 0:
         return None

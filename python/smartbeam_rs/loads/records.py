@@ -114,7 +114,8 @@ def from_csv(
     if not lines:
         raise InputError(f"path: {file.name} holds no samples")
     separator = delimiter if delimiter is not None else _separator(lines, file.name)
-    rows, widths = [], {}
+    rows: list[list[float]] = []
+    widths: dict[int, int] = {}  # fields per line → the first line with that many
     for position, (number, line) in enumerate(lines):
         fields = _fields(line, separator)
         try:

@@ -56,7 +56,7 @@ def element_mass(rho_a: float, length: float) -> np.ndarray:
 def _patches(beam) -> list[dict]:
     """Every patch as ``{start, end, faces, act, sense, t, b}`` (ints are whole-element pairs)."""
     l = beam.length / beam.n_elements
-    out = []
+    out: list[dict] = []
     for p in beam.patches:
         if isinstance(p, Patch):
             faces = {"both": (0, 1), "top": (0,), "bottom": (1,)}[p.side]
@@ -115,7 +115,7 @@ def mesh(beam):
             k = int(np.rint(x / l))
             if not (0 <= k <= n and abs(x - k * l) <= tol):
                 extra.append(x)
-    kept = []
+    kept: list[float] = []
     for x in sorted(extra):
         if not kept or x - kept[-1] > tol:
             kept.append(x)
@@ -205,7 +205,8 @@ def _coupling_triplets(beam):
     """``(actuator, sensor)`` as ``{(row, col): value}`` of ``F`` and of the sensor map."""
     _, lengths, dofs, spans, faces = mesh(beam)
     sections = _sections(beam, faces)
-    F, S = {}, {}
+    F: dict[tuple[int, int], float] = {}
+    S: dict[tuple[int, int], float] = {}
     n_act = n_sen = 0
     for p, (first, end) in zip(_patches(beam), spans, strict=True):
         for layers, per_lever, entries, column in (

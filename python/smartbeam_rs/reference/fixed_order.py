@@ -223,7 +223,7 @@ class Objective:
         AK, BK, CK, DK = unpack(x, self.order, self.nu, self.ny)
         Acl, Bcl, Ccl, Dcl = closed_loop(self.plant, AK, BK, CK, DK)
         a_cl, g_cl = spectral_abscissa(Acl)
-        a_k, g_k = spectral_abscissa(AK) if self.stable_controller else (-np.inf, None)
+        a_k, g_k = spectral_abscissa(AK) if self.stable_controller else (-np.inf, np.zeros((0, 0)))
         if phase == "stabilize":
             if self.order > 0 and a_k > a_cl:
                 grad = np.concatenate([g_k.ravel(), np.zeros(self.n_variables - g_k.size)])

@@ -7,6 +7,7 @@ depend on how the data were produced.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -14,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-_OPEN_STYLE = {"color": "0.6", "lw": 0.9, "label": "without control"}
+_OPEN_STYLE: dict[str, Any] = {"color": "0.6", "lw": 0.9, "label": "without control"}
 _DPI = 110
 
 
