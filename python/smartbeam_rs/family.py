@@ -12,6 +12,7 @@ plants differ only by the beam and one weighted norm compares them.
 from __future__ import annotations
 
 import itertools
+from typing import cast
 
 import numpy as np
 
@@ -95,7 +96,8 @@ def plant_family(
         return b.assemble().plant(n_modes=n_modes, outputs=outputs)
 
     first = generalized_plant(plant_of(beam), weights)
-    return [first, *(generalized_plant(plant_of(b), first.weights) for b in beams[1:])]
+    common = cast(Weights, first.weights)  # generalized_plant keeps the weights it used
+    return [first, *(generalized_plant(plant_of(b), common) for b in beams[1:])]
 
 
 def _grid_points(grid, p: int) -> list[np.ndarray]:

@@ -394,6 +394,7 @@ def _matrix_problem(beam: Beam, mass, damping, stiffness, outputs) -> _Problem:
         a = 1.0 + widths["mass"] * d.get("mass", 0.0)
         b = 1.0 + widths["stiffness"] * d.get("stiffness", 0.0)
         c = 1.0 + widths["damping"] * d.get("damping", 0.0)
+        new_damping: ModalDamping | RayleighDamping
         if isinstance(beam.damping, ModalDamping):
             new_damping = ModalDamping(beam.damping.zeta * c / math.sqrt(a * b))
         else:

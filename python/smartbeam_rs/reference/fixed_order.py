@@ -260,9 +260,21 @@ class FamilyObjective:
     def __init__(self, plants, order, eps=0.0, stable_controller=True, controller_scaling=None):
         self.objectives = [
             Objective(
-                *p, order, eps=eps, stable_controller=stable_controller, controller_scaling=controller_scaling
+                A,
+                B1,
+                B2,
+                C1,
+                C2,
+                D11,
+                D12,
+                D21,
+                D22,
+                order,
+                eps=eps,
+                stable_controller=stable_controller,
+                controller_scaling=controller_scaling,
             )
-            for p in plants
+            for A, B1, B2, C1, C2, D11, D12, D21, D22 in plants
         ]
         self.n_variables = self.objectives[0].n_variables
 
