@@ -1,7 +1,28 @@
 """Type stubs of the Rust extension module ``smartbeam_rs._core``."""
 
+from typing import Self, final
+
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "InputError",
+    "NumericalError",
+    "assemble_beam",
+    "assemble_parts",
+    "beam_mesh",
+    "discretize",
+    "expm",
+    "noise_stream",
+    "ClosedLoop",
+    "solve_stiffness",
+    "spectral_abscissa",
+    "FixedOrderObjective",
+    "frequency_response",
+    "hinf_gradient",
+    "hinf_norm",
+    "sigma_max",
+]
 
 class InputError(ValueError): ...
 class NumericalError(ArithmeticError): ...
@@ -33,11 +54,12 @@ def assemble_parts(
 
 _Chunk = tuple[_F, _F, _F, _F, _F]
 
+@final
 class ClosedLoop:
     """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         a: _F,
         b: _F,
@@ -62,7 +84,7 @@ class ClosedLoop:
         n_steps: int,
         x0: _F | None = None,
         step_form: str = "auto",
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def forms(self) -> tuple[str, str]:
         """Coordinates of the plant and the controller: ``"modal"`` or ``"dense"``."""
@@ -119,6 +141,7 @@ def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _C:
 def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F) -> _F:
     """σ_max(G(jω_k)), shape (len(omega),)."""
 
+@final
 class FixedOrderObjective:
     """HIFOO objective of a generalized plant (D22 = 0) for one controller order.
 
@@ -126,8 +149,8 @@ class FixedOrderObjective:
     (max(α(A_cl), α(A_K))) or "hinf" (max(‖T_zw‖∞, ε‖K‖∞), inf when unstable).
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         a: _F,
         b1: _F,
         b2: _F,
@@ -143,7 +166,7 @@ class FixedOrderObjective:
         tol: float = 1e-10,
         stable_controller: bool = True,
         controller_scaling: tuple[list[float], list[float]] | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def n_variables(self) -> int: ...
     @property
