@@ -1,7 +1,32 @@
 """Type stubs of the Rust extension module ``smartbeam_rs._core``."""
 
+from typing import Self, final
+
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "InputError",
+    "NumericalError",
+    "assemble_beam",
+    "assemble_parts",
+    "beam_mesh",
+    "discretize",
+    "expm",
+    "noise_stream",
+    "ClosedLoop",
+    "solve_stiffness",
+    "spectral_abscissa",
+    "FixedOrderObjective",
+    "FamilyObjective",
+    "frequency_response",
+    "hinf_gradient",
+    "hinf_norm",
+    "hinf_norm_batch",
+    "sampled_loop",
+    "sigma_max",
+    "spectral_abscissa_batch",
+]
 
 class InputError(ValueError): ...
 class NumericalError(ArithmeticError): ...
@@ -62,11 +87,12 @@ def sampled_loop(
     """The sampled-data loop (discrete controller every ``ratio`` steps, ``delay`` samples late,
     quantised converters): ``(displacement, rotation, voltage, measured, state)``."""
 
+@final
 class ClosedLoop:
     """A discretised closed loop run in chunks (see ``smartbeam_rs.simulate``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         a: _F,
         b: _F,
@@ -91,7 +117,7 @@ class ClosedLoop:
         n_steps: int,
         x0: _F | None = None,
         step_form: str = "auto",
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def forms(self) -> tuple[str, str]:
         """Coordinates of the plant and the controller: ``"modal"`` or ``"dense"``."""
@@ -167,6 +193,7 @@ def frequency_response(a: _F, b: _F, c: _F, d: _F, omega: _F, *, dt: float | Non
 def sigma_max(a: _F, b: _F, c: _F, d: _F, omega: _F, *, dt: float | None = None) -> _F:
     """σ_max(G(jω_k)) (with dt: of G(e^{jω_k dt})), shape (len(omega),)."""
 
+@final
 class FixedOrderObjective:
     """HIFOO objective of a generalized plant (D22 = 0) for one controller order.
 
@@ -174,8 +201,8 @@ class FixedOrderObjective:
     (max(α(A_cl), α(A_K))) or "hinf" (max(‖T_zw‖∞, ε‖K‖∞), inf when unstable).
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         a: _F,
         b1: _F,
         b2: _F,
@@ -191,7 +218,7 @@ class FixedOrderObjective:
         tol: float = 1e-10,
         stable_controller: bool = True,
         controller_scaling: tuple[list[float], list[float]] | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def n_variables(self) -> int: ...
     @property
@@ -203,6 +230,7 @@ class FixedOrderObjective:
     def closed_loop(self, x: _F) -> tuple[_F, _F, _F, _F]:
         """Closed-loop (A, B, C, D) at x."""
 
+@final
 class FamilyObjective:
     """max_j of the HIFOO objectives of a family of generalized plants (D22 = 0) sharing one
     controller; the plants are evaluated on ``threads`` threads (0: every core).
@@ -210,8 +238,8 @@ class FamilyObjective:
     ``plants``: one list ``[A, B1, B2, C1, C2, D11, D12, D21, D22]`` per plant.
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         plants: list[list[_F]],
         *,
         order: int,
@@ -220,7 +248,7 @@ class FamilyObjective:
         stable_controller: bool = True,
         controller_scaling: tuple[list[float], list[float]] | None = None,
         threads: int = 0,
-    ) -> None: ...
+    ) -> FamilyObjective: ...
     @property
     def n_variables(self) -> int: ...
     @property
