@@ -38,3 +38,10 @@ def test_the_aluminium_example_designs_and_reports(tmp_path, capsys):
     assert rows["H∞ full order", "impulse"]["rms_reduction_pct"] > 0
     assert all(r["max_voltage_v"] <= 500.0 for r in rows.values())
     assert (out / "modes.png").stat().st_size > 0 and (out / "report.html").stat().st_size > 0
+    # The digital section studies every design; a discrete design that cannot be found in the
+    # quick budget is said in the report, not raised.
+    assert set(results["digital"]) >= set(designs)
+    digital = (out / "digital.md").read_text()
+    assert "## Digital implementation" in digital
+    if len(results["digital"]) == len(designs):
+        assert "no discrete order-2 design at 5 kHz" in digital

@@ -37,7 +37,7 @@ import numpy as np
 
 from .beam import Beam, FEModel
 from .config import check_config, load_config
-from .errors import InputError
+from .errors import InputError, NumericalError
 from .output import atomic_output_dir, check_output_dir, write_text_atomic
 from .plant import GeneralizedPlant, Plant
 from .progress import Stages
@@ -592,10 +592,10 @@ def reproduce(
     with stages.stage(
         f"digital implementation ({len(DIGITAL_RATES)} rates, discrete order {config['hifoo']['order']})"
     ):
-        studies = digital_implementation(plant, P, records, load_set, config, stages)
+        studies, failures = digital_implementation(plant, P, records, load_set, config, stages)
     rows = _finite(comparison_rows(records, runs, plant.tip_node))
     markdown = comparison_markdown(rows)
-    digital = digital_markdown(studies)
+    digital = digital_markdown(studies, failures)
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
         figures = write_figures(staging, fe, plant, weights, P, records, runs, load_set, config)
         figures.append(
@@ -605,7 +605,7 @@ def reproduce(
                 plot_sample_rate_study(studies, staging / "sample_rates.png"),
             )
         )
-        notes = run_notes(beam, fe, plant, P, records, config) + digital_notes(studies)
+        notes = run_notes(beam, fe, plant, P, records, config) + digital_notes(studies) + failures
         results = {
             "title": title,
             "notes": notes,
@@ -642,11 +642,13 @@ TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilev
 
 def digital_implementation(
     plant: Plant, P, records: list, load_set: dict, config: dict, stages: Stages
-) -> dict:
-    """``{name: SampleRateStudy}``: every design at :data:`DIGITAL_RATES` (Tustin, a
-    one-sample delay), then the discrete fixed-order design at :data:`DIGITAL_RATE` (started
+) -> tuple[dict, list[str]]:
+    """``({name: SampleRateStudy}, failures)``: every design at :data:`DIGITAL_RATES` (Tustin,
+    a one-sample delay), then the discrete fixed-order design at :data:`DIGITAL_RATE` (started
     from the Tustin sampling of the continuous one) at its own rate; the wind load (the
-    first load of a run without wind) over ``simulation.t_final``."""
+    first load of a run without wind) over ``simulation.t_final``. A discrete design that
+    finds no stabilising controller is reported in ``failures``, not raised: the rest of the
+    report still stands."""
     import warnings
 
     from .digital import sample_rate_study
@@ -663,32 +665,37 @@ def digital_implementation(
             studies[record.name] = sample_rate_study(plant, record.controller, rates=DIGITAL_RATES, **study)
         cfg = config["hifoo"]
         continuous = next(r for r in records if r.name.endswith("(HIFOO-style)")).controller
-        fixed = hifoo(
-            P,
-            order=cfg["order"],
-            dt=1 / DIGITAL_RATE,
-            delay=1,
-            seed=cfg["seed"],
-            starts=cfg["starts"],
-            max_time=cfg["max_time"],
-            init=discretize(continuous, DIGITAL_RATE, "tustin"),
-            progress=stages.progress("discrete fixed-order search"),
-        )
+        try:
+            fixed = hifoo(
+                P,
+                order=cfg["order"],
+                dt=1 / DIGITAL_RATE,
+                delay=1,
+                seed=cfg["seed"],
+                starts=cfg["starts"],
+                max_time=cfg["max_time"],
+                init=discretize(continuous, DIGITAL_RATE, "tustin"),
+                progress=stages.progress("discrete fixed-order search"),
+            )
+        except NumericalError as exc:
+            design = f"discrete order-{cfg['order']} design at {DIGITAL_RATE / 1e3:g} kHz"
+            return studies, [f"Digital: no {design} with a one-sample delay: {exc}"]
         if fixed.info.get("stopped") == "interrupted":
             raise KeyboardInterrupt
         name = f"discrete H∞ order {fixed.order} at {DIGITAL_RATE / 1e3:g} kHz"
         studies[name] = sample_rate_study(
             plant, dataclasses.replace(fixed.controller, name=name), rates=(DIGITAL_RATE,), **study
         )
-    return studies
+    return studies, []
 
 
-def digital_markdown(studies: dict) -> str:
-    """The digital-implementation section: one sample-rate table per design."""
+def digital_markdown(studies: dict, failures: list[str]) -> str:
+    """The digital-implementation section: one sample-rate table per design, then what failed."""
     parts = ["## Digital implementation", ""]
     for study in studies.values():
         parts += [study.to_markdown(), ""]
         parts += [f"- warning: {w}" for w in study.warnings] + ([""] if study.warnings else [])
+    parts += [f"- {failure}" for failure in failures]
     return "\n".join(parts).rstrip() + "\n"
 
 

@@ -23,6 +23,46 @@ fn step_form(name: &str) -> Result<StepForm, Error> {
     }
 }
 
+/// The load's sample times and row-major forces (`forces` columns), checked against each other.
+fn load_samples(
+    load_t: &PyReadonlyArray1<'_, f64>,
+    load_forces: &PyReadonlyArray2<'_, f64>,
+) -> Result<(Vec<f64>, Vec<f64>, usize), Error> {
+    let forces = load_forces.as_array();
+    let load_t = load_t.as_array().to_vec();
+    if forces.nrows() != load_t.len() {
+        return Err(Error::input("load", format!("{} force rows for {} sample times", forces.nrows(), load_t.len())));
+    }
+    Ok((load_t, forces.iter().copied().collect(), forces.ncols()))
+}
+
+/// The loop of the matrices `[A, B, G, C, A_K, B_K, C_K, D_K, …]` (the output maps follow).
+fn loop_spec<'a>(
+    mats: &'a [faer::Mat<f64>; 10],
+    v_max: &'a [f64],
+    noise: Option<NoiseModel>,
+    dt: f64,
+    method: Method,
+    form: StepForm,
+) -> LoopSpec<'a> {
+    let [a, b, g, c, ak, bk, ck, dk, _, _] = mats;
+    LoopSpec {
+        a: a.as_ref(),
+        b: b.as_ref(),
+        g: g.as_ref(),
+        c: c.as_ref(),
+        ak: ak.as_ref(),
+        bk: bk.as_ref(),
+        ck: ck.as_ref(),
+        dk: dk.as_ref(),
+        v_max,
+        noise,
+        dt,
+        method,
+        form,
+    }
+}
+
 type Kept<'py> = (
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -83,35 +123,11 @@ impl ClosedLoop {
         let mats = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map].map(to_mat);
         let v_max = v_max.as_array().to_vec();
         let x0 = x0.map(|v| v.as_array().to_vec());
-        let forces = load_forces.as_array();
-        let q = forces.ncols();
-        let load_t = load_t.as_array().to_vec();
-        if forces.nrows() != load_t.len() {
-            return Err(Error::input(
-                "load",
-                format!("{} force rows for {} sample times", forces.nrows(), load_t.len()),
-            )
-            .into());
-        }
-        let forces: Vec<f64> = forces.iter().copied().collect();
+        let (load_t, forces, q) = load_samples(&load_t, &load_forces)?;
         let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
         let inner = py.detach(|| {
-            let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = &mats;
-            let spec = LoopSpec {
-                a: a.as_ref(),
-                b: b.as_ref(),
-                g: g.as_ref(),
-                c: c.as_ref(),
-                ak: ak.as_ref(),
-                bk: bk.as_ref(),
-                ck: ck.as_ref(),
-                dk: dk.as_ref(),
-                v_max: &v_max,
-                noise,
-                dt,
-                method,
-                form,
-            };
+            let [.., dmap, rmap] = &mats;
+            let spec = loop_spec(&mats, &v_max, noise, dt, method, form);
             let outputs = OutputSpec {
                 displacement_map: dmap.as_ref(),
                 rotation_map: rmap.as_ref(),
@@ -267,34 +283,12 @@ pub fn sampled_loop<'py>(
     let v_max = v_max.as_array().to_vec();
     let x0 = x0.map(|v| v.as_array().to_vec());
     let adc = adc.map(|(bits, range)| sim::Converter { bits, range: range.as_array().to_vec() });
-    let forces = load_forces.as_array();
-    let q = forces.ncols();
-    let load_t = load_t.as_array().to_vec();
-    if forces.nrows() != load_t.len() {
-        return Err(
-            Error::input("load", format!("{} force rows for {} sample times", forces.nrows(), load_t.len())).into()
-        );
-    }
-    let forces: Vec<f64> = forces.iter().copied().collect();
+    let (load_t, forces, q) = load_samples(&load_t, &load_forces)?;
     let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
     let (n, m, p, k) = (mats[0].nrows(), mats[1].ncols(), mats[3].nrows(), mats[4].nrows());
     let out = py.detach(|| {
-        let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = &mats;
-        let base = LoopSpec {
-            a: a.as_ref(),
-            b: b.as_ref(),
-            g: g.as_ref(),
-            c: c.as_ref(),
-            ak: ak.as_ref(),
-            bk: bk.as_ref(),
-            ck: ck.as_ref(),
-            dk: dk.as_ref(),
-            v_max: &v_max,
-            noise,
-            dt,
-            method: Method::Zoh,
-            form: StepForm::Dense,
-        };
+        let [.., dmap, rmap] = &mats;
+        let base = loop_spec(&mats, &v_max, noise, dt, Method::Zoh, StepForm::Dense);
         let outputs = OutputSpec {
             displacement_map: dmap.as_ref(),
             rotation_map: rmap.as_ref(),
