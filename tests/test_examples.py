@@ -45,3 +45,14 @@ def test_the_aluminium_example_designs_and_reports(tmp_path, capsys):
     assert "## Digital implementation" in digital
     if len(results["digital"]) == len(designs):
         assert "no discrete order-2 design at 5 kHz" in digital
+
+
+def test_the_paper_example_designs_and_reports(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["design", "--config", str(EXAMPLES / "paper.toml"), "--quick", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    orders = [d["order"] for d in results["designs"]]
+    assert orders == [12, 36, 2, 2]  # LQR + observer, hinfsyn, hifoo, the paper's §7.3 controller
+    full = results["designs"][1]
+    assert full["closed_loop_norm"] <= full["gamma"] * (1 + 1e-3)
+    assert {r["load"] for r in results["rows"]} == {"constant", "sinusoidal", "wind"}
