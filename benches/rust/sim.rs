@@ -26,21 +26,14 @@ fn bench_loop(c: &mut Criterion) {
     let dk = random(&mut rng, m, p, 0.1, 0.0);
     let v_max = [0.5; 4];
     let dt = 1e-3;
-    let spec = LoopSpec {
-        a: a.as_ref(),
-        b: b.as_ref(),
-        g: g.as_ref(),
-        c: cm.as_ref(),
-        ak: ak.as_ref(),
-        bk: bk.as_ref(),
-        ck: ck.as_ref(),
-        dk: dk.as_ref(),
-        v_max: &v_max,
-        noise: Some(NoiseModel { relative: 0.01, absolute: 5e-5, seed: 0 }),
+    let spec = LoopSpec::new(
+        [a.as_ref(), b.as_ref(), g.as_ref(), cm.as_ref(), ak.as_ref(), bk.as_ref(), ck.as_ref(), dk.as_ref()],
+        &v_max,
+        Some(NoiseModel { relative: 0.01, absolute: 5e-5, seed: 0 }),
         dt,
-        method: Method::Zoh,
-        form: StepForm::Auto,
-    };
+        Method::Zoh,
+        StepForm::Auto,
+    );
     let maps = Mat::from_fn(4, n, |i, j| f64::from(u8::from(j == 2 * i)));
     let outputs = OutputSpec {
         displacement_map: maps.as_ref(),

@@ -36,33 +36,6 @@ fn load_samples(
     Ok((load_t, forces.iter().copied().collect(), forces.ncols()))
 }
 
-/// The loop of the matrices `[A, B, G, C, A_K, B_K, C_K, D_K, …]` (the output maps follow).
-fn loop_spec<'a>(
-    mats: &'a [faer::Mat<f64>; 10],
-    v_max: &'a [f64],
-    noise: Option<NoiseModel>,
-    dt: f64,
-    method: Method,
-    form: StepForm,
-) -> LoopSpec<'a> {
-    let [a, b, g, c, ak, bk, ck, dk, _, _] = mats;
-    LoopSpec {
-        a: a.as_ref(),
-        b: b.as_ref(),
-        g: g.as_ref(),
-        c: c.as_ref(),
-        ak: ak.as_ref(),
-        bk: bk.as_ref(),
-        ck: ck.as_ref(),
-        dk: dk.as_ref(),
-        v_max,
-        noise,
-        dt,
-        method,
-        form,
-    }
-}
-
 type Kept<'py> = (
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -126,16 +99,9 @@ impl ClosedLoop {
         let (load_t, forces, q) = load_samples(&load_t, &load_forces)?;
         let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
         let inner = py.detach(|| {
-            let [.., dmap, rmap] = &mats;
-            let spec = loop_spec(&mats, &v_max, noise, dt, method, form);
-            let outputs = OutputSpec {
-                displacement_map: dmap.as_ref(),
-                rotation_map: rmap.as_ref(),
-                voltage,
-                measured,
-                state,
-                decimate,
-            };
+            let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = mats.each_ref().map(|m| m.as_ref());
+            let spec = LoopSpec::new([a, b, g, c, ak, bk, ck, dk], &v_max, noise, dt, method, form);
+            let outputs = OutputSpec { displacement_map: dmap, rotation_map: rmap, voltage, measured, state, decimate };
             let load = Load::new(load_t, forces, q)?;
             Simulator::new(&spec, load, &outputs, n_steps, x0.as_deref(), None)
         })?;
@@ -287,16 +253,10 @@ pub fn sampled_loop<'py>(
     let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
     let (n, m, p, k) = (mats[0].nrows(), mats[1].ncols(), mats[3].nrows(), mats[4].nrows());
     let out = py.detach(|| {
-        let [.., dmap, rmap] = &mats;
-        let base = loop_spec(&mats, &v_max, noise, dt, Method::Zoh, StepForm::Dense);
-        let outputs = OutputSpec {
-            displacement_map: dmap.as_ref(),
-            rotation_map: rmap.as_ref(),
-            voltage: true,
-            measured: true,
-            state,
-            decimate,
-        };
+        let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = mats.each_ref().map(|m| m.as_ref());
+        let base = LoopSpec::new([a, b, g, c, ak, bk, ck, dk], &v_max, noise, dt, Method::Zoh, StepForm::Dense);
+        let outputs =
+            OutputSpec { displacement_map: dmap, rotation_map: rmap, voltage: true, measured: true, state, decimate };
         let load = Load::new(load_t, forces, q)?;
         let spec = sim::SampledSpec { base, ratio, delay, adc, dac_bits };
         sim::simulate_sampled(&spec, &load, &outputs, n_steps, x0.as_deref())

@@ -231,22 +231,7 @@ mod tests {
     use crate::sim::{simulate, Method, NoiseModel, StepForm};
 
     fn spec<'a>(mats: &'a [Mat<f64>; 8], v_max: &'a [f64], dt: f64, noise: Option<NoiseModel>) -> LoopSpec<'a> {
-        let [a, b, g, c, ak, bk, ck, dk] = mats;
-        LoopSpec {
-            a: a.as_ref(),
-            b: b.as_ref(),
-            g: g.as_ref(),
-            c: c.as_ref(),
-            ak: ak.as_ref(),
-            bk: bk.as_ref(),
-            ck: ck.as_ref(),
-            dk: dk.as_ref(),
-            v_max,
-            noise,
-            dt,
-            method: Method::Zoh,
-            form: StepForm::Dense,
-        }
+        LoopSpec::new(mats.each_ref().map(|m| m.as_ref()), v_max, noise, dt, Method::Zoh, StepForm::Dense)
     }
 
     /// A lightly damped two-state plant with one actuator, one load, one sensor, and a

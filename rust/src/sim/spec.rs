@@ -92,6 +92,21 @@ pub struct LoopSpec<'a> {
     pub form: StepForm,
 }
 
+impl<'a> LoopSpec<'a> {
+    /// The loop of `[A, B, G, C, A_K, B_K, C_K, D_K]` (in that order).
+    pub fn new(
+        matrices: [MatRef<'a, f64>; 8],
+        v_max: &'a [f64],
+        noise: Option<NoiseModel>,
+        dt: f64,
+        method: Method,
+        form: StepForm,
+    ) -> Self {
+        let [a, b, g, c, ak, bk, ck, dk] = matrices;
+        LoopSpec { a, b, g, c, ak, bk, ck, dk, v_max, noise, dt, method, form }
+    }
+}
+
 /// What to keep of a run. Maps are `rows × n` (0 rows: not kept).
 #[derive(Debug, Clone, Copy)]
 pub struct OutputSpec<'a> {
