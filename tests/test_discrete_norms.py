@@ -116,7 +116,15 @@ def test_unstable_or_marginal_poles_give_inf():
     rot = 1.001 * np.array([[math.cos(angle), math.sin(angle)], [-math.sin(angle), math.cos(angle)]])
     r = sb.hinf_norm((rot, [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]]), dt=dt)
     assert math.isinf(r.value) and r.peak_frequency == pytest.approx(angle / dt)
-    assert math.isinf(sb.hinf_norm(([[1.0]], [[1.0]], [[1.0]], [[0.0]]), dt=dt).value)
+    assert r.stability == "unstable"
+    r = sb.hinf_norm(([[1.0]], [[1.0]], [[1.0]], [[0.0]]), dt=dt)
+    assert math.isinf(r.value) and r.stability == "marginal"
+    # a pure rotation in a random basis: on the unit circle to working precision
+    rng = np.random.default_rng(18)
+    T = rng.normal(size=(2, 2)) * 1e3
+    A = T @ (rot / 1.001) @ np.linalg.inv(T)
+    r = sb.hinf_norm((A, [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]]), dt=dt)
+    assert math.isinf(r.value) and r.stability == "marginal"
 
 
 def test_frequency_response_and_sigma_match_the_twin_and_the_definition():

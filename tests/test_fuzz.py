@@ -278,11 +278,12 @@ def test_hinf_norm_is_right_or_a_named_error(system, data):
         assert result.value == 0.0  # no input or no output: the empty map
         return
     alpha = np.max(np.linalg.eigvals(A).real, initial=-np.inf)
-    if alpha >= 0:
+    if result.stability != "stable":
+        # a pole on (marginal) or beyond (unstable) the axis, to within its error bound
         assert result.value == np.inf
+        assert alpha > -1e-6 * max(1.0, np.linalg.norm(A)), (result, alpha)
         return
-    if alpha > -1e-6:
-        return  # marginal: decided with a tolerance on branch rust
+    assert alpha < 0, f"stable, but NumPy finds a pole at Re λ = {alpha}"
     value = result.value
     assert np.isfinite(value), "the norm of a stable system is finite"
     lower = float(np.max(dense_sigma(A, B, C, D, sweep(A)), initial=0.0))

@@ -147,8 +147,31 @@ def test_unstable_model_gives_inf():
     r = sb.hinf_norm(([[0.5, 3.0], [-3.0, 0.5]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]]))
     assert np.isinf(r.value)
     assert r.peak_frequency == pytest.approx(3.0)
+    assert r.stability == "unstable"
     value, _, _ = ref.hinf_norm_bisection(np.array([[1.0]]), [[1.0]], [[1.0]], [[0.0]])
     assert np.isinf(value)
+
+
+def test_a_lossless_oscillator_is_marginal_in_every_basis():
+    # issue 16: under a random similarity the computed poles fell on either side of the
+    # axis, and the norm came out as ~1e13 or inf depending on the basis
+    rng = np.random.default_rng(16)
+    rotation = np.array([[0.0, 2.0], [-2.0, 0.0]])
+    seen_sides = set()
+    for _ in range(60):
+        T = rng.normal(size=(2, 2)) * np.array([[1.0, 1e-3], [1e-3, 1.0]]) * 10.0 ** rng.uniform(0, 4)
+        A = T @ rotation @ np.linalg.inv(T)
+        seen_sides.add(bool(np.linalg.eigvals(A).real.max() < 0))
+        r = sb.hinf_norm((A, rng.normal(size=(2, 1)), rng.normal(size=(1, 2)), [[0.0]]))
+        assert (r.value, r.stability) == (np.inf, "marginal")
+        assert r.peak_frequency == pytest.approx(2.0, rel=1e-6)
+    assert seen_sides == {True, False}  # rounding put the poles on both sides of the axis
+    # a light but real damping stays stable, with the attained σ_max as its norm
+    A = T @ np.array([[-1e-8, 2.0], [-2.0, -1e-8]]) @ np.linalg.inv(T)
+    sys = (A, rng.normal(size=(2, 1)), rng.normal(size=(1, 2)), [[0.0]])
+    r = sb.hinf_norm(sys)
+    assert r.stability == "stable" and r.value > 1e6
+    assert sb.sigma(sys, [r.peak_frequency])[0] == pytest.approx(r.value, rel=1e-9)
 
 
 def test_gradient_matches_central_differences():

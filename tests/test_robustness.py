@@ -229,7 +229,7 @@ def test_batch_kernels_equal_the_single_ones_and_report_bad_samples():
             assert errors[k] and alpha_errors[k] and math.isnan(values[k]) and math.isnan(alpha[k])
             continue
         assert errors[k] is None and alpha_errors[k] is None
-        value, peak, _ = _core.hinf_norm(A[k], B[k], C[k], D[k])
+        value, peak, _, _ = _core.hinf_norm(A[k], B[k], C[k], D[k])
         assert values[k] == value and peaks[k] == peak
         assert alpha[k] == pytest.approx(np.linalg.eigvals(A[k]).real.max(), rel=1e-12, abs=1e-12)
     assert values[2] == math.inf

@@ -163,9 +163,10 @@ def hinf_norm(
     method: str = "levelset",
     warm_frequency: float | None = None,
     dt: float | None = None,
-) -> tuple[float, float, int]:
-    """(value, peak_frequency, iterations) of ‖C(sI − A)⁻¹B + D‖∞ (with dt: of the discrete
-    model on the unit circle); value = inf for unstable a."""
+) -> tuple[float, float, int, str]:
+    """(value, peak_frequency, iterations, stability) of ‖C(sI − A)⁻¹B + D‖∞ (with dt: of the
+    discrete model on the unit circle); value = inf for unstable or marginal a, stability one of
+    "stable", "marginal", "unstable"."""
 
 def hinf_norm_batch(
     a: _F,

@@ -189,11 +189,12 @@ def hinfsyn(P: GeneralizedPlant, gamma: float | None = None, tol: float = 1e-4) 
     else:
         sol = _iterate(plant, tol, history)
     K, norm = _certified_controller(P, plant, sol)
-    # near the optimum the central controller can be ill-conditioned: back off a little
-    backoff = 0
+    # near the optimum the central controller can be ill-conditioned (poles of order 1e10,
+    # closed-loop poles on the axis to working precision): back off a little
+    backoff, step = 0, max(tol, 1e-12)
     while K is None and gamma is None and backoff < 8:
         backoff += 1
-        candidate, _ = _attempt(plant, sol.gamma * (1.0 + 4.0**backoff * tol), history)
+        candidate, _ = _attempt(plant, sol.gamma * (1.0 + 4.0**backoff * step), history)
         if candidate is not None:
             sol = candidate
             K, norm = _certified_controller(P, plant, sol)

@@ -81,11 +81,23 @@ class NormResult:
         unit circle (of the largest pole for an unstable ``A``).
     iterations : int
         Number of Hamiltonian eigenvalue problems solved.
+    stability : {"stable", "marginal", "unstable"}
+        Where the poles of ``A`` lie, as far as their computed values can tell. A pole
+        :math:`\\lambda` is on the stability boundary (``"marginal"``, ``value = inf``) when its
+        distance :math:`\\mathrm{Re}\\,\\lambda` to the imaginary axis (discrete:
+        :math:`|\\lambda| - 1`) is within :math:`\\tau(\\lambda) = 4\\varepsilon\\,
+        \\|H\\|_F\\, \\kappa(\\lambda)`, four times the first-order bound on the error of the
+        computed pole (LAPACK's ``dgeevx`` bound; :math:`H` the balanced Hessenberg form of ``A``,
+        :math:`\\kappa(\\lambda) = \\|x\\|\\|y\\|/|y^H x|` its condition number from the right
+        and left eigenvectors), so that a lossless system is marginal in every basis;
+        ``"unstable"`` when a pole lies beyond the boundary by more than
+        :math:`\\tau(\\lambda)`.
     """
 
     value: float
     peak_frequency: float
     iterations: int
+    stability: str = "stable"
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,8 +242,9 @@ def hinf_norm(
     -------
     NormResult
         ``value``, ``peak_frequency`` (rad/s; for a discrete model ``θ/dt`` with
-        ``θ ∈ [0, π]``) and ``iterations``; ``value = inf`` when ``A`` has an eigenvalue
-        with nonnegative real part (discrete: on or outside the unit circle).
+        ``θ ∈ [0, π]``), ``iterations`` and ``stability``; ``value = inf`` when ``A`` has an
+        eigenvalue with nonnegative real part (discrete: on or outside the unit circle), to
+        within the error bound of the computed eigenvalue (``stability = "marginal"``).
 
     Raises
     ------
@@ -259,10 +272,10 @@ def hinf_norm(
         raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
     if warm_frequency is not None:
         warm_frequency = positive_number("warm_frequency", warm_frequency, allow_zero=True)
-    value, peak, iterations = _kernel(
+    value, peak, iterations, stability = _kernel(
         sys, lambda: _core.hinf_norm(A, B, C, D, tol=tol, method=method, warm_frequency=warm_frequency, dt=T)
     )
-    return NormResult(value=value, peak_frequency=peak, iterations=iterations)
+    return NormResult(value=value, peak_frequency=peak, iterations=iterations, stability=stability)
 
 
 def hinf_norm_gradient(sys, peak_frequency: float | None = None, dt: float | None = None) -> NormGradient:

@@ -54,7 +54,7 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
 use crate::balance::{balance, binary_exponent, power_of_two, Balanced};
-use crate::eig::hessenberg_eigenvalues;
+use crate::eig::{eigenvalue_condition, hessenberg_eigenvalues};
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, Domain, FreqWorkspace, HessenbergSystem};
 use crate::hamiltonian::SquareReduced;
@@ -99,10 +99,85 @@ pub struct NormResult {
     /// `‖G‖∞` (`f64::INFINITY` when `A` is not strictly stable).
     pub value: f64,
     /// The frequency (rad/s) where σ_max(G(jω)) = `value`; `f64::INFINITY` if the
-    /// supremum is at `ω = ∞`. For an unstable `A`, `|Im λ|` of its rightmost pole.
+    /// supremum is at `ω = ∞`. For an unstable or marginal `A`, `|Im λ|` of the pole
+    /// that decided it.
     pub peak_frequency: f64,
     /// Number of Hamiltonian eigenvalue problems solved.
     pub iterations: usize,
+    /// How the poles of `A` were classified ([`classify_poles`]).
+    pub stability: Stability,
+}
+
+/// Where the poles of `A` lie, as far as their computed values can tell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stability {
+    /// Every pole lies left of the axis (inside the unit circle) by more than its error bound.
+    Stable,
+    /// A pole lies within its error bound of the axis (of the unit circle) and none clearly
+    /// beyond it: on the axis to working precision, so the norm is infinite.
+    Marginal,
+    /// A pole lies beyond the axis (outside the unit circle) by more than its error bound.
+    Unstable,
+}
+
+impl Stability {
+    /// `"stable"`, `"marginal"` or `"unstable"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stability::Stable => "stable",
+            Stability::Marginal => "marginal",
+            Stability::Unstable => "unstable",
+        }
+    }
+}
+
+/// Poles closer to the axis than `√ε ‖H‖_F` (see [`classify_poles`]) have their condition number computed
+/// ([`classify_poles`]); the others are stable unless `κ(λ) > 1/(AXIS_FACTOR √ε)`.
+const CANDIDATE_DISTANCE: f64 = 1.490_116_119_384_765_6e-8; // √ε
+
+/// The multiple of LAPACK's eigenvalue error bound `ε ‖H‖_F κ(λ)` within which a pole
+/// counts as on the axis (lossless oscillators and rotations formed in random bases, as
+/// in the tests, put their computed poles up to about 1.5 bounds off the axis).
+const AXIS_FACTOR: f64 = 4.0;
+
+/// The [`Stability`] of the poles `λ = re + j im` computed from `h` by a backward-stable
+/// eigen-solve, with the pole that decided it.
+///
+/// `distance(λ)` is the signed distance to the stability boundary (`Re λ` for the
+/// imaginary axis), in the units of `h`'s eigenvalues; `shift` is `s` when `h = D⁻¹AD − sI`
+/// was formed from the data `A` (1 for the delta form of a discrete model, else 0). The
+/// computed poles are exact for `H + E` with `‖E‖ ≲ ε ‖D⁻¹AD‖_F ≤ ε (‖H‖_F + s√n)`: the
+/// eigen-solve's backward error and the rounding of `A`'s entries, both scaled by the
+/// balancing `D`. A pole is on the boundary when `|distance| ≤ τ(λ) = AXIS_FACTOR · ε
+/// (‖H‖_F + s√n) κ(λ)` ([`eigenvalue_condition`]), the first-order bound on how far the
+/// computed pole may sit from the true one (the error bound of LAPACK's `dgeevx`,
+/// `ε ‖H‖ / rcond(λ)`); the boundary is crossed when some pole has `distance > τ(λ)`. A
+/// lossless oscillator in any basis is therefore `Marginal`, whatever side of the axis
+/// rounding put its poles.
+pub(crate) fn classify_poles(
+    h: MatRef<'_, f64>,
+    shift: f64,
+    poles: impl Iterator<Item = c64>,
+    distance: impl Fn(c64) -> f64,
+) -> (Stability, c64) {
+    let h_norm = (0..h.ncols()).flat_map(|j| (0..h.nrows()).map(move |i| h[(i, j)].powi(2))).sum::<f64>().sqrt();
+    let data_norm = h_norm + shift * (h.nrows() as f64).sqrt();
+    let unit = AXIS_FACTOR * f64::EPSILON * data_norm;
+    let mut decision = (Stability::Stable, c64::new(0.0, 0.0));
+    for lambda in poles.filter(|p| p.im >= 0.0) {
+        let d = distance(lambda);
+        if d < -CANDIDATE_DISTANCE * data_norm {
+            continue;
+        }
+        let tolerance = unit * eigenvalue_condition(h, lambda);
+        if d > tolerance {
+            return (Stability::Unstable, lambda);
+        }
+        if d >= -tolerance && decision.0 == Stability::Stable {
+            decision = (Stability::Marginal, lambda);
+        }
+    }
+    decision
 }
 
 /// Gradient of σ_max(G(jω)) with respect to the four model matrices.
@@ -456,14 +531,11 @@ fn continuous_norm(
     rescale: bool,
 ) -> Result<NormResult> {
     let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
-    if m == 0 || p == 0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
+    if n == 0 || m == 0 || p == 0 {
+        return static_or_empty_norm(a, d, |b, c, d| continuous_norm(a, b, c, d, opts, false));
     }
     let d_is_zero = is_zero(d);
     let sigma_d = if d_is_zero { 0.0 } else { largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
-    if n == 0 {
-        return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
-    }
     let mut bal = balance(a, b, c);
     let unit = unit_outside(max_abs(bal.a.as_ref()), FREQUENCY_RANGE);
     if unit != 1.0 {
@@ -478,13 +550,13 @@ fn continuous_norm(
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
     hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
     let poles = || pole_re.iter().copied().zip(pole_im.iter().copied());
-    let rightmost =
-        poles().fold((f64::NEG_INFINITY, 0.0), |acc, (re, im)| if re > acc.0 { (re, im.abs()) } else { acc });
-    if rightmost.0 >= 0.0 {
-        return Ok(NormResult { value: f64::INFINITY, peak_frequency: rightmost.1 * unit, iterations: 0 });
+    let pole_values = poles().map(|(re, im)| c64::new(re, im));
+    let (stability, decisive) = classify_poles(ev.sys.h.as_ref(), 0.0, pole_values, |lambda| lambda.re);
+    if stability != Stability::Stable {
+        return Ok(NormResult { value: f64::INFINITY, peak_frequency: decisive.im * unit, iterations: 0, stability });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability });
     }
 
     // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
@@ -525,7 +597,30 @@ fn continuous_norm(
     let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
     let (value, peak, iterations) = level_set(&mut ev, samples, |gamma| ham.crossings(gamma), opts)?;
-    Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks })
+    Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability })
+}
+
+/// The norm of a model without states (`σ_max(D)`) or without inputs or outputs (0,
+/// whatever `A` is), with the stability of `A` decided all the same: by `norm` (the
+/// continuous or discrete search) on `A` with a zero input and output.
+pub(crate) fn static_or_empty_norm(
+    a: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    norm: impl FnOnce(MatRef<'_, f64>, MatRef<'_, f64>, MatRef<'_, f64>) -> Result<NormResult>,
+) -> Result<NormResult> {
+    let n = a.nrows();
+    let stability = if n == 0 {
+        Stability::Stable
+    } else {
+        let zero = |rows, cols| Mat::<f64>::zeros(rows, cols);
+        norm(zero(n, 1).as_ref(), zero(1, n).as_ref(), zero(1, 1).as_ref())?.stability
+    };
+    let value = if d.nrows() == 0 || d.ncols() == 0 {
+        0.0
+    } else {
+        largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())?
+    };
+    Ok(NormResult { value, peak_frequency: 0.0, iterations: 0, stability })
 }
 
 /// `(A, B, C)` balanced ([`balance`]) with the input and output sides scaled by `β, 1/β`
@@ -814,8 +909,64 @@ mod tests {
         let sys = siso(&[&[0.1, 2.0], &[-2.0, 0.1]], &[1.0, 0.0], &[1.0, 0.0], 0.0);
         let r = norm(&sys, NormMethod::LevelSet);
         assert!(r.value.is_infinite() && (r.peak_frequency - 2.0).abs() < 1e-12, "{r:?}");
+        assert_eq!(r.stability, Stability::Unstable);
         let sys = siso(&[&[0.0]], &[1.0], &[1.0], 0.0);
-        assert!(norm(&sys, NormMethod::Bisection).value.is_infinite());
+        let r = norm(&sys, NormMethod::Bisection);
+        assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "{r:?}");
+    }
+
+    /// `T [[ζ-damped rotation of frequency ω]] T⁻¹` for a random `T` of condition ≈ `spread`.
+    fn rotated_oscillator(rng: &mut Rng, omega: f64, zeta: f64, spread: f64) -> [Mat<f64>; 4] {
+        let (re, im) = (-zeta * omega, omega * (1.0 - zeta * zeta).sqrt());
+        let modal = Mat::from_fn(2, 2, |i, j| [[re, im], [-im, re]][i][j]);
+        let t = Mat::from_fn(2, 2, |i, j| rng.normal() * if i == j { spread } else { 1.0 });
+        let a = t.partial_piv_lu().solve_transpose((&t * modal).transpose()).transpose().to_owned();
+        [a, rng.mat(2, 1), rng.mat(1, 2), Mat::zeros(1, 1)]
+    }
+
+    #[test]
+    fn a_lossless_oscillator_is_marginal_in_every_basis() {
+        // issue 16: rounding put the poles on either side of the axis, giving ~1e13 or inf
+        let mut rng = Rng(16);
+        for trial in 0..200 {
+            let spread = 10f64.powf(6.0 * rng.uniform());
+            let omega = 10f64.powf(4.0 * rng.uniform() - 2.0);
+            let sys = rotated_oscillator(&mut rng, omega, 0.0, spread);
+            let r = norm(&sys, if trial % 2 == 0 { NormMethod::LevelSet } else { NormMethod::Bisection });
+            assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "trial {trial}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn light_damping_in_a_rotated_basis_stays_stable_and_finite() {
+        // ζ = 1e-9 is far above the rounding error of the poles: the norm is the σ_max attained
+        let mut rng = Rng(61);
+        for trial in 0..50 {
+            let omega = 10f64.powf(2.0 * rng.uniform() - 1.0);
+            let spread = 10f64.powf(3.0 * rng.uniform());
+            let sys = rotated_oscillator(&mut rng, omega, 1e-9, spread);
+            let r = norm(&sys, NormMethod::LevelSet);
+            assert_eq!(r.stability, Stability::Stable, "trial {trial}: {r:?}");
+            let at_peak = crate::freq::sigma_max(
+                sys[0].as_ref(),
+                sys[1].as_ref(),
+                sys[2].as_ref(),
+                sys[3].as_ref(),
+                &[r.peak_frequency],
+            )
+            .unwrap()[0];
+            assert!((at_peak / r.value - 1.0).abs() < 1e-6 && r.value > 1e6, "trial {trial}: {r:?} vs {at_peak}");
+        }
+    }
+
+    #[test]
+    fn an_empty_map_has_norm_zero_and_the_stability_of_its_poles() {
+        for (pole, expected) in [(-1.0, Stability::Stable), (0.0, Stability::Marginal), (1.0, Stability::Unstable)] {
+            let a = Mat::from_fn(1, 1, |_, _| pole);
+            let (b, c, d) = (Mat::<f64>::zeros(1, 0), Mat::<f64>::zeros(2, 1), Mat::<f64>::zeros(2, 0));
+            let r = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &NormOptions::default()).unwrap();
+            assert!(r.value == 0.0 && r.stability == expected, "{pole}: {r:?}");
+        }
     }
 
     #[test]

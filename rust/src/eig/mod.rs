@@ -32,6 +32,7 @@
 //!
 //! | module | owns |
 //! | --- | --- |
+//! | `condition` | the condition number `κ(λ)` of a computed eigenvalue, [`eigenvalue_condition`] |
 //! | `francis` | the Francis driver: deflation, the double-shift step on a Hessenberg matrix, [`hessenberg_eigenvalues`] |
 //! | `shifts` | the 2×2 algebra: the (exceptional) shifts, the bulge's first column, a deflated block's eigenvalues |
 //! | `periodic` | the periodic QR step on a Hessenberg-triangular product, [`product_eigenvalues`] |
@@ -39,11 +40,13 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
+mod condition;
 mod francis;
 mod kernels;
 mod periodic;
 mod shifts;
 
+pub use condition::eigenvalue_condition;
 pub use francis::hessenberg_eigenvalues;
 pub use periodic::product_eigenvalues;
 pub(crate) use periodic::product_eigenvalues_with;

@@ -68,7 +68,7 @@
 
 use super::NormGradient;
 use super::{balance_sides, check_options, gradient_at, is_zero, level_set, sample, Evaluator, Hamiltonian};
-use super::{NormMethod, NormOptions, NormResult};
+use super::{classify_poles, static_or_empty_norm, NormMethod, NormOptions, NormResult, Stability};
 use crate::balance::Balanced;
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
@@ -97,13 +97,10 @@ pub fn discrete_hinf_norm(
     let (n, m, p) = check_system(a, b, c, d)?;
     ensure_positive("dt", dt)?;
     check_options(opts)?;
-    if m == 0 || p == 0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
+    if n == 0 || m == 0 || p == 0 {
+        return static_or_empty_norm(a, d, |b, c, d| discrete_hinf_norm(a, b, c, d, dt, opts));
     }
     let sigma_d = if is_zero(d) { 0.0 } else { largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
-    if n == 0 {
-        return Ok(NormResult { value: sigma_d, peak_frequency: 0.0, iterations: 0 });
-    }
     let nyquist = PI / dt;
     // The model, or its mirror G(−z) when a pole is nearer z = −1 than any is to z = 1.
     let mut model = DeltaModel::new(a, b, c, d, dt, false)?;
@@ -112,20 +109,23 @@ pub fn discrete_hinf_norm(
     }
     let mirrored = model.mirrored;
     let to_original = move |omega: f64| if mirrored { nyquist - omega } else { omega };
-    // Largest pole: |λ|² − 1 = 2 Re ν + |ν|² for ν = λ − 1, without cancellation near 1.
+    // |λ|² − 1 = 2 Re ν + |ν|² for ν = λ − 1, without cancellation near 1, and the distance
+    // |λ| − 1 = (|λ|² − 1)/(1 + |λ|) to the unit circle; conjugate poles give the same.
     let excess = |nu: c64| 2.0 * nu.re + nu.norm_sqr();
-    let largest =
-        model
-            .poles
-            .iter()
-            .copied()
-            .fold(c64::new(-1.0, 0.0), |acc, nu| if excess(nu) > excess(acc) { nu } else { acc });
-    if excess(largest) >= 0.0 {
-        let angle = largest.im.atan2(1.0 + largest.re).abs();
-        return Ok(NormResult { value: f64::INFINITY, peak_frequency: to_original(angle / dt), iterations: 0 });
+    let outside = |nu: c64| excess(nu) / (1.0 + (nu + 1.0).norm());
+    let poles = model.poles.iter().map(|nu| c64::new(nu.re, nu.im.abs()));
+    let (stability, decisive) = classify_poles(model.evaluator.sys.h.as_ref(), 1.0, poles, outside);
+    if stability != Stability::Stable {
+        let angle = decisive.im.atan2(1.0 + decisive.re).abs();
+        return Ok(NormResult {
+            value: f64::INFINITY,
+            peak_frequency: to_original(angle / dt),
+            iterations: 0,
+            stability,
+        });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0 });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability });
     }
 
     // Test frequencies (rad/s, of the model searched): 0, Nyquist, each pole's angle and
@@ -160,7 +160,7 @@ pub fn discrete_hinf_norm(
     };
     let samples = sample(&mut model.evaluator, tests, None)?;
     let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, opts)?;
-    Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks })
+    Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks, stability })
 }
 
 /// `ω` (rad/s) folded into `[0, π/dt]`: `G(e^{jωdt})` is `2π/dt`-periodic and its singular
@@ -391,8 +391,29 @@ mod tests {
         let sys = siso(&[&[1.01 * c, 1.01 * s], &[-1.01 * s, 1.01 * c]], &[1.0, 0.0], &[1.0, 0.0], 0.0);
         let r = norm(&sys, dt, NormMethod::LevelSet);
         assert!(r.value.is_infinite() && (r.peak_frequency - 0.3 / dt).abs() < 1e-9 / dt, "{r:?}");
-        assert!(norm(&siso(&[&[1.0]], &[1.0], &[1.0], 0.0), dt, NormMethod::Bisection).value.is_infinite());
-        assert!(norm(&siso(&[&[-1.0]], &[1.0], &[1.0], 0.0), dt, NormMethod::LevelSet).value.is_infinite());
+        assert_eq!(r.stability, Stability::Unstable);
+        for pole in [1.0, -1.0] {
+            let r = norm(&siso(&[&[pole]], &[1.0], &[1.0], 0.0), dt, NormMethod::Bisection);
+            assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "{r:?}");
+        }
+    }
+
+    #[test]
+    fn a_rotation_in_any_basis_is_marginal_and_a_contraction_stable() {
+        // poles exactly on the unit circle, hidden by a random similarity (issue 16)
+        let mut rng = Rng(17);
+        let dt = 1e-3;
+        for trial in 0..100 {
+            let angle = PI * rng.uniform();
+            let (radius, spread) = (if trial % 2 == 0 { 1.0 } else { 1.0 - 1e-8 }, 10f64.powf(5.0 * rng.uniform()));
+            let rotation =
+                Mat::from_fn(2, 2, |i, j| radius * [[angle.cos(), angle.sin()], [-angle.sin(), angle.cos()]][i][j]);
+            let t = Mat::from_fn(2, 2, |i, j| rng.normal() * if i == j { spread } else { 1.0 });
+            let a = t.partial_piv_lu().solve_transpose((&t * rotation).transpose()).transpose().to_owned();
+            let r = norm(&[a, rng.mat(2, 1), rng.mat(1, 2), Mat::zeros(1, 1)], dt, NormMethod::LevelSet);
+            let expected = if radius == 1.0 { Stability::Marginal } else { Stability::Stable };
+            assert!(r.stability == expected && r.value.is_infinite() == (radius == 1.0), "trial {trial}: {r:?}");
+        }
     }
 
     #[test]

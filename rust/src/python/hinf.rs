@@ -15,8 +15,9 @@ fn domain(dt: Option<f64>) -> Domain {
     dt.map_or(Domain::Continuous, |dt| Domain::Discrete { dt })
 }
 
-/// `(value, peak_frequency, iterations)` of `‖C(sI − A)⁻¹B + D‖∞` (or, with `dt`, of the
-/// discrete model on the unit circle); `value = inf` for unstable `a`.
+/// `(value, peak_frequency, iterations, stability)` of `‖C(sI − A)⁻¹B + D‖∞` (or, with `dt`,
+/// of the discrete model on the unit circle); `value = inf` for unstable or marginal `a`,
+/// `stability` one of `"stable"`, `"marginal"`, `"unstable"`.
 #[pyfunction]
 #[pyo3(signature = (a, b, c, d, *, tol=1e-10, method="levelset", warm_frequency=None, dt=None))]
 #[allow(clippy::too_many_arguments)]
@@ -30,7 +31,7 @@ pub fn hinf_norm(
     method: &str,
     warm_frequency: Option<f64>,
     dt: Option<f64>,
-) -> PyResult<(f64, f64, usize)> {
+) -> PyResult<(f64, f64, usize, &'static str)> {
     let method = match method {
         "levelset" => NormMethod::LevelSet,
         "bisection" => NormMethod::Bisection,
@@ -42,7 +43,7 @@ pub fn hinf_norm(
         None => norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts),
         Some(dt) => discrete_hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), dt, &opts),
     })?;
-    Ok((r.value, r.peak_frequency, r.iterations))
+    Ok((r.value, r.peak_frequency, r.iterations, r.stability.name()))
 }
 
 /// `(dA, dB, dC, dD)`: the gradient of σ_max(G(jω)) at `ω = peak_frequency` (with `dt`: of
