@@ -263,3 +263,31 @@ def test_digital_implementation_section(quick_run):
     assert text.count("| 50 |") == len(names)
     with Image.open(quick_run / "sample_rates.png") as image:
         image.verify()
+
+
+def test_robustness_section(quick_run):
+    """Every design under ±25 % on the moduli and densities and 0.5–2 % damping: Monte Carlo and
+    the worst case in robustness.md, comparison.md, results.json and figures (--quick leaves the
+    stability margin out: tests/test_robustness_cli.py runs it)."""
+    results = json.loads((quick_run / "results.json").read_text())
+    robustness = results["robustness"]
+    names = [d["controller"] for d in results["designs"]]
+    assert list(robustness["designs"]) == names
+    assert set(robustness["box"]) == {
+        "youngs_modulus", "density", "piezo_youngs_modulus", "piezo_density", "damping"
+    }  # fmt: skip
+    assert robustness["box"]["damping"] == [0.005, 0.01, 0.02]
+    for name in names:
+        design = robustness["designs"][name]
+        mc = design["monte_carlo"]
+        assert mc["samples"] == robustness["samples"] == 50
+        assert mc["norm"]["min"] <= mc["norm"]["p50"] <= mc["norm"]["max"]
+        wc = design["worst_case"]
+        assert wc["value"] == "inf" or wc["value"] >= max(mc["norm"]["max"], wc["nominal"]) * (1 - 1e-6)
+    text = (quick_run / "robustness.md").read_text()
+    assert text.startswith("## Robustness under parametric uncertainty")
+    assert text in (quick_run / "comparison.md").read_text()
+    assert all(f"### {name}" in text for name in names)
+    for name in ("robustness_parameters.png", "robustness_lqr_observer_norms.png"):
+        with Image.open(quick_run / name) as image:
+            image.verify()

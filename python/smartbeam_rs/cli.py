@@ -13,6 +13,10 @@ Subcommands
 ``simulate``
     Simulate the open loop and each controller under the configured loads and
     print the free-end peak/RMS reductions and peak voltages.
+``robustness``
+    Design the controllers for the configured beam and analyse each under the parametric
+    uncertainty of the ``[robustness]`` section (Monte Carlo, worst case, stability margin);
+    write ``robustness.md``, ``robustness.json`` and the figures into ``--out DIR``.
 
 Every subcommand accepts ``--config FILE`` (TOML overrides of the paper's case).
 Errors in the input are reported in one line with exit status 2, failures of the
@@ -69,6 +73,13 @@ def _parser() -> argparse.ArgumentParser:
     design.add_argument("--out", metavar="DIR", help="write the full report (figures, table, JSON) here")
     design.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     add("simulate", "simulate the open and closed loops under the configured loads")
+    robustness = add(
+        "robustness",
+        "design the controllers and analyse each under the configured parametric uncertainty "
+        "(Monte Carlo, worst case, stability margin); write the report, its JSON and figures",
+    )
+    robustness.add_argument("--out", metavar="DIR", default="robustness-out", help="output folder")
+    robustness.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     return parser
 
 
@@ -96,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {summary['out']}")
         elif args.command == "design":
             print(pipeline.design_table(config), end="")
+        elif args.command == "robustness":
+            title = f"smartbeam_rs — robustness report for {args.config or 'the paper beam'}"
+            summary = pipeline.robustness_run(args.out, config=config, force=args.force, title=title)
+            print(summary["markdown"], end="")
+            print(f"wrote {summary['out']}")
         else:
             print(pipeline.simulation_table(config), end="")
     except (InputError, NumericalError) as exc:

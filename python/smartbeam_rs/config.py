@@ -20,8 +20,14 @@ Example override file::
     [hifoo]
     starts = 2
 
+    [robustness]
+    uncertainty = { youngs_modulus = 0.1, damping = [0.005, 0.02] }
+    samples = 200
+
 ``loads.sine_frequency = 0`` (the default) drives the beam at its first natural
-frequency.
+frequency. ``robustness.uncertainty`` replaces the default box as a whole: a number is a
+relative half-width about the beam's value, a pair an absolute range
+(:class:`~smartbeam_rs.Uncertainty`).
 """
 
 from __future__ import annotations
@@ -107,6 +113,25 @@ def _paper_case() -> dict:
             **_defaults_of(hifoo, order="order", starts="starts", seed="seed"),
             "max_time": 25.0,  # the run's budget for the fixed-order search (hifoo has none)
         },
+        "robustness": {
+            # the paper authors' later box: ±25 % on the moduli and densities, 0.5–2 % damping
+            "uncertainty": {
+                "youngs_modulus": 0.25,
+                "density": 0.25,
+                "piezo_youngs_modulus": 0.25,
+                "piezo_density": 0.25,
+                "damping": [0.005, 0.02],
+            },
+            "samples": 300,  # Monte Carlo samples per controller
+            "seed": 0,
+            "loads": [],  # loads of loads.cases simulated on every sample (none: norms only)
+            "worst_case": True,
+            "worst_case_starts": 3,  # local maximisations of the worst-case search
+            "stability_margin": True,
+            "mu_points": 4,  # the μ sweep's log-spaced grid (poles' stencils are added)
+            "mu_iterations": 1,  # D–G iterations per frequency (more tighten the lower bound, slowly)
+            "mu_peak_ray": False,  # also seek a destabilising beam along μ's peak perturbation (slow)
+        },
     }
 
 
@@ -135,13 +160,18 @@ _LOWER_BOUNDS = {
     "weights.target": (0.0, False),
     "weights.band": (0.0, True),
     "loads.impulse_width": (0.0, False),
+    "robustness.samples": (1, True),
+    "robustness.seed": (0, True),
+    "robustness.worst_case_starts": (1, True),
+    "robustness.mu_points": (2, True),
+    "robustness.mu_iterations": (0, True),
 }
 
 #: Float values that may be infinite (every other float must be finite).
 _MAY_BE_INFINITE = {"simulation.v_max"}  # no actuator limit
 
 #: Seeds are 64-bit unsigned integers (xoshiro256**'s splitmix64 seed, NumPy's generators).
-_SEEDS = ("loads.wind_seed", "noise.seed", "hifoo.seed")
+_SEEDS = ("loads.wind_seed", "noise.seed", "hifoo.seed", "robustness.seed")
 
 _CHOICES = {
     "simulation.method": ("zoh", "rk4"),
@@ -176,6 +206,7 @@ def load_config(path: str | Path | None = None, quick: bool = False) -> dict:
     if quick:
         config["simulation"]["t_final"] = 0.05
         config["hifoo"].update(starts=1, max_time=10.0)
+        config["robustness"].update(samples=50, worst_case_starts=1, stability_margin=False)
     if path is None:
         return config
     path = Path(path)
@@ -314,19 +345,72 @@ def _outputs(name: str, value):
     )
 
 
-def _cases(name: str, value):
-    """A non-empty list of distinct load names of :data:`LOAD_CASES`."""
+def _cases(name: str, value, allow_empty: bool = False):
+    """A non-empty (or, with ``allow_empty``, any) list of distinct load names of :data:`LOAD_CASES`."""
     if (
         not isinstance(value, list)
-        or not value
+        or not (value or allow_empty)
         or any(v not in LOAD_CASES for v in value)
         or len(set(value)) < len(value)
     ):
+        size = "a" if allow_empty else "a non-empty"
         raise InputError(
-            f"config: '{name}' must be a non-empty list of distinct loads among {LOAD_CASES}, got {value!r}"
+            f"config: '{name}' must be {size} list of distinct loads among {LOAD_CASES}, got {value!r}"
         )
     return [case for case in LOAD_CASES if case in value]
 
 
+def _uncertainty(name: str, value):
+    """A non-empty table of uncertain fields, each a relative half-width or a ``[low, high]``
+    pair, as :class:`~smartbeam_rs.Uncertainty` takes them (checked by it)."""
+    if not isinstance(value, dict) or not value:
+        raise InputError(
+            f"config: '{name}' must be a non-empty table of fields, e.g. {{ density = 0.25 }}, got {value!r}"
+        )
+    table = {
+        field: [_plain(x) for x in item] if isinstance(item, (list, tuple)) else _plain(item)
+        for field, item in value.items()
+    }
+    uncertainty_box(table, name=name)
+    return {
+        field: [float(x) for x in item] if isinstance(item, list) else float(item)
+        for field, item in table.items()
+    }
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def uncertainty_box(table: dict, beam=None, name: str = "robustness.uncertainty"):
+    """The :class:`~smartbeam_rs.Uncertainty` of a configuration table (pairs as lists), its
+    ranges checked against ``beam`` when given (a pair that does not contain the beam's value,
+    damping on a beam without modal damping); errors name ``name.field``.
+
+    Raises
+    ------
+    InputError
+        An invalid box.
+    """
+    from .uncertainty import Uncertainty
+
+    try:
+        unc = Uncertainty({field: tuple(v) if isinstance(v, list) else v for field, v in table.items()})
+        if beam is not None:
+            unc.ranges(beam)
+    except InputError as exc:
+        message = str(exc)
+        if message.startswith("spec: "):
+            raise InputError(f"config: {name}: {message.removeprefix('spec: ')}") from None
+        raise InputError(f"config: {name}.{message}") from None
+    return unc
+
+
 #: Keys whose values are not plain scalars: ``key -> checker(name, value) -> value``.
-_FLEXIBLE = {"beam.patches": _patches, "plant.outputs": _outputs, "loads.cases": _cases}
+_FLEXIBLE = {
+    "beam.patches": _patches,
+    "plant.outputs": _outputs,
+    "loads.cases": _cases,
+    "robustness.uncertainty": _uncertainty,
+    "robustness.loads": lambda name, value: _cases(name, value, allow_empty=True),
+}

@@ -287,6 +287,7 @@ def stability_margin(
     n_points: int = 30,
     max_iterations: int = 60,
     seed: int = 0,
+    peak_ray: bool = True,
 ) -> StabilityMargin:
     r"""Bounds on the largest scale :math:`k` with the loop stable on every beam of ``unc.scaled(k)``.
 
@@ -306,6 +307,10 @@ def stability_margin(
         Of the μ sweep: log-spaced grid points (a stencil of :data:`STENCIL` about each lightly
         damped pole, 0 and the crossing frequency are added), D–G iterations per frequency (more
         tighten :attr:`~StabilityMargin.lower`), seed of the lower bound at the peak.
+    peak_ray : bool
+        Also search for a destabilising beam along μ's lower-bound perturbation at the peak
+        (the lower bound's polish dominates the cost for large repeated blocks; without it the
+        search uses the corner and axis rays only, and :attr:`~StabilityMargin.lower` is unchanged).
 
     Returns
     -------
@@ -333,7 +338,7 @@ def stability_margin(
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
     problem = _field_problem(beam, unc, outputs)
-    return _margin(beam, controller, problem, unc.fields, outputs, n_points, max_iterations, seed)
+    return _margin(beam, controller, problem, unc.fields, outputs, n_points, max_iterations, seed, peak_ray)
 
 
 def matrix_stability_margin(
@@ -415,7 +420,9 @@ def _matrix_problem(beam: Beam, mass, damping, stiffness, outputs) -> _Problem:
     return _Problem(model, beam_of, scale_of, lambda d: np.asarray(d, dtype=float), ())
 
 
-def _margin(beam, controller, problem: _Problem, fields, outputs, n_points, max_iterations, seed):
+def _margin(
+    beam, controller, problem: _Problem, fields, outputs, n_points, max_iterations, seed, peak_ray=True
+):
     n_points = integer("n_points", n_points, minimum=2)
     max_iterations = integer("max_iterations", max_iterations, minimum=0)
     seed = integer("seed", seed, minimum=0)
@@ -456,8 +463,12 @@ def _margin(beam, controller, problem: _Problem, fields, outputs, n_points, max_
     upper = _upper_sweep(system, structure, omega, level, max_iterations)
     k = int(np.argmax([b.value for b in upper.values()]))
     peak_frequency = sorted(upper)[k]
-    lower_bound = mu_lower_bound(frequency_response(system, [peak_frequency])[0], structure, seed=seed)
-    if lower_bound.delta is not None:
+    lower_bound = (
+        mu_lower_bound(frequency_response(system, [peak_frequency])[0], structure, seed=seed)
+        if peak_ray
+        else None
+    )
+    if lower_bound is not None and lower_bound.delta is not None:
         star = np.diag(lower_bound.delta).real[np.cumsum((0,) + lft.sizes[:-1])]
         if np.any(star):
             better = _destabilizing(problem, abscissae, K, outputs, [star / np.max(np.abs(star))])

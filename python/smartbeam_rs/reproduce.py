@@ -15,7 +15,12 @@ folder:
   at :data:`DIGITAL_RATES` (Tustin, a one-sample computation delay; the sampled-data
   loop's spectral radius, discrete ‖T_zw‖∞, free-end RMS reduction and peak voltage under
   the wind load, :func:`smartbeam_rs.sample_rate_study`) and a discrete fixed-order design
-  at :data:`DIGITAL_RATE` (``sb.hifoo(P, order, dt=1/DIGITAL_RATE, delay=1)``).
+  at :data:`DIGITAL_RATE` (``sb.hifoo(P, order, dt=1/DIGITAL_RATE, delay=1)``);
+* ``robustness.md``, ``robustness_*.png`` — every design under the parametric uncertainty of
+  ``config['robustness']`` (by default ±25 % on the moduli and densities, 0.5–2 % damping):
+  Monte Carlo, worst case and stability margin (:mod:`smartbeam_rs.robustness_report`).
+
+:func:`robustness_run` (``smartbeam robustness``) runs the designs and that section alone.
 
 The reference point of every reduction is the plant's ``tip_node``: the free end, or
 the node nearest the midspan of a beam supported at both ends.
@@ -219,10 +224,13 @@ def prepare(config: dict, stages: Stages) -> tuple[Beam, FEModel, Plant, dict, o
 
     Returns ``(beam, fe, plant, loads, noise)``.
     """
+    from .robustness_report import build_uncertainty
+
     with stages.stage("beam model and plant"):
         beam, fe, plant = build_model(config)
         check_run_size(config, fe, plant)
         noise = build_noise(config)
+        build_uncertainty(beam, config)  # the robustness section's box, checked before any work
     with stages.stage(f"loads ({', '.join(config['loads']['cases'])})"):
         load_set = build_loads(fe, config)
     return beam, fe, plant, load_set, noise
@@ -579,11 +587,12 @@ def reproduce(
         Occupied output folder (checked before any work) or an invalid configuration.
     """
     from .report.figures import plot_sample_rate_study
+    from .robustness_report import robustness_study
 
     config = load_config() if config is None else check_config(config)
     title = TITLE if title is None else title
     check_output_dir(out, force)
-    stages = Stages(total=10, stream=stream)
+    stages = Stages(total=11, stream=stream)
     start = time.perf_counter()
     beam, fe, plant, load_set, noise = prepare(config, stages)
     weights, P, records = design_controllers(plant, config, stages)
@@ -593,9 +602,12 @@ def reproduce(
         f"digital implementation ({len(DIGITAL_RATES)} rates, discrete order {config['hifoo']['order']})"
     ):
         studies, failures = digital_implementation(plant, P, records, load_set, config, stages)
+    with stages.stage(robustness_stage(config)):
+        robust = robustness_study(beam, weights, records, load_set, noise, config, stages)
     rows = _finite(comparison_rows(records, runs, plant.tip_node))
     markdown = comparison_markdown(rows)
     digital = digital_markdown(studies, failures)
+    robustness = robust.markdown()
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
         figures = write_figures(staging, fe, plant, weights, P, records, runs, load_set, config)
         figures.append(
@@ -605,7 +617,14 @@ def reproduce(
                 plot_sample_rate_study(studies, staging / "sample_rates.png"),
             )
         )
-        notes = run_notes(beam, fe, plant, P, records, config) + digital_notes(studies) + failures
+        figures += robust.figures(staging)
+        notes = (
+            run_notes(beam, fe, plant, P, records, config)
+            + digital_notes(studies)
+            + failures
+            + robustness_notes(robust)
+            + robust.failures
+        )
         results = {
             "title": title,
             "notes": notes,
@@ -622,12 +641,15 @@ def reproduce(
             ],
             "rows": rows,
             "digital": {name: study.rows() for name, study in studies.items()},
+            "robustness": robust.results(),
             "config": config,
             "stage_times_s": dict(stages.times),
             "environment": {"python": platform.python_version(), "machine": platform.machine()},
         }
-        write_text_atomic(staging / "comparison.md", f"# {title}\n\n" + markdown + "\n\n" + digital)
+        document = f"# {title}\n\n" + markdown + "\n\n" + digital + "\n" + robustness
+        write_text_atomic(staging / "comparison.md", document)
         write_text_atomic(staging / "digital.md", digital)
+        write_text_atomic(staging / "robustness.md", robustness)
         write_text_atomic(staging / "report.html", html_report(title, rows, figures, notes))
         results["stage_times_s"]["total"] = time.perf_counter() - start
         text = json.dumps(_finite(results), indent=2, default=_json_value, allow_nan=False)
@@ -638,6 +660,94 @@ def reproduce(
 
 
 TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilever"
+
+
+def robustness_stage(config: dict) -> str:
+    """The robustness stage's name: what it runs."""
+    cfg = config["robustness"]
+    parts = [f"{cfg['samples']} samples"]
+    parts += [name for name in ("worst_case", "stability_margin") if cfg[name]]
+    return f"robustness ({', '.join(parts).replace('_', ' ')})"
+
+
+def robustness_notes(study) -> list[str]:
+    """One line per design: its stable fraction and its stability margin's bounds."""
+    notes = []
+    for design in study.designs:
+        parts = []
+        if design.monte_carlo is not None:
+            mc = design.monte_carlo
+            parts.append(f"{int(mc.stable.sum())} of {mc.n} sampled beams stable")
+        if design.margin is not None:
+            parts.append(f"stability margin {design.margin.lower:.3g} ≤ k ≤ {design.margin.upper:.3g}")
+        if parts:
+            notes.append(f"Robustness: {design.name}: {', '.join(parts)}.")
+    return notes
+
+
+def robustness_run(
+    out: str | Path,
+    config: dict | None = None,
+    force: bool = False,
+    stream: TextIO | None = None,
+    title: str | None = None,
+) -> dict:
+    """``smartbeam robustness``: the run's designs under ``config['robustness']``'s uncertainty,
+    written into ``out`` all or nothing: ``robustness.md``, ``robustness.json`` and the figures
+    (:mod:`smartbeam_rs.robustness_report`).
+
+    Parameters
+    ----------
+    out, config, force, stream
+        As for :func:`reproduce`.
+    title : str, optional
+        Title of the report.
+
+    Returns
+    -------
+    dict
+        ``{"out": Path, "markdown": str, "study": RobustnessStudy, "stage_times": {...}}``.
+
+    Raises
+    ------
+    InputError
+        Occupied output folder (checked before any work) or an invalid configuration.
+    """
+    from .robustness_report import robustness_study
+
+    config = load_config() if config is None else check_config(config)
+    title = "smartbeam_rs — robustness under parametric uncertainty" if title is None else title
+    check_output_dir(out, force)
+    stages = Stages(total=8, stream=stream)
+    start = time.perf_counter()
+    beam, fe, plant, load_set, noise = prepare(config, stages)
+    weights, P, records = design_controllers(plant, config, stages)
+    with stages.stage(robustness_stage(config)):
+        study = robustness_study(beam, weights, records, load_set, noise, config, stages)
+    markdown = study.markdown()
+    with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
+        figures = study.figures(staging)
+        notes = run_notes(beam, fe, plant, P, records, config) + robustness_notes(study)
+        lines = [f"# {title}", "", *(f"- {note}" for note in notes), "", markdown, "## Figures", ""]
+        lines += [f"![{caption}]({path.name})" for caption, path in figures]
+        write_text_atomic(staging / "robustness.md", "\n".join(lines) + "\n")
+        results = {
+            "title": title,
+            "notes": notes,
+            "designs": [
+                {"controller": r.name, "order": r.order, "closed_loop_norm": r.closed_loop_norm}
+                for r in records
+            ],
+            "robustness": study.results(),
+            "figures": [path.name for _, path in figures],
+            "config": config,
+            "stage_times_s": {**stages.times, "total": time.perf_counter() - start},
+            "environment": {"python": platform.python_version(), "machine": platform.machine()},
+        }
+        text = json.dumps(_finite(results), indent=2, default=_json_value, allow_nan=False)
+        write_text_atomic(staging / "robustness.json", text)
+    print(f"total: {time.perf_counter() - start:.1f} s", file=stages.stream)
+    return {"out": Path(out), "markdown": markdown, "study": study, "stage_times": stages.times}
 
 
 def digital_implementation(

@@ -5,6 +5,7 @@ report embedding the figures."""
 from .document import comparison_markdown, html_report, table_columns
 from .figures import (
     plot_bode_magnitudes,
+    plot_box_points,
     plot_free_end,
     plot_histogram,
     plot_load,
@@ -18,6 +19,7 @@ __all__ = [
     "comparison_markdown",
     "html_report",
     "plot_bode_magnitudes",
+    "plot_box_points",
     "plot_free_end",
     "plot_histogram",
     "plot_load",

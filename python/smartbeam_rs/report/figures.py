@@ -159,6 +159,25 @@ def plot_mu_bounds(omega, upper, level: float | None, crossing: float | None, ti
     return _save(fig, path)
 
 
+def plot_box_points(fields, points: dict, path, title: str = "Worst-case and destabilising beams") -> Path:
+    """Points of an uncertainty box in normalised coordinates (``[-1, 1]`` per field, the box
+    shaded; a destabilising beam of a scale above 1 lies outside it), one marker line per
+    ``label → coordinates``."""
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    x = np.arange(len(fields))
+    ax.axhspan(-1.0, 1.0, color="0.92", zorder=0, label="the box")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    markers = "osD^v<>ph*"
+    for k, (label, coordinates) in enumerate(points.items()):
+        marker = markers[k % len(markers)]
+        ax.plot(x, np.asarray(coordinates, dtype=float), marker=marker, lw=0.8, label=label)
+    ax.set_xticks(x, list(fields), rotation=15, fontsize=8)
+    ax.set_ylabel("normalised coordinate δ")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
 def plot_mode_shapes(x, shapes, frequencies, path) -> Path:
     """The first mode shapes along the beam (unit peak), labelled by frequency."""
     fig, ax = plt.subplots(figsize=(7, 3.4))
