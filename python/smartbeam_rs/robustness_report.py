@@ -202,6 +202,7 @@ class RobustnessStudy:
         """Histograms of the norms (and reductions), μ against frequency for each design, and the
         worst-case and destabilising beams in the box: ``(caption, path)`` pairs."""
         from .report.figures import plot_box_points
+        from .reproduce import _slug  # the run's figure names
 
         figures: list[tuple[str, Path]] = []
         points = {}
@@ -269,11 +270,6 @@ def _quantiles(values: np.ndarray, percents: tuple) -> dict:
     if not finite.size:
         return dict.fromkeys(names, math.nan)
     return dict(zip(names, np.percentile(finite, [0, *percents, 100]).tolist(), strict=True))
-
-
-def _slug(name: str) -> str:
-    keep = [c.lower() if c.isalnum() else "_" for c in name.replace("∞", "inf")]
-    return "_".join(filter(None, "".join(keep).split("_")))
 
 
 def build_uncertainty(beam: Beam, config: dict) -> Uncertainty:
