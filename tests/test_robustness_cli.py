@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
@@ -165,3 +166,34 @@ def test_quick_shrinks_the_robustness_section():
     assert quick["samples"] < full["samples"] and quick["worst_case_starts"] < full["worst_case_starts"]
     assert full["stability_margin"] and not quick["stability_margin"]
     assert quick["uncertainty"] == full["uncertainty"]
+
+
+def test_a_failed_analysis_is_said_in_the_section_and_the_rest_stands():
+    """A design whose nominal loop is unstable on the beam (a controller with a state of its own
+    that grows): its analysis fails with a line, the other design's is done."""
+    import io
+
+    from smartbeam_rs.progress import Stages
+    from smartbeam_rs.reproduce import DesignRecord, build_model, build_noise, build_weights
+    from smartbeam_rs.robustness_report import robustness_study
+
+    config = load_config(quick=True)
+    config["robustness"].update(samples=4, worst_case=False)
+    beam, _, plant = build_model(config)
+    K = sb.paper_controller()
+    growing = sb.Controller([[1.0]], np.zeros((1, K.ny)), np.zeros((K.nu, 1)), np.zeros((K.nu, K.ny)))
+    records = [
+        DesignRecord("unstable", growing, 1, None, math.inf),
+        DesignRecord("the paper's sign", K, 2, None, 375.0),
+    ]
+    weights = build_weights(plant, config)
+    study = robustness_study(
+        beam, weights, records, {}, build_noise(config), config, Stages(1, io.StringIO())
+    )
+    bad, good = study.designs
+    assert bad.monte_carlo is None and good.monte_carlo is not None and good.monte_carlo.n == 4
+    (failure,) = study.failures
+    assert failure.startswith("Robustness: monte carlo of unstable failed: controller: the nominal")
+    markdown = study.markdown()
+    assert f"- {failure}" in markdown and "| unstable | — |" in markdown
+    assert study.results()["designs"]["unstable"] == {"times_s": {"monte carlo": bad.times["monte carlo"]}}

@@ -163,18 +163,18 @@ def plot_box_points(fields, points: dict, path, title: str = "Worst-case and des
     """Points of an uncertainty box in normalised coordinates (``[-1, 1]`` per field, the box
     shaded; a destabilising beam of a scale above 1 lies outside it), one marker line per
     ``label → coordinates``."""
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = plt.subplots(figsize=(10, 3.8))
     x = np.arange(len(fields))
     ax.axhspan(-1.0, 1.0, color="0.92", zorder=0, label="the box")
     ax.axhline(0.0, color="0.6", lw=0.6)
     markers = "osD^v<>ph*"
     for k, (label, coordinates) in enumerate(points.items()):
         marker = markers[k % len(markers)]
-        ax.plot(x, np.asarray(coordinates, dtype=float), marker=marker, lw=0.8, label=label)
+        ax.plot(x, np.asarray(coordinates, dtype=float), marker=marker, ls=":", lw=0.7, label=label)
     ax.set_xticks(x, list(fields), rotation=15, fontsize=8)
     ax.set_ylabel("normalised coordinate δ")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path)
 
 
