@@ -197,3 +197,28 @@ def test_a_failed_analysis_is_said_in_the_section_and_the_rest_stands():
     markdown = study.markdown()
     assert f"- {failure}" in markdown and "| unstable | — |" in markdown
     assert study.results()["designs"]["unstable"] == {"times_s": {"monte carlo": bad.times["monte carlo"]}}
+
+
+def test_ctrl_c_while_writing_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """All or nothing: an interrupt once a figure is in the staging folder removes it (the
+    designs replaced by the paper's controller alone, to keep the test short)."""
+    from smartbeam_rs import reproduce
+    from smartbeam_rs.robustness_report import RobustnessStudy
+
+    def paper_only(plant, config, stages):
+        weights = reproduce.build_weights(plant, config)
+        P = sb.generalized_plant(plant, weights)
+        return weights, P, [reproduce.paper_controller_record(plant, P)]
+
+    def write_then_interrupt(self, folder):
+        (folder / "robustness_parameters.png").write_bytes(b"partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce, "design_controllers", paper_only)
+    monkeypatch.setattr(RobustnessStudy, "figures", write_then_interrupt)
+    config = tmp_path / "small.toml"
+    config.write_text("[robustness]\nsamples = 3\nworst_case = false\n", encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["robustness", "--quick", "--config", str(config), "--out", str(out)]) == 130
+    assert "interrupted; nothing was written" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]
