@@ -71,6 +71,8 @@ def test_the_report_its_json_and_figures_are_written(small_run):
         assert set(mc["reduction_pct"]) == {"impulse"}
         wc = design["worst_case"]
         assert wc["value"] == "inf" or wc["value"] >= wc["nominal"] * (1 - 1e-9)
+        section = markdown.split(f"### {name}\n")[1].split("### ")[0]
+        assert ("its loop is unstable, so k ≤" in section) == (wc["value"] == "inf")
         assert set(wc["beam"]) == {"youngs_modulus", "damping"}
         if "stability_margin" in design:
             sm = design["stability_margin"]

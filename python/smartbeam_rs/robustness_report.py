@@ -108,10 +108,15 @@ class RobustnessStudy:
                 lines += [design.monte_carlo.summary(), ""]
             if design.worst_case is not None:
                 wc = design.worst_case
+                unstable = (
+                    f" — its loop is unstable, so k ≤ {np.max(np.abs(wc.coordinates)):.3g}"
+                    if math.isinf(wc.value)
+                    else ""
+                )
                 lines.append(
                     f"- Worst case: ‖T_zw‖∞ = {_number(wc.value)} (nominal {wc.nominal:.4g}) at "
                     f"{wc.frequency:.4g} rad/s, {wc.evaluations} loops evaluated; beam: "
-                    f"{self._beam_text(wc.beam)}."
+                    f"{self._beam_text(wc.beam)}{unstable}."
                 )
             if design.margin is not None:
                 sm = design.margin
