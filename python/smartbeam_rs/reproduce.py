@@ -587,7 +587,7 @@ def reproduce(
         Occupied output folder (checked before any work) or an invalid configuration.
     """
     from .report.figures import plot_sample_rate_study
-    from .robustness_report import robustness_study
+    from .robustness_report import robustness_stage, robustness_study
 
     config = load_config() if config is None else check_config(config)
     title = TITLE if title is None else title
@@ -622,7 +622,7 @@ def reproduce(
             run_notes(beam, fe, plant, P, records, config)
             + digital_notes(studies)
             + failures
-            + robustness_notes(robust)
+            + robust.notes()
             + robust.failures
         )
         results = {
@@ -662,29 +662,6 @@ def reproduce(
 TITLE = "smartbeam_rs — active vibration control of the paper's smart cantilever"
 
 
-def robustness_stage(config: dict) -> str:
-    """The robustness stage's name: what it runs."""
-    cfg = config["robustness"]
-    parts = [f"{cfg['samples']} samples"]
-    parts += [name for name in ("worst_case", "stability_margin") if cfg[name]]
-    return f"robustness ({', '.join(parts).replace('_', ' ')})"
-
-
-def robustness_notes(study) -> list[str]:
-    """One line per design: its stable fraction and its stability margin's bounds."""
-    notes = []
-    for design in study.designs:
-        parts = []
-        if design.monte_carlo is not None:
-            mc = design.monte_carlo
-            parts.append(f"{int(mc.stable.sum())} of {mc.n} sampled beams stable")
-        if design.margin is not None:
-            parts.append(f"stability margin {design.margin.lower:.3g} ≤ k ≤ {design.margin.upper:.3g}")
-        if parts:
-            notes.append(f"Robustness: {design.name}: {', '.join(parts)}.")
-    return notes
-
-
 def robustness_run(
     out: str | Path,
     config: dict | None = None,
@@ -713,7 +690,7 @@ def robustness_run(
     InputError
         Occupied output folder (checked before any work) or an invalid configuration.
     """
-    from .robustness_report import robustness_study
+    from .robustness_report import robustness_stage, robustness_study
 
     config = load_config() if config is None else check_config(config)
     title = "smartbeam_rs — robustness under parametric uncertainty" if title is None else title
@@ -727,7 +704,7 @@ def robustness_run(
     markdown = study.markdown()
     with stages.stage("figures and report"), atomic_output_dir(out, force) as staging:
         figures = study.figures(staging)
-        notes = run_notes(beam, fe, plant, P, records, config) + robustness_notes(study)
+        notes = run_notes(beam, fe, plant, P, records, config) + study.notes()
         lines = [f"# {title}", "", *(f"- {note}" for note in notes), "", markdown, "## Figures", ""]
         lines += [f"![{caption}]({path.name})" for caption, path in figures]
         write_text_atomic(staging / "robustness.md", "\n".join(lines) + "\n")

@@ -134,6 +134,20 @@ class RobustnessStudy:
         lines += [f"- {failure}" for failure in self.failures]
         return "\n".join(lines).rstrip() + "\n"
 
+    def notes(self) -> list[str]:
+        """One line per design for the top of a report: its stable fraction and margin bounds."""
+        notes = []
+        for design in self.designs:
+            parts = []
+            if design.monte_carlo is not None:
+                mc = design.monte_carlo
+                parts.append(f"{int(mc.stable.sum())} of {mc.n} sampled beams stable")
+            if design.margin is not None:
+                parts.append(f"stability margin {design.margin.lower:.3g} ≤ k ≤ {design.margin.upper:.3g}")
+            if parts:
+                notes.append(f"Robustness: {design.name}: {', '.join(parts)}.")
+        return notes
+
     def _beam_text(self, beam: Beam) -> str:
         """The uncertain fields of ``beam``, each with its change from nominal."""
         parts = []
@@ -275,6 +289,14 @@ def _quantiles(values: np.ndarray, percents: tuple) -> dict:
     if not finite.size:
         return dict.fromkeys(names, math.nan)
     return dict(zip(names, np.percentile(finite, [0, *percents, 100]).tolist(), strict=True))
+
+
+def robustness_stage(config: dict) -> str:
+    """The name of a run's robustness stage: what it runs."""
+    cfg = config["robustness"]
+    parts = [f"{cfg['samples']} samples"]
+    parts += [name.replace("_", " ") for name in ("worst_case", "stability_margin") if cfg[name]]
+    return f"robustness ({', '.join(parts)})"
 
 
 def build_uncertainty(beam: Beam, config: dict) -> Uncertainty:
