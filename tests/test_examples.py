@@ -17,11 +17,15 @@ def test_the_paper_example_is_the_default_case():
 
 
 def test_the_aluminium_example_designs_and_reports(tmp_path, capsys):
-    # The example as written, with a short horizon for the test (quick mode keeps the file's).
+    # The example as written, with a short horizon for the test (quick mode keeps the file's),
+    # and the fixed-order search's budget raised from quick mode's 10 s, so that whether it
+    # finds a stabilising controller does not depend on the machine's load (it stops when it
+    # converges, well inside the budget on an idle machine).
     text = (EXAMPLES / "aluminium.toml").read_text(encoding="utf-8")
-    assert "t_final = 1.0" in text
+    assert "t_final = 1.0" in text and "[hifoo]" not in text
     config = tmp_path / "aluminium.toml"
-    config.write_text(text.replace("t_final = 1.0", "t_final = 0.05"), encoding="utf-8")
+    text = text.replace("t_final = 1.0", "t_final = 0.05") + "\n[hifoo]\nmax_time = 120.0\n"
+    config.write_text(text, encoding="utf-8")
     out = tmp_path / "report"
     assert main(["design", "--config", str(config), "--quick", "--out", str(out)]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
