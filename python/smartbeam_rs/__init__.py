@@ -11,6 +11,7 @@ pure-NumPy twin in :mod:`smartbeam_rs.reference`.
 from . import loads, noise
 from .analysis import ClosedLoopMaps, closed_loop_maps
 from .assessment import ControllerAssessment, assess_controller, paper_controller
+from .batch import BatchResult, simulate_batch
 from .beam import DENSE_LIMIT, AffineParts, Beam, FEModel, ModalDamping, Patch, RayleighDamping
 from .codegen import export_c
 from .controller import Controller, as_controller
@@ -78,6 +79,7 @@ __all__ = [
     "Plant",
     "RayleighDamping",
     "SimResult",
+    "BatchResult",
     "Uncertainty",
     "Weights",
     "WorstCase",
@@ -117,6 +119,7 @@ __all__ = [
     "state_space_matrices",
     "reduction",
     "simulate",
+    "simulate_batch",
     "stability_margin",
     "uncertain_model",
     "worst_case",

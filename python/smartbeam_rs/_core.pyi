@@ -24,6 +24,7 @@ __all__ = [
     "hinf_norm",
     "hinf_norm_batch",
     "sampled_loop",
+    "simulate_batch",
     "sigma_max",
     "spectral_abscissa_batch",
 ]
@@ -86,6 +87,31 @@ def sampled_loop(
 ) -> _Chunk:
     """The sampled-data loop (discrete controller every ``ratio`` steps, ``delay`` samples late,
     quantised converters): ``(displacement, rotation, voltage, measured, state)``."""
+
+def simulate_batch(
+    *,
+    a: _F,
+    b: _F,
+    g: _F,
+    c: _F,
+    metric_map: _F,
+    ak: _F,
+    bk: _F,
+    ck: _F,
+    dk: _F,
+    v_max: _F,
+    dt: float,
+    method: str,
+    noise: tuple[float, float, int] | None,
+    load_t: _F,
+    load_forces: _F,
+    n_steps: int,
+    open_loop: bool,
+    step_form: str = "auto",
+    threads: int | None = None,
+) -> tuple[int, _F, _F, _F, _F, _F, list[str | None]]:
+    """(samples, Σs², max|s| per metric row, max|u| per actuator, the open loop's Σs² and max|s|,
+    errors) of N stacked plants closed with one controller, across threads (metrics only)."""
 
 @final
 class ClosedLoop:

@@ -302,33 +302,10 @@ def simulate(
     >>> print(f"{open_loop.peak(node=-1):.3g} m")
     1.18e-05 m
     """
-    if not isinstance(plant, Plant):
-        raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")
-    m, p = plant.nu, plant.ny
-    if controller is None:
-        controller = Controller.static(np.zeros((m, p)), name="open loop")
-    controller = as_controller(controller)
-    if controller.ny != p or controller.nu != m:
-        raise InputError(
-            f"controller: maps {controller.ny} measurements to "
-            f"{controller.nu} voltages, "
-            f"but the plant has {p} outputs and {m} actuators"
-        )
-    if not isinstance(load, Load):
-        raise InputError(f"load: expected a smartbeam_rs.Load, got {type(load).__name__}")
-    if load.n_dof != plant.nd:
-        raise InputError(f"load: has {load.n_dof} force channels, the plant takes {plant.nd} (its G)")
-    t_final = positive_number("t_final", t_final)
-    dt = positive_number("dt", dt)
-    if noise is not None and not isinstance(noise, Noise):
-        raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
-    if method not in _METHODS:
-        raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
-    if step_form not in _STEP_FORMS:
-        raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
+    controller, limits, n_steps, dt = _loop_arguments(
+        plant, controller, load, t_final, dt, noise, v_max, method, step_form
+    )
     decimate = integer("decimate", decimate, minimum=1)
-    limits = _limits(v_max, m)
-    n_steps = _step_count(t_final, dt)
     # A decimation beyond the run keeps sample 0 alone, as n_steps + 1 does (and fits the core's integers).
     decimate = min(decimate, n_steps + 1)
     if x0 is not None:
@@ -377,6 +354,36 @@ def simulate(
         if progress:
             progress(loop.steps_done, n_steps)
     return _result(plant, controller, loop.finish(), decimate, dt, method, loop.forms, store_state)
+
+
+def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, step_form):
+    """The checked arguments :func:`simulate` and :func:`simulate_batch` share:
+    ``(controller, limits, n_steps, dt)``."""
+    if not isinstance(plant, Plant):
+        raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")
+    m, p = plant.nu, plant.ny
+    if controller is None:
+        controller = Controller.static(np.zeros((m, p)), name="open loop")
+    controller = as_controller(controller)
+    if controller.ny != p or controller.nu != m:
+        raise InputError(
+            f"controller: maps {controller.ny} measurements to "
+            f"{controller.nu} voltages, "
+            f"but the plant has {p} outputs and {m} actuators"
+        )
+    if not isinstance(load, Load):
+        raise InputError(f"load: expected a smartbeam_rs.Load, got {type(load).__name__}")
+    if load.n_dof != plant.nd:
+        raise InputError(f"load: has {load.n_dof} force channels, the plant takes {plant.nd} (its G)")
+    t_final = positive_number("t_final", t_final)
+    dt = positive_number("dt", dt)
+    if noise is not None and not isinstance(noise, Noise):
+        raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
+    if method not in _METHODS:
+        raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
+    if step_form not in _STEP_FORMS:
+        raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
+    return controller, _limits(v_max, m), _step_count(t_final, dt), dt
 
 
 def _result(plant, controller, kept, decimate, dt, method, step_form, store_state) -> SimResult:

@@ -2,7 +2,9 @@
 
 use crate::error::Error;
 use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, StepForm, Xoshiro256};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use faer::Mat;
+use numpy::ndarray::{ArrayView3, Axis};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
 use super::convert::{rows_to_pyarray as rows, to_mat, to_pyarray as from_mat};
@@ -269,5 +271,147 @@ pub fn sampled_loop<'py>(
         rows(py, count, m, out.voltage)?,
         rows(py, count, p, out.measured)?,
         rows(py, count, if state { n + k } else { 0 }, out.state)?,
+    ))
+}
+
+/// Per-loop metrics of [`simulate_batch`]: `(count, sum_squares, peak, peak_voltage,
+/// open_sum_squares, open_peak, errors)`.
+type BatchMetrics<'py> = (
+    usize,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Vec<Option<String>>,
+);
+
+/// Model `j` of a stack of matrices, as a faer matrix.
+fn stacked(stack: &ArrayView3<'_, f64>, j: usize) -> Mat<f64> {
+    let view = stack.index_axis(Axis(0), j);
+    Mat::from_fn(view.nrows(), view.ncols(), |r, c| view[[r, c]])
+}
+
+/// The loops of `N` stacked plants with one controller, running metrics only (see
+/// [`crate::sim::batch`]), on `threads` workers with the GIL released. Rows of a loop whose
+/// run failed are NaN and its error is in `errors`.
+#[pyfunction]
+#[pyo3(signature = (*, a, b, g, c, metric_map, ak, bk, ck, dk, v_max, dt, method, noise, load_t, load_forces,
+    n_steps, open_loop, step_form="auto", threads=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_batch<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray3<'py, f64>,
+    b: PyReadonlyArray3<'py, f64>,
+    g: PyReadonlyArray3<'py, f64>,
+    c: PyReadonlyArray3<'py, f64>,
+    metric_map: PyReadonlyArray3<'py, f64>,
+    ak: PyReadonlyArray2<'py, f64>,
+    bk: PyReadonlyArray2<'py, f64>,
+    ck: PyReadonlyArray2<'py, f64>,
+    dk: PyReadonlyArray2<'py, f64>,
+    v_max: PyReadonlyArray1<'py, f64>,
+    dt: f64,
+    method: &str,
+    noise: Option<(f64, f64, u64)>,
+    load_t: PyReadonlyArray1<'py, f64>,
+    load_forces: PyReadonlyArray2<'py, f64>,
+    n_steps: u64,
+    open_loop: bool,
+    step_form: &str,
+    threads: Option<usize>,
+) -> PyResult<BatchMetrics<'py>> {
+    let method = self::method(method)?;
+    let form = self::step_form(step_form)?;
+    let threads = match threads {
+        Some(0) => return Err(Error::input("threads", "must be at least 1").into()),
+        Some(t) => t,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let stacks = [a.as_array(), b.as_array(), g.as_array(), c.as_array(), metric_map.as_array()];
+    let count = stacks[0].len_of(Axis(0));
+    for (name, stack) in ["b", "g", "c", "metric_map"].iter().zip(&stacks[1..]) {
+        if stack.len_of(Axis(0)) != count {
+            return Err(Error::input(
+                name,
+                format!("must stack as many loops as a ({count}), got {}", stack.len_of(Axis(0))),
+            )
+            .into());
+        }
+    }
+    let controller = [&ak, &bk, &ck, &dk].map(to_mat);
+    let v_max = v_max.as_array().to_vec();
+    let (load_t, forces, q) = load_samples(&load_t, &load_forces)?;
+    let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
+    let (metric_rows, m) = (stacks[4].shape()[1], stacks[1].shape()[2]);
+    let outcomes = py.detach(|| -> Result<Vec<_>, Error> {
+        let mut owned: Vec<[Mat<f64>; 5]> = Vec::new();
+        if owned.try_reserve_exact(count).is_err() {
+            return Err(Error::input("a", format!("{count} loops are more than can be allocated")));
+        }
+        owned.extend((0..count).map(|j| stacks.each_ref().map(|s| stacked(s, j))));
+        let plants: Vec<sim::BatchPlant<'_>> = owned
+            .iter()
+            .map(|[a, b, g, c, map]| sim::BatchPlant {
+                plant: [a.as_ref(), b.as_ref(), g.as_ref(), c.as_ref()],
+                metric_map: map.as_ref(),
+            })
+            .collect();
+        let empty = Mat::<f64>::zeros(0, 0);
+        let [ak, bk, ck, dk] = controller.each_ref().map(|m| m.as_ref());
+        let template = LoopSpec::new(
+            [empty.as_ref(), empty.as_ref(), empty.as_ref(), empty.as_ref(), ak, bk, ck, dk],
+            &v_max,
+            noise,
+            dt,
+            method,
+            form,
+        );
+        let load = Load::new(load_t, forces, q)?;
+        sim::simulate_batch(&template, &plants, &load, n_steps, open_loop, threads)
+    })?;
+    let mut columns = [(); 5].map(|_| Vec::new());
+    let widths = [metric_rows, metric_rows, m, metric_rows, metric_rows];
+    for (column, width) in columns.iter_mut().zip(widths) {
+        if column.try_reserve_exact(count * width).is_err() {
+            return Err(
+                Error::input("a", format!("the metrics of {count} loops are more than can be allocated")).into()
+            );
+        }
+    }
+    let mut errors = Vec::with_capacity(count);
+    let mut samples = 0;
+    for outcome in outcomes {
+        let values: [Option<&Vec<f64>>; 5] = match &outcome {
+            Ok(o) => {
+                samples = o.count;
+                let open = o.open.as_ref();
+                [
+                    Some(&o.closed.sum_squares),
+                    Some(&o.closed.peak),
+                    Some(&o.closed.peak_voltage),
+                    open.map(|r| &r.sum_squares),
+                    open.map(|r| &r.peak),
+                ]
+            }
+            Err(_) => [None; 5],
+        };
+        for ((column, width), value) in columns.iter_mut().zip(widths).zip(values) {
+            match value {
+                Some(v) => column.extend_from_slice(v),
+                None => column.extend(std::iter::repeat_n(f64::NAN, width)),
+            }
+        }
+        errors.push(outcome.err().map(|e| e.to_string()));
+    }
+    let [sum_squares, peak, peak_voltage, open_sum_squares, open_peak] = columns;
+    Ok((
+        samples,
+        rows(py, count, metric_rows, sum_squares)?,
+        rows(py, count, metric_rows, peak)?,
+        rows(py, count, m, peak_voltage)?,
+        rows(py, count, metric_rows, open_sum_squares)?,
+        rows(py, count, metric_rows, open_peak)?,
+        errors,
     ))
 }

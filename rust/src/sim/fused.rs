@@ -75,6 +75,11 @@ struct Chunks {
 }
 
 impl Chunks {
+    /// The map of a controller of order 0 (no slots, `inputs` inputs).
+    fn empty(inputs: usize) -> Self {
+        Chunks { half: 0, groups: inputs.div_ceil(WIDTH), d1: vec![], d2: vec![], gamma: vec![] }
+    }
+
     fn new(map: &Modal) -> Self {
         let count = map.len() / CHUNK;
         let (inputs, groups) = (map.inputs, map.inputs.div_ceil(WIDTH));
@@ -124,14 +129,17 @@ pub struct Fused {
     rows_r: usize,
     keep_voltage: bool,
     keep_measured: bool,
+    /// `u ≡ 0` (an order-0 controller with `D_K = 0`, e.g. the open loop) and `y` not kept:
+    /// the measurement, noise and control part of the step is skipped.
+    quiet: bool,
 }
 
 /// The maps of a modal/modal loop in the running coordinates (all from the simulator's
-/// setup): plant and controller modal forms, `C̃` (`p × ns`), `[C̃_K D_K]`
+/// setup): plant and controller modal forms (`None`: a controller of order 0, a static gain), `C̃` (`p × ns`), `[C̃_K D_K]`
 /// (`m × (ks + p)`), the node maps (`rows_d + rows_r` rows, displacements first, `× ns`).
 pub struct FusedSpec<'a> {
     pub plant: &'a Modal,
-    pub controller: &'a Modal,
+    pub controller: Option<&'a Modal>,
     pub output: MatRef<'a, f64>,
     pub control: MatRef<'a, f64>,
     pub nodes: MatRef<'a, f64>,
@@ -178,16 +186,20 @@ impl Fused {
         let limits = (0..m.div_ceil(WIDTH))
             .map(|g| std::array::from_fn(|l| spec.v_max.get(WIDTH * g + l).copied().unwrap_or(f64::INFINITY)))
             .collect();
+        let controller = spec.controller.map_or_else(|| Chunks::empty(p), Chunks::new);
+        let quiet = controller.half == 0
+            && !spec.keep_measured
+            && (0..m).all(|i| (0..spec.control.ncols()).all(|j| spec.control[(i, j)] == 0.0));
         Fused {
             plant: Chunks::new(spec.plant),
-            controller: Chunks::new(spec.controller),
+            controller,
             output: Columns::new(spec.output),
             control: Columns::new(spec.control),
             nodes,
             destinations,
             limits,
             ns: spec.plant.len(),
-            ks: spec.controller.len(),
+            ks: spec.controller.map_or(0, Modal::len),
             k0: spec.k0,
             m,
             p,
@@ -195,6 +207,7 @@ impl Fused {
             rows_r: spec.rows_r,
             keep_voltage: spec.keep_voltage,
             keep_measured: spec.keep_measured,
+            quiet,
         }
     }
 }
@@ -203,6 +216,7 @@ impl Fused {
 mod avx2 {
     use super::{Chunks, Columns, Destination, Fused, Segment, WIDTH};
     use crate::sim::simulator::kept_samples;
+    use crate::sim::spec::Running;
     use crate::sim::Samples;
     use std::arch::x86_64::{
         __m256d, _mm256_add_pd, _mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd,
@@ -337,9 +351,38 @@ mod avx2 {
         measured: *mut f64,
     }
 
+    /// Where a segment's kept samples go: straight into the reserved output buffers, or
+    /// into running metrics.
+    trait Recorder {
+        /// Takes the sample of the work vector `cur`.
+        ///
+        /// # Safety
+        /// As [`Fused::run_segment`]; `nodes` holds `4·groups` values.
+        unsafe fn take(&mut self, fused: &Fused, cur: *const f64, nodes: &mut [f64]);
+    }
+
+    impl Recorder for Cursors {
+        #[inline(always)]
+        unsafe fn take(&mut self, fused: &Fused, cur: *const f64, nodes: &mut [f64]) {
+            // SAFETY: the caller's contract.
+            unsafe { fused.record(cur, self, nodes) }
+        }
+    }
+
+    impl Recorder for Running {
+        #[inline(always)]
+        unsafe fn take(&mut self, fused: &Fused, cur: *const f64, nodes: &mut [f64]) {
+            // SAFETY: the caller's contract: `u` at cur[ns..ns + m].
+            unsafe {
+                apply(&fused.nodes, cur, nodes.as_mut_ptr());
+                self.add(&nodes[..fused.rows_d], std::slice::from_raw_parts(cur.add(fused.ns), fused.m));
+            }
+        }
+    }
+
     impl Fused {
         /// Runs `steps` steps with the load term fixed (see [`super`]), appending the
-        /// kept samples to `out`.
+        /// kept samples to `out` (or adding them to its running metrics).
         ///
         /// # Safety
         /// The CPU must support AVX2 and FMA, and the work vectors must have the layout
@@ -347,13 +390,19 @@ mod avx2 {
         /// vector or load term panics before any access.)
         #[inline(always)]
         pub unsafe fn run_segment(&self, steps: u64, seg: Segment<'_>, out: &mut Samples) {
-            let Segment { work, next, load_term, noise, phase, decimate, node_values } = seg;
             let (ns, ks, k0, m, p) = (self.ns, self.ks, self.k0, self.m, self.p);
             let needed = (ns + WIDTH * m.div_ceil(WIDTH)).max(k0 + ks + WIDTH * p.div_ceil(WIDTH));
-            assert!(work.len() >= needed && next.len() >= needed && load_term.len() >= ns);
-            assert!(k0 >= ns + WIDTH * m.div_ceil(WIDTH) && node_values.len() >= WIDTH * self.nodes.groups);
+            assert!(seg.work.len() >= needed && seg.next.len() >= needed && seg.load_term.len() >= ns);
+            assert!(k0 >= ns + WIDTH * m.div_ceil(WIDTH) && seg.node_values.len() >= WIDTH * self.nodes.groups);
             // At most the samples `Simulator::run` reserved room for (so they fit in memory).
-            let kept = kept_samples(*phase, steps, decimate) as usize;
+            let kept = kept_samples(*seg.phase, steps, seg.decimate) as usize;
+            out.count += kept;
+            if let Some(running) = out.running.as_mut() {
+                assert!(running.sum_squares.len() <= WIDTH * self.nodes.groups && running.peak_voltage.len() <= m);
+                // SAFETY: the caller's contract and the checks above.
+                unsafe { self.steps(steps, seg, running) };
+                return;
+            }
             let (rows_d, rows_r) = (self.rows_d, self.rows_r);
             let (wv, wy) = (if self.keep_voltage { m } else { 0 }, if self.keep_measured { p } else { 0 });
             out.displacement.reserve(kept * rows_d);
@@ -370,46 +419,63 @@ mod avx2 {
                 voltage: end(&mut out.voltage),
                 measured: end(&mut out.measured),
             };
+            // SAFETY: the sample cursors advance by one sample per kept step, `kept` samples
+            // in all, within the capacity reserved above, which the lengths then cover.
+            unsafe {
+                self.steps(steps, seg, &mut at);
+                out.displacement.set_len(out.displacement.len() + kept * rows_d);
+                out.rotation.set_len(out.rotation.len() + kept * rows_r);
+                out.voltage.set_len(out.voltage.len() + kept * wv);
+                out.measured.set_len(out.measured.len() + kept * wy);
+            }
+        }
+
+        /// The step loop of [`Fused::run_segment`], each kept sample to `recorder`.
+        ///
+        /// # Safety
+        /// As [`Fused::run_segment`], whose checks it relies on.
+        #[inline(always)]
+        unsafe fn steps<R: Recorder>(&self, steps: u64, seg: Segment<'_>, recorder: &mut R) {
+            let Segment { work, next, load_term, noise, phase, decimate, node_values } = seg;
+            let (ns, ks, k0, p) = (self.ns, self.ks, self.k0, self.p);
             let mut cur = work.as_mut_ptr();
             let mut nxt = next.as_mut_ptr();
             let f = load_term.as_ptr();
             let mut phase_now = *phase;
-            // SAFETY: every access below is within the checked lengths: z at cur[..ns], u
-            // at cur[ns..ns + 4⌈m/4⌉], z_K at cur[k0..k0 + ks], y at cur[k0 + ks..k0 + ks +
-            // 4⌈p/4⌉] (`needed`); the sample cursors advance by one sample per kept step,
-            // `kept` samples in all, within the capacity reserved above.
+            // SAFETY: every access below is within the lengths `run_segment` checked: z at
+            // cur[..ns], u at cur[ns..ns + 4⌈m/4⌉], z_K at cur[k0..k0 + ks], y at cur[k0 + ks..k0
+            // + ks + 4⌈p/4⌉]. A quiet loop never writes u, which stays 0 in both vectors.
             unsafe {
                 for _ in 0..steps {
                     let (u, zk, y) = (cur.add(ns), cur.add(k0), cur.add(k0 + ks));
-                    apply(&self.output, cur, y);
-                    if let Some((rng, rel, abs)) = noise.as_mut() {
-                        for i in 0..p {
-                            let clean = *y.add(i);
-                            *y.add(i) = clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1();
+                    if !self.quiet {
+                        apply(&self.output, cur, y);
+                        if let Some((rng, rel, abs)) = noise.as_mut() {
+                            for i in 0..p {
+                                let clean = *y.add(i);
+                                *y.add(i) = clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1();
+                            }
+                        }
+                        apply(&self.control, zk, u);
+                        for (g, limit) in self.limits.iter().enumerate() {
+                            let v = _mm256_loadu_pd(u.add(WIDTH * g));
+                            _mm256_storeu_pd(u.add(WIDTH * g), saturate(v, limit));
                         }
                     }
-                    apply(&self.control, zk, u);
-                    for (g, limit) in self.limits.iter().enumerate() {
-                        let v = _mm256_loadu_pd(u.add(WIDTH * g));
-                        _mm256_storeu_pd(u.add(WIDTH * g), saturate(v, limit));
-                    }
                     if phase_now == 0 {
-                        self.record(cur, &mut at, node_values);
+                        recorder.take(self, cur, node_values);
                     }
                     advance::<true>(&self.plant, cur, u, f, nxt);
-                    advance::<false>(&self.controller, zk, y, f, nxt.add(k0));
+                    if ks > 0 {
+                        advance::<false>(&self.controller, zk, y, f, nxt.add(k0));
+                    }
                     std::mem::swap(&mut cur, &mut nxt);
                     phase_now += 1;
                     if phase_now == decimate {
                         phase_now = 0;
                     }
                 }
-                out.displacement.set_len(out.displacement.len() + kept * rows_d);
-                out.rotation.set_len(out.rotation.len() + kept * rows_r);
-                out.voltage.set_len(out.voltage.len() + kept * wv);
-                out.measured.set_len(out.measured.len() + kept * wy);
             }
-            out.count += kept;
             *phase = phase_now;
             if steps % 2 == 1 {
                 std::mem::swap(work, next);

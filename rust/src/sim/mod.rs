@@ -71,6 +71,7 @@
 //! | [`rng`] | the seeded measurement-noise generator |
 //! | [`sampled`] | the sampled-data loop: a discrete controller every `r` steps, its delay, quantised converters |
 
+pub mod batch;
 pub mod expm;
 mod fused;
 mod kernels;
@@ -81,12 +82,13 @@ pub mod simulator;
 pub mod spec;
 mod step;
 
+pub use batch::{simulate_batch, BatchPlant, Outcome};
 pub use expm::{discretize, expm};
 pub use modal::Modal;
 pub use rng::Xoshiro256;
 pub use sampled::{simulate_sampled, Converter, SampledSpec};
 pub use simulator::Simulator;
-pub use spec::{Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, StepForm, Widths, MAX_STEPS};
+pub use spec::{Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Running, Samples, StepForm, Widths, MAX_STEPS};
 
 use crate::error::Result;
 

@@ -77,8 +77,8 @@ pub struct Simulator {
     scratch: Vec<f64>,
     work: Vec<f64>,
     next: Vec<f64>,
-    /// The fused step (module `fused`) when both subsystems run in modal coordinates, the
-    /// state is not kept and the CPU has AVX2 and FMA.
+    /// The fused step (module `fused`) when both subsystems run in modal coordinates (or
+    /// the controller has order 0), the state is not kept and the CPU has AVX2 and FMA.
     pub(super) fused: Option<fused::Fused>,
 }
 
@@ -131,11 +131,9 @@ impl OneStepMaps {
 
     /// The maps of the exact step (`exact`) or of RK4.
     fn with_method(spec: &LoopSpec<'_>, dims: &Dims, exact: bool) -> Result<Self> {
-        let (n, m, q) = (dims.n, dims.m, dims.q);
-        let inputs = Mat::from_fn(n, m + q, |i, j| if j < m { spec.b[(i, j)] } else { spec.g[(i, j - m)] });
-        let (phi, gamma) = discretize(spec.a, inputs.as_ref(), spec.dt, exact)?;
+        let (phi, gamma) = plant_maps(spec, dims, exact)?;
         let (phi_k, gamma_k) = discretize(spec.ak, spec.bk, spec.dt, exact)?;
-        Ok(OneStepMaps { phi, gamma, phi_k, gamma_k, m })
+        Ok(OneStepMaps { phi, gamma, phi_k, gamma_k, m: dims.m })
     }
 
     /// `Γ_u`, the actuator columns of `Γ`.
@@ -174,6 +172,54 @@ impl OneStepMaps {
             ));
         }
         Ok(())
+    }
+}
+
+/// `(Φ, [Γ_u Γ_d])` of the plant: the exact step (`exact`) or RK4.
+fn plant_maps(spec: &LoopSpec<'_>, dims: &Dims, exact: bool) -> Result<(Mat<f64>, Mat<f64>)> {
+    let (n, m, q) = (dims.n, dims.m, dims.q);
+    let inputs = Mat::from_fn(n, m + q, |i, j| if j < m { spec.b[(i, j)] } else { spec.g[(i, j - m)] });
+    discretize(spec.a, inputs.as_ref(), spec.dt, exact)
+}
+
+/// The one-step maps of a loop in the coordinates it runs in: what [`Simulator::new`] derives
+/// from the loop's matrices before it lays the maps out, so that loops sharing a plant or a
+/// controller can share it (module `batch`).
+#[derive(Debug, Clone)]
+pub(super) struct Prepared {
+    pub(super) plant: Dynamics,
+    pub(super) controller: Dynamics,
+    /// `Γ_d` in the original coordinates (`n × q`).
+    pub(super) gamma_d: Mat<f64>,
+}
+
+impl Prepared {
+    /// The maps of `spec.method` (checked for RK4 stability).
+    fn new(spec: &LoopSpec<'_>, dims: &Dims) -> Result<Self> {
+        let maps = OneStepMaps::new(spec, dims)?;
+        if spec.method == Method::Rk4 {
+            maps.check_rk4_stability(spec, dims)?;
+        }
+        Ok(Prepared {
+            plant: Dynamics::new(maps.phi.as_ref(), maps.gamma_u(), spec.form),
+            controller: Dynamics::new(maps.phi_k.as_ref(), maps.gamma_k.as_ref(), spec.form),
+            gamma_d: maps.gamma_d().to_owned(),
+        })
+    }
+
+    /// The plant's exact (ZOH) maps, as [`Prepared::new`] makes them: `(dynamics, Γ_d)`.
+    pub(super) fn exact_plant(spec: &LoopSpec<'_>, dims: &Dims) -> Result<(Dynamics, Mat<f64>)> {
+        let (phi, gamma) = plant_maps(spec, dims, true)?;
+        let (n, m) = (dims.n, dims.m);
+        let gamma_u = gamma.as_ref().submatrix(0, 0, n, m);
+        let gamma_d = gamma.as_ref().submatrix(0, m, n, gamma.ncols() - m).to_owned();
+        Ok((Dynamics::new(phi.as_ref(), gamma_u, spec.form), gamma_d))
+    }
+
+    /// The controller's exact (ZOH) maps, as [`Prepared::new`] makes them.
+    pub(super) fn exact_controller(spec: &LoopSpec<'_>) -> Result<Dynamics> {
+        let (phi_k, gamma_k) = discretize(spec.ak, spec.bk, spec.dt, true)?;
+        Ok(Dynamics::new(phi_k.as_ref(), gamma_k.as_ref(), spec.form))
     }
 }
 
@@ -239,8 +285,9 @@ fn initial_work(
     work
 }
 
-/// The fused step (module `fused`) when both subsystems run in modal coordinates, the
-/// state is not kept and the CPU has AVX2 and FMA.
+/// The fused step (module `fused`) when the plant runs in modal coordinates and the
+/// controller too (or has order 0: a static gain, e.g. the open loop), the state is not
+/// kept and the CPU has AVX2 and FMA.
 fn fused_step(
     spec: &LoopSpec<'_>,
     outputs: &OutputSpec<'_>,
@@ -249,11 +296,14 @@ fn fused_step(
     maps: &RunningMaps,
     k0: usize,
 ) -> Option<fused::Fused> {
-    match (plant, controller) {
-        (Dynamics::Modal { map: plant_map, .. }, Dynamics::Modal { map: controller_map, .. })
-            if !outputs.state && simd::avx2_fma_available() =>
-        {
-            let (m, p, ks) = (dims.m, dims.p, controller_map.len());
+    let controller_map = match controller {
+        Dynamics::Modal { map, .. } => Some(&**map),
+        Dynamics::Dense(_) if dims.k == 0 => None,
+        Dynamics::Dense(_) => return None,
+    };
+    match plant {
+        Dynamics::Modal { map: plant_map, .. } if !outputs.state && simd::avx2_fma_available() => {
+            let (m, p, ks) = (dims.m, dims.p, controller.len(dims.k));
             let control =
                 Mat::from_fn(m, ks + p, |i, j| if j < ks { maps.control[(i, j)] } else { spec.dk[(i, j - ks)] });
             Some(fused::Fused::new(&fused::FusedSpec {
@@ -295,19 +345,29 @@ impl Simulator {
         xk0: Option<&[f64]>,
     ) -> Result<Self> {
         let dims = Dims::check(spec, &load, outputs, n_steps, x0, xk0)?;
-        let maps = OneStepMaps::new(spec, &dims)?;
-        if spec.method == Method::Rk4 {
-            maps.check_rk4_stability(spec, &dims)?;
-        }
-        let plant = Dynamics::new(maps.phi.as_ref(), maps.gamma_u(), spec.form);
-        let controller = Dynamics::new(maps.phi_k.as_ref(), maps.gamma_k.as_ref(), spec.form);
-        let Dims { n, m, q, p, k, rows_d, rows_r } = dims;
+        let prepared = Prepared::new(spec, &dims)?;
+        Ok(Self::from_prepared(spec, load, outputs, n_steps, (x0, xk0), &dims, prepared))
+    }
+
+    /// [`Simulator::new`] from the loop's checked sizes and its maps (`spec`'s own, or shared
+    /// with loops of the same plant or controller).
+    pub(super) fn from_prepared(
+        spec: &LoopSpec<'_>,
+        load: Load,
+        outputs: &OutputSpec<'_>,
+        n_steps: u64,
+        (x0, xk0): (Option<&[f64]>, Option<&[f64]>),
+        dims: &Dims,
+        prepared: Prepared,
+    ) -> Self {
+        let Prepared { plant, controller, gamma_d } = prepared;
+        let Dims { n, m, q, p, k, rows_d, rows_r } = *dims;
         let (ns, ks) = (plant.len(n), controller.len(k));
         let k0 = pad(ns + m);
         let work_len = k0 + pad(ks + p);
         let work = initial_work(work_len, k0, (&plant, &controller), (x0, xk0), (n, k));
-        let running = RunningMaps::new(spec, outputs, &dims, (&plant, &controller), maps.gamma_d());
-        let fused = fused_step(spec, outputs, &dims, (&plant, &controller), &running, k0);
+        let running = RunningMaps::new(spec, outputs, dims, (&plant, &controller), gamma_d.as_ref());
+        let fused = fused_step(spec, outputs, dims, (&plant, &controller), &running, k0);
         let node_rows = running.node_maps.nrows();
         let mut sim = Simulator {
             n,
@@ -351,7 +411,7 @@ impl Simulator {
         };
         sim.seek_load(0);
         sim.update_load_term();
-        Ok(sim)
+        sim
     }
     #[cfg(test)]
     pub(crate) fn without_fused_step(mut self) -> Self {

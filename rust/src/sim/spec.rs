@@ -185,6 +185,70 @@ pub struct Samples {
     pub measured: Vec<f64>,
     /// States `[x; x_K]`.
     pub state: Vec<f64>,
+    /// Running metrics instead of the samples (see [`Running`]): when set, a run keeps no
+    /// sample, only `count` and these accumulators.
+    pub running: Option<Running>,
+}
+
+/// Running metrics of the kept samples, instead of the samples themselves:
+///
+/// ```text
+///   Σᵢ sᵢ²   (compensated: Kahan's summation, error ≈ ε·Σ sᵢ² whatever the count),
+///   maxᵢ |sᵢ|   for each displacement row s,     maxᵢ |uᵢ|   for each actuator,
+/// ```
+///
+/// so that `√(Σ sᵢ² / count)` is the RMS over the kept samples (as `numpy.sqrt(numpy.mean(s**2))`
+/// of the kept history, to rounding). A NaN sample makes its sums and peaks NaN.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Running {
+    /// Σ sᵢ² per displacement row.
+    pub sum_squares: Vec<f64>,
+    /// The running compensation of each sum (Kahan).
+    compensation: Vec<f64>,
+    /// maxᵢ |sᵢ| per displacement row.
+    pub peak: Vec<f64>,
+    /// maxᵢ |uᵢ| per actuator.
+    pub peak_voltage: Vec<f64>,
+}
+
+impl Running {
+    /// Empty accumulators for `rows` displacement rows and `m` actuators.
+    pub fn new(rows: usize, m: usize) -> Self {
+        Running {
+            sum_squares: vec![0.0; rows],
+            compensation: vec![0.0; rows],
+            peak: vec![0.0; rows],
+            peak_voltage: vec![0.0; m],
+        }
+    }
+
+    /// Adds one sample: the displacement rows `s` and the voltages `u`.
+    #[inline(always)]
+    pub(super) fn add(&mut self, s: &[f64], u: &[f64]) {
+        let rows = self.sum_squares.len();
+        for (((sum, comp), peak), &v) in
+            self.sum_squares.iter_mut().zip(&mut self.compensation).zip(&mut self.peak).zip(&s[..rows])
+        {
+            let y = v * v - *comp;
+            let t = *sum + y;
+            *comp = (t - *sum) - y;
+            *sum = t;
+            *peak = max_keeping_nan(*peak, v.abs());
+        }
+        for (peak, &v) in self.peak_voltage.iter_mut().zip(u) {
+            *peak = max_keeping_nan(*peak, v.abs());
+        }
+    }
+}
+
+/// `max(a, b)`, NaN when either is.
+#[inline(always)]
+fn max_keeping_nan(a: f64, b: f64) -> f64 {
+    if a >= b || a.is_nan() {
+        a
+    } else {
+        b
+    }
 }
 
 /// Values per sample of each kept quantity: (displacement, rotation, voltage, measured, state).
@@ -192,9 +256,12 @@ pub type Widths = (usize, usize, usize, usize, usize);
 
 impl Samples {
     /// Reserves room for `count` more samples of the given widths, so that appending them
-    /// never reallocates; `false` (nothing reserved beyond what fits) when the sizes
+    /// never reallocates (nothing to reserve with running metrics); `false` (nothing reserved beyond what fits) when the sizes
     /// overflow or the memory cannot be allocated. Never aborts.
     pub fn try_reserve(&mut self, count: u64, (d, r, v, y, x): Widths) -> bool {
+        if self.running.is_some() {
+            return true;
+        }
         let Ok(count) = usize::try_from(count) else {
             return false;
         };

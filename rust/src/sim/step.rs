@@ -137,12 +137,16 @@ impl Stepper<'_> {
         }
     }
 
-    /// Appends the sample of `cur` to `out`.
+    /// Appends the sample of `cur` to `out` (or adds it to its running metrics).
     #[inline(always)]
     pub(super) fn record<S: Simd>(&mut self, simd: S, cur: &[f64], out: &mut Samples) {
         let (ns, k0, ks, rows_d) = (self.ns, self.k0, self.ks, self.rows_d);
         out.count += 1;
         gemv(simd, self.node_maps, cur, self.node_values);
+        if let Some(running) = &mut out.running {
+            running.add(&self.node_values[..rows_d], &cur[ns..ns + self.m]);
+            return;
+        }
         append(&mut out.displacement, &self.node_values[..rows_d]);
         append(&mut out.rotation, &self.node_values[rows_d..rows_d + self.rows_r]);
         if self.keep_voltage {
