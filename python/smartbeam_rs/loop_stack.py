@@ -131,8 +131,8 @@ class LoopStack:
             if name not in moving
         )
 
-    def closed_loops(self, beams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The closed-loop matrices ``(A, B, C, D)`` of ``beams``, stacked along the first axis."""
+    def _structure(self, beams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(M, K, D, F)`` of ``beams`` (mass, stiffness, damping, actuator matrices), stacked."""
         nominal = self.beam
         ratio = {f: np.array([getattr(b, f) for b in beams]) / getattr(nominal, f) for f in STACK_FIELDS}
         M = ratio["density"][:, None, None] * self.M_host
@@ -151,6 +151,28 @@ class LoopStack:
             LV = L @ V
             coefficients = 2.0 * zeta[:, None] * np.sqrt(np.maximum(lam, 0.0))
             Dm = (LV * coefficients[:, None, :]) @ np.swapaxes(LV, 1, 2)
+        return M, K, Dm, F
+
+    def plants(self, beams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The nodal plant matrices ``(A, B, G)`` of ``beams``, stacked along the first axis:
+        :math:`A = [0, I; -M^{-1}K, -M^{-1}D]`, :math:`B = [0; M^{-1}F]`, :math:`G = [0; M^{-1}]`
+        (``C`` and the node maps are the nominal plant's: they do not move with the fields)."""
+        M, K, Dm, F = self._structure(beams)
+        n, nd = len(beams), self.M_host.shape[0]
+        solved = np.linalg.solve(M, np.concatenate([K, Dm, F, np.broadcast_to(np.eye(nd), M.shape)], axis=2))
+        m = F.shape[2]
+        A = np.zeros((n, 2 * nd, 2 * nd))
+        A[:, :nd, nd:] = np.eye(nd)
+        A[:, nd:] = -solved[:, :, : 2 * nd]
+        B = np.zeros((n, 2 * nd, m))
+        B[:, nd:] = solved[:, :, 2 * nd : 2 * nd + m]
+        G = np.zeros((n, 2 * nd, nd))
+        G[:, nd:] = solved[:, :, 2 * nd + m :]
+        return A, B, G
+
+    def closed_loops(self, beams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The closed-loop matrices ``(A, B, C, D)`` of ``beams``, stacked along the first axis."""
+        M, K, Dm, F = self._structure(beams)
         nd = self.M_host.shape[0]
         n = len(beams)
         X = np.broadcast_to(self.X_A, (n, *self.X_A.shape)).copy()

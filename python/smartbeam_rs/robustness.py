@@ -75,8 +75,9 @@ class Study:
     dt, noise, v_max
         Simulation settings; each run lasts as long as its load.
     stack : LoopStack or None
-        The nominal beam's shared parts: beams it covers are evaluated together
-        (:mod:`smartbeam_rs.loop_stack`) when there are no loads to simulate.
+        The nominal beam's shared parts: the loops of beams it covers are evaluated together
+        (:mod:`smartbeam_rs.loop_stack`), and their plants are stacked from it for the
+        simulations.
     """
 
     controller: Controller
@@ -90,11 +91,58 @@ class Study:
     stack: LoopStack | None = None
 
     def evaluate_many(self, beams: list) -> list[Evaluation]:
-        """The loops of ``beams``: together by the :attr:`stack` where it covers them all and
-        nothing is simulated, else one by one (:meth:`evaluate`)."""
-        if self.stack is not None and not self.loads and all(self.stack.covers(b) for b in beams):
-            return self.stack.evaluate(beams)
-        return [self.evaluate(beam) for beam in beams]
+        """The loops of ``beams``: their norms together by the :attr:`stack` where it covers them
+        all, else one by one (:meth:`evaluate`); the simulations of the stable ones under each
+        load in one batch (:func:`~smartbeam_rs.simulate_batch`'s kernel), which gives what
+        :meth:`evaluate`'s one-by-one runs give, to rounding."""
+        covered = self.stack is not None and all(self.stack.covers(b) for b in beams)
+        if not self.loads:
+            return self.stack.evaluate(beams) if covered else [self.evaluate(beam) for beam in beams]
+        loops = dataclasses.replace(self, loads={}).evaluate_many(beams)
+        stable = [i for i, e in enumerate(loops) if e.stable]
+        reductions = {name: np.full(len(beams), math.nan) for name in self.loads}
+        voltages = {name: np.full(len(beams), math.nan) for name in self.loads}
+        if stable:
+            plants = self._stacked_plants([beams[i] for i in stable], covered)
+            for name, load in self.loads.items():
+                batch = self._simulate(plants, load)
+                reductions[name][stable] = batch.reduction("rms")[:, 0]
+                voltages[name][stable] = batch.max_voltage
+        return [
+            dataclasses.replace(
+                e,
+                reduction={name: float(r[i]) for name, r in reductions.items()},
+                max_voltage={name: float(v[i]) for name, v in voltages.items()},
+            )
+            for i, e in enumerate(loops)
+        ]
+
+    def _stacked_plants(self, beams: list, covered: bool) -> tuple:
+        """``(a plant, [A, B, G, C] stacked, the free-end rows of the node maps stacked)`` of
+        ``beams``: from the :attr:`stack` where it covers them (``covered``: ``C`` and the node
+        maps are the nominal plant's), else from each beam's own plant."""
+        if covered:
+            plant = self.stack.beam.assemble().plant(n_modes=self.n_modes, outputs=self.outputs)
+            A, B, G = self.stack.plants(beams)
+            n = len(beams)
+            C, tip = (np.broadcast_to(m, (n, *m.shape)) for m in (plant.C, plant.displacement_map[[-1]]))
+            return plant, [A, B, G, C], tip
+        plants = [b.assemble().plant(n_modes=self.n_modes, outputs=self.outputs) for b in beams]
+        stack = [np.stack([getattr(p, name) for p in plants]) for name in ("A", "B", "G", "C")]
+        return plants[0], stack, np.stack([p.displacement_map[[-1]] for p in plants])
+
+    def _simulate(self, plants: tuple, load: Load):
+        """The batch of the stacked plants' closed and open loops under ``load`` (free end)."""
+        from .batch import _run
+        from .simulate import _loop_arguments
+
+        plant, stack, tip = plants
+        K, limits, n_steps, dt = _loop_arguments(
+            plant, self.controller, load, load.duration, self.dt, self.noise, self.v_max, "zoh", "auto"
+        )
+        settings = dict(v_max=limits, dt=dt, method="zoh", noise=self.noise, step_form="auto")
+        node = np.array([plant.displacement_map.shape[0] - 1])
+        return _run(stack, tip, K, settings, load, n_steps, True, 1, node)
 
     def evaluate(self, beam: Beam) -> Evaluation:
         """The loop of ``beam`` with the controller, by the public pipeline."""
@@ -367,9 +415,8 @@ def monte_carlo(
         if not beams or not all(isinstance(b, Beam) for b in beams):
             raise InputError("beams: expected a non-empty list of smartbeam_rs.Beam")
         nominal = _nominal_loop(study, beam)
-    if not study.loads:
-        stack = LoopStack.build(beam, study.controller, study.weights, outputs, n_modes)
-        study = dataclasses.replace(study, stack=stack)
+    stack = LoopStack.build(beam, study.controller, study.weights, outputs, n_modes)
+    study = dataclasses.replace(study, stack=stack)
     report = as_callback(progress, "monte carlo")
     evaluations = _run(study, beams, executor, chunk_size, report)
     loads_names = list(study.loads)
