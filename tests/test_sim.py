@@ -361,8 +361,8 @@ def test_measurement_noise_is_the_documented_law():
     expected = clean + (0.05 * np.abs(clean) + 0.01) * twin.uniform_stream(8, clean.size).reshape(clean.shape)
     np.testing.assert_allclose(res.y, expected, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(noise.apply(clean), expected, rtol=1e-13, atol=1e-15)
-    again = sb.simulate(plant, None, load, 1.0, 0.01, noise=noise)
-    assert np.array_equal(again.y, res.y)
+    again = sb.simulate(plant, None, load, 1.0, 0.01, noise=noise)  # the fused step: to rounding
+    np.testing.assert_allclose(again.y, res.y, rtol=1e-13, atol=1e-15)
     other = sb.simulate(plant, None, load, 1.0, 0.01, noise=sb.Noise(0.05, 0.01, seed=9))
     assert not np.array_equal(other.y, res.y)
 

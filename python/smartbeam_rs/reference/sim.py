@@ -153,6 +153,41 @@ def simulate(
     return out
 
 
+def simulate_batch(plants, controller, metric_maps, load_t, load_forces, n_steps, dt, v_max, noise=None):
+    """The metrics of :func:`smartbeam_rs.simulate_batch` by the twin's own runs (ZOH).
+
+    Parameters
+    ----------
+    plants : sequence of (A, B, G, C)
+    controller : (AK, BK, CK, DK)
+    metric_maps : sequence of ndarray, shape (r, n)
+        Rows of each plant's state whose sums of squares and peaks are kept.
+    load_t, load_forces, n_steps, dt, v_max, noise
+        As in :func:`simulate`.
+
+    Returns
+    -------
+    dict
+        ``sum_squares``, ``peak`` (n, r); ``peak_voltage`` (n, m); ``open_sum_squares``,
+        ``open_peak`` (n, r): over the samples ``k = 0..n_steps`` of each closed loop and of
+        its open loop (a static zero gain).
+    """
+    out: dict[str, list] = {
+        k: [] for k in ("sum_squares", "peak", "peak_voltage", "open_sum_squares", "open_peak")
+    }
+    for (A, B, G, C), rows in zip(plants, metric_maps, strict=True):
+        m, p = np.shape(B)[1], np.shape(C)[0]
+        opened = (np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p)))
+        for prefix, K in (("", controller), ("open_", opened)):
+            run = simulate(A, B, G, C, *K, load_t, load_forces, n_steps, dt, v_max, noise=noise)
+            s = run["x"] @ np.asarray(rows, dtype=float).T
+            out[prefix + "sum_squares"].append(np.sum(s**2, axis=0))
+            out[prefix + "peak"].append(np.max(np.abs(s), axis=0))
+            if not prefix:
+                out["peak_voltage"].append(np.max(np.abs(run["u"]), axis=0))
+    return {k: np.array(v) for k, v in out.items()}
+
+
 def _rk4(M, w, z, h):
     """One classical RK4 step of ``z' = M z + w`` (``w`` held)."""
     k1 = M @ z + w

@@ -530,3 +530,73 @@ fn a_load_sample_beyond_the_run_does_not_stall_the_set_up() {
     let c = simulate(&tiny, far, &keep_all(&maps), 50, None).unwrap();
     assert_eq!(c.count, 51);
 }
+
+#[test]
+fn batch_metrics_are_those_of_the_kept_histories_of_each_loop() {
+    // Three plants, one controller (the first case's): each loop's metrics against `simulate`
+    // keeping every sample, for the closed loop and for its open loop (u ≡ 0), with noise and saturation.
+    let cases: Vec<Case> = (0..3).map(|s| Case::new(40 + s, 6, 2, 3, 2, 3)).collect();
+    let maps = Mat::from_fn(2, 6, |i, j| f64::from(u8::from(j == 2 * i + 1)));
+    let v_max = [0.005, 0.01];
+    let noise = Some(NoiseModel { relative: 0.02, absolute: 0.01, seed: 9 });
+    let (dt, steps) = (1e-2, 400u64);
+    let load = random_load(5, 3, steps as usize, 7, dt);
+    let template = cases[0].spec(&v_max, dt, Method::Zoh, noise);
+    let plants: Vec<BatchPlant<'_>> = cases
+        .iter()
+        .map(|c| BatchPlant {
+            plant: [c.a.as_ref(), c.b.as_ref(), c.g.as_ref(), c.c.as_ref()],
+            metric_map: maps.as_ref(),
+        })
+        .collect();
+    let outcomes = simulate_batch(&template, &plants, &load, steps, true, 2).unwrap();
+    let keep = OutputSpec { state: false, ..keep_all(&maps) };
+    let mut saturated = false;
+    for (case, outcome) in cases.iter().zip(outcomes) {
+        let outcome = outcome.unwrap();
+        let open = Case::uncontrolled(case.a.clone(), case.b.clone(), case.g.clone(), case.c.clone());
+        for (loop_case, running) in [(&cases[0], &outcome.closed), (&open, outcome.open.as_ref().unwrap())] {
+            let spec = LoopSpec {
+                ak: loop_case.ak.as_ref(),
+                bk: loop_case.bk.as_ref(),
+                ck: loop_case.ck.as_ref(),
+                dk: loop_case.dk.as_ref(),
+                ..case.spec(&v_max, dt, Method::Zoh, noise)
+            };
+            let kept = simulate(&spec, load.clone(), &keep, steps, None).unwrap();
+            assert_eq!(kept.count, outcome.count);
+            for r in 0..2 {
+                let column: Vec<f64> = (0..kept.count).map(|i| row(&kept.displacement, 2, i)[r]).collect();
+                let sum: f64 = column.iter().map(|v| v * v).sum();
+                let peak = column.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                assert!((running.sum_squares[r] - sum).abs() <= 1e-13 * sum, "{} vs {sum}", running.sum_squares[r]);
+                assert_eq!(running.peak[r], peak);
+            }
+            for a in 0..2 {
+                let peak = (0..kept.count).map(|i| row(&kept.voltage, 2, i)[a].abs()).fold(0.0f64, f64::max);
+                assert_eq!(running.peak_voltage[a], peak);
+                saturated |= peak == v_max[a];
+            }
+        }
+    }
+    assert!(saturated, "the limits must be reached");
+}
+
+#[test]
+fn a_batch_refuses_a_bad_first_loop_and_reports_a_diverging_one() {
+    let good = Case::new(3, 4, 1, 1, 1, 2);
+    let mut bad = Case::new(3, 4, 1, 1, 1, 2);
+    bad.a = &bad.a + 400.0 * Mat::<f64>::identity(4, 4);
+    let maps = Mat::from_fn(1, 4, |_, j| f64::from(u8::from(j == 0)));
+    let load = random_load(1, 1, 2000, 10, 1e-2);
+    let template = good.spec(&[1.0], 1e-2, Method::Zoh, None);
+    fn plant<'a>(c: &'a Case, maps: &'a Mat<f64>) -> BatchPlant<'a> {
+        BatchPlant { plant: [c.a.as_ref(), c.b.as_ref(), c.g.as_ref(), c.c.as_ref()], metric_map: maps.as_ref() }
+    }
+    let outcomes =
+        simulate_batch(&template, &[plant(&good, &maps), plant(&bad, &maps)], &load, 2000, false, 1).unwrap();
+    assert!(outcomes[0].is_ok());
+    assert!(matches!(&outcomes[1], Err(Error::Numerical(message)) if message.contains("diverged")));
+    let short = simulate_batch(&template, &[plant(&good, &maps)], &load, 5000, false, 1);
+    assert!(matches!(short, Err(Error::InvalidInput { .. })));
+}
