@@ -572,10 +572,10 @@ fn batch_metrics_are_those_of_the_kept_histories_of_each_loop() {
                 assert!((running.sum_squares[r] - sum).abs() <= 1e-13 * sum, "{} vs {sum}", running.sum_squares[r]);
                 assert_eq!(running.peak[r], peak);
             }
-            for a in 0..2 {
+            for (a, limit) in v_max.iter().enumerate() {
                 let peak = (0..kept.count).map(|i| row(&kept.voltage, 2, i)[a].abs()).fold(0.0f64, f64::max);
                 assert_eq!(running.peak_voltage[a], peak);
-                saturated |= peak == v_max[a];
+                saturated |= peak == *limit;
             }
         }
     }
