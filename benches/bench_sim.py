@@ -15,14 +15,26 @@ under a 1 ms wind record at dt = 10 µs:
   ``sb.simulate`` vs the NumPy twin (``smartbeam_rs.reference.sim``), timed on fewer
   steps and scaled per step.
 
+and the two throughput goals of issue 20 §3 (``--goals`` runs only these):
+
+* the 16-state open loop (``sb.simulate(plant, None, …)``, no saturation or noise, every sample
+  kept) against ``scipy.signal.lsim`` of the plant ``d → y`` at 10⁵ steps (goal ≥ 30×);
+* ``sb.simulate_batch`` of 10⁴ perturbed paper beams (±25 % on ``youngs_modulus``,
+  ``density``, ``piezo_youngs_modulus``, ``piezo_density``, damping ratio 0.5–2 %) with the
+  paper's order-2 controller (``sb.paper_controller``), closed and open loops, 0.5 s of wind
+  at dt = 10 µs with the paper noise and ±500 V (goal ≤ 30 s on this 2-core machine),
+  against one-by-one ``sb.simulate`` runs timed on a subset and scaled per sample (said so),
+  whose reductions and peak voltages it must equal to 1e-12.
+
 Both runs keep every sample (``decimate=1``). The Rust loop runs each subsystem in modal
 coordinates when its eigenbasis is well conditioned (``step_form="auto"``, printed);
-``--dense`` adds the forced dense path for comparison. Everything runs on one core (BLAS
-threads pinned to 1). Ratios are from the same run.
+``--dense`` adds the forced dense path for comparison. Everything but the batch runs on one core
+(BLAS threads pinned to 1); the batch uses every core. Ratios are from the same run.
 
-Run: ``python benches/bench_sim.py [--steps 100000 1000000] [--twin-steps 20000] [--dense]
-[--repeat 3]`` (times are the best of at least ``--repeat`` runs, and of as many as fit in
-1.5 s for short ones, after three warm-up runs, for Rust and lsim alike).
+Run: ``python benches/bench_sim.py [--goals] [--batch-samples 10000] [--subset 20]
+[--steps 100000 1000000] [--twin-steps 20000] [--dense] [--repeat 3]`` (times are the best
+of at least ``--repeat`` runs, and of as many as fit in 1.5 s for short ones, after three
+warm-up runs, for Rust and lsim alike; the batch and its baseline are timed once).
 """
 
 from __future__ import annotations
@@ -33,6 +45,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -165,8 +178,93 @@ def bench_case(plant, K, load, v_max: float, args) -> None:
     print("* twin time scaled per step from the run above")
 
 
+def open_loop_goal(fe, plant, args) -> None:
+    """Goal (a): the 16-state open loop against lsim at 10⁵ steps."""
+    steps = 100_000
+    load = sb.loads.wind(fe, duration=steps * DT + 1e-3, dt=1e-3, seed=0)
+    rust, res = best(lambda: sb.simulate(plant, None, load, steps * DT, DT, v_max=None), args.repeat)
+    system = scipy.signal.StateSpace(plant.A, plant.G, plant.C, np.zeros((plant.ny, plant.nd)))
+    U = load.at(res.t + 1e-6 * DT)
+    base, (_, y, _) = best(lambda: scipy.signal.lsim(system, U, res.t, interp=False), args.repeat)
+    diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
+    print(f"\n== goal (a): 16-state open loop, {steps} steps, every sample kept, step form {res.step_form}")
+    print(
+        f"Rust {rust:.4f} s ({1e6 * rust / steps:.3f} µs/step), lsim {base:.3f} s: "
+        f"{base / rust:.1f}x (goal >= 30x); max |y| diff {diff:.1e}"
+    )
+
+
+def batch_goal(beam, args) -> None:
+    """Goal (b): 10⁴ perturbed paper loops × 0.5 s of wind, closed and open, in one batch."""
+    from smartbeam_rs.loop_stack import LoopStack
+
+    n, t_final = args.batch_samples, 0.5
+    fe = beam.assemble()
+    nominal = fe.plant()
+    K = sb.paper_controller()
+    unc = sb.Uncertainty(
+        {
+            "youngs_modulus": 0.25,
+            "density": 0.25,
+            "piezo_youngs_modulus": 0.25,
+            "piezo_density": 0.25,
+            "damping": (0.005, 0.02),
+        }
+    )
+    beams = unc.sample(beam, n, seed=0)
+    start = time.perf_counter()
+    stack = LoopStack.build(beam, K, None, "displacement", None)
+    A, B, G = stack.plants(beams)
+    plants = [dataclasses.replace(nominal, A=a, B=b, G=g) for a, b, g in zip(A, B, G, strict=True)]
+    built = time.perf_counter() - start
+    load = sb.loads.wind(fe, duration=t_final, dt=1e-3, seed=0)
+    kwargs = {"t_final": t_final, "dt": DT, "noise": sb.Noise.paper(), "v_max": 500.0}
+    steps = 2 * n * round(t_final / DT)
+    print(
+        f"\n== goal (b): {n} perturbed paper loops (±25 % moduli and densities, ζ 0.5–2 %), "
+        f"{K.name}, {t_final:g} s of wind at dt = {DT:g} s, closed + open loops ({steps:.2e} steps)"
+    )
+    print(f"{n} plants stacked from the nominal model's parts in {built:.2f} s (not in the batch time)")
+    cpu = time.process_time()
+    batch_time, batch = once(lambda: sb.simulate_batch(plants, K, load, **kwargs))
+    cpu = time.process_time() - cpu
+    subset = list(range(0, n, max(1, n // args.subset)))[: args.subset]
+    start = time.perf_counter()
+    reductions, voltages, assembled = [], [], []
+    for i in subset:
+        open_loop = sb.simulate(plants[i], None, load, **kwargs)
+        closed = sb.simulate(plants[i], K, load, **kwargs)
+        reductions.append(sb.reduction(open_loop, closed, metric="rms"))
+        voltages.append(np.max(np.abs(closed.voltage)))
+    one_by_one = (time.perf_counter() - start) / len(subset) * n
+    for i in subset:  # the beams' own plants, assembled (not timed)
+        plant = beams[i].assemble().plant()
+        open_loop = sb.simulate(plant, None, load, **kwargs)
+        assembled.append(sb.reduction(open_loop, sb.simulate(plant, K, load, **kwargs), metric="rms"))
+    rel = lambda a, b: np.max(np.abs(np.asarray(a) / np.asarray(b) - 1))  # noqa: E731
+    print(
+        f"batch {batch_time:.1f} s wall, {cpu:.1f} s CPU on {os.cpu_count()} cores "
+        f"({1e9 * batch_time / steps:.0f} ns/step wall, {1e9 * cpu / steps:.0f} ns/step CPU) "
+        f"(goal <= 30 s); one-by-one simulate {one_by_one:.1f} s* ({one_by_one / batch_time:.1f}x)"
+    )
+    print(
+        f"on the {len(subset)} samples run one by one: reductions agree to "
+        f"{rel(batch.reduction()[subset, 0], reductions):.1e}, max voltages to "
+        f"{rel(batch.max_voltage[subset], voltages):.1e} (relative; goal 1e-12); with each beam's "
+        f"assembled plant instead of the stacked one, reductions to {rel(assembled, reductions):.1e}"
+    )
+    print(
+        f"reduction {np.min(batch.reduction()):.1f} to {np.max(batch.reduction()):.1f} %, "
+        f"max |V| {np.max(batch.max_voltage):.3g} V"
+    )
+    print(f"* one-by-one time measured on {len(subset)} samples and scaled to {n}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--goals", action="store_true", help="run only the two throughput goals")
+    parser.add_argument("--batch-samples", type=int, default=10_000)
+    parser.add_argument("--subset", type=int, default=20, help="samples of the one-by-one baseline")
     parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--twin-steps", type=int, default=20_000)
     parser.add_argument("--dense", action="store_true", help="also time step_form='dense'")
@@ -175,8 +273,13 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    fe = sb.Beam.paper().assemble()
+    beam = sb.Beam.paper()
+    fe = beam.assemble()
     plant = fe.plant()
+    open_loop_goal(fe, plant, args)
+    batch_goal(beam, args)
+    if args.goals:
+        return
     design = sb.hinfsyn(sb.generalized_plant(plant, sb.Weights.paper()))
     hinf = sb.Controller(*design.controller_matrices, name="H∞ design (paper weights)")
     duration = max(args.steps) * DT + 1e-3

@@ -215,3 +215,15 @@ def test_a_diverging_loop_is_named_and_a_bad_sample_does_not_cost_the_others():
     sum_squares, errors = result[1], result[-1]
     assert errors[0] is None and errors[2] is None and "diverged" in errors[1]
     assert np.all(np.isnan(sum_squares[1])) and np.array_equal(sum_squares[0], sum_squares[2])
+
+
+def test_stacked_plants_are_those_of_the_assembled_beams(beams):
+    from smartbeam_rs.loop_stack import LoopStack
+
+    beam, _ = beams
+    samples = sb.Uncertainty(FOUR | {"damping": (0.005, 0.02)}).sample(beam, 3, seed=5)
+    stack = LoopStack.build(beam, sb.paper_controller(), None, "displacement", None)
+    for A, B, G, b in zip(*stack.plants(samples), samples, strict=True):
+        plant = b.assemble().plant()
+        for got, expected in ((A, plant.A), (B, plant.B), (G, plant.G)):
+            np.testing.assert_allclose(got, expected, rtol=1e-11, atol=1e-11 * np.max(np.abs(expected)))

@@ -3,11 +3,16 @@
 //! in all, 10⁵ and 10⁶ steps with saturation and noise, in modal coordinates (both
 //! subsystems pass the conditioning test, as the paper plant and its H∞ design do; with
 //! the state not kept this is the fused step on a CPU with AVX2 and FMA) and with the
-//! dense step forced. `benches/bench_sim.py` times the paper loop itself.
+//! dense step forced; and the batch kernel (`simulate_batch`): 64 such plants closed with one
+//! controller of order 2 and opened, 10⁴ steps each, running metrics only, on one thread and
+//! on two. `benches/bench_sim.py` times the paper loop itself.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::Mat;
-use smartbeam::sim::{simulate, Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Simulator, StepForm, Xoshiro256};
+use smartbeam::sim::{
+    simulate, simulate_batch, BatchPlant, Form, Load, LoopSpec, Method, NoiseModel, OutputSpec, Simulator, StepForm,
+    Xoshiro256,
+};
 
 fn random(rng: &mut Xoshiro256, rows: usize, cols: usize, scale: f64, shift: f64) -> Mat<f64> {
     Mat::from_fn(rows, cols, |i, j| scale * rng.uniform_pm1() - if i == j { shift } else { 0.0 })
@@ -64,5 +69,64 @@ fn bench_loop(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_loop);
+fn bench_batch(c: &mut Criterion) {
+    let (n, m, q, p, k, count, steps) = (16, 4, 8, 4, 2, 64, 10_000u64);
+    let mut rng = Xoshiro256::from_seed(2);
+    let plants: Vec<[Mat<f64>; 4]> = (0..count)
+        .map(|_| {
+            [
+                random(&mut rng, n, n, 1.0, 3.0),
+                random(&mut rng, n, m, 1.0, 0.0),
+                random(&mut rng, n, q, 1.0, 0.0),
+                random(&mut rng, p, n, 1.0, 0.0),
+            ]
+        })
+        .collect();
+    let ak = random(&mut rng, k, k, 1.0, 8.0);
+    let bk = random(&mut rng, k, p, 0.3, 0.0);
+    let ck = random(&mut rng, m, k, 0.3, 0.0);
+    let dk = random(&mut rng, m, p, 0.1, 0.0);
+    let v_max = [0.5; 4];
+    let dt = 1e-3;
+    let none = Mat::<f64>::zeros(0, 0);
+    let template = LoopSpec::new(
+        [
+            none.as_ref(),
+            none.as_ref(),
+            none.as_ref(),
+            none.as_ref(),
+            ak.as_ref(),
+            bk.as_ref(),
+            ck.as_ref(),
+            dk.as_ref(),
+        ],
+        &v_max,
+        Some(NoiseModel { relative: 0.01, absolute: 5e-5, seed: 0 }),
+        dt,
+        Method::Zoh,
+        StepForm::Auto,
+    );
+    let tip = Mat::from_fn(1, n, |_, j| f64::from(u8::from(j == n / 2 - 1)));
+    let batch: Vec<BatchPlant<'_>> = plants
+        .iter()
+        .map(|[a, b, g, cm]| BatchPlant {
+            plant: [a.as_ref(), b.as_ref(), g.as_ref(), cm.as_ref()],
+            metric_map: tip.as_ref(),
+        })
+        .collect();
+    let nt = (steps / 10 + 1) as usize;
+    let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
+    let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
+    let load = Load::new(t, forces, q).expect("valid load");
+    let mut group = c.benchmark_group("batch_64_loops_closed_and_open_10k_steps");
+    group.sample_size(10);
+    for threads in [1usize, 2] {
+        group.bench_with_input(BenchmarkId::new("threads", threads), &threads, |bench, &threads| {
+            bench.iter(|| simulate_batch(&template, &batch, &load, steps, true, threads).expect("valid batch"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_loop, bench_batch);
 criterion_main!(benches);

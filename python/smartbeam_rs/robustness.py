@@ -76,8 +76,7 @@ class Study:
         Simulation settings; each run lasts as long as its load.
     stack : LoopStack or None
         The nominal beam's shared parts: the loops of beams it covers are evaluated together
-        (:mod:`smartbeam_rs.loop_stack`), and their plants are stacked from it for the
-        simulations.
+        (:mod:`smartbeam_rs.loop_stack`).
     """
 
     controller: Controller
@@ -94,7 +93,7 @@ class Study:
         """The loops of ``beams``: their norms together by the :attr:`stack` where it covers them
         all, else one by one (:meth:`evaluate`); the simulations of the stable ones under each
         load in one batch (:func:`~smartbeam_rs.simulate_batch`'s kernel), which gives what
-        :meth:`evaluate`'s one-by-one runs give, to rounding."""
+        :meth:`evaluate`'s one-by-one runs give."""
         covered = self.stack is not None and all(self.stack.covers(b) for b in beams)
         if not self.loads:
             return self.stack.evaluate(beams) if covered else [self.evaluate(beam) for beam in beams]
@@ -103,7 +102,7 @@ class Study:
         reductions = {name: np.full(len(beams), math.nan) for name in self.loads}
         voltages = {name: np.full(len(beams), math.nan) for name in self.loads}
         if stable:
-            plants = self._stacked_plants([beams[i] for i in stable], covered)
+            plants = self._stacked_plants([beams[i] for i in stable])
             for name, load in self.loads.items():
                 batch = self._simulate(plants, load)
                 reductions[name][stable] = batch.reduction("rms")[:, 0]
@@ -117,16 +116,10 @@ class Study:
             for i, e in enumerate(loops)
         ]
 
-    def _stacked_plants(self, beams: list, covered: bool) -> tuple:
+    def _stacked_plants(self, beams: list) -> tuple:
         """``(a plant, [A, B, G, C] stacked, the free-end rows of the node maps stacked)`` of
-        ``beams``: from the :attr:`stack` where it covers them (``covered``: ``C`` and the node
-        maps are the nominal plant's), else from each beam's own plant."""
-        if covered:
-            plant = self.stack.beam.assemble().plant(n_modes=self.n_modes, outputs=self.outputs)
-            A, B, G = self.stack.plants(beams)
-            n = len(beams)
-            C, tip = (np.broadcast_to(m, (n, *m.shape)) for m in (plant.C, plant.displacement_map[[-1]]))
-            return plant, [A, B, G, C], tip
+        ``beams``, from each beam's own plant (as :meth:`evaluate` builds it, so that the
+        simulations are those of one-by-one runs)."""
         plants = [b.assemble().plant(n_modes=self.n_modes, outputs=self.outputs) for b in beams]
         stack = [np.stack([getattr(p, name) for p in plants]) for name in ("A", "B", "G", "C")]
         return plants[0], stack, np.stack([p.displacement_map[[-1]] for p in plants])

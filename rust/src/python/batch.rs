@@ -80,7 +80,8 @@ pub fn spectral_abscissa_batch<'py>(
     Ok((values.into_pyarray(py), errors))
 }
 
-fn workers(threads: Option<usize>) -> Result<usize> {
+/// The worker count of `threads` (default: the available parallelism).
+pub(super) fn workers(threads: Option<usize>) -> Result<usize> {
     match threads {
         Some(0) => Err(Error::input("threads", "must be at least 1")),
         Some(t) => Ok(t),
@@ -89,7 +90,7 @@ fn workers(threads: Option<usize>) -> Result<usize> {
 }
 
 /// Model `k` of a stack, as a faer matrix.
-fn copy(stack: &ArrayView3<'_, f64>, k: usize) -> Mat<f64> {
+pub(super) fn copy(stack: &ArrayView3<'_, f64>, k: usize) -> Mat<f64> {
     let view = stack.index_axis(Axis(0), k);
     Mat::from_fn(view.nrows(), view.ncols(), |i, j| view[[i, j]])
 }

@@ -3,10 +3,11 @@
 use crate::error::Error;
 use crate::sim::{self, Load, LoopSpec, Method, NoiseModel, OutputSpec, Samples, Simulator, StepForm, Xoshiro256};
 use faer::Mat;
-use numpy::ndarray::{ArrayView3, Axis};
+use numpy::ndarray::Axis;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
+use super::batch::{copy, workers};
 use super::convert::{rows_to_pyarray as rows, to_mat, to_pyarray as from_mat};
 
 fn method(name: &str) -> Result<Method, Error> {
@@ -286,12 +287,6 @@ type BatchMetrics<'py> = (
     Vec<Option<String>>,
 );
 
-/// Model `j` of a stack of matrices, as a faer matrix.
-fn stacked(stack: &ArrayView3<'_, f64>, j: usize) -> Mat<f64> {
-    let view = stack.index_axis(Axis(0), j);
-    Mat::from_fn(view.nrows(), view.ncols(), |r, c| view[[r, c]])
-}
-
 /// The loops of `N` stacked plants with one controller, running metrics only (see
 /// [`crate::sim::batch`]), on `threads` workers with the GIL released. Rows of a loop whose
 /// run failed are NaN and its error is in `errors`.
@@ -323,11 +318,7 @@ pub fn simulate_batch<'py>(
 ) -> PyResult<BatchMetrics<'py>> {
     let method = self::method(method)?;
     let form = self::step_form(step_form)?;
-    let threads = match threads {
-        Some(0) => return Err(Error::input("threads", "must be at least 1").into()),
-        Some(t) => t,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    };
+    let threads = workers(threads)?;
     let stacks = [a.as_array(), b.as_array(), g.as_array(), c.as_array(), metric_map.as_array()];
     let count = stacks[0].len_of(Axis(0));
     for (name, stack) in ["b", "g", "c", "metric_map"].iter().zip(&stacks[1..]) {
@@ -349,7 +340,7 @@ pub fn simulate_batch<'py>(
         if owned.try_reserve_exact(count).is_err() {
             return Err(Error::input("a", format!("{count} loops are more than can be allocated")));
         }
-        owned.extend((0..count).map(|j| stacks.each_ref().map(|s| stacked(s, j))));
+        owned.extend((0..count).map(|j| stacks.each_ref().map(|s| copy(s, j))));
         let plants: Vec<sim::BatchPlant<'_>> = owned
             .iter()
             .map(|[a, b, g, c, map]| sim::BatchPlant {

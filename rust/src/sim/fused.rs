@@ -1,4 +1,7 @@
-//! One fused step for a loop whose plant and controller both run in modal coordinates.
+//! One fused step for a loop whose plant and controller both run in modal coordinates (or
+//! whose controller has order 0, a static gain: then it has no slots, and with `D_K = 0`, the
+//! open loop, the step is *quiet*: `u ≡ 0`, so unless `y` is kept the measurement, noise and
+//! control are skipped).
 //!
 //! ```text
 //!   yₖ = C̃ zₖ + nₖ,                 uₖ = sat(C̃_K z_{K,k} + D_K yₖ),
@@ -20,7 +23,8 @@
 //!   to each other: `z⁺ = d₁∘z + d₂∘z_partner + f + Σⱼ Γ̃_{·j} wⱼ` in one pass, the two
 //!   halves in turn (partner chunk `c ± half` without a select), and for up to four
 //!   inputs their broadcasts made once for all chunks.
-//! * Samples are written straight into the reserved output buffers.
+//! * Samples are written straight into the reserved output buffers, or added to the running
+//!   metrics ([`super::Running`]).
 //!
 //! On the paper loop (16 + 36 states) this takes the step from 848 to 650 instructions
 //! (callgrind), 81 → 63 ns without recording and 152 → 132 ns with every sample kept.
@@ -442,6 +446,9 @@ mod avx2 {
             let mut nxt = next.as_mut_ptr();
             let f = load_term.as_ptr();
             let mut phase_now = *phase;
+            // The generator in locals for the segment (written back after it): through the
+            // `&mut` its state went to memory and back at every draw.
+            let mut rng_now = noise.clone();
             // SAFETY: every access below is within the lengths `run_segment` checked: z at
             // cur[..ns], u at cur[ns..ns + 4⌈m/4⌉], z_K at cur[k0..k0 + ks], y at cur[k0 + ks..k0
             // + ks + 4⌈p/4⌉]. A quiet loop never writes u, which stays 0 in both vectors.
@@ -450,7 +457,7 @@ mod avx2 {
                     let (u, zk, y) = (cur.add(ns), cur.add(k0), cur.add(k0 + ks));
                     if !self.quiet {
                         apply(&self.output, cur, y);
-                        if let Some((rng, rel, abs)) = noise.as_mut() {
+                        if let Some((rng, rel, abs)) = rng_now.as_mut() {
                             for i in 0..p {
                                 let clean = *y.add(i);
                                 *y.add(i) = clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1();
@@ -477,6 +484,7 @@ mod avx2 {
                 }
             }
             *phase = phase_now;
+            *noise = rng_now;
             if steps % 2 == 1 {
                 std::mem::swap(work, next);
             }

@@ -54,10 +54,13 @@
 //! so every dot product is a whole number of SIMD-width blocks; an explicit AVX2+FMA
 //! kernel, four rows at a time, is used when the CPU has it), the modal step on blocks
 //! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. When both
-//! subsystems run modal, the state is not kept and the CPU has AVX2 and FMA, one fused
-//! step (module `fused`) does all of it with every map laid out for the registers. Only the
+//! subsystems run modal (or the controller has order 0, e.g. the open loop), the state is
+//! not kept and the CPU has AVX2 and FMA, one fused step (module `fused`) does all of it
+//! with every map laid out for the registers. Only the
 //! requested outputs are kept, every `decimate`-th sample; the run can be advanced in
 //! chunks ([`Simulator::run`]) so that a caller can report progress or stop between them.
+//! Instead of the samples, a run can keep running metrics (sums of squares and peaks:
+//! [`Running`]); [`batch`] runs many loops of one controller that way across threads.
 //!
 //! | module | owns |
 //! | --- | --- |
@@ -70,6 +73,7 @@
 //! | [`simulator`] | [`Simulator`]: the set-up in named steps, the chunked run, the final sample |
 //! | [`rng`] | the seeded measurement-noise generator |
 //! | [`sampled`] | the sampled-data loop: a discrete controller every `r` steps, its delay, quantised converters |
+//! | [`batch`] | many loops of one controller and one load, each with its own plant, across threads, metrics only |
 
 pub mod batch;
 pub mod expm;
