@@ -94,9 +94,11 @@ class Study:
         all, else one by one (:meth:`evaluate`); the simulations of the stable ones under each
         load in one batch (:func:`~smartbeam_rs.simulate_batch`'s kernel), which gives what
         :meth:`evaluate`'s one-by-one runs give."""
-        covered = self.stack is not None and all(self.stack.covers(b) for b in beams)
+        stack = self.stack
         if not self.loads:
-            return self.stack.evaluate(beams) if covered else [self.evaluate(beam) for beam in beams]
+            if stack is not None and all(stack.covers(b) for b in beams):
+                return stack.evaluate(beams)
+            return [self.evaluate(beam) for beam in beams]
         loops = dataclasses.replace(self, loads={}).evaluate_many(beams)
         stable = [i for i, e in enumerate(loops) if e.stable]
         reductions = {name: np.full(len(beams), math.nan) for name in self.loads}

@@ -179,7 +179,8 @@ def simulate_batch(plants, controller, metric_maps, load_t, load_forces, n_steps
         m, p = np.shape(B)[1], np.shape(C)[0]
         opened = (np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), np.zeros((m, p)))
         for prefix, K in (("", controller), ("open_", opened)):
-            run = simulate(A, B, G, C, *K, load_t, load_forces, n_steps, dt, v_max, noise=noise)
+            AK, BK, CK, DK = K
+            run = simulate(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt, v_max, noise=noise)
             s = run["x"] @ np.asarray(rows, dtype=float).T
             out[prefix + "sum_squares"].append(np.sum(s**2, axis=0))
             out[prefix + "peak"].append(np.max(np.abs(s), axis=0))
