@@ -825,8 +825,8 @@ _VALUES = st.one_of(
 
 def near(default):
     """Values of the default's type around it (valid more often than not)."""
-    if isinstance(default, bool) or isinstance(default, str):
-        return st.just(default)
+    if isinstance(default, bool) or not isinstance(default, int | float):
+        return st.just(default)  # strings, lists, tables: the default itself
     if isinstance(default, int):
         return st.sampled_from([default, default + 1, max(default - 1, 0), 2 * default])
     return st.sampled_from([default, 2 * default, 0.5 * default, 10 * default])
@@ -840,6 +840,8 @@ def toml_value(value) -> str:
         return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
     if isinstance(value, list):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
     return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
