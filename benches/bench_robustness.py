@@ -53,15 +53,7 @@ def main(n: int) -> None:
     beam = sb.Beam.paper()
     weights = sb.Weights.paper()
     P = sb.generalized_plant(beam.assemble().plant(), weights)
-    unc = sb.Uncertainty(
-        {
-            "youngs_modulus": 0.25,
-            "density": 0.25,
-            "piezo_youngs_modulus": 0.25,
-            "piezo_density": 0.25,
-            "damping": (0.005, 0.02),
-        }
-    )
+    unc = sb.Uncertainty.paper()
     designs = {
         "order 2 (paper §7.3)": sb.paper_controller(),
         "full order (hinfsyn)": sb.hinfsyn(P).controller,

@@ -202,15 +202,7 @@ def batch_goal(beam, args) -> None:
     fe = beam.assemble()
     nominal = fe.plant()
     K = sb.paper_controller()
-    unc = sb.Uncertainty(
-        {
-            "youngs_modulus": 0.25,
-            "density": 0.25,
-            "piezo_youngs_modulus": 0.25,
-            "piezo_density": 0.25,
-            "damping": (0.005, 0.02),
-        }
-    )
+    unc = sb.Uncertainty.paper()
     beams = unc.sample(beam, n, seed=0)
     start = time.perf_counter()
     stack = LoopStack.build(beam, K, None, "displacement", None)

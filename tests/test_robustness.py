@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import smartbeam_rs as sb
+from smartbeam_rs.config import load_config
 
 FIVE = {
     "youngs_modulus": 0.25,
@@ -26,6 +27,12 @@ def paper():
 
 
 # ----------------------------------------------------------------------------- the box
+
+
+def test_the_paper_box_is_the_authors_and_the_config_default():
+    assert sb.Uncertainty.paper().spec == FIVE
+    default = load_config()["robustness"]["uncertainty"]
+    assert {f: tuple(v) if isinstance(v, list) else v for f, v in default.items()} == FIVE
 
 
 def test_ranges_relative_absolute_and_scaled():

@@ -42,6 +42,7 @@ from typing import cast
 import numpy as np
 
 from .errors import InputError
+from .uncertainty import PAPER_BOX
 
 
 def _defaults_of(function, **names: str) -> dict:
@@ -115,13 +116,7 @@ def _paper_case() -> dict:
         },
         "robustness": {
             # the paper authors' later box: ±25 % on the moduli and densities, 0.5–2 % damping
-            "uncertainty": {
-                "youngs_modulus": 0.25,
-                "density": 0.25,
-                "piezo_youngs_modulus": 0.25,
-                "piezo_density": 0.25,
-                "damping": [0.005, 0.02],
-            },
+            "uncertainty": {f: list(v) if isinstance(v, tuple) else v for f, v in PAPER_BOX.items()},
             "samples": 300,  # Monte Carlo samples per controller
             "seed": 0,
             "loads": [],  # loads of loads.cases simulated on every sample (none: norms only)

@@ -37,6 +37,17 @@ from .errors import InputError
 DAMPING = "damping"
 
 
+#: The box of the paper authors' later work: ±25 % on both moduli and both densities, modal
+#: damping ratios 0.5–2 % (:meth:`Uncertainty.paper`).
+PAPER_BOX: dict = {
+    "youngs_modulus": 0.25,
+    "density": 0.25,
+    "piezo_youngs_modulus": 0.25,
+    "piezo_density": 0.25,
+    DAMPING: (0.005, 0.02),
+}
+
+
 @dataclass(frozen=True)
 class Range:
     """The range of one uncertain field for a given beam: ``low <= nominal <= high``."""
@@ -97,6 +108,19 @@ class Uncertainty:
             checked[field] = _checked_range(field, value)
         self._spec = checked
         self._scale = positive_number("scale", scale, allow_zero=True)
+
+    @classmethod
+    def paper(cls) -> Uncertainty:
+        """The paper authors' box (:data:`PAPER_BOX`): ±25 % on both moduli and both
+        densities, modal damping ratios 0.5–2 %.
+
+        Examples
+        --------
+        >>> import smartbeam_rs as sb
+        >>> sb.Uncertainty.paper().fields
+        ('youngs_modulus', 'density', 'piezo_youngs_modulus', 'piezo_density', 'damping')
+        """
+        return cls(dict(PAPER_BOX))
 
     @property
     def fields(self) -> tuple[str, ...]:
