@@ -850,7 +850,7 @@ fn gradient_at(
 mod tests {
     use super::*;
     use crate::freq::sigma_max;
-    use crate::testing::{random_stable, Rng};
+    use crate::testing::{in_random_basis, random_stable, Rng};
 
     fn norm(sys: &[Mat<f64>; 4], method: NormMethod) -> NormResult {
         let opts = NormOptions { method, ..Default::default() };
@@ -915,12 +915,11 @@ mod tests {
         assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "{r:?}");
     }
 
-    /// `T [[ζ-damped rotation of frequency ω]] T⁻¹` for a random `T` of condition ≈ `spread`.
+    /// A ζ-damped oscillator of frequency ω in a random basis ([`in_random_basis`]).
     fn rotated_oscillator(rng: &mut Rng, omega: f64, zeta: f64, spread: f64) -> [Mat<f64>; 4] {
         let (re, im) = (-zeta * omega, omega * (1.0 - zeta * zeta).sqrt());
         let modal = Mat::from_fn(2, 2, |i, j| [[re, im], [-im, re]][i][j]);
-        let t = Mat::from_fn(2, 2, |i, j| rng.normal() * if i == j { spread } else { 1.0 });
-        let a = t.partial_piv_lu().solve_transpose((&t * modal).transpose()).transpose().to_owned();
+        let a = in_random_basis(rng, modal, spread);
         [a, rng.mat(2, 1), rng.mat(1, 2), Mat::zeros(1, 1)]
     }
 

@@ -26,6 +26,14 @@ impl Rng {
     }
 }
 
+/// `T M T⁻¹` for a random `T` whose diagonal is `spread` times its off-diagonal scale
+/// (condition number ≈ `spread` and up): `M` hidden in an ill-conditioned basis.
+pub(crate) fn in_random_basis(rng: &mut Rng, m: Mat<f64>, spread: f64) -> Mat<f64> {
+    let n = m.nrows();
+    let t = Mat::from_fn(n, n, |i, j| rng.normal() * if i == j { spread } else { 1.0 });
+    t.partial_piv_lu().solve_transpose((&t * m).transpose()).transpose().to_owned()
+}
+
 /// A random stable model in modal form (complex pairs with damping down to `zeta_min`),
 /// hidden by a random similarity.
 pub(crate) fn random_stable(rng: &mut Rng, n: usize, m: usize, p: usize, zeta_min: f64) -> [Mat<f64>; 4] {

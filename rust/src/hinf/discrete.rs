@@ -271,7 +271,7 @@ mod tests {
     use super::*;
     use crate::freq::sigma_max_in;
     use crate::sim::expm;
-    use crate::testing::{random_stable, Rng};
+    use crate::testing::{in_random_basis, random_stable, Rng};
 
     fn norm(sys: &[Mat<f64>; 4], dt: f64, method: NormMethod) -> NormResult {
         norm_to(sys, dt, method, 1e-10)
@@ -408,8 +408,7 @@ mod tests {
             let (radius, spread) = (if trial % 2 == 0 { 1.0 } else { 1.0 - 1e-8 }, 10f64.powf(5.0 * rng.uniform()));
             let rotation =
                 Mat::from_fn(2, 2, |i, j| radius * [[angle.cos(), angle.sin()], [-angle.sin(), angle.cos()]][i][j]);
-            let t = Mat::from_fn(2, 2, |i, j| rng.normal() * if i == j { spread } else { 1.0 });
-            let a = t.partial_piv_lu().solve_transpose((&t * rotation).transpose()).transpose().to_owned();
+            let a = in_random_basis(&mut rng, rotation, spread);
             let r = norm(&[a, rng.mat(2, 1), rng.mat(1, 2), Mat::zeros(1, 1)], dt, NormMethod::LevelSet);
             let expected = if radius == 1.0 { Stability::Marginal } else { Stability::Stable };
             assert!(r.stability == expected && r.value.is_infinite() == (radius == 1.0), "trial {trial}: {r:?}");
