@@ -131,8 +131,9 @@ impl Stability {
     }
 }
 
-/// Poles closer to the axis than `√ε ‖H‖_F` (see [`classify_poles`]) have their condition number computed
-/// ([`classify_poles`]); the others are stable unless `κ(λ) > 1/(AXIS_FACTOR √ε)`.
+/// Poles closer to the axis than `√ε ‖H‖_F` have their condition number computed
+/// ([`classify_poles`]); the others are decided by their side of it, which only a
+/// `κ(λ) > 1/(AXIS_FACTOR √ε)` could overturn.
 const CANDIDATE_DISTANCE: f64 = 1.490_116_119_384_765_6e-8; // √ε
 
 /// The multiple of LAPACK's eigenvalue error bound `ε ‖H‖_F κ(λ)` within which a pole
@@ -151,7 +152,9 @@ const AXIS_FACTOR: f64 = 4.0;
 /// balancing `D`. A pole is on the boundary when `|distance| ≤ τ(λ) = AXIS_FACTOR · ε
 /// (‖H‖_F + s√n) κ(λ)` ([`eigenvalue_condition`]), the first-order bound on how far the
 /// computed pole may sit from the true one (the error bound of LAPACK's `dgeevx`,
-/// `ε ‖H‖ / rcond(λ)`); the boundary is crossed when some pole has `distance > τ(λ)`. A
+/// `ε ‖H‖ / rcond(λ)`); the boundary is crossed when some pole has `distance > τ(λ)`.
+/// Only poles within [`CANDIDATE_DISTANCE`]` · (‖H‖_F + s√n)` of the boundary need `κ(λ)`
+/// (one LU each); the others are stable or unstable by the sign of `distance`. A
 /// lossless oscillator in any basis is therefore `Marginal`, whatever side of the axis
 /// rounding put its poles.
 pub(crate) fn classify_poles(
@@ -166,7 +169,10 @@ pub(crate) fn classify_poles(
     let mut decision = (Stability::Stable, c64::new(0.0, 0.0));
     for lambda in poles.filter(|p| p.im >= 0.0) {
         let d = distance(lambda);
-        if d < -CANDIDATE_DISTANCE * data_norm {
+        if d.abs() > CANDIDATE_DISTANCE * data_norm {
+            if d > 0.0 {
+                return (Stability::Unstable, lambda);
+            }
             continue;
         }
         let tolerance = unit * eigenvalue_condition(h, lambda);
