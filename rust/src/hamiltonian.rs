@@ -33,6 +33,7 @@
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::Result;
 use crate::reflector::{householder, reflect_column, reflect_columns};
+use crate::simd::{dispatch, Simd, WithSimd};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -102,7 +103,20 @@ impl SquareReduced {
                 s[n + i + j * ld] = qf[i + j * n] - qf[j + i * n];
             }
         }
-        // PVL reduction, column by column.
+        dispatch(Pvl(self));
+        let w = MatRef::from_column_major_slice_with_stride(&self.s, n, n, ld);
+        hessenberg_eigenvalues(w, &mut self.re, &mut self.im)
+    }
+
+    /// The PVL reduction of the `H²` in [`Self::s`], column by column (see the module docs).
+    ///
+    /// Generic over the SIMD token only so that, under [`dispatch`], the reflector loops
+    /// it inlines are compiled with AVX2 (same operations, same order: the token changes
+    /// the vector width, not the result).
+    #[inline(always)]
+    fn pvl<S: Simd>(&mut self, _simd: S) {
+        let n = self.n;
+        let ld = 2 * n;
         for j in 0..n.saturating_sub(1) {
             // Zero Y(j+2:n, j).
             self.reflect(n, j + 1, j);
@@ -149,8 +163,6 @@ impl SquareReduced {
             // Zero W(j+2:n, j).
             self.reflect(0, j + 1, j);
         }
-        let w = MatRef::from_column_major_slice_with_stride(&self.s, n, n, ld);
-        hessenberg_eigenvalues(w, &mut self.re, &mut self.im)
     }
 
     /// Applies `diag(P, P)` as a similarity, `P` the Householder reflector that maps
@@ -158,6 +170,7 @@ impl SquareReduced {
     ///
     /// Columns before `col` are already reduced: their rows `k0..` are zero in both
     /// halves, so the left-hand application starts at column `col`.
+    #[inline(always)]
     fn reflect(&mut self, half: usize, k0: usize, col: usize) {
         let n = self.n;
         let ld = 2 * n;
@@ -202,6 +215,17 @@ impl SquareReduced {
     /// `2n` with `‖H‖_F² = hnorm2`, known before any reduction.
     pub fn error_scale(n: usize, hnorm2: f64) -> f64 {
         8.0 * (n as f64) * f64::EPSILON * hnorm2
+    }
+}
+
+/// The PVL reduction of one [`SquareReduced::compute`] as a [`WithSimd`] job.
+struct Pvl<'a>(&'a mut SquareReduced);
+
+impl WithSimd for Pvl<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        self.0.pvl(simd)
     }
 }
 

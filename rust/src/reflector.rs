@@ -31,18 +31,38 @@ pub fn householder(v: &mut [f64]) -> (f64, f64) {
 }
 
 /// `x ← (I − τ v vᵀ) x` for one column `x` of the length of `v`.
-#[inline]
+#[inline(always)]
 pub fn reflect_column(x: &mut [f64], v: &[f64], tau: f64) {
-    let dot: f64 = x.iter().zip(v).map(|(a, b)| a * b).sum();
-    let t = tau * dot;
+    let t = tau * dot(x, v);
     for (xi, vi) in x.iter_mut().zip(v) {
         *xi -= t * vi;
     }
 }
 
+/// Lanes of [`dot`]: independent partial sums, so that the additions do not wait on one
+/// another (a single running sum is bound by the latency of each addition; eight lanes
+/// fill two AVX or four SSE2 registers).
+const DOT_LANES: usize = 8;
+
+/// `xᵀv` (equal lengths) in [`DOT_LANES`] interleaved partial sums, added pairwise at the end.
+#[inline(always)]
+pub fn dot(x: &[f64], v: &[f64]) -> f64 {
+    debug_assert_eq!(x.len(), v.len());
+    let mut lanes = [0.0; DOT_LANES];
+    let (xs, vs) = (x.chunks_exact(DOT_LANES), v.chunks_exact(DOT_LANES));
+    let tail: f64 = xs.remainder().iter().zip(vs.remainder()).map(|(a, b)| a * b).sum();
+    for (xc, vc) in xs.zip(vs) {
+        for k in 0..DOT_LANES {
+            lanes[k] += xc[k] * vc[k];
+        }
+    }
+    let [a, b, c, d, e, f, g, h] = lanes;
+    ((a + e) + (b + f)) + ((c + g) + (d + h)) + tail
+}
+
 /// `M ← M (I − τ v vᵀ)` on the columns `first..first + v.len()` of the column-major
 /// `m` (column `j` at `m[j·stride..]`), rows `0..w.len()`; `w` is scratch for `M v`.
-#[inline]
+#[inline(always)]
 pub fn reflect_columns(m: &mut [f64], stride: usize, first: usize, v: &[f64], tau: f64, w: &mut [f64]) {
     let rows = w.len();
     w.fill(0.0);
