@@ -201,6 +201,10 @@ pub struct NormGradient {
 
 const MAX_ITERATIONS: usize = 100;
 
+/// A test frequency other than the best is polished by [`Evaluator::refine`] before the
+/// first Hamiltonian test only when its σ_max is at least this fraction of the bound.
+const REFINE_FRACTION: f64 = 0.5;
+
 /// σ_max evaluations (with slopes) on the Hessenberg form, at `jω` or (discrete) `e^{jωT}`.
 struct Evaluator {
     sys: HessenbergSystem,
@@ -702,9 +706,17 @@ fn level_set(
             // Polishing beyond a small fraction of the tolerance buys nothing: the
             // Hamiltonian test at γ = lower·(1 + 2 tol) certifies the bound either way.
             let gain_tol = 1e-4 * opts.tol;
-            let mut starts: Vec<f64> = samples.iter().take(2).map(|s| s.1).collect();
-            starts.extend(opts.warm_frequency);
-            for w in starts {
+            // The best test frequency is polished; the runner-up and the warm start only
+            // when their σ_max comes within REFINE_FRACTION of the bound so far (a peak
+            // whose σ at the nearby pole is that far below is rare, and the Hamiltonian test
+            // finds it anyway), and each frequency once.
+            let warm = opts.warm_frequency.and_then(|w| samples.iter().find(|s| s.1 == w).copied());
+            let mut polished: Vec<f64> = Vec::with_capacity(3);
+            for (k, (s, w)) in samples.iter().take(2).copied().chain(warm).enumerate() {
+                if polished.contains(&w) || (k > 0 && s < REFINE_FRACTION * lower) {
+                    continue;
+                }
+                polished.push(w);
                 let (wr, sr) = ev.refine(w, gain_tol)?;
                 if sr > lower {
                     (lower, peak) = (sr, wr);
