@@ -40,7 +40,7 @@ seen: every closed loop keeps its transfer function), for the objective's kernel
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from concurrent.futures import wait as wait_futures
 from dataclasses import dataclass
 
@@ -72,6 +72,10 @@ class _Function:
         self.warm: list[float] | None = None  # last finite peak frequency per plant
         self.evaluations = 0
         self.best = (np.inf, None, None)
+
+    def __getstate__(self) -> dict:
+        """The phase's state without the budget (a start sent to another process gets its own)."""
+        return {**self.__dict__, "budget": None}
 
     def _note(self, f, x, g, peaks):
         finite = np.isfinite(peaks)
@@ -245,6 +249,17 @@ class _Start:
     def evaluations(self) -> int:
         return self.stab.evaluations + self.perf.evaluations
 
+    def __getstate__(self) -> dict:
+        """The start's state without budget and progress callback (see :func:`_advance_remote`)."""
+        return {**self.__dict__, "budget": None, "tick": None}
+
+    def attach(self, budget: nonsmooth.Budget, tick) -> None:
+        """Gives a start that was pickled (run elsewhere) its budget and progress callback."""
+        self.budget, self.tick = budget, tick
+        self.stab.budget = self.perf.budget = budget
+        if self.bfgs is not None:
+            self.bfgs.tick = tick
+
     def _phase1(self) -> None:
         x0 = self.x0
         f, g = self.stab(x0)
@@ -374,6 +389,7 @@ def hifoo(
     stable_controller: bool = True,
     dt: float | None = None,
     delay: int = 1,
+    executor: Executor | None = None,
 ):
     r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO), for one plant or a family.
 
@@ -441,6 +457,14 @@ def hifoo(
         (:func:`~smartbeam_rs.digital.discrete_hifoo`), certified by the discrete norm.
     delay : int, default 1
         With ``dt``: whole samples between sampling ``y`` and applying ``u``.
+    executor : concurrent.futures.Executor, optional
+        Runs the starts as work items of this executor (e.g. a Dask cluster's
+        ``distributed.Client(...).get_executor()``) instead of on this machine's threads:
+        each race round sends every start still running (its BFGS state and the plant
+        matrices of the objective, plain picklable data) and gets it back advanced, so the
+        controller is the one found without an executor, bit for bit. ``max_time`` holds
+        for the work items too (as seconds left when each is sent); Ctrl-C cancels those
+        not started.
 
     Returns
     -------
@@ -484,7 +508,7 @@ def hifoo(
             raise InputError(f"dt: discrete synthesis takes one plant, got a family of {len(P)}")
         return discrete_hifoo(
             P, order, dt, delay, seed=seed, starts=starts, init=init, eps=eps, max_time=max_time,
-            progress=progress, stable_controller=stable_controller,
+            progress=progress, stable_controller=stable_controller, executor=executor,
         )  # fmt: skip
     plants = _plants(P)
     P = plants[0]
@@ -552,7 +576,7 @@ def hifoo(
 
         return tick
 
-    search = first = _search(candidates, backend, budget, ticker, gs_rng, polish=len(plants) == 1)
+    search = first = _search(candidates, backend, budget, ticker, gs_rng, len(plants) == 1, executor)
     evaluations = search.evaluations
     rounds: list = []
     if len(plants) > 1:
@@ -620,10 +644,10 @@ class _Search:
     evaluations: int
 
 
-def _search(candidates, backend, budget, ticker, gs_rng, polish: bool) -> _Search:
-    """Races ``candidates`` on ``backend``; the best stable end point polished by gradient
-    sampling when ``polish`` (and time remains)."""
-    outcomes = _run_starts(candidates, backend, budget, ticker)
+def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=None) -> _Search:
+    """Races ``candidates`` on ``backend`` (on ``executor`` if given); the best stable end point
+    polished by gradient sampling when ``polish`` (and time remains)."""
+    outcomes = _run_starts(candidates, backend, budget, ticker, executor)
     stable = [o for o in outcomes if o.stable]
     measure = np.nan
     evaluations = sum(o.evaluations for o in outcomes)
@@ -737,12 +761,14 @@ def _with_states(P: GeneralizedPlant) -> GeneralizedPlant:
     )
 
 
-def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
-    """Races the starts, in parallel threads (the Rust objective releases the GIL).
+def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Outcome]:
+    """Races the starts, in parallel threads (the Rust objective releases the GIL), or as
+    work items of ``executor``.
 
     Every start runs ``RACE_ITERATIONS`` phase-2 BFGS iterations; then only the
     ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue, up to ``BFGS_MAXIT``. The
-    choice depends only on the values reached, so a fixed seed still gives a fixed result.
+    choice depends only on the values reached, so a fixed seed still gives a fixed result,
+    wherever the starts ran.
     """
     import os
 
@@ -758,11 +784,47 @@ def _run_starts(candidates, backend, budget, ticker) -> list[_Outcome]:
                 budget.reason = "interrupted"
                 budget.stop.set()
 
+    def race_remote(group, iterations):
+        futures = [executor.submit(_advance_remote, (s, iterations, budget.remaining())) for s in group]
+        try:
+            for s, future in zip(group, futures, strict=True):
+                remote, reason = future.result()
+                s.__dict__.update(remote.__dict__)
+                s.attach(budget, s.tick if s.tick is not None else ticker(starts.index(s)))
+                budget.reason = budget.reason or reason
+                if s.tick is not None and s.bfgs is not None:
+                    s.tick(s.bfgs.it / s.bfgs.maxit)
+        except KeyboardInterrupt:
+            budget.reason = "interrupted"
+            budget.stop.set()
+            for future in futures:
+                future.cancel()
+            for s in group:  # those not back keep their state before this round
+                s.stopped = s.stopped or not s.finished
+
+    if executor is not None:
+        race_remote(starts, RACE_ITERATIONS)
+        ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
+        if not budget.stop.is_set():
+            race_remote(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
+        return [s.outcome() for s in starts]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         race(starts, RACE_ITERATIONS)
         ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
         race(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
     return [s.outcome() for s in starts]
+
+
+def _advance_remote(item) -> tuple[_Start, str]:
+    """``(start, iterations, seconds left)`` → the start advanced (:meth:`_Start.advance`) under
+    a budget of its own, and that budget's stop reason: the work item of an executor (plain
+    picklable data; the Rust objective is rebuilt from the plant matrices it was made of)."""
+    start, iterations, remaining = item
+    budget = nonsmooth.Budget(None if remaining is None else max(remaining, 0.0))
+    start.attach(budget, None)
+    start.advance(iterations)
+    start.attach(None, None)
+    return start, budget.reason
 
 
 def _rounding_floor(p: GeneralizedPlant) -> float:
@@ -771,15 +833,46 @@ def _rounding_floor(p: GeneralizedPlant) -> float:
     return 1e-12 * float(np.linalg.norm(p.D11, 2) + np.linalg.norm(p.C1, 2) * np.linalg.norm(p.B1, 2))
 
 
-def _backend(norms: list[_Normalisation], order: int, eps: float, stable_controller: bool):
+def _backend(norms: list[_Normalisation], order: int, eps: float, stable_controller: bool) -> _Backend:
     """The Rust objective of the normalised plants (their maximum)."""
-    from ._core import FamilyObjective
-
     keys = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
-    return FamilyObjective(
+    return _Backend(
         [[getattr(n.plant, k) for k in keys] for n in norms],
-        order=order,
-        eps=eps,
-        stable_controller=stable_controller,
-        controller_scaling=(norms[0].su.tolist(), norms[0].sy.tolist()),
+        order,
+        eps,
+        stable_controller,
+        (norms[0].su.tolist(), norms[0].sy.tolist()),
     )
+
+
+class _Backend:
+    """The Rust ``FamilyObjective`` of normalised plants, picklable: it pickles as the plain
+    data it is built from (a start run by an executor rebuilds it where it runs)."""
+
+    def __init__(self, plants: list, order: int, eps: float, stable_controller: bool, scaling: tuple):
+        from ._core import FamilyObjective
+
+        self.args = (plants, order, eps, stable_controller, scaling)
+        self.kernel = FamilyObjective(
+            plants, order=order, eps=eps, stable_controller=stable_controller, controller_scaling=scaling
+        )
+
+    def __reduce__(self):
+        return (_Backend, self.args)
+
+    # Points come back from other processes as arrays over received buffers, which may be
+    # misaligned: the kernel reads aligned, contiguous float64 (``_aligned``).
+
+    def evaluate(self, x, phase, warm=None):
+        return self.kernel.evaluate(_aligned(x), phase, warm)
+
+    def evaluate_batch(self, xs, phase, warm=None):
+        return self.kernel.evaluate_batch(_aligned(xs), phase, warm)
+
+    def plant_values(self, x, phase):
+        return self.kernel.plant_values(_aligned(x), phase)
+
+
+def _aligned(x) -> np.ndarray:
+    """``x`` as an aligned, C-contiguous float64 array (a copy only where it is not one)."""
+    return np.require(x, np.float64, ("C", "A"))

@@ -73,6 +73,10 @@ class Budget:
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
 
+    def remaining(self) -> float | None:
+        """Seconds left (``None``: no deadline), for a budget handed to another process."""
+        return None if self.deadline == np.inf else self.deadline - time.perf_counter()
+
 
 def min_norm_element(G: np.ndarray) -> np.ndarray:
     """Smallest-norm vector of the convex hull of the rows of ``G`` (Wolfe's algorithm).
@@ -200,6 +204,10 @@ class BFGS:
     @property
     def finished(self) -> bool:
         return bool(self.reason)
+
+    def __getstate__(self) -> dict:
+        """The iteration's state without the progress callback (a run sent to another process)."""
+        return {**self.__dict__, "tick": None}
 
     def result(self) -> OptimizationResult:
         return OptimizationResult(
