@@ -141,3 +141,41 @@ def test_discrete_hifoo_certifies_and_improves_on_a_sampled_continuous_design():
     assert design.info["discrete"]["delay"] == 1
     with pytest.raises(sb.InputError, match="^init"):
         sb.hifoo(P, order=1, dt=dt, init=continuous)
+
+
+def test_matched_sampling_holds_the_beam_and_matches_the_weights(paper):
+    """The default sampling of a weighted beam: the beam by its exact ZOH, each weight by
+    pole–zero matching — u → u_w is the matched W_u, u → y the beam's ZOH, all of it one
+    sample late; at 10 Hz the whole plant is the continuous one to 0.5 %. The ZOH of the
+    whole plant is what ``weight_method="zoh"`` gives, and a plant without weights is
+    sampled whole either way."""
+    fe, plant, _ = paper
+    W = sb.Weights.paper()
+    P = sb.generalized_plant(plant, W)
+    dt = 2e-4
+    Pd = sampled_generalized_plant(P, dt, delay=1)
+    beam = control.sample_system(control.ss(plant.A, plant.B, plant.C, 0), dt, method="zoh")
+    (au, bu, cu, du) = (np.diag(M) for M in W.W_u.matched(dt))
+    for f in (10.0, 300.0, 2000.0):
+        z = np.exp(2j * np.pi * f * dt)
+        u_to_uw = frequency_response(Pd.A, Pd.B2, Pd.C1[: plant.nu], Pd.D12[: plant.nu], z)
+        np.testing.assert_allclose(u_to_uw, np.diag(cu * bu / (z - au) + du) / z, rtol=1e-9, atol=1e-14)
+        u_to_y = frequency_response(Pd.A, Pd.B2, Pd.C2, Pd.D22, z)
+        expected = frequency_response(beam.A, beam.B, beam.C, beam.D, z) / z
+        np.testing.assert_allclose(u_to_y, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+    z, s = np.exp(2j * np.pi * 10.0 * dt), 2j * np.pi * 10.0
+    B, C = np.hstack([P.B1, P.B2]), np.vstack([P.C1, P.C2])
+    D = np.block([[P.D11, P.D12], [P.D21, P.D22]])
+    Bd, Cd = np.hstack([Pd.B1, Pd.B2]), np.vstack([Pd.C1, Pd.C2])
+    Dd = np.block([[Pd.D11, Pd.D12], [Pd.D21, Pd.D22]])
+    sampled, continuous = frequency_response(Pd.A, Bd, Cd, Dd, z), frequency_response(P.A, B, C, D, s)
+    assert np.abs(sampled - continuous).max() <= 5e-3 * np.abs(continuous).max()
+    held = sampled_generalized_plant(P, dt, delay=1, weight_method="zoh")
+    whole = control.sample_system(control.ss(P.A, B, C, D), dt, method="zoh")
+    np.testing.assert_allclose(held.A[: P.n_states, : P.n_states], whole.A, rtol=1e-12, atol=1e-14)
+    bare = random_plant(5)
+    for method in ("matched", "zoh"):
+        np.testing.assert_array_equal(sampled_generalized_plant(bare, dt, 1, method).A,
+                                      sampled_generalized_plant(bare, dt, 1, "zoh").A)  # fmt: skip
+    with pytest.raises(sb.InputError, match="^weight_method"):
+        sampled_generalized_plant(P, dt, weight_method="tustin")

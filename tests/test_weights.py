@@ -239,3 +239,49 @@ def test_for_plant_refuses_rigid_body_modes():
     elastic = fe.plant(n_modes=4, rigid_modes=False)
     w = sb.Weights.for_plant(elastic)
     assert w.W_d.size == fe.n_dof and w.W_y.size == 1
+
+
+def test_matched_weight_keeps_the_shape_below_the_nyquist_frequency():
+    """Pole e^{-ωT}, zero e^{-ℓωT/h}, DC gain ℓ; on the unit circle it follows the continuous
+    element within 5 % up to fs/5, where the zero-order hold of the same element is off by
+    more than ×2 (the paper's W_u and W_n at 5 kHz)."""
+    two_pi, dt = 2 * np.pi, 2e-4
+    w = sb.DiagonalWeight(low=[1 / 500, 5e-7], high=[20 / 500, 5e-6], corner=[two_pi * 3000, two_pi * 5000])
+    A, B, C, D = w.matched(dt)
+    a, b, c, d = (np.diag(M) for M in (A, B, C, D))
+    np.testing.assert_allclose(a, np.exp(-w.corner * dt), rtol=1e-14)
+
+    def response(z, a=a, b=b, c=c, d=d):
+        return c * b / (z - a) + d
+
+    np.testing.assert_allclose(response(1.0), w.low, rtol=1e-12)
+    assert np.all(np.abs(response(np.exp(-w.low * w.corner * dt / w.high))) <= 1e-12 * w.low)
+    held = control.sample_system(control.ss(*w.matrices), dt, method="zoh")
+    for f in (100.0, 500.0, 1000.0):
+        z = np.exp(1j * two_pi * f * dt)
+        continuous = np.abs(w.response([two_pi * f])[0])
+        np.testing.assert_allclose(np.abs(response(z)), continuous, rtol=0.05)
+        zoh = np.abs(np.diag(held.C @ np.linalg.solve(z * np.eye(2) - held.A, held.B) + held.D))
+        if f >= 500.0:
+            assert np.all(zoh > 2 * continuous), (f, zoh, continuous)
+    with pytest.raises(sb.InputError, match="^dt"):
+        w.matched(0.0)
+
+
+def test_beam_blocks_reads_the_beam_back_and_refuses_other_layouts(paper_plant):
+    from smartbeam_rs.weights import beam_blocks
+
+    P = sb.generalized_plant(paper_plant, sb.Weights.paper())
+    A, B, G, C, J = beam_blocks(P)
+    p = paper_plant
+    for ours, theirs in ((A, p.A), (B, p.B), (G, p.G), (C, p.C), (J, p.displacement_map)):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-14, atol=0)
+    tampered = sb.GeneralizedPlant.from_matrices(
+        P.A + np.diag(np.r_[np.zeros(p.n_states), np.full(P.n_states - p.n_states, 1.0)]),
+        P.B1, P.B2, P.C1, P.C2, P.D11, P.D12, P.D21, P.D22, weights=P.weights,
+    )  # fmt: skip
+    with pytest.raises(sb.InputError, match="^P: its A is not"):
+        beam_blocks(tampered)
+    bare = sb.GeneralizedPlant.from_matrices(P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12, P.D21, P.D22)
+    with pytest.raises(sb.InputError, match="^P: carries no Weights"):
+        beam_blocks(bare)

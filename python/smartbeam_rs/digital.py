@@ -9,7 +9,13 @@ inputs held over the sample the map is exact,
     x_{k+1} = \Phi x_k + \Gamma_1 w_k + \Gamma_2 u_k, \qquad
     \Phi = e^{AT}, \quad [\Gamma_1\ \Gamma_2] = \int_0^T e^{As}\,ds\,[B_1\ B_2],
 
-(the outputs are the continuous ones at :math:`t = kT`). A computation delay of
+(the outputs are the continuous ones at :math:`t = kT`). The weights of a weighted beam are
+not physics but a specification on the frequency axis: by default each is mapped by
+pole–zero matching, which keeps its shape below the Nyquist frequency, while the beam is
+held and sampled exactly (``weight_method`` of :func:`sampled_generalized_plant`; holding
+the weights too prices the jumps of the held voltage and noise, which at 5 kHz makes the
+paper's problem three times harder: a discrete full-order optimum of 2.70 instead of 1.14).
+A computation delay of
 :math:`\delta` whole samples adds :math:`\delta n_u` states: the commands
 :math:`q_1, \dots, q_\delta` wait in a shift register, the plant gets
 :math:`u_k = q_{1,k}`, :math:`q_{i,k+1} = q_{i+1,k}` and the controller's command
@@ -63,14 +69,21 @@ from .errors import InputError, NumericalError
 from .loads import Load
 from .norms import hinf_norm
 from .plant import GeneralizedPlant, Plant, lft_matrices
+from .weights import WEIGHT_NAMES, beam_blocks, weighted_plant
 
 #: The rates of :func:`sample_rate_study` by default (Hz).
 DEFAULT_RATES = (1e3, 2e3, 5e3, 1e4, 2e4, 5e4)
 
 
-def sampled_generalized_plant(P: GeneralizedPlant, dt: float, delay: int = 1) -> GeneralizedPlant:
-    r"""The exact zero-order-hold sampling of ``P`` at ``dt``, with ``delay`` samples of
-    computation delay as extra states (module docs).
+#: How :func:`sampled_generalized_plant` discretizes the weights of a weighted beam.
+WEIGHT_METHODS = ("matched", "zoh")
+
+
+def sampled_generalized_plant(
+    P: GeneralizedPlant, dt: float, delay: int = 1, weight_method: str = "matched"
+) -> GeneralizedPlant:
+    r"""The sampled plant at ``dt``: the beam by its exact zero-order hold, the weights by
+    ``weight_method``, ``delay`` samples of computation delay as extra states (module docs).
 
     Parameters
     ----------
@@ -80,11 +93,28 @@ def sampled_generalized_plant(P: GeneralizedPlant, dt: float, delay: int = 1) ->
         Sample time :math:`T` (s).
     delay : int, default 1
         Whole samples :math:`\delta \ge 0` between sampling ``y`` and applying ``u``.
+    weight_method : {"matched", "zoh"}
+        ``"matched"`` (default): for a plant built by :func:`smartbeam_rs.generalized_plant`
+        (it carries its :class:`~smartbeam_rs.Weights`), the beam is held and sampled
+        exactly and each weight element is mapped by pole–zero matching
+        (:meth:`~smartbeam_rs.DiagonalWeight.matched`), so that the discrete problem asks
+        for what the continuous one does up to the Nyquist frequency; a plant without
+        weights (``from_matrices``) has nothing to set apart and is sampled whole by ZOH.
+        ``"zoh"``: the whole weighted plant held and sampled exactly, weights included —
+        at rates near the weights' corners this prices the jumps of the held voltage and
+        noise (×3.6 and ×4 at 500 Hz for :meth:`~smartbeam_rs.Weights.paper` at 5 kHz) and
+        makes the problem much harder than the continuous one.
 
     Returns
     -------
     GeneralizedPlant
         The discrete plant (its matrices act per sample; states ``[x; q_1; …; q_δ]``).
+
+    Raises
+    ------
+    InputError
+        Bad ``dt``, ``delay`` or ``weight_method``; ``P`` carries weights but is not laid out
+        as :func:`smartbeam_rs.generalized_plant` builds it (pass ``weight_method="zoh"``).
 
     Examples
     --------
@@ -100,19 +130,34 @@ def sampled_generalized_plant(P: GeneralizedPlant, dt: float, delay: int = 1) ->
         raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
     dt = positive_number("dt", dt)
     delay = integer("delay", delay, minimum=0)
-    n, nw, nu = P.A.shape[0], P.B1.shape[1], P.B2.shape[1]
-    phi, gamma = _core.discretize(P.A, np.hstack([P.B1, P.B2]), dt, "zoh")
-    gamma1, gamma2 = gamma[:, :nw], gamma[:, nw:]
-    if delay == 0:
-        return GeneralizedPlant.from_matrices(
-            phi, gamma1, gamma2, P.C1, P.C2, P.D11, P.D12, P.D21, P.D22, weights=P.weights
+    if weight_method not in WEIGHT_METHODS:
+        raise InputError(f"weight_method: must be one of {WEIGHT_METHODS}, got {weight_method!r}")
+    if weight_method == "matched" and P.weights is not None:
+        A, B, G, C, J = beam_blocks(P)
+        phi, gamma = _core.discretize(A, np.hstack([G, B]), dt, "zoh")
+        blocks = {name: getattr(P.weights, name).matched(dt) for name in WEIGHT_NAMES}
+        held = weighted_plant(phi, gamma[:, G.shape[1] :], gamma[:, : G.shape[1]], C, J, blocks, P.weights)
+    else:
+        nw = P.B1.shape[1]
+        phi, gamma = _core.discretize(P.A, np.hstack([P.B1, P.B2]), dt, "zoh")
+        held = GeneralizedPlant.from_matrices(
+            phi, gamma[:, :nw], gamma[:, nw:], P.C1, P.C2, P.D11, P.D12, P.D21, P.D22, weights=P.weights
         )
+    return _with_delay(held, delay)
+
+
+def _with_delay(Pd: GeneralizedPlant, delay: int) -> GeneralizedPlant:
+    """``Pd`` with ``delay`` samples between its controller's command and the plant's input:
+    a shift register of ``delay·nu`` states (module docs)."""
+    if delay == 0:
+        return Pd
+    n, nw, nu = Pd.A.shape[0], Pd.B1.shape[1], Pd.B2.shape[1]
     nq = delay * nu
     A = np.zeros((n + nq, n + nq))
-    A[:n, :n] = phi
-    A[:n, n : n + nu] = gamma2  # u_k = q_1
+    A[:n, :n] = Pd.A
+    A[:n, n : n + nu] = Pd.B2  # u_k = q_1
     A[n : n + nq - nu, n + nu :] = np.eye(nq - nu)  # q_i ← q_{i+1}
-    B1 = np.vstack([gamma1, np.zeros((nq, nw))])
+    B1 = np.vstack([Pd.B1, np.zeros((nq, nw))])
     B2 = np.vstack([np.zeros((n + nq - nu, nu)), np.eye(nu)])  # q_δ ← u_cmd
 
     def through_delay(C, D):
@@ -123,13 +168,13 @@ def sampled_generalized_plant(P: GeneralizedPlant, dt: float, delay: int = 1) ->
         A,
         B1,
         B2,
-        through_delay(P.C1, P.D12),
-        through_delay(P.C2, P.D22),
-        P.D11,
-        np.zeros_like(P.D12),
-        P.D21,
-        np.zeros_like(P.D22),
-        weights=P.weights,
+        through_delay(Pd.C1, Pd.D12),
+        through_delay(Pd.C2, Pd.D22),
+        Pd.D11,
+        np.zeros_like(Pd.D12),
+        Pd.D21,
+        np.zeros_like(Pd.D22),
+        weights=Pd.weights,
     )
 
 
@@ -227,10 +272,13 @@ def controller_from_cayley(Kc: Controller, dt: float, name: str | None = None) -
     )
 
 
-def discrete_hifoo(P: GeneralizedPlant, order: int, dt: float, delay: int = 1, **options) -> HinfDesign:
+def discrete_hifoo(
+    P: GeneralizedPlant, order: int, dt: float, delay: int = 1, weight_method: str = "matched", **options
+) -> HinfDesign:
     r"""Fixed-order discrete H∞ synthesis at rate ``1/dt`` (``sb.hifoo(P, order, dt=…)``).
 
-    :math:`P` is sampled exactly (:func:`sampled_generalized_plant`, the delay as states),
+    :math:`P` is sampled (:func:`sampled_generalized_plant` with ``weight_method``: the beam
+    exactly, the delay as states),
     mapped to :math:`P_c` (:func:`cayley_plant`), designed on by the continuous
     :func:`smartbeam_rs.hifoo` (``options`` passed on; ``init``, if given, a discrete
     controller at ``dt``), and the controller mapped back (:func:`controller_from_cayley`).
@@ -244,7 +292,7 @@ def discrete_hifoo(P: GeneralizedPlant, order: int, dt: float, delay: int = 1, *
     start = time.perf_counter()
     dt = positive_number("dt", dt)
     delay = integer("delay", delay, minimum=0)
-    Pd = sampled_generalized_plant(P, dt, delay)
+    Pd = sampled_generalized_plant(P, dt, delay, weight_method)
     if options.get("init") is not None:
         init = as_controller(options["init"], "init")
         if not math.isclose(init.dt, dt, rel_tol=1e-12):
@@ -266,6 +314,7 @@ def discrete_hifoo(P: GeneralizedPlant, order: int, dt: float, delay: int = 1, *
     info["discrete"] = {
         "dt": dt,
         "delay": delay,
+        "weight_method": weight_method,
         "spectral_radius": rho,
         "continuous_norm": design.closed_loop_norm,
         "controller_spectral_radius": spectral_radius(Kd.A),
@@ -318,6 +367,7 @@ class SampleRateStudy:
     controller: str
     method: str
     delay: int
+    weight_method: str = "matched"
     warnings: tuple = ()
 
     def rows(self) -> list[dict]:
@@ -329,7 +379,7 @@ class SampleRateStudy:
     def to_markdown(self) -> str:
         """The table: one row per rate."""
         lines = [
-            f"{self.controller} ({self.method}, delay {self.delay})",
+            f"{self.controller} ({self.method}, delay {self.delay}; norm with {self.weight_method} weights)",
             "",
             "| rate (kHz) | stable | spectral radius | discrete ‖T_zw‖∞ | free-end RMS reduction (%) "
             "| max abs u (V) |",
@@ -391,6 +441,7 @@ def sample_rate_study(
     v_max: float = 500.0,
     node: int = -1,
     t_final: float | None = None,
+    weight_method: str = "matched",
 ) -> SampleRateStudy:
     r"""Run ``controller`` at each rate: stability, discrete norm and a simulation.
 
@@ -398,9 +449,10 @@ def sample_rate_study(
     (:func:`smartbeam_rs.discretize`; a discrete controller is taken as it is, at its own
     rate), the sampled-data loop's spectral radius (:func:`sampled_loop_matrix`), the
     discrete :math:`\|T_{zw}\|_\infty` of the weighted loop (the generalized plant sampled by
-    :func:`sampled_generalized_plant`) and, if the loop is stable and ``load`` is given, the
-    free-end RMS reduction and the largest voltage of :func:`smartbeam_rs.simulate` with
-    step :math:`1/f_s` (the plant integrated exactly between samples). Before any of it,
+    :func:`sampled_generalized_plant`, its weights by ``weight_method``) and, if the loop is
+    stable and ``load`` is given, the free-end RMS reduction and the largest voltage of
+    :func:`smartbeam_rs.simulate` with step :math:`1/f_s` (the plant integrated exactly
+    between samples). Before any of it,
     a ``UserWarning`` names the controller's unstable poles and those above the Nyquist
     frequency :math:`\pi f_s`.
 
@@ -425,6 +477,8 @@ def sample_rate_study(
         Node of the RMS reduction (default the free end).
     t_final : float, optional
         Length of the simulations (s); default the load's last sample time.
+    weight_method : {"matched", "zoh"}
+        How the weights of the norm are discretized (:func:`sampled_generalized_plant`).
 
     Returns
     -------
@@ -452,6 +506,8 @@ def sample_rate_study(
     if K.dt and not np.allclose(rates, 1 / K.dt, rtol=1e-12):
         raise InputError(f"rates: a discrete controller runs at its own rate {1 / K.dt:g} Hz, got {rates}")
     delay = integer("delay", delay, minimum=0)
+    if weight_method not in WEIGHT_METHODS:
+        raise InputError(f"weight_method: must be one of {WEIGHT_METHODS}, got {weight_method!r}")
     if load is not None and not isinstance(load, Load):
         raise InputError(f"load: expected a smartbeam_rs.Load or None, got {type(load).__name__}")
     duration = 0.0
@@ -470,7 +526,7 @@ def sample_rate_study(
         if not stable[i]:
             out["norm"][i] = np.inf
             continue
-        A, B, C, D = discrete_closed_loop(sampled_generalized_plant(P, 1 / fs, delay), Kd)
+        A, B, C, D = discrete_closed_loop(sampled_generalized_plant(P, 1 / fs, delay, weight_method), Kd)
         out["norm"][i] = hinf_norm((A, B, C, D), dt=1 / fs).value
         if load is not None:
             open_loop = simulate(plant, None, load, duration, 1 / fs)
@@ -486,6 +542,7 @@ def sample_rate_study(
         controller=K.name,
         method="own" if K.dt else method,
         delay=delay,
+        weight_method=weight_method,
         warnings=tuple(flags),
         **out,
     )

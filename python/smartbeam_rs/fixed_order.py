@@ -374,6 +374,7 @@ def hifoo(
     stable_controller: bool = True,
     dt: float | None = None,
     delay: int = 1,
+    weight_method: str = "matched",
 ):
     r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO), for one plant or a family.
 
@@ -441,6 +442,11 @@ def hifoo(
         (:func:`~smartbeam_rs.digital.discrete_hifoo`), certified by the discrete norm.
     delay : int, default 1
         With ``dt``: whole samples between sampling ``y`` and applying ``u``.
+    weight_method : {"matched", "zoh"}
+        With ``dt``: how the weights of a plant built by :func:`smartbeam_rs.generalized_plant`
+        are discretized (:func:`~smartbeam_rs.digital.sampled_generalized_plant`: by default
+        pole–zero matched, keeping their shape below the Nyquist frequency; the beam is
+        always held and sampled exactly).
 
     Returns
     -------
@@ -483,8 +489,8 @@ def hifoo(
         if isinstance(P, list | tuple):
             raise InputError(f"dt: discrete synthesis takes one plant, got a family of {len(P)}")
         return discrete_hifoo(
-            P, order, dt, delay, seed=seed, starts=starts, init=init, eps=eps, max_time=max_time,
-            progress=progress, stable_controller=stable_controller,
+            P, order, dt, delay, weight_method, seed=seed, starts=starts, init=init, eps=eps,
+            max_time=max_time, progress=progress, stable_controller=stable_controller,
         )  # fmt: skip
     plants = _plants(P)
     P = plants[0]

@@ -38,6 +38,9 @@ from .errors import InputError
 from .noise import PAPER_NOISE_FLOOR
 from .plant import GeneralizedPlant
 
+#: The four weights of :class:`Weights`, in their order of Figure 7.
+WEIGHT_NAMES = ("W_d", "W_u", "W_n", "W_y")
+
 
 @dataclass(frozen=True, eq=False)
 class DiagonalWeight:
@@ -108,6 +111,28 @@ class DiagonalWeight:
             np.diag(self.high),
         )
 
+    def matched(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r"""``(A, B, C, D)`` of the discrete element at sample time ``dt`` by pole–zero
+        matching: pole :math:`p = e^{-\omega T}`, zero :math:`z_0 = e^{-\ell\omega T/h}`,
+        the gain :math:`\ell` kept at DC,
+
+        .. math::
+
+            w_i(z) = k\,\frac{z - z_0}{z - p}, \quad k = \ell\,\frac{1 - p}{1 - z_0},
+
+        realised as :math:`x_{k+1} = p x_k + (1 - p) v_k`,
+        :math:`w_k = k\frac{p - z_0}{1 - p} x_k + k v_k`. A weight is a specification on the
+        frequency axis; below the Nyquist frequency this keeps its shape (the zero-order
+        hold of a weight whose corner is near or above it does not: it prices the jumps of
+        a held signal, e.g. ×3.6 on the voltage at 500 Hz for the paper's :math:`W_u` at
+        5 kHz).
+        """
+        T = positive_number("dt", dt)
+        p = np.exp(-self.corner * T)
+        z0 = np.exp(-self.low * self.corner * T / self.high)
+        k = self.low * (1.0 - p) / (1.0 - z0)
+        return np.diag(p), np.diag(1.0 - p), np.diag(k * (p - z0) / (1.0 - p)), np.diag(k)
+
     def response(self, omega) -> np.ndarray:
         """Complex frequency response of each element, shape ``(len(omega), k)``."""
         s = 1j * real_vector("omega", np.atleast_1d(omega))[:, None]
@@ -142,7 +167,7 @@ class Weights:
     performance: np.ndarray | None = None
 
     def __post_init__(self):
-        for name in ("W_d", "W_u", "W_n", "W_y"):
+        for name in WEIGHT_NAMES:
             if not isinstance(getattr(self, name), DiagonalWeight):
                 raise InputError(
                     f"{name}: expected a DiagonalWeight, got {type(getattr(self, name)).__name__}"
@@ -382,7 +407,7 @@ class Weights:
             ``{"W_d": |W_d(jω)|, "W_u": …, "W_n": …, "W_y": …}``, each of shape
             ``(len(omega), channels)``.
         """
-        return {name: np.abs(getattr(self, name).response(omega)) for name in ("W_d", "W_u", "W_n", "W_y")}
+        return {name: np.abs(getattr(self, name).response(omega)) for name in WEIGHT_NAMES}
 
 
 def _performance_rows(plant, performance) -> np.ndarray:
@@ -455,10 +480,69 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
         got = getattr(weights, name).size
         if got != size:
             raise InputError(f"weights: {name} has {got} channels but the plant has {size} {what}")
-    Ad, Bd, Cd, Dd = weights.W_d.matrices
-    Au, Bu, Cu, Du = weights.W_u.matrices
-    An, Bn, Cn, Dn = weights.W_n.matrices
-    Ay, By, Cy, Dy = weights.W_y.matrices
+    blocks = {name: getattr(weights, name).matrices for name in WEIGHT_NAMES}
+    return weighted_plant(A, B, G, C, J, blocks, weights)
+
+
+def beam_blocks(P: GeneralizedPlant) -> tuple[np.ndarray, ...]:
+    r"""``(A, B, G, C, J)`` of the beam inside a plant built by :func:`generalized_plant`
+    (states ``[x_F; x_u; x_yF; x_n; x_d]``, the weights ``P.weights``), read off its blocks
+    and checked by rebuilding ``P`` from them.
+
+    Raises
+    ------
+    InputError
+        ``P`` carries no :class:`Weights`, or is not laid out as :func:`generalized_plant`
+        builds it with those weights.
+    """
+    weights = P.weights
+    if not isinstance(weights, Weights):
+        raise InputError("P: carries no Weights (sb.generalized_plant builds a plant that does)")
+    sizes = [getattr(weights, name).size for name in WEIGHT_NAMES]
+    n = P.n_states - sum(sizes)
+    nq, nu = weights.W_d.size, weights.W_u.size
+    if n <= 0 or P.nu != nu or P.nw != nq + weights.W_n.size or P.nz != nu + weights.W_y.size:
+        raise InputError("P: its sizes do not match its weights' channels (not sb.generalized_plant's)")
+    A, B, C = P.A[:n, :n], P.B2[:n], P.C2[:, :n]
+    G = P.B1[:n, :nq] / weights.W_d.high[None, :]
+    J = P.C1[nu:, :n] / weights.W_y.high[:, None]
+    rebuilt = weighted_plant(A, B, G, C, J, {name: getattr(weights, name).matrices for name in WEIGHT_NAMES})
+    for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22"):
+        ours, theirs = getattr(rebuilt, name), getattr(P, name)
+        rows = np.max(np.abs(theirs), axis=1, keepdims=True, initial=0.0)  # the beam's rows are far larger
+        if not np.all(np.abs(ours - theirs) <= 1e-12 * rows):
+            raise InputError(f"P: its {name} is not the one sb.generalized_plant builds from its weights")
+    return A, B, G, C, J
+
+
+def weighted_plant(A, B, G, C, J, blocks: dict, weights: Weights | None = None) -> GeneralizedPlant:
+    r"""The interconnection of eqs. 30–32 for given beam and weight realisations.
+
+    The same algebra holds in discrete time (a series connection of state-space systems
+    has the same matrices at every step), so this builds both :func:`generalized_plant`
+    (continuous blocks) and the sampled plant of :mod:`smartbeam_rs.digital` (the beam's
+    zero-order-hold map and discrete weights).
+
+    Parameters
+    ----------
+    A, B, G, C, J : ndarray
+        The beam: state matrix, actuator and disturbance input maps, measurement and
+        performance output maps.
+    blocks : dict
+        ``{"W_d": (A, B, C, D), "W_u": …, "W_n": …, "W_y": …}``, each weight's realisation.
+    weights : Weights, optional
+        Kept on the result.
+
+    Returns
+    -------
+    GeneralizedPlant
+        States ``[x_F; x_u; x_yF; x_n; x_d]``.
+    """
+    n = A.shape[0]
+    Ad, Bd, Cd, Dd = blocks["W_d"]
+    Au, Bu, Cu, Du = blocks["W_u"]
+    An, Bn, Cn, Dn = blocks["W_n"]
+    Ay, By, Cy, Dy = blocks["W_y"]
     nd, nu, nn, ny_ = Ad.shape[0], Au.shape[0], An.shape[0], Ay.shape[0]
     nq, p, r = G.shape[1], C.shape[0], J.shape[0]
     Z = np.zeros
