@@ -126,6 +126,28 @@ class DiagonalWeight:
         hold of a weight whose corner is near or above it does not: it prices the jumps of
         a held signal, e.g. ×3.6 on the voltage at 500 Hz for the paper's :math:`W_u` at
         5 kHz).
+
+        Parameters
+        ----------
+        dt : float
+            Sample time :math:`T` (s).
+
+        Returns
+        -------
+        tuple of ndarray
+            ``(A, B, C, D)``, diagonal, acting per sample.
+
+        Raises
+        ------
+        InputError
+            ``dt`` is not a positive number.
+
+        Examples
+        --------
+        >>> import smartbeam_rs as sb
+        >>> A, B, C, D = sb.DiagonalWeight(low=1.0, high=10.0, corner=100.0).matched(1e-3)
+        >>> round(float(A[0, 0] + 0.0), 4), round(float(C[0, 0] * B[0, 0] / (1 - A[0, 0]) + D[0, 0]), 12)
+        (0.9048, 1.0)
         """
         T = positive_number("dt", dt)
         p = np.exp(-self.corner * T)
