@@ -17,14 +17,16 @@ Sections (all by default):
 ``paper``
     ``sb.hifoo(P, order=2, dt=1/5000, delay=1)`` for both weight methods (default starts,
     no time budget unless ``--hifoo-time``), and the continuous order-2 design it must
-    come within 10 points of (``hifoo`` with the report's 25 s budget), with their
+    come within 10 points of (``hifoo`` started from the full-order design, 60 s budget, as
+    in ``benches/paper_results.py``: a loaded machine gets less far), with their
     ``sample_rate_study`` rows under wind.
 ``aluminium``
     The issue's aluminium beam (0.5 m × 30 mm × 2 mm, ``patches=(0, 1)``, 6 modes, PZT as
     wide as the beam, the other parameters default) and the 20-element variant of
     ``tests/test_design_any_beam.py`` (ζ = 0.5 %): ``Weights.for_plant``, the full-order
-    design's flags at 10 kHz, and a discrete ``hifoo`` design at 10 kHz (one-sample delay)
-    under a tip impulse.
+    design's flags at 10 kHz, and a discrete ``hifoo`` design at 10 kHz (one-sample delay,
+    ``starts=0``, order 2, else 3; each search 120 s at most unless ``--hifoo-time``) under a
+    tip impulse.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ def bound() -> None:
 def paper(hifoo_time: float | None) -> None:
     fe, plant, P, wind = paper_case()
     start = time.perf_counter()
-    continuous = sb.hifoo(P, order=2, seed=0, max_time=25.0)
+    continuous = sb.hifoo(P, order=2, seed=0, init=sb.hinfsyn(P), max_time=60.0)
     opened = sb.simulate(plant, None, wind, T_FINAL, 1e-5)
     closed = sb.simulate(plant, continuous.controller, wind, T_FINAL, 1e-5)
     print(
@@ -119,7 +121,7 @@ def issue_aluminium_beam() -> sb.Beam:
     )  # fmt: skip
 
 
-def aluminium() -> None:
+def aluminium(hifoo_time: float | None) -> None:
     for label, beam in (("issue (4 elements, ζ = 1 %)", issue_aluminium_beam()),
                         ("test_design_any_beam (20 elements, ζ = 0.5 %)", aluminium_beam())):  # fmt: skip
         fe = beam.assemble()
@@ -136,7 +138,7 @@ def aluminium() -> None:
         for order in (2, 3):
             start = time.perf_counter()
             try:
-                design = sb.hifoo(P, order=order, dt=1e-4, delay=1, starts=0)
+                design = sb.hifoo(P, order=order, dt=1e-4, delay=1, starts=0, max_time=hifoo_time or 120.0)
             except sb.NumericalError as exc:
                 print(f"  order {order} at 10 kHz: none ({time.perf_counter() - start:.1f} s): {exc}")
                 continue
@@ -162,7 +164,7 @@ def main() -> None:
     for name in args.only:
         print(f"== {name}")
         start = time.perf_counter()
-        SECTIONS[name](args.hifoo_time) if name == "paper" else SECTIONS[name]()
+        SECTIONS[name](args.hifoo_time) if name != "bound" else SECTIONS[name]()
         print(f"({time.perf_counter() - start:.1f} s)")
 
 

@@ -15,7 +15,8 @@ folder:
   at :data:`DIGITAL_RATES` (Tustin, a one-sample computation delay; the sampled-data
   loop's spectral radius, discrete ‖T_zw‖∞, free-end RMS reduction and peak voltage under
   the wind load, :func:`smartbeam_rs.sample_rate_study`) and a discrete fixed-order design
-  at :data:`DIGITAL_RATE` (``sb.hifoo(P, order, dt=1/DIGITAL_RATE, delay=1)``);
+  at :data:`DIGITAL_RATE` (``sb.hifoo(P, order, dt=1/DIGITAL_RATE, delay=1)``: the beam
+  sampled exactly, the weights pole–zero matched);
 * ``robustness.md``, ``robustness_*.png`` — every design under the parametric uncertainty of
   ``config['robustness']`` (by default ±25 % on the moduli and densities, 0.5–2 % damping):
   Monte Carlo, worst case and stability margin (:mod:`smartbeam_rs.robustness_report`).
