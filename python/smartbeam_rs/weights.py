@@ -533,11 +533,14 @@ def beam_blocks(P: GeneralizedPlant) -> tuple[np.ndarray, ...]:
         ours, theirs = getattr(rebuilt, name), getattr(P, name)
         rows = np.max(np.abs(theirs), axis=1, keepdims=True, initial=0.0)  # the beam's rows are far larger
         if not np.all(np.abs(ours - theirs) <= 1e-12 * rows):
-            raise InputError(f"P: its {name} is not the one sb.generalized_plant builds from its weights")
+            raise InputError(
+                f"P: its {name} is not the one sb.generalized_plant builds from its weights "
+                "(to sample it whole, weights included: weight_method='zoh')"
+            )
     return A, B, G, C, J
 
 
-def weighted_plant(A, B, G, C, J, blocks: dict, weights: Weights | None = None) -> GeneralizedPlant:
+def weighted_plant(A, B, G, C, J, blocks: dict, weights: object = None) -> GeneralizedPlant:
     r"""The interconnection of eqs. 30–32 for given beam and weight realisations.
 
     The same algebra holds in discrete time (a series connection of state-space systems
@@ -553,7 +556,7 @@ def weighted_plant(A, B, G, C, J, blocks: dict, weights: Weights | None = None) 
     blocks : dict
         ``{"W_d": (A, B, C, D), "W_u": …, "W_n": …, "W_y": …}``, each weight's realisation.
     weights : Weights, optional
-        Kept on the result.
+        Kept on the result (``GeneralizedPlant.weights``).
 
     Returns
     -------
