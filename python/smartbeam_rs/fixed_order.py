@@ -389,6 +389,7 @@ def hifoo(
     stable_controller: bool = True,
     dt: float | None = None,
     delay: int = 1,
+    weight_method: str = "matched",
     executor: Executor | None = None,
 ):
     r"""Fixed-order H∞ controller by nonsmooth optimisation (HIFOO), for one plant or a family.
@@ -457,6 +458,11 @@ def hifoo(
         (:func:`~smartbeam_rs.digital.discrete_hifoo`), certified by the discrete norm.
     delay : int, default 1
         With ``dt``: whole samples between sampling ``y`` and applying ``u``.
+    weight_method : {"matched", "zoh"}
+        With ``dt``: how the weights of a plant built by :func:`smartbeam_rs.generalized_plant`
+        are discretized (:func:`~smartbeam_rs.digital.sampled_generalized_plant`: by default
+        pole–zero matched, keeping their shape below the Nyquist frequency; the beam is
+        always held and sampled exactly).
     executor : concurrent.futures.Executor, optional
         Runs the starts as work items of this executor (e.g. a Dask cluster's
         ``distributed.Client(...).get_executor()``) instead of on this machine's threads:
@@ -507,8 +513,8 @@ def hifoo(
         if isinstance(P, list | tuple):
             raise InputError(f"dt: discrete synthesis takes one plant, got a family of {len(P)}")
         return discrete_hifoo(
-            P, order, dt, delay, seed=seed, starts=starts, init=init, eps=eps, max_time=max_time,
-            progress=progress, stable_controller=stable_controller, executor=executor,
+            P, order, dt, delay, weight_method, seed=seed, starts=starts, init=init, eps=eps,
+            max_time=max_time, progress=progress, stable_controller=stable_controller, executor=executor,
         )  # fmt: skip
     plants = _plants(P)
     P = plants[0]
