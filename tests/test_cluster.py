@@ -1,7 +1,8 @@
 """Studies on a real Dask cluster (``pip install smartbeam_rs[cluster]``): a
 ``distributed.LocalCluster`` of two worker processes runs ``monte_carlo`` and
 ``placement_study`` through ``client.get_executor()`` and gets the serial results bit for bit, and
-``hifoo`` races its starts there and finds the serial controller bit for bit."""
+``hifoo`` races its starts there and finds the serial controller bit for bit, and
+``sample_rate_study`` gets the serial table."""
 
 from __future__ import annotations
 
@@ -19,12 +20,15 @@ def test_monte_carlo_placement_study_and_hifoo_on_a_local_cluster():
     unc = sb.Uncertainty({"youngs_modulus": 0.1, "density": 0.1})
     small = sb.Beam(n_elements=4)
     tiny = sb.generalized_plant(sb.Beam(n_elements=2).assemble().plant())
+    fe = beam.assemble()
+    plant, wind = fe.plant(), sb.loads.wind(fe, duration=0.05, dt=1e-4)
 
     def studies(executor):
         mc = sb.monte_carlo(beam, design, unc, n=6, seed=2, chunk_size=2, executor=executor)
         placement = sb.placement_study(small, n_pairs=1, n_modes=4, chunk_size=1, executor=executor)
         fixed = sb.hifoo(tiny, order=1, seed=3, starts=2, executor=executor)
-        return mc, placement, fixed
+        rates = sb.sample_rate_study(plant, design, rates=(5e3, 2e4), load=wind, executor=executor)
+        return mc, placement, fixed, rates
 
     serial = studies(None)
     with (
@@ -46,3 +50,6 @@ def test_monte_carlo_placement_study_and_hifoo_on_a_local_cluster():
     assert fixed.history == local.history and fixed.info["starts"] == local.info["starts"]
     assert fixed.info["evaluations"] == local.info["evaluations"]
     assert fixed.closed_loop_norm == local.closed_loop_norm
+    assert remote[3].to_markdown() == serial[3].to_markdown()
+    for field in ("stable", "spectral_radius", "norm", "reduction", "max_voltage"):
+        np.testing.assert_array_equal(getattr(remote[3], field), getattr(serial[3], field), err_msg=field)

@@ -54,6 +54,7 @@ import dataclasses
 import math
 import time
 import warnings
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +62,7 @@ import numpy as np
 import scipy.linalg
 
 from . import _core
+from ._executor import run_chunks
 from ._validate import integer, positive_number
 from .controller import Controller, as_controller
 from .design import CERTIFY_TOL, HinfDesign, certifies
@@ -69,6 +71,7 @@ from .errors import InputError, NumericalError
 from .loads import Load
 from .norms import hinf_norm
 from .plant import GeneralizedPlant, Plant, lft_matrices
+from .progress import as_callback
 from .weights import WEIGHT_NAMES, beam_blocks, weighted_plant
 
 #: The rates of :func:`sample_rate_study` by default (Hz).
@@ -430,6 +433,59 @@ def _list(poles, most: int = 4) -> str:
     return shown + (f" … ({len(poles)} in all)" if len(poles) > most else "")
 
 
+#: The columns of one rate of a :class:`SampleRateStudy`, in the order of :func:`_rate_entries`.
+_ENTRY_FIELDS = ("spectral_radius", "norm", "reduction", "max_voltage")
+
+
+@dataclass(frozen=True, eq=False)
+class _RateStudy:
+    """What every rate of :func:`sample_rate_study` needs (plain picklable data)."""
+
+    plant: Plant
+    controller: Controller
+    weighted: GeneralizedPlant
+    method: str
+    delay: int
+    weight_method: str
+    load: Load | None
+    duration: float
+    v_max: float
+    node: int
+
+
+def _rate_entries(item) -> list[tuple[float, float, float, float]]:
+    """``(head, rates)`` → per rate ``(spectral radius, discrete norm, reduction %, max |V|)``
+    (``inf`` norm when the sampled loop is unstable, ``nan`` where nothing was simulated):
+    the work item of :func:`sample_rate_study`."""
+    from .simulate import reduction, simulate
+
+    study, rates = item
+    plant, K, delay = study.plant, study.controller, study.delay
+    entries = []
+    for fs in rates:
+        Kd = K if K.dt else discretize(K, fs, study.method)
+        rho = spectral_radius(sampled_loop_matrix(plant, Kd, delay))
+        if not rho < 1:
+            entries.append((rho, np.inf, np.nan, np.nan))
+            continue
+        Pd = sampled_generalized_plant(study.weighted, 1 / fs, delay, study.weight_method)
+        norm = hinf_norm(discrete_closed_loop(Pd, Kd), dt=1 / fs).value
+        red = volts = np.nan
+        if study.load is not None:
+            open_loop = simulate(plant, None, study.load, study.duration, 1 / fs)
+            try:
+                closed = simulate(
+                    plant, Kd, study.load, study.duration, 1 / fs, v_max=study.v_max, delay=delay
+                )
+            except NumericalError:
+                pass
+            else:
+                red = reduction(open_loop, closed, node=study.node, metric="rms")
+                volts = float(np.max(np.abs(closed.voltage)))
+        entries.append((rho, norm, red, volts))
+    return entries
+
+
 def sample_rate_study(
     plant: Plant,
     controller,
@@ -442,6 +498,8 @@ def sample_rate_study(
     node: int = -1,
     t_final: float | None = None,
     weight_method: str = "matched",
+    executor: Executor | None = None,
+    progress=None,
 ) -> SampleRateStudy:
     r"""Run ``controller`` at each rate: stability, discrete norm and a simulation.
 
@@ -479,6 +537,14 @@ def sample_rate_study(
         Length of the simulations (s); default the load's last sample time.
     weight_method : {"matched", "zoh"}
         How the weights of the norm are discretized (:func:`sampled_generalized_plant`).
+    executor : concurrent.futures.Executor, optional
+        Runs the rates as work items of this executor (e.g. a Dask cluster's
+        ``distributed.Client(...).get_executor()``; plain picklable data, one rate each);
+        default: threads on this machine's cores (the norms and simulations run in Rust,
+        which releases the interpreter). The table does not depend on where they ran.
+    progress : None, True or callable(done, total)
+        ``True`` draws a progress bar on standard error; a callable is called with the
+        number of rates done and their count.
 
     Returns
     -------
@@ -490,7 +556,6 @@ def sample_rate_study(
         Bad rates, a discrete controller asked for another rate, a controller that does
         not fit the plant.
     """
-    from .simulate import reduction, simulate
     from .weights import generalized_plant
 
     if not isinstance(plant, Plant):
@@ -517,25 +582,11 @@ def sample_rate_study(
     for flag in flags:
         warnings.warn(flag, UserWarning, stacklevel=2)
     P = weights if isinstance(weights, GeneralizedPlant) else generalized_plant(plant, weights)
-    out = {k: np.full(rates.size, np.nan) for k in ("spectral_radius", "norm", "reduction", "max_voltage")}
-    stable = np.zeros(rates.size, dtype=bool)
-    for i, fs in enumerate(rates):
-        Kd = K if K.dt else discretize(K, fs, method)
-        rho = spectral_radius(sampled_loop_matrix(plant, Kd, delay))
-        out["spectral_radius"][i], stable[i] = rho, rho < 1
-        if not stable[i]:
-            out["norm"][i] = np.inf
-            continue
-        A, B, C, D = discrete_closed_loop(sampled_generalized_plant(P, 1 / fs, delay, weight_method), Kd)
-        out["norm"][i] = hinf_norm((A, B, C, D), dt=1 / fs).value
-        if load is not None:
-            open_loop = simulate(plant, None, load, duration, 1 / fs)
-            try:
-                closed = simulate(plant, Kd, load, duration, 1 / fs, v_max=v_max, delay=delay)
-            except NumericalError:
-                continue
-            out["reduction"][i] = reduction(open_loop, closed, node=node, metric="rms")
-            out["max_voltage"][i] = float(np.max(np.abs(closed.voltage)))
+    head = _RateStudy(plant, K, P, method, delay, weight_method, load, duration, v_max, node)
+    report = as_callback(progress, "sample rates")
+    entries = run_chunks(_rate_entries, head, list(rates), executor, 1, report)
+    stable = np.array([e[0] < 1 for e in entries], dtype=bool)
+    out = {k: np.array([e[j] for e in entries]) for j, k in enumerate(_ENTRY_FIELDS)}
     return SampleRateStudy(
         rates=rates,
         stable=stable,
