@@ -11,13 +11,17 @@
 //! (the same set-up and step), so its metrics are those of the kept history to rounding
 //! (see [`Running`]). What is shared is computed once: the controller's one-step map and
 //! its modal form for the batch, the plant's for the closed and the open loop of a sample.
-//! With the state not kept and both maps modal, each loop runs the fused step, in its quiet
-//! form for the open loop (no measurement, noise or control: `u` stays 0).
+//! With the state not kept and both maps modal, the closed loops of a group of samples run
+//! side by side in the SIMD lanes (module `lanes`: each lane the fused step of its own loop,
+//! bit for bit), and so do their open loops, in the quiet form (no measurement, noise or
+//! control: `u` stays 0); a loop that cannot share the lanes (a dense map) runs alone.
 //!
-//! The loops are handed out one at a time to `threads` workers (`std::thread::scope`); a loop
-//! whose set-up or run fails gets its error (the others are unaffected), and a worker that
-//! panics reports it for the loops it had not finished, so nothing panics across the caller.
+//! The samples are handed out in groups of up to `LOOPS` (eight; fewer when that leaves a worker
+//! idle) to `threads` workers (`std::thread::scope`); a loop whose set-up or run fails gets
+//! its error (the others are unaffected), and a worker that panics reports it for the loops
+//! it had not finished, so nothing panics across the caller.
 
+use super::lanes::{self, LOOPS};
 use super::simulator::{Prepared, Simulator};
 use super::spec::{Dims, Load, LoopSpec, Method, OutputSpec, Running, Samples};
 use super::step::Dynamics;
@@ -95,17 +99,23 @@ pub fn simulate_batch(
         first.check(template, load, n_steps)?;
     }
     let shared = Shared::new(template, plants.first(), open_loop)?;
+    // Groups of loops that fill the lanes of one side-by-side run, small enough that every
+    // worker gets some.
+    let workers = threads.clamp(1, count.max(1));
+    let group = count.div_ceil(workers).clamp(1, LOOPS);
     let next = AtomicUsize::new(0);
     let work = || loop {
-        let j = next.fetch_add(1, Ordering::Relaxed);
-        let Some(plant) = plants.get(j) else { break };
-        let outcome = shared.run(template, plant, load, n_steps);
-        if let Ok(mut slot) = slots[j].lock() {
-            *slot = Some(outcome);
+        let start = next.fetch_add(1, Ordering::Relaxed).saturating_mul(group);
+        let Some(members) = plants.get(start..(start + group).min(count)).filter(|m| !m.is_empty()) else { break };
+        let outcomes = shared.run(template, members, load, n_steps);
+        for (slot, outcome) in slots[start..].iter().zip(outcomes) {
+            if let Ok(mut slot) = slot.lock() {
+                *slot = Some(outcome);
+            }
         }
     };
     std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, count.max(1)) {
+        for _ in 0..workers {
             scope.spawn(work);
         }
     });
@@ -153,8 +163,55 @@ impl Shared {
         Ok(Shared { controller, open })
     }
 
-    /// The closed (and open) loop of one plant.
-    fn run(&self, template: &LoopSpec<'_>, plant: &BatchPlant<'_>, load: &Load, n_steps: u64) -> Result<Outcome> {
+    /// The closed (and open) loops of `plants`, side by side where they can share the lanes.
+    fn run(
+        &self,
+        template: &LoopSpec<'_>,
+        plants: &[BatchPlant<'_>],
+        load: &Load,
+        n_steps: u64,
+    ) -> Vec<Result<Outcome>> {
+        let mut outcomes: Vec<Result<Outcome>> = Vec::with_capacity(plants.len());
+        let (mut closed, mut open) = (Loops::default(), Loops::default());
+        for (j, plant) in plants.iter().enumerate() {
+            match self.simulators(template, plant, load, n_steps) {
+                Ok((dims, closed_loop, open_loop)) => {
+                    closed.push(j, closed_loop, &dims);
+                    if let Some(open_loop) = open_loop {
+                        open.push(j, open_loop, &dims);
+                    }
+                    outcomes.push(Ok(Outcome { count: 0, closed: Running::default(), open: None }));
+                }
+                Err(error) => outcomes.push(Err(error)),
+            }
+        }
+        for (j, result) in closed.finish() {
+            if let Ok(outcome) = &mut outcomes[j] {
+                match result {
+                    Ok((count, running)) => (outcome.count, outcome.closed) = (count, running),
+                    Err(error) => outcomes[j] = Err(error),
+                }
+            }
+        }
+        for (j, result) in open.finish() {
+            if let Ok(outcome) = &mut outcomes[j] {
+                match result {
+                    Ok((_, running)) => outcome.open = Some(running),
+                    Err(error) => outcomes[j] = Err(error),
+                }
+            }
+        }
+        outcomes
+    }
+
+    /// The closed loop of one plant, and its open loop when asked, ready to run.
+    fn simulators(
+        &self,
+        template: &LoopSpec<'_>,
+        plant: &BatchPlant<'_>,
+        load: &Load,
+        n_steps: u64,
+    ) -> Result<(Dims, Simulator, Option<Simulator>)> {
         let empty = Mat::<f64>::zeros(0, plant.plant[0].nrows());
         let (spec, outputs) = plant.spec(template, &empty);
         let dims = Dims::check(&spec, load, &outputs, n_steps, None, None)?;
@@ -173,7 +230,7 @@ impl Shared {
                 _ => Simulator::new(spec, load.clone(), &outputs, n_steps, None, None),
             }
         };
-        let (count, closed) = metrics(simulator(&spec, &self.controller)?, &dims, n_steps)?;
+        let closed = simulator(&spec, &self.controller)?;
         let open = match &self.open {
             Some(open) => {
                 let spec = LoopSpec {
@@ -183,19 +240,40 @@ impl Shared {
                     dk: open.dk.as_ref(),
                     ..spec
                 };
-                Some(metrics(simulator(&spec, &open.dynamics)?, &dims, n_steps)?.1)
+                Some(simulator(&spec, &open.dynamics)?)
             }
             None => None,
         };
-        Ok(Outcome { count, closed, open })
+        Ok((dims, closed, open))
     }
 }
 
-/// Runs `sim` to the end, keeping running metrics: `(count, metrics)`.
-fn metrics(mut sim: Simulator, dims: &Dims, n_steps: u64) -> Result<(usize, Running)> {
-    let mut out = Samples { running: Some(Running::new(dims.rows_d, dims.m)), ..Samples::default() };
-    sim.run(n_steps, &mut out)?;
-    sim.finish(&mut out)?;
-    let running = out.running.take().unwrap_or_default();
-    Ok((out.count, running))
+/// Loops of a group to run together: their index in the group, simulator and samples.
+#[derive(Default)]
+struct Loops {
+    index: Vec<usize>,
+    sims: Vec<Simulator>,
+    outs: Vec<Samples>,
+}
+
+impl Loops {
+    fn push(&mut self, j: usize, sim: Simulator, dims: &Dims) {
+        self.index.push(j);
+        self.sims.push(sim);
+        self.outs.push(Samples { running: Some(Running::new(dims.rows_d, dims.m)), ..Samples::default() });
+    }
+
+    /// Runs every loop to the end (side by side where they can: [`lanes::run_all`]) and takes
+    /// its final sample: `(index, (count, metrics))` for each.
+    fn finish(mut self) -> impl Iterator<Item = (usize, Result<(usize, Running)>)> {
+        let results = lanes::run_all(&mut self.sims, &mut self.outs, false);
+        let loops = self.sims.into_iter().zip(self.outs).zip(results);
+        self.index.into_iter().zip(loops).map(|(j, ((mut sim, mut out), result))| {
+            let metrics = result.and_then(|()| sim.finish(&mut out)).map(|()| {
+                let running = out.running.take().unwrap_or_default();
+                (out.count, running)
+            });
+            (j, metrics)
+        })
+    }
 }

@@ -39,16 +39,16 @@ use super::Xoshiro256;
 use faer::MatRef;
 
 /// Values per AVX2 register: four outputs, or the four slots of a modal chunk.
-const WIDTH: usize = 4;
+pub(super) const WIDTH: usize = 4;
 const _: () = assert!(CHUNK == WIDTH);
 
 /// A `rows × cols` map by groups of four rows: `data[g·cols + j]` holds rows
 /// `4g..4g + 4` of column `j` (zero beyond `rows`).
 #[derive(Debug, Clone)]
-struct Columns {
-    cols: usize,
-    groups: usize,
-    data: Vec<[f64; WIDTH]>,
+pub(super) struct Columns {
+    pub(super) cols: usize,
+    pub(super) groups: usize,
+    pub(super) data: Vec<[f64; WIDTH]>,
 }
 
 impl Columns {
@@ -69,13 +69,13 @@ impl Columns {
 /// `gamma[c·4·groups + j]` of chunk `c` (zero for `j ≥ inputs`), whose partner chunk is
 /// `c ± half`.
 #[derive(Debug, Clone)]
-struct Chunks {
-    half: usize,
+pub(super) struct Chunks {
+    pub(super) half: usize,
     /// Groups of four inputs.
-    groups: usize,
-    d1: Vec<[f64; CHUNK]>,
-    d2: Vec<[f64; CHUNK]>,
-    gamma: Vec<[f64; CHUNK]>,
+    pub(super) groups: usize,
+    pub(super) d1: Vec<[f64; CHUNK]>,
+    pub(super) d2: Vec<[f64; CHUNK]>,
+    pub(super) gamma: Vec<[f64; CHUNK]>,
 }
 
 impl Chunks {
@@ -116,26 +116,26 @@ enum Destination {
 /// The fused step of a modal/modal loop (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Fused {
-    plant: Chunks,
-    controller: Chunks,
-    output: Columns,
-    control: Columns,
-    nodes: Columns,
+    pub(super) plant: Chunks,
+    pub(super) controller: Chunks,
+    pub(super) output: Columns,
+    pub(super) control: Columns,
+    pub(super) nodes: Columns,
     destinations: Vec<Destination>,
     /// `v_max` by groups of four (`+∞` in the padding lanes, whose values are 0).
-    limits: Vec<[f64; WIDTH]>,
-    ns: usize,
-    ks: usize,
-    k0: usize,
-    m: usize,
-    p: usize,
-    rows_d: usize,
-    rows_r: usize,
-    keep_voltage: bool,
-    keep_measured: bool,
+    pub(super) limits: Vec<[f64; WIDTH]>,
+    pub(super) ns: usize,
+    pub(super) ks: usize,
+    pub(super) k0: usize,
+    pub(super) m: usize,
+    pub(super) p: usize,
+    pub(super) rows_d: usize,
+    pub(super) rows_r: usize,
+    pub(super) keep_voltage: bool,
+    pub(super) keep_measured: bool,
     /// `u ≡ 0` (an order-0 controller with `D_K = 0`, e.g. the open loop) and `y` not kept:
     /// the measurement, noise and control part of the step is skipped.
-    quiet: bool,
+    pub(super) quiet: bool,
 }
 
 /// The maps of a modal/modal loop in the running coordinates (all from the simulator's

@@ -56,7 +56,8 @@
 //! of four slots (an explicit AVX2 kernel too); nothing is allocated per step. When both
 //! subsystems run modal (or the controller has order 0, e.g. the open loop), the state is
 //! not kept and the CPU has AVX2 and FMA, one fused step (module `fused`) does all of it
-//! with every map laid out for the registers. Only the
+//! with every map laid out for the registers; loops that share a controller run that step
+//! side by side, one loop per SIMD lane (module `lanes`, for [`batch`]). Only the
 //! requested outputs are kept, every `decimate`-th sample; the run can be advanced in
 //! chunks ([`Simulator::run`]) so that a caller can report progress or stop between them.
 //! Instead of the samples, a run can keep running metrics (sums of squares and peaks:
@@ -70,6 +71,7 @@
 //! | `kernels` | padded row-major matrices and their products with a vector (portable and AVX2) |
 //! | `step` | one step of the general loop (dense or modal subsystems) and the recording of a sample |
 //! | `fused` | the fused AVX2 step of a modal/modal loop |
+//! | `lanes` | loops of one controller side by side in the SIMD lanes, each its own plant, metrics only |
 //! | [`simulator`] | [`Simulator`]: the set-up in named steps, the chunked run, the final sample |
 //! | [`rng`] | the seeded measurement-noise generator |
 //! | [`sampled`] | the sampled-data loop: a discrete controller every `r` steps, its delay, quantised converters |
@@ -79,6 +81,7 @@ pub mod batch;
 pub mod expm;
 mod fused;
 mod kernels;
+mod lanes;
 pub mod modal;
 pub mod rng;
 pub mod sampled;

@@ -32,14 +32,14 @@ pub struct Simulator {
     q: usize,
     k: usize,
     /// Slots of the plant and controller states in the work vectors.
-    ns: usize,
-    ks: usize,
+    pub(super) ns: usize,
+    pub(super) ks: usize,
     /// Start of the controller segment `[z_K; y]` in the work vectors (the plant
     /// segment `[z; u]` starts at 0).
-    k0: usize,
-    dt: f64,
-    n_steps: u64,
-    step: u64,
+    pub(super) k0: usize,
+    pub(super) dt: f64,
+    pub(super) n_steps: u64,
+    pub(super) step: u64,
     finished: bool,
     /// Plant and controller maps; `Γ_d`, `C`, `[C_K D_K]`, output maps in the running
     /// coordinates.
@@ -58,27 +58,28 @@ pub struct Simulator {
     keep_voltage: bool,
     keep_measured: bool,
     keep_state: bool,
-    decimate: u64,
+    pub(super) decimate: u64,
     /// `step mod decimate`.
-    phase: u64,
+    pub(super) phase: u64,
     v_max: Vec<f64>,
-    noise: Option<(Xoshiro256, f64, f64)>,
-    load: Load,
+    pub(super) noise: Option<(Xoshiro256, f64, f64)>,
+    pub(super) load: Load,
     load_index: usize,
     /// The first step at which the load sample after `load_index` is in force.
     next_load_step: u64,
     /// `Γ_d d_j` for the current load sample (in the running coordinates).
-    load_term: Vec<f64>,
+    pub(super) load_term: Vec<f64>,
     /// The controller's (zero) addend of the modal step.
     no_load: Vec<f64>,
     /// The current load sample, zero-padded to the stride of `Γ_d`.
     load_sample: Vec<f64>,
     /// Room for `y` or the unsaturated `u` of a step.
     scratch: Vec<f64>,
-    work: Vec<f64>,
+    pub(super) work: Vec<f64>,
     next: Vec<f64>,
     /// The fused step (module `fused`) when both subsystems run in modal coordinates (or
-    /// the controller has order 0), the state is not kept and the CPU has AVX2 and FMA.
+    /// the controller has order 0) and the state is not kept; the step loop runs it when the
+    /// CPU has AVX2 and FMA.
     pub(super) fused: Option<fused::Fused>,
 }
 
@@ -286,8 +287,9 @@ fn initial_work(
 }
 
 /// The fused step (module `fused`) when the plant runs in modal coordinates and the
-/// controller too (or has order 0: a static gain, e.g. the open loop), the state is not
-/// kept and the CPU has AVX2 and FMA.
+/// controller too (or has order 0: a static gain, e.g. the open loop) and the state is not
+/// kept. (Made whatever the CPU: the step loop runs it only with AVX2 and FMA, the loops side
+/// by side in the SIMD lanes of module `lanes` read their maps from it with either token.)
 fn fused_step(
     spec: &LoopSpec<'_>,
     outputs: &OutputSpec<'_>,
@@ -302,7 +304,7 @@ fn fused_step(
         Dynamics::Dense(_) => return None,
     };
     match plant {
-        Dynamics::Modal { map: plant_map, .. } if !outputs.state && simd::avx2_fma_available() => {
+        Dynamics::Modal { map: plant_map, .. } if !outputs.state => {
             let (m, p, ks) = (dims.m, dims.p, controller.len(dims.k));
             let control =
                 Mat::from_fn(m, ks + p, |i, j| if j < ks { maps.control[(i, j)] } else { spec.dk[(i, j - ks)] });
@@ -536,13 +538,19 @@ impl Simulator {
     fn run_steps<S: Simd>(&mut self, simd: S, steps: u64, out: &mut Samples) {
         let mut done = 0;
         while done < steps {
-            if self.step == self.next_load_step && self.seek_load(self.step) {
-                self.update_load_term();
-            }
-            let segment = (steps - done).min(self.next_load_step - self.step);
+            let segment = self.load_segment(steps - done);
             self.run_segment(simd, segment, out);
             done += segment;
         }
+    }
+
+    /// Moves to the load sample in force at the current step (its load term in `load_term`)
+    /// and returns how many of the next `max` steps it stays in force.
+    pub(super) fn load_segment(&mut self, max: u64) -> u64 {
+        if self.step == self.next_load_step && self.seek_load(self.step) {
+            self.update_load_term();
+        }
+        max.min(self.next_load_step - self.step)
     }
 
     /// The pieces one step reads and writes, borrowed apart (see [`Stepper`]), with the
@@ -657,7 +665,8 @@ impl Simulator {
         Ok(steps)
     }
 
-    fn check_finite(&self) -> Result<()> {
+    /// [`Error::Numerical`] unless the plant and controller states are finite.
+    pub(super) fn check_finite(&self) -> Result<()> {
         let plant = &self.work[..self.ns];
         let ctrl = &self.work[self.k0..self.k0 + self.ks];
         if plant.iter().chain(ctrl).all(|v| v.is_finite()) {

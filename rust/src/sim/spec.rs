@@ -204,7 +204,7 @@ pub struct Running {
     /// Σ sᵢ² per displacement row.
     pub sum_squares: Vec<f64>,
     /// The running compensation of each sum (Kahan).
-    compensation: Vec<f64>,
+    pub(super) compensation: Vec<f64>,
     /// maxᵢ |sᵢ| per displacement row.
     pub peak: Vec<f64>,
     /// maxᵢ |uᵢ| per actuator.

@@ -600,3 +600,119 @@ fn a_batch_refuses_a_bad_first_loop_and_reports_a_diverging_one() {
     let short = simulate_batch(&template, &[plant(&good, &maps)], &load, 5000, false, 1);
     assert!(matches!(short, Err(Error::InvalidInput { .. })));
 }
+
+/// Loops of one controller, each with its own plant (`Case::new(seed + j, …)`'s), running metrics only.
+fn side_by_side_loops(
+    seed: u64,
+    (n, m, q, p, k): (usize, usize, usize, usize, usize),
+    count: usize,
+    open: bool,
+) -> (Vec<Simulator>, Vec<Samples>) {
+    let (dt, steps) = (0.01, 700u64);
+    let load = random_load(seed, q, steps as usize, 7, dt);
+    let controller = Case::new(seed, n, m, q, p, k);
+    let v_max: Vec<f64> = (0..m).map(|j| if j == 1 { f64::INFINITY } else { 0.004 }).collect();
+    let noise = Some(NoiseModel { relative: 0.01, absolute: 1e-3, seed: 8 + seed });
+    let maps = Case::new(seed + 100, n, 1, 1, 2, 1).c;
+    let empty = no_maps(n);
+    let outputs = OutputSpec {
+        displacement_map: maps.as_ref(),
+        rotation_map: empty.as_ref(),
+        voltage: false,
+        measured: false,
+        state: false,
+        decimate: 3,
+    };
+    let x0: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 - 0.3).collect();
+    (0..count)
+        .map(|j| {
+            let plant = Case::new(seed + 1 + j as u64, n, m, q, p, k);
+            let uncontrolled = Case::uncontrolled(plant.a.clone(), plant.b.clone(), plant.g.clone(), plant.c.clone());
+            let gain = if open { &uncontrolled } else { &controller };
+            let spec = LoopSpec {
+                ak: gain.ak.as_ref(),
+                bk: gain.bk.as_ref(),
+                ck: gain.ck.as_ref(),
+                dk: gain.dk.as_ref(),
+                ..plant.spec(&v_max, dt, Method::Zoh, noise)
+            };
+            let sim = Simulator::new(&spec, load.clone(), &outputs, steps, Some(&x0), None).unwrap();
+            assert_eq!(sim.forms(), (Form::Modal, if open { Form::Dense } else { Form::Modal }));
+            (sim, Samples { running: Some(Running::new(2, m)), ..Samples::default() })
+        })
+        .unzip()
+}
+
+/// A loop's `(count, metrics, final state)`.
+type Finished = (usize, Running, (Vec<f64>, Vec<f64>));
+
+/// Each loop's [`Finished`] after the final sample.
+fn finished(mut sims: Vec<Simulator>, mut outs: Vec<Samples>) -> Vec<Finished> {
+    sims.iter_mut()
+        .zip(outs.iter_mut())
+        .map(|(sim, out)| {
+            let state = sim.state();
+            sim.finish(out).unwrap();
+            (out.count, out.running.take().unwrap(), state)
+        })
+        .collect()
+}
+
+#[test]
+fn loops_side_by_side_are_their_own_runs() {
+    // (n, m, q, p, k): the paper's shape (four inputs each way, an order-2 controller with six
+    // idle slots), then odd orders (idle plant and controller slots) and more than four
+    // sensors and actuators (inputs in two groups); closed loops with saturation and noise,
+    // and open loops (u ≡ 0, the quiet step); 11 loops: a full group and a padded one.
+    for (seed, shape) in [(1, (16, 4, 8, 4, 2)), (2, (7, 3, 2, 5, 3)), (3, (9, 6, 1, 2, 5))] {
+        for open in [false, true] {
+            let (mut sims, mut outs) = side_by_side_loops(seed, shape, 11, open);
+            assert!(sims.iter().all(|sim| sim.fused.is_some()));
+            let results = super::lanes::run_all(&mut sims, &mut outs, false);
+            assert!(results.iter().all(Result::is_ok));
+            let lanes = finished(sims, outs);
+            let (mut sims, mut outs) = side_by_side_loops(seed, shape, 11, open);
+            for (sim, out) in sims.iter_mut().zip(outs.iter_mut()) {
+                sim.run(700, out).unwrap();
+            }
+            let alone = finished(sims, outs);
+            let saturated = alone.iter().filter(|(_, r, _)| r.peak_voltage.contains(&0.004)).count();
+            assert!(open || saturated > 5, "case {seed}: the limits must be reached ({saturated})");
+            for (j, (a, b)) in lanes.iter().zip(&alone).enumerate() {
+                assert_eq!(a.0, b.0);
+                if crate::simd::avx2_fma_available() {
+                    // The lanes do what the fused step does, bit for bit.
+                    assert_eq!(a, b, "case {seed} (open: {open}), loop {j}");
+                } else {
+                    for (x, y) in [(&a.1.sum_squares, &b.1.sum_squares), (&a.1.peak, &b.1.peak), (&a.2 .0, &b.2 .0)] {
+                        assert!(relative_difference(x, y) < 1e-12, "case {seed} (open: {open}), loop {j}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn portable_and_simd_lanes_agree_to_rounding() {
+    for open in [false, true] {
+        let (mut sims, mut outs) = side_by_side_loops(4, (16, 4, 8, 4, 2), 8, open);
+        super::lanes::run_all(&mut sims, &mut outs, true);
+        let portable = finished(sims, outs);
+        let (mut sims, mut outs) = side_by_side_loops(4, (16, 4, 8, 4, 2), 8, open);
+        super::lanes::run_all(&mut sims, &mut outs, false);
+        let simd = finished(sims, outs);
+        for (a, b) in portable.iter().zip(&simd) {
+            assert_eq!(a.0, b.0);
+            for (x, y) in [
+                (&a.1.sum_squares, &b.1.sum_squares),
+                (&a.1.peak, &b.1.peak),
+                (&a.1.peak_voltage, &b.1.peak_voltage),
+                (&a.2 .0, &b.2 .0),
+            ] {
+                let diff = if x == y { 0.0 } else { relative_difference(x, y) };
+                assert!(diff < 1e-12, "open: {open}: {diff:e}");
+            }
+        }
+    }
+}
