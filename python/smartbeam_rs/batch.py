@@ -16,8 +16,10 @@ for the displacement :math:`s_j` of each requested node, and the same for the op
 (:math:`u \equiv 0`) of each plant, so that the free-end RMS reduction is
 :math:`100\,(1 - \mathrm{RMS}^{closed}/\mathrm{RMS}^{open})`. Each loop is exactly the one
 :func:`~smartbeam_rs.simulate` runs (same discretisation, coordinates and step; the sums
-are compensated), so the metrics equal those of one-by-one runs to rounding. The NumPy twin
-is :func:`smartbeam_rs.reference.sim.simulate_batch`.
+are compensated), so the metrics equal those of one-by-one runs to rounding. Loops in modal
+coordinates run eight at a time side by side in the SIMD lanes, one loop per lane, each lane
+doing its own loop's arithmetic in the order of a single run (bit for bit with AVX2/FMA). The
+NumPy twin is :func:`smartbeam_rs.reference.sim.simulate_batch`.
 """
 
 from __future__ import annotations

@@ -452,7 +452,7 @@ fn fused_and_general_steps_agree_to_rounding() {
             let sim = Simulator::new(&spec, load.clone(), &outputs, steps as u64, Some(&x0), None).unwrap();
             let mut sim = if fused { sim } else { sim.without_fused_step() };
             assert_eq!(sim.forms(), (Form::Modal, Form::Modal));
-            assert_eq!(sim.fused.is_some(), fused && crate::simd::avx2_fma_available());
+            assert_eq!(sim.fused.is_some(), fused);
             let mut out = sim.samples().unwrap();
             for chunk in [1, 5, 64, 10_000] {
                 sim.run(chunk, &mut out).unwrap();
