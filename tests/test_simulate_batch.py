@@ -119,6 +119,28 @@ def test_batch_matches_the_twin_on_the_paper_loop(beams):
     np.testing.assert_allclose(batch.open_peak, ref["open_peak"], rtol=1e-9)
 
 
+def test_loops_side_by_side_are_those_run_alone_whatever_the_grouping(beams):
+    # Ten samples: with one thread a full group of eight loops side by side in the SIMD lanes and
+    # a group of two; with three threads groups of four, four and two. Each lane runs its own
+    # loop's arithmetic, so the grouping changes nothing, and every loop is its one-by-one run.
+    beam, _ = beams
+    plants = [b.assemble().plant() for b in sb.Uncertainty(FOUR).sample(beam, 10, seed=4)]
+    load = sb.loads.wind(beam.assemble(), duration=0.005, dt=1e-3, seed=2)
+    K = sb.paper_controller()
+    kwargs = {"t_final": 0.005, "dt": 1e-5, "noise": sb.Noise.paper(), "v_max": 2.0}
+    one = sb.simulate_batch(plants, K, load, threads=1, **kwargs)
+    three = sb.simulate_batch(plants, K, load, threads=3, **kwargs)
+    for name in ("rms", "peak", "peak_voltage", "open_rms", "open_peak"):
+        assert np.array_equal(getattr(one, name), getattr(three, name)), name
+    for i in (0, 7, 8, 9):
+        open_loop = sb.simulate(plants[i], None, load, **kwargs)
+        closed = sb.simulate(plants[i], K, load, **kwargs)
+        for metric in ("rms", "peak"):
+            expected = sb.reduction(open_loop, closed, metric=metric)
+            assert one.reduction(metric)[i, 0] == pytest.approx(expected, rel=1e-12)
+        assert one.max_voltage[i] == np.max(np.abs(closed.voltage))
+
+
 def test_threads_and_open_loop_do_not_change_the_closed_loops(beams):
     beam, samples = beams
     plants = [b.assemble().plant() for b in samples]
