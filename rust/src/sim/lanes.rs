@@ -12,7 +12,11 @@
 //!
 //! (`∘`: lane by lane.) A loop stepped alone is a chain of small dependent products
 //! (`z → y → u → z⁺`) on four-wide registers half filled with padding; side by side,
-//! each operation serves `L` loops and the chains of the loops overlap.
+//! each operation serves `L` loops and the chains of the loops overlap. On loops of the
+//! paper's shape (16 plant states, an order-2 controller, four sensors and actuators, the
+//! tip's metrics) a step takes 290 instructions per loop instead of the fused step's 707,
+//! and 71 instead of 311 without control (callgrind; eight loops, two vectors per value:
+//! with one vector it was 434, with three 257 but more padding lanes in small groups).
 //!
 //! **Exactly the fused step.** Each lane performs the operations of the fused step (module
 //! `fused`) of its own loop in the same order — the same four accumulators per sum, the
