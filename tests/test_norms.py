@@ -7,6 +7,7 @@ Parity against SLICOT AB13DD (slycot, test-only peer) and the NumPy twin
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import control
 import numpy as np
@@ -17,6 +18,8 @@ from peers import ab13dd
 import smartbeam_rs as sb
 from smartbeam_rs.reference import norms as ref
 from smartbeam_rs.reference.systems import random_modal_system
+
+DATA = Path(__file__).resolve().parent / "data"
 
 
 def balanced(A, B, C):
@@ -126,6 +129,24 @@ def test_norm_bounds_a_dense_sigma_grid_and_is_attained():
         r = sb.hinf_norm(sys)
         assert np.max(sb.sigma(sys, omega)) <= r.value * (1 + 1e-12)
         assert sb.sigma(sys, [r.peak_frequency])[0] == pytest.approx(r.value, rel=1e-12)
+
+
+def test_a_bump_just_above_the_feedthrough_is_not_lost():
+    """A loop met by the fixed-order search on the Cayley image of the sampled aluminium beam
+    (79 states, 60 inputs, 3 outputs): σ_max stays below σ_max(D) = 20.36 except for a 0.18 %
+    bump at ω ≈ 0.0295, between the poles. Every test frequency is below σ_max(D), and the
+    Hamiltonian at σ_max(D)(1 + 2·tol) holds (γ²I − DᵀD)⁻¹ with condition 2.5e9 (‖H‖ ≈ 8e15),
+    which lost the crossings: the norm came out as σ_max(D). It is the bump's peak."""
+    data = np.load(DATA / "near_feedthrough_peak.npz")
+    sys = tuple(data[k] for k in "ABCD")
+    result = sb.hinf_norm(sys)
+    sigma_d = np.linalg.norm(sys[3], 2)
+    w = np.linspace(0.02, 0.04, 4001)
+    grid = np.max(sb.sigma(sys, w))
+    assert grid > sigma_d * 1.0015
+    assert grid <= result.value <= grid * (1 + 1e-8)
+    assert result.peak_frequency == pytest.approx(0.029516, rel=1e-4)
+    assert np.max(sb.sigma(sys, [result.peak_frequency])) == pytest.approx(result.value, rel=1e-12)
 
 
 def test_closed_forms():

@@ -201,6 +201,10 @@ pub struct NormGradient {
 
 const MAX_ITERATIONS: usize = 100;
 
+/// The relative distance above σ_max(D) below which no level-set test is taken
+/// ([`level_set`]): there `R = γ²I − DᵀD` has condition ≈ `1/(2 SINGULAR_GAP)`.
+const SINGULAR_GAP: f64 = 1e-6;
+
 /// A test frequency other than the best is polished by [`Evaluator::refine`] before the
 /// first Hamiltonian test only when its σ_max is at least this fraction of the bound.
 const REFINE_FRACTION: f64 = 0.5;
@@ -606,7 +610,7 @@ fn continuous_norm(
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
     let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
-    let (value, peak, iterations) = level_set(&mut ev, samples, |gamma| ham.crossings(gamma), opts)?;
+    let (value, peak, iterations) = level_set(&mut ev, samples, |gamma| ham.crossings(gamma), sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability })
 }
 
@@ -688,13 +692,24 @@ fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>) -> 
 
 /// The level-set or bisection search of the module docs from the [`sample`]s (largest
 /// first), with `crossings(γ)` the sorted frequencies at which γ is a singular value of the
-/// response: `(value, peak frequency, Hamiltonian tests)`.
+/// response, and `sigma_d` the σ_max of the feedthrough of the Hamiltonian's model: `(value,
+/// peak frequency, Hamiltonian tests)`.
+///
+/// The Hamiltonian holds `R⁻¹ = (γ²I − DᵀD)⁻¹`, whose norm grows like `1/(γ² − σ_max(D)²)`,
+/// and its eigenvalues' errors with it: at `γ = σ_max(D)(1 + 2 tol)` a crossing can be lost
+/// altogether (a response that stays just below σ_max(D) except for a small bump, as
+/// optimised loops have). A level-set test is therefore never taken below
+/// `σ_max(D)(1 + SINGULAR_GAP)`; when such a raised test certifies the bound, the norm lies
+/// within `SINGULAR_GAP` of the attained value, and [`sweep_for_peak`] looks for a peak in
+/// that band.
 fn level_set(
     ev: &mut Evaluator,
     samples: Vec<(f64, f64)>,
     mut crossings: impl FnMut(f64) -> Result<Vec<f64>>,
+    sigma_d: f64,
     opts: &NormOptions,
 ) -> Result<(f64, f64, usize)> {
+    let frequencies: Vec<f64> = samples.iter().map(|s| s.1).collect();
     let (mut lower, mut peak) = samples[0];
     if lower == 0.0 {
         return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
@@ -722,8 +737,11 @@ fn level_set(
                     (lower, peak) = (sr, wr);
                 }
             }
+            let floor = sigma_d * (1.0 + SINGULAR_GAP);
+            let mut raised = false;
             while iterations < MAX_ITERATIONS {
-                let gamma = lower * (1.0 + 2.0 * opts.tol);
+                let gamma = (lower * (1.0 + 2.0 * opts.tol)).max(floor);
+                raised = gamma == floor && floor > lower * (1.0 + 2.0 * opts.tol);
                 let crossings = crossings(gamma)?;
                 iterations += 1;
                 let Some((s_mid, w_mid)) = best_midpoint(ev, &crossings)? else {
@@ -743,6 +761,13 @@ fn level_set(
                 if lower < gamma {
                     // No midpoint (nor its polished peak) reached γ: certified as above.
                     break;
+                }
+            }
+            if raised {
+                if let Some((s, w)) = sweep_for_peak(ev, &frequencies, gain_tol)? {
+                    if s > lower {
+                        (lower, peak) = (s, w);
+                    }
                 }
             }
         }
@@ -772,6 +797,33 @@ fn level_set(
         }
     }
     Ok((lower, peak, iterations))
+}
+
+/// Points per decade of [`sweep_for_peak`].
+const SWEEP_PER_DECADE: f64 = 40.0;
+
+/// The polished best of σ_max on a logarithmic grid ([`SWEEP_PER_DECADE`]) from a tenth of
+/// the smallest positive test frequency to ten times the largest finite one (at most the
+/// Nyquist frequency), or `None` when there is no such range.
+fn sweep_for_peak(ev: &mut Evaluator, tests: &[f64], gain_tol: f64) -> Result<Option<(f64, f64)>> {
+    let finite = tests.iter().copied().filter(|w| w.is_finite() && *w > 0.0);
+    let (lo, hi) = finite.fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
+    if hi == 0.0 {
+        return Ok(None);
+    }
+    let (lo, hi) = (0.1 * lo, (10.0 * hi).min(ev.limit()));
+    let points = ((hi / lo).log10() * SWEEP_PER_DECADE).ceil().max(1.0) as usize;
+    let mut best: Option<(f64, f64)> = None;
+    for k in 0..=points {
+        let w = lo * (hi / lo).powf(k as f64 / points as f64);
+        let s = ev.sigma(w)?;
+        if best.is_none_or(|b| s > b.0) {
+            best = Some((s, w));
+        }
+    }
+    let Some((_, w)) = best else { return Ok(None) };
+    let (wr, sr) = ev.refine(w, gain_tol)?;
+    Ok(Some((sr, wr)))
 }
 
 /// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0

@@ -158,8 +158,10 @@ pub fn discrete_hinf_norm(
         omegas.sort_by(f64::total_cmp);
         Ok(omegas)
     };
+    let cayley_sigma_d =
+        if d_c_is_zero { 0.0 } else { largest_singular_value(cayley.d.map(|&x| c64::new(x, 0.0)).as_ref())? };
     let samples = sample(&mut model.evaluator, tests, None)?;
-    let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, opts)?;
+    let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, cayley_sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks, stability })
 }
 
