@@ -27,7 +27,8 @@ def test_monte_carlo_placement_study_and_hifoo_on_a_local_cluster():
         mc = sb.monte_carlo(beam, design, unc, n=6, seed=2, chunk_size=2, executor=executor)
         placement = sb.placement_study(small, n_pairs=1, n_modes=4, chunk_size=1, executor=executor)
         fixed = sb.hifoo(tiny, order=1, seed=3, starts=2, executor=executor)
-        rates = sb.sample_rate_study(plant, design, rates=(5e3, 2e4), load=wind, executor=executor)
+        with pytest.warns(UserWarning, match="above the Nyquist frequency"):
+            rates = sb.sample_rate_study(plant, design, rates=(5e3, 2e4), load=wind, executor=executor)
         return mc, placement, fixed, rates
 
     serial = studies(None)

@@ -16,7 +16,8 @@
 //! frequencies `0`, `∞`, each pole's `|λ|` (and `Im λ` for well-damped poles) and the
 //! warm-start frequency, each candidate peak polished by a safeguarded secant search on
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
-//! is tested: no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
+//! is tested (never below `σ_max(D)(1 + 10⁻⁶)`, where `R⁻¹` would swamp the eigenvalues;
+//! see [`level_set`]): no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
 //! σ_max is evaluated at the midpoints of the crossing frequencies. Every interval where
 //! σ_max > γ runs between two consecutive crossings and contains their midpoint, so when
 //! no midpoint reaches γ the bound is certified all the same. The best midpoint, unless
