@@ -55,7 +55,7 @@ def objective_speed(label, P, design):
     rust = fo._backend([norm], order, 0.0, False)
     p = norm.plant
     twin = ref.Objective(*[getattr(p, k) for k in KEYS], order=order, stable_controller=False)
-    x0 = norm.to_normalised(sb.Controller.from_control(design.controller))
+    x0 = norm.to_normalised(design.controller)
     rng = np.random.default_rng(0)
     xs = [x0 + 1e-6 * rng.standard_normal(x0.size) for _ in range(8)]
     xs = [x for x in xs if np.isfinite(rust.evaluate(x, "hinf")[0])] or [x0]

@@ -23,7 +23,7 @@ from smartbeam_rs.digital import (
 
 #: Free-end RMS reduction (%) under the report's wind load of the continuous order-2 design
 #: (README, the paper-results table); the goal is to stay within 10 points of it at 5 kHz.
-CONTINUOUS_ORDER2_WIND = 88.8
+CONTINUOUS_ORDER2_WIND = 88.6
 
 
 def discrete_optimum(P, dt, delay, weight_method):
