@@ -494,6 +494,14 @@ fn is_zero(m: MatRef<'_, f64>) -> bool {
     (0..m.ncols()).all(|j| (0..m.nrows()).all(|i| m[(i, j)] == 0.0))
 }
 
+/// `σ_max(d)` of a real matrix (0 for a zero or empty one, without a decomposition).
+fn feedthrough_gain(d: MatRef<'_, f64>) -> Result<f64> {
+    if is_zero(d) {
+        return Ok(0.0);
+    }
+    largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())
+}
+
 /// `‖G‖∞` of `(A, B, C, D)` to the relative tolerance `opts.tol`, with its peak frequency.
 ///
 /// Returns `value = f64::INFINITY` (not an error) when `A` has an eigenvalue with
@@ -550,7 +558,7 @@ fn continuous_norm(
         return static_or_empty_norm(a, d, |b, c, d| continuous_norm(a, b, c, d, opts, false));
     }
     let d_is_zero = is_zero(d);
-    let sigma_d = if d_is_zero { 0.0 } else { largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
+    let sigma_d = feedthrough_gain(d)?;
     let mut bal = balance(a, b, c);
     let unit = unit_outside(max_abs(bal.a.as_ref()), FREQUENCY_RANGE);
     if unit != 1.0 {
@@ -630,12 +638,7 @@ pub(crate) fn static_or_empty_norm(
         let zero = |rows, cols| Mat::<f64>::zeros(rows, cols);
         norm(zero(n, 1).as_ref(), zero(1, n).as_ref(), zero(1, 1).as_ref())?.stability
     };
-    let value = if d.nrows() == 0 || d.ncols() == 0 {
-        0.0
-    } else {
-        largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())?
-    };
-    Ok(NormResult { value, peak_frequency: 0.0, iterations: 0, stability })
+    Ok(NormResult { value: feedthrough_gain(d)?, peak_frequency: 0.0, iterations: 0, stability })
 }
 
 /// `(A, B, C)` balanced ([`balance`]) with the input and output sides scaled by `β, 1/β`
@@ -710,7 +713,6 @@ fn level_set(
     sigma_d: f64,
     opts: &NormOptions,
 ) -> Result<(f64, f64, usize)> {
-    let frequencies: Vec<f64> = samples.iter().map(|s| s.1).collect();
     let (mut lower, mut peak) = samples[0];
     if lower == 0.0 {
         return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
@@ -741,8 +743,9 @@ fn level_set(
             let floor = sigma_d * (1.0 + SINGULAR_GAP);
             let mut raised = false;
             while iterations < MAX_ITERATIONS {
-                let gamma = (lower * (1.0 + 2.0 * opts.tol)).max(floor);
-                raised = gamma == floor && floor > lower * (1.0 + 2.0 * opts.tol);
+                let level = lower * (1.0 + 2.0 * opts.tol);
+                raised = floor > level;
+                let gamma = level.max(floor);
                 let crossings = crossings(gamma)?;
                 iterations += 1;
                 let Some((s_mid, w_mid)) = best_midpoint(ev, &crossings)? else {
@@ -765,7 +768,7 @@ fn level_set(
                 }
             }
             if raised {
-                if let Some((s, w)) = sweep_for_peak(ev, &frequencies, gain_tol)? {
+                if let Some((s, w)) = sweep_for_peak(ev, &samples, gain_tol)? {
                     if s > lower {
                         (lower, peak) = (s, w);
                     }
@@ -804,10 +807,10 @@ fn level_set(
 const SWEEP_PER_DECADE: f64 = 40.0;
 
 /// The polished best of σ_max on a logarithmic grid ([`SWEEP_PER_DECADE`]) from a tenth of
-/// the smallest positive test frequency to ten times the largest finite one (at most the
-/// Nyquist frequency), or `None` when there is no such range.
-fn sweep_for_peak(ev: &mut Evaluator, tests: &[f64], gain_tol: f64) -> Result<Option<(f64, f64)>> {
-    let finite = tests.iter().copied().filter(|w| w.is_finite() && *w > 0.0);
+/// the smallest positive test frequency of the [`sample`]s to ten times the largest finite
+/// one (at most the Nyquist frequency), or `None` when there is no such range.
+fn sweep_for_peak(ev: &mut Evaluator, samples: &[(f64, f64)], gain_tol: f64) -> Result<Option<(f64, f64)>> {
+    let finite = samples.iter().map(|s| s.1).filter(|w| w.is_finite() && *w > 0.0);
     let (lo, hi) = finite.fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
     if hi == 0.0 {
         return Ok(None);

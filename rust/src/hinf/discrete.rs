@@ -67,13 +67,14 @@
 //! `Z = (z − 1)I − N`).
 
 use super::NormGradient;
-use super::{balance_sides, check_options, gradient_at, is_zero, level_set, sample, Evaluator, Hamiltonian};
+use super::{
+    balance_sides, check_options, feedthrough_gain, gradient_at, is_zero, level_set, sample, Evaluator, Hamiltonian,
+};
 use super::{classify_poles, static_or_empty_norm, NormMethod, NormOptions, NormResult, Stability};
 use crate::balance::Balanced;
 use crate::eig::hessenberg_eigenvalues;
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, Domain};
-use crate::singular::largest_singular_value;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, MatRef};
 use std::f64::consts::{PI, SQRT_2};
@@ -100,7 +101,7 @@ pub fn discrete_hinf_norm(
     if n == 0 || m == 0 || p == 0 {
         return static_or_empty_norm(a, d, |b, c, d| discrete_hinf_norm(a, b, c, d, dt, opts));
     }
-    let sigma_d = if is_zero(d) { 0.0 } else { largest_singular_value(d.map(|&x| c64::new(x, 0.0)).as_ref())? };
+    let sigma_d = feedthrough_gain(d)?;
     let nyquist = PI / dt;
     // The model, or its mirror G(−z) when a pole is nearer z = −1 than any is to z = 1.
     let mut model = DeltaModel::new(a, b, c, d, dt, false)?;
@@ -158,8 +159,7 @@ pub fn discrete_hinf_norm(
         omegas.sort_by(f64::total_cmp);
         Ok(omegas)
     };
-    let cayley_sigma_d =
-        if d_c_is_zero { 0.0 } else { largest_singular_value(cayley.d.map(|&x| c64::new(x, 0.0)).as_ref())? };
+    let cayley_sigma_d = feedthrough_gain(cayley.d.as_ref())?;
     let samples = sample(&mut model.evaluator, tests, None)?;
     let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, cayley_sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks, stability })
