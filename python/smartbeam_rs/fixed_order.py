@@ -795,8 +795,9 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
         try:
             for s, future in zip(group, futures, strict=True):
                 remote, reason = future.result()
+                tick = s.tick
                 s.__dict__.update(remote.__dict__)
-                s.attach(budget, s.tick if s.tick is not None else ticker(starts.index(s)))
+                s.attach(budget, tick)
                 budget.reason = budget.reason or reason
                 if s.tick is not None and s.bfgs is not None:
                     s.tick(s.bfgs.it / s.bfgs.maxit)
@@ -829,8 +830,7 @@ def _advance_remote(item) -> tuple[_Start, str]:
     budget = nonsmooth.Budget(None if remaining is None else max(remaining, 0.0))
     start.attach(budget, None)
     start.advance(iterations)
-    start.attach(None, None)
-    return start, budget.reason
+    return start, budget.reason  # pickled without the budget (_Start.__getstate__)
 
 
 def _rounding_floor(p: GeneralizedPlant) -> float:
