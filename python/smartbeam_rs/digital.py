@@ -82,6 +82,12 @@ DEFAULT_RATES = (1e3, 2e3, 5e3, 1e4, 2e4, 5e4)
 WEIGHT_METHODS = ("matched", "zoh")
 
 
+def _check_weight_method(weight_method) -> None:
+    """Refuses a ``weight_method`` not in :data:`WEIGHT_METHODS`, by name."""
+    if weight_method not in WEIGHT_METHODS:
+        raise InputError(f"weight_method: must be one of {WEIGHT_METHODS}, got {weight_method!r}")
+
+
 def sampled_generalized_plant(
     P: GeneralizedPlant, dt: float, delay: int = 1, weight_method: str = "matched"
 ) -> GeneralizedPlant:
@@ -133,8 +139,7 @@ def sampled_generalized_plant(
         raise InputError(f"P: expected a GeneralizedPlant, got {type(P).__name__}")
     dt = positive_number("dt", dt)
     delay = integer("delay", delay, minimum=0)
-    if weight_method not in WEIGHT_METHODS:
-        raise InputError(f"weight_method: must be one of {WEIGHT_METHODS}, got {weight_method!r}")
+    _check_weight_method(weight_method)
     if weight_method == "matched" and P.weights is not None:
         A, B, G, C, J = beam_blocks(P)
         phi, gamma = _core.discretize(A, np.hstack([G, B]), dt, "zoh")
@@ -571,8 +576,7 @@ def sample_rate_study(
     if K.dt and not np.allclose(rates, 1 / K.dt, rtol=1e-12):
         raise InputError(f"rates: a discrete controller runs at its own rate {1 / K.dt:g} Hz, got {rates}")
     delay = integer("delay", delay, minimum=0)
-    if weight_method not in WEIGHT_METHODS:
-        raise InputError(f"weight_method: must be one of {WEIGHT_METHODS}, got {weight_method!r}")
+    _check_weight_method(weight_method)
     if load is not None and not isinstance(load, Load):
         raise InputError(f"load: expected a smartbeam_rs.Load or None, got {type(load).__name__}")
     duration = 0.0
