@@ -18,17 +18,29 @@ fn random(rng: &mut Xoshiro256, rows: usize, cols: usize, scale: f64, shift: f64
     Mat::from_fn(rows, cols, |i, j| scale * rng.uniform_pm1() - if i == j { shift } else { 0.0 })
 }
 
+/// A random stable-ish plant `[A, B, G, C]`: `n` states, `m` voltages, `q` loads, `p` measurements.
+fn random_plant(rng: &mut Xoshiro256, n: usize, m: usize, q: usize, p: usize) -> [Mat<f64>; 4] {
+    [random(rng, n, n, 1.0, 3.0), random(rng, n, m, 1.0, 0.0), random(rng, n, q, 1.0, 0.0), random(rng, p, n, 1.0, 0.0)]
+}
+
+/// A random controller `[A_K, B_K, C_K, D_K]` of order `k` from `p` measurements to `m` voltages.
+fn random_controller(rng: &mut Xoshiro256, k: usize, p: usize, m: usize) -> [Mat<f64>; 4] {
+    [random(rng, k, k, 1.0, 8.0), random(rng, k, p, 0.3, 0.0), random(rng, m, k, 0.3, 0.0), random(rng, m, p, 0.1, 0.0)]
+}
+
+/// `q` random loads sampled every 10 steps of `dt`, long enough for `steps` steps.
+fn load_every_ten_steps(rng: &mut Xoshiro256, steps: u64, q: usize, dt: f64) -> Load {
+    let nt = (steps / 10 + 1) as usize;
+    let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
+    let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
+    Load::new(t, forces, q).expect("valid load")
+}
+
 fn bench_loop(c: &mut Criterion) {
     let (n, m, q, p, k) = (16, 4, 8, 4, 36);
     let mut rng = Xoshiro256::from_seed(1);
-    let a = random(&mut rng, n, n, 1.0, 3.0);
-    let b = random(&mut rng, n, m, 1.0, 0.0);
-    let g = random(&mut rng, n, q, 1.0, 0.0);
-    let cm = random(&mut rng, p, n, 1.0, 0.0);
-    let ak = random(&mut rng, k, k, 1.0, 8.0);
-    let bk = random(&mut rng, k, p, 0.3, 0.0);
-    let ck = random(&mut rng, m, k, 0.3, 0.0);
-    let dk = random(&mut rng, m, p, 0.1, 0.0);
+    let [a, b, g, cm] = random_plant(&mut rng, n, m, q, p);
+    let [ak, bk, ck, dk] = random_controller(&mut rng, k, p, m);
     let v_max = [0.5; 4];
     let dt = 1e-3;
     let spec = LoopSpec::new(
@@ -52,10 +64,7 @@ fn bench_loop(c: &mut Criterion) {
     group.sample_size(10);
     for steps in [100_000u64, 1_000_000] {
         // A load sampled every 10 steps (1 ms wind record at dt = 0.1 ms).
-        let nt = (steps / 10 + 1) as usize;
-        let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
-        let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
-        let load = Load::new(t, forces, q).expect("valid load");
+        let load = load_every_ten_steps(&mut rng, steps, q, dt);
         for (name, form) in [("modal", StepForm::Auto), ("dense", StepForm::Dense)] {
             let spec = LoopSpec { form, ..spec };
             let sim = Simulator::new(&spec, load.clone(), &outputs, steps, None, None).expect("valid loop");
@@ -72,20 +81,8 @@ fn bench_loop(c: &mut Criterion) {
 fn bench_batch(c: &mut Criterion) {
     let (n, m, q, p, k, count, steps) = (16, 4, 8, 4, 2, 64, 10_000u64);
     let mut rng = Xoshiro256::from_seed(2);
-    let plants: Vec<[Mat<f64>; 4]> = (0..count)
-        .map(|_| {
-            [
-                random(&mut rng, n, n, 1.0, 3.0),
-                random(&mut rng, n, m, 1.0, 0.0),
-                random(&mut rng, n, q, 1.0, 0.0),
-                random(&mut rng, p, n, 1.0, 0.0),
-            ]
-        })
-        .collect();
-    let ak = random(&mut rng, k, k, 1.0, 8.0);
-    let bk = random(&mut rng, k, p, 0.3, 0.0);
-    let ck = random(&mut rng, m, k, 0.3, 0.0);
-    let dk = random(&mut rng, m, p, 0.1, 0.0);
+    let plants: Vec<[Mat<f64>; 4]> = (0..count).map(|_| random_plant(&mut rng, n, m, q, p)).collect();
+    let [ak, bk, ck, dk] = random_controller(&mut rng, k, p, m);
     let v_max = [0.5; 4];
     let dt = 1e-3;
     let none = Mat::<f64>::zeros(0, 0);
@@ -114,10 +111,7 @@ fn bench_batch(c: &mut Criterion) {
             metric_map: tip.as_ref(),
         })
         .collect();
-    let nt = (steps / 10 + 1) as usize;
-    let t: Vec<f64> = (0..nt).map(|j| (10 * j) as f64 * dt).collect();
-    let forces: Vec<f64> = (0..nt * q).map(|_| rng.uniform_pm1()).collect();
-    let load = Load::new(t, forces, q).expect("valid load");
+    let load = load_every_ten_steps(&mut rng, steps, q, dt);
     let mut group = c.benchmark_group("batch_64_loops_closed_and_open_10k_steps");
     group.sample_size(10);
     for threads in [1usize, 2] {
