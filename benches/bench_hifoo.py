@@ -10,6 +10,12 @@ Run after ``maturin develop -r``::
    candidates, unconstrained controller stability as HIFOO);
 3. the order-2 design of the paper plant, same candidates (wall time, norm vs full order).
 
+``python benches/bench_hifoo.py --sizes 4 8 12`` prints the larger-beam table instead: beams of
+4, 8, 12 elements with a sensor/actuator pair on each and ``Weights.paper`` sized to them
+(``2n`` disturbances, ``n`` inputs, measurements and performance outputs: P of order ``9n``),
+``hinfsyn`` (the baseline, measured in the same run) against the order-2 ``hifoo`` (seed 0, 3
+random starts): wall and process CPU time, norms and their ratio, evaluations.
+
 ``python benches/bench_hifoo.py --multi-model`` prints the multi-model row instead: one order-2
 controller for the 27 plants of a 3×3×3 grid of ±25 % beams (host and patch moduli, host
 density), its certified worst case against max_j γ_j (the full-order optimum of each plant,
@@ -107,6 +113,35 @@ def main():
     objective_speed("paper order 2 (38 states)", P, d)
 
 
+def sized_plant(n_elements: int) -> sb.GeneralizedPlant:
+    """The beam of ``n_elements`` with a pair on each, under ``Weights.paper`` sized to it."""
+    n = n_elements
+    weights = sb.Weights.paper(n_disturbances=2 * n, n_inputs=n, n_outputs=n, n_performance=n)
+    return sb.generalized_plant(sb.Beam(n_elements=n).assemble().plant(), weights)
+
+
+def sizes(elements):
+    print("Order-2 hifoo on larger beams (Weights.paper sized to the beam, seed 0, starts=3, 2 cores)")
+    print(
+        f"  {'elements':>8} {'P order':>7} {'hinfsyn s':>9} {'hifoo s':>8} {'CPU s':>7} "
+        f"{'full γ':>9} {'hifoo γ':>9} {'ratio':>6} {'evals':>6}  winner"
+    )
+    for n in elements:
+        P = sized_plant(n)
+        start = time.perf_counter()
+        gamma = sb.hinfsyn(P).closed_loop_norm
+        baseline = time.perf_counter() - start
+        cpu, start = time.process_time(), time.perf_counter()
+        d = sb.hifoo(P, order=2, seed=0, starts=3)  # its own hinfsyn start included, as above
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+        print(
+            f"  {n:>8} {P.n_states:>7} {baseline:9.2f} {wall:8.1f} {cpu:7.1f} {gamma:9.5g} "
+            f"{d.closed_loop_norm:9.5g} {d.closed_loop_norm / gamma:6.3f} {d.info['evaluations']:>6}  "
+            f"{d.info['start']}{' (' + d.info['stopped'] + ')' if d.info['stopped'] else ''}",
+            flush=True,
+        )
+
+
 def multi_model(samples: int = 10_000):
     beam = sb.Beam.paper()
     unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25, "piezo_youngs_modulus": 0.25})
@@ -138,4 +173,9 @@ def multi_model(samples: int = 10_000):
 if __name__ == "__main__":
     import sys
 
-    multi_model() if "--multi-model" in sys.argv else main()
+    if "--multi-model" in sys.argv:
+        multi_model()
+    elif "--sizes" in sys.argv:
+        sizes([int(a) for a in sys.argv[sys.argv.index("--sizes") + 1 :]] or [4, 8, 12])
+    else:
+        main()
