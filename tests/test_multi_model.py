@@ -75,6 +75,37 @@ def test_family_objective_matches_its_twin_and_the_single_plant_objectives(phase
         np.testing.assert_array_equal(a, b)
 
 
+def test_family_peaks_match_their_twin_and_are_local_maxima():
+    plants = family(4, m=3)
+    mats = [[getattr(P, k) for k in KEYS] for P in plants]
+    order = 1
+    rust = _core.FamilyObjective(mats, order=order)
+    twin = ref.FamilyObjective(mats, order)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        x = 0.1 * rng.standard_normal(rust.n_variables)
+        x[0] = -2.0
+        value, _, peaks = rust.evaluate(x, "hinf")
+        # every plant's peak, and a start 2 % off each finite one
+        plants_asked = [0, 1, 2] + [j for j in range(3) if 0 < peaks[j] < np.inf]
+        starts = list(peaks) + [1.02 * peaks[j] for j in plants_asked[3:]]
+        omegas, values, grads = rust.peaks(x, plants_asked, starts)
+        t_omegas, t_values, t_grads = twin.peaks(x, plants_asked, starts)
+        np.testing.assert_allclose(values, t_values, rtol=1e-9)
+        np.testing.assert_allclose(omegas, t_omegas, rtol=1e-4)
+        # the gradient moves with ω at first order: compare it where the kernel stopped
+        pairs = zip(plants_asked, omegas, strict=True)
+        at_rust = np.vstack([twin.objectives[j].peaks(x, [w], window=1e-12)[2] for j, w in pairs])
+        np.testing.assert_allclose(grads, at_rust, rtol=1e-6, atol=1e-9 * np.abs(t_grads).max())
+        np.testing.assert_allclose(grads, t_grads, rtol=1e-3, atol=1e-6 * np.abs(t_grads).max())
+        np.testing.assert_allclose(values[:3], rust.plant_values(x, "hinf"), rtol=1e-9)
+        assert values.max() == pytest.approx(value, rel=1e-9)
+    with pytest.raises(sb.InputError, match="^plants: index 3"):
+        rust.peaks(x, [3], [1.0])
+    with pytest.raises(sb.InputError, match="^frequencies"):
+        rust.peaks(x, [0], [np.nan])
+
+
 def test_family_objective_refuses_bad_families_by_name():
     plants = family(2, m=2)
     mats = [[getattr(P, k) for k in KEYS] for P in plants]

@@ -290,6 +290,9 @@ class FamilyObjective:
         """(values, gradients (one row per point), peak frequencies (points × plants))."""
     def plant_values(self, x: _F, phase: str) -> _F:
         """Every plant's objective value at x."""
+    def peaks(self, x: _F, plants: list[int], frequencies: list[float]) -> tuple[_F, _F, _F]:
+        """(frequencies, values, gradients): the phase-2 pieces of plants[i] at x, the local
+        maxima of σ_max(T_zw(jω)) followed from frequencies[i], one gradient row each."""
 
 def spectral_abscissa(a: _F) -> tuple[float, _F]:
     """(max Re λ(a), its gradient Re(ū vᵀ / uᴴv))."""

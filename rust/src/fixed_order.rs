@@ -25,6 +25,11 @@
 //!   stable. The gradient of `σ_max(G(jω))` at the peak frequency with respect to the
 //!   closed-loop matrices comes from [`crate::hinf::hinf_gradient`].
 //!
+//! The norm is the maximum of smooth pieces, the local maxima over frequency
+//! `f_i(x) = max_{ω near ω_i} σ_max(T_zw(x, jω))`, whose gradient is that of σ_max at the
+//! maximiser (envelope theorem): [`hinf_peaks`] follows each piece from a start frequency, for
+//! the SQP on the peaks of the Python driver.
+//!
 //! Closed-loop gradients `(G_A, G_B, G_C, G_D)` chain to the controller through the
 //! affine maps above (blocks `G_A = [G11, G12; G21, G22]`, `G_B = [G_B1; G_B2]`,
 //! `G_C = [G_C1, G_C2]`):
@@ -38,7 +43,7 @@
 //! `K̃ = K (I − D22 K)⁻¹` (done by the Python driver); the kernel rejects it.
 
 use crate::error::{ensure_finite, Error, Result};
-use crate::hinf::{hinf_gradient, hinf_norm, NormOptions};
+use crate::hinf::{hinf_gradient, hinf_norm, local_peaks, NormOptions};
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
@@ -508,6 +513,35 @@ pub fn hinf_objective(plant: &FixedOrderPlant, k: &ControllerMatrices, opts: &Hi
     let g = hinf_gradient(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), res.peak_frequency)?;
     let grad = chain_gradient(plant, order, g.a.as_ref(), Some((g.b.as_ref(), g.c.as_ref(), g.d.as_ref())));
     Ok(Evaluation { value: res.value, gradient: grad.to_vector(), peak_frequency: res.peak_frequency })
+}
+
+/// One smooth piece of the phase-2 objective: a local maximum of `σ_max(T_zw(jω))` over `ω`.
+#[derive(Debug, Clone)]
+pub struct Peak {
+    /// The frequency of the local maximum (normalised units of the plant).
+    pub frequency: f64,
+    /// `σ_max(T_zw(j·frequency))`.
+    pub value: f64,
+    /// Its gradient in the layout of [`ControllerMatrices::to_vector`].
+    pub gradient: Vec<f64>,
+}
+
+/// The pieces `f_i(x) = max_{ω near ω_i} σ_max(T_zw(x, jω))` of `‖T_zw‖∞ = max_i f_i` reached
+/// from each start frequency `ω_i` ([`crate::hinf::local_peaks`]), with their gradients chained
+/// to the controller. The closed loop's stability is not decided here (that is
+/// [`hinf_objective`]'s, which a caller evaluates at the same point); the `ε‖K‖∞` term is not
+/// a piece.
+pub fn hinf_peaks(plant: &FixedOrderPlant, k: &ControllerMatrices, starts: &[f64], gain_tol: f64) -> Result<Vec<Peak>> {
+    let cl = closed_loop(plant, k)?;
+    let peaks = local_peaks(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), starts, gain_tol)?;
+    Ok(peaks
+        .into_iter()
+        .map(|p| {
+            let g = &p.gradient;
+            let grad = chain_gradient(plant, k.order(), g.a.as_ref(), Some((g.b.as_ref(), g.c.as_ref(), g.d.as_ref())));
+            Peak { frequency: p.frequency, value: p.value, gradient: grad.to_vector() }
+        })
+        .collect())
 }
 
 /// Evaluates the objective of `phase` at the packed controller `x`.

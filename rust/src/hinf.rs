@@ -871,6 +871,55 @@ pub fn hinf_gradient(
     gradient_at(a, b, c, d, Domain::Continuous.point(peak_frequency))
 }
 
+/// A local maximum of `σ_max(G(jω))` over `ω` and the gradient of σ_max there.
+#[derive(Debug, Clone)]
+pub struct LocalPeak {
+    /// The frequency of the maximum (`0` and `∞` are kept where they start: σ_max is
+    /// stationary there by symmetry).
+    pub frequency: f64,
+    /// `σ_max(G(j·frequency))`.
+    pub value: f64,
+    /// Its gradient with respect to `(A, B, C, D)` ([`hinf_gradient`]).
+    pub gradient: NormGradient,
+}
+
+/// The local maxima of `σ_max(G(jω))` reached from each of `starts` by the safeguarded secant
+/// search on `dσ/dω` that polishes the norm's peaks (until the predicted further gain is below
+/// `gain_tol·σ`), each with its gradient: the smooth pieces `f_i(A, B, C, D) = max_{ω near ω_i}
+/// σ_max(G(jω))` whose maximum is the norm, with `∇f_i` the gradient at the maximiser
+/// (envelope theorem), for the nonsmooth methods that model the norm as their maximum.
+///
+/// Does not decide stability (the pieces of an unstable model are those of its response).
+pub fn local_peaks(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    starts: &[f64],
+    gain_tol: f64,
+) -> Result<Vec<LocalPeak>> {
+    check_system(a, b, c, d)?;
+    ensure_positive("gain_tol", gain_tol)?;
+    if let Some(&w) = starts.iter().find(|w| w.is_nan() || **w < 0.0) {
+        return Err(Error::input("frequencies", format!("must be ≥ 0 (∞ allowed), got {w}")));
+    }
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
+    if n == 0 || m == 0 || p == 0 {
+        let gradient = gradient_at(a, b, c, d, None)?;
+        let value = feedthrough_gain(d)?;
+        return Ok(starts.iter().map(|&w| LocalPeak { frequency: w, value, gradient: gradient.clone() }).collect());
+    }
+    let mut ev = Evaluator::of_balanced(&balance_sides(a, b, c), d, Domain::Continuous);
+    starts
+        .iter()
+        .map(|&start| {
+            let (frequency, value) = ev.refine(start, gain_tol)?;
+            let gradient = gradient_at(a, b, c, d, Domain::Continuous.point(frequency))?;
+            Ok(LocalPeak { frequency, value, gradient })
+        })
+        .collect()
+}
+
 /// The gradient of σ_max(G(s)) at the point `s` (`None`: `s = ∞`, where only `∂/∂D`
 /// is nonzero) with respect to `(A, B, C, D)`, `Z = sI − A` in the module docs' formulas.
 fn gradient_at(
@@ -1137,6 +1186,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Every local maximum of a dense σ_max sweep, started from a neighbouring grid point,
+    /// is polished to the maximum of a finer sweep around it, with `hinf_gradient`'s
+    /// gradient there; the largest is the norm.
+    #[test]
+    fn local_peaks_are_the_sweeps_local_maxima() {
+        let mut rng = Rng(5);
+        for trial in 0..4 {
+            let sys = random_stable(&mut rng, 8 + 2 * trial, 2, 3, 1e-2);
+            let [a, b, c, d] = [sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref()];
+            let grid: Vec<f64> = (0..4000).map(|k| 10f64.powf(-2.0 + 5.0 * k as f64 / 3999.0)).collect();
+            let s = sigma_max(a, b, c, d, &grid).unwrap();
+            let starts: Vec<f64> =
+                (1..grid.len() - 1).filter(|&k| s[k] > s[k - 1] && s[k] >= s[k + 1]).map(|k| grid[k - 1]).collect();
+            assert!(!starts.is_empty(), "trial {trial}");
+            let peaks = local_peaks(a, b, c, d, &starts, 1e-12).unwrap();
+            for (start, peak) in starts.iter().zip(&peaks) {
+                let fine: Vec<f64> = (0..401).map(|k| start * 10f64.powf(2e-3 * (k as f64 / 400.0))).collect();
+                let best = sigma_max(a, b, c, d, &fine).unwrap().into_iter().fold(0.0, f64::max);
+                assert!(peak.value >= best * (1.0 - 1e-9), "trial {trial} from {start}: {peak:?} vs {best}");
+                let g = hinf_gradient(a, b, c, d, peak.frequency).unwrap();
+                assert!((&g.a - &peak.gradient.a).norm_l2() <= 1e-12 * g.a.norm_l2().max(1.0), "trial {trial}");
+            }
+            let top = peaks.iter().map(|p| p.value).fold(0.0, f64::max);
+            let r = norm(&sys, NormMethod::LevelSet);
+            assert!((top - r.value).abs() <= 1e-9 * r.value, "trial {trial}: {top} vs {}", r.value);
+        }
+        let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
+        let e = local_peaks(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &[f64::NAN], 1e-10);
+        assert!(matches!(e, Err(Error::InvalidInput { argument: "frequencies", .. })), "{e:?}");
     }
 
     #[test]

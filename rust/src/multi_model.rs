@@ -18,7 +18,9 @@
 //! at its index, so the answer does not depend on the number of threads.
 
 use crate::error::{Error, Result};
-use crate::fixed_order::{evaluate, Evaluation, FixedOrderPlant, HinfOptions, Phase};
+use crate::fixed_order::{
+    evaluate, hinf_peaks, ControllerMatrices, Evaluation, FixedOrderPlant, HinfOptions, Peak, Phase,
+};
 use faer::MatRef;
 use std::cmp::Ordering;
 use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
@@ -201,6 +203,46 @@ pub fn evaluate_family_batch(
     (0..points.len()).map(|_| FamilyEvaluation::reduce(evaluations.by_ref().take(m).collect())).collect()
 }
 
+/// The phase-2 pieces ([`hinf_peaks`]) of the plants `plants[i]` from the start frequencies
+/// `starts[i]` at `x`: the pieces of one plant are polished together, the plants on parallel
+/// threads; the result is in the order of the requests.
+pub fn family_peaks(
+    family: &PlantFamily,
+    order: usize,
+    x: &[f64],
+    plants: &[usize],
+    starts: &[f64],
+    gain_tol: f64,
+    threads: usize,
+) -> Result<Vec<Peak>> {
+    if plants.len() != starts.len() {
+        return Err(Error::input(
+            "frequencies",
+            format!("expected one per plant index ({}), got {}", plants.len(), starts.len()),
+        ));
+    }
+    if let Some(&j) = plants.iter().find(|&&j| j >= family.len()) {
+        return Err(Error::input("plants", format!("index {j} is out of range for {} plants", family.len())));
+    }
+    let k = ControllerMatrices::from_vector(order, family.nu(), family.ny(), x)?;
+    let mut used: Vec<usize> = plants.to_vec();
+    used.sort_unstable();
+    used.dedup();
+    let per_plant = parallel_map(used.len(), threads, |u| {
+        let j = used[u];
+        let own: Vec<f64> = plants.iter().zip(starts).filter(|(&p, _)| p == j).map(|(_, &w)| w).collect();
+        hinf_peaks(&family.plants()[j], &k, &own, gain_tol)
+    })?;
+    let mut queues: Vec<std::vec::IntoIter<Peak>> = per_plant.into_iter().map(Vec::into_iter).collect();
+    plants
+        .iter()
+        .map(|j| {
+            let u = used.binary_search(j).map_err(|_| Error::Numerical("family_peaks: a plant is missing".into()))?;
+            queues[u].next().ok_or_else(|| Error::Numerical("family_peaks: a piece is missing".into()))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,6 +325,33 @@ mod tests {
         let x = vec![0.0; fam.n_variables(0)];
         let err = evaluate_family(&fam, 0, &x, Phase::Hinf, &HinfOptions::default(), &[1.0], 0).unwrap_err();
         assert!(err.to_string().starts_with("warm_frequencies"));
+    }
+
+    /// Pieces come back in the order asked, each that of its own plant, and the piece followed
+    /// from a plant's peak frequency is that plant's norm.
+    #[test]
+    fn family_peaks_follow_each_plants_peaks_in_request_order() {
+        let fam = family(7, 4);
+        let order = 1;
+        let mut rng = Rng(8);
+        let mut x: Vec<f64> = (0..fam.n_variables(order)).map(|_| 0.05 * rng.normal()).collect();
+        x[0] = -2.0;
+        let opts = HinfOptions::default();
+        let e = evaluate_family(&fam, order, &x, Phase::Hinf, &opts, &[], 0).unwrap();
+        let plants = [3, 0, 2, 0, 1];
+        let starts: Vec<f64> = plants.iter().map(|&j| e.peak_frequencies[j]).collect();
+        let peaks = family_peaks(&fam, order, &x, &plants, &starts, 1e-12, 3).unwrap();
+        let k = ControllerMatrices::from_vector(order, fam.nu(), fam.ny(), &x).unwrap();
+        for ((&j, &w), peak) in plants.iter().zip(&starts).zip(&peaks) {
+            assert!((peak.value - e.values[j]).abs() <= 1e-9 * e.values[j], "plant {j}: {peak:?} vs {}", e.values[j]);
+            let single = &hinf_peaks(&fam.plants()[j], &k, &[w], 1e-12).unwrap()[0];
+            assert_eq!(single.value.to_bits(), peak.value.to_bits());
+            assert_eq!(single.gradient, peak.gradient);
+        }
+        let err = family_peaks(&fam, order, &x, &[0, 4], &[1.0, 1.0], 1e-12, 0).unwrap_err();
+        assert!(err.to_string().starts_with("plants: index 4"), "{err}");
+        let err = family_peaks(&fam, order, &x, &[0], &[1.0, 2.0], 1e-12, 0).unwrap_err();
+        assert!(err.to_string().starts_with("frequencies"), "{err}");
     }
 
     #[test]

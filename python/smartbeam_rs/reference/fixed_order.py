@@ -244,6 +244,32 @@ class Objective:
         grads = hinf_gradient(Acl, Bcl, Ccl, Dcl, peak)
         return value, self._chain(list(grads)), peak
 
+    def peaks(self, x, frequencies, window=0.05):
+        """``(frequencies, values, gradients)`` of the phase-2 pieces: the maximum of
+        ``σ_max(T_zw(jω))`` over ``ln ω`` within ``window`` of each start (bounded Brent;
+        ``0`` and ``∞`` stay), with the gradient there chained to ``x``."""
+        Acl, Bcl, Ccl, Dcl = closed_loop(self.plant, *unpack(x, self.order, self.nu, self.ny))
+        sigma = _sigma_at(Acl, Bcl, Ccl, Dcl)
+        omegas, values, grads = [], [], []
+        for w in frequencies:
+            if 0 < w < np.inf:
+                res = scipy.optimize.minimize_scalar(
+                    lambda lw: -sigma(np.exp(lw)),
+                    bounds=(np.log(w) - window, np.log(w) + window),
+                    method="bounded",
+                    options={"xatol": 1e-12},
+                )
+                w = float(np.exp(res.x))
+            omegas.append(w)
+            values.append(sigma(w))
+            grads.append(self._chain(list(hinf_gradient(Acl, Bcl, Ccl, Dcl, w))))
+        return np.array(omegas), np.array(values), np.array(grads).reshape(len(omegas), self.n_variables)
+
+
+def _sigma_at(A, B, C, D):
+    """``ω ↦ σ_max(G(jω))`` (``D``'s at ``ω = ∞``)."""
+    return lambda w: float(np.linalg.norm(D, 2)) if np.isinf(w) else float(_sigma(A, B, C, D, w))
+
 
 class FamilyObjective:
     """NumPy twin of ``smartbeam_rs._core.FamilyObjective``: the maximum of :class:`Objective`
@@ -287,3 +313,8 @@ class FamilyObjective:
         results = [o.evaluate(x, phase) for o in self.objectives]
         active = int(np.argmax([r[0] for r in results]))
         return results[active][0], results[active][1], np.array([r[2] for r in results])
+
+    def peaks(self, x, plants, frequencies):
+        """The pieces of ``plants[i]`` from ``frequencies[i]`` (:meth:`Objective.peaks`), in order."""
+        out = [self.objectives[j].peaks(x, [w]) for j, w in zip(plants, frequencies, strict=True)]
+        return tuple(np.concatenate([o[k] for o in out]) for k in range(3))

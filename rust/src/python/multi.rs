@@ -2,7 +2,7 @@
 
 use crate::error::Error;
 use crate::fixed_order::{FixedOrderPlant, HinfOptions};
-use crate::multi_model::{evaluate_family, evaluate_family_batch, PlantFamily};
+use crate::multi_model::{evaluate_family, evaluate_family_batch, family_peaks, PlantFamily};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -38,7 +38,8 @@ fn plant_of(j: usize, matrices: &[PyReadonlyArray2<'_, f64>]) -> Result<FixedOrd
 ///
 /// `evaluate(x, phase, warm_frequencies=None) -> (value, gradient, peak_frequencies)`: the
 /// maximum, the active plant's gradient and every plant's peak frequency (warm starts of the
-/// next call).
+/// next call). `peaks(x, plants, frequencies) -> (frequencies, values, gradients)`: the phase-2
+/// pieces (local maxima of `σ_max` over `ω`) of `plants[i]` polished from `frequencies[i]`.
 #[pyclass(frozen, module = "smartbeam_rs._core")]
 pub struct FamilyObjective {
     family: PlantFamily,
@@ -131,5 +132,26 @@ impl FamilyObjective {
         let x = x.as_slice()?.to_vec();
         let e = py.detach(|| evaluate_family(&self.family, self.order, &x, phase, &self.options, &[], self.threads))?;
         Ok(e.values.into_pyarray(py))
+    }
+
+    /// `(frequencies, values, gradients)` of the phase-2 pieces of plant `plants[i]` polished
+    /// from `frequencies[i]` (one gradient row per piece).
+    #[allow(clippy::type_complexity)]
+    fn peaks<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        plants: Vec<usize>,
+        frequencies: Vec<f64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let x = x.as_slice()?.to_vec();
+        let tol = self.options.tol;
+        let peaks =
+            py.detach(|| family_peaks(&self.family, self.order, &x, &plants, &frequencies, tol, self.threads))?;
+        let nv = self.family.n_variables(self.order);
+        let omegas = Array1::from_iter(peaks.iter().map(|p| p.frequency));
+        let values = Array1::from_iter(peaks.iter().map(|p| p.value));
+        let grads = Array2::from_shape_fn((peaks.len(), nv), |(i, j)| peaks[i].gradient[j]);
+        Ok((omegas.into_pyarray(py), values.into_pyarray(py), grads.into_pyarray(py)))
     }
 }
