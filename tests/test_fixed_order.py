@@ -177,6 +177,80 @@ def test_min_norm_element_matches_a_qp_solver():
         assert np.linalg.norm(d) <= np.linalg.norm(res.x @ G) + 1e-7
 
 
+def test_simplex_qp_matches_a_qp_solver():
+    rng = np.random.default_rng(10)
+    for m in (1, 3, 8, 20):
+        G = rng.standard_normal((m, 6))
+        Q, r = G @ G.T, rng.uniform(0, 2, m)
+        lam = nonsmooth.simplex_qp(Q, r)
+        assert np.all(lam >= 0) and lam.sum() == pytest.approx(1.0, abs=1e-12)
+        res = scipy.optimize.minimize(
+            lambda mu, Q=Q, r=r: 0.5 * mu @ Q @ mu + r @ mu,
+            np.full(m, 1 / m),
+            method="SLSQP",
+            bounds=[(0, 1)] * m,
+            constraints={"type": "eq", "fun": lambda mu: np.sum(mu) - 1},
+            options={"ftol": 1e-15, "maxiter": 500},
+        )
+        assert 0.5 * lam @ Q @ lam + r @ lam <= res.fun + 1e-9
+
+
+class _Quadratics:
+    """``f(x) = max_i ½‖A_i x − b_i‖² + c_i``: a max of smooth pieces keyed ``(i, 0.0)``."""
+
+    def __init__(self, rng, m, n):
+        self.A = rng.standard_normal((m, n, n)) + 2 * np.eye(n)
+        self.b = rng.standard_normal((m, n))
+        self.c = rng.uniform(0, 1, m)
+        self.active = 0
+
+    def piece(self, i, x):
+        r = self.A[i] @ x - self.b[i]
+        return 0.5 * r @ r + self.c[i], self.A[i].T @ r
+
+    def __call__(self, x):
+        values = [self.piece(i, x)[0] for i in range(len(self.c))]
+        self.active = int(np.argmax(values))
+        return self.piece(self.active, x)
+
+    def active_pieces(self):
+        return [(self.active, 0.0)]
+
+    def pieces(self, x, keys):
+        parts = [self.piece(i, x) for i, _ in keys]
+        return list(keys), np.array([v for v, _ in parts]), np.array([g for _, g in parts])
+
+
+def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
+    rng = np.random.default_rng(11)
+    for m, n in ((3, 2), (5, 4), (8, 6)):
+        fun = _Quadratics(rng, m, n)
+        x0 = rng.standard_normal(n)
+        f, g = fun(x0)
+        sqp = nonsmooth.PeakSQP(fun, x0, f, g)
+        r = sqp.run(nonsmooth.SQP_MAXIT)
+        # the epigraph form min t s.t. f_i(x) <= t, by SLSQP
+        res = scipy.optimize.minimize(
+            lambda z: z[-1],
+            np.append(x0, f),
+            jac=lambda z, n=n: np.eye(n + 1)[-1],
+            method="SLSQP",
+            constraints=[
+                {
+                    "type": "ineq",
+                    "fun": lambda z, i=i, fun=fun: z[-1] - fun.piece(i, z[:-1])[0],
+                    "jac": lambda z, i=i, fun=fun: np.append(-fun.piece(i, z[:-1])[1], 1.0),
+                }
+                for i in range(m)
+            ],
+            options={"ftol": 1e-13, "maxiter": 1000},
+        )
+        assert res.success
+        assert r.reason in ("converged", "stalled"), r.reason
+        assert r.f == pytest.approx(res.fun, rel=1e-6), (m, n, r.f, res.fun)
+        assert r.iterations < 100
+
+
 def test_normalisation_preserves_the_closed_loop_norm():
     P, _ = load("HE1")
     norm = fo._Normalisation.of(P)
@@ -253,6 +327,7 @@ def test_paper_order_2_close_to_full_order(paper):
     ratio = design.closed_loop_norm / full.closed_loop_norm
     assert 1.0 - 1e-6 <= ratio <= 1.25, ratio
     assert np.max(np.linalg.eigvals(K.A).real) < 0  # stable controller by default
+    assert len(design.info["phase_history"]["sqp"]) > 1  # the peaks' SQP took over from BFGS
 
 
 @pytest.mark.parametrize("order", [0, 1])

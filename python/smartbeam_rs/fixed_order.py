@@ -12,10 +12,19 @@ turn (Burke, Henrion, Lewis, Overton 2006):
 
 Both are minimised by BFGS with the weak Wolfe line search of Lewis & Overton (2013)
 (:math:`c_1 = 0`, :math:`c_2 = 1/2`, bracketing and bisection, infinite values treated as
-failures of the sufficient-decrease test), from several starts; the best point is then polished
-by gradient sampling (Burke, Lewis, Overton 2005), whose stopping test is HIFOO's optimality
+failures of the sufficient-decrease test), from several starts. Near an H∞ optimum several
+peaks of :math:`\sigma_{\max}(T_{zw}(j\omega))` are active at once (on the paper plant seven
+within 0.1 %), and BFGS on the norm alone creeps along that kink (1000 iterations from 1.81
+to 0.910). So, where :math:`\varepsilon = 0`, the starts that survive the race continue with
+:class:`~smartbeam_rs.nonsmooth.PeakSQP`: an SQP on the near-active peaks as smooth pieces
+(the tangent program of Apkarian & Noll 2006, with a BFGS metric of the pieces' Lagrangian),
+the kernel's ``peaks`` following each local maximum of :math:`\sigma_{\max}` in frequency
+(on the paper plant: 1.81 to 0.8996 in 180 iterations). The best point is then polished by
+gradient sampling (Burke, Lewis, Overton 2005), whose stopping test is HIFOO's optimality
 measure: the norm of the smallest vector in the convex hull of the gradients sampled within
-``evaldist`` of the point, at most ``normtol``.
+``evaldist`` of the point, at most ``normtol``, unless the SQP ended stationary on its model
+of the peaks (``SQP_TOL``) or stalled there; when the SQP's line search fails (the peaks do
+not model the norm, e.g. on a flat :math:`\sigma_{\max}`) BFGS takes over from its point.
 
 The objective and its gradient come from the Rust kernel ``smartbeam_rs._core.FamilyObjective``
 (closed-loop assembly, eigenvectors of the active eigenvalue, H∞ norm with the gradient at its
@@ -65,12 +74,15 @@ STABILITY_MARGIN = 1e-6
 
 class _Function:
     """One phase's objective ``x ↦ (f, ∇f)``: warm peak frequencies (one per plant), counter,
-    best point."""
+    best point; in phase 2 also the pieces of :class:`~smartbeam_rs.nonsmooth.PeakSQP` (keys
+    ``(plant, frequency)``: the local maxima of each plant's σ_max over frequency)."""
 
     def __init__(self, backend, phase: str, budget: nonsmooth.Budget):
         self.backend, self.phase, self.budget = backend, phase, budget
         self.warm: list[float] | None = None  # last finite peak frequency per plant
+        self.last_peaks = np.zeros(0)  # every plant's peak frequency at the last point
         self.evaluations = 0
+        self.piece_evaluations = 0
         self.best = (np.inf, None, None)
 
     def __getstate__(self) -> dict:
@@ -90,7 +102,20 @@ class _Function:
         f, g, peak = self.backend.evaluate(x, self.phase, self.warm)
         self.evaluations += 1
         self._note(f, x, g, peak)
+        self.last_peaks = peak
         return f, g
+
+    def active_pieces(self) -> list[tuple[int, float]]:
+        """``(plant, peak frequency)`` of every plant at the last point evaluated."""
+        return [(j, float(w)) for j, w in enumerate(self.last_peaks) if not np.isnan(w)]
+
+    def pieces(self, x: np.ndarray, keys: list) -> tuple[list, np.ndarray, np.ndarray]:
+        """The pieces followed from ``keys`` to ``x``: ``(keys, values, gradient rows)``."""
+        self.budget.check()
+        plants = [int(j) for j, _ in keys]
+        omegas, values, grads = self.backend.peaks(x, plants, [float(w) for _, w in keys])
+        self.piece_evaluations += len(keys)
+        return list(zip(plants, omegas.tolist(), strict=True)), values, grads
 
     def batch(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.budget.check()
@@ -237,14 +262,29 @@ class _Start:
         self.label, self.x0, self.budget, self.tick = label, x0, budget, tick
         self.stab = _Function(backend, "stabilize", budget)
         self.perf = _Function(backend, "hinf", budget)
-        self.history: dict[str, list[float]] = {"stabilize": [], "hinf": []}
+        self.history: dict[str, list[float]] = {"stabilize": [], "hinf": [], "sqp": []}
         self.bfgs: nonsmooth.BFGS | None = None
+        self.sqp: nonsmooth.PeakSQP | None = None
+        self.fallback: nonsmooth.BFGS | None = None  # BFGS again where the SQP's model fails
+        self.uses_sqp = backend.smooth_pieces
         self.unstable: _Outcome | None = None
         self.stopped = False
 
     @property
     def finished(self) -> bool:
-        return self.stopped or self.unstable is not None or (self.bfgs is not None and self.bfgs.finished)
+        if self.stopped or self.unstable is not None:
+            return True
+        last = self._last()
+        return last is not None and last.finished and not self._needs_fallback()
+
+    def _last(self):
+        """The run the start is in (or ended in)."""
+        return self.fallback or self.sqp or (None if self.uses_sqp else self.bfgs)
+
+    def _needs_fallback(self) -> bool:
+        """The SQP stopped because its peaks do not model the objective (a line search
+        without decrease, e.g. on a flat σ_max) and BFGS has not taken over yet."""
+        return self.fallback is None and self.sqp is not None and self.sqp.reason == "linesearch"
 
     def evaluations(self) -> int:
         return self.stab.evaluations + self.perf.evaluations
@@ -257,8 +297,9 @@ class _Start:
         """Gives a start that was pickled (run elsewhere) its budget and progress callback."""
         self.budget, self.tick = budget, tick
         self.stab.budget = self.perf.budget = budget
-        if self.bfgs is not None:
-            self.bfgs.tick = tick
+        for run in (self.bfgs, self.sqp, self.fallback):
+            if run is not None:
+                run.tick = tick
 
     def _phase1(self) -> None:
         x0 = self.x0
@@ -280,7 +321,14 @@ class _Start:
         self.bfgs = nonsmooth.BFGS(self.perf, x, f, g, maxit=nonsmooth.BFGS_MAXIT, tick=self.tick)
 
     def advance(self, iterations: int) -> None:
-        """Runs up to phase-2 iteration ``iterations`` (phase 1 first, if not done yet)."""
+        """Runs up to phase-2 iteration ``iterations`` (phase 1 first, if not done yet).
+
+        Where the objective's pieces are available (``eps = 0``), BFGS runs the first
+        ``RACE_ITERATIONS`` and :class:`~smartbeam_rs.nonsmooth.PeakSQP` continues from its
+        point up to ``SQP_MAXIT`` iterations (when ``iterations`` goes beyond the race); if
+        the SQP's line search fails, BFGS takes over from its point for the iterations the
+        race left.
+        """
         if self.finished:
             return
         try:
@@ -288,11 +336,26 @@ class _Start:
                 self._phase1()
                 if self.bfgs is None:  # not stabilised (self.unstable)
                     return
-            self.history["hinf"] = self.bfgs.run(iterations).history
+            bfgs_until = min(iterations, RACE_ITERATIONS) if self.uses_sqp else iterations
+            self.history["hinf"] = self.bfgs.run(bfgs_until).history
+            if self.uses_sqp and iterations > RACE_ITERATIONS:
+                if self.sqp is None:
+                    x = self.bfgs.x
+                    f, g = self.perf(x)  # the pieces active at x
+                    self.sqp = nonsmooth.PeakSQP(self.perf, x, f, g, tick=self.tick)
+                self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
+                if self._needs_fallback():
+                    r = self.sqp.result()
+                    self.fallback = nonsmooth.BFGS(
+                        self.perf, r.x, r.f, r.g, maxit=nonsmooth.BFGS_MAXIT - RACE_ITERATIONS, tick=self.tick
+                    )
+                if self.fallback is not None:
+                    self.history["fallback"] = self.fallback.run(nonsmooth.BFGS_MAXIT).history
         except nonsmooth.Stopped:
             self.stopped = True
-            if self.bfgs is not None:
-                self.history["hinf"] = self.bfgs.history
+            for key, run in (("hinf", self.bfgs), ("sqp", self.sqp), ("fallback", self.fallback)):
+                if run is not None:
+                    self.history[key] = run.history
 
     def value(self) -> float:
         """Best phase-2 value so far (``inf`` before phase 2 or when not stabilised)."""
@@ -301,8 +364,9 @@ class _Start:
     def outcome(self) -> _Outcome:
         if self.unstable is not None:
             return self.unstable
-        if self.bfgs is not None and not self.stopped:
-            r = self.bfgs.result()
+        last = self.fallback or self.sqp or self.bfgs
+        if last is not None and not self.stopped:
+            r = last.result()
             return _Outcome(
                 self.label,
                 True,
@@ -310,7 +374,7 @@ class _Start:
                 r.f,
                 r.g,
                 r.measure,
-                r.reason if self.bfgs.finished else "pruned",
+                r.reason if self.finished else "pruned",
                 self.evaluations(),
                 self.history,
             )
@@ -419,9 +483,11 @@ def hifoo(
     full-order H∞ controller when :func:`smartbeam_rs.hinfsyn` applies (``D12`` of full column
     rank, ``D21`` of full row rank). Each start runs BFGS
     on the stabilisation objective, then on the H∞ objective (in parallel threads), raced:
-    after ``RACE_ITERATIONS`` H∞ iterations only the ``RACE_SURVIVORS`` best continue; the
-    best end point is polished by gradient sampling. The plant is normalised first (see the
-    module notes) so that good controller entries are O(1).
+    after ``RACE_ITERATIONS`` H∞ iterations only the ``RACE_SURVIVORS`` best continue, by the
+    SQP on the peaks when ``eps = 0`` (BFGS otherwise, and where the SQP's line search fails);
+    the best end point is polished by gradient sampling unless the SQP ended stationary or
+    stalled (see the module notes). The plant is normalised first so that good controller
+    entries are O(1).
 
     Parameters
     ----------
@@ -481,7 +547,8 @@ def hifoo(
         plant), ``plant`` (the first plant), ``order``,
         ``history`` (``(value, stable)`` per iterate of the best start: spectral abscissa
         while unstable, then H∞ norm) and ``info``: ``optimality`` (the min-norm element of
-        the sampled gradients), ``evaluations``, ``stable``, ``start`` (which start won),
+        the sampled gradients, or of the peaks' gradients in the SQP's metric),
+        ``evaluations``, ``stable``, ``start`` (which start won),
         ``starts`` (value reached by each), ``phase_history``, ``stopped``, ``message``.
 
     Raises
@@ -608,7 +675,11 @@ def hifoo(
         )
     message = f"stabilising order-{order} controller, ‖T_zw‖∞ = {closed:.6g}{_worst_plant(closed_norms)}"
     history = tuple((float(v), False) for v in best.history["stabilize"]) + tuple(
-        (float(v), True) for v in best.history["hinf"] + best.history["gradient_sampling"]
+        (float(v), True)
+        for v in best.history["hinf"]
+        + best.history.get("sqp", [])[1:]
+        + best.history.get("fallback", [])[1:]
+        + best.history["gradient_sampling"]
     )
     info = {
         "optimality": measure,
@@ -664,7 +735,7 @@ def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=
     best = min(stable, key=lambda o: o.value)
     x, value, measure = best.x, best.value, best.measure
     gs_history: list = []
-    if polish and not budget.stop.is_set():
+    if polish and not budget.stop.is_set() and not _settled_by_sqp(best):
         fun = _Function(backend, "hinf", budget)
         try:
             f, g = fun(x)
@@ -678,6 +749,21 @@ def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=
         evaluations += fun.evaluations
     best.history["gradient_sampling"] = gs_history
     return _Search(outcomes, best, True, x, value, measure, evaluations)
+
+
+def _settled_by_sqp(outcome: _Outcome) -> bool:
+    """Whether ``outcome`` ended in the peaks' SQP, converged or stalled: its model of the
+    near-active peaks is then stationary to ``SQP_TOL`` and gradient sampling (a polish for
+    the kinks BFGS stalls at) has nothing left to find."""
+    return (
+        bool(outcome.history.get("sqp"))
+        and "fallback" not in outcome.history
+        and outcome.reason
+        in (
+            "converged",
+            "stalled",
+        )
+    )
 
 
 def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
@@ -866,6 +952,12 @@ class _Backend:
     def __reduce__(self):
         return (_Backend, self.args)
 
+    @property
+    def smooth_pieces(self) -> bool:
+        """Whether phase 2 is the maximum of the peaks alone (no ``ε‖K‖∞`` term): the pieces
+        of :class:`~smartbeam_rs.nonsmooth.PeakSQP`."""
+        return self.args[2] == 0.0
+
     # Points come back from other processes as arrays over received buffers, which may be
     # misaligned: the kernel reads aligned, contiguous float64 (``_aligned``).
 
@@ -877,6 +969,9 @@ class _Backend:
 
     def plant_values(self, x, phase):
         return self.kernel.plant_values(_aligned(x), phase)
+
+    def peaks(self, x, plants, frequencies):
+        return self.kernel.peaks(_aligned(x), plants, frequencies)
 
 
 def _aligned(x) -> np.ndarray:

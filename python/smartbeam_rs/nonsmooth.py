@@ -13,13 +13,19 @@ Lewis & Overton) cope:
 * **Gradient sampling** (Burke, Lewis & Overton, 2005; :func:`gradient_sampling`): sample
   gradients in a ball of radius :math:`\epsilon` around :math:`x` and step along minus the
   smallest vector :math:`d` of their convex hull (:func:`min_norm_element`).
+* **SQP on the peaks** (:class:`PeakSQP`, the tangent program of Apkarian & Noll,
+  *Nonsmooth H∞ synthesis*, 2006, with a quasi-Newton metric): an H∞ norm is the maximum
+  :math:`f = \max_i f_i` of smooth pieces, the local maxima over frequency of
+  :math:`\sigma_{\max}`; stepping on a model of the near-active pieces converges where BFGS
+  on :math:`f` alone creeps along the kinks.
 
 The optimality measure of both is :math:`\|d\|`, the norm of the min-norm element of the
 gradients gathered within ``evaldist`` of the point (HIFOO's stopping test,
 :math:`\|d\| \le` ``normtol``).
 
 An objective is any callable ``x ↦ (f, ∇f)``; gradient sampling also needs
-``batch(xs) ↦ (fs, gs)`` (evaluate many points in one call). :class:`Budget` shares a
+``batch(xs) ↦ (fs, gs)`` (evaluate many points in one call), and :class:`PeakSQP` the pieces
+(see there). :class:`Budget` shares a
 deadline and a stop flag between threads; an objective calls :meth:`Budget.check`, which
 raises :class:`Stopped`.
 """
@@ -47,6 +53,17 @@ BFGS_WINDOW, BFGS_STALL = 50, 1e-4
 #: Gradient sampling stops when its last ``GS_WINDOW`` iterations gained less than
 #: ``GS_STALL`` (relative) in all.
 GS_WINDOW, GS_STALL = 5, 1e-4
+#: :class:`PeakSQP`: pieces within ``SQP_BAND`` (relative) of the maximum enter the model, at
+#: most ``SQP_PIECES`` of them; it stops when the model's decrease is below ``SQP_TOL·|f|``,
+#: when its last ``SQP_WINDOW`` iterations gained less than ``SQP_STALL·|f|``, after
+#: ``SQP_NULL_STEPS`` consecutive line searches that found no decrease, or ``SQP_MAXIT``.
+SQP_BAND, SQP_PIECES = 0.05, 12
+SQP_TOL, SQP_WINDOW, SQP_STALL = 1e-8, 10, 1e-5
+SQP_NULL_STEPS, SQP_MAXIT = 5, 300
+#: Sufficient-decrease fraction of the model's predicted decrease; the halvings of a step
+#: with finite values before a null step (those into instability are not counted, down to
+#: ``SQP_SMALLEST_STEP``).
+SQP_ARMIJO, SQP_HALVINGS, SQP_SMALLEST_STEP = 0.1, 8, 1e-12
 
 
 class Stopped(Exception):
@@ -91,17 +108,33 @@ def min_norm_element(G: np.ndarray) -> np.ndarray:
         :math:`\\arg\\min \\{\\|G^T\\lambda\\| : \\lambda \\ge 0, \\sum\\lambda = 1\\}`.
     """
     G = np.asarray(G, dtype=float)
-    m = G.shape[0]
-    Q = G @ G.T
+    return simplex_qp(G @ G.T, np.zeros(G.shape[0])) @ G
+
+
+def simplex_qp(Q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Minimiser of :math:`\\tfrac12 \\lambda^T Q \\lambda + r^T \\lambda` over the unit simplex
+    (Wolfe's active-set algorithm; :math:`Q` symmetric positive semidefinite).
+
+    Grows a face :math:`S` from the best vertex: on :math:`S` the KKT system
+    :math:`Q_{SS}\\lambda_S + \\mu 1 = -r_S`, :math:`1^T\\lambda_S = 1` is solved, moving back to
+    the boundary (and dropping vertices) while a weight is not positive; a vertex :math:`j`
+    joins while :math:`(Q\\lambda + r)_j` is below :math:`\\lambda^T(Q\\lambda + r)`.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The weights :math:`\\lambda \\ge 0`, :math:`\\sum \\lambda = 1`.
+    """
+    Q, r = np.asarray(Q, dtype=float), np.asarray(r, dtype=float)
+    m = Q.shape[0]
     scale = max(1.0, float(np.max(np.diag(Q))))
     tol = 1e-12 * scale
-    S = [int(np.argmin(np.diag(Q)))]
+    S = [int(np.argmin(0.5 * np.diag(Q) + r))]
     lam: np.ndarray = np.ones(1)
     for _ in range(5 * m + 20):
-        x = lam @ G[S]
-        proj = G @ x
-        j = int(np.argmin(proj))
-        if proj[j] >= x @ x - tol or j in S:
+        grad = Q[:, S] @ lam + r
+        j = int(np.argmin(grad))
+        if grad[j] >= lam @ grad[S] - tol or j in S:
             break
         S.append(j)
         lam = np.append(lam, 0.0)
@@ -111,6 +144,7 @@ def min_norm_element(G: np.ndarray) -> np.ndarray:
             kkt[:k, :k] = Q[np.ix_(S, S)]
             kkt[:k, k] = kkt[k, :k] = 1.0
             rhs = np.zeros(k + 1)
+            rhs[:k] = -r[S]
             rhs[k] = 1.0
             mu = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:k]
             if np.all(mu > 1e-14):
@@ -123,7 +157,9 @@ def min_norm_element(G: np.ndarray) -> np.ndarray:
             keep = lam > 1e-14
             S = [s for s, kp in zip(S, keep, strict=True) if kp]
             lam = lam[keep] / np.sum(lam[keep])
-    return lam @ G[S]
+    out = np.zeros(m)
+    out[S] = lam
+    return out
 
 
 def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
@@ -266,6 +302,147 @@ class BFGS:
         if self.it >= self.maxit:
             self.reason = self.reason or "maxit"
         return self.result()
+
+
+class PeakSQP:
+    r"""SQP on the smooth pieces of a maximum, :math:`f = \max_i f_i`; resumable like :class:`BFGS`.
+
+    The pieces of an H∞ norm are the local maxima over frequency of :math:`\sigma_{\max}`,
+    named by keys ``(source, frequency)`` (``source``: the plant of a family). At ``x`` the
+    model holds the pieces within ``SQP_BAND·|f|`` of :math:`f`, with values :math:`f_i` and
+    gradients :math:`g_i` (the columns of :math:`G`). The step solves the tangent program
+
+    .. math:: \min_d\ \max_i\,(f_i + g_i^T d) + \tfrac12 d^T H^{-1} d,
+
+    through its dual on the simplex (:func:`simplex_qp`):
+    :math:`\min_\lambda \tfrac12 \lambda^T G^T H G \lambda + \sum_i \lambda_i (f - f_i)`,
+    :math:`d = -H G\lambda`. It backtracks along :math:`d` until
+    :math:`f(x + td) \le f + c\,t\,\Delta` (``SQP_ARMIJO``), :math:`\Delta = \max_i(f_i +
+    g_i^T d) - f < 0` the model's decrease (halving through unstable trial points). When
+    ``SQP_HALVINGS`` finite trials fail to decrease :math:`f`, a piece the model lacks has
+    risen: the peaks of the trial points join the model and the step is solved again (a null
+    step). :math:`H` is the BFGS inverse-Hessian update of the
+    Lagrangian :math:`\sum_i \lambda_i f_i` (:math:`s = x^+ - x`,
+    :math:`y = G^+\lambda - G\lambda`, the pieces followed to :math:`x^+`), skipped when
+    :math:`s^T y \le 0`; with one piece this is BFGS on :math:`f`. The optimality measure is
+    :math:`\|G\lambda\|`, the min-norm element of the active gradients in the metric.
+
+    Parameters
+    ----------
+    fun : callable
+        ``x ↦ (f, ∇f)``, with ``fun.active_pieces()``: the keys of the pieces active at the
+        last point evaluated, and ``fun.pieces(x, keys) ↦ (keys, values, gradients)``: the
+        pieces followed from ``keys`` to ``x`` (their keys updated, one row per piece).
+    x, f, g : the start and its value and gradient (``fun``'s last evaluation).
+    maxit : int
+    tick : callable(fraction), optional
+    """
+
+    def __init__(self, fun, x, f, g, *, maxit=SQP_MAXIT, tick=None):
+        self.fun, self.maxit, self.tick = fun, maxit, tick
+        self.x, self.f, self.g = x, f, g
+        self.H: np.ndarray | None = None
+        keys, values, grads = fun.pieces(x, fun.active_pieces())
+        self.model = self._select(keys, values, grads, f)
+        self.measure = float(np.linalg.norm(g))
+        self.history = [f]
+        self.reason = ""
+        self.it = 0
+        self.null_steps = 0
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.reason)
+
+    def __getstate__(self) -> dict:
+        """The iteration's state without the progress callback (a run sent to another process)."""
+        return {**self.__dict__, "tick": None}
+
+    def result(self) -> OptimizationResult:
+        return OptimizationResult(
+            self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history
+        )
+
+    @staticmethod
+    def _select(keys, values, grads, f):
+        """The model from pieces ``(keys, values, gradient rows)``: the distinct ones within the
+        band of ``f``, largest first, as ``(keys, values, G)`` (gradients in columns)."""
+        chosen: list[int] = []
+        for i in np.argsort(-values, kind="stable"):
+            if values[i] < f - SQP_BAND * abs(f) or len(chosen) == SQP_PIECES:
+                break
+            if not any(_same_piece(keys[i], keys[j]) for j in chosen):
+                chosen.append(int(i))
+        return [keys[i] for i in chosen], values[chosen], grads[chosen].T
+
+    def run(self, until: int) -> OptimizationResult:
+        """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
+        while not self.reason and self.it < min(until, self.maxit):
+            self._iterate()
+            if self.tick is not None:
+                self.tick(self.it / self.maxit)
+        if self.it >= self.maxit:
+            self.reason = self.reason or "maxit"
+        return self.result()
+
+    def _iterate(self) -> None:
+        x, f = self.x, self.f
+        keys, values, G = self.model
+        if self.H is None:
+            self.H = np.eye(x.size) / max(float(np.linalg.norm(G[:, 0])), 1e-300)
+        H = self.H
+        lam = simplex_qp(G.T @ H @ G, f - values)
+        step_gradient = G @ lam
+        d = -H @ step_gradient
+        decrease = float(np.max(values + d @ G)) - f
+        self.measure = float(np.linalg.norm(step_gradient))
+        if not decrease < -SQP_TOL * max(abs(f), 1e-300):
+            self.reason = "converged"
+            return
+        t, trials, finite_trials = 1.0, [], 0
+        while finite_trials < SQP_HALVINGS and t > SQP_SMALLEST_STEP:
+            fn, gn = self.fun(x + t * d)
+            if fn <= f + SQP_ARMIJO * t * decrease:
+                break
+            if np.isfinite(fn):
+                finite_trials += 1
+                trials += self.fun.active_pieces()
+            t *= 0.5
+        else:
+            self.null_steps += 1
+            new = [k for k in trials if not any(_same_piece(k, old) for old in keys)]
+            if not new or self.null_steps >= SQP_NULL_STEPS:
+                self.reason = "linesearch"
+                return
+            more = self.fun.pieces(x, keys + new)
+            self.model = self._select(more[0], more[1], more[2], f)
+            return
+        self.null_steps = 0
+        self.it += 1
+        xn = x + t * d
+        followed, fvalues, Gn = self.fun.pieces(xn, keys + self.fun.active_pieces())
+        s, y = xn - x, Gn[: len(keys)].T @ lam - step_gradient
+        sty = float(s @ y)
+        if sty > 0:
+            if self.it == 1:
+                H = (sty / float(y @ y)) * np.eye(x.size)
+            rho = 1.0 / sty
+            Hy = H @ y
+            outer = np.outer(s, Hy)
+            self.H = H - rho * (outer + outer.T) + (rho * rho * float(y @ Hy) + rho) * np.outer(s, s)
+        self.x, self.f, self.g = xn, fn, gn
+        self.model = self._select(followed, fvalues, Gn, fn)
+        self.history.append(fn)
+        h = self.history
+        if len(h) > SQP_WINDOW and h[-1 - SQP_WINDOW] - fn <= SQP_STALL * abs(fn):
+            self.reason = "stalled"
+
+
+def _same_piece(a, b) -> bool:
+    """Two keys ``(source, frequency)`` of one piece: the same source, frequencies within 10⁻⁴."""
+    if a[0] != b[0]:
+        return False
+    return a[1] == b[1] or bool(np.isfinite(a[1] - b[1]) and abs(a[1] - b[1]) <= 1e-4 * max(a[1], b[1]))
 
 
 def gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL, maxit=GS_MAXIT):
