@@ -106,6 +106,27 @@ def test_family_peaks_match_their_twin_and_are_local_maxima():
         rust.peaks(x, [0], [np.nan])
 
 
+def test_family_objective_stop_above_gives_an_attained_bound_or_the_value():
+    plants = family(6, m=3)
+    mats = [[getattr(P, k) for k in KEYS] for P in plants]
+    rust = _core.FamilyObjective(mats, order=1)
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        x = 0.1 * rng.standard_normal(rust.n_variables)
+        x[0] = -2.0
+        value, grad, peaks = rust.evaluate(x, "hinf")
+        above = rust.evaluate(x, "hinf", None, 1.5 * value)
+        assert above[0] == value
+        np.testing.assert_array_equal(above[1], grad)
+        for warm in (None, list(peaks)):
+            bound = 0.8 * value
+            v, g, _ = rust.evaluate(x, "hinf", warm, bound)
+            assert bound <= v <= value * (1 + 1e-12)
+            assert not np.any(g)
+    with pytest.raises(sb.InputError, match="stop_above"):
+        rust.evaluate(x, "hinf", None, np.nan)
+
+
 def test_family_objective_refuses_bad_families_by_name():
     plants = family(2, m=2)
     mats = [[getattr(P, k) for k in KEYS] for P in plants]

@@ -281,9 +281,14 @@ class FamilyObjective:
     @property
     def n_plants(self) -> int: ...
     def evaluate(
-        self, x: _F, phase: str, warm_frequencies: list[float] | None = None
+        self,
+        x: _F,
+        phase: str,
+        warm_frequencies: list[float] | None = None,
+        stop_above: float | None = None,
     ) -> tuple[float, _F, _F]:
-        """(max value, active plant's gradient, every plant's peak frequency)."""
+        """(max value, active plant's gradient, every plant's peak frequency); with
+        stop_above, phase 2 may return an attained value >= stop_above (gradient zero)."""
     def evaluate_batch(
         self, xs: _F, phase: str, warm_frequencies: list[float] | None = None
     ) -> tuple[_F, _F, _F]:

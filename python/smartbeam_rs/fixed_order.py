@@ -89,12 +89,12 @@ class _Function:
         """The phase's state without the budget (a start sent to another process gets its own)."""
         return {**self.__dict__, "budget": None}
 
-    def _note(self, f, x, g, peaks):
+    def _note(self, f, x, g, peaks, candidate=True):
         finite = np.isfinite(peaks)
         if np.any(finite):
             previous = np.full(peaks.shape, np.nan) if self.warm is None else np.array(self.warm)
             self.warm = np.where(finite, peaks, previous).tolist()
-        if f < self.best[0]:
+        if candidate and f < self.best[0]:
             self.best = (f, x.copy(), g.copy())
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -102,6 +102,17 @@ class _Function:
         f, g, peak = self.backend.evaluate(x, self.phase, self.warm)
         self.evaluations += 1
         self._note(f, x, g, peak)
+        self.last_peaks = peak
+        return f, g
+
+    def bounded(self, x: np.ndarray, bound: float) -> tuple[float, np.ndarray]:
+        """``(f, ∇f)``, or an attained value ``≥ bound`` with a zero gradient once the kernel
+        finds one (no Hamiltonian test, no gradient): a line search's trial point. A bound is
+        never the best point."""
+        self.budget.check()
+        f, g, peak = self.backend.evaluate(x, self.phase, self.warm, bound)
+        self.evaluations += 1
+        self._note(f, x, g, peak, candidate=f < bound)
         self.last_peaks = peak
         return f, g
 
@@ -961,8 +972,8 @@ class _Backend:
     # Points come back from other processes as arrays over received buffers, which may be
     # misaligned: the kernel reads aligned, contiguous float64 (``_aligned``).
 
-    def evaluate(self, x, phase, warm=None):
-        return self.kernel.evaluate(_aligned(x), phase, warm)
+    def evaluate(self, x, phase, warm=None, stop_above=None):
+        return self.kernel.evaluate(_aligned(x), phase, warm, stop_above)
 
     def evaluate_batch(self, xs, phase, warm=None):
         return self.kernel.evaluate_batch(_aligned(xs), phase, warm)

@@ -19,6 +19,10 @@ Lewis & Overton) cope:
   :math:`\sigma_{\max}`; stepping on a model of the near-active pieces converges where BFGS
   on :math:`f` alone creeps along the kinks.
 
+Their line searches evaluate trial points through :func:`trial`: an objective with
+``bounded(x, bound)`` may return any value ``≥ bound`` for a point it rejects (the H∞ kernel
+then stops at the first frequency reaching the bound: no Hamiltonian test, no gradient).
+
 The optimality measure of both is :math:`\|d\|`, the norm of the min-norm element of the
 gradients gathered within ``evaldist`` of the point (HIFOO's stopping test,
 :math:`\|d\| \le` ``normtol``).
@@ -162,6 +166,14 @@ def simplex_qp(Q: np.ndarray, r: np.ndarray) -> np.ndarray:
     return out
 
 
+def trial(fun, x, bound):
+    """``fun(x)``, through ``fun.bounded(x, bound)`` when the objective has it: a line search's
+    trial point is accepted only below ``bound``, and a rejected one needs neither its exact
+    value nor its gradient (any value ``≥ bound`` will do)."""
+    bounded = getattr(fun, "bounded", None)
+    return fun(x) if bounded is None else bounded(x, bound)
+
+
 def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
     """Weak Wolfe line search for nonsmooth functions (Lewis & Overton, 2013).
 
@@ -176,8 +188,9 @@ def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_
     n_bisect = n_expand = 0
     while True:
         x = x0 + t * d
-        f, g = fun(x)
-        if not np.isfinite(f) or f >= f0 + c1 * t * g0d:
+        bound = f0 + c1 * t * g0d
+        f, g = trial(fun, x, bound)
+        if not np.isfinite(f) or f >= bound:
             beta = t
         else:
             best = (t, x, f, g)
@@ -330,9 +343,10 @@ class PeakSQP:
     Parameters
     ----------
     fun : callable
-        ``x ↦ (f, ∇f)``, with ``fun.active_pieces()``: the keys of the pieces active at the
-        last point evaluated, and ``fun.pieces(x, keys) ↦ (keys, values, gradients)``: the
-        pieces followed from ``keys`` to ``x`` (their keys updated, one row per piece).
+        ``x ↦ (f, ∇f)`` (line-search trials through :func:`trial`), with
+        ``fun.active_pieces()``: the keys of the pieces active at the last point evaluated,
+        and ``fun.pieces(x, keys) ↦ (keys, values, gradients)``: the pieces followed from
+        ``keys`` to ``x`` (their keys updated, one row per piece).
     x, f, g : the start and its value and gradient (``fun``'s last evaluation).
     maxit : int
     tick : callable(fraction), optional
@@ -401,8 +415,9 @@ class PeakSQP:
             return
         t, trials, finite_trials = 1.0, [], 0
         while finite_trials < SQP_HALVINGS and t > SQP_SMALLEST_STEP:
-            fn, gn = self.fun(x + t * d)
-            if fn <= f + SQP_ARMIJO * t * decrease:
+            bound = f + SQP_ARMIJO * t * decrease
+            fn, gn = trial(self.fun, x + t * d, bound)
+            if fn < bound:
                 break
             if np.isfinite(fn):
                 finite_trials += 1
@@ -473,8 +488,9 @@ def gradient_sampling(fun, x, f, g, *, rng, radius=EVALDIST, normtol=NORMTOL, ma
             break
         t = 1.0
         for _ in range(40):
-            fn, gn = fun(x - t * d)
-            if fn < f - 1e-8 * t * measure**2:
+            bound = f - 1e-8 * t * measure**2
+            fn, gn = trial(fun, x - t * d, bound)
+            if fn < bound:
                 break
             t *= 0.5
         else:

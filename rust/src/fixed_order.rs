@@ -22,7 +22,7 @@
 //!   `α(M) = max Re λ(M)`. For a simple active eigenvalue `λ` with right and left
 //!   eigenvectors `M v = λ v`, `uᴴ M = λ uᴴ`, `∂α/∂M = Re(ū vᵀ) / Re… = Re(ū vᵀ / (uᴴ v))`;
 //! * phase 2 (performance): `f(x) = max(‖T_zw‖∞, ε‖K‖∞)`, `+∞` when `A_cl` or `A_K` is not
-//!   stable. The gradient of `σ_max(G(jω))` at the peak frequency with respect to the
+//!   stable (with a bound `stop_above`: any attained σ_max at or above it, gradient zero). The gradient of `σ_max(G(jω))` at the peak frequency with respect to the
 //!   closed-loop matrices comes from [`crate::hinf::hinf_gradient`].
 //!
 //! The norm is the maximum of smooth pieces, the local maxima over frequency
@@ -440,6 +440,10 @@ pub struct HinfOptions {
     /// Diagonal scalings `(s_u, s_y)` under which `‖K‖∞` is measured: the norm is that of
     /// `diag(s_u) K diag(s_y)` (the physical controller of a normalised plant). Empty: none.
     pub controller_scaling: (Vec<f64>, Vec<f64>),
+    /// Phase 2 stops at the first attained σ_max at or above this bound
+    /// ([`NormOptions::stop_above`]): the value is then that lower bound, with a zero
+    /// gradient (a line search's rejected trial point needs neither the norm nor its gradient).
+    pub stop_above: Option<f64>,
 }
 
 impl Default for HinfOptions {
@@ -450,6 +454,7 @@ impl Default for HinfOptions {
             warm_frequency: None,
             stable_controller: true,
             controller_scaling: (Vec::new(), Vec::new()),
+            stop_above: None,
         }
     }
 }
@@ -498,10 +503,18 @@ pub fn hinf_objective(plant: &FixedOrderPlant, k: &ControllerMatrices, opts: &Hi
         return Ok(unstable);
     }
     let cl = closed_loop(plant, k)?;
-    let nopts = NormOptions { tol: opts.tol, warm_frequency: opts.warm_frequency, ..NormOptions::default() };
+    let nopts = NormOptions {
+        tol: opts.tol,
+        warm_frequency: opts.warm_frequency,
+        stop_above: opts.stop_above,
+        ..NormOptions::default()
+    };
     let res = hinf_norm(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), &nopts)?;
     if !res.value.is_finite() {
         return Ok(unstable);
+    }
+    if opts.stop_above.is_some_and(|bound| res.value >= bound) {
+        return Ok(Evaluation { value: res.value, gradient: unstable.gradient, peak_frequency: res.peak_frequency });
     }
     if opts.eps > 0.0 {
         let (k_norm, k_grad) = controller_norm(k, opts)?;

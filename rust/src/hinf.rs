@@ -86,11 +86,16 @@ pub struct NormOptions {
     /// A previous peak frequency (rad/s) added to the test frequencies, e.g. the last
     /// iterate's peak inside an optimisation loop.
     pub warm_frequency: Option<f64>,
+    /// Stop at the first attained σ_max at or above this value: the result is then that
+    /// lower bound (`≥ stop_above`), not the norm. For callers that only need to know
+    /// whether `‖G‖∞ < stop_above`, such as the sufficient-decrease test of a line search.
+    /// `None` (the default): the norm to `tol`.
+    pub stop_above: Option<f64>,
 }
 
 impl Default for NormOptions {
     fn default() -> Self {
-        NormOptions { tol: 1e-10, method: NormMethod::LevelSet, warm_frequency: None }
+        NormOptions { tol: 1e-10, method: NormMethod::LevelSet, warm_frequency: None, stop_above: None }
     }
 }
 
@@ -487,6 +492,9 @@ fn check_options(opts: &NormOptions) -> Result<()> {
             return Err(Error::input("warm_frequency", format!("must be ≥ 0, got {w}")));
         }
     }
+    if opts.stop_above.is_some_and(f64::is_nan) {
+        return Err(Error::input("stop_above", "must not be NaN"));
+    }
     Ok(())
 }
 
@@ -582,6 +590,13 @@ fn continuous_norm(
         return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability });
     }
 
+    if let (Some(bound), Some(w)) = (opts.stop_above, opts.warm_frequency) {
+        // A bound reached at the warm start needs no other frequency (a rejected trial point).
+        let s = ev.sigma(w)?;
+        if s.is_finite() && s >= bound {
+            return Ok(NormResult { value: s, peak_frequency: w * unit, iterations: 0, stability });
+        }
+    }
     // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
     let mut tests = vec![0.0];
     for (re, im) in poles() {
@@ -608,7 +623,11 @@ fn continuous_norm(
         if let Some(g) = g.filter(|&g| g != 0) {
             let down = power_of_two(-g);
             let (cs, ds) = (c * faer::Scale(down), d * faer::Scale(down));
-            let original = NormOptions { warm_frequency: opts.warm_frequency.map(|w| w * unit), ..*opts };
+            let original = NormOptions {
+                warm_frequency: opts.warm_frequency.map(|w| w * unit),
+                stop_above: opts.stop_above.map(|s| s * down),
+                ..*opts
+            };
             let r = continuous_norm(a, b, cs.as_ref(), ds.as_ref(), &original, false)?;
             return Ok(NormResult { value: r.value * power_of_two(g), ..r });
         }
@@ -718,6 +737,10 @@ fn level_set(
         return Err(Error::Numerical("σ_max(G(jω)) vanished at every test frequency".into()));
     }
     let mut iterations = 0;
+    let reached = |lower: f64| opts.stop_above.is_some_and(|bound| lower >= bound);
+    if reached(lower) {
+        return Ok((lower, peak, iterations));
+    }
 
     match opts.method {
         NormMethod::LevelSet => {
@@ -731,6 +754,9 @@ fn level_set(
             let warm = opts.warm_frequency.and_then(|w| samples.iter().find(|s| s.1 == w).copied());
             let mut polished: Vec<f64> = Vec::with_capacity(3);
             for (k, (s, w)) in samples.iter().take(2).copied().chain(warm).enumerate() {
+                if reached(lower) {
+                    break;
+                }
                 if polished.contains(&w) || (k > 0 && s < REFINE_FRACTION * lower) {
                     continue;
                 }
@@ -742,7 +768,7 @@ fn level_set(
             }
             let floor = sigma_d * (1.0 + SINGULAR_GAP);
             let mut raised = false;
-            while iterations < MAX_ITERATIONS {
+            while iterations < MAX_ITERATIONS && !reached(lower) {
                 let level = lower * (1.0 + 2.0 * opts.tol);
                 raised = floor > level;
                 let gamma = level.max(floor);
@@ -767,7 +793,7 @@ fn level_set(
                     break;
                 }
             }
-            if raised {
+            if raised && !reached(lower) {
                 if let Some((s, w)) = sweep_for_peak(ev, &samples, gain_tol)? {
                     if s > lower {
                         (lower, peak) = (s, w);
@@ -778,7 +804,7 @@ fn level_set(
         NormMethod::Bisection => {
             // Bracket: double γ until the test fails.
             let mut upper = 2.0 * lower;
-            while iterations < MAX_ITERATIONS {
+            while iterations < MAX_ITERATIONS && !reached(lower) {
                 let crossings = crossings(upper)?;
                 iterations += 1;
                 match best_midpoint(ev, &crossings)? {
@@ -789,7 +815,7 @@ fn level_set(
                     _ => break,
                 }
             }
-            while upper - lower > 2.0 * opts.tol * lower && iterations < MAX_ITERATIONS {
+            while upper - lower > 2.0 * opts.tol * lower && iterations < MAX_ITERATIONS && !reached(lower) {
                 let gamma = 0.5 * (lower + upper);
                 let crossings = crossings(gamma)?;
                 iterations += 1;
@@ -909,12 +935,18 @@ pub fn local_peaks(
         let value = feedthrough_gain(d)?;
         return Ok(starts.iter().map(|&w| LocalPeak { frequency: w, value, gradient: gradient.clone() }).collect());
     }
-    let mut ev = Evaluator::of_balanced(&balance_sides(a, b, c), d, Domain::Continuous);
+    let bal = balance(a, b, c);
+    let mut sides = bal.clone();
+    scale_sides(&mut sides);
+    let mut ev = Evaluator::of_balanced(&sides, d, Domain::Continuous);
     starts
         .iter()
         .map(|&start| {
             let (frequency, value) = ev.refine(start, gain_tol)?;
-            let gradient = gradient_at(a, b, c, d, Domain::Continuous.point(frequency))?;
+            let gradient = match Domain::Continuous.point(frequency) {
+                Some(point) => gradient_of_balanced(&bal, d, point)?,
+                None => gradient_at(a, b, c, d, None)?,
+            };
             Ok(LocalPeak { frequency, value, gradient })
         })
         .collect()
@@ -940,7 +972,15 @@ fn gradient_at(
         grad.d = Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re);
         return Ok(grad);
     };
-    let bal = balance(a, b, c);
+    gradient_of_balanced(&balance(a, b, c), d, point)
+}
+
+/// [`gradient_at`] a finite point `s` of a model with states, inputs and outputs, from its
+/// [`balance`]d form (`A = T A_b T⁻¹`, the gradients mapped back through `T`).
+fn gradient_of_balanced(bal: &Balanced, d: MatRef<'_, f64>, point: c64) -> Result<NormGradient> {
+    let (n, m, p) = (bal.a.nrows(), bal.b.ncols(), bal.c.nrows());
+    let mut grad = NormGradient { a: Mat::zeros(n, n), b: Mat::zeros(n, m), c: Mat::zeros(p, n), d: Mat::zeros(p, m) };
+    let to_c = |x: &f64| c64::new(*x, 0.0);
     let z = Mat::<c64>::from_fn(n, n, |i, j| {
         let x = c64::new(-bal.a[(i, j)], 0.0);
         if i == j {
@@ -1217,6 +1257,36 @@ mod tests {
         let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
         let e = local_peaks(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &[f64::NAN], 1e-10);
         assert!(matches!(e, Err(Error::InvalidInput { argument: "frequencies", .. })), "{e:?}");
+    }
+
+    /// With `stop_above` below the norm the result is an attained σ_max at or above it (and
+    /// no more than the norm); above the norm it is the norm itself, bit for bit.
+    #[test]
+    fn stop_above_returns_an_attained_bound_or_the_norm() {
+        let mut rng = Rng(31);
+        for trial in 0..8 {
+            let sys = random_stable(&mut rng, 2 + 3 * trial, 1 + trial % 3, 1 + trial % 2, 1e-3);
+            let [a, b, c, d] = [sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref()];
+            for method in [NormMethod::LevelSet, NormMethod::Bisection] {
+                let full = norm(&sys, method);
+                for factor in [0.3, 0.9, 0.999, 1.5] {
+                    let bound = factor * full.value;
+                    let opts = NormOptions { method, stop_above: Some(bound), ..Default::default() };
+                    let r = hinf_norm(a, b, c, d, &opts).unwrap();
+                    let at_peak = sigma_max(a, b, c, d, &[r.peak_frequency]).unwrap()[0];
+                    if factor < 1.0 {
+                        assert!(r.value >= bound && r.value <= full.value * (1.0 + 1e-12), "{trial} {factor}: {r:?}");
+                        assert!((at_peak - r.value).abs() <= 1e-12 * r.value, "{trial} {factor}: not attained");
+                    } else {
+                        assert_eq!(r.value.to_bits(), full.value.to_bits(), "{trial} {factor}: {r:?} vs {full:?}");
+                    }
+                }
+            }
+        }
+        let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
+        let opts = NormOptions { stop_above: Some(f64::NAN), ..Default::default() };
+        let e = hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts);
+        assert!(matches!(e, Err(Error::InvalidInput { argument: "stop_above", .. })), "{e:?}");
     }
 
     #[test]

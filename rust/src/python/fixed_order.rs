@@ -36,7 +36,7 @@ pub(super) fn hinf_options(
     if !scaling.0.is_empty() && (scaling.0.len() != nu || scaling.1.len() != ny) {
         return Err(Error::input("controller_scaling", format!("expected ({nu} input, {ny} output) scales")));
     }
-    Ok(HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling })
+    Ok(HinfOptions { eps, tol, warm_frequency: None, stable_controller, controller_scaling: scaling, stop_above: None })
 }
 
 /// The fixed-order objective of one generalized plant (`D22 = 0`) and controller order.

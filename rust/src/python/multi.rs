@@ -79,8 +79,9 @@ impl FamilyObjective {
         self.family.len()
     }
 
-    /// `(value, gradient, peak_frequencies)` at `x`.
-    #[pyo3(signature = (x, phase, warm_frequencies=None))]
+    /// `(value, gradient, peak_frequencies)` at `x`; with `stop_above`, phase 2 may stop at
+    /// an attained value `≥ stop_above` (gradient zero) instead of the maximum.
+    #[pyo3(signature = (x, phase, warm_frequencies=None, stop_above=None))]
     #[allow(clippy::type_complexity)]
     fn evaluate<'py>(
         &self,
@@ -88,12 +89,13 @@ impl FamilyObjective {
         x: PyReadonlyArray1<'py, f64>,
         phase: &str,
         warm_frequencies: Option<Vec<f64>>,
+        stop_above: Option<f64>,
     ) -> PyResult<(f64, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
         let phase = phase_of(phase)?;
         let x = x.as_slice()?.to_vec();
         let warm = warm_frequencies.unwrap_or_default();
-        let e =
-            py.detach(|| evaluate_family(&self.family, self.order, &x, phase, &self.options, &warm, self.threads))?;
+        let options = HinfOptions { stop_above, ..self.options.clone() };
+        let e = py.detach(|| evaluate_family(&self.family, self.order, &x, phase, &options, &warm, self.threads))?;
         Ok((e.value, e.gradient.into_pyarray(py), e.peak_frequencies.into_pyarray(py)))
     }
 
