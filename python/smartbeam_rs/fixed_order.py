@@ -22,9 +22,9 @@ the kernel's ``peaks`` following each local maximum of :math:`\sigma_{\max}` in 
 (on the paper plant: 1.81 to 0.8996 in 180 iterations). The best point is then polished by
 gradient sampling (Burke, Lewis, Overton 2005), whose stopping test is HIFOO's optimality
 measure: the norm of the smallest vector in the convex hull of the gradients sampled within
-``evaldist`` of the point, at most ``normtol``, unless the SQP ended stationary on its model
-of the peaks (``SQP_TOL``) or stalled there; when the SQP's line search fails (the peaks do
-not model the norm, e.g. on a flat :math:`\sigma_{\max}`) BFGS takes over from its point.
+``evaldist`` of the point, at most ``normtol``, when the best point came from BFGS: where the
+SQP's line search fails (the peaks do not model the norm, e.g. on a flat
+:math:`\sigma_{\max}`) BFGS takes over from its point; an SQP end point is not polished.
 
 The objective and its gradient come from the Rust kernel ``smartbeam_rs._core.FamilyObjective``
 (closed-loop assembly, eigenvectors of the active eigenvalue, H∞ norm with the gradient at its
@@ -496,8 +496,8 @@ def hifoo(
     on the stabilisation objective, then on the H∞ objective (in parallel threads), raced:
     after ``RACE_ITERATIONS`` H∞ iterations only the ``RACE_SURVIVORS`` best continue, by the
     SQP on the peaks when ``eps = 0`` (BFGS otherwise, and where the SQP's line search fails);
-    the best end point is polished by gradient sampling unless the SQP ended stationary or
-    stalled (see the module notes). The plant is normalised first so that good controller
+    the best end point is polished by gradient sampling when it came from BFGS (see the
+    module notes). The plant is normalised first so that good controller
     entries are O(1).
 
     Parameters
@@ -763,17 +763,15 @@ def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=
 
 
 def _settled_by_sqp(outcome: _Outcome) -> bool:
-    """Whether ``outcome`` ended in the peaks' SQP, converged or stalled: its model of the
-    near-active peaks is then stationary to ``SQP_TOL`` and gradient sampling (a polish for
-    the kinks BFGS stalls at) has nothing left to find."""
-    return (
-        bool(outcome.history.get("sqp"))
-        and "fallback" not in outcome.history
-        and outcome.reason
-        in (
-            "converged",
-            "stalled",
-        )
+    """Whether ``outcome`` ended in the peaks' SQP (converged, stalled or at ``SQP_MAXIT``),
+    not in the BFGS that takes over where its line search fails: gradient sampling polishes
+    the kinks BFGS stalls at, which the SQP models, and from an SQP end point it spends
+    ``2n`` evaluations per iteration to gain nothing (0.005 % in 5 iterations on the
+    8-element beam, 11 s)."""
+    return bool(outcome.history.get("sqp")) and "fallback" not in outcome.history and outcome.reason in (
+        "converged",
+        "stalled",
+        "maxit",
     )
 
 
