@@ -6,6 +6,7 @@ the laminate formulas, and bad layouts named by patch and field.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 
@@ -468,3 +469,20 @@ def test_rust_kernels_validate_patch_arguments_on_their_own():
         sb._core.beam_mesh(**{**arguments, "patches": [{**placed, "side": "left"}]})
     with pytest.raises(sb.InputError, match="^boundary"):
         sb._core.solve_stiffness(np.ones((8, 1)), **{**arguments, "boundary": "free"})
+
+
+def test_a_material_copy_keeps_the_mesh_and_equals_a_fresh_beam():
+    beam = sb.Beam(n_elements=6, patches=(sb.Patch(start=0.05, length=0.1), 3))
+    changes = {"youngs_modulus": 1.2e11, "piezo_density": 7000.0, "damping": 0.02}
+    copy = beam.replace(**changes)
+    fresh = sb.Beam(**{**{f.name: getattr(beam, f.name) for f in dataclasses.fields(beam)}, **changes})
+    assert copy == fresh and copy.mesh is beam.mesh
+    mine, theirs = copy.assemble(), fresh.assemble()
+    np.testing.assert_array_equal(mine.mass_band, theirs.mass_band)
+    np.testing.assert_array_equal(mine.stiffness_band, theirs.stiffness_band)
+    np.testing.assert_array_equal(copy.assemble().plant().A, fresh.assemble().plant().A)
+    assert beam.replace(length=0.4).mesh is not beam.mesh  # geometry: a new, checked mesh
+    with pytest.raises(sb.InputError, match="^density: must be finite and > 0"):
+        beam.replace(density=-1.0)
+    with pytest.raises(sb.InputError, match="^damping: must be ModalDamping"):
+        beam.replace(damping="1 %")

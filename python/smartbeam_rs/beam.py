@@ -25,6 +25,7 @@ DOFs (the held ones removed). The assembly itself runs in Rust
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -220,6 +221,23 @@ class BeamMesh:
         return self.lengths.size
 
 
+#: The material constants: they enter the element matrices but not the mesh.
+MATERIAL_FIELDS = frozenset(
+    ("density", "youngs_modulus", "piezo_d31", "piezo_g31", "piezo_youngs_modulus", "piezo_density")
+)
+
+
+def _checked_damping(damping) -> ModalDamping | RayleighDamping:
+    """``damping`` as a damping model (a bare number is a modal ratio)."""
+    if isinstance(damping, bool) or not isinstance(damping, (ModalDamping, RayleighDamping)):
+        if isinstance(damping, (int, float, np.integer, np.floating)) and not isinstance(damping, bool):
+            return ModalDamping(zeta=float(damping))
+        raise InputError(
+            f"damping: must be ModalDamping, RayleighDamping or a modal ratio, got {type(damping).__name__}"
+        )
+    return damping
+
+
 _POSITIVE_FIELDS = (
     "length",
     "width",
@@ -320,16 +338,7 @@ class Beam:
         if not isinstance(self.boundary, str):
             raise InputError(f"boundary: must be a string like 'clamped-free', got {self.boundary!r}")
         object.__setattr__(self, "patches", self._checked_patches(n_elements))
-        damping = self.damping
-        if isinstance(damping, bool) or not isinstance(damping, (ModalDamping, RayleighDamping)):
-            if isinstance(damping, (int, float, np.integer, np.floating)) and not isinstance(damping, bool):
-                damping = ModalDamping(zeta=damping)
-            else:
-                raise InputError(
-                    "damping: must be ModalDamping, RayleighDamping or a modal ratio, "
-                    f"got {type(self.damping).__name__}"
-                )
-        object.__setattr__(self, "damping", damping)
+        object.__setattr__(self, "damping", _checked_damping(self.damping))
         _ = self.mesh  # the layout (boundary, patch fit and overlaps) is checked by the Rust mesh
 
     def _checked_patches(self, n_elements: int) -> tuple[int | Patch, ...]:
@@ -366,7 +375,18 @@ class Beam:
         return cls()
 
     def replace(self, **changes) -> Beam:
-        """A copy with some fields changed (validated like a new beam)."""
+        """A copy with some fields changed (validated like a new beam).
+
+        A copy that changes only material constants (:data:`MATERIAL_FIELDS`) or the damping
+        keeps this beam's mesh, which they do not enter: only the changed values are checked
+        (the uncertainty samples of a Monte Carlo study are such copies).
+        """
+        if changes and all(name in MATERIAL_FIELDS or name == "damping" for name in changes):
+            beam = copy.copy(self)  # the fields and the cached mesh, without __post_init__
+            for name, value in changes.items():
+                checked = _checked_damping(value) if name == "damping" else positive_number(name, value)
+                object.__setattr__(beam, name, checked)
+            return beam
         return dataclasses.replace(self, **changes)
 
     @property

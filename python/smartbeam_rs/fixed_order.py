@@ -768,11 +768,8 @@ def _settled_by_sqp(outcome: _Outcome) -> bool:
     the kinks BFGS stalls at, which the SQP models, and from an SQP end point it spends
     ``2n`` evaluations per iteration to gain nothing (0.005 % in 5 iterations on the
     8-element beam, 11 s)."""
-    return bool(outcome.history.get("sqp")) and "fallback" not in outcome.history and outcome.reason in (
-        "converged",
-        "stalled",
-        "maxit",
-    )
+    ended_in_sqp = bool(outcome.history.get("sqp")) and "fallback" not in outcome.history
+    return ended_in_sqp and outcome.reason in ("converged", "stalled", "maxit")
 
 
 def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
