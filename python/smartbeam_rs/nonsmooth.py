@@ -226,7 +226,33 @@ class OptimizationResult:
     history: list
 
 
-class BFGS:
+class _Resumable:
+    """A resumable run's common state: ``x, f, g``, ``measure``, ``reason`` (empty while it
+    runs), ``it``, ``history`` and a progress callback ``tick``."""
+
+    x: np.ndarray
+    f: float
+    g: np.ndarray
+    measure: float
+    reason: str
+    it: int
+    history: list
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.reason)
+
+    def __getstate__(self) -> dict:
+        """The iteration's state without the progress callback (a run sent to another process)."""
+        return {**self.__dict__, "tick": None}
+
+    def result(self) -> OptimizationResult:
+        return OptimizationResult(
+            self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history
+        )
+
+
+class BFGS(_Resumable):
     """BFGS for nonsmooth functions (Lewis & Overton), HANSO's stopping test; resumable.
 
     Stops when ``f < target``, when the min-norm element of the gradients at the recent
@@ -249,19 +275,6 @@ class BFGS:
         self.history = [f]
         self.reason = ""
         self.it = 0
-
-    @property
-    def finished(self) -> bool:
-        return bool(self.reason)
-
-    def __getstate__(self) -> dict:
-        """The iteration's state without the progress callback (a run sent to another process)."""
-        return {**self.__dict__, "tick": None}
-
-    def result(self) -> OptimizationResult:
-        return OptimizationResult(
-            self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history
-        )
 
     def run(self, until: int) -> OptimizationResult:
         """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
@@ -317,7 +330,7 @@ class BFGS:
         return self.result()
 
 
-class PeakSQP:
+class PeakSQP(_Resumable):
     r"""SQP on the smooth pieces of a maximum, :math:`f = \max_i f_i`; resumable like :class:`BFGS`.
 
     The pieces of an H∞ norm are the local maxima over frequency of :math:`\sigma_{\max}`,
@@ -363,19 +376,6 @@ class PeakSQP:
         self.reason = ""
         self.it = 0
         self.null_steps = 0
-
-    @property
-    def finished(self) -> bool:
-        return bool(self.reason)
-
-    def __getstate__(self) -> dict:
-        """The iteration's state without the progress callback (a run sent to another process)."""
-        return {**self.__dict__, "tick": None}
-
-    def result(self) -> OptimizationResult:
-        return OptimizationResult(
-            self.x, self.f, self.g, self.measure, self.reason or "maxit", self.it, self.history
-        )
 
     @staticmethod
     def _select(keys, values, grads, f):
