@@ -486,3 +486,5 @@ def test_a_material_copy_keeps_the_mesh_and_equals_a_fresh_beam():
         beam.replace(density=-1.0)
     with pytest.raises(sb.InputError, match="^damping: must be ModalDamping"):
         beam.replace(damping="1 %")
+    with pytest.raises(sb.InputError, match="^damping.zeta: must be finite"):
+        beam.replace(damping=10**400)

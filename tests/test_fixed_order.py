@@ -251,6 +251,28 @@ def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
         assert r.iterations < 100
 
 
+def test_a_bounded_trial_is_never_the_best_point():
+    P = sb.GeneralizedPlant.from_matrices(*[np.asarray(m) for m in _small_plant()])
+    norm = fo._Normalisation.of(P)
+    fun = fo._Function(fo._backend([norm], 1, 0.0, True), "hinf", nonsmooth.Budget(None))
+    x = np.array([-1.0, 0.1, 0.1, 0.0])
+    f, g = fun(x)
+    assert fun.best[0] == f
+    y = x + np.array([0.0, 0.0, 0.0, 0.3])
+    exact = fun.backend.evaluate(y, "hinf")[0]
+    v, gv = fun.bounded(y, 0.5 * exact)  # rejected: any attained value >= the bound
+    assert 0.5 * exact <= v <= exact * (1 + 1e-12) and not np.any(gv)
+    assert fun.best[0] == f and fun.evaluations == 2
+    v, gv = fun.bounded(y, 2.0 * exact)  # accepted: the exact value and gradient
+    assert v == exact and np.any(gv)
+
+
+def _small_plant():
+    A = [[-1.0, 2.0], [-2.0, -0.3]]
+    return (A, [[1.0], [0.5]], [[0.0], [1.0]], [[1.0, 0.0], [0.0, 0.0]], [[0.0, 1.0]], [[0.0], [0.0]],
+            [[0.0], [1.0]], [[0.1]], [[0.0]])  # fmt: skip
+
+
 def test_normalisation_preserves_the_closed_loop_norm():
     P, _ = load("HE1")
     norm = fo._Normalisation.of(P)
@@ -391,6 +413,15 @@ def test_max_time_returns_best_so_far_and_progress_is_reported():
     assert calls and calls[-1][0] == calls[-1][1]
     if design.info["stable"]:
         assert np.isfinite(design.closed_loop_norm)
+
+
+def test_progress_never_goes_back_through_the_race_and_the_sqp():
+    P, _ = load("HE1")
+    calls = []
+    design = sb.hifoo(P, order=1, seed=0, starts=1, progress=lambda done, total: calls.append(done))
+    assert design.info["phase_history"]["sqp"], "the SQP ran"
+    assert all(b >= a - 1e-12 for a, b in zip(calls, calls[1:], strict=False)), calls
+    assert design.info["piece_evaluations"] > 0
 
 
 @pytest.mark.parametrize("order", [0, 1])

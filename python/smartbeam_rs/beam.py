@@ -231,7 +231,7 @@ def _checked_damping(damping) -> ModalDamping | RayleighDamping:
     """``damping`` as a damping model (a bare number is a modal ratio)."""
     if isinstance(damping, bool) or not isinstance(damping, (ModalDamping, RayleighDamping)):
         if isinstance(damping, (int, float, np.integer, np.floating)) and not isinstance(damping, bool):
-            return ModalDamping(zeta=float(damping))
+            return ModalDamping(zeta=damping)  # type: ignore[arg-type]  # validated (and converted) there
         raise InputError(
             f"damping: must be ModalDamping, RayleighDamping or a modal ratio, got {type(damping).__name__}"
         )

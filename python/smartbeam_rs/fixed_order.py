@@ -260,10 +260,12 @@ class _Outcome:
     reason: str
     evaluations: int
     history: dict
+    pieces: int = 0  # piece evaluations of the SQP (each a local peak and its gradient)
 
 
 class _Start:
-    """One start: phase 1 (stabilise) then phase 2 (minimise the H∞ norm) by BFGS from ``x0``.
+    """One start: phase 1 (stabilise) then phase 2 (minimise the H∞ norm) from ``x0``: BFGS,
+    then (``eps = 0``, beyond the race) the SQP on the peaks, BFGS again if its line search fails.
 
     :meth:`advance` runs it up to a number of phase-2 iterations and can be called again
     to continue where it stopped; :meth:`outcome` is its best point so far.
@@ -354,12 +356,14 @@ class _Start:
                     x = self.bfgs.x
                     f, g = self.perf(x)  # the pieces active at x
                     self.sqp = nonsmooth.PeakSQP(self.perf, x, f, g, tick=self.tick)
+                    self.sqp.progress_from = self.bfgs.progress
                 self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
                 if self._needs_fallback():
                     r = self.sqp.result()
                     self.fallback = nonsmooth.BFGS(
                         self.perf, r.x, r.f, r.g, maxit=nonsmooth.BFGS_MAXIT - RACE_ITERATIONS, tick=self.tick
                     )
+                    self.fallback.progress_from = self.sqp.progress
                 if self.fallback is not None:
                     self.history["fallback"] = self.fallback.run(nonsmooth.BFGS_MAXIT).history
         except nonsmooth.Stopped:
@@ -388,11 +392,13 @@ class _Start:
                 r.reason if self.finished else "pruned",
                 self.evaluations(),
                 self.history,
+                self.perf.piece_evaluations,
             )
         reason = self.budget.reason or "stopped"
         if self.perf.best[1] is not None and np.isfinite(self.perf.best[0]):
             f, x, g = self.perf.best
-            return _Outcome(self.label, True, x, f, g, np.nan, reason, self.evaluations(), self.history)
+            n, pieces = self.evaluations(), self.perf.piece_evaluations
+            return _Outcome(self.label, True, x, f, g, np.nan, reason, n, self.history, pieces)
         f, x, _ = self.stab.best
         x = self.x0 if x is None else x
         return _Outcome(self.label, False, x, f, None, np.nan, reason, self.evaluations(), self.history)
@@ -483,7 +489,8 @@ def hifoo(
     plants (a cutting-plane scheme): the first plant alone, then, after each search, the
     plant worst for the controller found is added and the search continues from that
     controller, until no plant outside the set exceeds the set's maximum by more than
-    ``CERTIFY_TOL`` (relative); gradient sampling polishes the last round, and ``gamma`` is
+    ``CERTIFY_TOL`` (relative); gradient sampling polishes the last round (one more round on
+    the same plants) unless the SQP settled it, and ``gamma`` is
     the maximum over **all** plants. A box's worst case is usually held by a few corners, so
     few plants are ever optimised over. The plants are normalised with common
     controller scalings (the geometric means of their own). The full-order start is built on the
@@ -559,7 +566,8 @@ def hifoo(
         ``history`` (``(value, stable)`` per iterate of the best start: spectral abscissa
         while unstable, then H∞ norm) and ``info``: ``optimality`` (the min-norm element of
         the sampled gradients, or of the peaks' gradients in the SQP's metric),
-        ``evaluations``, ``stable``, ``start`` (which start won),
+        ``evaluations`` (of the objective; ``piece_evaluations``: of the SQP's peaks, each a
+        local maximum and its gradient), ``stable``, ``start`` (which start won),
         ``starts`` (value reached by each), ``phase_history``, ``stopped``, ``message``.
 
     Raises
@@ -661,10 +669,12 @@ def hifoo(
         return tick
 
     search = first = _search(candidates, backend, budget, ticker, gs_rng, len(plants) == 1, executor)
-    evaluations = search.evaluations
+    evaluations, pieces = search.evaluations, search.pieces
     rounds: list = []
     if len(plants) > 1:
-        search, rounds, evaluations = _active_set(search, norms, full, budget, ticker, gs_rng, settings)
+        search, rounds, evaluations, pieces = _active_set(
+            search, norms, full, budget, ticker, gs_rng, settings
+        )
     best, stable, x, value, measure = search.best, search.stable, search.x, search.value, search.measure
     outcomes = first.outcomes
     if report is not None:
@@ -695,6 +705,7 @@ def hifoo(
     info = {
         "optimality": measure,
         "evaluations": evaluations,
+        "piece_evaluations": pieces,
         "stable": True,
         "start": best.label,
         "starts": {o.label: (o.value if o.stable else np.inf) for o in outcomes},
@@ -730,6 +741,7 @@ class _Search:
     value: float
     measure: float
     evaluations: int
+    pieces: int
 
 
 def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=None) -> _Search:
@@ -739,10 +751,11 @@ def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=
     stable = [o for o in outcomes if o.stable]
     measure = np.nan
     evaluations = sum(o.evaluations for o in outcomes)
+    pieces = sum(o.pieces for o in outcomes)
     if not stable:
         best = min(outcomes, key=lambda o: o.value)
         best.history["gradient_sampling"] = []
-        return _Search(outcomes, best, False, best.x, np.inf, measure, evaluations)
+        return _Search(outcomes, best, False, best.x, np.inf, measure, evaluations, pieces)
     best = min(stable, key=lambda o: o.value)
     x, value, measure = best.x, best.value, best.measure
     gs_history: list = []
@@ -759,7 +772,7 @@ def _search(candidates, backend, budget, ticker, gs_rng, polish: bool, executor=
                 x, value = xb, f
         evaluations += fun.evaluations
     best.history["gradient_sampling"] = gs_history
-    return _Search(outcomes, best, True, x, value, measure, evaluations)
+    return _Search(outcomes, best, True, x, value, measure, evaluations, pieces)
 
 
 def _settled_by_sqp(outcome: _Outcome) -> bool:
@@ -776,10 +789,11 @@ def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
     """The cutting-plane rounds of a family (see :func:`hifoo`), from the first plant's search.
 
     Returns the last search (its value replaced by the objective over every plant), the rounds
-    ``(active plants, value on them, worst value over all plants)`` and the evaluations spent.
+    ``(active plants, value on them, worst value over all plants)`` and the evaluations and
+    piece evaluations spent.
     """
     active, rounds, polish = [0], [], False
-    evaluations = search.evaluations
+    evaluations, pieces = search.evaluations, search.pieces
     while search.stable:
         values = full.plant_values(search.x, "hinf")
         worst = int(np.argmax(values))
@@ -788,7 +802,7 @@ def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
         if budget.stop.is_set() or len(active) == len(norms):
             break
         if values[worst] <= rounds[-1][1] * (1.0 + CERTIFY_TOL):
-            if polish:
+            if polish or _settled_by_sqp(search.best):  # nothing left for gradient sampling
                 break
             polish = True
         else:
@@ -796,7 +810,8 @@ def _active_set(search, norms, full, budget, ticker, gs_rng, settings):
         sub = full if len(active) == len(norms) else _backend([norms[j] for j in active], *settings)
         search = _search([("previous round", search.x)], sub, budget, ticker, gs_rng, polish)
         evaluations += search.evaluations
-    return search, rounds, evaluations
+        pieces += search.pieces
+    return search, rounds, evaluations, pieces
 
 
 def _plants(P) -> list[GeneralizedPlant]:
@@ -864,7 +879,7 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
     work items of ``executor``.
 
     Every start runs ``RACE_ITERATIONS`` phase-2 BFGS iterations; then only the
-    ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue, up to ``BFGS_MAXIT``. The
+    ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue (:meth:`_Start.advance`). The
     choice depends only on the values reached, so a fixed seed still gives a fixed result,
     wherever the starts ran.
     """
@@ -877,7 +892,9 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
         pending = {pool.submit(s.advance, iterations) for s in group}
         while pending:
             try:
-                _, pending = wait_futures(pending, timeout=0.1)
+                done, pending = wait_futures(pending, timeout=0.1)
+                for future in done:
+                    future.result()  # a start's error is the search's, not a silently lost start
             except KeyboardInterrupt:
                 budget.reason = "interrupted"
                 budget.stop.set()
@@ -892,7 +909,7 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
                 s.attach(budget, tick)
                 budget.reason = budget.reason or reason
                 if s.tick is not None and s.bfgs is not None:
-                    s.tick(s.bfgs.it / s.bfgs.maxit)
+                    s.tick((s.fallback or s.sqp or s.bfgs).progress)
         except KeyboardInterrupt:
             budget.reason = "interrupted"
             budget.stop.set()

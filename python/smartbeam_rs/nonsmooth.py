@@ -23,7 +23,7 @@ Their line searches evaluate trial points through :func:`trial`: an objective wi
 ``bounded(x, bound)`` may return any value ``≥ bound`` for a point it rejects (the H∞ kernel
 then stops at the first frequency reaching the bound: no Hamiltonian test, no gradient).
 
-The optimality measure of both is :math:`\|d\|`, the norm of the min-norm element of the
+The optimality measure of BFGS and gradient sampling is :math:`\|d\|`, the norm of the min-norm element of the
 gradients gathered within ``evaldist`` of the point (HIFOO's stopping test,
 :math:`\|d\| \le` ``normtol``).
 
@@ -228,7 +228,7 @@ class OptimizationResult:
 
 class _Resumable:
     """A resumable run's common state: ``x, f, g``, ``measure``, ``reason`` (empty while it
-    runs), ``it``, ``history`` and a progress callback ``tick``."""
+    runs), ``it`` of ``maxit``, ``history`` and a progress callback ``tick(fraction)``."""
 
     x: np.ndarray
     f: float
@@ -236,7 +236,20 @@ class _Resumable:
     measure: float
     reason: str
     it: int
+    maxit: int
     history: list
+    tick: object
+    #: The progress already made when this run started (a run continuing another's).
+    progress_from: float = 0.0
+
+    @property
+    def progress(self) -> float:
+        """The fraction of the work done, from ``progress_from`` to 1 at ``maxit``."""
+        return self.progress_from + (1.0 - self.progress_from) * self.it / self.maxit
+
+    def _report(self) -> None:
+        if self.tick is not None:
+            self.tick(self.progress)  # type: ignore[operator]
 
     @property
     def finished(self) -> bool:
@@ -323,8 +336,7 @@ class BFGS(_Resumable):
             self.bundle_x = [self.bundle_x[i] for i in near]
             self.bundle_g = [self.bundle_g[i] for i in near]
             self.measure = float(np.linalg.norm(min_norm_element(np.array(self.bundle_g))))
-            if self.tick is not None:
-                self.tick(self.it / self.maxit)
+            self._report()
         if self.it >= self.maxit:
             self.reason = self.reason or "maxit"
         return self.result()
@@ -343,15 +355,16 @@ class PeakSQP(_Resumable):
     through its dual on the simplex (:func:`simplex_qp`):
     :math:`\min_\lambda \tfrac12 \lambda^T G^T H G \lambda + \sum_i \lambda_i (f - f_i)`,
     :math:`d = -H G\lambda`. It backtracks along :math:`d` until
-    :math:`f(x + td) \le f + c\,t\,\Delta` (``SQP_ARMIJO``), :math:`\Delta = \max_i(f_i +
+    :math:`f(x + td) < f + c\,t\,\Delta` (``SQP_ARMIJO``), :math:`\Delta = \max_i(f_i +
     g_i^T d) - f < 0` the model's decrease (halving through unstable trial points). When
     ``SQP_HALVINGS`` finite trials fail to decrease :math:`f`, a piece the model lacks has
     risen: the peaks of the trial points join the model and the step is solved again (a null
     step). :math:`H` is the BFGS inverse-Hessian update of the
     Lagrangian :math:`\sum_i \lambda_i f_i` (:math:`s = x^+ - x`,
     :math:`y = G^+\lambda - G\lambda`, the pieces followed to :math:`x^+`), skipped when
-    :math:`s^T y \le 0`; with one piece this is BFGS on :math:`f`. The optimality measure is
-    :math:`\|G\lambda\|`, the min-norm element of the active gradients in the metric.
+    :math:`s^T y \le 0`; with one piece this is BFGS on :math:`f`. The optimality measure is the
+    norm of the min-norm element of the model's gradients (those of the pieces within the band
+    of :math:`f`) at the current point.
 
     Parameters
     ----------
@@ -369,9 +382,9 @@ class PeakSQP(_Resumable):
         self.fun, self.maxit, self.tick = fun, maxit, tick
         self.x, self.f, self.g = x, f, g
         self.H: np.ndarray | None = None
-        keys, values, grads = fun.pieces(x, fun.active_pieces())
-        self.model = self._select(keys, values, grads, f)
         self.measure = float(np.linalg.norm(g))
+        keys, values, grads = fun.pieces(x, fun.active_pieces())
+        self._set_model(self._select(keys, values, grads, f))
         self.history = [f]
         self.reason = ""
         self.it = 0
@@ -389,12 +402,16 @@ class PeakSQP(_Resumable):
                 chosen.append(int(i))
         return [keys[i] for i in chosen], values[chosen], grads[chosen].T
 
+    def _set_model(self, model) -> None:
+        """Takes ``model`` at the current point, and its optimality measure."""
+        self.model = model
+        self.measure = float(np.linalg.norm(min_norm_element(model[2].T)))
+
     def run(self, until: int) -> OptimizationResult:
         """Iterates until iteration ``min(until, maxit)`` or a stopping test holds."""
         while not self.reason and self.it < min(until, self.maxit):
             self._iterate()
-            if self.tick is not None:
-                self.tick(self.it / self.maxit)
+            self._report()
         if self.it >= self.maxit:
             self.reason = self.reason or "maxit"
         return self.result()
@@ -409,7 +426,6 @@ class PeakSQP(_Resumable):
         step_gradient = G @ lam
         d = -H @ step_gradient
         decrease = float(np.max(values + d @ G)) - f
-        self.measure = float(np.linalg.norm(step_gradient))
         if not decrease < -SQP_TOL * max(abs(f), 1e-300):
             self.reason = "converged"
             return
@@ -426,11 +442,14 @@ class PeakSQP(_Resumable):
         else:
             self.null_steps += 1
             new = [k for k in trials if not any(_same_piece(k, old) for old in keys)]
-            if not new or self.null_steps >= SQP_NULL_STEPS:
-                self.reason = "linesearch"
-                return
-            more = self.fun.pieces(x, keys + new)
-            self.model = self._select(more[0], more[1], more[2], f)
+            if new and self.null_steps < SQP_NULL_STEPS:
+                more = self.fun.pieces(x, keys + new)
+                model = self._select(more[0], more[1], more[2], f)
+                grew = any(not any(_same_piece(k, old) for old in keys) for k in model[0])
+                if grew:
+                    self._set_model(model)
+                    return
+            self.reason = "linesearch"  # no piece the model lacks: it does not describe f here
             return
         self.null_steps = 0
         self.it += 1
@@ -446,7 +465,7 @@ class PeakSQP(_Resumable):
             outer = np.outer(s, Hy)
             self.H = H - rho * (outer + outer.T) + (rho * rho * float(y @ Hy) + rho) * np.outer(s, s)
         self.x, self.f, self.g = xn, fn, gn
-        self.model = self._select(followed, fvalues, Gn, fn)
+        self._set_model(self._select(followed, fvalues, Gn, fn))
         self.history.append(fn)
         h = self.history
         if len(h) > SQP_WINDOW and h[-1 - SQP_WINDOW] - fn <= SQP_STALL * abs(fn):

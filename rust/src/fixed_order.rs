@@ -22,8 +22,9 @@
 //!   `α(M) = max Re λ(M)`. For a simple active eigenvalue `λ` with right and left
 //!   eigenvectors `M v = λ v`, `uᴴ M = λ uᴴ`, `∂α/∂M = Re(ū vᵀ) / Re… = Re(ū vᵀ / (uᴴ v))`;
 //! * phase 2 (performance): `f(x) = max(‖T_zw‖∞, ε‖K‖∞)`, `+∞` when `A_cl` or `A_K` is not
-//!   stable (with a bound `stop_above`: any attained σ_max at or above it, gradient zero). The gradient of `σ_max(G(jω))` at the peak frequency with respect to the
-//!   closed-loop matrices comes from [`crate::hinf::hinf_gradient`].
+//!   stable (with a bound `stop_above`: any attained σ_max at or above it, gradient zero).
+//!   The gradient of `σ_max(G(jω))` at the peak frequency with respect to the closed-loop
+//!   matrices comes from [`crate::hinf::hinf_gradient`].
 //!
 //! The norm is the maximum of smooth pieces, the local maxima over frequency
 //! `f_i(x) = max_{ω near ω_i} σ_max(T_zw(x, jω))`, whose gradient is that of σ_max at the

@@ -901,7 +901,8 @@ pub fn hinf_gradient(
 #[derive(Debug, Clone)]
 pub struct LocalPeak {
     /// The frequency of the maximum (`0` and `∞` are kept where they start: σ_max is
-    /// stationary there by symmetry).
+    /// stationary there by symmetry, though not necessarily maximal; such a piece is still an
+    /// attained σ_max, a valid lower piece of the norm).
     pub frequency: f64,
     /// `σ_max(G(j·frequency))`.
     pub value: f64,
@@ -1264,6 +1265,7 @@ mod tests {
     #[test]
     fn stop_above_returns_an_attained_bound_or_the_norm() {
         let mut rng = Rng(31);
+        let (mut stopped_tests, mut full_tests) = (0, 0);
         for trial in 0..8 {
             let sys = random_stable(&mut rng, 2 + 3 * trial, 1 + trial % 3, 1 + trial % 2, 1e-3);
             let [a, b, c, d] = [sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref()];
@@ -1274,6 +1276,9 @@ mod tests {
                     let opts = NormOptions { method, stop_above: Some(bound), ..Default::default() };
                     let r = hinf_norm(a, b, c, d, &opts).unwrap();
                     let at_peak = sigma_max(a, b, c, d, &[r.peak_frequency]).unwrap()[0];
+                    if factor == 0.3 {
+                        (stopped_tests, full_tests) = (stopped_tests + r.iterations, full_tests + full.iterations);
+                    }
                     if factor < 1.0 {
                         assert!(r.value >= bound && r.value <= full.value * (1.0 + 1e-12), "{trial} {factor}: {r:?}");
                         assert!((at_peak - r.value).abs() <= 1e-12 * r.value, "{trial} {factor}: not attained");
@@ -1283,6 +1288,8 @@ mod tests {
                 }
             }
         }
+        // The search did stop early: a third of the norm is reached before most Hamiltonian tests.
+        assert!(2 * stopped_tests < full_tests, "{stopped_tests} vs {full_tests} Hamiltonian tests");
         let sys = siso(&[&[-1.0]], &[1.0], &[1.0], 0.0);
         let opts = NormOptions { stop_above: Some(f64::NAN), ..Default::default() };
         let e = hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts);

@@ -80,7 +80,8 @@ impl FamilyObjective {
     }
 
     /// `(value, gradient, peak_frequencies)` at `x`; with `stop_above`, phase 2 may stop at
-    /// an attained value `≥ stop_above` (gradient zero) instead of the maximum.
+    /// an attained value `≥ stop_above` instead of the maximum (its gradient is then not that
+    /// of the maximum: zero, or another plant's).
     #[pyo3(signature = (x, phase, warm_frequencies=None, stop_above=None))]
     #[allow(clippy::type_complexity)]
     fn evaluate<'py>(
@@ -94,6 +95,9 @@ impl FamilyObjective {
         let phase = phase_of(phase)?;
         let x = x.as_slice()?.to_vec();
         let warm = warm_frequencies.unwrap_or_default();
+        if stop_above.is_some_and(f64::is_nan) {
+            return Err(Error::input("stop_above", "must not be NaN").into());
+        }
         let options = HinfOptions { stop_above, ..self.options.clone() };
         let e = py.detach(|| evaluate_family(&self.family, self.order, &x, phase, &options, &warm, self.threads))?;
         Ok((e.value, e.gradient.into_pyarray(py), e.peak_frequencies.into_pyarray(py)))
