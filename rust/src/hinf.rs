@@ -940,12 +940,13 @@ pub fn local_peaks(
     let mut sides = bal.clone();
     scale_sides(&mut sides);
     let mut ev = Evaluator::of_balanced(&sides, d, Domain::Continuous);
+    let mut gradients = HessenbergGradients::new(&bal, d);
     starts
         .iter()
         .map(|&start| {
             let (frequency, value) = ev.refine(start, gain_tol)?;
             let gradient = match Domain::Continuous.point(frequency) {
-                Some(point) => gradient_of_balanced(&bal, d, point)?,
+                Some(point) => gradients.at(point)?,
                 None => gradient_at(a, b, c, d, None)?,
             };
             Ok(LocalPeak { frequency, value, gradient })
@@ -976,11 +977,87 @@ fn gradient_at(
     gradient_of_balanced(&balance(a, b, c), d, point)
 }
 
+/// The gradients of σ_max(G(s)) at many points of one model with `O(n²)` work per point:
+/// the balanced model reduced once to Hessenberg form `A_b = Q H Qᵀ` with `Q` kept (the
+/// reduction of `[B_b, I]` gives `[Qᵀ B_b, Qᵀ]`), so that at each `s` the factors of
+/// `sI − H` give `f_b = Q (sI − H)⁻¹ B̃ v` and `g_b = Q (sI − H)⁻ᴴ C̃ᴴ u` without a dense LU.
+struct HessenbergGradients<'a> {
+    bal: &'a Balanced,
+    sys: HessenbergSystem,
+    /// `Qᵀ` (n × n).
+    qt: Mat<f64>,
+    ws: FreqWorkspace,
+    g: Mat<c64>,
+}
+
+impl<'a> HessenbergGradients<'a> {
+    fn new(bal: &'a Balanced, d: MatRef<'_, f64>) -> Self {
+        let (n, m) = (bal.a.nrows(), bal.b.ncols());
+        let augmented = Mat::from_fn(n, m + n, |i, j| {
+            if j < m {
+                bal.b[(i, j)]
+            } else if i == j - m {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let reduced = HessenbergSystem::from_balanced(bal.a.clone(), augmented, bal.c.clone(), d.to_owned());
+        let qt = reduced.b.subcols(m, n).to_owned();
+        let sys =
+            HessenbergSystem::from_hessenberg(reduced.h, reduced.b.subcols(0, m).to_owned(), reduced.c, reduced.d);
+        let ws = sys.workspace();
+        let g = Mat::zeros(sys.n_outputs(), m);
+        HessenbergGradients { bal, sys, qt, ws, g }
+    }
+
+    /// [`gradient_at`] the finite point `s`.
+    fn at(&mut self, point: c64) -> Result<NormGradient> {
+        let (n, m, p) = (self.sys.n_states(), self.sys.n_inputs(), self.sys.n_outputs());
+        self.sys.response_at_into(point, &mut self.ws, self.g.as_mut())?;
+        let (u, _, v) = top_singular_triplet(self.g.as_ref())?;
+        let ft: Vec<c64> =
+            (0..n).map(|i| (0..m).fold(c64::new(0.0, 0.0), |acc, q| acc + self.ws.solution(i, q) * v[q])).collect();
+        let mut gt: Vec<c64> =
+            (0..n).map(|i| (0..p).fold(c64::new(0.0, 0.0), |acc, r| acc + u[r] * self.sys.c[(r, i)])).collect();
+        self.ws.solve_adjoint_vector(&mut gt);
+        let qt = &self.qt;
+        let back = |x: &[c64], k: usize| (0..n).fold(c64::new(0.0, 0.0), |acc, l| acc + x[l] * qt[(l, k)]);
+        let fb: Vec<c64> = (0..n).map(|k| back(&ft, k)).collect();
+        let gb: Vec<c64> = (0..n).map(|k| back(&gt, k)).collect();
+        gradient_from_vectors(self.bal, &fb, &gb, &u, &v, point)
+    }
+}
+
+/// The four gradients from `f_b = Z_b⁻¹ B_b v`, `g_b = Z_b⁻ᴴ C_bᵀ u` of the balanced model and
+/// the top singular vectors: `f = T f_b`, `g = T⁻¹ g_b`, `∂σ/∂A = Re(ḡ fᵀ)`, `∂σ/∂B = Re(ḡ vᵀ)`,
+/// `∂σ/∂C = Re(u f̄ᵀ)`, `∂σ/∂D = Re(u v̄ᵀ)`.
+fn gradient_from_vectors(
+    bal: &Balanced,
+    fb: &[c64],
+    gb: &[c64],
+    u: &[c64],
+    v: &[c64],
+    point: c64,
+) -> Result<NormGradient> {
+    let (n, m, p) = (fb.len(), v.len(), u.len());
+    let f: Vec<c64> = (0..n).map(|i| fb[i] * bal.t[i]).collect();
+    let gv: Vec<c64> = (0..n).map(|i| gb[i] / bal.t[i]).collect();
+    if f.iter().chain(gv.iter()).any(|z| !z.re.is_finite() || !z.im.is_finite()) {
+        return Err(Error::Numerical(format!("s = {point} is (numerically) an eigenvalue of a")));
+    }
+    Ok(NormGradient {
+        a: Mat::from_fn(n, n, |k, l| (gv[k].conj() * f[l]).re),
+        b: Mat::from_fn(n, m, |k, j| (gv[k].conj() * v[j]).re),
+        c: Mat::from_fn(p, n, |i, l| (u[i] * f[l].conj()).re),
+        d: Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re),
+    })
+}
+
 /// [`gradient_at`] a finite point `s` of a model with states, inputs and outputs, from its
 /// [`balance`]d form (`A = T A_b T⁻¹`, the gradients mapped back through `T`).
 fn gradient_of_balanced(bal: &Balanced, d: MatRef<'_, f64>, point: c64) -> Result<NormGradient> {
     let (n, m, p) = (bal.a.nrows(), bal.b.ncols(), bal.c.nrows());
-    let mut grad = NormGradient { a: Mat::zeros(n, n), b: Mat::zeros(n, m), c: Mat::zeros(p, n), d: Mat::zeros(p, m) };
     let to_c = |x: &f64| c64::new(*x, 0.0);
     let z = Mat::<c64>::from_fn(n, n, |i, j| {
         let x = c64::new(-bal.a[(i, j)], 0.0);
@@ -998,16 +1075,9 @@ fn gradient_of_balanced(bal: &Balanced, d: MatRef<'_, f64>, point: c64) -> Resul
     let ucol = Mat::<c64>::from_fn(p, 1, |i, _| u[i]);
     let fb = &x * &vcol; // Z_b⁻¹ B_b v
     let gb = lu.solve_adjoint(bal.c.map(to_c).transpose() * &ucol); // Z_b⁻ᴴ C_bᵀ u
-    let f: Vec<c64> = (0..n).map(|i| fb[(i, 0)] * bal.t[i]).collect();
-    let gv: Vec<c64> = (0..n).map(|i| gb[(i, 0)] / bal.t[i]).collect();
-    if f.iter().chain(gv.iter()).any(|z| !z.re.is_finite() || !z.im.is_finite()) {
-        return Err(Error::Numerical(format!("s = {point} is (numerically) an eigenvalue of a")));
-    }
-    grad.a = Mat::from_fn(n, n, |k, l| (gv[k].conj() * f[l]).re);
-    grad.b = Mat::from_fn(n, m, |k, j| (gv[k].conj() * v[j]).re);
-    grad.c = Mat::from_fn(p, n, |i, l| (u[i] * f[l].conj()).re);
-    grad.d = Mat::from_fn(p, m, |i, j| (u[i] * v[j].conj()).re);
-    Ok(grad)
+    let fb: Vec<c64> = (0..n).map(|i| fb[(i, 0)]).collect();
+    let gb: Vec<c64> = (0..n).map(|i| gb[(i, 0)]).collect();
+    gradient_from_vectors(bal, &fb, &gb, &u, &v, point)
 }
 
 #[cfg(test)]

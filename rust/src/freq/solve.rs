@@ -428,6 +428,30 @@ impl FreqWorkspace {
         }
     }
 
+    /// Solves `(sI − H)ᴴ y = rhs` in place with the factors of the last response call.
+    ///
+    /// With `sI − H = (M_{n−2} ⋯ M_0)⁻¹ U` (`M_k`: the swap of rows `k, k + 1`, then
+    /// `row_{k+1} −= l_k row_k`): `Uᴴ w = rhs` by forward substitution along the rows of `U`,
+    /// then `y = M_0ᴴ ⋯ M_{n−2}ᴴ w` (`w_k −= l̄_k w_{k+1}`, then the swap), last step first.
+    pub fn solve_adjoint_vector(&self, y: &mut [c64]) {
+        let n = self.n;
+        for j in 0..n {
+            let yj = y[j] * c64::new(self.dr[j], -self.di[j]);
+            y[j] = yj;
+            let (ur, ui) = (&self.ur[j * n..(j + 1) * n], &self.ui[j * n..(j + 1) * n]);
+            for i in j + 1..n {
+                y[i] -= c64::new(ur[i], -ui[i]) * yj;
+            }
+        }
+        for k in (0..n.saturating_sub(1)).rev() {
+            let next = y[k + 1];
+            y[k] -= c64::new(self.lr[k], -self.li[k]) * next;
+            if self.swapped[k] {
+                y.swap(k, k + 1);
+            }
+        }
+    }
+
     /// Factors `sI − H` at the point `shift = s`, computes `X = (sI − H)⁻¹ B̃` and writes
     /// `C̃ X` into `gr, gi` (`neg_h_rows`: `−H` row-major; `b_rows`: `B̃` row-major with
     /// stride `s`; `c_rows`: `C̃` row-major, `p` rows), with the AVX2/FMA back substitution

@@ -54,7 +54,7 @@ impl HessenbergSystem {
 
     /// Wraps a model whose `h` is already upper Hessenberg (row-major copies for the
     /// per-frequency kernel).
-    pub(super) fn from_hessenberg(h: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
+    pub(crate) fn from_hessenberg(h: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
         let n = h.nrows();
         let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
         let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
