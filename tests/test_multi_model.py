@@ -123,8 +123,9 @@ def test_family_objective_stop_above_gives_an_attained_bound_or_the_value():
             v, g, _ = rust.evaluate(x, "hinf", warm, bound)
             assert bound <= v <= value * (1 + 1e-12)
             assert not np.any(g)
-    with pytest.raises(sb.InputError, match="stop_above"):
-        rust.evaluate(x, "hinf", None, np.nan)
+    for phase in ("hinf", "stabilize"):
+        with pytest.raises(sb.InputError, match="^stop_above: must not be NaN"):
+            rust.evaluate(x, phase, None, np.nan)
 
 
 def test_family_objective_refuses_bad_families_by_name():

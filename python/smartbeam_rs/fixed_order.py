@@ -98,21 +98,16 @@ class _Function:
             self.best = (f, x.copy(), g.copy())
 
     def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        self.budget.check()
-        f, g, peak = self.backend.evaluate(x, self.phase, self.warm)
-        self.evaluations += 1
-        self._note(f, x, g, peak)
-        self.last_peaks = peak
-        return f, g
+        return self.bounded(x, None)
 
-    def bounded(self, x: np.ndarray, bound: float) -> tuple[float, np.ndarray]:
+    def bounded(self, x: np.ndarray, bound: float | None) -> tuple[float, np.ndarray]:
         """``(f, ∇f)``, or an attained value ``≥ bound`` with a zero gradient once the kernel
         finds one (no Hamiltonian test, no gradient): a line search's trial point. A bound is
-        never the best point."""
+        never the best point; ``bound = None``: the exact value."""
         self.budget.check()
         f, g, peak = self.backend.evaluate(x, self.phase, self.warm, bound)
         self.evaluations += 1
-        self._note(f, x, g, peak, candidate=f < bound)
+        self._note(f, x, g, peak, candidate=bound is None or f < bound)
         self.last_peaks = peak
         return f, g
 

@@ -566,6 +566,9 @@ pub fn evaluate(
     phase: Phase,
     opts: &HinfOptions,
 ) -> Result<Evaluation> {
+    if opts.stop_above.is_some_and(f64::is_nan) {
+        return Err(Error::input("stop_above", "must not be NaN"));
+    }
     let k = ControllerMatrices::from_vector(order, plant.nu(), plant.ny(), x)?;
     match phase {
         Phase::Stabilize => stability_objective(plant, &k, opts.stable_controller),

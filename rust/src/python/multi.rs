@@ -95,9 +95,6 @@ impl FamilyObjective {
         let phase = phase_of(phase)?;
         let x = x.as_slice()?.to_vec();
         let warm = warm_frequencies.unwrap_or_default();
-        if stop_above.is_some_and(f64::is_nan) {
-            return Err(Error::input("stop_above", "must not be NaN").into());
-        }
         let options = HinfOptions { stop_above, ..self.options.clone() };
         let e = py.detach(|| evaluate_family(&self.family, self.order, &x, phase, &options, &warm, self.threads))?;
         Ok((e.value, e.gradient.into_pyarray(py), e.peak_frequencies.into_pyarray(py)))
