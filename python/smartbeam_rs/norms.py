@@ -232,8 +232,10 @@ def hinf_norm(
     method : {"levelset", "bisection"}
         Level-set iteration (fast, quadratic) or plain bisection on the Hamiltonian test.
     warm_frequency : float, optional
-        A previous peak frequency (rad/s) added to the test frequencies, to speed up
-        repeated calls on slowly changing models (optimisation loops).
+        A previous peak frequency (rad/s), to speed up repeated calls on slowly changing
+        models (optimisation loops, Monte Carlo samples): the level-set search then
+        samples σ_max at it, at 0 and at the two pole frequencies next to it instead of at
+        every pole's; the Hamiltonian test certifies the result either way.
     dt : float, optional
         Sample time (s) of a discrete-time model given by its matrices; must agree with
         the model's own ``dt`` when it has one.

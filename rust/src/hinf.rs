@@ -13,8 +13,9 @@
 //! eigenvalues iff `γ < ‖G‖∞` (Boyd–Balakrishnan–Bruinsma–Steinbuch).
 //!
 //! **Level-set method** ([`NormMethod::LevelSet`]): a lower bound `γ_lb` from the test
-//! frequencies `0`, `∞`, each pole's `|λ|` (and `Im λ` for well-damped poles) and the
-//! warm-start frequency, each candidate peak polished by a safeguarded secant search on
+//! frequencies `0`, `∞`, each pole's `|λ|` (and `Im λ` for well-damped poles) or, given a
+//! warm-start frequency, that one and the two pole frequencies next to it, each candidate
+//! peak polished by a safeguarded secant search on
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
 //! is tested (never below `σ_max(D)(1 + 10⁻⁶)`, where `R⁻¹` would swamp the eigenvalues;
 //! see [`level_set`]): no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
@@ -83,8 +84,10 @@ pub struct NormOptions {
     pub tol: f64,
     /// Search method (default level set).
     pub method: NormMethod,
-    /// A previous peak frequency (rad/s) added to the test frequencies, e.g. the last
-    /// iterate's peak inside an optimisation loop.
+    /// A previous peak frequency (rad/s), e.g. the last iterate's peak inside an
+    /// optimisation loop: the level-set search then samples it and the two pole
+    /// frequencies next to it instead of every pole's (the Hamiltonian test certifies
+    /// the result either way).
     pub warm_frequency: Option<f64>,
     /// Stop at the first attained σ_max at or above this value: the result is then that
     /// lower bound (`≥ stop_above`), not the norm. For callers that only need to know
@@ -597,7 +600,8 @@ fn continuous_norm(
             return Ok(NormResult { value: s, peak_frequency: w * unit, iterations: 0, stability });
         }
     }
-    // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different), the warm start.
+    // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different); with a warm
+    // start, those next to it ([`near_warm`]) and the warm start itself.
     let mut tests = vec![0.0];
     for (re, im) in poles() {
         if im >= 0.0 {
@@ -608,8 +612,12 @@ fn continuous_norm(
             }
         }
     }
+    let evaluated = match opts.warm_frequency {
+        Some(w) if opts.method == NormMethod::LevelSet => near_warm(&tests, w),
+        _ => tests.clone(),
+    };
     tests.extend(opts.warm_frequency);
-    let samples = sample(&mut ev, tests, Some(sigma_d))?;
+    let samples = sample(&mut ev, evaluated.into_iter().chain(opts.warm_frequency).collect(), Some(sigma_d))?;
     let lower = samples[0].0;
     if rescale {
         // The gain's binary exponent: from `lower`, or, when σ_max underflowed at every
@@ -638,7 +646,7 @@ fn continuous_norm(
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
     let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
-    let (value, peak, iterations) = level_set(&mut ev, samples, |gamma| ham.crossings(gamma), sigma_d, opts)?;
+    let (value, peak, iterations) = level_set(&mut ev, samples, &tests, |gamma| ham.crossings(gamma), sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability })
 }
 
@@ -697,6 +705,20 @@ impl Evaluator {
     }
 }
 
+/// The test frequencies a warm-started level-set search evaluates: `0` and the pole
+/// frequencies of `tests` next to the warm frequency `w` (the closest at or below it and
+/// above it; `w` itself is added by the caller).
+///
+/// A warm start is the peak of a nearby model (an optimiser's last iterate, a Monte Carlo
+/// sample's nominal loop), so the peak sits at `w` or at the resonance it moved with, and
+/// the Hamiltonian test finds any other that is higher: the remaining poles' σ_max
+/// evaluations (about 20 of 23 per norm on the paper loop) buy nothing there.
+fn near_warm(tests: &[f64], w: f64) -> Vec<f64> {
+    let below = tests.iter().copied().filter(|&t| t <= w).fold(0.0, f64::max);
+    let above = tests.iter().copied().filter(|&t| t > w).fold(f64::INFINITY, f64::min);
+    [0.0, below, above].into_iter().filter(|t| t.is_finite()).collect()
+}
+
 /// `(σ_max, ω)` at the test frequencies `tests` (sorted, near-duplicates dropped) and
 /// `at_infinity` = σ_max(D) at `ω = ∞` if given, largest first.
 fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>) -> Result<Vec<(f64, f64)>> {
@@ -728,6 +750,7 @@ fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>) -> 
 fn level_set(
     ev: &mut Evaluator,
     samples: Vec<(f64, f64)>,
+    span: &[f64],
     mut crossings: impl FnMut(f64) -> Result<Vec<f64>>,
     sigma_d: f64,
     opts: &NormOptions,
@@ -794,7 +817,7 @@ fn level_set(
                 }
             }
             if raised && !reached(lower) {
-                if let Some((s, w)) = sweep_for_peak(ev, &samples, gain_tol)? {
+                if let Some((s, w)) = sweep_for_peak(ev, span, gain_tol)? {
                     if s > lower {
                         (lower, peak) = (s, w);
                     }
@@ -835,8 +858,8 @@ const SWEEP_PER_DECADE: f64 = 40.0;
 /// The polished best of σ_max on a logarithmic grid ([`SWEEP_PER_DECADE`]) from a tenth of
 /// the smallest positive test frequency of the [`sample`]s to ten times the largest finite
 /// one (at most the Nyquist frequency), or `None` when there is no such range.
-fn sweep_for_peak(ev: &mut Evaluator, samples: &[(f64, f64)], gain_tol: f64) -> Result<Option<(f64, f64)>> {
-    let finite = samples.iter().map(|s| s.1).filter(|w| w.is_finite() && *w > 0.0);
+fn sweep_for_peak(ev: &mut Evaluator, span: &[f64], gain_tol: f64) -> Result<Option<(f64, f64)>> {
+    let finite = span.iter().copied().filter(|w| w.is_finite() && *w > 0.0);
     let (lo, hi) = finite.fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
     if hi == 0.0 {
         return Ok(None);
@@ -1265,6 +1288,26 @@ mod tests {
         let opts = NormOptions { warm_frequency: Some(cold.peak_frequency), ..Default::default() };
         let warm = hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts).unwrap();
         assert!((warm.value - cold.value).abs() <= 1e-12 * cold.value && warm.iterations == 1, "{warm:?}");
+    }
+
+    #[test]
+    fn a_warm_start_away_from_the_peak_still_finds_it() {
+        // Lightly damped models with resonances over three decades: warm starts at
+        // frequencies that are not the peak (between resonances, at a minor one, far
+        // outside) sample only the poles next to them, so the Hamiltonian test must find
+        // the peak; the value is the cold search's to the tolerance.
+        let mut rng = Rng(17);
+        for trial in 0..12 {
+            let sys = random_stable(&mut rng, 10 + 2 * (trial % 4), 2, 2, 1e-3);
+            let cold = norm(&sys, NormMethod::LevelSet);
+            for w in [0.0, 0.37 * cold.peak_frequency, 2.9 * cold.peak_frequency, 1e-3, 1e4] {
+                let opts = NormOptions { warm_frequency: Some(w), ..Default::default() };
+                let warm =
+                    hinf_norm(sys[0].as_ref(), sys[1].as_ref(), sys[2].as_ref(), sys[3].as_ref(), &opts).unwrap();
+                let gap = (warm.value - cold.value).abs() / cold.value;
+                assert!(gap <= 4e-10, "trial {trial}, warm {w}: {} against {}", warm.value, cold.value);
+            }
+        }
     }
 
     #[test]

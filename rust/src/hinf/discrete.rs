@@ -160,8 +160,8 @@ pub fn discrete_hinf_norm(
         Ok(omegas)
     };
     let cayley_sigma_d = feedthrough_gain(cayley.d.as_ref())?;
-    let samples = sample(&mut model.evaluator, tests, None)?;
-    let (value, peak, iterations) = level_set(&mut model.evaluator, samples, crossings, cayley_sigma_d, opts)?;
+    let samples = sample(&mut model.evaluator, tests.clone(), None)?;
+    let (value, peak, iterations) = level_set(&mut model.evaluator, samples, &tests, crossings, cayley_sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks, stability })
 }
 
