@@ -251,6 +251,37 @@ def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
         assert r.iterations < 100
 
 
+def test_weak_wolfe_halves_through_unstable_trials_beyond_its_bisections():
+    # f = 1e8·x, unstable (inf) below x = −1e-9: the step −∇f needs about 57 halvings
+    # through inf before a finite trial, more than the 30 bisections of finite ones.
+    def fun(x):
+        return (1e8 * float(x[0]) if x[0] > -1e-9 else np.inf), np.array([1e8])
+
+    x0 = np.zeros(1)
+    t, x, f, _, status = nonsmooth.weak_wolfe(fun, x0, 0.0, np.array([1e8]), np.array([-1e8]))
+    assert status in (0, 1) and f < 0.0 and -1e-9 < x[0] < 0.0
+    # with no halvings through instability allowed it fails, as it did before
+    assert nonsmooth.weak_wolfe(fun, x0, 0.0, np.array([1e8]), np.array([-1e8]), max_unstable=30)[4] == 2
+
+
+def test_race_stops_starts_far_behind_the_best_at_the_check(monkeypatch):
+    P, _ = load("HE1")
+    reached = {}
+    advance = fo._Start.advance
+
+    def recording(self, iterations):
+        advance(self, iterations)
+        reached[self.label] = iterations
+
+    monkeypatch.setattr(fo._Start, "advance", recording)
+    monkeypatch.setattr(fo, "RACE_PRUNE", 1.0 + 1e-12)  # only the best start goes on
+    design = sb.hifoo(P, order=1, seed=0, starts=3, stable_controller=False)
+    best = design.info["start"]
+    assert reached[best] == nonsmooth.BFGS_MAXIT
+    assert all(n == fo.RACE_CHECK for label, n in reached.items() if label != best), reached
+    assert all(v >= design.info["starts"][best] for v in design.info["starts"].values())
+
+
 def test_a_bounded_trial_is_never_the_best_point():
     P = sb.GeneralizedPlant.from_matrices(*[np.asarray(m) for m in _small_plant()])
     norm = fo._Normalisation.of(P)

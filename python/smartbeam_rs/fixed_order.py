@@ -68,6 +68,11 @@ from .progress import as_callback
 #: best ``RACE_SURVIVORS`` continue (the others rarely catch up: on the paper plant the
 #: ranking after 100 iterations already holds the eventual winner).
 RACE_ITERATIONS, RACE_SURVIVORS = 100, 2
+#: Before that, after ``RACE_CHECK`` iterations, a start more than ``RACE_PRUNE`` times the
+#: best start's value stops: the random starts of the 8- and 12-element beams were
+#: 300–10⁵ times off there and cost half the race, while every eventual winner on those,
+#: the paper plant and COMPleib's AC1, HE1, REA1 was within 12 times the best.
+RACE_CHECK, RACE_PRUNE = 25, 100.0
 #: Phase 1 ends when the spectral abscissa (in normalised time) is below ``-STABILITY_MARGIN``.
 STABILITY_MARGIN = 1e-6
 
@@ -873,10 +878,11 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
     """Races the starts, in parallel threads (the Rust objective releases the GIL), or as
     work items of ``executor``.
 
-    Every start runs ``RACE_ITERATIONS`` phase-2 BFGS iterations; then only the
-    ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue (:meth:`_Start.advance`). The
-    choice depends only on the values reached, so a fixed seed still gives a fixed result,
-    wherever the starts ran.
+    Every start runs ``RACE_CHECK`` phase-2 BFGS iterations, those within ``RACE_PRUNE``
+    times the best value go on to ``RACE_ITERATIONS``, and then only the ``RACE_SURVIVORS``
+    best (lowest H∞ norm so far) continue (:meth:`_Start.advance`). The choices depend only
+    on the values reached, so a fixed seed still gives a fixed result, wherever the starts
+    ran.
     """
     import os
 
@@ -913,16 +919,21 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
             for s in group:  # those not back keep their state before this round
                 s.stopped = s.stopped or not s.finished
 
-    if executor is not None:
-        race_remote(starts, RACE_ITERATIONS)
+    def rounds(run):
+        run(starts, RACE_CHECK)
         ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
+        kept = [s for s in ranked if s.value() <= RACE_PRUNE * ranked[0].value()]
         if not budget.stop.is_set():
-            race_remote(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
+            run(kept, RACE_ITERATIONS)
+        ranked = sorted((s for s in kept if np.isfinite(s.value())), key=_Start.value)
+        if not budget.stop.is_set():
+            run(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
+
+    if executor is not None:
+        rounds(race_remote)
         return [s.outcome() for s in starts]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        race(starts, RACE_ITERATIONS)
-        ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
-        race(ranked[:RACE_SURVIVORS], nonsmooth.BFGS_MAXIT)
+        rounds(race)
     return [s.outcome() for s in starts]
 
 

@@ -48,6 +48,9 @@ NORMTOL = 1e-3
 EVALDIST = 1e-3
 #: Weak Wolfe constants (Lewis–Overton): sufficient decrease and curvature.
 WOLFE_C1, WOLFE_C2 = 0.0, 0.5
+#: Halvings of a weak Wolfe step through unstable (infinite) trial points, besides its 30
+#: bisections of finite ones.
+WOLFE_UNSTABLE = 100
 #: Iteration limits of BFGS (per phase and start) and of gradient sampling.
 BFGS_MAXIT, GS_MAXIT = 1000, 100
 BFGS_NORMTOL = 1e-6
@@ -174,18 +177,23 @@ def trial(fun, x, bound):
     return fun(x) if bounded is None else bounded(x, bound)
 
 
-def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30):
+def weak_wolfe(
+    fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_expand=30, max_unstable=WOLFE_UNSTABLE
+):
     """Weak Wolfe line search for nonsmooth functions (Lewis & Overton, 2013).
 
     Finds ``t`` with ``f(x0 + t d) < f0 + c1 t g0ᵀd`` and ``g(x0 + t d)ᵀd ≥ c2 g0ᵀd`` by
-    doubling until bracketed, then bisection; ``inf`` values fail the first test.
+    doubling until bracketed, then bisection; ``inf`` values fail the first test. A
+    bisection from an ``inf`` trial (an unstable loop: the step is only too long) counts
+    against ``max_unstable``, not ``max_bisect``: the first step ``-∇f`` of a start with
+    ``‖∇f‖ ~ 10⁸`` needs some 35 of them.
     Returns ``(t, x, f, g, status)``: 0 both conditions hold, 1 only sufficient decrease
     (the last such point), 2 no decrease found.
     """
     alpha, beta, t = 0.0, np.inf, 1.0
     g0d = float(g0 @ d)
     best = None
-    n_bisect = n_expand = 0
+    n_bisect = n_expand = n_unstable = 0
     while True:
         x = x0 + t * d
         bound = f0 + c1 * t * g0d
@@ -199,10 +207,13 @@ def weak_wolfe(fun, x0, f0, g0, d, c1=WOLFE_C1, c2=WOLFE_C2, max_bisect=30, max_
             else:
                 return t, x, f, g, 0
         if beta < np.inf:
-            if n_bisect >= max_bisect:
+            if np.isfinite(f):
+                n_bisect += 1
+            else:
+                n_unstable += 1
+            if n_bisect > max_bisect or n_unstable > max_unstable:
                 break
             t = 0.5 * (alpha + beta)
-            n_bisect += 1
         else:
             if n_expand >= max_expand:
                 break
