@@ -274,6 +274,7 @@ def test_race_stops_starts_far_behind_the_best_at_the_check(monkeypatch):
         reached[self.label] = iterations
 
     monkeypatch.setattr(fo._Start, "advance", recording)
+    monkeypatch.setattr(fo, "RACE_KEEP", 1)
     monkeypatch.setattr(fo, "RACE_PRUNE", 1.0 + 1e-12)  # only the best start goes on
     design = sb.hifoo(P, order=1, seed=0, starts=3, stable_controller=False)
     best = design.info["start"]

@@ -68,11 +68,12 @@ from .progress import as_callback
 #: best ``RACE_SURVIVORS`` continue (the others rarely catch up: on the paper plant the
 #: ranking after 100 iterations already holds the eventual winner).
 RACE_ITERATIONS, RACE_SURVIVORS = 100, 2
-#: Before that, after ``RACE_CHECK`` iterations, a start more than ``RACE_PRUNE`` times the
-#: best start's value stops: the random starts of the 8- and 12-element beams were
-#: 300–10⁵ times off there and cost half the race, while every eventual winner on those,
-#: the paper plant and COMPleib's AC1, HE1, REA1 was within 12 times the best.
-RACE_CHECK, RACE_PRUNE = 25, 100.0
+#: Before that, after ``RACE_CHECK`` iterations, only the ``RACE_KEEP`` best starts and those
+#: within ``RACE_PRUNE`` times the best value go on. On the paper plant, the 8- and
+#: 12-element beams and COMPleib's AC1, HE1, REA1 every eventual winner was one of the
+#: best two there or within 1.9 times the best (the 12-element winner was second, 11.7
+#: times off); the random starts of the beams were 11–10⁵ times off and cost half the race.
+RACE_CHECK, RACE_KEEP, RACE_PRUNE = 25, RACE_SURVIVORS + 1, 10.0
 #: Phase 1 ends when the spectral abscissa (in normalised time) is below ``-STABILITY_MARGIN``.
 STABILITY_MARGIN = 1e-6
 
@@ -878,8 +879,9 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
     """Races the starts, in parallel threads (the Rust objective releases the GIL), or as
     work items of ``executor``.
 
-    Every start runs ``RACE_CHECK`` phase-2 BFGS iterations, those within ``RACE_PRUNE``
-    times the best value go on to ``RACE_ITERATIONS``, and then only the ``RACE_SURVIVORS``
+    Every start runs ``RACE_CHECK`` phase-2 BFGS iterations, the ``RACE_KEEP`` best and
+    those within ``RACE_PRUNE`` times the best value go on to ``RACE_ITERATIONS``, and then
+    only the ``RACE_SURVIVORS``
     best (lowest H∞ norm so far) continue (:meth:`_Start.advance`). The choices depend only
     on the values reached, so a fixed seed still gives a fixed result, wherever the starts
     ran.
@@ -922,7 +924,7 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
     def rounds(run):
         run(starts, RACE_CHECK)
         ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
-        kept = [s for s in ranked if s.value() <= RACE_PRUNE * ranked[0].value()]
+        kept = ranked[:RACE_KEEP] + [s for s in ranked[RACE_KEEP:] if s.value() <= RACE_PRUNE * ranked[0].value()]
         if not budget.stop.is_set():
             run(kept, RACE_ITERATIONS)
         ranked = sorted((s for s in kept if np.isfinite(s.value())), key=_Start.value)
