@@ -924,7 +924,8 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
     def rounds(run):
         run(starts, RACE_CHECK)
         ranked = sorted((s for s in starts if np.isfinite(s.value())), key=_Start.value)
-        kept = ranked[:RACE_KEEP] + [s for s in ranked[RACE_KEEP:] if s.value() <= RACE_PRUNE * ranked[0].value()]
+        near = [s for s in ranked[RACE_KEEP:] if s.value() <= RACE_PRUNE * ranked[0].value()]
+        kept = ranked[:RACE_KEEP] + near
         if not budget.stop.is_set():
             run(kept, RACE_ITERATIONS)
         ranked = sorted((s for s in kept if np.isfinite(s.value())), key=_Start.value)
