@@ -35,7 +35,6 @@ plant, rigid-body modes, sensor outputs whose gains move, a field outside the pa
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,7 +70,6 @@ class LoopStack:
     C: np.ndarray
     D: np.ndarray
     loop_states: np.ndarray
-    warm_frequency: float
 
     @classmethod
     def build(cls, beam: Beam, controller, weights, outputs, n_modes) -> LoopStack | None:
@@ -96,7 +94,6 @@ class LoopStack:
         A, B, C, D = lft_matrices(P, controller)
         n_plant = P.n_states
         loop_states = np.concatenate([np.arange(2 * nd), n_plant + np.arange(controller.order)])
-        norm = _core.hinf_norm(A, B, C, D)
         return cls(
             beam=beam,
             fields=fields,
@@ -114,7 +111,6 @@ class LoopStack:
             C=C,
             D=D,
             loop_states=loop_states,
-            warm_frequency=float(norm[1]) if math.isfinite(norm[1]) else 0.0,
         )
 
     def covers(self, beam: Beam) -> bool:
@@ -216,12 +212,15 @@ class LoopStack:
 
         A, B, C, D = self.closed_loops(beams)
         alpha = self._abscissae(A, threads)
+        # No warm start: the nominal peak frequency is off every sample's peak (the
+        # resonances move with the parameters), and polishing from it cost more than the
+        # pole frequencies it saved (2000 paper loops: 1.8–2.0 s cold against 2.0 s warm
+        # with the order-2 controller, 6.9–7.2 s against 9.8–10.8 s with the full-order one).
         values, peaks, errors = _core.hinf_norm_batch(
             np.ascontiguousarray(A),
             np.ascontiguousarray(B),
             np.ascontiguousarray(C),
             np.ascontiguousarray(D),
-            warm_frequency=self.warm_frequency,
             threads=threads,
         )
         _raise_first(errors)
