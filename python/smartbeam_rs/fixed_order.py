@@ -881,10 +881,9 @@ def _run_starts(candidates, backend, budget, ticker, executor=None) -> list[_Out
 
     Every start runs ``RACE_CHECK`` phase-2 BFGS iterations, the ``RACE_KEEP`` best and
     those within ``RACE_PRUNE`` times the best value go on to ``RACE_ITERATIONS``, and then
-    only the ``RACE_SURVIVORS``
-    best (lowest H∞ norm so far) continue (:meth:`_Start.advance`). The choices depend only
-    on the values reached, so a fixed seed still gives a fixed result, wherever the starts
-    ran.
+    only the ``RACE_SURVIVORS`` best (lowest H∞ norm so far) continue
+    (:meth:`_Start.advance`). The choices depend only on the values reached, so a fixed
+    seed still gives a fixed result, wherever the starts ran.
     """
     import os
 

@@ -233,9 +233,11 @@ def hinf_norm(
         Level-set iteration (fast, quadratic) or plain bisection on the Hamiltonian test.
     warm_frequency : float, optional
         A previous peak frequency (rad/s), to speed up repeated calls on slowly changing
-        models (optimisation loops, Monte Carlo samples): the level-set search then
-        samples σ_max at it, at 0 and at the two pole frequencies next to it instead of at
-        every pole's; the Hamiltonian test certifies the result either way.
+        models (optimisation loops): the level-set search then samples σ_max at it, at 0
+        and at the two pole frequencies next to it instead of at every pole's; the
+        Hamiltonian test certifies the result either way. Where the peak may jump to
+        another resonance between calls, leave it out: a lower first bound costs more
+        Hamiltonian tests than the pole frequencies it saves.
     dt : float, optional
         Sample time (s) of a discrete-time model given by its matrices; must agree with
         the model's own ``dt`` when it has one.

@@ -709,10 +709,11 @@ impl Evaluator {
 /// frequencies of `tests` next to the warm frequency `w` (the closest at or below it and
 /// above it; `w` itself is added by the caller).
 ///
-/// A warm start is the peak of a nearby model (an optimiser's last iterate, a Monte Carlo
-/// sample's nominal loop), so the peak sits at `w` or at the resonance it moved with, and
-/// the Hamiltonian test finds any other that is higher: the remaining poles' σ_max
-/// evaluations (about 20 of 23 per norm on the paper loop) buy nothing there.
+/// A warm start is the peak of a nearby model (an optimiser's last iterate), so the peak
+/// sits at `w` or at the resonance it moved with, and the Hamiltonian test finds any other
+/// that is higher: the remaining poles' σ_max evaluations buy nothing there. Where the
+/// peak may have moved to another resonance (Monte Carlo samples of ±25 % parameters), a
+/// cold search's lower bound from every pole saves Hamiltonian tests that cost more.
 fn near_warm(tests: &[f64], w: f64) -> Vec<f64> {
     let below = tests.iter().copied().filter(|&t| t <= w).fold(0.0, f64::max);
     let above = tests.iter().copied().filter(|&t| t > w).fold(f64::INFINITY, f64::min);
@@ -746,7 +747,8 @@ fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>) -> 
 /// optimised loops have). A level-set test is therefore never taken below
 /// `σ_max(D)(1 + SINGULAR_GAP)`; when such a raised test certifies the bound, the norm lies
 /// within `SINGULAR_GAP` of the attained value, and [`sweep_for_peak`] looks for a peak in
-/// that band.
+/// that band, over the range of the test frequencies `span` (every pole's, also when only
+/// some of them were sampled).
 fn level_set(
     ev: &mut Evaluator,
     samples: Vec<(f64, f64)>,
@@ -856,8 +858,8 @@ fn level_set(
 const SWEEP_PER_DECADE: f64 = 40.0;
 
 /// The polished best of σ_max on a logarithmic grid ([`SWEEP_PER_DECADE`]) from a tenth of
-/// the smallest positive test frequency of the [`sample`]s to ten times the largest finite
-/// one (at most the Nyquist frequency), or `None` when there is no such range.
+/// the smallest positive frequency of `span` to ten times the largest finite one (at most
+/// the Nyquist frequency), or `None` when there is no such range.
 fn sweep_for_peak(ev: &mut Evaluator, span: &[f64], gain_tol: f64) -> Result<Option<(f64, f64)>> {
     let finite = span.iter().copied().filter(|w| w.is_finite() && *w > 0.0);
     let (lo, hi) = finite.fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
