@@ -7,12 +7,159 @@
 //! `P_k` the Householder reflector that zeroes column `k` below the subdiagonal:
 //! unblocked (LAPACK `dgehd2`) up to order [`UNBLOCKED_MAX`], faer's blocked reduction
 //! beyond.
+//!
+//! **Block-triangular models** ([`reduce`]). When the states split into groups that do
+//! not feed back into one another (the strongly connected components of the graph with
+//! an edge `i → j` where `A_ij ≠ 0`, such as the weights of a generalized plant around a
+//! closed loop), a permutation `Π` ordered topologically (Kosaraju) makes
+//!
+//! ```text
+//!   Πᵀ A Π = ⎡ A₁₁  A₁₂  ⋯ ⎤        Q = Π · diag(Q₁, Q₂, …),   Q_kᵀ A_kk Q_k upper Hessenberg,
+//!            ⎢  0   A₂₂  ⋯ ⎥
+//!            ⎣  0    0   ⋱ ⎦
+//! ```
+//!
+//! block upper triangular, and each diagonal block is reduced on its own, its reflectors
+//! applied to the blocks beside and above it and to `B`, `C`. The result is again upper
+//! Hessenberg (its subdiagonal is exactly zero between blocks, where the eigenvalue
+//! iteration deflates at once) and orthogonally similar to `A`, at `Σ n_k³` instead of
+//! `n³` work.
 
 use crate::reflector::{reflect_column, reflect_columns};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::evd::hessenberg;
 use faer::linalg::householder;
-use faer::{Conj, Mat, Par};
+use faer::{Conj, Mat, MatRef, Par};
+
+/// `(Qᵀ A Q, Qᵀ B, C Q)` with `Qᵀ A Q` upper Hessenberg and `Q` orthogonal: block by block
+/// when `A` is block triangular up to a permutation ([`triangular_blocks`]), else in one
+/// piece ([`reduce_dense`]).
+pub(super) fn reduce(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let Some((order, bounds)) = triangular_blocks(a.as_ref()) else {
+        return reduce_dense(a, b, c);
+    };
+    let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
+    let mut h = Mat::from_fn(n, n, |i, j| a[(order[i], order[j])]);
+    let mut bp = Mat::from_fn(n, m, |i, j| b[(order[i], j)]);
+    let mut cp = Mat::from_fn(p, n, |i, j| c[(i, order[j])]);
+    for window in bounds.windows(2) {
+        let (s, e) = (window[0], window[1]);
+        let k = e - s;
+        if k <= 2 {
+            continue; // already Hessenberg
+        }
+        // The block's reflectors act on its rows to its right (and of B) from the left,
+        // and on its columns above it (and of C) from the right.
+        let (right, above) = (n - e, s);
+        let block = h.as_ref().submatrix(s, s, k, k).to_owned();
+        let rows =
+            Mat::from_fn(k, right + m, |i, j| if j < right { h[(s + i, e + j)] } else { bp[(s + i, j - right)] });
+        let cols = Mat::from_fn(above + p, k, |i, j| if i < above { h[(i, s + j)] } else { cp[(i - above, s + j)] });
+        let (block, rows, cols) = reduce_dense(block, rows, cols);
+        h.as_mut().submatrix_mut(s, s, k, k).copy_from(&block);
+        for j in 0..right + m {
+            for i in 0..k {
+                if j < right {
+                    h[(s + i, e + j)] = rows[(i, j)];
+                } else {
+                    bp[(s + i, j - right)] = rows[(i, j)];
+                }
+            }
+        }
+        for j in 0..k {
+            for i in 0..above + p {
+                if i < above {
+                    h[(i, s + j)] = cols[(i, j)];
+                } else {
+                    cp[(i - above, s + j)] = cols[(i, j)];
+                }
+            }
+        }
+    }
+    (h, bp, cp)
+}
+
+/// The reduction of an `A` without exploitable structure: unblocked up to
+/// [`UNBLOCKED_MAX`], blocked beyond.
+fn reduce_dense(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    if a.nrows() <= UNBLOCKED_MAX {
+        reduce_unblocked(a, b, c)
+    } else {
+        reduce_blocked(a, b, c)
+    }
+}
+
+/// The strongly connected components of the graph of `A` (an edge `i → j` where
+/// `A_ij ≠ 0`, `i ≠ j`) in topological order: `(order, bounds)` with the states
+/// `order[bounds[k]..bounds[k + 1]]` (ascending) forming block `k` and `A_ij = 0` whenever
+/// `i`'s block comes after `j`'s, so that `A(order, order)` is block upper triangular.
+/// `None` when there is a single block. Kosaraju's two depth-first passes, `O(n²)` on the
+/// dense pattern.
+fn triangular_blocks(a: MatRef<'_, f64>) -> Option<(Vec<usize>, Vec<usize>)> {
+    let n = a.nrows();
+    if n < 2 {
+        return None;
+    }
+    let edge = |i: usize, j: usize| i != j && a[(i, j)] != 0.0;
+    // Pass 1: the states by finishing time of a depth-first search along the edges.
+    let mut finished = Vec::with_capacity(n);
+    let mut seen = vec![false; n];
+    let mut stack: Vec<(usize, usize)> = Vec::with_capacity(n);
+    for root in 0..n {
+        if seen[root] {
+            continue;
+        }
+        seen[root] = true;
+        stack.push((root, 0));
+        while let Some(&mut (i, ref mut next)) = stack.last_mut() {
+            match (*next..n).find(|&j| edge(i, j) && !seen[j]) {
+                Some(j) => {
+                    *next = j + 1;
+                    seen[j] = true;
+                    stack.push((j, 0));
+                }
+                None => {
+                    finished.push(i);
+                    stack.pop();
+                }
+            }
+        }
+    }
+    // Pass 2: along the reversed edges from the latest finisher; each tree is a component,
+    // and they come out sources first (topological order of the condensation).
+    let mut block = vec![usize::MAX; n];
+    let mut components: Vec<Vec<usize>> = Vec::new();
+    for &root in finished.iter().rev() {
+        if block[root] != usize::MAX {
+            continue;
+        }
+        let id = components.len();
+        let mut members = vec![root];
+        block[root] = id;
+        let mut todo = vec![root];
+        while let Some(j) = todo.pop() {
+            for i in 0..n {
+                if block[i] == usize::MAX && edge(i, j) {
+                    block[i] = id;
+                    members.push(i);
+                    todo.push(i);
+                }
+            }
+        }
+        members.sort_unstable();
+        components.push(members);
+    }
+    if components.len() == 1 {
+        return None;
+    }
+    let mut bounds = vec![0];
+    let mut order = Vec::with_capacity(n);
+    for members in components {
+        order.extend(members);
+        bounds.push(order.len());
+    }
+    Some((order, bounds))
+}
 
 /// Largest order reduced by [`hessenberg_unblocked`] (faer's blocked reduction, with
 /// its block-reflector set-up and scratch allocations, pays off only beyond it).
@@ -137,6 +284,85 @@ mod tests {
     use crate::freq::HessenbergSystem;
     use crate::testing::{dense_response, random_stable, Rng};
     use faer::c64;
+
+    /// A model of blocks that feed forward only (sizes 1 to 34, in a random state order):
+    /// found and reduced block by block, it is Hessenberg with zeros between the blocks,
+    /// keeps the Frobenius norms, the response and the eigenvalues of the dense reduction.
+    #[test]
+    fn block_triangular_models_reduce_block_by_block() {
+        let mut rng = Rng(31);
+        for sizes in [vec![1usize, 1], vec![3, 1, 2], vec![5, 1, 1, 4, 1], vec![34, 1, 2, 1, 3]] {
+            let n: usize = sizes.iter().sum();
+            let (m, p) = (3, 2);
+            let [dense, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
+            // Block upper triangular in the block order, then the states shuffled.
+            let mut start = vec![0];
+            for s in &sizes {
+                start.push(start.last().unwrap() + s);
+            }
+            let block_of = |i: usize| start.iter().rposition(|&s| s <= i).unwrap();
+            let mut shuffle: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() {
+                shuffle.swap(i, (rng.uniform() * (i + 1) as f64) as usize % (i + 1));
+            }
+            let a = Mat::from_fn(n, n, |i, j| {
+                let (bi, bj) = (shuffle[i], shuffle[j]);
+                if block_of(bi) <= block_of(bj) {
+                    dense[(bi, bj)]
+                } else {
+                    0.0
+                }
+            });
+            let (order, bounds) = triangular_blocks(a.as_ref()).expect("blocks");
+            let mut found: Vec<usize> = bounds.windows(2).map(|w| w[1] - w[0]).collect();
+            let mut want = sizes.clone();
+            found.sort_unstable();
+            want.sort_unstable();
+            assert_eq!(found, want, "block sizes");
+            for i in 0..n {
+                for j in 0..n {
+                    let block =
+                        |x: usize| bounds.iter().rposition(|&s| s <= order.iter().position(|&o| o == x).unwrap());
+                    if a[(i, j)] != 0.0 {
+                        assert!(block(i) <= block(j), "not block upper triangular at ({i}, {j})");
+                    }
+                }
+            }
+            let (h, bh, ch) = reduce(a.clone(), b.clone(), c.clone());
+            for j in 0..n {
+                for i in j + 2..n {
+                    assert_eq!(h[(i, j)], 0.0, "not Hessenberg");
+                }
+            }
+            for &s in &bounds[1..bounds.len() - 1] {
+                assert_eq!(h[(s, s - 1)], 0.0, "coupled blocks");
+            }
+            let rel = |x: &Mat<f64>, y: &Mat<f64>| (x.norm_l2() - y.norm_l2()).abs() / y.norm_l2();
+            assert!(rel(&h, &a) <= 1e-13 && rel(&bh, &b) <= 1e-13 && rel(&ch, &c) <= 1e-13);
+            let sys = HessenbergSystem::from_hessenberg(h.clone(), bh, ch, d.clone());
+            let mut g = Mat::<c64>::zeros(p, m);
+            for &w in &[0.0, 0.3, 2.0, 40.0] {
+                sys.response_into(w, &mut sys.workspace(), g.as_mut()).unwrap();
+                let want = dense_response(&a, &b, &c, &d, w);
+                assert!((&g - &want).norm_l2() <= 1e-10 * want.norm_l2(), "ω={w}");
+            }
+            let eigenvalues = |h: &Mat<f64>| {
+                let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+                crate::eig::hessenberg_eigenvalues(h.as_ref(), &mut re, &mut im).unwrap();
+                let mut z: Vec<(f64, f64)> = re.into_iter().zip(im).collect();
+                z.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+                z
+            };
+            let (ours, theirs) = (eigenvalues(&h), eigenvalues(&reduce_dense(a.clone(), b.clone(), c.clone()).0));
+            let scale = a.norm_l2();
+            for (x, y) in ours.iter().zip(&theirs) {
+                assert!((x.0 - y.0).hypot(x.1 - y.1) <= 1e-10 * scale, "eigenvalue {x:?} against {y:?}");
+            }
+        }
+        // A dense pattern is one block.
+        let [a, ..] = random_stable(&mut rng, 6, 1, 1, 1e-3);
+        assert!(triangular_blocks(a.as_ref()).is_none());
+    }
 
     /// The unblocked reduction against faer's blocked one on the same (random and badly
     /// scaled) models: both are Hessenberg similarities with the same frequency response.

@@ -5,7 +5,7 @@
 //!   transposed (J the flip, J² = I):    G(jω)ᵀ = (B̃ᵀ J) (jωI − J Hᵀ J)⁻¹ (J C̃ᵀ) + Dᵀ.
 //! ```
 
-use super::reduction::{reduce_blocked, reduce_unblocked, UNBLOCKED_MAX};
+use super::reduction::reduce;
 use super::solve::{row_stride, FreqWorkspace};
 use super::{check_system, Domain};
 use crate::balance::balance;
@@ -45,10 +45,12 @@ impl HessenbergSystem {
 
     /// Reduces an already validated (and typically balanced) model.
     ///
-    /// Up to order [`UNBLOCKED_MAX`] an unblocked Householder reduction
-    /// ([`hessenberg_unblocked`](super::hessenberg_unblocked), LAPACK `dgehd2`); beyond it faer's blocked one.
+    /// Up to order [`UNBLOCKED_MAX`](super::UNBLOCKED_MAX) an unblocked Householder
+    /// reduction ([`hessenberg_unblocked`](super::hessenberg_unblocked), LAPACK `dgehd2`),
+    /// beyond it faer's blocked one; a block-triangular `A` (up to a permutation) block by
+    /// block ([`reduction`](super::reduction)).
     pub fn from_balanced(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
-        let (h, b, c) = if a.nrows() <= UNBLOCKED_MAX { reduce_unblocked(a, b, c) } else { reduce_blocked(a, b, c) };
+        let (h, b, c) = reduce(a, b, c);
         Self::from_hessenberg(h, b, c, d)
     }
 
