@@ -19,7 +19,8 @@
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
 //! is tested (never below `σ_max(D)(1 + 10⁻⁶)`, where `R⁻¹` would swamp the eigenvalues;
 //! see [`level_set`]): no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
-//! σ_max is evaluated at the midpoints of the crossing frequencies. Every interval where
+//! σ_max is evaluated at the midpoints of the crossing frequencies (and at a frequency
+//! found twice: two crossings closer than the eigenvalues' error). Every interval where
 //! σ_max > γ runs between two consecutive crossings and contains their midpoint, so when
 //! no midpoint reaches γ the bound is certified all the same. The best midpoint, unless
 //! it is within `γ_lb(1 + tol)`, is polished and becomes the new `γ_lb`; the loop goes on
@@ -479,8 +480,9 @@ impl Hamiltonian {
             urv.compute(h11, g.as_ref(), q.as_ref())?;
             omegas = urv.pairs().filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im)).map(|(_, im)| im).collect();
         }
+        // Repeats are kept: a frequency found twice is a pair of crossings too close for the
+        // eigen-solve to separate (a near-imaginary quadruple ±a ± jω), see [`best_midpoint`].
         omegas.sort_by(f64::total_cmp);
-        omegas.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * x.abs().max(*y));
         Ok(omegas)
     }
 }
@@ -881,8 +883,15 @@ fn sweep_for_peak(ev: &mut Evaluator, span: &[f64], gain_tol: f64) -> Result<Opt
     Ok(Some((sr, wr)))
 }
 
-/// The largest σ_max at the midpoints of consecutive crossing frequencies (with 0
-/// prepended, and the Nyquist frequency appended for a discrete model).
+/// The largest σ_max at the midpoints of consecutive crossing frequencies (sorted, with 0
+/// prepended, and the Nyquist frequency appended for a discrete model), and at each
+/// crossing that comes twice (to `10⁻¹²`, relative).
+///
+/// A spike of σ_max narrower than the eigenvalues' error crosses γ twice within that error:
+/// the eigen-solve returns the pair as a quadruple `±a ± jω` just off the axis, one
+/// frequency twice, and the spike lies there, not at a midpoint (a lightly damped pole
+/// nearly cancelled by a zero in an optimised loop: COMPleib AC1 at order 1 had a spike
+/// 3·10⁻⁶ above a flat response, 10⁻⁵ wide, that the midpoints missed).
 fn best_midpoint(ev: &mut Evaluator, crossings: &[f64]) -> Result<Option<(f64, f64)>> {
     if crossings.is_empty() {
         return Ok(None);
@@ -892,11 +901,12 @@ fn best_midpoint(ev: &mut Evaluator, crossings: &[f64]) -> Result<Option<(f64, f
     let limit = ev.limit();
     let nyquist = limit.is_finite().then_some(limit);
     for &w in crossings.iter().chain(nyquist.iter()) {
-        if w > left {
-            let mid = 0.5 * (left + w);
-            let s = ev.sigma(mid)?;
+        let repeated = w > 0.0 && (w - left).abs() <= 1e-12 * w;
+        let at = if repeated { Some(w) } else { (w > left).then(|| 0.5 * (left + w)) };
+        if let Some(at) = at {
+            let s = ev.sigma(at)?;
             if best.is_none_or(|b| s > b.0) {
-                best = Some((s, mid));
+                best = Some((s, at));
             }
         }
         left = w;
@@ -1310,6 +1320,95 @@ mod tests {
                 assert!(gap <= 4e-10, "trial {trial}, warm {w}: {} against {}", warm.value, cold.value);
             }
         }
+    }
+
+    #[test]
+    fn a_spike_narrower_than_the_eigenvalue_error_is_found() {
+        // An order-1 COMPleib AC1 loop from a hifoo search (normalised): σ_max is flat at
+        // 1.75807995e-3 over a wide band, with a spike 2.8e-6 higher and 1e-5 wide at
+        // ω ≈ 5.4756 (a pole of damping 5e-6). At γ just above the flat level both
+        // eigen-solves return the spike's two crossings as one quadruple ±7e-8 ± 5.4756j.
+        let a = Mat::from_fn(6, 6, |i, j| {
+            [
+                0.0,
+                0.0,
+                2.3255157743919037,
+                0.0,
+                -2.0543425568833076,
+                0.0,
+                -0.1608956742608169,
+                0.22520550524773722,
+                -2.054862679268104,
+                0.0,
+                0.14483115026027316,
+                2.6690977480152567,
+                0.0,
+                0.0,
+                0.0,
+                2.0543425568833076,
+                0.0,
+                0.0,
+                2.2134944802429657,
+                13.056489641094903,
+                -14.08291466605551,
+                -1.757695491669358,
+                -2.0810490101227903,
+                -7.688601296620548,
+                0.16990330808797105,
+                -2.9213435371762095,
+                -0.8202760654073113,
+                2.163633580909499,
+                -1.4090735597662605,
+                -1.851133296278865,
+                0.8964116958583928,
+                -2.6148178948270537,
+                -2.565606666256764,
+                0.0,
+                0.0,
+                -20.41660930720285,
+            ][i * 6 + j]
+        });
+        let b = Mat::from_fn(6, 3, |i, j| {
+            [
+                0.07381252806881723,
+                0.0,
+                0.0343486075510889,
+                0.0,
+                0.02031744788757591,
+                0.0,
+                0.0,
+                -0.15506177619355208,
+                0.0,
+                0.0,
+                0.0,
+                0.11576220308037437,
+                0.002978796707480796,
+                0.0,
+                0.13852431861064143,
+                0.0,
+                0.0,
+                0.0,
+            ][i * 3 + j]
+        });
+        let c = Mat::from_fn(2, 6, |i, j| {
+            [
+                0.018095817624739705,
+                -0.014182486431733365,
+                -0.05014109661811822,
+                0.0,
+                0.0,
+                -0.37720422793381025,
+                -0.0532089553309304,
+                0.029003594882488923,
+                0.1148607226952425,
+                0.0,
+                0.0,
+                0.8734416309925891,
+            ][i * 6 + j]
+        });
+        let d = Mat::from_fn(2, 3, |i, j| [0.0, 0.0, 0.0, 0.0, 0.0, 0.0][i * 3 + j]);
+        let r = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &NormOptions::default()).unwrap();
+        assert!(r.value >= 1.758_084_8e-3 && (r.peak_frequency - 5.475_56).abs() < 1e-4, "{r:?}");
     }
 
     #[test]
