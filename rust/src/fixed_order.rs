@@ -44,7 +44,7 @@
 //! `K̃ = K (I − D22 K)⁻¹` (done by the Python driver); the kernel rejects it.
 
 use crate::error::{ensure_finite, Error, Result};
-use crate::hinf::{hinf_gradient, hinf_norm, local_peaks, NormOptions};
+use crate::hinf::{hinf_gradient, hinf_norm, local_peaks, HamiltonianSolve, NormOptions};
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
@@ -504,10 +504,15 @@ pub fn hinf_objective(plant: &FixedOrderPlant, k: &ControllerMatrices, opts: &Hi
         return Ok(unstable);
     }
     let cl = closed_loop(plant, k)?;
+    // An optimiser's loops approach all-pass responses (σ_max near the level over wide
+    // bands): their squared spectra were in doubt in 45 % of the tests of the paper-plant
+    // and 8-element searches, each costing a square-reduced solve on top of the structured
+    // one; always structured, an evaluation of the 12-element loop took 24 instead of 37 ms.
     let nopts = NormOptions {
         tol: opts.tol,
         warm_frequency: opts.warm_frequency,
         stop_above: opts.stop_above,
+        hamiltonian: HamiltonianSolve::Structured,
         ..NormOptions::default()
     };
     let res = hinf_norm(cl.a.as_ref(), cl.b.as_ref(), cl.c.as_ref(), cl.d.as_ref(), &nopts)?;

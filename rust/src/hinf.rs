@@ -33,7 +33,8 @@
 //! ([`crate::hamiltonian`], order `n`) when its error scale `ε‖H‖²` is far below the
 //! slowest pole's `|λ|²`, and otherwise from the symplectic URV decomposition with the
 //! periodic QR algorithm ([`crate::urv`], backward stable with error `ε‖H‖`, about twice
-//! as fast as an unstructured solve of order `2n`).
+//! as fast as an unstructured solve of order `2n`); always from the latter with
+//! [`HamiltonianSolve::Structured`], for loops whose squared spectra are usually in doubt.
 //!
 //! **Bisection** ([`NormMethod::Bisection`]): the same confirmed Hamiltonian test on
 //! `γ = (γ_lo + γ_hi)/2` until `γ_hi − γ_lo ≤ 2 tol γ_lo`.
@@ -95,11 +96,33 @@ pub struct NormOptions {
     /// whether `‖G‖∞ < stop_above`, such as the sufficient-decrease test of a line search.
     /// `None` (the default): the norm to `tol`.
     pub stop_above: Option<f64>,
+    /// How the level-set search solves the Hamiltonian eigenvalue problems.
+    pub hamiltonian: HamiltonianSolve,
+}
+
+/// The eigen-solver of the level-set search's Hamiltonian tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HamiltonianSolve {
+    /// Van Loan's squared spectrum (order `n`) where its error scale allows, the structured
+    /// solve where it does not or where its result is in doubt (a fallback that repeats the
+    /// work).
+    #[default]
+    Auto,
+    /// The structured solve (symplectic URV, periodic QR) every time. For models whose
+    /// squared spectra are usually in doubt: the near-all-pass loops of an H∞ optimiser,
+    /// whose Hamiltonian has eigenvalues near the axis at every frequency, 0 included.
+    Structured,
 }
 
 impl Default for NormOptions {
     fn default() -> Self {
-        NormOptions { tol: 1e-10, method: NormMethod::LevelSet, warm_frequency: None, stop_above: None }
+        NormOptions {
+            tol: 1e-10,
+            method: NormMethod::LevelSet,
+            warm_frequency: None,
+            stop_above: None,
+            hamiltonian: HamiltonianSolve::Auto,
+        }
     }
 }
 
@@ -646,7 +669,8 @@ fn continuous_norm(
     // come arbitrarily close to ‖G‖∞ from below, where the square-reduced error of a
     // low-frequency crossing pair is largest.
     let slowest = poles().map(|(re, im)| re * re + im * im).fold(f64::INFINITY, f64::min);
-    let squaring = (opts.method == NormMethod::LevelSet).then_some(slowest);
+    let squaring =
+        (opts.method == NormMethod::LevelSet && opts.hamiltonian == HamiltonianSolve::Auto).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
     let (value, peak, iterations) = level_set(&mut ev, samples, &tests, |gamma| ham.crossings(gamma), sigma_d, opts)?;
     Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability })
@@ -1407,8 +1431,29 @@ mod tests {
             ][i * 6 + j]
         });
         let d = Mat::from_fn(2, 3, |i, j| [0.0, 0.0, 0.0, 0.0, 0.0, 0.0][i * 3 + j]);
-        let r = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &NormOptions::default()).unwrap();
-        assert!(r.value >= 1.758_084_8e-3 && (r.peak_frequency - 5.475_56).abs() < 1e-4, "{r:?}");
+        for hamiltonian in [HamiltonianSolve::Auto, HamiltonianSolve::Structured] {
+            let opts = NormOptions { hamiltonian, ..Default::default() };
+            let r = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts).unwrap();
+            assert!(r.value >= 1.758_084_8e-3 && (r.peak_frequency - 5.475_56).abs() < 1e-4, "{hamiltonian:?}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn the_structured_solve_gives_the_same_norm() {
+        // HamiltonianSolve::Structured skips the squared spectrum; the level-set search is
+        // otherwise the same, so the values agree to the tolerance, cold and warm-started.
+        let mut rng = Rng(23);
+        for trial in 0..10 {
+            let sys = random_stable(&mut rng, 6 + 3 * trial, 1 + trial % 3, 1 + (trial + 1) % 3, 1e-3);
+            let [a, b, c, d] = &sys;
+            for warm in [None, Some(1.0)] {
+                let auto = NormOptions { warm_frequency: warm, ..Default::default() };
+                let structured = NormOptions { hamiltonian: HamiltonianSolve::Structured, ..auto };
+                let x = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &auto).unwrap();
+                let y = hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &structured).unwrap();
+                assert!((x.value - y.value).abs() <= 4e-10 * x.value, "trial {trial}: {x:?} against {y:?}");
+            }
+        }
     }
 
     #[test]

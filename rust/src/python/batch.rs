@@ -51,7 +51,7 @@ pub fn hinf_norm_batch<'py>(
             .into());
         }
     }
-    let opts = NormOptions { tol, method: NormMethod::LevelSet, warm_frequency, stop_above: None };
+    let opts = NormOptions { tol, method: NormMethod::LevelSet, warm_frequency, ..NormOptions::default() };
     let workers = workers(threads)?;
     let outcomes = py.detach(|| {
         run(count, workers, |k| {

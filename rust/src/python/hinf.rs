@@ -38,7 +38,7 @@ pub fn hinf_norm(
         other => return Err(Error::input("method", format!("must be 'levelset' or 'bisection', got {other:?}")).into()),
     };
     let (a, b, c, d) = (to_mat(&a), to_mat(&b), to_mat(&c), to_mat(&d));
-    let opts = NormOptions { tol, method, warm_frequency, stop_above: None };
+    let opts = NormOptions { tol, method, warm_frequency, ..NormOptions::default() };
     let r = py.detach(|| match dt {
         None => norm_kernel(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), &opts),
         Some(dt) => discrete_hinf_norm(a.as_ref(), b.as_ref(), c.as_ref(), d.as_ref(), dt, &opts),
