@@ -37,7 +37,7 @@ def test_for_plant_designs_on_the_paper_beam_match_the_paper_weights():
     }
     results = {}
     for label, weights in (("paper", sb.Weights.paper()), ("for_plant", sb.Weights.for_plant(plant))):
-        for name, K in designs(sb.generalized_plant(plant, weights), hifoo_time=3.0).items():
+        for name, K in designs(sb.generalized_plant(plant, weights), hifoo_time=6.0).items():
             results[label, name] = reductions(plant, K, loads, t_final)
     for name in ("full order", "order 2"):
         for load in loads:

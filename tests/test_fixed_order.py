@@ -251,6 +251,46 @@ def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
         assert r.iterations < 100
 
 
+def test_peak_sqp_starts_from_a_given_inverse_hessian():
+    # One ill-conditioned quadratic piece: from H = (AᵀA)⁻¹ the first step is Newton's and
+    # lands on the minimiser; from the scaled identity it takes many more iterations.
+    rng = np.random.default_rng(5)
+    fun = _Quadratics(rng, 1, 6)
+    fun.A[0] = np.diag(np.logspace(0, 2, 6)) @ fun.A[0]
+    x0 = rng.standard_normal(6)
+    runs = {}
+    for name, H in (("newton", np.linalg.inv(fun.A[0].T @ fun.A[0])), ("identity", None)):
+        f, g = fun(x0)
+        sqp = nonsmooth.PeakSQP(fun, x0, f, g, H=H)
+        runs[name] = sqp.run(nonsmooth.SQP_MAXIT)
+    assert runs["newton"].f == pytest.approx(fun.c[0], rel=1e-9)
+    assert runs["newton"].iterations <= 2 < runs["identity"].iterations
+
+
+def test_an_sqp_without_a_first_step_starts_again_from_bfgs_curvature(monkeypatch):
+    # Every SQP from the scaled identity fails its first line search: each start must try
+    # again from its BFGS inverse Hessian before BFGS takes over, and that SQP runs on.
+    starts = []
+
+    class FailingFromIdentity(nonsmooth.PeakSQP):
+        def __init__(self, *args, H=None, **kwargs):
+            super().__init__(*args, H=H, **kwargs)
+            starts.append(H is not None)
+
+        def _iterate(self):
+            if self.H_start is None:
+                self.reason = "linesearch"
+                return
+            super()._iterate()
+
+    monkeypatch.setattr(nonsmooth, "PeakSQP", FailingFromIdentity)
+    P, _ = load("AC1")
+    design = sb.hifoo(P, order=1, seed=0, starts=1, stable_controller=False)
+    assert starts and starts[::2] == [False] * len(starts[::2]) and all(starts[1::2])
+    assert len(starts) % 2 == 0
+    assert len(design.info["phase_history"]["sqp"]) > 2  # the second SQP took steps
+
+
 def test_weak_wolfe_halves_through_unstable_trials_beyond_its_bisections():
     # f = 1e8·x, unstable (inf) below x = −1e-9: the step −∇f needs about 57 halvings
     # through inf before a finite trial, more than the 30 bisections of finite ones.

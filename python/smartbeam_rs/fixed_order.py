@@ -295,6 +295,14 @@ class _Start:
         """The run the start is in (or ended in)."""
         return self.fallback or self.sqp or (None if self.uses_sqp else self.bfgs)
 
+    def _start_sqp(self, H) -> None:
+        """:class:`~smartbeam_rs.nonsmooth.PeakSQP` from BFGS's point, with the inverse Hessian
+        ``H`` (``None``: its own scaled identity)."""
+        x = self.bfgs.x
+        f, g = self.perf(x)  # the pieces active at x
+        self.sqp = nonsmooth.PeakSQP(self.perf, x, f, g, tick=self.tick, H=H)
+        self.sqp.progress_from = self.bfgs.progress
+
     def _needs_fallback(self) -> bool:
         """The SQP stopped because its peaks do not model the objective (a line search
         without decrease, e.g. on a flat σ_max) and BFGS has not taken over yet."""
@@ -354,11 +362,15 @@ class _Start:
             self.history["hinf"] = self.bfgs.run(bfgs_until).history
             if self.uses_sqp and iterations > RACE_ITERATIONS:
                 if self.sqp is None:
-                    x = self.bfgs.x
-                    f, g = self.perf(x)  # the pieces active at x
-                    self.sqp = nonsmooth.PeakSQP(self.perf, x, f, g, tick=self.tick)
-                    self.sqp.progress_from = self.bfgs.progress
+                    self._start_sqp(None)
                 self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
+                if self._needs_fallback() and self.sqp.it == 0 and self.sqp.H_start is None:
+                    # Not one step from the identity-scaled start: its first model lacked
+                    # the pieces' curvature (a steep piece at ω = 0 whose value rose faster
+                    # than its tangent at every trial). BFGS's inverse Hessian has learnt
+                    # it over the race; the SQP starts again with it before BFGS takes over.
+                    self._start_sqp(self.bfgs.H)
+                    self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
                 if self._needs_fallback():
                     r = self.sqp.result()
                     self.fallback = nonsmooth.BFGS(

@@ -387,12 +387,17 @@ class PeakSQP(_Resumable):
     x, f, g : the start and its value and gradient (``fun``'s last evaluation).
     maxit : int
     tick : callable(fraction), optional
+    H : ndarray, optional
+        The inverse Hessian to start from (kept as ``H_start``), e.g. that of a BFGS run that
+        ended at ``x``. By default :math:`I/\|g_1\|` (:math:`g_1` the largest piece's
+        gradient), rescaled to :math:`(s^T y / y^T y) I` before the first update.
     """
 
-    def __init__(self, fun, x, f, g, *, maxit=SQP_MAXIT, tick=None):
+    def __init__(self, fun, x, f, g, *, maxit=SQP_MAXIT, tick=None, H=None):
         self.fun, self.maxit, self.tick = fun, maxit, tick
         self.x, self.f, self.g = x, f, g
-        self.H: np.ndarray | None = None
+        self.H_start = None if H is None else np.array(H, dtype=float)
+        self.H: np.ndarray | None = None if H is None else self.H_start.copy()
         self.measure = float(np.linalg.norm(g))
         keys, values, grads = fun.pieces(x, fun.active_pieces())
         self._set_model(self._select(keys, values, grads, f))
@@ -469,7 +474,7 @@ class PeakSQP(_Resumable):
         s, y = xn - x, Gn[: len(keys)].T @ lam - step_gradient
         sty = float(s @ y)
         if sty > 0:
-            if self.it == 1:
+            if self.it == 1 and self.H_start is None:
                 H = (sty / float(y @ y)) * np.eye(x.size)
             rho = 1.0 / sty
             Hy = H @ y
