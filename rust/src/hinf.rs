@@ -926,7 +926,7 @@ fn best_midpoint(ev: &mut Evaluator, crossings: &[f64]) -> Result<Option<(f64, f
     let nyquist = limit.is_finite().then_some(limit);
     for &w in crossings.iter().chain(nyquist.iter()) {
         let repeated = w > 0.0 && (w - left).abs() <= 1e-12 * w;
-        let at = if repeated { Some(w) } else { (w > left).then(|| 0.5 * (left + w)) };
+        let at = if repeated { Some(w) } else { (w > left).then_some(0.5 * (left + w)) };
         if let Some(at) = at {
             let s = ev.sigma(at)?;
             if best.is_none_or(|b| s > b.0) {

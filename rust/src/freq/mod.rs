@@ -3,7 +3,8 @@
 //! For `G(s) = C (sI − A)⁻¹ B + D` the state matrix is balanced
 //! ([`crate::balance`]) and reduced once to upper Hessenberg form by an
 //! orthogonal similarity ([`reduction`]: Householder reflectors, unblocked up to order
-//! [`UNBLOCKED_MAX`], faer's blocked reduction beyond),
+//! [`UNBLOCKED_MAX`], faer's blocked reduction beyond; block by block when `A` is block
+//! triangular up to a permutation, as the weights make a generalized plant's loops),
 //!
 //! ```text
 //!   A = S H S⁻¹ (S = T·Q, T diagonal, Q orthogonal),   G(jω) = C̃ (jωI − H)⁻¹ B̃ + D,
@@ -38,7 +39,7 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`system`] | [`HessenbergSystem`]: the reduced model, its transpose, `G(jω)` into a caller's matrix |
-//! | [`reduction`] | the orthogonal Hessenberg similarity of `(A, B, C)` |
+//! | [`reduction`] | the orthogonal Hessenberg similarity of `(A, B, C)`, block by block where `A`'s graph splits |
 //! | [`solve`] | [`FreqWorkspace`]: the per-frequency Hessenberg LU and the multi-right-hand-side solves |
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas

@@ -8,7 +8,7 @@
 //! unblocked (LAPACK `dgehd2`) up to order [`UNBLOCKED_MAX`], faer's blocked reduction
 //! beyond.
 //!
-//! **Block-triangular models** ([`reduce`]). When the states split into groups that do
+//! **Block-triangular models** (`reduce`). When the states split into groups that do
 //! not feed back into one another (the strongly connected components of the graph with
 //! an edge `i → j` where `A_ij ≠ 0`, such as the weights of a generalized plant around a
 //! closed loop), a permutation `Π` ordered topologically (Kosaraju) makes
