@@ -295,13 +295,13 @@ class _Start:
         """The run the start is in (or ended in)."""
         return self.fallback or self.sqp or (None if self.uses_sqp else self.bfgs)
 
-    def _start_sqp(self, H) -> None:
-        """:class:`~smartbeam_rs.nonsmooth.PeakSQP` from BFGS's point, with the inverse Hessian
-        ``H`` (``None``: its own scaled identity)."""
-        x = self.bfgs.x
-        f, g = self.perf(x)  # the pieces active at x
-        self.sqp = nonsmooth.PeakSQP(self.perf, x, f, g, tick=self.tick, H=H)
-        self.sqp.progress_from = self.bfgs.progress
+    def _start_sqp(self, bfgs: nonsmooth.BFGS, H) -> nonsmooth.PeakSQP:
+        """:class:`~smartbeam_rs.nonsmooth.PeakSQP` from ``bfgs``'s point, with the inverse
+        Hessian ``H`` (``None``: its own scaled identity), as the start's SQP."""
+        f, g = self.perf(bfgs.x)  # the pieces active at x
+        self.sqp = nonsmooth.PeakSQP(self.perf, bfgs.x, f, g, tick=self.tick, H=H)
+        self.sqp.progress_from = bfgs.progress
+        return self.sqp
 
     def _needs_fallback(self) -> bool:
         """The SQP stopped because its peaks do not model the objective (a line search
@@ -361,22 +361,21 @@ class _Start:
             bfgs_until = min(iterations, RACE_ITERATIONS) if self.uses_sqp else iterations
             self.history["hinf"] = self.bfgs.run(bfgs_until).history
             if self.uses_sqp and iterations > RACE_ITERATIONS:
-                if self.sqp is None:
-                    self._start_sqp(None)
-                self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
-                if self._needs_fallback() and self.sqp.it == 0 and self.sqp.H_start is None:
+                sqp = self.sqp or self._start_sqp(self.bfgs, None)
+                self.history["sqp"] = sqp.run(nonsmooth.SQP_MAXIT).history
+                if self._needs_fallback() and sqp.it == 0 and sqp.H_start is None:
                     # Not one step from the identity-scaled start: its first model lacked
                     # the pieces' curvature (a steep piece at ω = 0 whose value rose faster
                     # than its tangent at every trial). BFGS's inverse Hessian has learnt
                     # it over the race; the SQP starts again with it before BFGS takes over.
-                    self._start_sqp(self.bfgs.H)
-                    self.history["sqp"] = self.sqp.run(nonsmooth.SQP_MAXIT).history
+                    sqp = self._start_sqp(self.bfgs, self.bfgs.H)
+                    self.history["sqp"] = sqp.run(nonsmooth.SQP_MAXIT).history
                 if self._needs_fallback():
-                    r = self.sqp.result()
+                    r = sqp.result()
                     self.fallback = nonsmooth.BFGS(
                         self.perf, r.x, r.f, r.g, maxit=nonsmooth.BFGS_MAXIT - RACE_ITERATIONS, tick=self.tick
                     )
-                    self.fallback.progress_from = self.sqp.progress
+                    self.fallback.progress_from = sqp.progress
                 if self.fallback is not None:
                     self.history["fallback"] = self.fallback.run(nonsmooth.BFGS_MAXIT).history
         except nonsmooth.Stopped:

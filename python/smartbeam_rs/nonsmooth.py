@@ -396,8 +396,8 @@ class PeakSQP(_Resumable):
     def __init__(self, fun, x, f, g, *, maxit=SQP_MAXIT, tick=None, H=None):
         self.fun, self.maxit, self.tick = fun, maxit, tick
         self.x, self.f, self.g = x, f, g
-        self.H_start = None if H is None else np.array(H, dtype=float)
-        self.H: np.ndarray | None = None if H is None else self.H_start.copy()
+        self.H_start: np.ndarray | None = None if H is None else np.array(H, dtype=float)
+        self.H: np.ndarray | None = None if self.H_start is None else self.H_start.copy()
         self.measure = float(np.linalg.norm(g))
         keys, values, grads = fun.pieces(x, fun.active_pieces())
         self._set_model(self._select(keys, values, grads, f))
