@@ -172,7 +172,9 @@ def test_matched_sampling_holds_the_beam_and_matches_the_weights(paper):
     assert np.abs(sampled - continuous).max() <= 5e-3 * np.abs(continuous).max()
     held = sampled_generalized_plant(P, dt, delay=1, weight_method="zoh")
     whole = control.sample_system(control.ss(P.A, B, C, D), dt, method="zoh")
-    np.testing.assert_allclose(held.A[: P.n_states, : P.n_states], whole.A, rtol=1e-12, atol=1e-14)
+    # the same exponential by two routes (our Rust discretize and python-control's scipy): to
+    # rounding, which moves with the BLAS (1.3e-12 relative on one entry of 1296 here)
+    np.testing.assert_allclose(held.A[: P.n_states, : P.n_states], whole.A, rtol=1e-11, atol=1e-14)
     bare = random_plant(5)
     for method in ("matched", "zoh"):
         np.testing.assert_array_equal(sampled_generalized_plant(bare, dt, 1, method).A,

@@ -83,17 +83,22 @@ def test_agrees_with_the_numpy_twin():
 
 
 def test_sampled_paper_plant_matches_ab13dd():
-    """The paper's open loop ``u → y`` sampled (ZOH) at 5 and 20 kHz: AB13DD under-reports
-    the lightly damped first mode by ~4e-6 at 5 kHz (σ at its frequency, in 50-digit
-    arithmetic, is 2.35275291368e-5 against our attained 2.35275291833e-5)."""
+    """The paper's open loop ``u → y`` sampled (ZOH) at 5 and 20 kHz: AB13DD is a few 1e-6
+    off on the lightly damped first mode, under or over depending on the BLAS (on one
+    machine it under-reported by 4e-6 at 5 kHz: σ at its frequency, in 50-digit arithmetic,
+    was 2.35275291368e-5 against our attained 2.35275291833e-5; on another it reports
+    2.3527586e-5, which σ at its own frequency does not reach). Ours is attained and is the
+    maximum of a dense grid about its peak."""
     plant = sb.Beam.paper().assemble().plant()
     for fs in (5e3, 2e4):
         sysd = control.sample_system(control.ss(plant.A, plant.B, plant.C, 0), 1 / fs, method="zoh")
         ours = sb.hinf_norm(sysd)
-        assert compare_with_ab13dd(sysd.A, sysd.B, sysd.C, sysd.D, 1 / fs, ours) in ("agree", "beats")
+        compare_with_ab13dd(sysd.A, sysd.B, sysd.C, sysd.D, 1 / fs, ours)
+        around = ours.peak_frequency * np.linspace(1 - 1e-5, 1 + 1e-5, 2001)
+        assert ref.sigma(sysd.A, sysd.B, sysd.C, sysd.D, around, 1 / fs).max() <= ours.value * (1 + 1e-10)
         gpeak, fpeak = ab13dd(sysd.A, sysd.B, sysd.C, sysd.D, dt=1 / fs)
         assert ours.value == pytest.approx(gpeak, rel=1e-5)
-        assert ours.peak_frequency == pytest.approx(fpeak * fs, rel=1e-6)
+        assert ours.peak_frequency == pytest.approx(fpeak * fs, rel=1e-5)
         # the first mode (162 Hz) carries the peak, as in continuous time
         assert ours.peak_frequency / (2 * np.pi) == pytest.approx(162, rel=0.02)
 

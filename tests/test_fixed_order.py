@@ -229,7 +229,8 @@ def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
         f, g = fun(x0)
         sqp = nonsmooth.PeakSQP(fun, x0, f, g)
         r = sqp.run(nonsmooth.SQP_MAXIT)
-        # the epigraph form min t s.t. f_i(x) <= t, by SLSQP
+        # the epigraph form min t s.t. f_i(x) <= t, by SLSQP (ftol 1e-13 is below what its
+        # rounding allows on some BLAS: it reaches the same point and reports a failed line search)
         res = scipy.optimize.minimize(
             lambda z: z[-1],
             np.append(x0, f),
@@ -243,7 +244,7 @@ def test_peak_sqp_finds_the_minimax_of_smooth_pieces():
                 }
                 for i in range(m)
             ],
-            options={"ftol": 1e-13, "maxiter": 1000},
+            options={"ftol": 1e-12, "maxiter": 1000},
         )
         assert res.success
         assert r.reason in ("converged", "stalled"), r.reason

@@ -104,7 +104,10 @@ def hinf_norm_bisection(A, B, C, D, tol: float = 1e-10, n_grid: int = 400):
         """Best (σ, ω) at the midpoints of the crossings of H(γ), or None."""
         lam = np.linalg.eigvals(hamiltonian(A, B, C, D, gamma))
         size = np.abs(lam)
-        axis = np.abs(lam.real) <= 1e-6 * size + 1e4 * np.finfo(float).eps * np.abs(lam).max()
+        # Near the peak two crossings merge into a double eigenvalue, which rounding moves
+        # off the axis by up to √ε·‖H‖: a generous test, since a spurious crossing only adds
+        # a σ evaluation (a midpoint is accepted only where σ reaches γ).
+        axis = np.abs(lam.real) <= 1e-6 * size + np.sqrt(np.finfo(float).eps) * size.max()
         w = np.sort(np.abs(lam[axis & (lam.imag >= 0)].imag))
         if w.size == 0:
             return None
