@@ -271,12 +271,12 @@ def test_peak_sqp_starts_from_a_given_inverse_hessian():
 def test_an_sqp_without_a_first_step_starts_again_from_bfgs_curvature(monkeypatch):
     # Every SQP from the scaled identity fails its first line search: each start must try
     # again from its BFGS inverse Hessian before BFGS takes over, and that SQP runs on.
-    starts = []
+    starts: dict = {}  # each start's SQPs (by its objective), in order: from BFGS's H or not
 
     class FailingFromIdentity(nonsmooth.PeakSQP):
-        def __init__(self, *args, H=None, **kwargs):
-            super().__init__(*args, H=H, **kwargs)
-            starts.append(H is not None)
+        def __init__(self, fun, *args, H=None, **kwargs):
+            super().__init__(fun, *args, H=H, **kwargs)
+            starts.setdefault(id(fun), []).append(H is not None)
 
         def _iterate(self):
             if self.H_start is None:
@@ -287,8 +287,7 @@ def test_an_sqp_without_a_first_step_starts_again_from_bfgs_curvature(monkeypatc
     monkeypatch.setattr(nonsmooth, "PeakSQP", FailingFromIdentity)
     P, _ = load("AC1")
     design = sb.hifoo(P, order=1, seed=0, starts=1, stable_controller=False)
-    assert starts and starts[::2] == [False] * len(starts[::2]) and all(starts[1::2])
-    assert len(starts) % 2 == 0
+    assert starts and all(sqps == [False, True] for sqps in starts.values()), starts
     assert len(design.info["phase_history"]["sqp"]) > 2  # the second SQP took steps
 
 
