@@ -156,6 +156,27 @@ def test_open_loop_paper_plant_matches_lsim(fe, paper_plant):
     assert relative(res.y, np.array(exact)) < 1e-10
 
 
+def test_kept_samples_reuse_the_buffers_of_dropped_results_only(fe, paper_plant):
+    # 10⁵ steps keep 4 × 10⁵ values per quantity: pooled buffers (`sim::buffers`).
+    load = sb.loads.wind(fe, duration=1.1, dt=1e-3, seed=4)
+    run = lambda: sb.simulate(paper_plant, None, load, 1.0, 1e-5, v_max=None)  # noqa: E731
+    first = run()
+    kept = {name: getattr(first, name).copy() for name in ("displacement", "rotation", "y")}
+    second = run()  # while `first` is alive its memory is its own
+    for name, values in kept.items():
+        assert not np.shares_memory(getattr(first, name), getattr(second, name))
+        np.testing.assert_array_equal(getattr(first, name), values)
+        np.testing.assert_array_equal(getattr(second, name), values)
+    address = second.y.__array_interface__["data"][0]
+    del second
+    third = run()  # written into the buffers `second` gave back, to the same values
+    quantities = ("displacement", "rotation", "voltage", "y")  # four buffers of one size
+    assert address in {getattr(third, name).__array_interface__["data"][0] for name in quantities}
+    for name, values in kept.items():
+        np.testing.assert_array_equal(getattr(third, name), values)
+    assert type(third.y.base).__name__ == "SampleBuffer"  # the owner that gives the buffer back
+
+
 def discrete_closed_loop(plant, controller, dt):
     """The sampled-data loop from python-control's ZOH discretisations, d → [x; x_K]."""
     Pd = control.sample_system(control.ss(plant.A, np.hstack([plant.B, plant.G]), plant.C, 0), dt, "zoh")

@@ -5,6 +5,8 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 
+use crate::sim::buffers;
+
 /// Copies a 2-D NumPy array into a faer matrix.
 pub fn to_mat(array: &PyReadonlyArray2<'_, f64>) -> Mat<f64> {
     let view = array.as_array();
@@ -35,4 +37,38 @@ pub fn rows_to_pyarray<'py>(
     let array = Array2::from_shape_vec((rows, cols), data)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     Ok(array.into_pyarray(py))
+}
+
+/// The owner of the memory of a kept-samples array ([`samples_to_pyarray`]): when NumPy lets
+/// go of the array, its buffer goes back to [`buffers`] for a later run.
+#[pyclass(frozen)]
+pub struct SampleBuffer {
+    rows: Array2<f64>,
+}
+
+impl Drop for SampleBuffer {
+    fn drop(&mut self) {
+        let (values, _) = std::mem::take(&mut self.rows).into_raw_vec_and_offset();
+        buffers::give(values);
+    }
+}
+
+/// Wraps a row-major buffer of `rows × cols` kept samples as a NumPy array, without a copy;
+/// a buffer large enough to be pooled ([`buffers::MIN_POOLED_VALUES`]) is owned by a
+/// [`SampleBuffer`], so that it is reused once the array is dropped.
+pub fn samples_to_pyarray<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    if data.capacity() < buffers::MIN_POOLED_VALUES {
+        return rows_to_pyarray(py, rows, cols, data);
+    }
+    let rows = Array2::from_shape_vec((rows, cols), data)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    let owner = Bound::new(py, SampleBuffer { rows })?;
+    // SAFETY: `owner` becomes the array's base object, so it lives as long as the array, and
+    // its `rows` is never modified (frozen), so their memory is neither moved nor freed.
+    Ok(unsafe { PyArray2::borrow_from_array(&owner.get().rows, owner.clone().into_any()) })
 }

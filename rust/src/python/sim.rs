@@ -8,7 +8,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2,
 use pyo3::prelude::*;
 
 use super::batch::{copy, workers};
-use super::convert::{rows_to_pyarray as rows, to_mat, to_pyarray as from_mat};
+use super::convert::{samples_to_pyarray as rows, to_mat, to_pyarray as from_mat};
 
 fn method(name: &str) -> Result<Method, Error> {
     match name {

@@ -66,6 +66,7 @@
 //! | module | owns |
 //! | --- | --- |
 //! | [`spec`] | the loop, output and load specifications, the kept samples, the argument checks |
+//! | [`buffers`] | the kept samples' buffers, reused from one run to the next |
 //! | [`expm`](mod@expm) | the matrix exponential and the one-step maps (ZOH, RK4) |
 //! | [`modal`] | block-diagonal coordinates of a one-step map and its step |
 //! | `kernels` | padded row-major matrices and their products with a vector (portable and AVX2) |
@@ -78,6 +79,7 @@
 //! | [`batch`] | many loops of one controller and one load, each with its own plant, across threads, metrics only |
 
 pub mod batch;
+pub mod buffers;
 pub mod expm;
 mod fused;
 mod kernels;

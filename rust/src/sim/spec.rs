@@ -8,6 +8,7 @@
 //!
 //! and the checks of every argument, before any work.
 
+use super::buffers;
 use crate::error::{ensure_finite, ensure_positive, Error, Result};
 use faer::MatRef;
 
@@ -273,8 +274,20 @@ impl Samples {
             (&mut self.state, x),
         ]
         .into_iter()
-        .all(|(values, width)| count.checked_mul(width).is_some_and(|more| values.try_reserve_exact(more).is_ok()))
+        .all(|(values, width)| count.checked_mul(width).is_some_and(|more| reserve(values, more)))
     }
+}
+
+/// Room for `more` values in `values`: a reused buffer ([`buffers::take`]) when `values`
+/// has none yet, else a reservation; whether it succeeded.
+fn reserve(values: &mut Vec<f64>, more: usize) -> bool {
+    if values.capacity() == 0 {
+        if let Some(buffer) = buffers::take(more) {
+            *values = buffer;
+            return true;
+        }
+    }
+    values.try_reserve_exact(more).is_ok()
 }
 
 /// Most steps a run may have (so that the `n_steps + 1` samples of `decimate = 1` count in 64 bits).
