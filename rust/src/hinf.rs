@@ -18,7 +18,7 @@
 //! peak polished by a safeguarded secant search on
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
 //! is tested (never below `σ_max(D)(1 + 10⁻⁶)`, where `R⁻¹` would swamp the eigenvalues;
-//! see [`level_set`]): no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
+//! see `level_set`): no imaginary eigenvalue certifies `‖G‖∞ ≤ γ_lb(1 + 2 tol)`; otherwise
 //! σ_max is evaluated at the midpoints of the crossing frequencies (and at a frequency
 //! found twice: two crossings closer than the eigenvalues' error). Every interval where
 //! σ_max > γ runs between two consecutive crossings and contains their midpoint, so when
@@ -137,7 +137,7 @@ pub struct NormResult {
     pub peak_frequency: f64,
     /// Number of Hamiltonian eigenvalue problems solved.
     pub iterations: usize,
-    /// How the poles of `A` were classified ([`classify_poles`]).
+    /// How the poles of `A` were classified (`classify_poles`).
     pub stability: Stability,
 }
 

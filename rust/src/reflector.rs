@@ -44,7 +44,7 @@ pub fn reflect_column(x: &mut [f64], v: &[f64], tau: f64) {
 /// fill two AVX or four SSE2 registers).
 const DOT_LANES: usize = 8;
 
-/// `xᵀv` (equal lengths) in [`DOT_LANES`] interleaved partial sums, added pairwise at the end.
+/// `xᵀv` (equal lengths) in `DOT_LANES` (8) interleaved partial sums, added pairwise at the end.
 #[inline(always)]
 pub fn dot(x: &[f64], v: &[f64]) -> f64 {
     debug_assert_eq!(x.len(), v.len());

@@ -19,7 +19,7 @@
 //! ```
 //!
 //! (`R` per channel: the ADC's ranges, the DAC's are `v_max`); without bits a converter
-//! passes its input through. The plant's maps come from [`discretize`](super::discretize)
+//! passes its input through. The plant's maps come from [`super::discretize`]
 //! (the load sample held over each step, as in [`super`]); nothing is approximated
 //! between controller samples. Sample `k` records the displacement and rotation maps of
 //! `x_k`, the voltage `u_k` and the measurement held by the controller (`y_j`, `jr ≤ k`);
