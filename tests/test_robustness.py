@@ -229,7 +229,7 @@ def test_batch_kernels_equal_the_single_ones_and_report_bad_samples():
     B, C = rng.standard_normal((count, n, m)), rng.standard_normal((count, p, n))
     D = rng.standard_normal((count, p, m))
     A[5, 0, 0] = np.nan
-    values, peaks, errors = _core.hinf_norm_batch(A, B, C, D, threads=2)
+    values, peaks, abscissae, errors = _core.hinf_norm_batch(A, B, C, D, threads=2)
     alpha, alpha_errors = _core.spectral_abscissa_batch(A, threads=3)
     for k in range(count):
         if k == 5:
@@ -239,11 +239,33 @@ def test_batch_kernels_equal_the_single_ones_and_report_bad_samples():
         value, peak, _, _ = _core.hinf_norm(A[k], B[k], C[k], D[k])
         assert values[k] == value and peaks[k] == peak
         assert alpha[k] == pytest.approx(np.linalg.eigvals(A[k]).real.max(), rel=1e-12, abs=1e-12)
+        assert abscissae[k] == pytest.approx(alpha[k], rel=1e-12, abs=1e-12)
     assert values[2] == math.inf
     with pytest.raises(sb.InputError, match="^b: must stack as many models"):
         _core.hinf_norm_batch(A, B[:3], C, D)
     with pytest.raises(sb.InputError, match="^threads"):
         _core.spectral_abscissa_batch(A, threads=0)
+
+
+def test_the_loops_abscissae_are_the_norms_rightmost_poles_right_of_the_weights(paper):
+    from smartbeam_rs import _core, loop_stack
+
+    beam, P, full = paper
+    stack = loop_stack.LoopStack.build(beam, full.controller, sb.Weights.paper(), "displacement", None)
+    weights = np.setdiff1d(np.arange(stack.A.shape[0]), stack.loop_states)
+    alpha_w = np.linalg.eigvals(stack.A[np.ix_(weights, weights)]).real.max()
+    assert alpha_w < stack.loop_pole_bound < 0.999 * alpha_w
+    beams = sb.Uncertainty.paper().sample(beam, n=40, seed=2)
+    A = stack.closed_loops(beams)[0]
+    _, _, closed, _ = _core.hinf_norm_batch(*(np.ascontiguousarray(x) for x in stack.closed_loops(beams)))
+    assert np.all(closed > stack.loop_pole_bound)  # every sample decided by the norm's poles
+    own = np.array([np.linalg.eigvals(a[np.ix_(stack.loop_states, stack.loop_states)]).real.max() for a in A])
+    evaluated = np.array([e.spectral_abscissa for e in stack.evaluate(beams)])
+    np.testing.assert_allclose(evaluated, own, rtol=1e-6)
+    # a weight state that feeds back joins the loop's component: the loop's eigenvalues decide
+    coupled = stack.A.copy()
+    coupled[stack.loop_states[0], weights[0]] = coupled[weights[0], stack.loop_states[0]] = 1.0
+    assert loop_stack._loop_pole_bound(coupled, stack.loop_states, slice(8, 16)) == np.inf
 
 
 def test_bad_input_to_the_analyses_names_it_before_any_sampling(paper):

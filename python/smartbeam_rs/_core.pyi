@@ -203,8 +203,9 @@ def hinf_norm_batch(
     tol: float = 1e-10,
     warm_frequency: float | None = None,
     threads: int | None = None,
-) -> tuple[_F, _F, list[str | None]]:
-    """(values, peak_frequencies, errors) of N models stacked along the first axis, across threads."""
+) -> tuple[_F, _F, _F, list[str | None]]:
+    """(values, peak_frequencies, abscissae, errors) of N models stacked along the first axis,
+    across threads; abscissae: max Re λ(a_k) as the norm's stability test computed it."""
 
 def spectral_abscissa_batch(a: _F, *, threads: int | None = None) -> tuple[_F, list[str | None]]:
     """(max Re λ(a_k) for each k, errors) of N stacked square matrices, across threads."""

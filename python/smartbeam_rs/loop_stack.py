@@ -27,7 +27,9 @@ with :math:`X_A = M_0 [P_0.A]_r` (its first blocks replaced by :math:`-K, -D`) a
 :math:`X_B = M_0 [P_0.B_1]_r` taken from the nominal plant :math:`P_0`. The norms and the
 loops' spectral abscissae (the principal block of plant and controller states of
 :math:`A_{cl}`: the weights' states do not feed back) are then taken in Rust, many models per
-call (``_core.hinf_norm_batch``, ``_core.spectral_abscissa_batch``). The result is that of the
+call (``_core.hinf_norm_batch``; its stability test's rightmost pole is the loop's where it
+lies right of the weights' poles, else ``_core.spectral_abscissa_batch`` on the loop block).
+The result is that of the
 public pipeline (``assemble → plant → generalized_plant → lft → hinf_norm``) on each beam, to
 rounding; :meth:`LoopStack.build` returns ``None`` where this form does not apply (a modal
 plant, rigid-body modes, sensor outputs whose gains move, a field outside the parts).
@@ -38,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse.csgraph
 
 from . import _core
 from .beam import Beam, ModalDamping, RayleighDamping
@@ -70,6 +73,8 @@ class LoopStack:
     C: np.ndarray
     D: np.ndarray
     loop_states: np.ndarray
+    #: Right of this, the closed loop's rightmost pole is the loop's (:meth:`evaluate`).
+    loop_pole_bound: float
 
     @classmethod
     def build(cls, beam: Beam, controller, weights, outputs, n_modes) -> LoopStack | None:
@@ -111,6 +116,7 @@ class LoopStack:
             C=C,
             D=D,
             loop_states=loop_states,
+            loop_pole_bound=_loop_pole_bound(A, loop_states, rows),
         )
 
     def covers(self, beam: Beam) -> bool:
@@ -211,12 +217,11 @@ class LoopStack:
         from .robustness import Evaluation
 
         A, B, C, D = self.closed_loops(beams)
-        alpha = self._abscissae(A, threads)
         # No warm start: the nominal peak frequency is off every sample's peak (the
         # resonances move with the parameters), and polishing from it cost more than the
         # pole frequencies it saved (2000 paper loops: 1.8–2.0 s cold against 2.0 s warm
         # with the order-2 controller, 6.9–7.2 s against 9.8–10.8 s with the full-order one).
-        values, peaks, errors = _core.hinf_norm_batch(
+        values, peaks, alpha, errors = _core.hinf_norm_batch(
             np.ascontiguousarray(A),
             np.ascontiguousarray(B),
             np.ascontiguousarray(C),
@@ -224,10 +229,42 @@ class LoopStack:
             threads=threads,
         )
         _raise_first(errors)
+        # The closed loop's poles are the loop's and the weights' (see _loop_pole_bound): its
+        # rightmost one, from the norm's stability test, is the loop's right of the bound;
+        # elsewhere the loop's own eigenvalues decide.
+        undecided = ~(alpha > self.loop_pole_bound)
+        if undecided.any():
+            alpha[undecided] = self._abscissae(A[undecided], threads)
         return [
             Evaluation(stable=bool(a < 0), spectral_abscissa=float(a), norm=float(v), peak_frequency=float(w))
             for a, v, w in zip(alpha, values, peaks, strict=True)
         ]
+
+
+def _loop_pole_bound(A: np.ndarray, loop_states: np.ndarray, moving: slice) -> float:
+    r"""A bound right of which the rightmost pole of a sample's closed loop (``A`` with other
+    ``moving`` rows, loop rows) is a pole of the loop (the principal block of ``loop_states``).
+
+    The weights' states do not feed back into the loop, so no strongly connected component of
+    the graph of ``A``'s nonzeros holds loop and weight states (the moving rows taken as
+    nonzero in every column that one of them reaches: a sample mixes them by :math:`M^{-1}`):
+    ``A`` is block triangular up to a permutation, and its poles are the loop's and those of
+    the weight states' block, which the samples share. The bound is that block's abscissa
+    :math:`\alpha_W` plus :math:`10^{-6} \max |\lambda(A_W)|`, far beyond the error of its
+    computed poles (the norm's block-by-block reduction takes the weights' 1×1 blocks
+    exactly; a dense eigen-solve errs by :math:`\approx \varepsilon \|A\| \kappa`); ``inf``
+    (every loop's own eigenvalues decide) where a component mixes the two.
+    """
+    weights = np.setdiff1d(np.arange(A.shape[0]), loop_states)
+    if weights.size == 0:
+        return -np.inf
+    pattern = A != 0
+    pattern[moving] = pattern[moving].any(axis=0)
+    _, component = scipy.sparse.csgraph.connected_components(pattern, directed=True, connection="strong")
+    if np.intersect1d(component[loop_states], component[weights]).size:
+        return np.inf
+    poles = np.linalg.eigvals(A[np.ix_(weights, weights)])
+    return float(poles.real.max() + 1e-6 * np.abs(poles).max())
 
 
 def _raise_first(errors: list) -> None:

@@ -139,6 +139,11 @@ pub struct NormResult {
     pub iterations: usize,
     /// How the poles of `A` were classified (`classify_poles`).
     pub stability: Stability,
+    /// The computed poles' largest signed distance from the stability boundary: `max Re λ(A)`
+    /// (rad/s) for a continuous model, `max |λ(A)| − 1` for a discrete one; `−∞` without
+    /// states. (A block triangular `A` has the poles of its diagonal blocks: a closed loop's
+    /// rightmost pole, when it lies right of every pole of the weights, is the loop's.)
+    pub abscissa: f64,
 }
 
 /// Where the poles of `A` lie, as far as their computed values can tell.
@@ -609,20 +614,27 @@ fn continuous_norm(
     let (mut pole_re, mut pole_im) = (vec![0.0; n], vec![0.0; n]);
     hessenberg_eigenvalues(ev.sys.h.as_ref(), &mut pole_re, &mut pole_im)?;
     let poles = || pole_re.iter().copied().zip(pole_im.iter().copied());
+    let abscissa = pole_re.iter().copied().fold(f64::NEG_INFINITY, f64::max) * unit;
     let pole_values = poles().map(|(re, im)| c64::new(re, im));
     let (stability, decisive) = classify_poles(ev.sys.h.as_ref(), 0.0, pole_values, |lambda| lambda.re);
     if stability != Stability::Stable {
-        return Ok(NormResult { value: f64::INFINITY, peak_frequency: decisive.im * unit, iterations: 0, stability });
+        return Ok(NormResult {
+            value: f64::INFINITY,
+            peak_frequency: decisive.im * unit,
+            iterations: 0,
+            stability,
+            abscissa,
+        });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability, abscissa });
     }
 
     if let (Some(bound), Some(w)) = (opts.stop_above, opts.warm_frequency) {
         // A bound reached at the warm start needs no other frequency (a rejected trial point).
         let s = ev.sigma(w)?;
         if s.is_finite() && s >= bound {
-            return Ok(NormResult { value: s, peak_frequency: w * unit, iterations: 0, stability });
+            return Ok(NormResult { value: s, peak_frequency: w * unit, iterations: 0, stability, abscissa });
         }
     }
     // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different); with a warm
@@ -673,7 +685,7 @@ fn continuous_norm(
         (opts.method == NormMethod::LevelSet && opts.hamiltonian == HamiltonianSolve::Auto).then_some(slowest);
     let mut ham = Hamiltonian::new(bal.a, bal.b, bal.c, d, squaring, d_is_zero);
     let (value, peak, iterations) = level_set(&mut ev, samples, &tests, |gamma| ham.crossings(gamma), sigma_d, opts)?;
-    Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability })
+    Ok(NormResult { value, peak_frequency: peak * unit, iterations: iterations + ham.fallbacks, stability, abscissa })
 }
 
 /// The norm of a model without states (`σ_max(D)`) or without inputs or outputs (0,
@@ -685,13 +697,14 @@ pub(crate) fn static_or_empty_norm(
     norm: impl FnOnce(MatRef<'_, f64>, MatRef<'_, f64>, MatRef<'_, f64>) -> Result<NormResult>,
 ) -> Result<NormResult> {
     let n = a.nrows();
-    let stability = if n == 0 {
-        Stability::Stable
+    let (stability, abscissa) = if n == 0 {
+        (Stability::Stable, f64::NEG_INFINITY)
     } else {
         let zero = |rows, cols| Mat::<f64>::zeros(rows, cols);
-        norm(zero(n, 1).as_ref(), zero(1, n).as_ref(), zero(1, 1).as_ref())?.stability
+        let poles = norm(zero(n, 1).as_ref(), zero(1, n).as_ref(), zero(1, 1).as_ref())?;
+        (poles.stability, poles.abscissa)
     };
-    Ok(NormResult { value: feedthrough_gain(d)?, peak_frequency: 0.0, iterations: 0, stability })
+    Ok(NormResult { value: feedthrough_gain(d)?, peak_frequency: 0.0, iterations: 0, stability, abscissa })
 }
 
 /// `(A, B, C)` balanced ([`balance`]) with the input and output sides scaled by `β, 1/β`
@@ -1203,9 +1216,32 @@ mod tests {
         let r = norm(&sys, NormMethod::LevelSet);
         assert!(r.value.is_infinite() && (r.peak_frequency - 2.0).abs() < 1e-12, "{r:?}");
         assert_eq!(r.stability, Stability::Unstable);
+        assert!((r.abscissa - 0.1).abs() < 1e-14, "{r:?}");
         let sys = siso(&[&[0.0]], &[1.0], &[1.0], 0.0);
         let r = norm(&sys, NormMethod::Bisection);
         assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "{r:?}");
+    }
+
+    #[test]
+    fn the_abscissa_is_the_rightmost_pole_the_stability_test_computed() {
+        // Poles −1 ± 3j, −0.25 and a fast −1e4 in a random basis, with a feedthrough and
+        // without inputs (where only the stability of A is decided).
+        let mut rng = Rng(5);
+        let modal = Mat::from_fn(4, 4, |i, j| {
+            [[-1.0, 3.0, 0.0, 0.0], [-3.0, -1.0, 0.0, 0.0], [0.0, 0.0, -0.25, 0.0], [0.0, 0.0, 0.0, -1e4]][i][j]
+        });
+        let a = in_random_basis(&mut rng, modal, 10.0);
+        for (m, d) in [(2, 0.0), (2, 0.3), (0, 0.0)] {
+            let sys = [a.clone(), rng.mat(4, m), rng.mat(1, 4), Mat::from_fn(1, m, |_, _| d)];
+            let r = norm(&sys, NormMethod::LevelSet);
+            assert!((r.abscissa + 0.25).abs() < 1e-10, "m = {m}, d = {d}: {r:?}");
+        }
+        let empty = Mat::<f64>::zeros(0, 0);
+        let r = norm(
+            &[empty.clone(), Mat::zeros(0, 1), Mat::zeros(1, 0), Mat::from_fn(1, 1, |_, _| 2.0)],
+            NormMethod::LevelSet,
+        );
+        assert_eq!((r.value, r.abscissa), (2.0, f64::NEG_INFINITY));
     }
 
     /// A ζ-damped oscillator of frequency ω in a random basis ([`in_random_basis`]).

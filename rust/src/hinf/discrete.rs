@@ -115,6 +115,7 @@ pub fn discrete_hinf_norm(
     let excess = |nu: c64| 2.0 * nu.re + nu.norm_sqr();
     let outside = |nu: c64| excess(nu) / (1.0 + (nu + 1.0).norm());
     let poles = model.poles.iter().map(|nu| c64::new(nu.re, nu.im.abs()));
+    let abscissa = poles.clone().map(outside).fold(f64::NEG_INFINITY, f64::max);
     let (stability, decisive) = classify_poles(model.evaluator.sys.h.as_ref(), 1.0, poles, outside);
     if stability != Stability::Stable {
         let angle = decisive.im.atan2(1.0 + decisive.re).abs();
@@ -123,10 +124,11 @@ pub fn discrete_hinf_norm(
             peak_frequency: to_original(angle / dt),
             iterations: 0,
             stability,
+            abscissa,
         });
     }
     if (is_zero(b) || is_zero(c)) && sigma_d == 0.0 {
-        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability });
+        return Ok(NormResult { value: 0.0, peak_frequency: 0.0, iterations: 0, stability, abscissa });
     }
 
     // Test frequencies (rad/s, of the model searched): 0, Nyquist, each pole's angle and
@@ -162,7 +164,13 @@ pub fn discrete_hinf_norm(
     let cayley_sigma_d = feedthrough_gain(cayley.d.as_ref())?;
     let samples = sample(&mut model.evaluator, tests.clone(), None)?;
     let (value, peak, iterations) = level_set(&mut model.evaluator, samples, &tests, crossings, cayley_sigma_d, opts)?;
-    Ok(NormResult { value, peak_frequency: to_original(peak), iterations: iterations + ham.fallbacks, stability })
+    Ok(NormResult {
+        value,
+        peak_frequency: to_original(peak),
+        iterations: iterations + ham.fallbacks,
+        stability,
+        abscissa,
+    })
 }
 
 /// `ω` (rad/s) folded into `[0, π/dt]`: `G(e^{jωdt})` is `2π/dt`-periodic and its singular
@@ -394,6 +402,9 @@ mod tests {
         let r = norm(&sys, dt, NormMethod::LevelSet);
         assert!(r.value.is_infinite() && (r.peak_frequency - 0.3 / dt).abs() < 1e-9 / dt, "{r:?}");
         assert_eq!(r.stability, Stability::Unstable);
+        assert!((r.abscissa - 0.01).abs() < 1e-13, "|λ| − 1: {r:?}");
+        let r = norm(&siso(&[&[0.5, 0.0], &[0.0, -0.8]], &[1.0, 1.0], &[1.0, 1.0], 0.0), dt, NormMethod::LevelSet);
+        assert!(r.value.is_finite() && (r.abscissa + 0.2).abs() < 1e-13, "the pole at −0.8: {r:?}");
         for pole in [1.0, -1.0] {
             let r = norm(&siso(&[&[pole]], &[1.0], &[1.0], 0.0), dt, NormMethod::Bisection);
             assert!(r.value.is_infinite() && r.stability == Stability::Marginal, "{r:?}");

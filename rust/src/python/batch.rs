@@ -1,8 +1,9 @@
 //! Batch bindings: one kernel over many independent models, across threads, the GIL released.
 //!
 //! For `N` models stacked along the first axis — `A (N, n, n)`, `B (N, n, m)`, `C (N, p, n)`,
-//! `D (N, p, m)` — [`hinf_norm_batch`] returns `‖C_k (sI − A_k)⁻¹ B_k + D_k‖∞` and its peak
-//! frequency for every `k` (exactly [`crate::hinf::hinf_norm`] on each), and
+//! `D (N, p, m)` — [`hinf_norm_batch`] returns `‖C_k (sI − A_k)⁻¹ B_k + D_k‖∞`, its peak
+//! frequency and the spectral abscissa of `A_k` its stability test computed for every `k`
+//! (exactly [`crate::hinf::hinf_norm`] on each), and
 //! [`spectral_abscissa_batch`] `α(A_k) = max Re λ(A_k)` (the eigenvalues of the balanced
 //! Hessenberg form, as the norm's stability test computes them). The models are split into
 //! contiguous runs, one per thread (`std::thread::scope`); a model whose kernel fails gets its
@@ -21,9 +22,10 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray3};
 use pyo3::prelude::*;
 
 /// Per-model results: the values and an error message where the kernel failed.
-type Outcomes = Vec<std::result::Result<(f64, f64), String>>;
+type Outcomes = Vec<std::result::Result<[f64; 3], String>>;
 
-/// `(values, peak_frequencies, errors)`: the H∞ norm of each of `N` stacked models.
+/// `(values, peak_frequencies, abscissae, errors)`: the H∞ norm of each of `N` stacked
+/// models, where σ_max peaks, and `max Re λ(A_k)` ([`crate::hinf::NormResult::abscissa`]).
 ///
 /// `errors[k]` is `None`, or the message of model `k`'s failure (its values are then NaN).
 /// `threads` defaults to the available parallelism.
@@ -39,7 +41,7 @@ pub fn hinf_norm_batch<'py>(
     tol: f64,
     warm_frequency: Option<f64>,
     threads: Option<usize>,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Vec<Option<String>>)> {
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Vec<Option<String>>)> {
     let (a, b, c, d) = (a.as_array(), b.as_array(), c.as_array(), d.as_array());
     let count = a.len_of(Axis(0));
     for (name, array) in [("b", &b), ("c", &c), ("d", &d)] {
@@ -57,11 +59,11 @@ pub fn hinf_norm_batch<'py>(
         run(count, workers, |k| {
             let (ak, bk, ck, dk) = (copy(&a, k), copy(&b, k), copy(&c, k), copy(&d, k));
             let r = norm_kernel(ak.as_ref(), bk.as_ref(), ck.as_ref(), dk.as_ref(), &opts)?;
-            Ok((r.value, r.peak_frequency))
+            Ok([r.value, r.peak_frequency, r.abscissa])
         })
     });
-    let (values, peaks, errors) = split(outcomes);
-    Ok((values.into_pyarray(py), peaks.into_pyarray(py), errors))
+    let ([values, peaks, abscissae], errors) = split(outcomes);
+    Ok((values.into_pyarray(py), peaks.into_pyarray(py), abscissae.into_pyarray(py), errors))
 }
 
 /// `(values, errors)`: the spectral abscissa `max Re λ(A_k)` of each of `N` stacked matrices.
@@ -75,8 +77,8 @@ pub fn spectral_abscissa_batch<'py>(
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Vec<Option<String>>)> {
     let a = a.as_array();
     let workers = workers(threads)?;
-    let outcomes = py.detach(|| run(a.len_of(Axis(0)), workers, |k| Ok((abscissa(copy(&a, k).as_ref())?, 0.0))));
-    let (values, _, errors) = split(outcomes);
+    let outcomes = py.detach(|| run(a.len_of(Axis(0)), workers, |k| Ok([abscissa(copy(&a, k).as_ref())?, 0.0, 0.0])));
+    let ([values, _, _], errors) = split(outcomes);
     Ok((values.into_pyarray(py), errors))
 }
 
@@ -118,7 +120,7 @@ fn abscissa(a: MatRef<'_, f64>) -> Result<f64> {
 /// `kernel(k)` for `k < count`, in contiguous runs on `workers` threads.
 fn run<F>(count: usize, workers: usize, kernel: F) -> Outcomes
 where
-    F: Fn(usize) -> Result<(f64, f64)> + Sync,
+    F: Fn(usize) -> Result<[f64; 3]> + Sync,
 {
     let workers = workers.clamp(1, count.max(1));
     let per = count.div_ceil(workers);
@@ -142,23 +144,19 @@ where
     })
 }
 
-fn split(outcomes: Outcomes) -> (Vec<f64>, Vec<f64>, Vec<Option<String>>) {
-    let mut values = Vec::with_capacity(outcomes.len());
-    let mut second = Vec::with_capacity(outcomes.len());
+/// The outcomes' three values as three columns (NaN where a kernel failed) and the errors.
+fn split(outcomes: Outcomes) -> ([Vec<f64>; 3], Vec<Option<String>>) {
+    let mut columns: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(outcomes.len()));
     let mut errors = Vec::with_capacity(outcomes.len());
     for outcome in outcomes {
-        match outcome {
-            Ok((v, s)) => {
-                values.push(v);
-                second.push(s);
-                errors.push(None);
-            }
-            Err(message) => {
-                values.push(f64::NAN);
-                second.push(f64::NAN);
-                errors.push(Some(message));
-            }
+        let (values, error) = match outcome {
+            Ok(values) => (values, None),
+            Err(message) => ([f64::NAN; 3], Some(message)),
+        };
+        for (column, value) in columns.iter_mut().zip(values) {
+            column.push(value);
         }
+        errors.push(error);
     }
-    (values, second, errors)
+    (columns, errors)
 }
