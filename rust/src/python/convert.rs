@@ -34,9 +34,12 @@ pub fn rows_to_pyarray<'py>(
     cols: usize,
     data: Vec<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let array = Array2::from_shape_vec((rows, cols), data)
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    Ok(array.into_pyarray(py))
+    Ok(shaped(rows, cols, data)?.into_pyarray(py))
+}
+
+/// A row-major buffer of `rows × cols` values as an array, without a copy.
+fn shaped(rows: usize, cols: usize, data: Vec<f64>) -> PyResult<Array2<f64>> {
+    Array2::from_shape_vec((rows, cols), data).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
 }
 
 /// The owner of the memory of a kept-samples array ([`samples_to_pyarray`]): when NumPy lets
@@ -65,9 +68,7 @@ pub fn samples_to_pyarray<'py>(
     if data.capacity() < buffers::MIN_POOLED_VALUES {
         return rows_to_pyarray(py, rows, cols, data);
     }
-    let rows = Array2::from_shape_vec((rows, cols), data)
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    let owner = Bound::new(py, SampleBuffer { rows })?;
+    let owner = Bound::new(py, SampleBuffer { rows: shaped(rows, cols, data)? })?;
     // SAFETY: `owner` becomes the array's base object, so it lives as long as the array, and
     // its `rows` is never modified (frozen), so their memory is neither moved nor freed.
     Ok(unsafe { PyArray2::borrow_from_array(&owner.get().rows, owner.clone().into_any()) })
