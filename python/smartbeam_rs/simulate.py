@@ -278,6 +278,11 @@ def simulate(
     apply (one call, dense maps); the recorded ``y`` is the measurement the controller
     holds.
 
+    **Memory.** The kept samples' arrays of a result that was dropped are reused by later
+    runs (``rust/src/sim/buffers.rs``: buffers of 256 KiB and more, 64 MiB at most in all),
+    so that a study's runs write into memory already mapped rather than fault in fresh
+    pages; a result still alive never shares memory with another.
+
     Returns
     -------
     SimResult
