@@ -7,12 +7,13 @@
 //!
 //! A run that keeps every sample fills a few buffers of megabytes, and a fresh buffer of
 //! that size is fresh pages: glibc serves it from a new mapping (or from heap it trimmed
-//! back), and the first touch of every 4 KiB page is a page fault. For the paper's 16-state
-//! open loop at 10⁵ steps the stepping takes 3.6 ms and the first touch of its 12.8 MB of
-//! samples twice that again. A study runs the same loop over and over, so the buffers of a
-//! run whose results were dropped are kept here, at most [`MAX_POOLED_VALUES`] values in
-//! all (the oldest go first), and a later run of a size they fit writes into memory that is
-//! already mapped. Buffers below [`MIN_POOLED_VALUES`] are left to the allocator, which
+//! back), and the first touch of every 4 KiB page is a page fault. The paper's 16-state open
+//! loop at 10⁵ steps keeps 12.8 MB of samples: its stepping takes 3.6 ms, the whole run
+//! 15–22 ms in fresh buffers and 6–8 ms in buffers already mapped (measured on a 2-core
+//! KVM guest, `benches/bench_sim.py --goals`). A study runs the same loop over and over,
+//! so the buffers of a run whose results were dropped are kept here, at most
+//! [`MAX_POOLED_VALUES`] values in all (the oldest go first), and a later run of a size they
+//! fit writes into memory that is already mapped. Buffers below [`MIN_POOLED_VALUES`] are left to the allocator, which
 //! reuses them anyway. What a buffer held is never read again: a buffer is taken empty
 //! (length 0) and only the values a run writes become its contents.
 
