@@ -21,8 +21,8 @@ use numpy::ndarray::{ArrayView3, Axis};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray3};
 use pyo3::prelude::*;
 
-/// Per-model results: the values and an error message where the kernel failed.
-type Outcomes = Vec<std::result::Result<[f64; 3], String>>;
+/// Per-model results: `N` values, or an error message where the kernel failed.
+type Outcomes<const N: usize> = Vec<std::result::Result<[f64; N], String>>;
 
 /// `(values, peak_frequencies, abscissae, errors)`: the H∞ norm of each of `N` stacked
 /// models, where σ_max peaks, and `max Re λ(A_k)` ([`crate::hinf::NormResult::abscissa`]).
@@ -77,8 +77,8 @@ pub fn spectral_abscissa_batch<'py>(
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Vec<Option<String>>)> {
     let a = a.as_array();
     let workers = workers(threads)?;
-    let outcomes = py.detach(|| run(a.len_of(Axis(0)), workers, |k| Ok([abscissa(copy(&a, k).as_ref())?, 0.0, 0.0])));
-    let ([values, _, _], errors) = split(outcomes);
+    let outcomes = py.detach(|| run(a.len_of(Axis(0)), workers, |k| Ok([abscissa(copy(&a, k).as_ref())?])));
+    let ([values], errors) = split(outcomes);
     Ok((values.into_pyarray(py), errors))
 }
 
@@ -118,9 +118,9 @@ fn abscissa(a: MatRef<'_, f64>) -> Result<f64> {
 }
 
 /// `kernel(k)` for `k < count`, in contiguous runs on `workers` threads.
-fn run<F>(count: usize, workers: usize, kernel: F) -> Outcomes
+fn run<const N: usize, F>(count: usize, workers: usize, kernel: F) -> Outcomes<N>
 where
-    F: Fn(usize) -> Result<[f64; 3]> + Sync,
+    F: Fn(usize) -> Result<[f64; N]> + Sync,
 {
     let workers = workers.clamp(1, count.max(1));
     let per = count.div_ceil(workers);
@@ -130,8 +130,8 @@ where
             .map(|w| {
                 let range = (w * per).min(count)..((w + 1) * per).min(count);
                 let len = range.len();
-                let handle =
-                    scope.spawn(move || -> Outcomes { range.map(|k| kernel(k).map_err(|e| e.to_string())).collect() });
+                let handle = scope
+                    .spawn(move || -> Outcomes<N> { range.map(|k| kernel(k).map_err(|e| e.to_string())).collect() });
                 (handle, len)
             })
             .collect();
@@ -144,14 +144,14 @@ where
     })
 }
 
-/// The outcomes' three values as three columns (NaN where a kernel failed) and the errors.
-fn split(outcomes: Outcomes) -> ([Vec<f64>; 3], Vec<Option<String>>) {
-    let mut columns: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(outcomes.len()));
+/// The outcomes' `N` values as `N` columns (NaN where a kernel failed) and the errors.
+fn split<const N: usize>(outcomes: Outcomes<N>) -> ([Vec<f64>; N], Vec<Option<String>>) {
+    let mut columns: [Vec<f64>; N] = std::array::from_fn(|_| Vec::with_capacity(outcomes.len()));
     let mut errors = Vec::with_capacity(outcomes.len());
     for outcome in outcomes {
         let (values, error) = match outcome {
             Ok(values) => (values, None),
-            Err(message) => ([f64::NAN; 3], Some(message)),
+            Err(message) => ([f64::NAN; N], Some(message)),
         };
         for (column, value) in columns.iter_mut().zip(values) {
             column.push(value);

@@ -13,9 +13,9 @@
 //! KVM guest, `benches/bench_sim.py --goals`). A study runs the same loop over and over,
 //! so the buffers of a run whose results were dropped are kept here, at most
 //! [`MAX_POOLED_VALUES`] values in all (the oldest go first), and a later run of a size they
-//! fit writes into memory that is already mapped. Buffers below [`MIN_POOLED_VALUES`] are left to the allocator, which
-//! reuses them anyway. What a buffer held is never read again: a buffer is taken empty
-//! (length 0) and only the values a run writes become its contents.
+//! fit writes into memory that is already mapped. Buffers below [`MIN_POOLED_VALUES`] are
+//! left to the allocator, which reuses them anyway. What a buffer held is never read again:
+//! a buffer is taken empty (length 0) and only the values a run writes become its contents.
 
 use std::sync::Mutex;
 
