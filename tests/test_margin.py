@@ -60,6 +60,40 @@ def test_the_field_level_lft_is_the_beam_exactly():
     )
 
 
+def test_modal_damping_enters_the_lft_linearised():
+    """The model's error is of second order in δ (the frozen D₀ left a first-order one), and
+    the margin says that its lower bound is not certified for the beams."""
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25})
+    problem = _field_problem(beam, unc, "displacement")
+
+    def error(t: float) -> float:
+        delta = t * np.array([1.0, -0.6])
+        A = problem.model.evaluate(delta)[0]
+        want = problem.beam_of(delta).assemble().plant().A
+        return float(np.abs(A - want).max() / np.abs(want).max())
+
+    # halving δ quarters the error (second order), far below the frozen model's first order
+    assert error(0.02) / error(0.01) == pytest.approx(4.0, rel=0.05)
+    D0 = beam.assemble().D
+    frozen = np.abs(problem.beam_of([0.02, -0.012]).assemble().D - D0).max() / np.abs(D0).max()
+    assert error(0.02) < 1e-3 * frozen
+    assert any("linearised" in note for note in problem.notes)
+
+
+def test_the_bounds_tie_in_order_when_the_lft_is_exact():
+    """At the crossing frequency a real μ spikes to 1/k; at the unstable end's |Im λ| it had
+    fallen below 1/upper, and .lower came out above .upper by 1e-9 (E alone, paper loop)."""
+    beam = sb.Beam.paper().replace(damping=sb.RayleighDamping(5.0, 2e-6))
+    plant = beam.assemble().plant()
+    K = sb.hinfsyn(sb.generalized_plant(plant, sb.Weights.paper())).controller
+    sm = sb.stability_margin(beam, K, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=16)
+    assert sm.certified and sm.lower <= sm.upper and sm.gap < 1e-5, (sm.lower, sm.upper)
+    assert sm.crossing_frequency in sm.omega
+    modal = sb.stability_margin(sb.Beam.paper(), K, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=16)
+    assert not modal.certified and abs(modal.gap) < 1e-4
+
+
 def test_the_matrix_level_form_is_a_beam_for_either_damping():
     from smartbeam_rs.margin import _matrix_problem
 

@@ -29,10 +29,12 @@ frequencies,
     \text{lower} = 1 / \sup_\omega \bar\mu(M(j\omega)) \;\le\; k_{\max} \;\le\; \text{upper},
 
 the lower end certified by the D–G scalings of the upper bound :math:`\bar\mu` (on the
-frequencies examined: a grid, the lightly damped poles' frequencies, 0, and a golden-section
-refinement of the peak), the upper end by a beam of ``unc.scaled(upper)`` whose closed loop —
-built by the public pipeline, ``assemble → plant → loop`` — has an eigenvalue in the closed
-right half-plane (:attr:`StabilityMargin.spectral_abscissa` ≥ 0). That beam is searched
+frequencies examined: a grid, the lightly damped poles' frequencies, 0, a golden-section
+refinement of the peak, and the frequency where the destabilising ray's pole crosses the axis,
+where a real μ's spike reaches :math:`1/k`), the upper end by a beam of ``unc.scaled(upper)``
+whose closed loop — built by the public pipeline, ``assemble → plant → loop`` — has an
+eigenvalue in the closed right half-plane (:attr:`StabilityMargin.spectral_abscissa` ≥ 0).
+That beam is searched
 along rays from the nominal point — to the corners of the box, along its axes, and along
 μ's lower-bound perturbation :math:`\Delta^\star` at the peak — scanned, then bisected on the
 scale. Each μ upper-bound descent stops once below :math:`1/\text{upper}` (such a frequency
@@ -41,11 +43,16 @@ cannot hold the supremum), so the curve is tight only near its peak.
 **Damping.** Rayleigh damping :math:`D = \alpha M + \beta K` follows :math:`M(\delta)` and
 :math:`K(\delta)` affinely: the LFT is exact. Modal damping
 :math:`D = M\Phi\,2Z\Omega\,\Phi^T M` is not a rational function of :math:`M` and :math:`K`
-(it is :math:`2\zeta M^{1/2}(M^{-1/2}KM^{-1/2})^{1/2}M^{1/2}`), so the LFT **freezes** it: the
-nominal :math:`D_0`, scaled by :math:`\zeta/\zeta_0` when ``"damping"`` is uncertain (exact
-in :math:`\zeta` alone). The lower bound is then certified for that frozen-damping model, not
-for the beams, whose modal damping moves with their frequencies; the upper bound is always a
-real beam. :attr:`StabilityMargin.notes` says so when it applies.
+(it is :math:`2\zeta M^{1/2}(M^{-1/2}KM^{-1/2})^{1/2}M^{1/2}`), so the LFT **linearises** it:
+:math:`D(\delta) = D_0 + \sum_i \delta_i r_i\,\partial D/\partial p_i` (a central difference
+of the assembled modal damping, :data:`MODAL_STEP`), scaled by :math:`\zeta/\zeta_0` when
+``"damping"`` is uncertain (exact in :math:`\zeta` alone). The lower bound is then certified
+for that model, not for the beams, whose modal damping moves exactly
+(:attr:`StabilityMargin.certified` is ``False``; on the paper loop the two differ by about
+1e-5 in :math:`k`, and the model's lower bound can exceed the beams' upper one by that
+much); the upper bound is always a real beam. :attr:`StabilityMargin.notes` says so. (The
+first version froze :math:`D_0`: an error of first order in :math:`\delta`, 2e-4 in
+:math:`k` for the paper loop under an uncertain host modulus, against 1.4e-5 linearised.)
 
 **Asymmetric ranges** (``"damping": (0.005, 0.02)`` about 0.01) are covered symmetrically:
 the LFT's :math:`r_i` is the larger side, so its box at scale :math:`k` contains
@@ -115,9 +122,17 @@ class StabilityMargin:
         The certified μ upper bound at each (each descent stops once below ``1/upper``, which
         cannot hold the supremum, so away from the peak the curve is valid but not tight).
     crossing_frequency : float or None
-        :math:`|\operatorname{Im}\lambda|` of the destabilising beam's rightmost pole.
+        Where the destabilising ray's rightmost pole crosses the imaginary axis (rad/s:
+        :math:`|\operatorname{Im}\lambda|`, interpolated between the last stable and the first
+        unstable scale of the bisection); μ is always examined there.
     notes : tuple of str
-        What the lower bound is certified for (frozen modal damping, symmetric cover).
+        What the lower bound is certified for (linearised modal damping, symmetric cover).
+    certified : bool
+        Whether :attr:`lower` is certified for the beams themselves: the LFT is exact for them
+        (Rayleigh damping, or fields that leave a modal damping matrix alone). ``False`` for a
+        modal-damping beam with an uncertain modulus or density, whose LFT carries the damping
+        linearised: :attr:`lower` then bounds that model, and may exceed :attr:`upper` by the
+        model's error (on the paper loop, about 1e-5 relative).
     """
 
     lower: float
@@ -131,6 +146,7 @@ class StabilityMargin:
     mu_upper: np.ndarray
     crossing_frequency: float | None
     notes: tuple
+    certified: bool = True
 
     @property
     def gap(self) -> float:
@@ -156,6 +172,26 @@ class _Problem:
     notes: tuple
 
 
+#: The fields that move a modal damping matrix (through the modes' frequencies and shapes).
+MODAL_MOVING = ("density", "piezo_density", "youngs_modulus", "piezo_youngs_modulus")
+#: :attr:`StabilityMargin.notes` entry of a beam whose modal damping the LFT linearises.
+MODAL_NOTE = (
+    "modal damping enters the LFT linearised about the nominal beam (it is not a rational function "
+    "of M and K): the lower bound is certified for that model, not for the beams, whose modal damping "
+    "moves exactly (the destabilising beam is one of them)"
+)
+#: Relative step of the central difference of a modal damping matrix in one field.
+MODAL_STEP = 1e-4
+
+
+def _modal_damping_slope(beam: Beam, field: str, nominal: float) -> np.ndarray:
+    r""":math:`\partial D/\partial p` of a modal damping matrix in the field ``p`` at the nominal
+    beam, by a central difference of relative step :data:`MODAL_STEP` (error :math:`O(h^2)`)."""
+    step = MODAL_STEP * nominal
+    up, down = (beam.replace(**{field: nominal + s}).assemble().D for s in (step, -step))
+    return (np.asarray(up, dtype=float) - np.asarray(down, dtype=float)) / (2.0 * step)
+
+
 def _nodal(beam: Beam, outputs):
     fe = beam.assemble()
     plant = fe.plant(outputs=outputs)
@@ -169,7 +205,7 @@ def uncertain_model(beam: Beam, unc: Uncertainty, outputs="displacement") -> Unc
 
     Parameter :math:`\delta_i \in [-1, 1]` moves field :math:`i` by :math:`\delta_i r_i`, with
     :math:`r_i` the larger side of its range (the symmetric cover; see the module notes, also
-    for the frozen modal damping).
+    for the linearised modal damping).
 
     Parameters
     ----------
@@ -234,16 +270,14 @@ def _field_problem(beam: Beam, unc: Uncertainty, outputs) -> _Problem:
             extra = damping.alpha * term.get("mass", 0.0) + damping.beta * term.get("stiffness", 0.0)
             if np.any(extra):
                 term["damping"] = extra
+        elif isinstance(damping, ModalDamping) and r.field in MODAL_MOVING:
+            term["damping"] = width * _modal_damping_slope(beam, r.field, r.nominal)
         if any(np.any(v) for v in term.values()):
             terms[r.field] = term
         else:
             raise InputError(f"unc: {r.field!r} changes nothing in this beam's plant")
-    moving = ("density", "piezo_density", "youngs_modulus", "piezo_youngs_modulus")
-    if isinstance(damping, ModalDamping) and any(r.field in moving for r in ranges):
-        notes.append(
-            "modal damping is frozen in the LFT (D₀, scaled by ζ/ζ₀): the lower bound is certified for "
-            "that model; the destabilising beam has its own modal damping"
-        )
+    if isinstance(damping, ModalDamping) and any(r.field in MODAL_MOVING for r in ranges):
+        notes.append(MODAL_NOTE)
     if not all(r.symmetric for r in ranges):
         notes.append(
             "asymmetric ranges are covered symmetrically (the larger side): the lower bound is conservative"
@@ -474,6 +508,9 @@ def _margin(
             better = _destabilizing(problem, abscissae, K, outputs, [star / np.max(np.abs(star))])
             if better and (not found or problem.scale_of(better[0]) < problem.scale_of(found[0])):
                 found = better
+    if found is not None and found[3] not in upper:
+        # The peak ray's beam may cross elsewhere: μ is examined where the reported beam crosses.
+        upper[found[3]] = _upper_at(system, structure, found[3], level, max_iterations, None)
     omegas = np.array(sorted(upper))
     values = np.array([upper[w].value for w in omegas])
     peak = float(values.max())
@@ -494,6 +531,7 @@ def _margin(
         mu_upper=values,
         crossing_frequency=crossing,
         notes=problem.notes,
+        certified=MODAL_NOTE not in problem.notes,
     )
 
 
@@ -522,17 +560,23 @@ def _upper_sweep(system, structure, omega: np.ndarray, level: float, max_iterati
         previous = _descend_from(M, structure, previous, level, max_iterations)
         bounds[float(w)] = previous
 
-    def at(w: float, start):
-        return _descend_from(frequency_response(system, [w])[0], structure, start, level, max_iterations)
-
     points = {w: (b, None) for w, b in bounds.items()}
-    _refine_peak(points, lambda w, start: (at(w, start), None))
+    _refine_peak(
+        points, lambda w, start: (_upper_at(system, structure, w, level, max_iterations, start), None)
+    )
     return {w: b for w, (b, _) in points.items()}
+
+
+def _upper_at(system, structure, w: float, level: float, max_iterations: int, start):
+    """The μ upper bound at one frequency ``w``, its descent from ``start`` stopped below ``level``."""
+    return _descend_from(frequency_response(system, [w])[0], structure, start, level, max_iterations)
 
 
 def _destabilizing(problem: _Problem, abscissae, K, outputs, directions):
     """The least-scale unstable beam found along ``directions`` (rays from the nominal point):
-    ``(delta, beam, spectral abscissa, crossing frequency)`` or None.
+    ``(delta, beam, spectral abscissa, crossing frequency)`` or None; the crossing frequency is
+    where the rightmost pole crosses the axis on the ray (interpolated between the bisection's
+    stable and unstable ends).
 
     Each ray is scanned at :data:`RAY_STEPS` scales up to :data:`RAY_LIMIT` (stopping where
     it leaves the fields' domain), then bisected between its last stable and first unstable
@@ -572,6 +616,20 @@ def _destabilizing(problem: _Problem, abscissae, K, outputs, directions):
     best = min(active, key=lambda k: problem.scale_of(hi[k] * directions[k]))
     delta = hi[best] * directions[best]
     bad = problem.beam_of(delta)
-    poles = np.linalg.eigvals(loop_matrix(bad.assemble().plant(outputs=outputs), K))
+    alpha_hi, omega_hi = _rightmost(bad, K, outputs)
+    crossing = omega_hi
+    if lo[best] > 0:
+        # The pole crosses the axis between the bisection's ends: where it does (linear in the
+        # scale), μ reaches 1/k on the crossing ray, while at the unstable end's |Im λ| a real
+        # μ's spike may already have fallen below 1/upper.
+        alpha_lo, omega_lo = _rightmost(problem.beam_of(lo[best] * directions[best]), K, outputs)
+        if alpha_lo < 0 <= alpha_hi and abs(omega_lo - omega_hi) <= 1e-3 * max(omega_hi, 1.0):
+            crossing = omega_lo + (omega_hi - omega_lo) * (-alpha_lo) / (alpha_hi - alpha_lo)
+    return delta, bad, alpha_hi, crossing
+
+
+def _rightmost(beam: Beam, K: Controller, outputs) -> tuple[float, float]:
+    """``(Re λ, |Im λ|)`` of the rightmost pole of ``beam``'s loop with ``K``."""
+    poles = np.linalg.eigvals(loop_matrix(beam.assemble().plant(outputs=outputs), K))
     rightmost = poles[int(np.argmax(poles.real))]
-    return delta, bad, float(rightmost.real), abs(float(rightmost.imag))
+    return float(rightmost.real), abs(float(rightmost.imag))

@@ -122,7 +122,8 @@ class RobustnessStudy:
                 sm = design.margin
                 lines.append(
                     f"- Stability margin: {sm.lower:.4g} ≤ k ≤ {_number(sm.upper)} (μ upper bound peaks at "
-                    f"{sm.frequency:.4g} rad/s)."
+                    f"{sm.frequency:.4g} rad/s; the lower bound "
+                    f"{'certified for the beams' if sm.certified else 'certified for the linearised model'})."
                 )
                 if sm.destabilizing is not None:
                     lines.append(
@@ -203,6 +204,7 @@ class RobustnessStudy:
                 "lower": sm.lower,
                 "upper": sm.upper,
                 "gap": sm.gap,
+                "certified": sm.certified,
                 "frequency_rad_s": sm.frequency,
                 "crossing_frequency_rad_s": sm.crossing_frequency,
                 "spectral_abscissa": sm.spectral_abscissa,
