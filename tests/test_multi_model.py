@@ -226,11 +226,13 @@ def test_plant_family_of_a_box():
     np.testing.assert_allclose(plants[1].A, expected.A, rtol=1e-12, atol=0)
     assert len(sb.plant_family(beam, unc, grid="corners")) == 5
     assert len(sb.plant_family(beam, unc, grid=2)) == 5
+    # n samples: the beams of unc.sample(beam, n, seed), weighted as the nominal beam's plant
     sampled = sb.plant_family(beam, unc, n=3, seed=1)
-    first = unc.sample(beam, 3, seed=1)[0]
-    np.testing.assert_allclose(
-        sampled[1].A, sb.generalized_plant(first.assemble().plant(), sampled[0].weights).A, rtol=1e-12
-    )
+    assert len(sampled) == 3 and all(P.weights is sampled[0].weights for P in sampled)
+    for P, b in zip(sampled, unc.sample(beam, 3, seed=1), strict=True):
+        np.testing.assert_allclose(
+            P.A, sb.generalized_plant(b.assemble().plant(), plants[0].weights).A, rtol=1e-12
+        )
 
 
 @pytest.mark.parametrize(

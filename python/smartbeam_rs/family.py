@@ -34,7 +34,7 @@ def plant_family(
     outputs="displacement",
     n_modes: int | None = None,
 ) -> list:
-    r"""The generalized plants of the nominal beam and of points of an uncertainty box.
+    r"""The generalized plants of points of an uncertainty box: a grid with the nominal beam, or samples.
 
     Parameters
     ----------
@@ -50,8 +50,9 @@ def plant_family(
         (:math:`k^p` beams; ``3`` gives the corners, mid-edges, face centres and centre);
         ``"corners"``: the :math:`2^p` corners and the centre.
     n : int, optional
-        Instead of a grid, ``n`` seeded uniform samples of the box
-        (:meth:`Uncertainty.sample`), after the nominal beam.
+        Instead of a grid, ``n`` seeded uniform samples of the box: the beams of
+        :meth:`Uncertainty.sample` ``(beam, n, seed)``, the same as a :func:`monte_carlo` of
+        that seed draws first (the nominal beam is not added).
     seed : int
         Seed of the samples.
     outputs, n_modes
@@ -60,10 +61,10 @@ def plant_family(
     Returns
     -------
     list of GeneralizedPlant
-        The nominal beam's plant first (the centre of a grid is the nominal point and is not
-        repeated), then the grid points in lexicographic order of :math:`\delta`, or the
-        samples; ``k^p`` plants for an odd ``k`` (``k^p + 1`` for an even one, whose grid
-        misses the centre), ``2^p + 1`` or ``n + 1``.
+        For a grid, the nominal beam's plant first (the centre of a grid is the nominal point
+        and is not repeated), then the grid points in lexicographic order of :math:`\delta`:
+        ``k^p`` plants for an odd ``k`` (``k^p + 1`` for an even one, whose grid misses the
+        centre), ``2^p + 1`` for the corners; or the ``n`` samples' plants, in their order.
 
     Raises
     ------
@@ -87,17 +88,18 @@ def plant_family(
         raise InputError(f"weights: expected a Weights or None, got {type(weights).__name__}")
     p = len(unc.fields)
     if n is not None:
-        beams = [beam, *unc.sample(beam, integer("n", n, minimum=1), integer("seed", seed, minimum=0))]
+        others = unc.sample(beam, integer("n", n, minimum=1), integer("seed", seed, minimum=0))
     else:
         unc.ranges(beam)
-        beams = [beam, *(unc.beam_at(beam, d) for d in _grid_points(grid, p) if np.any(d != 0))]
+        others = [unc.beam_at(beam, d) for d in _grid_points(grid, p) if np.any(d != 0)]
 
     def plant_of(b: Beam):
         return b.assemble().plant(n_modes=n_modes, outputs=outputs)
 
-    first = generalized_plant(plant_of(beam), weights)
-    common = cast(Weights, first.weights)  # generalized_plant keeps the weights it used
-    return [first, *(generalized_plant(plant_of(b), common) for b in beams[1:])]
+    nominal = generalized_plant(plant_of(beam), weights)
+    common = cast(Weights, nominal.weights)  # generalized_plant keeps the weights it used
+    family = [generalized_plant(plant_of(b), common) for b in others]
+    return family if n is not None else [nominal, *family]
 
 
 def _grid_points(grid, p: int) -> list[np.ndarray]:
