@@ -152,6 +152,13 @@ def test_monte_carlo_with_loads_and_an_executor(paper, tmp_path):
         sb.reduction(open_loop, closed, metric="rms"), rel=1e-12
     )
     assert serial.max_voltage["step"][4] == pytest.approx(np.max(np.abs(closed.voltage)), rel=1e-12)
+    # noise=None is no noise, as for simulate (whose defaults then give the same reduction)
+    quiet = sb.monte_carlo(beam, full, unc, beams=serial.beams[4:5], loads={"step": load}, noise=None)
+    open_loop, closed = (sb.simulate(plant, K, load, t_final=0.01, dt=1e-5) for K in (None, full.controller))
+    assert quiet.reduction["step"][0] == pytest.approx(
+        sb.reduction(open_loop, closed, metric="rms"), rel=1e-12
+    )
+    assert quiet.reduction["step"][0] != serial.reduction["step"][4]
     paths = serial.figures(tmp_path)
     assert all(p.exists() and p.stat().st_size > 0 for p in paths)
 

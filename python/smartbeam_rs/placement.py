@@ -37,7 +37,7 @@ from .design import certifies
 from .errors import InputError, NumericalError
 from .noise import Noise
 from .progress import as_callback
-from .robustness import Study, _loads, _slug
+from .robustness import PAPER_NOISE, Study, _loads, _slug
 from .weights import Weights, generalized_plant
 
 #: Layouts per work item handed to an executor.
@@ -264,7 +264,7 @@ def placement_study(
     order: int = 2,
     n_modes: int | None = None,
     dt: float = 1e-5,
-    noise: Noise | None = None,
+    noise: Noise | None = PAPER_NOISE,
     v_max: float = 500.0,
     chunk_size: int = CHUNK_SIZE,
     progress=None,
@@ -300,7 +300,9 @@ def placement_study(
     n_modes : int, optional
         Modes kept in each plant (default: all).
     dt, noise, v_max
-        Simulation step (s), sensor noise (default :meth:`Noise.paper`), actuator limit (V).
+        Simulation step (s), sensor noise (default :meth:`Noise.paper`; ``None``: none, as for
+        :func:`~smartbeam_rs.simulate`; the default weights size their noise weight with the
+        paper's either way), actuator limit (V).
     chunk_size : int
     progress : bool or callable(done, total), optional
 
@@ -353,7 +355,7 @@ def placement_study(
         n_modes=n_modes,
         loads=_loads(loads),
         dt=positive_number("dt", dt),
-        noise=Noise.paper() if noise is None else noise,
+        noise=noise,
         v_max=positive_number("v_max", v_max),
     )
     _, first = placement.plant(layouts[0])

@@ -283,6 +283,10 @@ def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_").lower()
 
 
+#: The measurement noise of a study's simulations unless told otherwise (the paper's, §5).
+PAPER_NOISE = Noise.paper()
+
+
 def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max) -> Study:
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
@@ -299,7 +303,7 @@ def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
         n_modes=n_modes,
         loads=_loads(loads),
         dt=positive_number("dt", dt),
-        noise=Noise.paper() if noise is None else noise,
+        noise=noise,
         v_max=v_max,
     )
 
@@ -341,7 +345,7 @@ def monte_carlo(
     outputs="displacement",
     n_modes: int | None = None,
     dt: float = 1e-5,
-    noise: Noise | None = None,
+    noise: Noise | None = PAPER_NOISE,
     v_max: float = 500.0,
     chunk_size: int = CHUNK_SIZE,
     progress=None,
@@ -372,7 +376,8 @@ def monte_carlo(
         How each sample's plant is built, as for :meth:`FEModel.plant` (the controller's
         plant).
     dt, noise, v_max
-        Simulation step (s), measurement noise (default :meth:`Noise.paper`), actuator limit.
+        Simulation step (s), measurement noise (default :meth:`Noise.paper`; ``None``: none,
+        as for :func:`~smartbeam_rs.simulate`), actuator limit.
     chunk_size : int
     progress : bool or callable(done, total), optional
 
