@@ -153,5 +153,6 @@ def test_bad_input_is_refused_before_any_mu(small):
         sb.stability_margin(beam, wrong_sign, sb.Uncertainty({"density": 0.1}))
     with pytest.raises(sb.InputError, match="^damping: uncertain 'damping' is the modal ratio"):
         sb.stability_margin(beam, K, sb.Uncertainty({"damping": 0.1}))
-    with pytest.raises(sb.InputError, match="^m: relative half-width"):
-        sb.matrix_stability_margin(beam, K, mass=1.5)
+    for name in ("mass", "damping", "stiffness"):
+        with pytest.raises(sb.InputError, match=f"^{name}: a relative half-width must be in"):
+            sb.matrix_stability_margin(beam, K, **{name: 1.5})

@@ -277,8 +277,13 @@ def test_the_loops_abscissae_are_the_norms_rightmost_poles_right_of_the_weights(
 
 def test_bad_input_to_the_analyses_names_it_before_any_sampling(paper):
     beam, P, full = paper
-    with pytest.raises(sb.InputError, match="^spec: unknown field 'modulus'"):
+    with pytest.raises(sb.InputError, match="^spec: unknown field 'modulus': it is not a Beam field"):
         sb.monte_carlo(beam, full, sb.Uncertainty({"modulus": 0.1}), n=10)
+    with pytest.raises(sb.InputError, match="^spec: unknown field 'n_elements': it is a Beam field, but not"):
+        sb.Uncertainty({"n_elements": 0.1})
+    step = sb.loads.step(beam.assemble(), duration=0.01)
+    with pytest.raises(sb.InputError, match="^loads: two loads are named"):
+        sb.monte_carlo(beam, full, sb.Uncertainty({"density": 0.1}), n=2, loads=(step, step))
     far = sb.Uncertainty({"youngs_modulus": 0.25}).scaled(5)
     for analysis in (sb.monte_carlo, sb.worst_case, sb.stability_margin):
         with pytest.raises(sb.InputError, match="^youngs_modulus: scaled by 5 the range reaches"):

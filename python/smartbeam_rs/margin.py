@@ -76,7 +76,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import integer
+from ._validate import integer, positive_number
 from .analysis import loop_matrix
 from .beam import AFFINE_FIELDS, Beam, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
@@ -419,6 +419,11 @@ def matrix_stability_margin(
 
 
 def _matrix_problem(beam: Beam, mass, damping, stiffness, outputs) -> _Problem:
+    for name, width in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
+        if positive_number(name, width, allow_zero=True) >= 1:
+            raise InputError(
+                f"{name}: a relative half-width must be in [0, 1) (±100 % reaches zero), got {width}"
+            )
     fe, plant, parts, M0, K0, D0, F0, Cq = _nodal(beam, outputs)
     if not parts.stiffness_affine:
         raise InputError(
@@ -433,6 +438,8 @@ def _matrix_problem(beam: Beam, mass, damping, stiffness, outputs) -> _Problem:
         a = 1.0 + widths["mass"] * d.get("mass", 0.0)
         b = 1.0 + widths["stiffness"] * d.get("stiffness", 0.0)
         c = 1.0 + widths["damping"] * d.get("damping", 0.0)
+        if min(a, b, c) <= 0:
+            raise InputError(f"delta: the scales {a:.3g}, {c:.3g}, {b:.3g} of M, D, K must be positive")
         new_damping: ModalDamping | RayleighDamping
         if isinstance(beam.damping, ModalDamping):
             new_damping = ModalDamping(beam.damping.zeta * c / math.sqrt(a * b))

@@ -318,6 +318,13 @@ def _loads(loads) -> dict:
     for name, load in items:
         if not isinstance(load, Load):
             raise InputError(f"loads: {name!r} is not a smartbeam_rs.Load ({type(load).__name__})")
+    names = [name for name, _ in items]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise InputError(
+            f"loads: two loads are named {twice[0]!r} (results are keyed by name): pass a dict "
+            "{name: load} with distinct names"
+        )
     return dict(items)
 
 

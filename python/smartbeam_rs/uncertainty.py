@@ -22,6 +22,7 @@ each side; affine everywhere when the range is symmetric about the nominal value
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import numbers
@@ -102,8 +103,13 @@ class Uncertainty:
         checked: dict[str, float | tuple[float, float]] = {}
         for field, value in spec.items():
             if field not in known:
+                why = (
+                    "is a Beam field, but not a continuous physical parameter"
+                    if field in {f.name for f in dataclasses.fields(Beam)}
+                    else "is not a Beam field"
+                )
                 raise InputError(
-                    f"spec: unknown field {field!r} (uncertain fields: {', '.join(sorted(known))})"
+                    f"spec: unknown field {field!r}: it {why} (uncertain fields: {', '.join(sorted(known))})"
                 )
             checked[field] = _checked_range(field, value)
         self._spec = checked
