@@ -295,3 +295,21 @@ def test_bad_input_to_the_analyses_names_it_before_any_sampling(paper):
     for analysis in (sb.worst_case, sb.stability_margin):
         with pytest.raises(sb.InputError, match="^controller: the nominal closed loop is unstable"):
             analysis(beam, wrong_sign, sb.Uncertainty({"density": 0.1}))
+
+
+def test_the_analyses_measure_what_the_design_was_made_on():
+    """A design on the sensor voltages (the same 4 × 4 shape as the displacements) is analysed
+    on them by default; it had been closed around the displacements, unstable."""
+    beam = sb.Beam.paper()
+    P = sb.generalized_plant(beam.assemble().plant(outputs="sensor"), sb.Weights.paper())
+    assert P.outputs == "sensor"
+    design = sb.hinfsyn(P)
+    unc = sb.Uncertainty({"youngs_modulus": 0.01})  # this design loses stability at E −5 %
+    mc = sb.monte_carlo(beam, design, unc, n=4, seed=0)
+    explicit = sb.monte_carlo(beam, design, unc, n=4, seed=0, outputs="sensor")
+    assert mc.stable.all() and np.array_equal(mc.norms, explicit.norms)
+    assert mc.nominal.norm == pytest.approx(design.closed_loop_norm, rel=1e-9)
+    with pytest.raises(sb.InputError, match="^controller: the nominal closed loop is unstable"):
+        sb.monte_carlo(beam, design, unc, n=4, outputs="displacement")
+    margin = sb.stability_margin(beam, design, unc, n_points=6, max_iterations=5, peak_ray=False)
+    assert margin.lower > 0

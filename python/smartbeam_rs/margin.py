@@ -84,6 +84,7 @@ from .errors import InputError
 from .loop_stack import LoopStack
 from .mu import LIGHT_DAMPING, _descend_from, _refine_peak, mu_lower_bound
 from .norms import frequency_response
+from .plant import design_outputs
 from .uncertain_lft import UncertainModel, relative_mdk_model, second_order_model
 from .uncertainty import DAMPING, Uncertainty
 
@@ -317,7 +318,7 @@ def stability_margin(
     controller,
     unc: Uncertainty,
     *,
-    outputs="displacement",
+    outputs=None,
     n_points: int = 30,
     max_iterations: int = 60,
     seed: int = 0,
@@ -336,7 +337,8 @@ def stability_margin(
     unc : Uncertainty
         Fields among :data:`~smartbeam_rs.beam.AFFINE_FIELDS` and ``"damping"``.
     outputs
-        The controller's measurements, as in :meth:`FEModel.plant`.
+        The controller's measurements, as in :meth:`FEModel.plant`; default those the design
+        was made on (its generalized plant's ``outputs``), else ``"displacement"``.
     n_points, max_iterations, seed
         Of the μ sweep: log-spaced grid points (a stencil of :data:`STENCIL` about each lightly
         damped pole, 0 and the crossing frequency are added), D–G iterations per frequency (more
@@ -371,6 +373,7 @@ def stability_margin(
     """
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
+    outputs = design_outputs(controller) if outputs is None else outputs
     problem = _field_problem(beam, unc, outputs)
     return _margin(beam, controller, problem, unc.fields, outputs, n_points, max_iterations, seed, peak_ray)
 
@@ -382,7 +385,7 @@ def matrix_stability_margin(
     damping: float = 0.25,
     stiffness: float = 0.25,
     *,
-    outputs="displacement",
+    outputs=None,
     n_points: int = 30,
     max_iterations: int = 60,
     seed: int = 0,
@@ -414,6 +417,7 @@ def matrix_stability_margin(
     """
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
+    outputs = design_outputs(controller) if outputs is None else outputs
     problem = _matrix_problem(beam, mass, damping, stiffness, outputs)
     return _margin(beam, controller, problem, problem.model.names, outputs, n_points, max_iterations, seed)
 

@@ -262,6 +262,20 @@ def plant_from_fe(fe, n_modes: int | None = None, outputs="displacement", rigid_
     )
 
 
+#: The measurement kinds a :class:`GeneralizedPlant` records (``outputs``): those that
+#: :meth:`FEModel.plant` rebuilds for another beam from the name alone.
+DESIGN_OUTPUTS = ("displacement", "sensor", "tip")
+
+
+def design_outputs(controller) -> str:
+    """The measurements a design was made on: its plant's ``outputs`` (a generalized plant)
+    or ``output_kind`` (a beam plant) when one of :data:`DESIGN_OUTPUTS`, else
+    ``"displacement"`` (the paper's)."""
+    plant = getattr(controller, "plant", None)
+    kind = getattr(plant, "outputs", None) or getattr(plant, "output_kind", None)
+    return kind if kind in DESIGN_OUTPUTS else "displacement"
+
+
 def _output_rows(fe, outputs):
     """The rows reading the measurements from the DOFs, and the plant's ``output_kind``."""
     if isinstance(outputs, str):
@@ -304,7 +318,9 @@ class GeneralizedPlant:
 
     Build one with :meth:`from_matrices` (any user plant) or
     :func:`smartbeam_rs.generalized_plant` (the beam with its weights, kept in
-    ``weights`` so that analyses of a design can rebuild the same plant for other beams).
+    ``weights``, and the kind of its measurements, kept in ``outputs`` — ``"displacement"``,
+    ``"sensor"`` or ``"tip"``, ``None`` when not one of these — so that analyses of a design
+    can rebuild the same plant for other beams).
     """
 
     A: np.ndarray
@@ -317,6 +333,7 @@ class GeneralizedPlant:
     D21: np.ndarray
     D22: np.ndarray
     weights: object = None
+    outputs: str | None = None
 
     def __post_init__(self):
         A = real_matrix("A", self.A)

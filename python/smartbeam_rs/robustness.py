@@ -38,7 +38,7 @@ from .loads import Load
 from .loop_stack import LoopStack
 from .noise import Noise
 from .norms import hinf_norm
-from .plant import lft_matrices
+from .plant import design_outputs, lft_matrices
 from .progress import as_callback
 from .uncertainty import Uncertainty
 from .weights import Weights, generalized_plant
@@ -291,6 +291,7 @@ def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
     K = as_controller(controller)
+    outputs = design_outputs(controller) if outputs is None else outputs
     if weights is None:
         plant = getattr(controller, "plant", None)
         weights = getattr(plant, "weights", None)
@@ -349,7 +350,7 @@ def monte_carlo(
     executor: Executor | None = None,
     beams=None,
     *,
-    outputs="displacement",
+    outputs=None,
     n_modes: int | None = None,
     dt: float = 1e-5,
     noise: Noise | None = PAPER_NOISE,
@@ -381,7 +382,8 @@ def monte_carlo(
         Evaluate exactly these beams instead of sampling (``n`` and ``seed`` ignored).
     outputs, n_modes
         How each sample's plant is built, as for :meth:`FEModel.plant` (the controller's
-        plant).
+        plant). ``outputs`` defaults to the measurements the design was made on (its
+        generalized plant's ``outputs``), else ``"displacement"``.
     dt, noise, v_max
         Simulation step (s), measurement noise (default :meth:`Noise.paper`; ``None``: none,
         as for :func:`~smartbeam_rs.simulate`), actuator limit.
@@ -422,7 +424,7 @@ def monte_carlo(
         if not beams or not all(isinstance(b, Beam) for b in beams):
             raise InputError("beams: expected a non-empty list of smartbeam_rs.Beam")
         nominal = _nominal_loop(study, beam)
-    stack = LoopStack.build(beam, study.controller, study.weights, outputs, n_modes)
+    stack = LoopStack.build(beam, study.controller, study.weights, study.outputs, n_modes)
     study = dataclasses.replace(study, stack=stack)
     report = as_callback(progress, "monte carlo")
     evaluations = _run(study, beams, executor, chunk_size, report)
@@ -483,7 +485,7 @@ def worst_case(
     seed: int = 0,
     starts: int = 6,
     *,
-    outputs="displacement",
+    outputs=None,
     n_modes: int | None = None,
 ) -> WorstCase:
     r"""The largest ``‖T_zw‖∞`` over the box, by a multi-start local maximiser.

@@ -26,6 +26,7 @@ The paper does not print its weights (Figure 10 shows their Bode plots only), so
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -36,7 +37,7 @@ import scipy.linalg
 from ._validate import positive_number, real_matrix, real_vector
 from .errors import InputError
 from .noise import PAPER_NOISE_FLOOR
-from .plant import GeneralizedPlant
+from .plant import DESIGN_OUTPUTS, GeneralizedPlant
 
 #: The four weights of :class:`Weights`, in their order of Figure 7.
 WEIGHT_NAMES = ("W_d", "W_u", "W_n", "W_y")
@@ -503,7 +504,9 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
         if got != size:
             raise InputError(f"weights: {name} has {got} channels but the plant has {size} {what}")
     blocks = {name: getattr(weights, name).matrices for name in WEIGHT_NAMES}
-    return weighted_plant(A, B, G, C, J, blocks, weights)
+    P = weighted_plant(A, B, G, C, J, blocks, weights)
+    kind = getattr(plant, "output_kind", None)
+    return dataclasses.replace(P, outputs=kind) if kind in DESIGN_OUTPUTS else P
 
 
 def beam_blocks(P: GeneralizedPlant) -> tuple[np.ndarray, ...]:
