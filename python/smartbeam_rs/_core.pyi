@@ -23,6 +23,7 @@ __all__ = [
     "hinf_gradient",
     "hinf_norm",
     "hinf_norm_batch",
+    "joint_loop",
     "sampled_loop",
     "simulate_batch",
     "sigma_max",
@@ -87,6 +88,31 @@ def sampled_loop(
 ) -> _Chunk:
     """The sampled-data loop (discrete controller every ``ratio`` steps, ``delay`` samples late,
     quantised converters): ``(displacement, rotation, voltage, measured, state)``."""
+
+def joint_loop(
+    *,
+    a: _F,
+    b: _F,
+    g: _F,
+    c: _F,
+    ak: _F,
+    bk: _F,
+    ck: _F,
+    dk: _F,
+    v_max: _F,
+    dt: float,
+    noise: tuple[float, float, int] | None,
+    load_t: _F,
+    load_forces: _F,
+    displacement_map: _F,
+    rotation_map: _F,
+    state: bool,
+    decimate: int,
+    n_steps: int,
+    x0: _F | None = None,
+) -> _Chunk:
+    """The continuous loop as one system (plant and controller in each step's exact map, per
+    saturation pattern): ``(displacement, rotation, voltage, measured, state)``."""
 
 def simulate_batch(
     *,

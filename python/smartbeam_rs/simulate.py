@@ -44,6 +44,8 @@ from .noise import Noise
 from .plant import Plant
 
 _METHODS = ("zoh", "rk4")
+#: :func:`simulate` also integrates the whole loop as one system (not :func:`simulate_batch`).
+_SIMULATE_METHODS = (*_METHODS, "continuous")
 _STEP_FORMS = ("auto", "dense")
 _QUANTITIES = ("displacement", "rotation", "voltage", "y")
 #: Steps per call into the Rust core (≈ 10–50 ms for the paper loop).
@@ -236,7 +238,17 @@ def simulate(
         Measurement noise (``Noise.paper()`` for §5's).
     v_max : float, array_like or None
         Actuator limit(s) (V), elementwise; ``None``/``inf`` for none. Default 500 V.
-    method : {"zoh", "rk4"}
+    method : {"zoh", "rk4", "continuous"}
+        How each step of ``dt`` is taken. ``"zoh"`` (default) and ``"rk4"``: the plant's and
+        the controller's one-step maps with the command :math:`u_k` held over the step — a
+        sampled-data loop at :math:`1/h`, accurate while the controller's poles are well
+        below it (the paper's designs). ``"continuous"``: plant and controller integrated as
+        one system (``rust/src/sim/joint.rs``), the actuators that are not saturated at the
+        step's start fed back continuously, the saturated ones held at their limit: the exact
+        solution of the continuous loop (noise and load held over the step) whatever its
+        poles — for controllers faster than :math:`1/h` (near-optimal H∞ designs reach
+        :math:`10^8` rad/s), which the held command can destabilise; dense maps, no
+        ``progress``, one map per saturation pattern met.
     decimate : int
         Keep every ``decimate``-th sample (memory: a 10⁷-step run of the paper loop
         keeps 16 numbers per sample). The kept samples are reserved up front; a run
@@ -308,7 +320,7 @@ def simulate(
     1.18e-05 m
     """
     controller, limits, n_steps, dt = _loop_arguments(
-        plant, controller, load, t_final, dt, noise, v_max, method, step_form
+        plant, controller, load, t_final, dt, noise, v_max, method, step_form, _SIMULATE_METHODS
     )
     decimate = integer("decimate", decimate, minimum=1)
     # A decimation beyond the run keeps sample 0 alone, as n_steps + 1 does (and fits the core's integers).
@@ -353,6 +365,9 @@ def simulate(
     if controller.dt > 0:
         kept = _core.sampled_loop(**spec, ratio=ratio, **sampled)
         return _result(plant, controller, kept, decimate, dt, "zoh", ("dense", "dense"), store_state)
+    if method == "continuous":
+        kept = _core.joint_loop(**spec)
+        return _result(plant, controller, kept, decimate, dt, method, ("dense", "dense"), store_state)
     loop = _core.ClosedLoop(**spec, method=method, voltage=True, measured=True, step_form=step_form)
     while loop.steps_done < n_steps:
         loop.run(CHUNK_STEPS)
@@ -361,9 +376,9 @@ def simulate(
     return _result(plant, controller, loop.finish(), decimate, dt, method, loop.forms, store_state)
 
 
-def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, step_form):
+def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, step_form, methods=_METHODS):
     """The checked arguments :func:`simulate` and :func:`simulate_batch` share:
-    ``(controller, limits, n_steps, dt)``."""
+    ``(controller, limits, n_steps, dt)``; ``method`` one of ``methods``."""
     if not isinstance(plant, Plant):
         raise InputError(f"plant: expected a smartbeam_rs.Plant, got {type(plant).__name__}")
     m, p = plant.nu, plant.ny
@@ -384,8 +399,8 @@ def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, 
     dt = positive_number("dt", dt)
     if noise is not None and not isinstance(noise, Noise):
         raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
-    if method not in _METHODS:
-        raise InputError(f"method: must be one of {_METHODS}, got {method!r}")
+    if method not in methods:
+        raise InputError(f"method: must be one of {methods}, got {method!r}")
     if step_form not in _STEP_FORMS:
         raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
     return controller, _limits(v_max, m), _step_count(t_final, dt), dt

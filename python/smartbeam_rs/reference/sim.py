@@ -271,3 +271,64 @@ def simulate_sampled(
             j += 1
         x = phi @ x + gamma @ np.concatenate([u, load_forces[j]])
     return out
+
+
+def joint_system(A, B, G, C, AK, BK, CK, DK, saturated, noisy: bool):
+    r"""``(A_S, B_S)`` of ``rust/src/sim/joint.rs`` for the saturation pattern ``saturated``
+    (a bool per actuator): the joint state :math:`z = [x; x_K]`, the held inputs
+    :math:`[u_S; n; d]` (``n`` only when ``noisy``)."""
+    k = AK.shape[0]
+    free, held = ~saturated, saturated
+    BF_DK, BF_CK = B[:, free] @ DK[free], B[:, free] @ CK[free]
+    A_S = np.block([[A + BF_DK @ C, BF_CK], [BK @ C, AK]])
+    columns = [np.vstack([B[:, held], np.zeros((k, held.sum()))])]
+    if noisy:
+        columns.append(np.vstack([BF_DK, BK]))
+    columns.append(np.vstack([G, np.zeros((k, G.shape[1]))]))
+    return A_S, np.hstack(columns)
+
+
+def simulate_joint(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt, v_max, noise=None, x0=None):
+    r"""The joint loop of ``rust/src/sim/joint.rs``: plant and continuous controller in one
+    exact ZOH map per step and saturation pattern, the noise and the load held over the step.
+
+    Returns
+    -------
+    dict
+        ``x`` (n_steps+1, n), ``xk``, ``u`` (the saturated command at each sample), ``y``
+        (the noisy measurement), one row per step ``k = 0..n_steps``.
+    """
+    A, B, G, C = (np.asarray(a, dtype=float) for a in (A, B, G, C))
+    AK, BK, CK, DK = (np.asarray(a, dtype=float) for a in (AK, BK, CK, DK))
+    n, m, k, p = A.shape[0], B.shape[1], AK.shape[0], C.shape[0]
+    load_t = np.asarray(load_t, dtype=float)
+    load_forces = np.asarray(load_forces, dtype=float)
+    v_max = np.asarray(v_max, dtype=float)
+    rng = Xoshiro256(noise[2]) if noise is not None else None
+    z = np.zeros(n + k)
+    if x0 is not None:
+        z[:n] = x0
+    maps: dict = {}
+    out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
+    j = 0
+    for step in range(n_steps + 1):
+        y = C @ z[:n]
+        drawn = np.zeros(p)
+        if rng is not None:
+            drawn = np.array([(noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+            y = y + drawn
+        v = CK @ z[n:] + DK @ y
+        saturated = (v > v_max) | (v < -v_max)
+        u = np.clip(v, -v_max, v_max)
+        out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = z[:n], z[n:], u, y
+        if step == n_steps:
+            break
+        while j + 1 < load_t.size and load_t[j + 1] <= step * dt + 1e-6 * dt:
+            j += 1
+        key = saturated.tobytes()
+        if key not in maps:
+            maps[key] = zoh(*joint_system(A, B, G, C, AK, BK, CK, DK, saturated, rng is not None), dt)
+        phi, gamma = maps[key]
+        held = [u[saturated]] + ([drawn] if rng is not None else []) + [load_forces[j]]
+        z = phi @ z + gamma @ np.concatenate(held)
+    return out

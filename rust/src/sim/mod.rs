@@ -76,12 +76,14 @@
 //! | [`simulator`] | [`Simulator`]: the set-up in named steps, the chunked run, the final sample |
 //! | [`rng`] | the seeded measurement-noise generator |
 //! | [`sampled`] | the sampled-data loop: a discrete controller every `r` steps, its delay, quantised converters |
+//! | [`joint`] | the continuous loop as one system: plant and controller in each step's exact map, per saturation pattern |
 //! | [`batch`] | many loops of one controller and one load, each with its own plant, across threads, metrics only |
 
 pub mod batch;
 pub mod buffers;
 pub mod expm;
 mod fused;
+pub mod joint;
 mod kernels;
 mod lanes;
 pub mod modal;
@@ -93,6 +95,7 @@ mod step;
 
 pub use batch::{simulate_batch, BatchPlant, Outcome};
 pub use expm::{discretize, expm};
+pub use joint::simulate_joint;
 pub use modal::Modal;
 pub use rng::Xoshiro256;
 pub use sampled::{simulate_sampled, Converter, SampledSpec};

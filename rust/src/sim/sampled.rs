@@ -189,13 +189,13 @@ pub fn simulate_sampled(
 }
 
 /// `out = M x`.
-fn product(mat: MatRef<'_, f64>, x: &[f64], out: &mut [f64]) {
+pub(super) fn product(mat: MatRef<'_, f64>, x: &[f64], out: &mut [f64]) {
     out.fill(0.0);
     add_product(mat, x, out);
 }
 
 /// `out += M x` (column by column: `M` is column-major).
-fn add_product(mat: MatRef<'_, f64>, x: &[f64], out: &mut [f64]) {
+pub(super) fn add_product(mat: MatRef<'_, f64>, x: &[f64], out: &mut [f64]) {
     for (j, &xj) in x.iter().enumerate() {
         for (i, o) in out.iter_mut().enumerate() {
             *o += mat[(i, j)] * xj;
@@ -204,7 +204,7 @@ fn add_product(mat: MatRef<'_, f64>, x: &[f64], out: &mut [f64]) {
 }
 
 /// Appends sample `(x, ξ, u, y)` to the requested outputs.
-fn record(outputs: &OutputSpec<'_>, x: &[f64], xk: &[f64], u: &[f64], y: &[f64], out: &mut Samples) {
+pub(super) fn record(outputs: &OutputSpec<'_>, x: &[f64], xk: &[f64], u: &[f64], y: &[f64], out: &mut Samples) {
     let mapped = |map: MatRef<'_, f64>, values: &mut Vec<f64>| {
         let start = values.len();
         values.resize(start + map.nrows(), 0.0);
