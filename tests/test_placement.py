@@ -58,10 +58,25 @@ def test_fixed_order_layouts_ranked_by_their_reductions_under_a_load(tmp_path):
     assert [p.name for p in study.figures(tmp_path)][1] == "placement_reduction_step.png"
 
 
+def test_full_order_layouts_are_simulated_as_continuous_loops():
+    """The paper beam's hinfsyn layouts have controller poles near 1e8 rad/s: a command held
+    over each step of 1e-5 s diverged in every one; the loop integrated as one system follows
+    them."""
+    beam = sb.Beam.paper()
+    fe = beam.assemble()
+    loads = {"step": sb.loads.step(fe, duration=0.01)}
+    study = sb.placement_study(beam, n_pairs=2, loads=loads, noise=None)
+    assert len(study.layouts) == 6 and all(s.certified and s.error == "" for s in study.layouts)
+    assert all(50 < s.reduction["step"] < 100 and s.max_voltage["step"] <= 500 for s in study.layouts)
+    held = sb.placement_study(beam, n_pairs=2, candidates=(0, 2), loads=loads, noise=None, method="zoh")
+    assert np.isnan(held.layouts[0].reduction["step"]) and "diverged" in held.layouts[0].error
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
         ({"n_pairs": 6}, "^n_pairs"),
+        ({"method": "euler"}, "^method"),
         ({"n_pairs": 0}, "^n_pairs"),
         ({"candidates": (0, 7)}, "^candidates"),
         ({"candidates": (1, 1)}, "^candidates"),

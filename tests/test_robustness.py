@@ -159,6 +159,15 @@ def test_monte_carlo_with_loads_and_an_executor(paper, tmp_path):
         sb.reduction(open_loop, closed, metric="rms"), rel=1e-12
     )
     assert quiet.reduction["step"][0] != serial.reduction["step"][4]
+    # method="continuous": the loops one by one, as simulate(method="continuous") runs them
+    joint = sb.monte_carlo(
+        beam, full, unc, beams=serial.beams[4:5], loads={"step": load}, method="continuous"
+    )
+    kwargs = {**kwargs, "method": "continuous"}
+    open_loop, closed = (sb.simulate(plant, K, load, **kwargs) for K in (None, full.controller))
+    assert joint.reduction["step"][0] == pytest.approx(
+        sb.reduction(open_loop, closed, metric="rms"), rel=1e-12
+    )
     paths = serial.figures(tmp_path)
     assert all(p.exists() and p.stat().st_size > 0 for p in paths)
 

@@ -37,7 +37,7 @@ from .design import certifies
 from .errors import InputError, NumericalError
 from .noise import Noise
 from .progress import as_callback
-from .robustness import PAPER_NOISE, Study, _loads, _slug
+from .robustness import PAPER_NOISE, Study, _loads, _method, _slug
 from .weights import Weights, generalized_plant
 
 #: Layouts per work item handed to an executor.
@@ -98,6 +98,7 @@ class Placement:
     dt: float = 1e-5
     noise: Noise | None = None
     v_max: float = 500.0
+    method: str = "continuous"
 
     def plant(self, elements: tuple):
         """The beam with pairs on ``elements`` and its plant (sensor voltages measured)."""
@@ -133,12 +134,16 @@ class Placement:
             dt=self.dt,
             noise=self.noise,
             v_max=self.v_max,
+            method=self.method,
         )
         note = ""
         try:
             loop = study.evaluate(beam)
-        except NumericalError as err:  # the sampled loop diverged: keep the certificate
-            note = f"simulation: {err}"
+        except NumericalError as err:  # the loop diverged: keep the certificate
+            unstable = np.any(np.linalg.eigvals(design.controller.A).real > 0)
+            note = f"simulation: {err}" + (
+                " (the controller is unstable: a saturated actuator opens its loop)" if unstable else ""
+            )
             loop = dataclasses.replace(study, loads={}).evaluate(beam)
             nan = dict.fromkeys(self.loads, math.nan)
             loop = dataclasses.replace(loop, reduction=nan, max_voltage=dict(nan))
@@ -266,6 +271,7 @@ def placement_study(
     dt: float = 1e-5,
     noise: Noise | None = PAPER_NOISE,
     v_max: float = 500.0,
+    method: str = "continuous",
     chunk_size: int = CHUNK_SIZE,
     progress=None,
 ) -> PlacementResult:
@@ -303,6 +309,11 @@ def placement_study(
         Simulation step (s), sensor noise (default :meth:`Noise.paper`; ``None``: none, as for
         :func:`~smartbeam_rs.simulate`; the default weights size their noise weight with the
         paper's either way), actuator limit (V).
+    method : {"continuous", "zoh", "rk4"}
+        How the loads are simulated (:func:`~smartbeam_rs.simulate`). The default integrates
+        plant and controller as one system: a layout's H∞ design has poles far beyond
+        ``1/dt`` (1e8 rad/s), which a command held over each step destabilises (with
+        ``"zoh"``, all the paper beam's layouts diverged).
     chunk_size : int
     progress : bool or callable(done, total), optional
 
@@ -357,6 +368,7 @@ def placement_study(
         dt=positive_number("dt", dt),
         noise=noise,
         v_max=positive_number("v_max", v_max),
+        method=_method(method),
     )
     _, first = placement.plant(layouts[0])
     if weights is None:

@@ -74,6 +74,9 @@ class Study:
         Simulated under each, with and without control.
     dt, noise, v_max
         Simulation settings; each run lasts as long as its load.
+    method : str
+        The simulations' ``method`` (:func:`~smartbeam_rs.simulate`); ``"zoh"`` runs the stable
+        loops of a chunk as one batch, the others one by one.
     stack : LoopStack or None
         The nominal beam's shared parts: the loops of beams it covers are evaluated together
         (:mod:`smartbeam_rs.loop_stack`).
@@ -87,6 +90,7 @@ class Study:
     dt: float = 1e-5
     noise: Noise | None = None
     v_max: float = 500.0
+    method: str = "zoh"
     stack: LoopStack | None = None
 
     def evaluate_many(self, beams: list) -> list[Evaluation]:
@@ -98,6 +102,8 @@ class Study:
         if not self.loads:
             if stack is not None and all(stack.covers(b) for b in beams):
                 return stack.evaluate(beams)
+            return [self.evaluate(beam) for beam in beams]
+        if self.method != "zoh":  # the batch kernel holds the command over each step
             return [self.evaluate(beam) for beam in beams]
         loops = dataclasses.replace(self, loads={}).evaluate_many(beams)
         stable = [i for i, e in enumerate(loops) if e.stable]
@@ -159,6 +165,7 @@ class Study:
             for name, load in self.loads.items():
                 t_final = load.duration
                 kwargs = {"t_final": t_final, "dt": self.dt, "noise": self.noise, "v_max": self.v_max}
+                kwargs["method"] = self.method
                 open_loop = simulate(plant, None, load, **kwargs)
                 closed = simulate(plant, K, load, **kwargs)
                 reductions[name] = reduction(open_loop, closed, node=-1, metric="rms")
@@ -309,6 +316,15 @@ def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
     )
 
 
+def _method(method) -> str:
+    """A simulation ``method`` of :func:`~smartbeam_rs.simulate`, checked."""
+    from .simulate import _SIMULATE_METHODS
+
+    if method not in _SIMULATE_METHODS:
+        raise InputError(f"method: must be one of {_SIMULATE_METHODS}, got {method!r}")
+    return method
+
+
 def _loads(loads) -> dict:
     if isinstance(loads, Load):
         loads = (loads,)
@@ -355,6 +371,7 @@ def monte_carlo(
     dt: float = 1e-5,
     noise: Noise | None = PAPER_NOISE,
     v_max: float = 500.0,
+    method: str = "zoh",
     chunk_size: int = CHUNK_SIZE,
     progress=None,
 ) -> MonteCarloResult:
@@ -387,6 +404,10 @@ def monte_carlo(
     dt, noise, v_max
         Simulation step (s), measurement noise (default :meth:`Noise.paper`; ``None``: none,
         as for :func:`~smartbeam_rs.simulate`), actuator limit.
+    method : {"zoh", "rk4", "continuous"}
+        How the loads are simulated (:func:`~smartbeam_rs.simulate`): ``"continuous"`` for a
+        controller faster than ``1/dt`` (a near-optimal H∞ design), which a held command can
+        destabilise; ``"zoh"`` runs each chunk's loops as one batch.
     chunk_size : int
     progress : bool or callable(done, total), optional
 
@@ -412,6 +433,7 @@ def monte_carlo(
     if not isinstance(unc, Uncertainty):
         raise InputError(f"unc: expected a smartbeam_rs.Uncertainty, got {type(unc).__name__}")
     study = _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
+    study = dataclasses.replace(study, method=_method(method))
     chunk_size = integer("chunk_size", chunk_size, minimum=1)
     if beams is None:
         n = integer("n", n, minimum=1)
