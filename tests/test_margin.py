@@ -90,6 +90,8 @@ def test_the_bounds_tie_in_order_when_the_lft_is_exact():
     sm = sb.stability_margin(beam, K, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=16)
     assert sm.certified and sm.lower <= sm.upper and sm.gap < 1e-5, (sm.lower, sm.upper)
     assert sm.crossing_frequency in sm.omega
+    # one repeated real scalar: real μ is nonzero only at the crossing, the result says so
+    assert any("real μ is discontinuous" in note for note in sm.notes)
     modal = sb.stability_margin(sb.Beam.paper(), K, sb.Uncertainty({"youngs_modulus": 0.25}), n_points=16)
     assert not modal.certified and abs(modal.gap) < 1e-4
 

@@ -82,7 +82,7 @@ from .beam import AFFINE_FIELDS, Beam, ModalDamping, RayleighDamping
 from .controller import Controller, as_controller
 from .errors import InputError
 from .loop_stack import LoopStack
-from .mu import LIGHT_DAMPING, _descend_from, _refine_peak, mu_lower_bound
+from .mu import LIGHT_DAMPING, _descend_from, _refine_peak, mu
 from .norms import frequency_response
 from .plant import design_outputs
 from .uncertain_lft import UncertainModel, relative_mdk_model, second_order_model
@@ -127,7 +127,9 @@ class StabilityMargin:
         :math:`|\operatorname{Im}\lambda|`, interpolated between the last stable and the first
         unstable scale of the bisection); μ is always examined there.
     notes : tuple of str
-        What the lower bound is certified for (linearised modal damping, symmetric cover).
+        What the lower bound is certified for (linearised modal damping, symmetric cover), and
+        where real μ's discontinuity bites (at the peak, the ε-complexified lower bound above
+        the real one: :class:`~smartbeam_rs.mu.MuBounds`).
     certified : bool
         Whether :attr:`lower` is certified for the beams themselves: the LFT is exact for them
         (Rayleigh damping, or fields that leave a modal damping matrix alone). ``False`` for a
@@ -508,11 +510,20 @@ def _margin(
     upper = _upper_sweep(system, structure, omega, level, max_iterations)
     k = int(np.argmax([b.value for b in upper.values()]))
     peak_frequency = sorted(upper)[k]
-    lower_bound = (
-        mu_lower_bound(frequency_response(system, [peak_frequency])[0], structure, seed=seed)
+    # At the peak, μ's lower bound (its perturbation is a ray to search) and the check of real
+    # μ's continuity (the ε-complexified lower bound); the upper bound is the sweep's.
+    at_peak = (
+        mu(frequency_response(system, [peak_frequency])[0], structure, seed=seed, max_iterations=0)
         if peak_ray
         else None
     )
+    lower_bound = None if at_peak is None else at_peak.lower
+    notes = problem.notes
+    if at_peak is not None and at_peak.discontinuous:
+        notes += (
+            f"at the μ peak ({peak_frequency:.4g} rad/s) {at_peak.note}: the power-iteration lower "
+            "bound there (the peak ray's seed) is fragile; the D–G upper bound, and so .lower, is not",
+        )
     if lower_bound is not None and lower_bound.delta is not None:
         star = np.diag(lower_bound.delta).real[np.cumsum((0,) + lft.sizes[:-1])]
         if np.any(star):
@@ -541,7 +552,7 @@ def _margin(
         omega=omegas,
         mu_upper=values,
         crossing_frequency=crossing,
-        notes=problem.notes,
+        notes=notes,
         certified=MODAL_NOTE not in problem.notes,
     )
 
