@@ -327,7 +327,8 @@ def simulate_joint(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt,
             j += 1
         key = saturated.tobytes()
         if key not in maps:
-            maps[key] = zoh(*joint_system(A, B, G, C, AK, BK, CK, DK, saturated, rng is not None), dt)
+            A_S, B_S = joint_system(A, B, G, C, AK, BK, CK, DK, saturated, rng is not None)
+            maps[key] = zoh(A_S, B_S, dt)
         phi, gamma = maps[key]
         held = [u[saturated]] + ([drawn] if rng is not None else []) + [load_forces[j]]
         z = phi @ z + gamma @ np.concatenate(held)
