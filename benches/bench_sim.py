@@ -15,7 +15,9 @@ under a 1 ms wind record at dt = 10 µs:
   ``sb.simulate`` vs the NumPy twin (``smartbeam_rs.reference.sim``), timed on fewer
   steps and scaled per step.
 
-and the two throughput goals of issue 20 §3 (``--goals`` runs only these):
+the H∞ design also with ``method="continuous"`` (plant and controller integrated as one
+system: against lsim of the same loop, which it must equal, and against its NumPy twin), and
+the two throughput goals of issue 20 §3 (``--goals`` runs only these):
 
 * the 16-state open loop (``sb.simulate(plant, None, …)``, no saturation or noise, every sample
   kept) against ``scipy.signal.lsim`` of the plant ``d → y`` at 10⁵ steps (goal ≥ 30×);
@@ -252,6 +254,44 @@ def batch_goal(beam, args) -> None:
     print(f"* one-by-one time measured on {len(subset)} samples and scaled to {n}")
 
 
+def continuous_case(plant, K, load, v_max: float, args) -> None:
+    """``method="continuous"`` (plant and controller as one system, ``rust/src/sim/joint.rs``):
+    linear, against lsim of the same continuous loop, which it must equal (both exact for the
+    held load); saturated with the paper noise, against its NumPy twin."""
+    print(f"\n== {K.name}, method='continuous' (the loop as one system, dense maps)")
+    print(f"{'steps':>9} {'Rust (s)':>10} {'lsim (s)':>10} {'ratio':>8} {'max |y| diff':>13}")
+    system = continuous_loop(plant, K)
+    for steps in args.steps:
+        rust, res = best(
+            lambda t=steps * DT: sb.simulate(plant, K, load, t, DT, v_max=None, method="continuous"),
+            args.repeat,
+        )
+        U = load.at(res.t + 1e-6 * DT)
+        base, (_, y, _) = best(
+            lambda U=U, t=res.t: scipy.signal.lsim(system, U, t, interp=False), args.repeat
+        )
+        diff = np.max(np.abs(res.y - y)) / np.max(np.abs(y))
+        print(f"{steps:>9} {rust:>10.3f} {base:>10.3f} {base / rust:>7.1f}x {diff:>13.1e}")
+    noise, n = sb.Noise.paper(), args.twin_steps
+    levels = (noise.relative, noise.absolute, noise.seed)
+    base, ref = once(
+        lambda: twin.simulate_joint(
+            plant.A, plant.B, plant.G, plant.C, K.A, K.B, K.C, K.D, load.t, load.forces, n, DT,
+            np.full(plant.nu, v_max), noise=levels,
+        )
+    )  # fmt: skip
+    rust, check = best(
+        lambda: sb.simulate(plant, K, load, n * DT, DT, noise=noise, v_max=v_max, method="continuous"),
+        args.repeat,
+    )
+    agreement = np.max(np.abs(check.voltage - ref["u"])) / np.max(np.abs(ref["u"]))
+    saturated = np.mean(np.abs(ref["u"]) == v_max)
+    print(
+        f"saturated (±{v_max:g} V, paper noise), {n} steps: Rust {rust:.3f} s, NumPy twin {base:.2f} s "
+        f"({base / rust:.0f}x); voltages agree to {agreement:.1e}, {saturated:.0%} saturated"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--goals", action="store_true", help="run only the two throughput goals")
@@ -277,6 +317,7 @@ def main() -> None:
     duration = max(args.steps) * DT + 1e-3
     load = sb.loads.wind(fe, duration=duration, dt=1e-3, seed=0)
     bench_case(plant, hinf, load, 10.0, args)  # its linear peak is ≈ 18 V
+    continuous_case(plant, hinf, load, 10.0, args)
     bench_case(plant, random_controller(), load, 1.0, args)
 
 
