@@ -206,6 +206,11 @@ def quantise(values, bits: int, ranges) -> np.ndarray:
     return q * np.clip(np.floor(np.asarray(values) / q + 0.5), -half, half - 1.0)
 
 
+def _floats(*arrays) -> list[np.ndarray]:
+    """Each argument as a float array (the loop's matrices, the load, the limits)."""
+    return [np.asarray(a, dtype=float) for a in arrays]
+
+
 def simulate_sampled(
     A,
     B,
@@ -238,12 +243,10 @@ def simulate_sampled(
         ``x`` (n_steps+1, n), ``xk``, ``u`` (applied), ``y`` (held measurement), one row
         per step ``k = 0..n_steps``.
     """
-    A, B, G, C = (np.asarray(a, dtype=float) for a in (A, B, G, C))
-    AK, BK, CK, DK = (np.asarray(a, dtype=float) for a in (AK, BK, CK, DK))
+    A, B, G, C, AK, BK, CK, DK, load_t, load_forces, v_max = _floats(
+        A, B, G, C, AK, BK, CK, DK, load_t, load_forces, v_max
+    )
     n, m, k, p = A.shape[0], B.shape[1], AK.shape[0], C.shape[0]
-    load_t = np.asarray(load_t, dtype=float)
-    load_forces = np.asarray(load_forces, dtype=float)
-    v_max = np.asarray(v_max, dtype=float)
     phi, gamma = zoh(A, np.hstack([B, G]), dt)
     rng = Xoshiro256(noise[2]) if noise is not None else None
     x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
@@ -298,12 +301,10 @@ def simulate_joint(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt,
         ``x`` (n_steps+1, n), ``xk``, ``u`` (the saturated command at each sample), ``y``
         (the noisy measurement), one row per step ``k = 0..n_steps``.
     """
-    A, B, G, C = (np.asarray(a, dtype=float) for a in (A, B, G, C))
-    AK, BK, CK, DK = (np.asarray(a, dtype=float) for a in (AK, BK, CK, DK))
+    A, B, G, C, AK, BK, CK, DK, load_t, load_forces, v_max = _floats(
+        A, B, G, C, AK, BK, CK, DK, load_t, load_forces, v_max
+    )
     n, m, k, p = A.shape[0], B.shape[1], AK.shape[0], C.shape[0]
-    load_t = np.asarray(load_t, dtype=float)
-    load_forces = np.asarray(load_forces, dtype=float)
-    v_max = np.asarray(v_max, dtype=float)
     rng = Xoshiro256(noise[2]) if noise is not None else None
     z = np.zeros(n + k)
     if x0 is not None:

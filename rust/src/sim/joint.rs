@@ -28,7 +28,7 @@
 
 use super::expm::discretize;
 use super::rng::Xoshiro256;
-use super::sampled::{add_product, product, record};
+use super::sampled::{add_product, product, record, reserve_samples};
 use super::spec::{Dims, Load, LoopSpec, OutputSpec, Samples};
 use crate::error::{Error, Result};
 use faer::Mat;
@@ -98,15 +98,9 @@ pub fn simulate_joint(
     x0: Option<&[f64]>,
 ) -> Result<Samples> {
     let dims = Dims::check(spec, load, outputs, n_steps, x0, None)?;
-    let Dims { n, m, q, p, k, rows_d, rows_r } = dims;
+    let Dims { n, m, q, p, k, .. } = dims;
     let decimate = outputs.decimate as u64;
-    let count = n_steps / decimate + 1;
-    let widths = (rows_d, rows_r, if outputs.voltage { m } else { 0 }, if outputs.measured { p } else { 0 }, 0);
-    let widths = if outputs.state { (widths.0, widths.1, widths.2, widths.3, n + k) } else { widths };
-    let mut out = Samples::default();
-    if !out.try_reserve(count, widths) {
-        return Err(Error::input("decimate", format!("{count} kept samples do not fit in memory; decimate more")));
-    }
+    let mut out = reserve_samples(&dims, outputs, n_steps)?;
 
     let mut maps: HashMap<Vec<bool>, PatternMaps> = HashMap::new();
     let mut z = vec![0.0; n + k];

@@ -98,7 +98,7 @@ pub fn simulate_sampled(
 ) -> Result<Samples> {
     let base = &spec.base;
     let dims = Dims::check(base, load, outputs, n_steps, x0, None)?;
-    let Dims { n, m, q, p, k, rows_d, rows_r } = dims;
+    let Dims { n, m, q, p, k, .. } = dims;
     if spec.ratio == 0 {
         return Err(Error::input("dt", "the controller's sample time must be a whole number (≥ 1) of steps"));
     }
@@ -120,13 +120,7 @@ pub fn simulate_sampled(
     let (phi, gamma) = discretize(base.a, inputs.as_ref(), base.dt, true)?;
 
     let decimate = outputs.decimate as u64;
-    let count = n_steps / decimate + 1;
-    let widths = (rows_d, rows_r, if outputs.voltage { m } else { 0 }, if outputs.measured { p } else { 0 }, 0);
-    let widths = if outputs.state { (widths.0, widths.1, widths.2, widths.3, n + k) } else { widths };
-    let mut out = Samples::default();
-    if !out.try_reserve(count, widths) {
-        return Err(Error::input("decimate", format!("{count} kept samples do not fit in memory; decimate more")));
-    }
+    let mut out = reserve_samples(&dims, outputs, n_steps)?;
 
     let mut x = x0.map_or_else(|| vec![0.0; n], <[f64]>::to_vec);
     let mut xk = vec![0.0; k];
@@ -184,6 +178,23 @@ pub fn simulate_sampled(
         product(phi.as_ref(), &x, &mut x_next);
         add_product(gamma.as_ref(), &w, &mut x_next);
         std::mem::swap(&mut x, &mut x_next);
+    }
+    Ok(out)
+}
+
+/// The kept samples of a one-call run ([`simulate_sampled`], [`super::joint`]): every
+/// `decimate`-th of `n_steps + 1`, each with the rows `outputs` asks for, reserved up front.
+///
+/// # Errors
+/// [`Error::InvalidInput`] naming `decimate` when they cannot be allocated.
+pub(super) fn reserve_samples(dims: &Dims, outputs: &OutputSpec<'_>, n_steps: u64) -> Result<Samples> {
+    let Dims { n, m, p, k, rows_d, rows_r, .. } = *dims;
+    let count = n_steps / outputs.decimate as u64 + 1;
+    let widths = (rows_d, rows_r, if outputs.voltage { m } else { 0 }, if outputs.measured { p } else { 0 }, 0);
+    let widths = if outputs.state { (widths.0, widths.1, widths.2, widths.3, n + k) } else { widths };
+    let mut out = Samples::default();
+    if !out.try_reserve(count, widths) {
+        return Err(Error::input("decimate", format!("{count} kept samples do not fit in memory; decimate more")));
     }
     Ok(out)
 }
