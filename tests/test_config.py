@@ -113,6 +113,13 @@ def test_config_values_are_checked_as_the_objects_check_them(tmp_path, text, mes
         load_config(write(tmp_path, text))
 
 
+def test_every_simulation_method_is_allowed(tmp_path):
+    for method in ("zoh", "rk4", "continuous"):
+        path = tmp_path / f"{method}.toml"
+        path.write_text(f"[simulation]\nmethod = '{method}'\n", encoding="utf-8")
+        assert load_config(path)["simulation"]["method"] == method
+
+
 def test_an_infinite_actuator_limit_is_allowed(tmp_path):
     assert load_config(write(tmp_path, "[simulation]\nv_max = inf\n"))["simulation"]["v_max"] == float("inf")
 

@@ -42,6 +42,7 @@ import numpy as np
 from ._validate import positive_number
 from .controller import Controller, as_controller
 from .errors import InputError
+from .noise import PAPER_NOISE
 
 #: §7.3 of the paper, as printed.
 PAPER_A_K = np.array([[728.1, -5034.0], [207.5, -1408.0]])
@@ -147,7 +148,13 @@ GAIN_SCAN = 1e6
 
 
 def assess_controller(
-    plant, controller, loads=None, t_final: float | None = None, dt: float = 1e-5, noise=None, v_max=500.0
+    plant,
+    controller,
+    loads=None,
+    t_final: float | None = None,
+    dt: float = 1e-5,
+    noise=PAPER_NOISE,
+    v_max=500.0,
 ) -> ControllerAssessment:
     r"""Stability margins of ``plant`` with ``u = K(s) y``, and its response to ``loads``.
 
@@ -169,8 +176,9 @@ def assess_controller(
         Simulated time (s); default each load's last sample.
     dt : float
         Simulation step (s).
-    noise : Noise, optional
-        Default :meth:`~smartbeam_rs.Noise.paper`.
+    noise : Noise or None
+        Default :meth:`~smartbeam_rs.Noise.paper`; ``None``: none, as for
+        :func:`~smartbeam_rs.simulate`.
     v_max : float
         Actuator limit (V).
 
@@ -190,7 +198,6 @@ def assess_controller(
     >>> sb.assess_controller(plant, sb.paper_controller()).stable
     True
     """
-    from .noise import Noise
     from .simulate import reduction, simulate
 
     K = as_controller(controller)
@@ -208,7 +215,6 @@ def assess_controller(
 
     alpha = abscissa(1.0)
     margin = (np.nan, np.nan) if alpha >= 0 else (_stable_until(abscissa, -1.0), _stable_until(abscissa, 1.0))
-    noise = Noise.paper() if noise is None else noise
     outcomes = {}
     for name, load in (loads or {}).items():
         horizon = float(load.t[-1]) if t_final is None else positive_number("t_final", t_final)

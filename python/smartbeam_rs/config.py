@@ -169,7 +169,7 @@ _MAY_BE_INFINITE = {"simulation.v_max"}  # no actuator limit
 _SEEDS = ("loads.wind_seed", "noise.seed", "hifoo.seed", "robustness.seed")
 
 _CHOICES = {
-    "simulation.method": ("zoh", "rk4"),
+    "simulation.method": ("zoh", "rk4", "continuous"),
     "loads.wind_spectrum": ("kaimal", "von_karman"),
     "weights.kind": ("paper", "for_plant"),
 }

@@ -340,7 +340,8 @@ def stability_margin(
         Fields among :data:`~smartbeam_rs.beam.AFFINE_FIELDS` and ``"damping"``.
     outputs
         The controller's measurements, as in :meth:`FEModel.plant`; default those the design
-        was made on (its generalized plant's ``outputs``), else ``"displacement"``.
+        was made on when ``controller`` is a design (its generalized plant's ``outputs``; a bare
+        :class:`~smartbeam_rs.Controller` does not know them), else ``"displacement"``.
     n_points, max_iterations, seed
         Of the μ sweep: log-spaced grid points (a stencil of :data:`STENCIL` about each lightly
         damped pole, 0 and the crossing frequency are added), D–G iterations per frequency (more
@@ -478,7 +479,8 @@ def _margin(
     alpha = _abscissa(plant, K)
     if alpha >= 0:
         raise InputError(
-            f"controller: the nominal closed loop is unstable (spectral abscissa {alpha:.4g} 1/s); "
+            f"controller: the nominal closed loop is unstable (spectral abscissa {alpha:.4g} 1/s, closed "
+            f"around the {outputs!r} measurements; a controller designed on others needs outputs=...); "
             "its stability margin is not defined"
         )
     stack = LoopStack.build(beam, K, None, outputs, None)

@@ -28,7 +28,7 @@ PAPER_NOISE_REFERENCE = 5e-5
 #: Absolute noise floor of :meth:`Noise.paper`: ±1 % of the reference, 5·10⁻⁷ m.
 PAPER_NOISE_FLOOR = 5e-7  # PAPER_NOISE_RELATIVE · PAPER_NOISE_REFERENCE, rounded
 
-__all__ = ["PAPER_NOISE_FLOOR", "PAPER_NOISE_REFERENCE", "PAPER_NOISE_RELATIVE", "Noise"]
+__all__ = ["PAPER_NOISE", "PAPER_NOISE_FLOOR", "PAPER_NOISE_REFERENCE", "PAPER_NOISE_RELATIVE", "Noise"]
 
 
 @dataclass(frozen=True)
@@ -84,3 +84,9 @@ class Noise:
         y = real_matrix("y", y)
         r = self.draws(y.size).reshape(y.shape)
         return y + (self.relative * np.abs(y) + self.absolute) * r
+
+
+#: The paper's measurement noise (§5): the default of the studies that simulate
+#: (:func:`~smartbeam_rs.monte_carlo`, :func:`~smartbeam_rs.placement_study`,
+#: :func:`~smartbeam_rs.assess_controller`), where ``None`` means none, as for ``simulate``.
+PAPER_NOISE = Noise.paper()

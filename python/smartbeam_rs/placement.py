@@ -35,9 +35,9 @@ from ._validate import integer, positive_number
 from .beam import Beam
 from .design import certifies
 from .errors import InputError, NumericalError
-from .noise import Noise
+from .noise import PAPER_NOISE, Noise
 from .progress import as_callback
-from .robustness import PAPER_NOISE, Study, _loads, _method, _slug
+from .robustness import Study, _loads, _method, _slug
 from .weights import Weights, generalized_plant
 
 #: Layouts per work item handed to an executor.

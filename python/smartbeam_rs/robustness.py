@@ -36,7 +36,7 @@ from .controller import Controller, as_controller
 from .errors import InputError
 from .loads import Load
 from .loop_stack import LoopStack
-from .noise import Noise
+from .noise import PAPER_NOISE, Noise
 from .norms import hinf_norm
 from .plant import design_outputs, lft_matrices
 from .progress import as_callback
@@ -95,9 +95,10 @@ class Study:
 
     def evaluate_many(self, beams: list) -> list[Evaluation]:
         """The loops of ``beams``: their norms together by the :attr:`stack` where it covers them
-        all, else one by one (:meth:`evaluate`); the simulations of the stable ones under each
-        load in one batch (:func:`~smartbeam_rs.simulate_batch`'s kernel), which gives what
-        :meth:`evaluate`'s one-by-one runs give."""
+        all, else one by one (:meth:`evaluate`); with ``method="zoh"``, the simulations of the
+        stable ones under each load in one batch (:func:`~smartbeam_rs.simulate_batch`'s
+        kernel), which gives what :meth:`evaluate`'s one-by-one runs give; with another method,
+        each beam by :meth:`evaluate` (norms and simulations one by one)."""
         stack = self.stack
         if not self.loads:
             if stack is not None and all(stack.covers(b) for b in beams):
@@ -290,10 +291,6 @@ def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_").lower()
 
 
-#: The measurement noise of a study's simulations unless told otherwise (the paper's, §5).
-PAPER_NOISE = Noise.paper()
-
-
 def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max) -> Study:
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
@@ -350,7 +347,8 @@ def _nominal_loop(study: Study, beam: Beam) -> Evaluation:
     if not nominal.stable:
         raise InputError(
             f"controller: the nominal closed loop is unstable (spectral abscissa "
-            f"{nominal.spectral_abscissa:.4g} 1/s); robustness of an unstable design is not defined"
+            f"{nominal.spectral_abscissa:.4g} 1/s, closed around the {study.outputs!r} measurements; a "
+            "controller designed on others needs outputs=...); robustness of an unstable design is undefined"
         )
     return nominal
 
@@ -399,8 +397,9 @@ def monte_carlo(
         Evaluate exactly these beams instead of sampling (``n`` and ``seed`` ignored).
     outputs, n_modes
         How each sample's plant is built, as for :meth:`FEModel.plant` (the controller's
-        plant). ``outputs`` defaults to the measurements the design was made on (its
-        generalized plant's ``outputs``), else ``"displacement"``.
+        plant). ``outputs`` defaults to the measurements the design was made on when
+        ``controller`` is a design (its generalized plant's ``outputs``; a bare
+        :class:`~smartbeam_rs.Controller` does not know them), else ``"displacement"``.
     dt, noise, v_max
         Simulation step (s), measurement noise (default :meth:`Noise.paper`; ``None``: none,
         as for :func:`~smartbeam_rs.simulate`), actuator limit.

@@ -6,12 +6,13 @@
 //!
 //! ```text
 //!   z = [x; x_K],   y_k = C x_k + n_k,   v_k = C_K x_{K,k} + D_K y_k,   u_k = sat(v_k),
-//!   S = {i : v_{k,i} outside ±v_max,i}     (the actuators saturated at t_k; F the others)
+//!   S = {i : v_{k,i} outside ±v_max,i}     (the actuators saturated at t_k; F the others;
+//!                                          B_{:,S}, B_F the columns of B, D_{K,F}, C_{K,F} the rows)
 //!   over [t_k, t_{k+1}):  u_S = u_{k,S} held,  u_F(t) = C_{K,F} x_K(t) + D_{K,F} (C x(t) + n_k),
 //!
 //!   ż = A_S z + B_S [u_S; n_k; d_k],
-//!   A_S = ⎡A + B_F D_{K,F} C   B_F C_{K,F}⎤ ,   B_S = ⎡B_S   B_F D_{K,F}   G⎤
-//!         ⎣B_K C               A_K        ⎦          ⎣0     B_K           0⎦
+//!   A_S = ⎡A + B_F D_{K,F} C   B_F C_{K,F}⎤ ,   B_S = ⎡B_{:,S}   B_F D_{K,F}   G⎤
+//!         ⎣B_K C               A_K        ⎦          ⎣0         B_K           0⎦
 //!
 //!   z_{k+1} = Φ_S z_k + Γ_S [u_S; n_k; d_k]
 //! ```
@@ -88,8 +89,8 @@ fn joint_system(spec: &LoopSpec<'_>, saturated: &[bool]) -> (Mat<f64>, Mat<f64>)
 ///
 /// # Errors
 /// [`Error::InvalidInput`] for bad shapes, limits, a load that does not cover the run or
-/// kept samples that cannot be allocated (all before any work), and naming `dt` where a
-/// pattern's maps overflow; [`Error::Numerical`] when the loop diverges (a non-finite state).
+/// kept samples that cannot be allocated (all before any work); [`Error::Numerical`] when
+/// the loop diverges (a non-finite state, or a saturation pattern's maps that overflow).
 pub fn simulate_joint(
     spec: &LoopSpec<'_>,
     load: &Load,
@@ -141,7 +142,15 @@ pub fn simulate_joint(
         }
         if !maps.contains_key(&saturated) {
             let (a, b) = joint_system(spec, &saturated);
-            let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), spec.dt, true)?;
+            // A pattern first met mid-run whose maps overflow grows beyond 1e308 in one step: the
+            // loop diverges (not a bad argument: the arguments were checked before the run).
+            let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), spec.dt, true).map_err(|e| match e {
+                Error::InvalidInput { argument: "dt", .. } => Error::Numerical(format!(
+                    "the closed loop diverged: its one-step map overflows at t = {} s",
+                    step as f64 * spec.dt
+                )),
+                other => other,
+            })?;
             maps.insert(saturated.clone(), PatternMaps { phi, gamma });
         }
         let pattern = &maps[&saturated];
@@ -274,6 +283,6 @@ mod tests {
         let e =
             simulate_joint(&spec(&unstable, &v_max, 1e-3, None), &load, &outputs(&dmap, &rmap, false), 10_000, None)
                 .unwrap_err();
-        assert!(matches!(e, Error::Numerical(_) | Error::InvalidInput { argument: "dt", .. }), "{e}");
+        assert!(matches!(e, Error::Numerical(_)), "{e}");
     }
 }
