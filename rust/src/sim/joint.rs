@@ -19,7 +19,8 @@
 //!
 //! with `(Φ_S, Γ_S)` the exact zero-order-hold maps of `(A_S, B_S)` over `h`
 //! ([`super::discretize`]), computed once for each saturation pattern `S` the run meets (at
-//! most `2^m`, kept). The noise `n_k` (the stream and law of [`super`]: one draw per
+//! most `2^m`, kept) and applied as one product of the padded row-major `[Φ_S Γ_S]` with
+//! `[z; u_S; n_k; d_k]` (the kernels of the loop of [`super`], AVX2/FMA where available). The noise `n_k` (the stream and law of [`super`]: one draw per
 //! measurement per step, `n = (ρ|C x| + α) r`) and the load sample `d_k` are held over the
 //! step. So the run is the exact solution of the continuous loop with those held inputs
 //! while no actuator enters or leaves saturation inside a step; a step where one does is
@@ -28,20 +29,18 @@
 //! `smartbeam_rs.reference.sim.simulate_joint`.
 
 use super::expm::discretize;
+use super::kernels::{gemv, pad, Padded};
 use super::rng::Xoshiro256;
 use super::sampled::{add_product, product, record, reserve_samples};
 use super::spec::{Dims, Load, LoopSpec, OutputSpec, Samples};
 use crate::error::{Error, Result};
+use crate::simd::{self, Simd, WithSimd};
 use faer::Mat;
-use std::collections::HashMap;
 
-/// The one-step maps of one saturation pattern: `Φ_S` (`(n + k)²`) and `Γ_S`, whose columns
-/// are the held inputs `[u_S; n; d]` (the saturated actuators in order, every measurement,
-/// every load).
-struct PatternMaps {
-    phi: Mat<f64>,
-    gamma: Mat<f64>,
-}
+/// The one-step map of one saturation pattern, `[Φ_S Γ_S]` row-major and padded: its rows
+/// applied to `[z; u_S; n; d]` (the saturated actuators in order, every measurement, every
+/// load) give the next `z`.
+type PatternStep = Padded;
 
 /// `(A_S, B_S)` of the module docs for the saturation pattern `saturated` (one flag per
 /// actuator), as dense matrices of the joint state `z = [x; x_K]`.
@@ -99,78 +98,112 @@ pub fn simulate_joint(
     x0: Option<&[f64]>,
 ) -> Result<Samples> {
     let dims = Dims::check(spec, load, outputs, n_steps, x0, None)?;
-    let Dims { n, m, q, p, k, .. } = dims;
-    let decimate = outputs.decimate as u64;
-    let mut out = reserve_samples(&dims, outputs, n_steps)?;
+    let out = reserve_samples(&dims, outputs, n_steps)?;
+    simd::dispatch(JointRun { spec, load, outputs, n_steps, x0, dims, out })
+}
 
-    let mut maps: HashMap<Vec<bool>, PatternMaps> = HashMap::new();
-    let mut z = vec![0.0; n + k];
-    if let Some(x0) = x0 {
-        z[..n].copy_from_slice(x0);
-    }
-    let mut z_next = vec![0.0; n + k];
-    let (mut y, mut noise, mut u) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
-    let mut saturated = vec![false; m];
-    let mut w = Vec::with_capacity(m + p + q);
-    let mut rng = spec.noise.map(|model| (Xoshiro256::from_seed(model.seed), model.relative, model.absolute));
-    let mut load_index = 0;
-    let margin = 1e-6 * spec.dt;
+/// [`simulate_joint`] after its checks, as a [`WithSimd`] job (the step's product in AVX2/FMA
+/// registers where the CPU has them).
+struct JointRun<'a, 'b> {
+    spec: &'a LoopSpec<'b>,
+    load: &'a Load,
+    outputs: &'a OutputSpec<'b>,
+    n_steps: u64,
+    x0: Option<&'a [f64]>,
+    dims: Dims,
+    out: Samples,
+}
 
-    for step in 0..=n_steps {
-        let (x, xk) = z.split_at(n);
-        product(spec.c, x, &mut y);
-        if let Some((rng, relative, absolute)) = rng.as_mut() {
-            for (value, drawn) in y.iter_mut().zip(noise.iter_mut()) {
-                *drawn = (*relative * value.abs() + *absolute) * rng.uniform_pm1();
-                *value += *drawn;
+impl WithSimd for JointRun<'_, '_> {
+    type Output = Result<Samples>;
+
+    // Inlined into the AVX2/FMA entry point, so that the padded kernels' intrinsics inline too.
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> Result<Samples> {
+        let JointRun { spec, load, outputs, n_steps, x0, dims, mut out } = self;
+        let Dims { n, m, q, p, k, .. } = dims;
+        let decimate = outputs.decimate as u64;
+        // Every pattern met with its step, and the one in use (a run mostly stays in one).
+        let mut steps: Vec<(Vec<bool>, PatternStep)> = Vec::new();
+        let mut current = usize::MAX;
+        // [z; u_S; n; d; 0…]: the state and the held inputs, padded for every pattern's rows.
+        let mut zw = vec![0.0; pad(n + k + m + p + q)];
+        if let Some(x0) = x0 {
+            zw[..n].copy_from_slice(x0);
+        }
+        let mut z_next = vec![0.0; n + k];
+        let (mut y, mut noise, mut u) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+        let mut saturated = vec![false; m];
+        let mut rng = spec.noise.map(|model| (Xoshiro256::from_seed(model.seed), model.relative, model.absolute));
+        let mut load_index = 0;
+        let margin = 1e-6 * spec.dt;
+
+        for step in 0..=n_steps {
+            let (x, xk) = zw[..n + k].split_at(n);
+            product(spec.c, x, &mut y);
+            if let Some((rng, relative, absolute)) = rng.as_mut() {
+                for (value, drawn) in y.iter_mut().zip(noise.iter_mut()) {
+                    *drawn = (*relative * value.abs() + *absolute) * rng.uniform_pm1();
+                    *value += *drawn;
+                }
+            }
+            product(spec.ck, xk, &mut u);
+            add_product(spec.dk, &y, &mut u);
+            for ((value, flag), &limit) in u.iter_mut().zip(saturated.iter_mut()).zip(spec.v_max) {
+                *flag = *value > limit || *value < -limit;
+                *value = value.clamp(-limit, limit);
+            }
+            if step % decimate == 0 {
+                record(outputs, x, xk, &u, &y, &mut out);
+            }
+            if step == n_steps {
+                break;
+            }
+            while load_index + 1 < load.t.len() && load.t[load_index + 1] <= step as f64 * spec.dt + margin {
+                load_index += 1;
+            }
+            if current == usize::MAX || steps[current].0 != saturated {
+                current = match steps.iter().position(|(pattern, _)| *pattern == saturated) {
+                    Some(index) => index,
+                    None => steps.len(),
+                };
+            }
+            if current == steps.len() {
+                let (a, b) = joint_system(spec, &saturated);
+                // A pattern first met mid-run whose maps overflow grows beyond 1e308 in one step:
+                // the loop diverges (not a bad argument: the arguments were checked before the run).
+                let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), spec.dt, true).map_err(|e| match e {
+                    Error::InvalidInput { argument: "dt", .. } => Error::Numerical(format!(
+                        "the closed loop diverged: its one-step map overflows at t = {} s",
+                        step as f64 * spec.dt
+                    )),
+                    other => other,
+                })?;
+                steps.push((saturated.clone(), Padded::hstack(n + k, &[phi.as_ref(), gamma.as_ref()])));
+            }
+            // The held inputs after z, zeros after them (a pattern's padded rows read that far).
+            let mut end = n + k;
+            for (&value, _) in u.iter().zip(&saturated).filter(|(_, &s)| s) {
+                zw[end] = value;
+                end += 1;
+            }
+            if rng.is_some() {
+                zw[end..end + p].copy_from_slice(&noise);
+                end += p;
+            }
+            zw[end..end + q].copy_from_slice(&load.forces[load_index * q..(load_index + 1) * q]);
+            zw[end + q..].fill(0.0);
+            gemv(simd, &steps[current].1, &zw, &mut z_next);
+            zw[..n + k].copy_from_slice(&z_next);
+            if z_next.iter().any(|value| !value.is_finite()) {
+                return Err(Error::Numerical(format!(
+                    "the closed loop diverged: the state is not finite at t = {} s",
+                    (step + 1) as f64 * spec.dt
+                )));
             }
         }
-        product(spec.ck, xk, &mut u);
-        add_product(spec.dk, &y, &mut u);
-        for ((value, flag), &limit) in u.iter_mut().zip(saturated.iter_mut()).zip(spec.v_max) {
-            *flag = *value > limit || *value < -limit;
-            *value = value.clamp(-limit, limit);
-        }
-        if step % decimate == 0 {
-            record(outputs, x, xk, &u, &y, &mut out);
-        }
-        if step == n_steps {
-            break;
-        }
-        while load_index + 1 < load.t.len() && load.t[load_index + 1] <= step as f64 * spec.dt + margin {
-            load_index += 1;
-        }
-        if !maps.contains_key(&saturated) {
-            let (a, b) = joint_system(spec, &saturated);
-            // A pattern first met mid-run whose maps overflow grows beyond 1e308 in one step: the
-            // loop diverges (not a bad argument: the arguments were checked before the run).
-            let (phi, gamma) = discretize(a.as_ref(), b.as_ref(), spec.dt, true).map_err(|e| match e {
-                Error::InvalidInput { argument: "dt", .. } => Error::Numerical(format!(
-                    "the closed loop diverged: its one-step map overflows at t = {} s",
-                    step as f64 * spec.dt
-                )),
-                other => other,
-            })?;
-            maps.insert(saturated.clone(), PatternMaps { phi, gamma });
-        }
-        let pattern = &maps[&saturated];
-        w.clear();
-        w.extend(u.iter().zip(&saturated).filter(|(_, &s)| s).map(|(&v, _)| v));
-        if rng.is_some() {
-            w.extend_from_slice(&noise);
-        }
-        w.extend_from_slice(&load.forces[load_index * q..(load_index + 1) * q]);
-        product(pattern.phi.as_ref(), &z, &mut z_next);
-        add_product(pattern.gamma.as_ref(), &w, &mut z_next);
-        std::mem::swap(&mut z, &mut z_next);
-        if z.iter().any(|value| !value.is_finite()) {
-            return Err(Error::Numerical(format!(
-                "the closed loop diverged: the state is not finite at t = {} s",
-                (step + 1) as f64 * spec.dt
-            )));
-        }
+        Ok(out)
     }
-    Ok(out)
 }
 
 #[cfg(test)]
