@@ -73,3 +73,17 @@ def test_unstable_loops_and_bad_controllers(paper):
         sb.assess_controller(plant, np.zeros((4, 3)))
     tip = sb.Beam.paper().assemble().plant(outputs="tip")
     assert sb.assess_controller(tip, np.zeros((4, 1))).gain_margin == (-np.inf, np.inf)
+
+
+def test_the_assessment_takes_no_noise_as_simulate_does(paper):
+    """``noise=None`` is no noise (as for simulate); the default is the paper's."""
+    fe, plant = paper
+    load = sb.loads.step(fe, duration=0.01)
+    K = sb.paper_controller()
+    quiet = sb.assess_controller(plant, K, {"step": load}, noise=None).loads["step"]
+    noisy = sb.assess_controller(plant, K, {"step": load}).loads["step"]
+    open_loop, closed = (sb.simulate(plant, k, load, t_final=load.duration, dt=1e-5) for k in (None, K))
+    assert quiet.rms_reduction == pytest.approx(
+        sb.reduction(open_loop, closed, node=-1, metric="rms"), rel=1e-12
+    )
+    assert noisy.rms_reduction != quiet.rms_reduction
