@@ -144,7 +144,9 @@ def sampled_generalized_plant(
         A, B, G, C, J = beam_blocks(P)
         phi, gamma = _core.discretize(A, np.hstack([G, B]), dt, "zoh")
         blocks = {name: getattr(P.weights, name).matched(dt) for name in WEIGHT_NAMES}
-        held = weighted_plant(phi, gamma[:, G.shape[1] :], gamma[:, : G.shape[1]], C, J, blocks, P.weights)
+        held = weighted_plant(
+            phi, gamma[:, G.shape[1] :], gamma[:, : G.shape[1]], C, J, blocks, P.weights, P.outputs
+        )
     else:
         nw = P.B1.shape[1]
         phi, gamma = _core.discretize(P.A, np.hstack([P.B1, P.B2]), dt, "zoh")

@@ -364,11 +364,13 @@ class GeneralizedPlant:
             object.__setattr__(self, name, value)
 
     @classmethod
-    def from_matrices(cls, A, B1, B2, C1, C2, D11, D12, D21, D22=None, weights=None) -> GeneralizedPlant:
+    def from_matrices(
+        cls, A, B1, B2, C1, C2, D11, D12, D21, D22=None, weights=None, outputs=None
+    ) -> GeneralizedPlant:
         """Any plant given by its nine matrices (``D22`` defaults to zero)."""
         if D22 is None:
             D22 = np.zeros((np.shape(C2)[0], np.shape(B2)[1]))
-        return cls(A, B1, B2, C1, C2, D11, D12, D21, D22, weights)
+        return cls(A, B1, B2, C1, C2, D11, D12, D21, D22, weights, outputs)
 
     @property
     def n_states(self) -> int:

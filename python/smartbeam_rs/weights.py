@@ -26,7 +26,6 @@ The paper does not print its weights (Figure 10 shows their Bode plots only), so
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -504,9 +503,8 @@ def generalized_plant(plant, weights: Weights | None = None, performance=None) -
         if got != size:
             raise InputError(f"weights: {name} has {got} channels but the plant has {size} {what}")
     blocks = {name: getattr(weights, name).matrices for name in WEIGHT_NAMES}
-    P = weighted_plant(A, B, G, C, J, blocks, weights)
     kind = getattr(plant, "output_kind", None)
-    return dataclasses.replace(P, outputs=kind) if kind in DESIGN_OUTPUTS else P
+    return weighted_plant(A, B, G, C, J, blocks, weights, kind if kind in DESIGN_OUTPUTS else None)
 
 
 def beam_blocks(P: GeneralizedPlant) -> tuple[np.ndarray, ...]:
@@ -543,7 +541,9 @@ def beam_blocks(P: GeneralizedPlant) -> tuple[np.ndarray, ...]:
     return A, B, G, C, J
 
 
-def weighted_plant(A, B, G, C, J, blocks: dict, weights: object = None) -> GeneralizedPlant:
+def weighted_plant(
+    A, B, G, C, J, blocks: dict, weights: object = None, outputs: str | None = None
+) -> GeneralizedPlant:
     r"""The interconnection of eqs. 30–32 for given beam and weight realisations.
 
     The same algebra holds in discrete time (a series connection of state-space systems
@@ -560,6 +560,8 @@ def weighted_plant(A, B, G, C, J, blocks: dict, weights: object = None) -> Gener
         ``{"W_d": (A, B, C, D), "W_u": …, "W_n": …, "W_y": …}``, each weight's realisation.
     weights : Weights, optional
         Kept on the result (``GeneralizedPlant.weights``).
+    outputs : str, optional
+        The beam's measurement kind, kept on the result (``GeneralizedPlant.outputs``).
 
     Returns
     -------
@@ -598,4 +600,6 @@ def weighted_plant(A, B, G, C, J, blocks: dict, weights: object = None) -> Gener
     D11 = Z((nu + r, nq + nn))
     D12 = np.vstack([Du, Z((r, nu))])
     D21 = np.hstack([Z((p, nq)), Dn])
-    return GeneralizedPlant.from_matrices(A1, B1, B2, C1, C2, D11, D12, D21, Z((p, nu)), weights=weights)
+    return GeneralizedPlant.from_matrices(
+        A1, B1, B2, C1, C2, D11, D12, D21, Z((p, nu)), weights=weights, outputs=outputs
+    )
