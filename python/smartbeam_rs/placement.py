@@ -37,7 +37,8 @@ from .design import certifies
 from .errors import InputError, NumericalError
 from .noise import PAPER_NOISE, Noise
 from .progress import as_callback
-from .robustness import Study, _loads, _method, _slug
+from .robustness import Study, _loads, _slug
+from .simulate import checked_method
 from .weights import Weights, generalized_plant
 
 #: Layouts per work item handed to an executor.
@@ -368,7 +369,7 @@ def placement_study(
         dt=positive_number("dt", dt),
         noise=noise,
         v_max=positive_number("v_max", v_max),
-        method=_method(method),
+        method=checked_method(method),
     )
     _, first = placement.plant(layouts[0])
     if weights is None:

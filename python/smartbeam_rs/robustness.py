@@ -40,6 +40,7 @@ from .noise import PAPER_NOISE, Noise
 from .norms import hinf_norm
 from .plant import design_outputs, lft_matrices
 from .progress import as_callback
+from .simulate import checked_method
 from .uncertainty import Uncertainty
 from .weights import Weights, generalized_plant
 
@@ -313,15 +314,6 @@ def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
     )
 
 
-def _method(method) -> str:
-    """A simulation ``method`` of :func:`~smartbeam_rs.simulate`, checked."""
-    from .simulate import _SIMULATE_METHODS
-
-    if method not in _SIMULATE_METHODS:
-        raise InputError(f"method: must be one of {_SIMULATE_METHODS}, got {method!r}")
-    return method
-
-
 def _loads(loads) -> dict:
     if isinstance(loads, Load):
         loads = (loads,)
@@ -432,7 +424,7 @@ def monte_carlo(
     if not isinstance(unc, Uncertainty):
         raise InputError(f"unc: expected a smartbeam_rs.Uncertainty, got {type(unc).__name__}")
     study = _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
-    study = dataclasses.replace(study, method=_method(method))
+    study = dataclasses.replace(study, method=checked_method(method))
     chunk_size = integer("chunk_size", chunk_size, minimum=1)
     if beams is None:
         n = integer("n", n, minimum=1)

@@ -376,6 +376,13 @@ def simulate(
     return _result(plant, controller, loop.finish(), decimate, dt, method, loop.forms, store_state)
 
 
+def checked_method(method, methods=_SIMULATE_METHODS) -> str:
+    """``method``, if one of ``methods`` (default those of :func:`simulate`), else an InputError."""
+    if method not in methods:
+        raise InputError(f"method: must be one of {methods}, got {method!r}")
+    return method
+
+
 def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, step_form, methods=_METHODS):
     """The checked arguments :func:`simulate` and :func:`simulate_batch` share:
     ``(controller, limits, n_steps, dt)``; ``method`` one of ``methods``."""
@@ -399,8 +406,7 @@ def _loop_arguments(plant, controller, load, t_final, dt, noise, v_max, method, 
     dt = positive_number("dt", dt)
     if noise is not None and not isinstance(noise, Noise):
         raise InputError(f"noise: expected a smartbeam_rs.Noise or None, got {type(noise).__name__}")
-    if method not in methods:
-        raise InputError(f"method: must be one of {methods}, got {method!r}")
+    checked_method(method, methods)
     if step_form not in _STEP_FORMS:
         raise InputError(f"step_form: must be one of {_STEP_FORMS}, got {step_form!r}")
     return controller, _limits(v_max, m), _step_count(t_final, dt), dt
