@@ -96,27 +96,30 @@ class Study:
 
     def evaluate_many(self, beams: list) -> list[Evaluation]:
         """The loops of ``beams``: their norms together by the :attr:`stack` where it covers them
-        all, else one by one (:meth:`evaluate`); with ``method="zoh"``, the simulations of the
-        stable ones under each load in one batch (:func:`~smartbeam_rs.simulate_batch`'s
-        kernel), which gives what :meth:`evaluate`'s one-by-one runs give; with another method,
-        each beam by :meth:`evaluate` (norms and simulations one by one)."""
+        all, else one by one (:meth:`evaluate`); the simulations of the stable ones under each
+        load, with ``method="zoh"`` in one batch (:func:`~smartbeam_rs.simulate_batch`'s
+        kernel, which gives what one-by-one runs give), with another method one by one (the
+        batch kernel holds the command over each step)."""
         stack = self.stack
         if not self.loads:
             if stack is not None and all(stack.covers(b) for b in beams):
                 return stack.evaluate(beams)
             return [self.evaluate(beam) for beam in beams]
-        if self.method != "zoh":  # the batch kernel holds the command over each step
-            return [self.evaluate(beam) for beam in beams]
         loops = dataclasses.replace(self, loads={}).evaluate_many(beams)
         stable = [i for i, e in enumerate(loops) if e.stable]
         reductions = {name: np.full(len(beams), math.nan) for name in self.loads}
         voltages = {name: np.full(len(beams), math.nan) for name in self.loads}
-        if stable:
+        if self.method == "zoh" and stable:
             plants = self._stacked_plants([beams[i] for i in stable])
             for name, load in self.loads.items():
                 batch = self._simulate(plants, load)
                 reductions[name][stable] = batch.reduction("rms")[:, 0]
                 voltages[name][stable] = batch.max_voltage
+        else:
+            for i in stable:
+                plant = beams[i].assemble().plant(n_modes=self.n_modes, outputs=self.outputs)
+                for name, (r, v) in self._simulations(plant).items():
+                    reductions[name][i], voltages[name][i] = r, v
         return [
             dataclasses.replace(
                 e,
@@ -149,8 +152,6 @@ class Study:
 
     def evaluate(self, beam: Beam) -> Evaluation:
         """The loop of ``beam`` with the controller, by the public pipeline."""
-        from .simulate import reduction, simulate
-
         plant = beam.assemble().plant(n_modes=self.n_modes, outputs=self.outputs)
         K = self.controller
         if (K.nu, K.ny) != (plant.nu, plant.ny):
@@ -162,22 +163,31 @@ class Study:
         alpha = float(np.max(np.linalg.eigvals(A).real)) if A.size else -math.inf
         P = generalized_plant(plant, self.weights)
         result = hinf_norm(lft_matrices(P, K))
-        reductions, voltages = {}, {}
-        if alpha < 0:
-            for name, load in self.loads.items():
-                t_final = load.duration
-                kwargs = {"t_final": t_final, "dt": self.dt, "noise": self.noise, "v_max": self.v_max}
-                kwargs["method"] = self.method
-                open_loop = simulate(plant, None, load, **kwargs)
-                closed = simulate(plant, K, load, **kwargs)
-                reductions[name] = reduction(open_loop, closed, node=-1, metric="rms")
-                voltages[name] = float(np.max(np.abs(closed.voltage)))
-        else:
-            reductions = {name: math.nan for name in self.loads}
-            voltages = {name: math.nan for name in self.loads}
+        runs = self._simulations(plant) if alpha < 0 else dict.fromkeys(self.loads, (math.nan, math.nan))
+        reductions = {name: r for name, (r, _) in runs.items()}
+        voltages = {name: v for name, (_, v) in runs.items()}
         return Evaluation(
             alpha < 0, alpha, float(result.value), float(result.peak_frequency), reductions, voltages
         )
+
+    def _simulations(self, plant) -> dict:
+        """``{load: (free-end RMS reduction %, peak voltage V)}`` of ``plant``'s closed loop, one
+        simulation after another (open and closed loop under each load)."""
+        from .simulate import reduction, simulate
+
+        def run(controller, load: Load):
+            return simulate(
+                plant, controller, load, load.duration, self.dt, self.noise, self.v_max, method=self.method
+            )
+
+        out = {}
+        for name, load in self.loads.items():
+            open_loop, closed = run(None, load), run(self.controller, load)
+            out[name] = (
+                reduction(open_loop, closed, node=-1, metric="rms"),
+                float(np.max(np.abs(closed.voltage))),
+            )
+        return out
 
 
 def evaluate_chunk(work: tuple[Study, list]) -> list[Evaluation]:
