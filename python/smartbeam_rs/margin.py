@@ -173,6 +173,7 @@ class _Problem:
     scale_of: Callable  # normalised δ -> the smallest k with that beam in unc.scaled(k)
     coordinates_of: Callable  # normalised δ -> coordinates in the box of scale 1
     notes: tuple
+    exact: bool = True  # the LFT is the beams' (no linearised modal damping)
 
 
 #: The fields that move a modal damping matrix (through the modes' frequencies and shapes).
@@ -279,7 +280,8 @@ def _field_problem(beam: Beam, unc: Uncertainty, outputs) -> _Problem:
             terms[r.field] = term
         else:
             raise InputError(f"unc: {r.field!r} changes nothing in this beam's plant")
-    if isinstance(damping, ModalDamping) and any(r.field in MODAL_MOVING for r in ranges):
+    linearised = isinstance(damping, ModalDamping) and any(r.field in MODAL_MOVING for r in ranges)
+    if linearised:
         notes.append(MODAL_NOTE)
     if not all(r.symmetric for r in ranges):
         notes.append(
@@ -312,7 +314,7 @@ def _field_problem(beam: Beam, unc: Uncertainty, outputs) -> _Problem:
         side = sides(delta) / unc.scale if unc.scale > 0 else sides(delta)
         return np.asarray(delta) * widths / side
 
-    return _Problem(model, beam_of, scale_of, coordinates_of, tuple(notes))
+    return _Problem(model, beam_of, scale_of, coordinates_of, tuple(notes), exact=not linearised)
 
 
 def stability_margin(
@@ -555,7 +557,7 @@ def _margin(
         mu_upper=values,
         crossing_frequency=crossing,
         notes=notes,
-        certified=MODAL_NOTE not in problem.notes,
+        certified=problem.exact,
     )
 
 
