@@ -20,9 +20,9 @@
 //! with `(Φ_S, Γ_S)` the exact zero-order-hold maps of `(A_S, B_S)` over `h`
 //! ([`super::discretize`]), computed once for each saturation pattern `S` the run meets (at
 //! most `2^m`, kept) and applied as one product of the padded row-major `[Φ_S Γ_S]` with
-//! `[z; u_S; n_k; d_k]` (the kernels of the loop of [`super`], AVX2/FMA where available). The noise `n_k` (the stream and law of [`super`]: one draw per
-//! measurement per step, `n = (ρ|C x| + α) r`) and the load sample `d_k` are held over the
-//! step. So the run is the exact solution of the continuous loop with those held inputs
+//! `[z; u_S; n_k; d_k]` (the kernels of the loop of [`super`], AVX2/FMA where available).
+//! The noise `n_k` (the stream and law of [`super`]: one draw per measurement per step,
+//! `n = (ρ|C x| + α) r`) and the load sample `d_k` are held over the step. So the run is the exact solution of the continuous loop with those held inputs
 //! while no actuator enters or leaves saturation inside a step; a step where one does is
 //! taken with the pattern of its start (an error of the order of that step). Sample `k`
 //! records `x_k`, `u_k`, `y_k` as the loop of [`super`] does. The NumPy twin is
@@ -36,11 +36,6 @@ use super::spec::{Dims, Load, LoopSpec, OutputSpec, Samples};
 use crate::error::{Error, Result};
 use crate::simd::{self, Simd, WithSimd};
 use faer::Mat;
-
-/// The one-step map of one saturation pattern, `[Φ_S Γ_S]` row-major and padded: its rows
-/// applied to `[z; u_S; n; d]` (the saturated actuators in order, every measurement, every
-/// load) give the next `z`.
-type PatternStep = Padded;
 
 /// `(A_S, B_S)` of the module docs for the saturation pattern `saturated` (one flag per
 /// actuator), as dense matrices of the joint state `z = [x; x_K]`.
@@ -123,9 +118,10 @@ impl WithSimd for JointRun<'_, '_> {
         let JointRun { spec, load, outputs, n_steps, x0, dims, mut out } = self;
         let Dims { n, m, q, p, k, .. } = dims;
         let decimate = outputs.decimate as u64;
-        // Every pattern met with its step, and the one in use (a run mostly stays in one).
-        let mut steps: Vec<(Vec<bool>, PatternStep)> = Vec::new();
-        let mut current = usize::MAX;
+        // Every pattern met with its step `[Φ_S Γ_S]` (row-major, padded: its rows applied to
+        // `[z; u_S; n; d]` give the next `z`), and the one in use (a run mostly stays in one).
+        let mut steps: Vec<(Vec<bool>, Padded)> = Vec::new();
+        let mut current = 0;
         // [z; u_S; n; d; 0…]: the state and the held inputs, padded for every pattern's rows.
         let mut zw = vec![0.0; pad(n + k + m + p + q)];
         if let Some(x0) = x0 {
@@ -136,7 +132,6 @@ impl WithSimd for JointRun<'_, '_> {
         let mut saturated = vec![false; m];
         let mut rng = spec.noise.map(|model| (Xoshiro256::from_seed(model.seed), model.relative, model.absolute));
         let mut load_index = 0;
-        let margin = 1e-6 * spec.dt;
 
         for step in 0..=n_steps {
             let (x, xk) = zw[..n + k].split_at(n);
@@ -159,14 +154,9 @@ impl WithSimd for JointRun<'_, '_> {
             if step == n_steps {
                 break;
             }
-            while load_index + 1 < load.t.len() && load.t[load_index + 1] <= step as f64 * spec.dt + margin {
-                load_index += 1;
-            }
-            if current == usize::MAX || steps[current].0 != saturated {
-                current = match steps.iter().position(|(pattern, _)| *pattern == saturated) {
-                    Some(index) => index,
-                    None => steps.len(),
-                };
+            load_index = load.in_force(load_index, step, spec.dt);
+            if steps.get(current).is_none_or(|(pattern, _)| *pattern != saturated) {
+                current = steps.iter().position(|(pattern, _)| *pattern == saturated).unwrap_or(steps.len());
             }
             if current == steps.len() {
                 let (a, b) = joint_system(spec, &saturated);

@@ -130,7 +130,6 @@ pub fn simulate_sampled(
     let mut pending: VecDeque<Vec<f64>> = (0..spec.delay).map(|_| vec![0.0; m]).collect();
     let mut rng = base.noise.map(|noise| (Xoshiro256::from_seed(noise.seed), noise.relative, noise.absolute));
     let mut load_index = 0;
-    let margin = 1e-6 * base.dt;
 
     for step in 0..=n_steps {
         if step % spec.ratio == 0 {
@@ -170,9 +169,7 @@ pub fn simulate_sampled(
         if step == n_steps {
             break;
         }
-        while load_index + 1 < load.t.len() && load.t[load_index + 1] <= step as f64 * base.dt + margin {
-            load_index += 1;
-        }
+        load_index = load.in_force(load_index, step, base.dt);
         w[..m].copy_from_slice(&u);
         w[m..].copy_from_slice(&load.forces[load_index * q..(load_index + 1) * q]);
         product(phi.as_ref(), &x, &mut x_next);

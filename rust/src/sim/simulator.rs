@@ -491,10 +491,9 @@ impl Simulator {
         )
     }
 
-    /// Whether load sample `j` is in force at step `step` (`t_j ≤ step·h`, with a
-    /// tolerance of 10⁻⁶ h for sample times that are multiples of `h` up to rounding).
+    /// Whether load sample `j` is in force at step `step` ([`Load::started`]).
     fn load_started(&self, j: usize, step: u64) -> bool {
-        self.load.t[j] <= step as f64 * self.dt + 1e-6 * self.dt
+        self.load.started(j, step, self.dt)
     }
 
     /// Moves the load pointer to the sample in force at step `step`; whether it moved.
@@ -502,9 +501,7 @@ impl Simulator {
     /// loop only compares step counts.
     fn seek_load(&mut self, step: u64) -> bool {
         let start = self.load_index;
-        while self.load_index + 1 < self.load.t.len() && self.load_started(self.load_index + 1, step) {
-            self.load_index += 1;
-        }
+        self.load_index = self.load.in_force(self.load_index, step, self.dt);
         let next = self.load_index + 1;
         let last = self.n_steps - 1;
         self.next_load_step = if next < self.load.t.len() && self.load_started(next, last) {

@@ -169,6 +169,23 @@ impl Load {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
+
+    /// Whether sample `j` is in force at step `step` of `dt` (`t_j ≤ step·dt`, with a
+    /// tolerance of 10⁻⁶ dt for sample times that are multiples of `dt` up to rounding).
+    #[inline]
+    pub(super) fn started(&self, j: usize, step: u64, dt: f64) -> bool {
+        self.t[j] <= step as f64 * dt + 1e-6 * dt
+    }
+
+    /// The sample in force at step `step` of `dt`, looking on from sample `from` (a run's
+    /// steps only move forward).
+    #[inline]
+    pub(super) fn in_force(&self, mut from: usize, step: u64, dt: f64) -> usize {
+        while from + 1 < self.t.len() && self.started(from + 1, step, dt) {
+            from += 1;
+        }
+        from
+    }
 }
 
 /// Samples kept by a run, row-major (`count × width` for each kept quantity).
