@@ -460,7 +460,7 @@ mod avx2 {
                         if let Some((rng, rel, abs)) = rng_now.as_mut() {
                             for i in 0..p {
                                 let clean = *y.add(i);
-                                *y.add(i) = clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1();
+                                *y.add(i) = clean + rng.noise(*rel, *abs, clean);
                             }
                         }
                         apply(&self.control, zk, u);

@@ -138,7 +138,7 @@ impl WithSimd for JointRun<'_, '_> {
             product(spec.c, x, &mut y);
             if let Some((rng, relative, absolute)) = rng.as_mut() {
                 for (value, drawn) in y.iter_mut().zip(noise.iter_mut()) {
-                    *drawn = (*relative * value.abs() + *absolute) * rng.uniform_pm1();
+                    *drawn = rng.noise(*relative, *absolute, *value);
                     *value += *drawn;
                 }
             }

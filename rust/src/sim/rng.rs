@@ -57,6 +57,14 @@ impl Xoshiro256 {
     pub fn uniform_pm1(&mut self) -> f64 {
         2.0 * ((self.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)) - 1.0
     }
+
+    /// The noise of one measurement of noise-free value `clean`, `(ρ|clean| + α)·r` with `r`
+    /// the next [`Self::uniform_pm1`] draw: the noise law of [`crate::sim`] (the SIMD lanes
+    /// of the batch apply it with the same operations).
+    #[inline(always)]
+    pub fn noise(&mut self, relative: f64, absolute: f64, clean: f64) -> f64 {
+        (relative * clean.abs() + absolute) * self.uniform_pm1()
+    }
 }
 
 #[cfg(test)]

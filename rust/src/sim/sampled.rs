@@ -137,7 +137,7 @@ pub fn simulate_sampled(
             product(base.c, &x, &mut y);
             if let Some((rng, relative, absolute)) = rng.as_mut() {
                 for value in y.iter_mut() {
-                    *value += (*relative * value.abs() + *absolute) * rng.uniform_pm1();
+                    *value += rng.noise(*relative, *absolute, *value);
                 }
             }
             if let Some(adc) = &spec.adc {

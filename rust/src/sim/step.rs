@@ -119,7 +119,7 @@ impl Stepper<'_> {
         gemv(simd, self.output, cur, &mut self.scratch[..p]);
         for (i, &clean) in self.scratch[..p].iter().enumerate() {
             cur[k0 + ks + i] = match self.noise {
-                Some((rng, rel, abs)) => clean + (*rel * clean.abs() + *abs) * rng.uniform_pm1(),
+                Some((rng, rel, abs)) => clean + rng.noise(*rel, *abs, clean),
                 None => clean,
             };
         }
