@@ -16,11 +16,12 @@ Run after ``maturin develop -r``::
 ``hinfsyn`` (the baseline, measured in the same run) against the order-2 ``hifoo`` (seed 0, 3
 random starts): wall and process CPU time, norms and their ratio, evaluations.
 
-``python benches/bench_hifoo.py --multi-model`` prints the multi-model row instead: one order-2
-controller for the 27 plants of a 3×3×3 grid of ±25 % beams (host and patch moduli, host
-density), its certified worst case against max_j γ_j (the full-order optimum of each plant,
-a lower bound for any single controller; the 27 ``hinfsyn`` runs are the baseline), and its
-Monte Carlo worst case over 10⁴ samples of the same box against the grid's.
+``python benches/bench_hifoo.py --multi-model`` prints the multi-model rows instead: one order-2
+controller for the 27 plants of a 3×3×3 grid of ±25 % beams — host and patch moduli and host
+density, then host modulus and host and patch densities (:data:`MULTI_MODEL_BOXES`) — and for
+the 81 plants of all four, its certified worst case against max_j γ_j (the full-order optimum
+of each plant, a lower bound for any single controller; the ``hinfsyn`` runs are the
+baseline), and its Monte Carlo worst case over 10⁴ samples of the same box against the grid's.
 """
 
 from __future__ import annotations
@@ -142,32 +143,45 @@ def sizes(elements):
         )
 
 
+#: The boxes of the multi-model row. The issue asks for "a 3×3×3 grid of ±25 % beams (moduli and
+#: densities)": three of the four moduli and densities, which leaves two readings — both moduli
+#: and the host density, or the host modulus and both densities — and both are measured. The
+#: four together (a 3⁴ grid) are measured for comparison.
+MULTI_MODEL_BOXES = {
+    "E, ρ, E_p": ("youngs_modulus", "density", "piezo_youngs_modulus"),
+    "E, ρ, ρ_p": ("youngs_modulus", "density", "piezo_density"),
+    "E, ρ, E_p, ρ_p": ("youngs_modulus", "density", "piezo_youngs_modulus", "piezo_density"),
+}
+
+
 def multi_model(samples: int = 10_000):
     beam = sb.Beam.paper()
-    unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25, "piezo_youngs_modulus": 0.25})
-    plants = sb.plant_family(beam, unc, grid=3)
-    print(f"Multi-model: {len(plants)} plants of a ±25 % box (E, ρ, E_p), order 2, seed 0 (2 cores)")
-    start = time.perf_counter()
-    gammas = [sb.hinfsyn(P).closed_loop_norm for P in plants]
-    baseline = time.perf_counter() - start
-    start = time.perf_counter()
-    d = sb.hifoo(plants, order=2, seed=0)
-    wall = time.perf_counter() - start
-    worst = d.closed_loop_norm
-    print(
-        f"  27 × hinfsyn {baseline:.1f} s: γ_j in [{min(gammas):.4g}, {max(gammas):.4g}]\n"
-        f"  hifoo on the family {wall:.1f} s ({wall / baseline:.1f}× the 27 hinfsyn), certified worst case "
-        f"{worst:.5g} = {worst / max(gammas):.3f} × max_j γ_j; {len(d.info['rounds'])} rounds, "
-        f"active set {d.info['rounds'][-1][0]}, {d.info['evaluations']} evaluations"
-    )
-    start = time.perf_counter()
-    mc = sb.monte_carlo(beam, d, unc, n=samples, seed=0)
-    mc_wall = time.perf_counter() - start
-    mc_worst = float(np.max(mc.norms))
-    print(
-        f"  Monte Carlo {samples} samples {mc_wall:.1f} s: {int(mc.stable.sum())} stable, worst "
-        f"{mc_worst:.5g} = {mc_worst / worst:.4f} × the grid's worst case"
-    )
+    for label, fields in MULTI_MODEL_BOXES.items():
+        unc = sb.Uncertainty(dict.fromkeys(fields, 0.25))
+        plants = sb.plant_family(beam, unc, grid=3)
+        print(f"Multi-model: {len(plants)} plants of a ±25 % box ({label}), order 2, seed 0 (2 cores)")
+        start = time.perf_counter()
+        gammas = [sb.hinfsyn(P).closed_loop_norm for P in plants]
+        baseline = time.perf_counter() - start
+        start = time.perf_counter()
+        d = sb.hifoo(plants, order=2, seed=0)
+        wall = time.perf_counter() - start
+        worst = d.closed_loop_norm
+        print(
+            f"  {len(plants)} × hinfsyn {baseline:.1f} s: γ_j in [{min(gammas):.4g}, {max(gammas):.4g}]\n"
+            f"  hifoo on the family {wall:.1f} s ({wall / baseline:.1f}× the {len(plants)} hinfsyn), "
+            f"certified worst case {worst:.5g} = {worst / max(gammas):.3f} × max_j γ_j; "
+            f"{len(d.info['rounds'])} rounds, active set {d.info['rounds'][-1][0]}, "
+            f"{d.info['evaluations']} evaluations"
+        )
+        start = time.perf_counter()
+        mc = sb.monte_carlo(beam, d, unc, n=samples, seed=0)
+        mc_wall = time.perf_counter() - start
+        mc_worst = float(np.max(mc.norms))
+        print(
+            f"  Monte Carlo {samples} samples {mc_wall:.1f} s: {int(mc.stable.sum())} stable, worst "
+            f"{mc_worst:.5g} = {mc_worst / worst:.4f} × the grid's worst case"
+        )
 
 
 if __name__ == "__main__":
