@@ -250,3 +250,24 @@ def test_plant_family_bad_input(kwargs, match):
         sb.plant_family(sb.Beam.paper(), unc, **kwargs)
     with pytest.raises(sb.InputError, match="^unc"):
         sb.plant_family(sb.Beam.paper(), {"youngs_modulus": 0.25})
+
+
+def test_one_order_2_controller_for_a_box_of_paper_beams_is_within_25_percent_of_each_optimum():
+    """The issue's goal on the 3×3×3 grid of ±25 % beams in the host modulus and both densities:
+    the certified worst case over the 27 plants within 1.25 × max_j γ_j (the full-order optimum
+    of each plant, a lower bound for any one controller), and a Monte Carlo of the same box no
+    worse than 1.1 × the grid's worst case."""
+    beam = sb.Beam.paper()
+    unc = sb.Uncertainty({"youngs_modulus": 0.25, "density": 0.25, "piezo_density": 0.25})
+    plants = sb.plant_family(beam, unc, grid=3)
+    assert len(plants) == 27
+    gammas = [sb.hinfsyn(P).closed_loop_norm for P in plants]
+    design = sb.hifoo(plants, order=2, seed=0)
+    recomputed = [closed_loop_norm(P, design.controller) for P in plants]
+    np.testing.assert_allclose(design.closed_loop_norms, recomputed, rtol=1e-12)
+    assert design.closed_loop_norm <= 1.25 * max(gammas)
+    # No controller beats a plant's optimum (hinfsyn's design lies within its tol of it).
+    assert min(np.array(recomputed) / gammas) >= 1.0 - 1e-3
+    mc = sb.monte_carlo(beam, design, unc, n=1000, seed=0)
+    assert mc.stable.all()
+    assert np.max(mc.norms) <= 1.1 * design.closed_loop_norm
