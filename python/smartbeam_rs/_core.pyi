@@ -23,9 +23,8 @@ __all__ = [
     "hinf_gradient",
     "hinf_norm",
     "hinf_norm_batch",
-    "joint_loop",
-    "sampled_loop",
     "simulate_batch",
+    "whole_loop",
     "sigma_max",
     "spectral_abscissa_batch",
 ]
@@ -60,36 +59,7 @@ def assemble_parts(
 
 _Chunk = tuple[_F, _F, _F, _F, _F]
 
-def sampled_loop(
-    *,
-    a: _F,
-    b: _F,
-    g: _F,
-    c: _F,
-    ak: _F,
-    bk: _F,
-    ck: _F,
-    dk: _F,
-    v_max: _F,
-    dt: float,
-    ratio: int,
-    delay: int,
-    adc: tuple[int, _F] | None,
-    dac_bits: int | None,
-    noise: tuple[float, float, int] | None,
-    load_t: _F,
-    load_forces: _F,
-    displacement_map: _F,
-    rotation_map: _F,
-    state: bool,
-    decimate: int,
-    n_steps: int,
-    x0: _F | None = None,
-) -> _Chunk:
-    """The sampled-data loop (discrete controller every ``ratio`` steps, ``delay`` samples late,
-    quantised converters): ``(displacement, rotation, voltage, measured, state)``."""
-
-def joint_loop(
+def whole_loop(
     *,
     a: _F,
     b: _F,
@@ -109,10 +79,13 @@ def joint_loop(
     state: bool,
     decimate: int,
     n_steps: int,
+    sampled: tuple[int, int, tuple[int, _F] | None, int | None] | None = None,
     x0: _F | None = None,
 ) -> _Chunk:
-    """The continuous loop as one system (plant and controller in each step's exact map, per
-    saturation pattern): ``(displacement, rotation, voltage, measured, state)``."""
+    """A whole run, ``(displacement, rotation, voltage, measured, state)``: with ``sampled =
+    (ratio, delay, adc, dac_bits)`` the sampled-data loop (discrete controller every ``ratio``
+    steps, ``delay`` samples late, quantised converters), else the continuous loop as one system
+    (plant and controller in each step's exact map, per saturation pattern)."""
 
 def simulate_batch(
     *,

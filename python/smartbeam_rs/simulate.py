@@ -363,10 +363,10 @@ def simulate(
         x0=x0,
     )
     if controller.dt > 0:
-        kept = _core.sampled_loop(**spec, ratio=ratio, **sampled)
+        kept = _core.whole_loop(**spec, sampled=(ratio, *sampled))
         return _result(plant, controller, kept, decimate, dt, "zoh", ("dense", "dense"), store_state)
     if method == "continuous":
-        kept = _core.joint_loop(**spec)
+        kept = _core.whole_loop(**spec)
         return _result(plant, controller, kept, decimate, dt, method, ("dense", "dense"), store_state)
     loop = _core.ClosedLoop(**spec, method=method, voltage=True, measured=True, step_form=step_form)
     while loop.steps_done < n_steps:
@@ -444,8 +444,8 @@ def _controller_ratio(controller_dt: float, dt: float) -> int:
     return whole
 
 
-def _sampled_arguments(plant: Plant, limits, delay, adc_bits, dac_bits, adc_range) -> dict:
-    """The converter and delay arguments of the sampled-data kernel, checked."""
+def _sampled_arguments(plant: Plant, limits, delay, adc_bits, dac_bits, adc_range) -> tuple:
+    """The ``(delay, adc, dac_bits)`` of the sampled-data kernel, checked."""
     delay = integer("delay", delay, minimum=0)
     adc = None
     if adc_bits is not None:
@@ -463,4 +463,4 @@ def _sampled_arguments(plant: Plant, limits, delay, adc_bits, dac_bits, adc_rang
         dac_bits = integer("dac_bits", dac_bits, minimum=1)
         if not np.all(np.isfinite(limits)):
             raise InputError("dac_bits: the voltage converter's range is v_max, which must be finite")
-    return {"delay": delay, "adc": adc, "dac_bits": dac_bits}
+    return delay, adc, dac_bits

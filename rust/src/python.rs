@@ -50,7 +50,7 @@ mod _core {
     use super::fem::{assemble_beam, assemble_parts, beam_mesh};
 
     #[pymodule_export]
-    use super::sim::{discretize, expm, joint_loop, noise_stream, sampled_loop, simulate_batch, ClosedLoop};
+    use super::sim::{discretize, expm, noise_stream, simulate_batch, whole_loop, ClosedLoop};
 
     #[pymodule_export]
     use super::fem::solve_stiffness;

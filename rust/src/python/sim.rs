@@ -214,57 +214,17 @@ pub fn noise_stream<'py>(py: Python<'py>, seed: u64, count: usize) -> PyResult<B
     Ok(draws.into_pyarray(py))
 }
 
-/// The sampled-data loop of [`crate::sim::sampled`] in one call (GIL released): a discrete
-/// controller every `ratio` steps of `dt`, `delay` controller samples late, optional
-/// converters (`adc = (bits, ranges)`, `dac_bits` over `v_max`). Returns
-/// ``(displacement, rotation, voltage, measured, state)`` of every kept sample.
-#[pyfunction]
-#[pyo3(signature = (*, a, b, g, c, ak, bk, ck, dk, v_max, dt, ratio, delay, adc, dac_bits, noise, load_t,
-    load_forces, displacement_map, rotation_map, state, decimate, n_steps, x0=None))]
-#[allow(clippy::too_many_arguments)]
-pub fn sampled_loop<'py>(
-    py: Python<'py>,
-    a: PyReadonlyArray2<'py, f64>,
-    b: PyReadonlyArray2<'py, f64>,
-    g: PyReadonlyArray2<'py, f64>,
-    c: PyReadonlyArray2<'py, f64>,
-    ak: PyReadonlyArray2<'py, f64>,
-    bk: PyReadonlyArray2<'py, f64>,
-    ck: PyReadonlyArray2<'py, f64>,
-    dk: PyReadonlyArray2<'py, f64>,
-    v_max: PyReadonlyArray1<'py, f64>,
-    dt: f64,
-    ratio: u64,
-    delay: usize,
-    adc: Option<(u32, PyReadonlyArray1<'py, f64>)>,
-    dac_bits: Option<u32>,
-    noise: Option<(f64, f64, u64)>,
-    load_t: PyReadonlyArray1<'py, f64>,
-    load_forces: PyReadonlyArray2<'py, f64>,
-    displacement_map: PyReadonlyArray2<'py, f64>,
-    rotation_map: PyReadonlyArray2<'py, f64>,
-    state: bool,
-    decimate: usize,
-    n_steps: u64,
-    x0: Option<PyReadonlyArray1<'py, f64>>,
-) -> PyResult<Kept<'py>> {
-    let adc = adc.map(|(bits, range)| sim::Converter { bits, range: range.as_array().to_vec() });
-    let matrices = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map];
-    let run = KeptRun { v_max, dt, noise, load_t, load_forces, state, decimate, x0 };
-    run.call(py, matrices, |base, load, outputs, x0| {
-        let spec = sim::SampledSpec { base: *base, ratio, delay, adc, dac_bits };
-        sim::simulate_sampled(&spec, load, outputs, n_steps, x0)
-    })
-}
-
-/// The joint loop of [`crate::sim::joint`] in one call (GIL released): plant and continuous
-/// controller in each step's exact map. Returns ``(displacement, rotation, voltage,
-/// measured, state)`` of every kept sample.
+/// A whole run of a loop in one call (GIL released), every kept sample's
+/// ``(displacement, rotation, voltage, measured, state)``. With `sampled = (ratio, delay, adc,
+/// dac_bits)` it is the sampled-data loop of [`crate::sim::sampled`]: a discrete controller
+/// every `ratio` steps of `dt`, `delay` controller samples late, optional converters
+/// (`adc = (bits, ranges)`, `dac_bits` over `v_max`). Without, it is the joint loop of
+/// [`crate::sim::joint`]: plant and continuous controller in each step's exact map.
 #[pyfunction]
 #[pyo3(signature = (*, a, b, g, c, ak, bk, ck, dk, v_max, dt, noise, load_t, load_forces, displacement_map,
-    rotation_map, state, decimate, n_steps, x0=None))]
+    rotation_map, state, decimate, n_steps, sampled=None, x0=None))]
 #[allow(clippy::too_many_arguments)]
-pub fn joint_loop<'py>(
+pub fn whole_loop<'py>(
     py: Python<'py>,
     a: PyReadonlyArray2<'py, f64>,
     b: PyReadonlyArray2<'py, f64>,
@@ -284,66 +244,46 @@ pub fn joint_loop<'py>(
     state: bool,
     decimate: usize,
     n_steps: u64,
+    sampled: Option<SampledArguments<'py>>,
     x0: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Kept<'py>> {
-    let matrices = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map];
-    let run = KeptRun { v_max, dt, noise, load_t, load_forces, state, decimate, x0 };
-    run.call(py, matrices, |base, load, outputs, x0| sim::simulate_joint(base, load, outputs, n_steps, x0))
+    let sampled = sampled.map(|(ratio, delay, adc, dac_bits)| {
+        let adc = adc.map(|(bits, range)| sim::Converter { bits, range: range.as_array().to_vec() });
+        (ratio, delay, adc, dac_bits)
+    });
+    let mats = [&a, &b, &g, &c, &ak, &bk, &ck, &dk, &displacement_map, &rotation_map].map(to_mat);
+    let v_max = v_max.as_array().to_vec();
+    let x0 = x0.map(|v| v.as_array().to_vec());
+    let (load_t, forces, q) = load_samples(&load_t, &load_forces)?;
+    let noise = noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
+    let (n, m, p, k) = (mats[0].nrows(), mats[1].ncols(), mats[3].nrows(), mats[4].nrows());
+    let out = py.detach(|| {
+        let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = mats.each_ref().map(|m| m.as_ref());
+        let base = LoopSpec::new([a, b, g, c, ak, bk, ck, dk], &v_max, noise, dt, Method::Zoh, StepForm::Dense);
+        let outputs =
+            OutputSpec { displacement_map: dmap, rotation_map: rmap, voltage: true, measured: true, state, decimate };
+        let load = Load::new(load_t, forces, q)?;
+        match sampled {
+            Some((ratio, delay, adc, dac_bits)) => {
+                let spec = sim::SampledSpec { base, ratio, delay, adc, dac_bits };
+                sim::simulate_sampled(&spec, &load, &outputs, n_steps, x0.as_deref())
+            }
+            None => sim::simulate_joint(&base, &load, &outputs, n_steps, x0.as_deref()),
+        }
+    })?;
+    let count = out.count;
+    let (wd, wr) = (mats[8].nrows(), mats[9].nrows());
+    Ok((
+        rows(py, count, wd, out.displacement)?,
+        rows(py, count, wr, out.rotation)?,
+        rows(py, count, m, out.voltage)?,
+        rows(py, count, p, out.measured)?,
+        rows(py, count, if state { n + k } else { 0 }, out.state)?,
+    ))
 }
 
-/// The arguments a one-call loop shares besides its matrices ([`sampled_loop`], [`joint_loop`]).
-struct KeptRun<'py> {
-    v_max: PyReadonlyArray1<'py, f64>,
-    dt: f64,
-    noise: Option<(f64, f64, u64)>,
-    load_t: PyReadonlyArray1<'py, f64>,
-    load_forces: PyReadonlyArray2<'py, f64>,
-    state: bool,
-    decimate: usize,
-    x0: Option<PyReadonlyArray1<'py, f64>>,
-}
-
-impl<'py> KeptRun<'py> {
-    /// Runs `simulate(loop, load, outputs, x0)` on `[A, B, G, C, A_K, B_K, C_K, D_K,
-    /// displacement map, rotation map]` with the GIL released; every kept sample's rows.
-    fn call(
-        self,
-        py: Python<'py>,
-        matrices: [&PyReadonlyArray2<'py, f64>; 10],
-        simulate: impl FnOnce(&LoopSpec<'_>, &Load, &OutputSpec<'_>, Option<&[f64]>) -> Result<Samples, Error> + Send,
-    ) -> PyResult<Kept<'py>> {
-        let mats = matrices.map(to_mat);
-        let v_max = self.v_max.as_array().to_vec();
-        let x0 = self.x0.map(|v| v.as_array().to_vec());
-        let (load_t, forces, q) = load_samples(&self.load_t, &self.load_forces)?;
-        let noise = self.noise.map(|(relative, absolute, seed)| NoiseModel { relative, absolute, seed });
-        let (n, m, p, k) = (mats[0].nrows(), mats[1].ncols(), mats[3].nrows(), mats[4].nrows());
-        let (state, decimate, dt) = (self.state, self.decimate, self.dt);
-        let out = py.detach(|| {
-            let [a, b, g, c, ak, bk, ck, dk, dmap, rmap] = mats.each_ref().map(|m| m.as_ref());
-            let base = LoopSpec::new([a, b, g, c, ak, bk, ck, dk], &v_max, noise, dt, Method::Zoh, StepForm::Dense);
-            let outputs = OutputSpec {
-                displacement_map: dmap,
-                rotation_map: rmap,
-                voltage: true,
-                measured: true,
-                state,
-                decimate,
-            };
-            let load = Load::new(load_t, forces, q)?;
-            simulate(&base, &load, &outputs, x0.as_deref())
-        })?;
-        let count = out.count;
-        let (wd, wr) = (mats[8].nrows(), mats[9].nrows());
-        Ok((
-            rows(py, count, wd, out.displacement)?,
-            rows(py, count, wr, out.rotation)?,
-            rows(py, count, m, out.voltage)?,
-            rows(py, count, p, out.measured)?,
-            rows(py, count, if state { n + k } else { 0 }, out.state)?,
-        ))
-    }
-}
+/// [`whole_loop`]'s `sampled`: `(ratio, delay, adc = (bits, ranges), dac_bits)`.
+type SampledArguments<'py> = (u64, usize, Option<(u32, PyReadonlyArray1<'py, f64>)>, Option<u32>);
 
 /// Per-loop metrics of [`simulate_batch`]: `(count, sum_squares, peak, peak_voltage,
 /// open_sum_squares, open_peak, errors)`.
