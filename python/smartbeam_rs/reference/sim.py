@@ -52,6 +52,19 @@ class Xoshiro256:
         """A draw in [-1, 1): ``2·(next >> 11)·2⁻⁵³ − 1``."""
         return 2.0 * ((self.next_u64() >> 11) * (1.0 / 9007199254740992.0)) - 1.0
 
+    def noise(self, y, noise) -> np.ndarray:
+        """The measurement noise on ``y`` (Rust's ``Xoshiro256::noise``): ``(r|yᵢ| + a)·uᵢ``
+        for ``noise = (r, a, seed)``, one draw ``uᵢ`` per measurement in order."""
+        return np.array([(noise[0] * abs(yi) + noise[1]) * self.uniform_pm1() for yi in y])
+
+
+def load_in_force(load_t, j: int, step: int, dt: float) -> int:
+    """The load sample in force at ``step`` (Rust's ``Load::in_force``), searched from sample
+    ``j`` on: the last whose time is at most ``step·dt`` (within ``1e-6·dt``)."""
+    while j + 1 < load_t.size and load_t[j + 1] <= step * dt + 1e-6 * dt:
+        j += 1
+    return j
+
 
 def uniform_stream(seed: int, count: int) -> np.ndarray:
     """The first ``count`` draws of the stream of ``seed``."""
@@ -133,13 +146,11 @@ def simulate(
     out = {name: np.zeros((n_steps + 1, w)) for name, w in (("x", n), ("xk", k), ("u", m), ("y", p))}
     j = 0
     for step in range(n_steps + 1):
-        t = step * dt + 1e-6 * dt
-        while j + 1 < load_t.size and load_t[j + 1] <= t:
-            j += 1
+        j = load_in_force(load_t, j, step, dt)
         d = load_forces[j]
         y = C @ x
         if rng is not None:
-            y = np.array([yi + (noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+            y = y + rng.noise(y, noise)
         u = np.clip(CK @ xk + DK @ y, -v_max, v_max)
         out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = x, xk, u, y
         if step == n_steps:
@@ -258,7 +269,7 @@ def simulate_sampled(
         if step % ratio == 0:
             y = C @ x
             if rng is not None:
-                y = np.array([yi + (noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+                y = y + rng.noise(y, noise)
             if adc is not None:
                 y = quantise(y, *adc)
             v = np.clip(CK @ xk + DK @ y, -v_max, v_max)
@@ -270,8 +281,7 @@ def simulate_sampled(
         out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = x, xk, u, y
         if step == n_steps:
             break
-        while j + 1 < load_t.size and load_t[j + 1] <= step * dt + 1e-6 * dt:
-            j += 1
+        j = load_in_force(load_t, j, step, dt)
         x = phi @ x + gamma @ np.concatenate([u, load_forces[j]])
     return out
 
@@ -316,7 +326,7 @@ def simulate_joint(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt,
         y = C @ z[:n]
         drawn = np.zeros(p)
         if rng is not None:
-            drawn = np.array([(noise[0] * abs(yi) + noise[1]) * rng.uniform_pm1() for yi in y])
+            drawn = rng.noise(y, noise)
             y = y + drawn
         v = CK @ z[n:] + DK @ y
         saturated = (v > v_max) | (v < -v_max)
@@ -324,8 +334,7 @@ def simulate_joint(A, B, G, C, AK, BK, CK, DK, load_t, load_forces, n_steps, dt,
         out["x"][step], out["xk"][step], out["u"][step], out["y"][step] = z[:n], z[n:], u, y
         if step == n_steps:
             break
-        while j + 1 < load_t.size and load_t[j + 1] <= step * dt + 1e-6 * dt:
-            j += 1
+        j = load_in_force(load_t, j, step, dt)
         key = saturated.tobytes()
         if key not in maps:
             A_S, B_S = joint_system(A, B, G, C, AK, BK, CK, DK, saturated, rng is not None)
