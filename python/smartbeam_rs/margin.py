@@ -378,7 +378,7 @@ def stability_margin(
     """
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
-    outputs = design_outputs(controller) if outputs is None else outputs
+    outputs = design_outputs(controller, outputs)
     problem = _field_problem(beam, unc, outputs)
     return _margin(beam, controller, problem, unc.fields, outputs, n_points, max_iterations, seed, peak_ray)
 
@@ -422,7 +422,7 @@ def matrix_stability_margin(
     """
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
-    outputs = design_outputs(controller) if outputs is None else outputs
+    outputs = design_outputs(controller, outputs)
     problem = _matrix_problem(beam, mass, damping, stiffness, outputs)
     return _margin(beam, controller, problem, problem.model.names, outputs, n_points, max_iterations, seed)
 

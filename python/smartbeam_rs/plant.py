@@ -267,10 +267,12 @@ def plant_from_fe(fe, n_modes: int | None = None, outputs="displacement", rigid_
 DESIGN_OUTPUTS = ("displacement", "sensor", "tip")
 
 
-def design_outputs(controller) -> str:
-    """The measurements a design was made on: its plant's ``outputs`` (a generalized plant)
-    or ``output_kind`` (a beam plant) when one of :data:`DESIGN_OUTPUTS`, else
-    ``"displacement"`` (the paper's)."""
+def design_outputs(controller, outputs=None):
+    """``outputs`` if given, else the measurements a design was made on: its plant's
+    ``outputs`` (a generalized plant) or ``output_kind`` (a beam plant) when one of
+    :data:`DESIGN_OUTPUTS`, else ``"displacement"`` (the paper's)."""
+    if outputs is not None:
+        return outputs
     plant = getattr(controller, "plant", None)
     kind = getattr(plant, "outputs", None) or getattr(plant, "output_kind", None)
     return kind if kind in DESIGN_OUTPUTS else "displacement"

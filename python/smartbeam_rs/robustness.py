@@ -306,7 +306,7 @@ def _study(beam, controller, weights, loads, outputs, n_modes, dt, noise, v_max)
     if not isinstance(beam, Beam):
         raise InputError(f"beam: expected a smartbeam_rs.Beam, got {type(beam).__name__}")
     K = as_controller(controller)
-    outputs = design_outputs(controller) if outputs is None else outputs
+    outputs = design_outputs(controller, outputs)
     if weights is None:
         plant = getattr(controller, "plant", None)
         weights = getattr(plant, "weights", None)
