@@ -149,6 +149,27 @@ def test_a_bump_just_above_the_feedthrough_is_not_lost():
     assert np.max(sb.sigma(sys, [result.peak_frequency])) == pytest.approx(result.value, rel=1e-12)
 
 
+def test_a_flat_peak_of_a_full_order_loop_is_found_from_any_start():
+    """A Monte Carlo sample of the paper loop with the full-order controller (72 states):
+    σ_max is flat within 1e-4 from DC to 1500 rad/s, its peak at 546 rad/s 8e-5 above σ_max(0).
+    The controller's states give ``B`` and ``C`` entries near 1e6 whose products nearly cancel,
+    and with ``(A, B, C)`` balanced alone the Hamiltonian's norm was 1.6e12: its crossings near
+    0.5 and 818 rad/s were lost, so every search whose lower bound was σ_max(0) — a warm start
+    away from the peak, bisection — "certified" that lower bound (8e-5 and 7e-6 below the norm)."""
+    data = np.load(DATA / "flat_peak_full_order_loop.npz")
+    sys = tuple(data[k] for k in "ABCD")
+    cold = sb.hinf_norm(sys)
+    w = np.linspace(0.0, 2000.0, 2001)
+    grid = np.max(sb.sigma(sys, w))
+    assert grid > sb.sigma(sys, [0.0])[0] * (1 + 5e-5)
+    assert grid <= cold.value <= grid * (1 + 1e-8)
+    assert cold.peak_frequency == pytest.approx(546.1, rel=1e-3)
+    assert sb.sigma(sys, [cold.peak_frequency])[0] == pytest.approx(cold.value, rel=1e-12)
+    for warm in (5000.0, 18000.0, 35000.0):
+        assert sb.hinf_norm(sys, warm_frequency=warm).value == pytest.approx(cold.value, rel=1e-10)
+    assert sb.hinf_norm(sys, method="bisection").value == pytest.approx(cold.value, rel=2e-10)
+
+
 def test_closed_forms():
     # 1/(s + 2): peak 1/2 at DC.
     r = sb.hinf_norm(control.ss([[-2.0]], [[1.0]], [[1.0]], 0))

@@ -42,7 +42,14 @@
 //! All frequency evaluations use one balanced Hessenberg form of `A`
 //! ([`crate::freq::HessenbergSystem`]); the Hamiltonian is built from the balanced
 //! model with `B` and `C` scaled by `β, 1/β` so that its off-diagonal blocks have
-//! comparable norms (both leave `G` unchanged).
+//! comparable norms, and its states then scaled by powers of two so that the rows of
+//! `[A G]` and the columns of `[A; Q]` balance ([`crate::balance::balance_hamiltonian`]; all
+//! three leave `G` unchanged). The last matters where large `B` and `C` nearly cancel, as
+//! a full-order H∞ controller's states do in its closed loop: balancing `(A, B, C)` alone
+//! left `‖H‖ = 1.6·10¹²` on such a paper loop, whose crossing pair near 818 rad/s on a
+//! flat response (σ_max within 10⁻⁴ from 0 to 1500 rad/s) the eigen-solve then lost, so
+//! that a test from a poor lower bound "certified" a value 8·10⁻⁵ below the norm;
+//! with the Hamiltonian balanced, `‖H‖ = 10⁹` and the crossings come out on the axis.
 //!
 //! Extreme scales are exact: a model whose gain lies outside `2^±300` is computed as
 //! `2^g ‖(A, B, 2^−g C, 2^−g D)‖∞`, and one whose poles lie outside `2^±200` in the
@@ -57,7 +64,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
-use crate::balance::{balance, binary_exponent, power_of_two, Balanced};
+use crate::balance::{balance, balance_hamiltonian, binary_exponent, power_of_two, Balanced};
 use crate::eig::{eigenvalue_condition, hessenberg_eigenvalues};
 use crate::error::{ensure_positive, Error, Result};
 use crate::freq::{check_system, Domain, FreqWorkspace, HessenbergSystem};
@@ -414,12 +421,22 @@ struct Hamiltonian {
 }
 
 impl Hamiltonian {
-    fn new(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: MatRef<'_, f64>, squaring: Option<f64>, d_is_zero: bool) -> Self {
+    /// The test of `(a, b, c, d)`, whose states it rescales first ([`balance_hamiltonian`]).
+    fn new(
+        mut a: Mat<f64>,
+        mut b: Mat<f64>,
+        mut c: Mat<f64>,
+        d: MatRef<'_, f64>,
+        squaring: Option<f64>,
+        d_is_zero: bool,
+    ) -> Self {
         let n = a.nrows();
+        let (mut bbt, mut ctc) = (&b * b.transpose(), c.transpose() * &c);
+        balance_hamiltonian(&mut a, &mut b, &mut c, &mut bbt, &mut ctc);
         let (dtc, dtd) = if d_is_zero { (Mat::new(), Mat::new()) } else { (d.transpose() * &c, d.transpose() * d) };
         Hamiltonian {
-            bbt: &b * b.transpose(),
-            ctc: c.transpose() * &c,
+            bbt,
+            ctc,
             dtc,
             dtd,
             h11: Mat::new(),
