@@ -74,7 +74,7 @@ pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Ba
     for _sweep in 0..MAX_SWEEPS {
         let mut changed = false;
         for i in 0..n {
-            let (mut col, mut row) = off_diagonal_norms(a.as_ref(), i);
+            let (mut col, mut row) = off_diagonal_norms(&a, i);
             col += (0..c.nrows()).map(|k| c[(k, i)].abs()).sum::<f64>();
             row += (0..b.ncols()).map(|k| b[(i, k)].abs()).sum::<f64>();
             let Some(f) = radix_factor(col, row, t[i]) else { continue };
@@ -115,9 +115,10 @@ pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>,
         for i in 0..n {
             // Row i of [A G] and column i of [A; Q] after scaling state i by f: the
             // off-diagonal parts go as 1/f and f, the diagonals g_ii, q_ii as 1/f², f².
-            let (mut col, mut row) = off_diagonal_norms(a.as_ref(), i);
-            col += (0..n).filter(|&k| k != i).map(|k| q[(k, i)].abs()).sum::<f64>();
-            row += (0..n).filter(|&k| k != i).map(|k| g[(i, k)].abs()).sum::<f64>();
+            // G and Q are symmetric: row i of G is its column i.
+            let (mut col, mut row) = off_diagonal_norms(a, i);
+            col += off_diagonal_sum(q.col_as_slice(i), i);
+            row += off_diagonal_sum(g.col_as_slice(i), i);
             let (gd, qd) = (g[(i, i)].abs(), q[(i, i)].abs());
             let cc = |f: f64| col * f + qd * f * f;
             let rr = |f: f64| row / f + gd / (f * f);
@@ -139,10 +140,10 @@ pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>,
             scale_state(a, i, f);
             for k in 0..n {
                 g[(i, k)] /= f;
-                g[(k, i)] /= f;
                 q[(i, k)] *= f;
-                q[(k, i)] *= f;
             }
+            g.col_as_slice_mut(i).iter_mut().for_each(|x| *x /= f);
+            q.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
         }
         if !changed {
             break;
@@ -167,15 +168,15 @@ const HAMILTONIAN_SWEEPS: usize = 20;
 const MAX_SWEEPS: usize = 200;
 
 /// `(Σ_{j≠i} |a_ji|, Σ_{j≠i} |a_ij|)`: column and row `i` of `A` off the diagonal.
-fn off_diagonal_norms(a: MatRef<'_, f64>, i: usize) -> (f64, f64) {
-    let (mut col, mut row) = (0.0, 0.0);
-    for j in 0..a.nrows() {
-        if j != i {
-            col += a[(j, i)].abs();
-            row += a[(i, j)].abs();
-        }
-    }
+fn off_diagonal_norms(a: &Mat<f64>, i: usize) -> (f64, f64) {
+    let col = off_diagonal_sum(a.col_as_slice(i), i);
+    let row = (0..a.ncols()).filter(|&j| j != i).map(|j| a[(i, j)].abs()).sum();
     (col, row)
+}
+
+/// `Σ_{k≠i} |x_k|`.
+fn off_diagonal_sum(x: &[f64], i: usize) -> f64 {
+    x[..i].iter().chain(&x[i + 1..]).map(|v| v.abs()).sum()
 }
 
 /// The power of two `f` that brings the column norm `col · f` and the row norm `row / f` of
@@ -210,9 +211,7 @@ fn scale_state(a: &mut Mat<f64>, i: usize, f: f64) {
     for j in 0..n {
         a[(i, j)] /= f;
     }
-    for j in 0..n {
-        a[(j, i)] *= f;
-    }
+    a.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
 }
 
 #[cfg(test)]
