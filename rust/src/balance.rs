@@ -97,7 +97,9 @@ pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Ba
 
 /// Balances the Hamiltonian `[A G; −Q −Aᵀ]` of `(A, B, C)`, `G = BBᵀ`, `Q = CᵀC`, by the
 /// symplectic diagonal similarity `diag(T, T⁻¹)`, i.e. the state scaling
-/// `A ← T⁻¹AT`, `B ← T⁻¹B`, `C ← CT` (so `G ← T⁻¹GT⁻¹`, `Q ← TQT`), all in place.
+/// `A ← T⁻¹AT`, `B ← T⁻¹B`, `C ← CT` (so `G ← T⁻¹GT⁻¹`, `Q ← TQT`), in place — where that
+/// shrinks `‖H‖_F` by more than `min_gain`; otherwise the five are left as they are.
+/// Returns whether it scaled.
 ///
 /// The criterion is that of [`balance`] on the Hamiltonian's rows and columns: for each
 /// state `i`, row `i` of `[A G]` against column `i` of `[A; Q]` (diagonal of `A`
@@ -106,9 +108,21 @@ pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Ba
 /// loop): there `‖G‖ ≈ ‖B‖²` and `‖Q‖ ≈ ‖C‖²` dominate `‖H‖` while `‖A‖` does not, and the
 /// eigenvalues' error `ε‖H‖` with them. On such a paper loop (72 states) `‖H‖` fell from
 /// `1.6·10¹²` to `10⁹`.
-pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>, g: &mut Mat<f64>, q: &mut Mat<f64>) {
+pub fn balance_hamiltonian(
+    a: &mut Mat<f64>,
+    b: &mut Mat<f64>,
+    c: &mut Mat<f64>,
+    g: &mut Mat<f64>,
+    q: &mut Mat<f64>,
+    min_gain: f64,
+) -> bool {
     const RADIX: f64 = 2.0;
     let n = a.nrows();
+    let norm = |a: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>| {
+        (2.0 * a.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt()
+    };
+    let before = norm(a, g, q);
+    let (mut a1, mut g1, mut q1) = (a.clone(), g.clone(), q.clone());
     let mut t = vec![1.0; n];
     for _sweep in 0..HAMILTONIAN_SWEEPS {
         let mut changed = false;
@@ -116,10 +130,10 @@ pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>,
             // Row i of [A G] and column i of [A; Q] after scaling state i by f: the
             // off-diagonal parts go as 1/f and f, the diagonals g_ii, q_ii as 1/f², f².
             // G and Q are symmetric: row i of G is its column i.
-            let (mut col, mut row) = off_diagonal_norms(a, i);
-            col += off_diagonal_sum(q.col_as_slice(i), i);
-            row += off_diagonal_sum(g.col_as_slice(i), i);
-            let (gd, qd) = (g[(i, i)].abs(), q[(i, i)].abs());
+            let (mut col, mut row) = off_diagonal_norms(&a1, i);
+            col += off_diagonal_sum(q1.col_as_slice(i), i);
+            row += off_diagonal_sum(g1.col_as_slice(i), i);
+            let (gd, qd) = (g1[(i, i)].abs(), q1[(i, i)].abs());
             let cc = |f: f64| col * f + qd * f * f;
             let rr = |f: f64| row / f + gd / (f * f);
             if cc(1.0) == 0.0 || rr(1.0) == 0.0 {
@@ -137,18 +151,22 @@ pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>,
             }
             changed = true;
             t[i] *= f;
-            scale_state(a, i, f);
+            scale_state(&mut a1, i, f);
             for k in 0..n {
-                g[(i, k)] /= f;
-                q[(i, k)] *= f;
+                g1[(i, k)] /= f;
+                q1[(i, k)] *= f;
             }
-            g.col_as_slice_mut(i).iter_mut().for_each(|x| *x /= f);
-            q.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
+            g1.col_as_slice_mut(i).iter_mut().for_each(|x| *x /= f);
+            q1.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
         }
         if !changed {
             break;
         }
     }
+    if norm(&a1, &g1, &q1) * min_gain >= before {
+        return false;
+    }
+    (*a, *g, *q) = (a1, g1, q1);
     for i in 0..n {
         for k in 0..b.ncols() {
             b[(i, k)] /= t[i];
@@ -157,6 +175,7 @@ pub fn balance_hamiltonian(a: &mut Mat<f64>, b: &mut Mat<f64>, c: &mut Mat<f64>,
             c[(k, i)] *= t[i];
         }
     }
+    true
 }
 
 /// Sweeps of [`balance_hamiltonian`] at most: each one costs `O(n²)`, and a few bring `‖H‖`
@@ -271,12 +290,16 @@ mod tests {
         let (mut a1, mut b1, mut c1) = (a.clone(), b.clone(), c.clone());
         let (mut g, mut q) = (&b * b.transpose(), c.transpose() * &c);
         let before = hamiltonian_norm(&a, &g, &q);
-        balance_hamiltonian(&mut a1, &mut b1, &mut c1, &mut g, &mut q);
+        assert!(balance_hamiltonian(&mut a1, &mut b1, &mut c1, &mut g, &mut q, 16.0));
         // Powers of two: G and Q are those of the scaled B and C, bit for bit.
         assert_eq!(g, &b1 * b1.transpose());
         assert_eq!(q, c1.transpose() * &c1);
         let after = hamiltonian_norm(&a1, &g, &q);
         assert!(after < 1e-8 * before, "{after} vs {before}");
+        // Balanced, it stays as it is: a second pass would not shrink it 16 times.
+        let copies = (a1.clone(), b1.clone(), c1.clone());
+        assert!(!balance_hamiltonian(&mut a1, &mut b1, &mut c1, &mut g, &mut q, 16.0));
+        assert_eq!((a1.clone(), b1.clone(), c1.clone()), copies);
         // A similarity: the Markov parameters C Aᵏ B are unchanged.
         let (mut ab, mut ab1) = (b.clone(), b1.clone());
         for k in 0..3 {

@@ -250,6 +250,15 @@ const MAX_ITERATIONS: usize = 100;
 /// ([`level_set`]): there `R = γ²I − DᵀD` has condition ≈ `1/(2 SINGULAR_GAP)`.
 const SINGULAR_GAP: f64 = 1e-6;
 
+/// The factor by which [`balance_hamiltonian`] must shrink `‖H‖_F` for the Hamiltonian test
+/// to take its scaling. Below it the model's own balancing stays: the test's acceptance band
+/// (`10⁴ ε‖H‖`) absorbs a smaller excess, and the searches that call the test thousands of
+/// times keep their paths (on the fixed-order search's loops of the paper plant the scaling
+/// shrank `‖H‖` by less than 1 % in half the evaluations and by more than 4× in 2 of 1813;
+/// taking it in all of them changed the order-2 search's path on the 8-element beam, to a
+/// local optimum 14 % worse). The full-order paper loops it is made for shrink 1600×.
+const HAMILTONIAN_BALANCE_GAIN: f64 = 16.0;
+
 /// A test frequency other than the best is polished by [`Evaluator::refine`] before the
 /// first Hamiltonian test only when its σ_max is at least this fraction of the bound.
 const REFINE_FRACTION: f64 = 0.5;
@@ -432,7 +441,7 @@ impl Hamiltonian {
     ) -> Self {
         let n = a.nrows();
         let (mut bbt, mut ctc) = (&b * b.transpose(), c.transpose() * &c);
-        balance_hamiltonian(&mut a, &mut b, &mut c, &mut bbt, &mut ctc);
+        balance_hamiltonian(&mut a, &mut b, &mut c, &mut bbt, &mut ctc, HAMILTONIAN_BALANCE_GAIN);
         let (dtc, dtd) = if d_is_zero { (Mat::new(), Mat::new()) } else { (d.transpose() * &c, d.transpose() * d) };
         Hamiltonian {
             bbt,
