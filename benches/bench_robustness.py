@@ -13,7 +13,9 @@ the nominal model's affine parts, norms and eigenvalues in Rust across the cores
 sample — ``assemble → plant → generalized_plant → lft_matrices``, the loop's eigenvalues by
 NumPy and the norm by SLICOT's AB13DD (slycot) — timed on the first ``BASELINE`` samples in
 the same run and scaled to ``n`` (said in the output); the baseline's norms are checked
-against ``monte_carlo``'s on those samples. One timing each: the machine may be shared.
+against ``monte_carlo``'s on those samples, and each side's norm against σ_max evaluated
+directly at its own reported peak frequency (a norm its frequency does not attain is off).
+One timing each: the machine may be shared.
 """
 
 from __future__ import annotations
@@ -32,21 +34,35 @@ from smartbeam_rs.analysis import loop_matrix
 BASELINE = 200
 
 
-def ab13dd(A, B, C, D) -> float:
+def ab13dd(A, B, C, D) -> tuple[float, float]:
+    """AB13DD's ``(‖G‖∞, peak frequency)``."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    return slycot.ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, tol=1e-10)[0]
+    value, frequency = slycot.ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, tol=1e-10)
+    return value, frequency
 
 
-def baseline(beams, controller, weights) -> tuple[np.ndarray, np.ndarray]:
-    """Stability and ‖T_zw‖∞ of each beam, a plain loop with AB13DD."""
-    stable, norms = [], []
+def baseline(beams, controller, weights) -> tuple[np.ndarray, np.ndarray, list]:
+    """Stability and ‖T_zw‖∞ of each beam, a plain loop with AB13DD, and the closed loops with
+    AB13DD's peak frequencies (for the check after the timing)."""
+    stable, norms, peaks = [], [], []
     for beam in beams:
         plant = beam.assemble().plant()
         alpha = np.linalg.eigvals(loop_matrix(plant, controller)).real.max()
         stable.append(alpha < 0)
         cl = sb.lft_matrices(sb.generalized_plant(plant, weights), controller)
-        norms.append(ab13dd(*cl) if alpha < 0 else np.inf)
-    return np.array(stable), np.array(norms)
+        value, frequency = ab13dd(*cl) if alpha < 0 else (np.inf, np.nan)
+        norms.append(value)
+        peaks.append((cl, frequency))
+    return np.array(stable), np.array(norms), peaks
+
+
+def own_peak_error(peaks, values) -> float:
+    """The largest relative gap between a reported norm and σ_max at its own reported peak
+    frequency (direct evaluation, :func:`smartbeam_rs.sigma`): a norm that its frequency does
+    not attain is off."""
+    pairs = zip(peaks, values, strict=True)
+    gaps = [abs(sb.sigma(cl, [w])[0] / v - 1) for (cl, w), v in pairs if np.isfinite(v)]
+    return max(gaps, default=0.0)
 
 
 def main(n: int) -> None:
@@ -65,15 +81,18 @@ def main(n: int) -> None:
         t_mc = time.perf_counter() - t0
         subset = mc.beams[:BASELINE]
         t0 = time.perf_counter()
-        stable, norms = baseline(subset, K, weights)
+        stable, norms, peaks = baseline(subset, K, weights)
         t_base = (time.perf_counter() - t0) * n / len(subset)
         assert np.array_equal(stable, mc.stable[:BASELINE])
         finite = np.isfinite(norms)
         error = np.max(np.abs(norms[finite] / mc.norms[:BASELINE][finite] - 1)) if finite.any() else 0.0
+        ours = [(cl, w) for (cl, _), w in zip(peaks, mc.peak_frequencies[:BASELINE], strict=True)]
         print(
             f"{name:<22} order {K.order:>2}: monte_carlo {t_mc:6.2f} s  |  Python loop + AB13DD "
             f"{t_base:7.1f} s (timed on {len(subset)}, scaled to {n})  |  speed-up {t_base / t_mc:5.1f}×  "
-            f"|  stable {int(mc.stable.sum())}/{n}, max rel. diff. vs AB13DD {error:.1e}"
+            f"|  stable {int(mc.stable.sum())}/{n}, max rel. diff. vs AB13DD {error:.1e}; "
+            f"norm vs σ_max at its own peak frequency: AB13DD {own_peak_error(peaks, norms):.1e}, "
+            f"ours {own_peak_error(ours, mc.norms[:BASELINE]):.1e}"
         )
 
 
