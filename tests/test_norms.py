@@ -170,6 +170,22 @@ def test_a_flat_peak_of_a_full_order_loop_is_found_from_any_start():
     assert sb.hinf_norm(sys, method="bisection").value == pytest.approx(cold.value, rel=2e-10)
 
 
+def test_a_low_bump_on_a_stiff_loop_is_found_from_a_warm_start_away_from_it():
+    """COMPleib REA1 with an order-1 controller (5 states, ‖H‖ ≈ 9e6): σ_max rises 2e-5 above
+    σ_max(0) at 0.12 rad/s. From a warm start far from it the first lower bound is σ_max(0), and
+    at that level the two crossings are closer than the eigen-solve's error: they came out as the
+    quadruple ±0.077 ± 0.139j, outside the acceptance band, and the search returned σ_max(0)."""
+    data = np.load(DATA / "rea1_order1_flat_bump_loop.npz")
+    sys = tuple(data[k] for k in "ABCD")
+    w = np.concatenate([[0.0], np.geomspace(1e-3, 1e3, 20001)])
+    grid = np.max(sb.sigma(sys, w))
+    assert grid > sb.sigma(sys, [0.0])[0] * (1 + 1e-5)
+    for warm in (None, 1e-3, 1e6, 2e6):
+        r = sb.hinf_norm(sys, warm_frequency=warm)
+        assert grid <= r.value <= grid * (1 + 1e-8), warm
+        assert r.peak_frequency == pytest.approx(0.1194, rel=1e-2)
+
+
 def test_closed_forms():
     # 1/(s + 2): peak 1/2 at DC.
     r = sb.hinf_norm(control.ss([[-2.0]], [[1.0]], [[1.0]], 0))

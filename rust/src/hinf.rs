@@ -532,7 +532,17 @@ impl Hamiltonian {
             self.fallbacks += usize::from(attempt);
             let urv = self.urv.get_or_insert_with(|| UrvEigenvalues::new(n));
             urv.compute(h11, g.as_ref(), q.as_ref())?;
-            omegas = urv.pairs().filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im)).map(|(_, im)| im).collect();
+            // Two crossings closer than the error (the pair around a flat bump, or one near 0
+            // and its mirror) make a nearly double eigenvalue, which an error ε‖H‖ moves by up
+            // to √ε‖H‖, off the axis as a quadruple ±a ± jω: its frequency, found twice, is
+            // then evaluated itself ([`best_midpoint`]). COMPleib REA1's order-1 loop, a bump
+            // 2·10⁻⁵ high at 0.12 rad/s with ‖H‖ = 9·10⁶, came out as ±0.077 ± 0.139j.
+            let near_double = f64::EPSILON.sqrt() * hnorm;
+            omegas = urv
+                .pairs()
+                .filter(|&(re, im)| im >= 0.0 && re.abs() <= band(re, im) + near_double)
+                .map(|(_, im)| im)
+                .collect();
         }
         // Repeats are kept: a frequency found twice is a pair of crossings too close for the
         // eigen-solve to separate (a near-imaginary quadruple ±a ± jω), see [`best_midpoint`].
