@@ -13,8 +13,9 @@
 //! eigenvalues iff `γ < ‖G‖∞` (Boyd–Balakrishnan–Bruinsma–Steinbuch).
 //!
 //! **Level-set method** ([`NormMethod::LevelSet`]): a lower bound `γ_lb` from the test
-//! frequencies `0`, `∞`, each pole's `|λ|` (and `Im λ` for well-damped poles) or, given a
-//! warm-start frequency, that one and the two pole frequencies next to it, each candidate
+//! frequencies `0`, `∞`, each resonance's `|λ|` (complex poles with damping ratio below
+//! one half; and `Im λ` for the better damped of them) or, given a warm-start frequency,
+//! that one and the two pole frequencies next to it, each candidate
 //! peak polished by a safeguarded secant search on
 //! `dσ/dω = Re(uᴴ G'(jω) v)`, `G'(jω) = −j C (jωI − A)⁻² B`; then `H(γ_lb(1 + 2 tol))`
 //! is tested (never below `σ_max(D)(1 + 10⁻⁶)`, where `R⁻¹` would swamp the eigenvalues;
@@ -258,6 +259,14 @@ const SINGULAR_GAP: f64 = 1e-6;
 /// taking it in all of them changed the order-2 search's path on the 8-element beam, to a
 /// local optimum 14 % worse). The full-order paper loops it is made for shrink 1600×.
 const HAMILTONIAN_BALANCE_GAIN: f64 = 16.0;
+
+/// The damping ratio `−Re λ/|λ|` below which a pole is a resonance, whose frequency a cold
+/// search samples for its first lower bound. A real or well-damped pole rarely holds the peak
+/// (in 60 full-order paper loops of the Monte Carlo bench, once, 0.3 % above the resonance
+/// next to it), and the Hamiltonian test finds a peak anywhere, from any lower bound; the
+/// full-order paper loops have 34 real poles among 72, and skipping them halved the σ_max
+/// evaluations (about 40 to 18).
+const RESONANT_DAMPING: f64 = 0.5;
 
 /// A test frequency other than the best is polished by [`Evaluator::refine`] before the
 /// first Hamiltonian test only when its σ_max is at least this fraction of the bound.
@@ -673,21 +682,26 @@ fn continuous_norm(
             return Ok(NormResult { value: s, peak_frequency: w * unit, iterations: 0, stability, abscissa });
         }
     }
-    // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different); with a warm
-    // start, those next to it ([`near_warm`]) and the warm start itself.
+    // Test frequencies: 0, each pole's |λ| (and Im λ when clearly different). A cold search
+    // evaluates those of the resonances ([`RESONANT_DAMPING`]); with a warm start, those next
+    // to it ([`near_warm`]) and the warm start itself.
     let mut tests = vec![0.0];
+    let mut resonances = vec![0.0];
     for (re, im) in poles() {
         if im >= 0.0 {
             let modulus = re.hypot(im);
-            tests.push(modulus);
-            if im > 0.0 && im < 0.99 * modulus {
-                tests.push(im);
+            let resonant = im > 0.0 && -re < RESONANT_DAMPING * modulus;
+            for w in [Some(modulus), (im > 0.0 && im < 0.99 * modulus).then_some(im)].into_iter().flatten() {
+                tests.push(w);
+                if resonant {
+                    resonances.push(w);
+                }
             }
         }
     }
     let evaluated = match opts.warm_frequency {
         Some(w) if opts.method == NormMethod::LevelSet => near_warm(&tests, w),
-        _ => tests.clone(),
+        _ => resonances,
     };
     tests.extend(opts.warm_frequency);
     let samples = sample(&mut ev, evaluated.into_iter().chain(opts.warm_frequency).collect(), Some(sigma_d))?;
