@@ -263,9 +263,10 @@ const HAMILTONIAN_BALANCE_GAIN: f64 = 16.0;
 /// The damping ratio `−Re λ/|λ|` below which a pole is a resonance, whose frequency a cold
 /// search samples for its first lower bound. A real or well-damped pole rarely holds the peak
 /// (in 60 full-order paper loops of the Monte Carlo bench, once, 0.3 % above the resonance
-/// next to it), and the Hamiltonian test finds a peak anywhere, from any lower bound; the
-/// full-order paper loops have 34 real poles among 72, and skipping them halved the σ_max
-/// evaluations (about 40 to 18).
+/// next to it), and the Hamiltonian test finds a peak elsewhere from the first bound (a
+/// search from `ω = 0` alone gave the same norms, to 2·10⁻¹¹, on 200 random modal systems
+/// and 2000 paper loops); the full-order paper loops have 34 real poles among 72, and
+/// skipping them halved the σ_max evaluations (about 40 to 18).
 const RESONANT_DAMPING: f64 = 0.5;
 
 /// A test frequency other than the best is polished by [`Evaluator::refine`] before the
