@@ -174,7 +174,8 @@ def test_a_low_bump_on_a_stiff_loop_is_found_from_a_warm_start_away_from_it():
     """COMPleib REA1 with an order-1 controller (5 states, ‖H‖ ≈ 9e6): σ_max rises 2e-5 above
     σ_max(0) at 0.12 rad/s. From a warm start far from it the first lower bound is σ_max(0), and
     at that level the two crossings are closer than the eigen-solve's error: they came out as the
-    quadruple ±0.077 ± 0.139j, outside the acceptance band, and the search returned σ_max(0)."""
+    quadruple ±0.077 ± 0.139j, outside the acceptance band, and the search returned σ_max(0).
+    Bisection, whose bracket such crossings cannot narrow, closed 7e-9 below the peak."""
     data = np.load(DATA / "rea1_order1_flat_bump_loop.npz")
     sys = tuple(data[k] for k in "ABCD")
     w = np.concatenate([[0.0], np.geomspace(1e-3, 1e3, 20001)])
@@ -184,6 +185,9 @@ def test_a_low_bump_on_a_stiff_loop_is_found_from_a_warm_start_away_from_it():
         r = sb.hinf_norm(sys, warm_frequency=warm)
         assert grid <= r.value <= grid * (1 + 1e-8), warm
         assert r.peak_frequency == pytest.approx(0.1194, rel=1e-2)
+    # Bisection's bracket closed 7e-9 below the peak there; its end point is polished.
+    bisection = sb.hinf_norm(sys, method="bisection")
+    assert grid <= bisection.value <= grid * (1 + 1e-8)
 
 
 def test_closed_forms():

@@ -939,6 +939,16 @@ fn level_set(
                     _ => upper = gamma,
                 }
             }
+            // The bracket's lower end is σ_max at a midpoint, not at a local maximum: where the
+            // crossings are ill-conditioned (a flat bump, which the eigen-solve cannot place)
+            // the bracket can close below the peak (COMPleib REA1's order-1 loop: 7·10⁻⁹), so
+            // that point is polished; the result stays an attained σ_max and can only rise.
+            if !reached(lower) {
+                let (wr, sr) = ev.refine(peak, 1e-4 * opts.tol)?;
+                if sr > lower {
+                    (lower, peak) = (sr, wr);
+                }
+            }
         }
     }
     Ok((lower, peak, iterations))
