@@ -234,8 +234,10 @@ def hinf_norm(
     warm_frequency : float, optional
         A previous peak frequency (rad/s), to speed up repeated calls on slowly changing
         models (optimisation loops): the level-set search then samples σ_max at it, at 0
-        and at the two pole frequencies next to it instead of at every pole's; the
-        Hamiltonian test certifies the result either way. Where the peak may jump to
+        and at the two pole frequencies next to it instead of at all the poles' (in
+        continuous time those of the resonances, the complex poles with damping ratio below
+        1/2; in discrete time every pole's); the Hamiltonian test certifies the result
+        either way. Where the peak may jump to
         another resonance between calls, leave it out: a lower first bound costs more
         Hamiltonian tests than the pole frequencies it saves.
     dt : float, optional
