@@ -77,7 +77,7 @@ pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Ba
             let (mut col, mut row) = off_diagonal_norms(&a, i);
             col += (0..c.nrows()).map(|k| c[(k, i)].abs()).sum::<f64>();
             row += (0..b.ncols()).map(|k| b[(i, k)].abs()).sum::<f64>();
-            let Some(f) = radix_factor(col, row, t[i]) else { continue };
+            let Some(f) = radix_factor(|f| col * f, |f| row / f, t[i]) else { continue };
             changed = true;
             t[i] *= f;
             scale_state(&mut a, i, f);
@@ -116,12 +116,8 @@ pub fn balance_hamiltonian(
     q: &mut Mat<f64>,
     min_gain: f64,
 ) -> bool {
-    const RADIX: f64 = 2.0;
     let n = a.nrows();
-    let norm = |a: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>| {
-        (2.0 * a.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt()
-    };
-    let before = norm(a, g, q);
+    let before = hamiltonian_norm(a, g, q);
     let (mut a1, mut g1, mut q1) = (a.clone(), g.clone(), q.clone());
     let mut t = vec![1.0; n];
     for _sweep in 0..HAMILTONIAN_SWEEPS {
@@ -136,19 +132,7 @@ pub fn balance_hamiltonian(
             let (gd, qd) = (g1[(i, i)].abs(), q1[(i, i)].abs());
             let cc = |f: f64| col * f + qd * f * f;
             let rr = |f: f64| row / f + gd / (f * f);
-            if cc(1.0) == 0.0 || rr(1.0) == 0.0 {
-                continue;
-            }
-            let mut f = 1.0;
-            while cc(f) < rr(f) / RADIX && t[i] * f < 1e150 {
-                f *= RADIX;
-            }
-            while cc(f) / RADIX >= rr(f) && t[i] * f > 1e-150 {
-                f /= RADIX;
-            }
-            if cc(f) + rr(f) >= 0.95 * (cc(1.0) + rr(1.0)) {
-                continue;
-            }
+            let Some(f) = radix_factor(cc, rr, t[i]) else { continue };
             changed = true;
             t[i] *= f;
             scale_state(&mut a1, i, f);
@@ -163,7 +147,7 @@ pub fn balance_hamiltonian(
             break;
         }
     }
-    if norm(&a1, &g1, &q1) * min_gain >= before {
+    if hamiltonian_norm(&a1, &g1, &q1) * min_gain >= before {
         return false;
     }
     (*a, *g, *q) = (a1, g1, q1);
@@ -198,30 +182,31 @@ fn off_diagonal_sum(x: &[f64], i: usize) -> f64 {
     x[..i].iter().chain(&x[i + 1..]).map(|v| v.abs()).sum()
 }
 
-/// The power of two `f` that brings the column norm `col · f` and the row norm `row / f` of
-/// a state within a factor of two, or `None` where that would not shrink their sum by 5 %
-/// (or a norm is zero); the accumulated scale `t · f` stays within `10^±150`.
-fn radix_factor(col: f64, row: f64, t: f64) -> Option<f64> {
+/// `‖[A G; −Q −Aᵀ]‖_F`.
+fn hamiltonian_norm(a: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>) -> f64 {
+    (2.0 * a.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt()
+}
+
+/// The power of two `f` that brings a state's column norm `col(f)` and row norm `row(f)`
+/// (after scaling it by `f`: `col · f` and `row / f` for [`balance`]) within a factor of two,
+/// or `None` where that would not shrink their sum by 5 % (or a norm is zero); the
+/// accumulated scale `t · f` stays within `10^±150`.
+fn radix_factor(col: impl Fn(f64) -> f64, row: impl Fn(f64) -> f64, t: f64) -> Option<f64> {
     const RADIX: f64 = 2.0;
     const FACTOR: f64 = 0.95;
     const T_MAX: f64 = 1e150;
     const T_MIN: f64 = 1e-150;
-    if col == 0.0 || row == 0.0 {
+    if col(1.0) == 0.0 || row(1.0) == 0.0 {
         return None;
     }
-    let total = col + row;
-    let (mut f, mut cc, mut rr) = (1.0, col, row);
-    while cc < rr / RADIX && t * f < T_MAX {
+    let mut f = 1.0;
+    while col(f) < row(f) / RADIX && t * f < T_MAX {
         f *= RADIX;
-        cc *= RADIX;
-        rr /= RADIX;
     }
-    while cc / RADIX >= rr && t * f > T_MIN {
+    while col(f) / RADIX >= row(f) && t * f > T_MIN {
         f /= RADIX;
-        cc /= RADIX;
-        rr *= RADIX;
     }
-    (cc + rr < FACTOR * total).then_some(f)
+    (col(f) + row(f) < FACTOR * (col(1.0) + row(1.0))).then_some(f)
 }
 
 /// `A ← T⁻¹AT` for `T = I` but `t_i = f`: row `i` divided by `f`, column `i` multiplied.
@@ -263,11 +248,6 @@ mod tests {
             assert!((bal.c[(0, i)] / bal.t[i] - c[(0, i)]).abs() <= 1e-15 * c[(0, i)].abs());
         }
         assert!(bal.a.norm_l2() < 1e-6 * a.norm_l2(), "{} vs {}", bal.a.norm_l2(), a.norm_l2());
-    }
-
-    /// `‖[A G; −Q −Aᵀ]‖_F` with `G = BBᵀ`, `Q = CᵀC`.
-    fn hamiltonian_norm(a: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>) -> f64 {
-        (2.0 * a.squared_norm_l2() + g.squared_norm_l2() + q.squared_norm_l2()).sqrt()
     }
 
     #[test]

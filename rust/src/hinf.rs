@@ -853,15 +853,15 @@ fn level_set(
     }
     let mut iterations = 0;
     let reached = |lower: f64| opts.stop_above.is_some_and(|bound| lower >= bound);
+    // Polishing beyond a small fraction of the tolerance buys nothing: the Hamiltonian test at
+    // γ = lower·(1 + 2 tol) certifies the bound either way.
+    let gain_tol = 1e-4 * opts.tol;
     if reached(lower) {
         return Ok((lower, peak, iterations));
     }
 
     match opts.method {
         NormMethod::LevelSet => {
-            // Polishing beyond a small fraction of the tolerance buys nothing: the
-            // Hamiltonian test at γ = lower·(1 + 2 tol) certifies the bound either way.
-            let gain_tol = 1e-4 * opts.tol;
             // The best test frequency is polished; the runner-up and the warm start only
             // when their σ_max comes within REFINE_FRACTION of the bound so far (a peak
             // whose σ at the nearby pole is that far below is rare, and the Hamiltonian test
@@ -944,7 +944,7 @@ fn level_set(
             // the bracket can close below the peak (COMPleib REA1's order-1 loop: 7·10⁻⁹), so
             // that point is polished; the result stays an attained σ_max and can only rise.
             if !reached(lower) {
-                let (wr, sr) = ev.refine(peak, 1e-4 * opts.tol)?;
+                let (wr, sr) = ev.refine(peak, gain_tol)?;
                 if sr > lower {
                     (lower, peak) = (sr, wr);
                 }
