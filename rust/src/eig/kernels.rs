@@ -243,6 +243,58 @@ pub(super) fn reflect_column_triples(
     [0, 1, 2, 3].map(|c| _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)))
 }
 
+/// The triples `(x₀, x₁, x₂, 0)` at `at[c]` (rows `k..k+3` of four columns) and what
+/// [`store_triples`] writes back in the fourth lane: with `whole` (row `k + 3` exists) one
+/// plain load per column, its fourth entry zeroed in the triple and kept aside; otherwise
+/// masked loads. Masked stores are microcoded on AMD Zen (several times the cost of a
+/// plain one): the plain path is what the bulge chases take except at the last row.
+///
+/// # Safety
+/// The CPU must support AVX2; `at[c]..at[c] + 3` (with `whole`, `..at[c] + 4`) are readable.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load_triples(
+    at: [*mut f64; 4],
+    whole: bool,
+) -> ([std::arch::x86_64::__m256d; 4], Option<[std::arch::x86_64::__m256d; 4]>) {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller's.
+    unsafe {
+        if whole {
+            let full = at.map(|q| _mm256_loadu_pd(q));
+            (full.map(|v| _mm256_blend_pd(v, _mm256_setzero_pd(), 0b1000)), Some(full))
+        } else {
+            (at.map(|q| _mm256_maskload_pd(q, _mm256_setr_epi64x(-1, -1, -1, 0))), None)
+        }
+    }
+}
+
+/// Writes the first three lanes of `x[c]` to `at[c]..at[c] + 3`, and the fourth entry of
+/// `kept[c]` (the one read, unchanged) back to `at[c] + 3` when [`load_triples`] read it.
+///
+/// # Safety
+/// As for [`load_triples`], writable.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_triples(
+    at: [*mut f64; 4],
+    x: [std::arch::x86_64::__m256d; 4],
+    kept: Option<[std::arch::x86_64::__m256d; 4]>,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller's.
+    unsafe {
+        for c in 0..4 {
+            match kept {
+                Some(full) => _mm256_storeu_pd(at[c], _mm256_blend_pd(x[c], full[c], 0b1000)),
+                None => _mm256_maskstore_pd(at[c], _mm256_setr_epi64x(-1, -1, -1, 0), x[c]),
+            }
+        }
+    }
+}
+
 /// [`reflect32_rows_scalar`] in AVX2 registers, four columns at a time (the two reflectors in
 /// turn on each column triple while it is in registers).
 ///
@@ -263,17 +315,14 @@ pub(super) unsafe fn reflect32_rows_avx2(
     let p = hs.as_mut_ptr();
     // SAFETY (whole body): as in `reflect3_rows_avx2`.
     unsafe {
-        let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
         let (w, t) = (_mm256_setr_pd(1.0, v2, v3, 0.0), _mm256_setr_pd(t1, t1 * v2, t1 * v3, 0.0));
         let (w_2, u) = (_mm256_setr_pd(0.0, 1.0, w2, 0.0), _mm256_setr_pd(0.0, u1, u1 * w2, 0.0));
         let mut j = j0;
         while j + 4 <= j1 + 1 {
-            let at = |c: usize| p.add(k + (j + c) * n);
-            let x = [0, 1, 2, 3].map(|c| _mm256_maskload_pd(at(c), mask));
+            let at = [0, 1, 2, 3].map(|c| p.add(k + (j + c) * n));
+            let (x, kept) = load_triples(at, k + 3 < n);
             let x = reflect_column_triples(reflect_column_triples(x, w, t), w_2, u);
-            for c in 0..4 {
-                _mm256_maskstore_pd(at(c), mask, x[c]);
-            }
+            store_triples(at, x, kept);
             j += 4;
         }
         if j <= j1 {
@@ -283,7 +332,7 @@ pub(super) unsafe fn reflect32_rows_avx2(
 }
 
 /// [`reflect3_rows_scalar`] in AVX2 registers, four columns at a time: each column's
-/// three rows are one masked load, the four sums `x₀ + v₂x₁ + v₃x₂` come from
+/// three rows are one load ([`load_triples`]), the four sums `x₀ + v₂x₁ + v₃x₂` come from
 /// horizontal adds (the scalar association).
 ///
 /// # Safety
@@ -301,24 +350,15 @@ pub(super) unsafe fn reflect3_rows_avx2(
     let (t2, t3) = (t1 * v2, t1 * v3);
     let p = hs.as_mut_ptr();
     // SAFETY (whole body): every pointer is `p + r + j·n` with `r ≤ k + 2 < n`,
-    // `j ≤ j1 < n`; masked lanes (row k + 3) are neither read nor written.
+    // `j ≤ j1 < n`, or `r = k + 3 < n` for the lane that is written back unchanged.
     unsafe {
-        let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
         let w = _mm256_setr_pd(1.0, v2, v3, 0.0);
         let t = _mm256_setr_pd(t1, t2, t3, 0.0);
         let mut j = j0;
         while j + 4 <= j1 + 1 {
-            let at = |c: usize| p.add(k + (j + c) * n);
-            let x = [
-                _mm256_maskload_pd(at(0), mask),
-                _mm256_maskload_pd(at(1), mask),
-                _mm256_maskload_pd(at(2), mask),
-                _mm256_maskload_pd(at(3), mask),
-            ];
-            let x = reflect_column_triples(x, w, t);
-            for c in 0..4 {
-                _mm256_maskstore_pd(at(c), mask, x[c]);
-            }
+            let at = [0, 1, 2, 3].map(|c| p.add(k + (j + c) * n));
+            let (x, kept) = load_triples(at, k + 3 < n);
+            store_triples(at, reflect_column_triples(x, w, t), kept);
             j += 4;
         }
         if j <= j1 {
