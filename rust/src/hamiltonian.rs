@@ -37,6 +37,10 @@ use crate::simd::{dispatch, Simd, WithSimd};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+thread_local! {
+    static SPARE: std::cell::RefCell<Option<SquareReduced>> = const { std::cell::RefCell::new(None) };
+}
+
 /// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
 pub struct SquareReduced {
     n: usize,
@@ -53,6 +57,19 @@ pub struct SquareReduced {
 }
 
 impl SquareReduced {
+    /// A workspace for order `2n`: the one this thread last [recycled](Self::recycle) if it
+    /// has that order (its contents are overwritten by every compute), else a new one. A
+    /// workspace of a few hundred kilobytes, allocated and freed per norm, would otherwise
+    /// be handed back to the system and faulted in again on every call of a batch.
+    pub fn reused(n: usize) -> Self {
+        SPARE.with(|spare| spare.borrow_mut().take().filter(|w| w.n == n)).unwrap_or_else(|| Self::new(n))
+    }
+
+    /// Keeps `self` for this thread's next [`Self::reused`] (one spare per thread).
+    pub fn recycle(self) {
+        SPARE.with(|spare| *spare.borrow_mut() = Some(self));
+    }
+
     /// A workspace for Hamiltonians of order `2n`.
     pub fn new(n: usize) -> Self {
         SquareReduced {

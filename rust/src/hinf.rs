@@ -521,7 +521,7 @@ impl Hamiltonian {
         let mut omegas = Vec::new();
         let mut doubtful = !attempt;
         if attempt {
-            let sqr = self.sqr.get_or_insert_with(|| SquareReduced::new(n));
+            let sqr = self.sqr.get_or_insert_with(|| SquareReduced::reused(n));
             sqr.compute(h11, g.as_ref(), q.as_ref())?;
             let err = sqr.error_bound();
             for (re, im) in sqr.squares() {
@@ -540,7 +540,7 @@ impl Hamiltonian {
         }
         if doubtful {
             self.fallbacks += usize::from(attempt);
-            let urv = self.urv.get_or_insert_with(|| UrvEigenvalues::new(n));
+            let urv = self.urv.get_or_insert_with(|| UrvEigenvalues::reused(n));
             urv.compute(h11, g.as_ref(), q.as_ref())?;
             // Two crossings closer than the error (the pair around a flat bump, or one near 0
             // and its mirror) make a nearly double eigenvalue, which an error ε‖H‖ moves by up
@@ -558,6 +558,17 @@ impl Hamiltonian {
         // eigen-solve to separate (a near-imaginary quadruple ±a ± jω), see [`best_midpoint`].
         omegas.sort_by(f64::total_cmp);
         Ok(omegas)
+    }
+}
+
+impl Drop for Hamiltonian {
+    fn drop(&mut self) {
+        if let Some(urv) = self.urv.take() {
+            urv.recycle();
+        }
+        if let Some(sqr) = self.sqr.take() {
+            sqr.recycle();
+        }
     }
 }
 

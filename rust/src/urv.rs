@@ -45,6 +45,10 @@ use crate::reflector::householder;
 use crate::simd::{self, Simd, WithSimd};
 use faer::{c64, MatRef};
 
+thread_local! {
+    static SPARE: std::cell::RefCell<Option<UrvEigenvalues>> = const { std::cell::RefCell::new(None) };
+}
+
 /// Reusable workspace for the eigenvalues of `2n × 2n` Hamiltonian matrices.
 pub struct UrvEigenvalues {
     n: usize,
@@ -304,6 +308,19 @@ unsafe fn row_block8_avx2(
 }
 
 impl UrvEigenvalues {
+    /// A workspace for order `2n`: the one this thread last [recycled](Self::recycle) if it
+    /// has that order (its contents are overwritten by every compute), else a new one. A
+    /// workspace of a few hundred kilobytes, allocated and freed per norm, would otherwise
+    /// be handed back to the system and faulted in again on every call of a batch.
+    pub fn reused(n: usize) -> Self {
+        SPARE.with(|spare| spare.borrow_mut().take().filter(|w| w.n == n)).unwrap_or_else(|| Self::new(n))
+    }
+
+    /// Keeps `self` for this thread's next [`Self::reused`] (one spare per thread).
+    pub fn recycle(self) {
+        SPARE.with(|spare| *spare.borrow_mut() = Some(self));
+    }
+
     /// A workspace for Hamiltonians of order `2n`.
     pub fn new(n: usize) -> Self {
         UrvEigenvalues {
