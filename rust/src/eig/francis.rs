@@ -6,7 +6,8 @@
 //!   h[k, k−1] ← 0   when negligible (Ahues & Kressner 2004): 1×1 and 2×2 blocks split off.
 //! ```
 
-use super::kernels::{apply_reflector, Side};
+use super::chain::LeftChain;
+use super::kernels::{apply, apply_reflector, Reflector3, Side, REFLECT3_ROWS};
 use super::shifts::{francis_shifts, shift_vector, standard_2x2};
 use super::zero_below_subdiagonal;
 use crate::error::{Error, Result};
@@ -230,9 +231,14 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
         }
         m -= 1;
     }
-    // Chase the bulge down to row i (only the window l..=i is transformed).
+    // Chase the bulge down to row i (only the window l..=i is transformed); the columns
+    // beyond the bulge's reach get the 3×3 reflectors from the left in chains.
+    let mut chain = LeftChain::<Reflector3>::new();
     for k in m..i {
         let nr = 3.min(i - k + 1);
+        if nr < 3 || chain.is_full() {
+            chain.flush(simd, hs, n, i);
+        }
         if k > m {
             for r in 0..nr {
                 v[r] = at!(k + r, k - 1);
@@ -248,9 +254,16 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
         } else if m > l {
             at!(k, k - 1) *= 1.0 - tau;
         }
-        apply_reflector(simd, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
+        if nr == 3 {
+            let reflector = ([v[1], v[2]], tau);
+            apply(simd, &REFLECT3_ROWS, hs, n, k, (k, i.min(chain.far(k) - 1)), reflector);
+            chain.push(k, reflector);
+        } else {
+            apply_reflector(simd, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
+        }
         apply_reflector(simd, hs, n, k, Side::Cols(l, (k + 3).min(i)), &v[..nr], tau);
     }
+    chain.flush(simd, hs, n, i);
 }
 
 #[cfg(test)]

@@ -262,8 +262,9 @@ unsafe fn load_triples(
     // SAFETY: the caller's.
     unsafe {
         if whole {
+            let first_three = _mm256_castsi256_pd(_mm256_setr_epi64x(-1, -1, -1, 0));
             let full = at.map(|q| _mm256_loadu_pd(q));
-            (full.map(|v| _mm256_blend_pd(v, _mm256_setzero_pd(), 0b1000)), Some(full))
+            (full.map(|v| _mm256_and_pd(v, first_three)), Some(full))
         } else {
             (at.map(|q| _mm256_maskload_pd(q, _mm256_setr_epi64x(-1, -1, -1, 0))), None)
         }

@@ -37,9 +37,11 @@
 //! | `shifts` | the 2×2 algebra: the (exceptional) shifts, the bulge's first column, a deflated block's eigenvalues |
 //! | `periodic` | the periodic QR step on a Hessenberg-triangular product, [`product_eigenvalues`] |
 //! | `kernels` | the 2×2, 3×3 and paired reflectors of the bulge chases (scalar and AVX2) |
+//! | `chain` | the left reflectors of consecutive bulge positions, applied to the far columns in one pass |
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
+mod chain;
 mod condition;
 mod francis;
 mod kernels;

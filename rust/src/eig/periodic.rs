@@ -7,8 +7,11 @@
 //!
 //! the Francis iteration of [`super::francis`] on `S T`.
 
+use super::chain::LeftChain;
 use super::francis::{francis_iteration, FrancisProblem};
-use super::kernels::{apply, apply_reflector, reflect3_rows_scalar, Side, REFLECT32_COLS, REFLECT32_ROWS};
+use super::kernels::{
+    apply, apply_reflector, reflect3_rows_scalar, Reflector3, Side, REFLECT32_COLS, REFLECT32_ROWS, REFLECT3_ROWS,
+};
 use super::shifts::{francis_shifts, shift_vector};
 use super::zero_below_subdiagonal;
 use crate::error::Result;
@@ -99,8 +102,15 @@ impl FrancisProblem for Product<'_> {
         let shifts = francis_shifts(|r, c| self.entry(l, r, c), l, i, since_deflation);
         let mut v = shift_vector(|r, c| self.entry(l, r, c), l, shifts);
         let (s, t) = (&mut *self.s, &mut *self.t);
+        // The left reflectors of S (Q_k) and of T (Z_k) reach the far columns in chains.
+        let (mut chain_s, mut chain_t) = (LeftChain::<Reflector3>::new(), LeftChain::new());
         for k in l..i {
             let nr = 3.min(i - k + 1);
+            if nr < 3 || chain_s.is_full() {
+                chain_s.flush(simd, s, n, i);
+                chain_t.flush(simd, t, n, i);
+            }
+            let far = chain_s.far(k);
             if k > l {
                 for r in 0..nr {
                     v[r] = s[k + r + (k - 1) * n];
@@ -115,7 +125,13 @@ impl FrancisProblem for Product<'_> {
                 }
             }
             let last = k + nr - 1;
-            apply_reflector(simd, s, n, k, Side::Rows(k, i), &v[..nr], tau);
+            if nr == 3 {
+                let reflector = ([v[1], v[2]], tau);
+                apply(simd, &REFLECT3_ROWS, s, n, k, (k, i.min(far - 1)), reflector);
+                chain_s.push(k, reflector);
+            } else {
+                apply_reflector(simd, s, n, k, Side::Rows(k, i), &v[..nr], tau);
+            }
             apply_reflector(simd, t, n, k, Side::Cols(l, last), &v[..nr], tau);
             // Z_k: make T upper triangular again from the left, column k then k + 1.
             let mut w = [0.0; 3];
@@ -137,9 +153,12 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            apply(simd, &REFLECT32_ROWS, t, n, k, (k + 2, i), (z1, z2));
+            apply(simd, &REFLECT32_ROWS, t, n, k, (k + 2, i.min(far - 1)), (z1, z2));
+            chain_t.push(k, (z1, z2));
             apply(simd, &REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
         }
+        chain_s.flush(simd, s, n, i);
+        chain_t.flush(simd, t, n, i);
     }
 
     fn block(&self, k: usize) -> [f64; 4] {

@@ -1,0 +1,251 @@
+//! The left reflectors of consecutive bulge positions, applied to the columns beyond the
+//! bulge's reach in one pass per column:
+//!
+//! ```text
+//!   H(:, j) ← P_{k₀+c−1} ⋯ P_{k₀+1} P_{k₀} H(:, j),   j ≥ k₀ + CHAIN + 3,
+//! ```
+//!
+//! `P_k` acting on rows `k..k+3`. A bulge chase applies `P_k` from the left to rows
+//! `k..k+3` of every column `k..=i` of the active window; the chase itself only reads and
+//! writes the columns next to the bulge (the bulge column, and `k..k+4` from the right),
+//! so a column `j ≥ k₀ + CHAIN + 3` is touched by nothing but these reflectors while the
+//! bulge moves from `k₀` through `k₀ + CHAIN − 1`. Its updates can wait and come in one
+//! pass: its rows `k₀..k₀+8` loaded once (four columns at a time, transposed into AVX2
+//! registers with one row of four columns per register), every pending reflector applied
+//! in turn, stored once — instead of one strided load and store of three rows per
+//! reflector, each overlapping the last one's store. Each column sees the same operations
+//! in the same order as before, so the eigenvalues are bit-identical.
+
+use super::kernels::{reflect32_rows_scalar, reflect3_rows_scalar, Reflector2, Reflector3};
+use crate::simd::Simd;
+
+/// Bulge positions whose left reflectors wait for one pass ([`LeftChain`]).
+pub(super) const CHAIN: usize = 4;
+
+/// The left reflectors of at most [`CHAIN`] consecutive bulge positions `k₀, k₀ + 1, …`
+/// whose application to the columns from [`LeftChain::far`] on waits for
+/// [`LeftChain::flush`].
+pub(super) struct LeftChain<R> {
+    k0: usize,
+    count: usize,
+    items: [R; CHAIN],
+}
+
+/// A reflector [`LeftChain`] can hold: the 3×3 one of the bulge, or (periodic QR) the 3×3
+/// one followed by a 2×2 one on its last two rows.
+pub(super) trait ChainReflector: Copy + Default {
+    /// Applies `reflectors[q]` at rows `k0 + q..` in turn to columns `j0..=j1` (scalar loops).
+    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, columns: (usize, usize), reflectors: &[Self]);
+
+    /// The same on the rows `r[q..q + 3]` of four columns, one row per register.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn apply_lanes(r: &mut [std::arch::x86_64::__m256d; 8], q: usize, reflector: Self);
+}
+
+impl<R: ChainReflector> LeftChain<R> {
+    pub(super) fn new() -> Self {
+        LeftChain { k0: 0, count: 0, items: [R::default(); CHAIN] }
+    }
+
+    /// The first column whose update by the reflector of position `k` waits (the chain's
+    /// first position plus `CHAIN + 3`).
+    pub(super) fn far(&self, k: usize) -> usize {
+        (if self.count == 0 { k } else { self.k0 }) + CHAIN + 3
+    }
+
+    /// Whether the chain holds [`CHAIN`] reflectors (to be flushed before the next).
+    pub(super) fn is_full(&self) -> bool {
+        self.count == CHAIN
+    }
+
+    /// Adds the reflector of position `k` (the next one after the chain's last).
+    pub(super) fn push(&mut self, k: usize, reflector: R) {
+        if self.count == 0 {
+            self.k0 = k;
+        }
+        debug_assert_eq!(k, self.k0 + self.count, "consecutive positions");
+        self.items[self.count] = reflector;
+        self.count += 1;
+    }
+
+    /// Applies the waiting reflectors to columns `far..=last` of the column-major `n × n`
+    /// matrix `hs`, and empties the chain.
+    pub(super) fn flush<S: Simd>(&mut self, _simd: S, hs: &mut [f64], n: usize, last: usize) {
+        let (k0, items) = (self.k0, &self.items[..self.count]);
+        let first = k0 + CHAIN + 3;
+        self.count = 0;
+        if items.is_empty() || first > last {
+            return;
+        }
+        assert!(k0 + items.len() + 2 <= last && last < n && hs.len() == n * n, "chain window");
+        #[cfg(target_arch = "x86_64")]
+        if S::AVX2_FMA && k0 + 8 <= n {
+            // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2; rows
+            // `k0..k0 + 8 ≤ n` of columns up to `last < n` lie inside `hs`.
+            unsafe { apply_avx2(hs, n, k0, (first, last), items) };
+            return;
+        }
+        R::apply_scalar(hs, n, k0, (first, last), items);
+    }
+}
+
+impl ChainReflector for Reflector3 {
+    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
+        for j in j0..=j1 {
+            for (q, &p) in reflectors.iter().enumerate() {
+                reflect3_rows_scalar(hs, n, k0 + q, (j, j), p);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn apply_lanes(r: &mut [std::arch::x86_64::__m256d; 8], q: usize, p: Self) {
+        reflect3_lanes(r, q, p);
+    }
+}
+
+impl ChainReflector for (Reflector3, Reflector2) {
+    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
+        for j in j0..=j1 {
+            for (q, &p) in reflectors.iter().enumerate() {
+                reflect32_rows_scalar(hs, n, k0 + q, (j, j), p);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn apply_lanes(r: &mut [std::arch::x86_64::__m256d; 8], q: usize, (z1, (w2, u1)): Self) {
+        use std::arch::x86_64::*;
+        reflect3_lanes(r, q, z1);
+        // The 2×2 reflector on rows q + 1, q + 2, as `reflect32_rows_scalar`.
+        let (w, u, v) = (_mm256_set1_pd(w2), _mm256_set1_pd(u1), _mm256_set1_pd(u1 * w2));
+        let sum = _mm256_add_pd(r[q + 1], _mm256_mul_pd(w, r[q + 2]));
+        r[q + 1] = _mm256_sub_pd(r[q + 1], _mm256_mul_pd(sum, u));
+        r[q + 2] = _mm256_sub_pd(r[q + 2], _mm256_mul_pd(sum, v));
+    }
+}
+
+/// The 3×3 reflector `([v₂, v₃], τ)` on the rows `r[q..q + 3]`, as `reflect3_rows_scalar`:
+/// `s = (x₀ + v₂x₁) + v₃x₂`, `x₀ −= s τ`, `x₁ −= s τv₂`, `x₂ −= s τv₃`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn reflect3_lanes(r: &mut [std::arch::x86_64::__m256d; 8], q: usize, ([v2, v3], t1): Reflector3) {
+    use std::arch::x86_64::*;
+    let [v2v, v3v, t1v, t2v, t3v] = [v2, v3, t1, t1 * v2, t1 * v3].map(|x| _mm256_set1_pd(x));
+    let sum = _mm256_add_pd(_mm256_add_pd(r[q], _mm256_mul_pd(v2v, r[q + 1])), _mm256_mul_pd(v3v, r[q + 2]));
+    r[q] = _mm256_sub_pd(r[q], _mm256_mul_pd(sum, t1v));
+    r[q + 1] = _mm256_sub_pd(r[q + 1], _mm256_mul_pd(sum, t2v));
+    r[q + 2] = _mm256_sub_pd(r[q + 2], _mm256_mul_pd(sum, t3v));
+}
+
+/// The transpose of four columns of four rows (its own inverse).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose4(x: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let (a, b) = (_mm256_unpacklo_pd(x[0], x[1]), _mm256_unpackhi_pd(x[0], x[1]));
+    let (c, d) = (_mm256_unpacklo_pd(x[2], x[3]), _mm256_unpackhi_pd(x[2], x[3]));
+    [
+        _mm256_permute2f128_pd(a, c, 0x20),
+        _mm256_permute2f128_pd(b, d, 0x20),
+        _mm256_permute2f128_pd(a, c, 0x31),
+        _mm256_permute2f128_pd(b, d, 0x31),
+    ]
+}
+
+/// [`ChainReflector::apply_scalar`] four columns at a time: rows `k0..k0 + 8` of each
+/// loaded, transposed, every reflector applied, transposed back and stored (the rows no
+/// reflector touches go back unchanged); the columns left over by the scalar loops.
+///
+/// # Safety
+/// The CPU must support AVX2; rows `k0..k0 + 8` of columns `j0..=j1` lie inside `hs`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn apply_avx2<R: ChainReflector>(
+    hs: &mut [f64],
+    n: usize,
+    k0: usize,
+    (j0, j1): (usize, usize),
+    reflectors: &[R],
+) {
+    use std::arch::x86_64::*;
+    let p = hs.as_mut_ptr();
+    let mut j = j0;
+    // SAFETY (whole body): every pointer is `p + r + c·n` with `k0 ≤ r < k0 + 8 ≤ n` and
+    // `c ≤ j1 < n`.
+    unsafe {
+        while j + 4 <= j1 + 1 {
+            let at = [0, 1, 2, 3].map(|c| p.add(k0 + (j + c) * n));
+            let top = transpose4(at.map(|x| _mm256_loadu_pd(x)));
+            let bottom = transpose4(at.map(|x| _mm256_loadu_pd(x.add(4))));
+            let mut r = [top[0], top[1], top[2], top[3], bottom[0], bottom[1], bottom[2], bottom[3]];
+            for (q, &reflector) in reflectors.iter().enumerate() {
+                R::apply_lanes(&mut r, q, reflector);
+            }
+            let top = transpose4([r[0], r[1], r[2], r[3]]);
+            let bottom = transpose4([r[4], r[5], r[6], r[7]]);
+            for c in 0..4 {
+                _mm256_storeu_pd(at[c], top[c]);
+                _mm256_storeu_pd(at[c].add(4), bottom[c]);
+            }
+            j += 4;
+        }
+    }
+    if j <= j1 {
+        R::apply_scalar(hs, n, k0, (j, j1), reflectors);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simd::{self, WithSimd};
+    use crate::testing::Rng;
+
+    /// Flushing a chain gives, bit for bit, what applying each reflector to the same
+    /// columns in turn gives, with and without AVX2, for chains of every length.
+    #[test]
+    fn a_flushed_chain_is_its_reflectors_in_turn() {
+        struct Check(usize);
+        impl WithSimd for Check {
+            type Output = ();
+            fn with_simd<S: Simd>(self, simd: S) {
+                let n = self.0;
+                let mut rng = Rng(7 + n as u64);
+                for count in 1..=CHAIN {
+                    let k0 = 1;
+                    let last = n - 1;
+                    let h: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+                    let threes: Vec<Reflector3> =
+                        (0..count).map(|_| ([rng.normal(), rng.normal()], 1.0 + rng.normal().abs())).collect();
+                    let pairs: Vec<(Reflector3, Reflector2)> =
+                        threes.iter().map(|&z| (z, (rng.normal(), 1.0 + rng.normal().abs()))).collect();
+                    let first = k0 + CHAIN + 3;
+                    let (mut expected3, mut expected32) = (h.clone(), h.clone());
+                    for q in 0..count {
+                        reflect3_rows_scalar(&mut expected3, n, k0 + q, (first, last), threes[q]);
+                        reflect32_rows_scalar(&mut expected32, n, k0 + q, (first, last), pairs[q]);
+                    }
+                    let (mut got3, mut got32) = (h.clone(), h.clone());
+                    let (mut chain3, mut chain32) = (LeftChain::new(), LeftChain::new());
+                    for q in 0..count {
+                        chain3.push(k0 + q, threes[q]);
+                        chain32.push(k0 + q, pairs[q]);
+                    }
+                    chain3.flush(simd, &mut got3, n, last);
+                    chain32.flush(simd, &mut got32, n, last);
+                    assert_eq!(got3, expected3, "n = {n}, {count} reflectors");
+                    assert_eq!(got32, expected32, "n = {n}, {count} paired reflectors");
+                }
+            }
+        }
+        for n in [9usize, 12, 13, 19, 30] {
+            simd::dispatch(Check(n));
+            Check(n).with_simd(simd::Scalar);
+        }
+    }
+}
