@@ -152,6 +152,91 @@ fn column_pair<S: Simd>(_simd: S, h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut
     update(ys, [ay, by, dy], h, f);
 }
 
+/// [`column_pair`] on two columns: bit-identical to two calls, with the eight dot
+/// products of both in flight together under an AVX2/FMA token (four would wait on the
+/// latency of their fused multiply-adds).
+fn column_pairs2<S: Simd>(simd: S, h: &[f64], f: &[f64], pairs: [(&mut [f64], &mut [f64]); 2], tr: &Triple) {
+    let [(xs, ys), (xs2, ys2)] = pairs;
+    let len = h.len();
+    assert!(f.len() == len && [xs.len(), ys.len(), xs2.len(), ys2.len()].iter().all(|&l| l == len), "column pairs");
+    #[cfg(target_arch = "x86_64")]
+    if S::AVX2_FMA {
+        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA; the
+        // lengths were checked above.
+        unsafe { column_pairs2_avx2(h, f, [xs, ys, xs2, ys2], tr) };
+        return;
+    }
+    column_pair(simd, h, f, xs, ys, tr);
+    column_pair(simd, h, f, xs2, ys2, tr);
+}
+
+/// [`column_pairs2`] in AVX2/FMA registers: [`column_pair_avx2`]'s operations on each of
+/// the two pairs `(v[0], v[1])`, `(v[2], v[3])`, interleaved.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; all six slices have the same length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn column_pairs2_avx2(h: &[f64], f: &[f64], v: [&mut [f64]; 4], tr: &Triple) {
+    use std::arch::x86_64::*;
+    let len = h.len();
+    let split = len / 4 * 4;
+    let (hp, fp) = (h.as_ptr(), f.as_ptr());
+    let [x0, x1, x2, x3] = v;
+    let vp = [x0.as_mut_ptr(), x1.as_mut_ptr(), x2.as_mut_ptr(), x3.as_mut_ptr()];
+    // SAFETY (whole body): every offset is below `len`, the common length.
+    unsafe {
+        // acc[2c] = hᵀv_c, acc[2c + 1] = fᵀv_c, in four lanes each.
+        let mut acc = [_mm256_setzero_pd(); 8];
+        let mut k = 0;
+        while k < split {
+            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
+            for c in 0..4 {
+                let xv = _mm256_loadu_pd(vp[c].add(k));
+                acc[2 * c] = _mm256_fmadd_pd(hv, xv, acc[2 * c]);
+                acc[2 * c + 1] = _mm256_fmadd_pd(fv, xv, acc[2 * c + 1]);
+            }
+            k += 4;
+        }
+        let mut d = acc.map(|a| hsum(a));
+        for r in split..len {
+            for c in 0..4 {
+                let x = *vp[c].add(r);
+                d[2 * c] = h[r].mul_add(x, d[2 * c]);
+                d[2 * c + 1] = f[r].mul_add(x, d[2 * c + 1]);
+            }
+        }
+        let first = [0, 1, 2, 3].map(|c| *vp[c]);
+        let mut coef = [[0.0f64; 3]; 4];
+        for pair in 0..2 {
+            let (a, b) = (2 * pair, 2 * pair + 1);
+            let [ax, bx, dx, ay, by, dy] =
+                tr.coefficients([d[2 * a], d[2 * a + 1], first[a]], [d[2 * b], d[2 * b + 1], first[b]]);
+            (coef[a], coef[b]) = ([ax, bx, dx], [ay, by, dy]);
+        }
+        let va = coef.map(|c| _mm256_set1_pd(c[0]));
+        let vb = coef.map(|c| _mm256_set1_pd(c[1]));
+        k = 0;
+        while k < split {
+            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
+            for c in 0..4 {
+                let xv = _mm256_loadu_pd(vp[c].add(k));
+                _mm256_storeu_pd(vp[c].add(k), _mm256_fmadd_pd(vb[c], fv, _mm256_fmadd_pd(va[c], hv, xv)));
+            }
+            k += 4;
+        }
+        for r in split..len {
+            for c in 0..4 {
+                let x = vp[c].add(r);
+                *x = coef[c][1].mul_add(f[r], coef[c][0].mul_add(h[r], *x));
+            }
+        }
+        for c in 0..4 {
+            *vp[c] += coef[c][2];
+        }
+    }
+}
+
 /// The right half-step on rows `rows.0..rows.1` of the row pairs at columns
 /// `first_l..` and `first_r..` (`h.len()` each); blocks of eight rows in AVX2/FMA
 /// registers under an AVX2/FMA token.
@@ -421,9 +506,19 @@ impl UrvEigenvalues {
         x[n + i + i * ld..ld + i * ld].fill(0.0);
         let (hf, _) = dot2(h, f, f);
         let tr = Triple { tau_h, c, s, tau_f, hf };
-        for j in (i + 1..n).chain(n..ld) {
-            let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
-            column_pair(simd, h, f, &mut upper[i..], &mut lower[i..], &tr);
+        // Two columns at a time: independent dot products fill the FMA pipelines.
+        let mut columns = (i + 1..n).chain(n..ld);
+        while let Some(j) = columns.next() {
+            let Some(j2) = columns.next() else {
+                let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
+                column_pair(simd, h, f, &mut upper[i..], &mut lower[i..], &tr);
+                break;
+            };
+            let (head, tail) = x.split_at_mut(j2 * ld);
+            let (upper, lower) = head[j * ld..(j + 1) * ld].split_at_mut(n);
+            let (upper2, lower2) = tail[..ld].split_at_mut(n);
+            let pairs = [(&mut upper[i..], &mut lower[i..]), (&mut upper2[i..], &mut lower2[i..])];
+            column_pairs2(simd, h, f, pairs, &tr);
         }
     }
 
