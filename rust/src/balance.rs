@@ -71,16 +71,17 @@ pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Ba
     let mut b = b.to_owned();
     let mut c = c.to_owned();
     let mut t = vec![1.0; n];
+    let mut at = a.transpose().to_owned();
     for _sweep in 0..MAX_SWEEPS {
         let mut changed = false;
         for i in 0..n {
-            let (mut col, mut row) = off_diagonal_norms(&a, i);
+            let (mut col, mut row) = off_diagonal_norms(&a, &at, i);
             col += (0..c.nrows()).map(|k| c[(k, i)].abs()).sum::<f64>();
             row += (0..b.ncols()).map(|k| b[(i, k)].abs()).sum::<f64>();
             let Some(f) = radix_factor(|f| col * f, |f| row / f, t[i]) else { continue };
             changed = true;
             t[i] *= f;
-            scale_state(&mut a, i, f);
+            scale_state(&mut a, &mut at, i, f);
             for k in 0..b.ncols() {
                 b[(i, k)] /= f;
             }
@@ -119,6 +120,7 @@ pub fn balance_hamiltonian(
     let n = a.nrows();
     let before = hamiltonian_norm(a, g, q);
     let (mut a1, mut g1, mut q1) = (a.clone(), g.clone(), q.clone());
+    let mut a1t = a.transpose().to_owned();
     let mut t = vec![1.0; n];
     for _sweep in 0..HAMILTONIAN_SWEEPS {
         let mut changed = false;
@@ -126,7 +128,7 @@ pub fn balance_hamiltonian(
             // Row i of [A G] and column i of [A; Q] after scaling state i by f: the
             // off-diagonal parts go as 1/f and f, the diagonals g_ii, q_ii as 1/f², f².
             // G and Q are symmetric: row i of G is its column i.
-            let (mut col, mut row) = off_diagonal_norms(&a1, i);
+            let (mut col, mut row) = off_diagonal_norms(&a1, &a1t, i);
             col += off_diagonal_sum(q1.col_as_slice(i), i);
             row += off_diagonal_sum(g1.col_as_slice(i), i);
             let (gd, qd) = (g1[(i, i)].abs(), q1[(i, i)].abs());
@@ -135,7 +137,7 @@ pub fn balance_hamiltonian(
             let Some(f) = radix_factor(cc, rr, t[i]) else { continue };
             changed = true;
             t[i] *= f;
-            scale_state(&mut a1, i, f);
+            scale_state(&mut a1, &mut a1t, i, f);
             for k in 0..n {
                 g1[(i, k)] /= f;
                 q1[(i, k)] *= f;
@@ -170,11 +172,10 @@ const HAMILTONIAN_SWEEPS: usize = 20;
 /// Sweeps of the Parlett–Reinsch iteration at most (it stops when no scaling changes).
 const MAX_SWEEPS: usize = 200;
 
-/// `(Σ_{j≠i} |a_ji|, Σ_{j≠i} |a_ij|)`: column and row `i` of `A` off the diagonal.
-fn off_diagonal_norms(a: &Mat<f64>, i: usize) -> (f64, f64) {
-    let col = off_diagonal_sum(a.col_as_slice(i), i);
-    let row = (0..a.ncols()).filter(|&j| j != i).map(|j| a[(i, j)].abs()).sum();
-    (col, row)
+/// `(Σ_{j≠i} |a_ji|, Σ_{j≠i} |a_ij|)`: column and row `i` of `A` off the diagonal, the
+/// row read as column `i` of the copy `at = Aᵀ` (contiguous, summed in the same order).
+fn off_diagonal_norms(a: &Mat<f64>, at: &Mat<f64>, i: usize) -> (f64, f64) {
+    (off_diagonal_sum(a.col_as_slice(i), i), off_diagonal_sum(at.col_as_slice(i), i))
 }
 
 /// `Σ_{k≠i} |x_k|`.
@@ -209,13 +210,16 @@ fn radix_factor(col: impl Fn(f64) -> f64, row: impl Fn(f64) -> f64, t: f64) -> O
     (col(f) + row(f) < FACTOR * (col(1.0) + row(1.0))).then_some(f)
 }
 
-/// `A ← T⁻¹AT` for `T = I` but `t_i = f`: row `i` divided by `f`, column `i` multiplied.
-fn scale_state(a: &mut Mat<f64>, i: usize, f: f64) {
-    let n = a.nrows();
-    for j in 0..n {
-        a[(i, j)] /= f;
+/// `A ← T⁻¹AT` for `T = I` but `t_i = f`: row `i` divided by `f`, column `i` multiplied;
+/// the same on the copy `at = Aᵀ` (its column `i` divided, its row `i` multiplied).
+fn scale_state(a: &mut Mat<f64>, at: &mut Mat<f64>, i: usize, f: f64) {
+    // f is a power of two: multiplying by 1/f is dividing by f, exactly.
+    for (m, row, col) in [(a, 1.0 / f, f), (at, f, 1.0 / f)] {
+        for j in 0..m.ncols() {
+            m[(i, j)] *= row;
+        }
+        m.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= col);
     }
-    a.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
 }
 
 #[cfg(test)]
