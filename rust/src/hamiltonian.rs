@@ -291,6 +291,29 @@ mod tests {
     }
 
     #[test]
+    fn a_recycled_workspace_gives_what_a_fresh_one_gives() {
+        // The spare of a larger model first (it must not be taken), then one of this order,
+        // whose contents from another Hamiltonian must not leak into the next compute.
+        let mut rng = Rng(78);
+        let n = 9;
+        let [f1, g1, q1] = random_hamiltonian(&mut rng, n);
+        let [f2, g2, q2] = random_hamiltonian(&mut rng, n);
+        SquareReduced::new(n + 1).recycle();
+        let mut spare = SquareReduced::reused(n);
+        assert_eq!(spare.n, n);
+        spare.compute(f1.as_ref(), g1.as_ref(), q1.as_ref()).unwrap();
+        let buffer = spare.s.as_ptr();
+        spare.recycle();
+        let mut reused = SquareReduced::reused(n);
+        assert_eq!(reused.s.as_ptr(), buffer, "the spare is taken");
+        reused.compute(f2.as_ref(), g2.as_ref(), q2.as_ref()).unwrap();
+        let mut fresh = SquareReduced::new(n);
+        fresh.compute(f2.as_ref(), g2.as_ref(), q2.as_ref()).unwrap();
+        assert_eq!(reused.squares().collect::<Vec<_>>(), fresh.squares().collect::<Vec<_>>());
+        assert_eq!(reused.error_bound(), fresh.error_bound());
+    }
+
+    #[test]
     fn imaginary_eigenvalues_become_negative_reals() {
         // H of G(s) = 1/(s² + 0.2 s + 1) at γ = 3 < ‖G‖∞ ≈ 5.03: a pair ±jω, ω ≈ 1.
         let (f, g, q) = (

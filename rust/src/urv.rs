@@ -666,6 +666,57 @@ mod tests {
     }
 
     #[test]
+    fn two_columns_at_once_are_two_single_calls_bit_for_bit() {
+        struct Check;
+        impl WithSimd for Check {
+            type Output = ();
+            fn with_simd<S: Simd>(self, simd: S) {
+                let mut rng = Rng(81);
+                for len in [1usize, 3, 4, 7, 8, 13, 36] {
+                    let mut vector = || (0..len).map(|_| rng.normal()).collect::<Vec<f64>>();
+                    let (h, f) = (vector(), vector());
+                    let columns = [vector(), vector(), vector(), vector()];
+                    let tr = Triple { tau_h: 1.3, c: 0.6, s: 0.8, tau_f: 1.1, hf: 0.2 };
+                    let mut single = columns.clone();
+                    let [a, b, c, d] = &mut single;
+                    column_pair(simd, &h, &f, a, b, &tr);
+                    column_pair(simd, &h, &f, c, d, &tr);
+                    let mut paired = columns.clone();
+                    let [a, b, c, d] = &mut paired;
+                    column_pairs2(simd, &h, &f, [(a, b), (c, d)], &tr);
+                    assert_eq!(paired, single, "length {len}");
+                }
+            }
+        }
+        simd::dispatch(Check);
+        Check.with_simd(simd::Scalar);
+    }
+
+    #[test]
+    fn a_recycled_workspace_gives_what_a_fresh_one_gives() {
+        let mut rng = Rng(82);
+        let n = 11;
+        let hamiltonian_blocks = |rng: &mut Rng| {
+            let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
+            [rng.mat(n, n), &g0 + g0.transpose(), &q0 + q0.transpose()]
+        };
+        let [f1, g1, q1] = hamiltonian_blocks(&mut rng);
+        let [f2, g2, q2] = hamiltonian_blocks(&mut rng);
+        UrvEigenvalues::new(n + 1).recycle();
+        let mut spare = UrvEigenvalues::reused(n);
+        assert_eq!(spare.n, n);
+        spare.compute(f1.as_ref(), g1.as_ref(), q1.as_ref()).unwrap();
+        let buffer = spare.x.as_ptr();
+        spare.recycle();
+        let mut reused = UrvEigenvalues::reused(n);
+        assert_eq!(reused.x.as_ptr(), buffer, "the spare is taken");
+        reused.compute(f2.as_ref(), g2.as_ref(), q2.as_ref()).unwrap();
+        let mut fresh = UrvEigenvalues::new(n);
+        fresh.compute(f2.as_ref(), g2.as_ref(), q2.as_ref()).unwrap();
+        assert_eq!(reused.pairs().collect::<Vec<_>>(), fresh.pairs().collect::<Vec<_>>());
+    }
+
+    #[test]
     fn a_simple_imaginary_pair_is_computed_on_the_axis() {
         // H of G(s) = 1/(s² + 0.2 s + 1) at γ = 3 < ‖G‖∞ ≈ 5.03: a pair ±jω (ω ≈ 1.07 and
         // 0.91), each a real ν = ω² of S T, so Re λ is exactly zero.
