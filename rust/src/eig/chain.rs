@@ -34,8 +34,17 @@ pub(super) struct LeftChain<R> {
 /// A reflector [`LeftChain`] can hold: the 3×3 one of the bulge, or (periodic QR) the 3×3
 /// one followed by a 2×2 one on its last two rows.
 pub(super) trait ChainReflector: Copy + Default {
-    /// Applies `reflectors[q]` at rows `k0 + q..` in turn to columns `j0..=j1` (scalar loops).
-    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, columns: (usize, usize), reflectors: &[Self]);
+    /// Applies the reflector at rows `k..` to columns `j0..=j1` (the scalar kernel).
+    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize));
+
+    /// Applies `reflectors[q]` at rows `k0 + q..` in turn to each of columns `j0..=j1`.
+    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
+        for j in j0..=j1 {
+            for (q, &p) in reflectors.iter().enumerate() {
+                p.reflect_scalar(hs, n, k0 + q, (j, j));
+            }
+        }
+    }
 
     /// The same on the rows `r[q..q + 3]` of four columns, one row per register.
     #[cfg(target_arch = "x86_64")]
@@ -90,12 +99,8 @@ impl<R: ChainReflector> LeftChain<R> {
 }
 
 impl ChainReflector for Reflector3 {
-    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
-        for j in j0..=j1 {
-            for (q, &p) in reflectors.iter().enumerate() {
-                reflect3_rows_scalar(hs, n, k0 + q, (j, j), p);
-            }
-        }
+    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
+        reflect3_rows_scalar(hs, n, k, columns, self);
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -106,12 +111,8 @@ impl ChainReflector for Reflector3 {
 }
 
 impl ChainReflector for (Reflector3, Reflector2) {
-    fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
-        for j in j0..=j1 {
-            for (q, &p) in reflectors.iter().enumerate() {
-                reflect32_rows_scalar(hs, n, k0 + q, (j, j), p);
-            }
-        }
+    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
+        reflect32_rows_scalar(hs, n, k, columns, self);
     }
 
     #[cfg(target_arch = "x86_64")]
