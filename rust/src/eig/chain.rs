@@ -86,7 +86,8 @@ impl<R: ChainReflector> LeftChain<R> {
         if items.is_empty() || first > last {
             return;
         }
-        assert!(k0 + items.len() + 2 <= last && last < n && hs.len() == n * n, "chain window");
+        // The last reflector acts on rows up to k0 + count + 1 ≤ last.
+        assert!(k0 + items.len() < last && last < n && hs.len() == n * n, "chain window");
         #[cfg(target_arch = "x86_64")]
         if S::AVX2_FMA && k0 + 8 <= n {
             // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2; rows
