@@ -133,107 +133,34 @@ fn rotation(a: f64, b: f64) -> (f64, f64, f64) {
     }
 }
 
-/// The left half-step on one column: `(xs, ys)` its rows `i..n` and `n+i..2n` (plain
-/// loops, or AVX2 registers with fused multiply-adds under an AVX2/FMA token: four rows
-/// or entries per instruction, rounding different from the plain loops by the fusion only).
-fn column_pair<S: Simd>(_simd: S, h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
-    assert!(h.len() == xs.len() && f.len() == xs.len() && ys.len() == xs.len(), "column pair");
-    #[cfg(target_arch = "x86_64")]
-    if S::AVX2_FMA {
-        // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA; the
-        // lengths were checked above.
-        unsafe { column_pair_avx2(h, f, xs, ys, tr) };
-        return;
-    }
-    let (xh, xf) = dot2(h, f, xs);
-    let (yh, yf) = dot2(h, f, ys);
-    let [ax, bx, dx, ay, by, dy] = tr.coefficients([xh, xf, xs[0]], [yh, yf, ys[0]]);
-    update(xs, [ax, bx, dx], h, f);
-    update(ys, [ay, by, dy], h, f);
-}
-
-/// [`column_pair`] on two columns: bit-identical to two calls, with the eight dot
-/// products of both in flight together under an AVX2/FMA token (four would wait on the
+/// The left half-step on `P` columns, each the pair `(xs, ys)` of its rows `i..n` and
+/// `n+i..2n` (plain loops, or AVX2 registers with fused multiply-adds under an AVX2/FMA
+/// token: four rows or entries per instruction, rounding different from the plain loops by
+/// the fusion only). Each column's operations are the same whatever `P`; with `P = 2` the
+/// dot products of both columns are in flight together (those of one would wait on the
 /// latency of their fused multiply-adds).
-fn column_pairs2<S: Simd>(simd: S, h: &[f64], f: &[f64], pairs: [(&mut [f64], &mut [f64]); 2], tr: &Triple) {
-    let [(xs, ys), (xs2, ys2)] = pairs;
+fn column_pairs<S: Simd, const P: usize>(
+    _simd: S,
+    h: &[f64],
+    f: &[f64],
+    pairs: [(&mut [f64], &mut [f64]); P],
+    tr: &Triple,
+) {
     let len = h.len();
-    assert!(f.len() == len && [xs.len(), ys.len(), xs2.len(), ys2.len()].iter().all(|&l| l == len), "column pairs");
+    assert!(f.len() == len && pairs.iter().all(|(x, y)| x.len() == len && y.len() == len), "column pairs");
     #[cfg(target_arch = "x86_64")]
     if S::AVX2_FMA {
         // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA; the
         // lengths were checked above.
-        unsafe { column_pairs2_avx2(h, f, [xs, ys, xs2, ys2], tr) };
+        unsafe { column_pairs_avx2(h, f, pairs, tr) };
         return;
     }
-    column_pair(simd, h, f, xs, ys, tr);
-    column_pair(simd, h, f, xs2, ys2, tr);
-}
-
-/// [`column_pairs2`] in AVX2/FMA registers: [`column_pair_avx2`]'s operations on each of
-/// the two pairs `(v[0], v[1])`, `(v[2], v[3])`, interleaved.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA; all six slices have the same length.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn column_pairs2_avx2(h: &[f64], f: &[f64], v: [&mut [f64]; 4], tr: &Triple) {
-    use std::arch::x86_64::*;
-    let len = h.len();
-    let split = len / 4 * 4;
-    let (hp, fp) = (h.as_ptr(), f.as_ptr());
-    let [x0, x1, x2, x3] = v;
-    let vp = [x0.as_mut_ptr(), x1.as_mut_ptr(), x2.as_mut_ptr(), x3.as_mut_ptr()];
-    // SAFETY (whole body): every offset is below `len`, the common length.
-    unsafe {
-        // acc[2c] = hᵀv_c, acc[2c + 1] = fᵀv_c, in four lanes each.
-        let mut acc = [_mm256_setzero_pd(); 8];
-        let mut k = 0;
-        while k < split {
-            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            for c in 0..4 {
-                let xv = _mm256_loadu_pd(vp[c].add(k));
-                acc[2 * c] = _mm256_fmadd_pd(hv, xv, acc[2 * c]);
-                acc[2 * c + 1] = _mm256_fmadd_pd(fv, xv, acc[2 * c + 1]);
-            }
-            k += 4;
-        }
-        let mut d = acc.map(|a| hsum(a));
-        for r in split..len {
-            for c in 0..4 {
-                let x = *vp[c].add(r);
-                d[2 * c] = h[r].mul_add(x, d[2 * c]);
-                d[2 * c + 1] = f[r].mul_add(x, d[2 * c + 1]);
-            }
-        }
-        let first = [0, 1, 2, 3].map(|c| *vp[c]);
-        let mut coef = [[0.0f64; 3]; 4];
-        for pair in 0..2 {
-            let (a, b) = (2 * pair, 2 * pair + 1);
-            let [ax, bx, dx, ay, by, dy] =
-                tr.coefficients([d[2 * a], d[2 * a + 1], first[a]], [d[2 * b], d[2 * b + 1], first[b]]);
-            (coef[a], coef[b]) = ([ax, bx, dx], [ay, by, dy]);
-        }
-        let va = coef.map(|c| _mm256_set1_pd(c[0]));
-        let vb = coef.map(|c| _mm256_set1_pd(c[1]));
-        k = 0;
-        while k < split {
-            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            for c in 0..4 {
-                let xv = _mm256_loadu_pd(vp[c].add(k));
-                _mm256_storeu_pd(vp[c].add(k), _mm256_fmadd_pd(vb[c], fv, _mm256_fmadd_pd(va[c], hv, xv)));
-            }
-            k += 4;
-        }
-        for r in split..len {
-            for c in 0..4 {
-                let x = vp[c].add(r);
-                *x = coef[c][1].mul_add(f[r], coef[c][0].mul_add(h[r], *x));
-            }
-        }
-        for c in 0..4 {
-            *vp[c] += coef[c][2];
-        }
+    for (xs, ys) in pairs {
+        let (xh, xf) = dot2(h, f, xs);
+        let (yh, yf) = dot2(h, f, ys);
+        let [ax, bx, dx, ay, by, dy] = tr.coefficients([xh, xf, xs[0]], [yh, yf, ys[0]]);
+        update(xs, [ax, bx, dx], h, f);
+        update(ys, [ay, by, dy], h, f);
     }
 }
 
@@ -281,53 +208,79 @@ fn hsum(v: std::arch::x86_64::__m256d) -> f64 {
     (a[0] + a[1]) + (a[2] + a[3])
 }
 
-/// [`column_pair`] in AVX2/FMA registers.
+/// [`column_pairs`] in AVX2/FMA registers.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA; all four slices have the same length.
+/// The CPU must support AVX2 and FMA; `h`, `f` and every slice of `pairs` have the same length.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn column_pair_avx2(h: &[f64], f: &[f64], xs: &mut [f64], ys: &mut [f64], tr: &Triple) {
+unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut [f64], &mut [f64]); P], tr: &Triple) {
     use std::arch::x86_64::*;
-    let len = xs.len();
+    let len = h.len();
     let split = len / 4 * 4;
-    let (hp, fp, xp, yp) = (h.as_ptr(), f.as_ptr(), xs.as_mut_ptr(), ys.as_mut_ptr());
+    let (hp, fp) = (h.as_ptr(), f.as_ptr());
+    let vp = pairs.map(|(x, y)| [x.as_mut_ptr(), y.as_mut_ptr()]);
     // SAFETY (whole body): every offset is below `len`, the common length.
     unsafe {
-        let mut acc = [_mm256_setzero_pd(); 4];
+        // Per column: hᵀx, fᵀx, hᵀy, fᵀy in four lanes each.
+        let mut acc = [[_mm256_setzero_pd(); 4]; P];
         let mut k = 0;
         while k < split {
             let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            let (xv, yv) = (_mm256_loadu_pd(xp.add(k)), _mm256_loadu_pd(yp.add(k)));
-            acc[0] = _mm256_fmadd_pd(hv, xv, acc[0]);
-            acc[1] = _mm256_fmadd_pd(fv, xv, acc[1]);
-            acc[2] = _mm256_fmadd_pd(hv, yv, acc[2]);
-            acc[3] = _mm256_fmadd_pd(fv, yv, acc[3]);
+            for c in 0..P {
+                for side in 0..2 {
+                    let v = _mm256_loadu_pd(vp[c][side].add(k));
+                    acc[c][2 * side] = _mm256_fmadd_pd(hv, v, acc[c][2 * side]);
+                    acc[c][2 * side + 1] = _mm256_fmadd_pd(fv, v, acc[c][2 * side + 1]);
+                }
+            }
             k += 4;
         }
-        let mut d = [hsum(acc[0]), hsum(acc[1]), hsum(acc[2]), hsum(acc[3])];
+        let mut d = acc.map(|a| a.map(|v| hsum(v)));
         for r in split..len {
-            d[0] = h[r].mul_add(xs[r], d[0]);
-            d[1] = f[r].mul_add(xs[r], d[1]);
-            d[2] = h[r].mul_add(ys[r], d[2]);
-            d[3] = f[r].mul_add(ys[r], d[3]);
+            for c in 0..P {
+                for side in 0..2 {
+                    let v = *vp[c][side].add(r);
+                    d[c][2 * side] = h[r].mul_add(v, d[c][2 * side]);
+                    d[c][2 * side + 1] = f[r].mul_add(v, d[c][2 * side + 1]);
+                }
+            }
         }
-        let [ax, bx, dx, ay, by, dy] = tr.coefficients([d[0], d[1], xs[0]], [d[2], d[3], ys[0]]);
-        let (vax, vbx, vay, vby) = (_mm256_set1_pd(ax), _mm256_set1_pd(bx), _mm256_set1_pd(ay), _mm256_set1_pd(by));
+        // Per column and side: the coefficients (a, b, δ) of h, f and e₀.
+        let coef: [[[f64; 3]; 2]; P] = std::array::from_fn(|c| {
+            let [x, y] = vp[c];
+            let [ax, bx, dx, ay, by, dy] = tr.coefficients([d[c][0], d[c][1], *x], [d[c][2], d[c][3], *y]);
+            [[ax, bx, dx], [ay, by, dy]]
+        });
+        let va = coef.map(|c| c.map(|s| _mm256_set1_pd(s[0])));
+        let vb = coef.map(|c| c.map(|s| _mm256_set1_pd(s[1])));
         k = 0;
         while k < split {
             let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            let (xv, yv) = (_mm256_loadu_pd(xp.add(k)), _mm256_loadu_pd(yp.add(k)));
-            _mm256_storeu_pd(xp.add(k), _mm256_fmadd_pd(vbx, fv, _mm256_fmadd_pd(vax, hv, xv)));
-            _mm256_storeu_pd(yp.add(k), _mm256_fmadd_pd(vby, fv, _mm256_fmadd_pd(vay, hv, yv)));
+            for c in 0..P {
+                for side in 0..2 {
+                    let x = vp[c][side].add(k);
+                    _mm256_storeu_pd(
+                        x,
+                        _mm256_fmadd_pd(vb[c][side], fv, _mm256_fmadd_pd(va[c][side], hv, _mm256_loadu_pd(x))),
+                    );
+                }
+            }
             k += 4;
         }
         for r in split..len {
-            xs[r] = bx.mul_add(f[r], ax.mul_add(h[r], xs[r]));
-            ys[r] = by.mul_add(f[r], ay.mul_add(h[r], ys[r]));
+            for c in 0..P {
+                for side in 0..2 {
+                    let x = vp[c][side].add(r);
+                    *x = coef[c][side][1].mul_add(f[r], coef[c][side][0].mul_add(h[r], *x));
+                }
+            }
         }
-        xs[0] += dx;
-        ys[0] += dy;
+        for c in 0..P {
+            for side in 0..2 {
+                *vp[c][side] += coef[c][side][2];
+            }
+        }
     }
 }
 
@@ -511,14 +464,14 @@ impl UrvEigenvalues {
         while let Some(j) = columns.next() {
             let Some(j2) = columns.next() else {
                 let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
-                column_pair(simd, h, f, &mut upper[i..], &mut lower[i..], &tr);
+                column_pairs(simd, h, f, [(&mut upper[i..], &mut lower[i..])], &tr);
                 break;
             };
             let (head, tail) = x.split_at_mut(j2 * ld);
             let (upper, lower) = head[j * ld..(j + 1) * ld].split_at_mut(n);
             let (upper2, lower2) = tail[..ld].split_at_mut(n);
             let pairs = [(&mut upper[i..], &mut lower[i..]), (&mut upper2[i..], &mut lower2[i..])];
-            column_pairs2(simd, h, f, pairs, &tr);
+            column_pairs(simd, h, f, pairs, &tr);
         }
     }
 
@@ -679,11 +632,11 @@ mod tests {
                     let tr = Triple { tau_h: 1.3, c: 0.6, s: 0.8, tau_f: 1.1, hf: 0.2 };
                     let mut single = columns.clone();
                     let [a, b, c, d] = &mut single;
-                    column_pair(simd, &h, &f, a, b, &tr);
-                    column_pair(simd, &h, &f, c, d, &tr);
+                    column_pairs(simd, &h, &f, [(a, b)], &tr);
+                    column_pairs(simd, &h, &f, [(c, d)], &tr);
                     let mut paired = columns.clone();
                     let [a, b, c, d] = &mut paired;
-                    column_pairs2(simd, &h, &f, [(a, b), (c, d)], &tr);
+                    column_pairs(simd, &h, &f, [(a, b), (c, d)], &tr);
                     assert_eq!(paired, single, "length {len}");
                 }
             }
