@@ -16,15 +16,15 @@
 //! reflector, each overlapping the last one's store. Each column sees the same operations
 //! in the same order as before, so the eigenvalues are bit-identical.
 
-use super::kernels::{reflect32_rows_scalar, reflect3_rows_scalar, Reflector2, Reflector3};
-use crate::simd::Simd;
+use super::kernels::{apply, Reflector2, Reflector3, REFLECT32_ROWS, REFLECT3_ROWS};
+use crate::simd::{Scalar, Simd};
 
 /// Bulge positions whose left reflectors wait for one pass ([`LeftChain`]).
 pub(super) const CHAIN: usize = 4;
 
 /// The left reflectors of at most [`CHAIN`] consecutive bulge positions `k₀, k₀ + 1, …`
-/// whose application to the columns from [`LeftChain::far`] on waits for
-/// [`LeftChain::flush`].
+/// whose application to the columns from `k₀ + CHAIN + 3` on waits for
+/// [`LeftChain::flush`] ([`LeftChain::reflect`] applies each to the columns before them).
 pub(super) struct LeftChain<R> {
     k0: usize,
     count: usize,
@@ -34,14 +34,15 @@ pub(super) struct LeftChain<R> {
 /// A reflector [`LeftChain`] can hold: the 3×3 one of the bulge, or (periodic QR) the 3×3
 /// one followed by a 2×2 one on its last two rows.
 pub(super) trait ChainReflector: Copy + Default {
-    /// Applies the reflector at rows `k..` to columns `j0..=j1` (the scalar kernel).
-    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize));
+    /// Applies the reflector at rows `k..` to columns `j0..=j1` (its kernel of `simd`).
+    fn reflect<S: Simd>(self, simd: S, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize));
 
-    /// Applies `reflectors[q]` at rows `k0 + q..` in turn to each of columns `j0..=j1`.
+    /// Applies `reflectors[q]` at rows `k0 + q..` in turn to each of columns `j0..=j1`
+    /// (the scalar kernels).
     fn apply_scalar(hs: &mut [f64], n: usize, k0: usize, (j0, j1): (usize, usize), reflectors: &[Self]) {
         for j in j0..=j1 {
             for (q, &p) in reflectors.iter().enumerate() {
-                p.reflect_scalar(hs, n, k0 + q, (j, j));
+                p.reflect(Scalar, hs, n, k0 + q, (j, j));
             }
         }
     }
@@ -56,29 +57,33 @@ impl<R: ChainReflector> LeftChain<R> {
         LeftChain { k0: 0, count: 0, items: [R::default(); CHAIN] }
     }
 
-    /// The first column whose update by the reflector of position `k` waits (the chain's
-    /// first position plus `CHAIN + 3`).
-    pub(super) fn far(&self, k: usize) -> usize {
-        (if self.count == 0 { k } else { self.k0 }) + CHAIN + 3
-    }
-
-    /// Whether the chain holds [`CHAIN`] reflectors (to be flushed before the next).
-    pub(super) fn is_full(&self) -> bool {
-        self.count == CHAIN
-    }
-
-    /// Adds the reflector of position `k` (the next one after the chain's last).
-    pub(super) fn push(&mut self, k: usize, reflector: R) {
+    /// Applies the reflector of bulge position `k` (the next after the chain's last) from the
+    /// left to columns `first..=last` of the column-major `n × n` matrix `hs`: at once to
+    /// those before the chain's reach, the rest when the chain is flushed. A full chain is
+    /// flushed first.
+    pub(super) fn reflect<S: Simd>(
+        &mut self,
+        simd: S,
+        hs: &mut [f64],
+        n: usize,
+        k: usize,
+        (first, last): (usize, usize),
+        reflector: R,
+    ) {
+        if self.count == CHAIN {
+            self.flush(simd, hs, n, last);
+        }
         if self.count == 0 {
             self.k0 = k;
         }
         debug_assert_eq!(k, self.k0 + self.count, "consecutive positions");
+        reflector.reflect(simd, hs, n, k, (first, last.min(self.k0 + CHAIN + 2)));
         self.items[self.count] = reflector;
         self.count += 1;
     }
 
-    /// Applies the waiting reflectors to columns `far..=last` of the column-major `n × n`
-    /// matrix `hs`, and empties the chain.
+    /// Applies the waiting reflectors to columns `k₀ + CHAIN + 3..=last` of the column-major
+    /// `n × n` matrix `hs`, and empties the chain.
     pub(super) fn flush<S: Simd>(&mut self, _simd: S, hs: &mut [f64], n: usize, last: usize) {
         let (k0, items) = (self.k0, &self.items[..self.count]);
         let first = k0 + CHAIN + 3;
@@ -100,8 +105,8 @@ impl<R: ChainReflector> LeftChain<R> {
 }
 
 impl ChainReflector for Reflector3 {
-    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
-        reflect3_rows_scalar(hs, n, k, columns, self);
+    fn reflect<S: Simd>(self, simd: S, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
+        apply(simd, &REFLECT3_ROWS, hs, n, k, columns, self);
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -112,8 +117,8 @@ impl ChainReflector for Reflector3 {
 }
 
 impl ChainReflector for (Reflector3, Reflector2) {
-    fn reflect_scalar(self, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
-        reflect32_rows_scalar(hs, n, k, columns, self);
+    fn reflect<S: Simd>(self, simd: S, hs: &mut [f64], n: usize, k: usize, columns: (usize, usize)) {
+        apply(simd, &REFLECT32_ROWS, hs, n, k, columns, self);
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -208,35 +213,34 @@ mod tests {
     use crate::simd::{self, WithSimd};
     use crate::testing::Rng;
 
-    /// Flushing a chain gives, bit for bit, what applying each reflector to the same
-    /// columns in turn gives, with and without AVX2, for chains of every length.
+    /// Reflecting through a chain and flushing it gives, bit for bit, what applying each
+    /// reflector to all its columns in turn gives, with and without AVX2, for chains of every
+    /// length up to past two full chains (which flush themselves).
     #[test]
-    fn a_flushed_chain_is_its_reflectors_in_turn() {
+    fn a_chain_is_its_reflectors_in_turn() {
+        use crate::eig::kernels::{reflect32_rows_scalar, reflect3_rows_scalar};
         struct Check(usize);
         impl WithSimd for Check {
             type Output = ();
             fn with_simd<S: Simd>(self, simd: S) {
                 let n = self.0;
                 let mut rng = Rng(7 + n as u64);
-                for count in 1..=CHAIN {
-                    let k0 = 1;
-                    let last = n - 1;
+                let (k0, last) = (1, n - 1);
+                for count in (1..=2 * CHAIN + 1).filter(|&c| k0 + c < last) {
                     let h: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
                     let threes: Vec<Reflector3> =
                         (0..count).map(|_| ([rng.normal(), rng.normal()], 1.0 + rng.normal().abs())).collect();
                     let pairs: Vec<(Reflector3, Reflector2)> =
                         threes.iter().map(|&z| (z, (rng.normal(), 1.0 + rng.normal().abs()))).collect();
-                    let first = k0 + CHAIN + 3;
                     let (mut expected3, mut expected32) = (h.clone(), h.clone());
-                    for q in 0..count {
-                        reflect3_rows_scalar(&mut expected3, n, k0 + q, (first, last), threes[q]);
-                        reflect32_rows_scalar(&mut expected32, n, k0 + q, (first, last), pairs[q]);
-                    }
                     let (mut got3, mut got32) = (h.clone(), h.clone());
                     let (mut chain3, mut chain32) = (LeftChain::new(), LeftChain::new());
                     for q in 0..count {
-                        chain3.push(k0 + q, threes[q]);
-                        chain32.push(k0 + q, pairs[q]);
+                        let (k, columns) = (k0 + q, (k0 + q, last));
+                        reflect3_rows_scalar(&mut expected3, n, k, columns, threes[q]);
+                        reflect32_rows_scalar(&mut expected32, n, k, columns, pairs[q]);
+                        chain3.reflect(simd, &mut got3, n, k, columns, threes[q]);
+                        chain32.reflect(simd, &mut got32, n, k, columns, pairs[q]);
                     }
                     chain3.flush(simd, &mut got3, n, last);
                     chain32.flush(simd, &mut got32, n, last);

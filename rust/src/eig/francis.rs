@@ -7,7 +7,7 @@
 //! ```
 
 use super::chain::LeftChain;
-use super::kernels::{apply, apply_reflector, Reflector3, Side, REFLECT3_ROWS};
+use super::kernels::{apply_reflector, Reflector3, Side};
 use super::shifts::{francis_shifts, shift_vector, standard_2x2};
 use super::zero_below_subdiagonal;
 use crate::error::{Error, Result};
@@ -236,7 +236,7 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
     let mut chain = LeftChain::<Reflector3>::new();
     for k in m..i {
         let nr = 3.min(i - k + 1);
-        if nr < 3 || chain.is_full() {
+        if nr < 3 {
             chain.flush(simd, hs, n, i);
         }
         if k > m {
@@ -255,9 +255,7 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
             at!(k, k - 1) *= 1.0 - tau;
         }
         if nr == 3 {
-            let reflector = ([v[1], v[2]], tau);
-            apply(simd, &REFLECT3_ROWS, hs, n, k, (k, i.min(chain.far(k) - 1)), reflector);
-            chain.push(k, reflector);
+            chain.reflect(simd, hs, n, k, (k, i), ([v[1], v[2]], tau));
         } else {
             apply_reflector(simd, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
         }

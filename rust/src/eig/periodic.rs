@@ -9,9 +9,7 @@
 
 use super::chain::LeftChain;
 use super::francis::{francis_iteration, FrancisProblem};
-use super::kernels::{
-    apply, apply_reflector, reflect3_rows_scalar, Reflector3, Side, REFLECT32_COLS, REFLECT32_ROWS, REFLECT3_ROWS,
-};
+use super::kernels::{apply, apply_reflector, reflect3_rows_scalar, Reflector3, Side, REFLECT32_COLS};
 use super::shifts::{francis_shifts, shift_vector};
 use super::zero_below_subdiagonal;
 use crate::error::Result;
@@ -106,11 +104,10 @@ impl FrancisProblem for Product<'_> {
         let (mut chain_s, mut chain_t) = (LeftChain::<Reflector3>::new(), LeftChain::new());
         for k in l..i {
             let nr = 3.min(i - k + 1);
-            if nr < 3 || chain_s.is_full() {
+            if nr < 3 {
                 chain_s.flush(simd, s, n, i);
                 chain_t.flush(simd, t, n, i);
             }
-            let far = chain_s.far(k);
             if k > l {
                 for r in 0..nr {
                     v[r] = s[k + r + (k - 1) * n];
@@ -126,9 +123,7 @@ impl FrancisProblem for Product<'_> {
             }
             let last = k + nr - 1;
             if nr == 3 {
-                let reflector = ([v[1], v[2]], tau);
-                apply(simd, &REFLECT3_ROWS, s, n, k, (k, i.min(far - 1)), reflector);
-                chain_s.push(k, reflector);
+                chain_s.reflect(simd, s, n, k, (k, i), ([v[1], v[2]], tau));
             } else {
                 apply_reflector(simd, s, n, k, Side::Rows(k, i), &v[..nr], tau);
             }
@@ -153,8 +148,7 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            apply(simd, &REFLECT32_ROWS, t, n, k, (k + 2, i.min(far - 1)), (z1, z2));
-            chain_t.push(k, (z1, z2));
+            chain_t.reflect(simd, t, n, k, (k + 2, i), (z1, z2));
             apply(simd, &REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
         }
         chain_s.flush(simd, s, n, i);
