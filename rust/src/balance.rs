@@ -67,33 +67,30 @@ pub struct Balanced {
 /// Shapes are the caller's responsibility (`A` n×n, `B` n×m, `C` p×n).
 pub fn balance(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Balanced {
     let n = a.nrows();
-    let mut a = a.to_owned();
-    let mut b = b.to_owned();
-    let mut c = c.to_owned();
-    let mut t = vec![1.0; n];
-    let mut at = a.transpose().to_owned();
+    let mut scaling = Scaling::new(a);
+    // Column i of C and row i of B scale as t_i and 1/t_i: their sums are taken once.
+    let c_sums: Vec<f64> = (0..n).map(|i| (0..c.nrows()).map(|k| c[(k, i)].abs()).sum()).collect();
+    let b_sums: Vec<f64> = (0..n).map(|i| (0..b.ncols()).map(|k| b[(i, k)].abs()).sum()).collect();
     for _sweep in 0..MAX_SWEEPS {
         let mut changed = false;
         for i in 0..n {
-            let (mut col, mut row) = off_diagonal_norms(&a, &at, i);
-            col += (0..c.nrows()).map(|k| c[(k, i)].abs()).sum::<f64>();
-            row += (0..b.ncols()).map(|k| b[(i, k)].abs()).sum::<f64>();
-            let Some(f) = radix_factor(|f| col * f, |f| row / f, t[i]) else { continue };
+            let [col, row] = scaling.sums(i, []);
+            let (col, row) = (col + scaling.t[i] * c_sums[i], row + scaling.s[i] * b_sums[i]);
+            let Some(f) = radix_factor(|f| col * f, |f| row / f, scaling.t[i]) else { continue };
             changed = true;
-            t[i] *= f;
-            scale_state(&mut a, &mut at, i, f);
-            for k in 0..b.ncols() {
-                b[(i, k)] /= f;
-            }
-            for k in 0..c.nrows() {
-                c[(k, i)] *= f;
-            }
+            scaling.scale(i, f);
         }
         if !changed {
             break;
         }
     }
-    Balanced { a, b, c, t }
+    let Scaling { a: mut scaled, t, s, .. } = scaling;
+    scale_similar(&mut scaled, &s, &t);
+    let (ones_m, ones_p) = (vec![1.0; b.ncols()], vec![1.0; c.nrows()]);
+    let (mut b, mut c) = (b.to_owned(), c.to_owned());
+    scale_similar(&mut b, &s, &ones_m);
+    scale_similar(&mut c, &ones_p, &t);
+    Balanced { a: scaled, b, c, t }
 }
 
 /// Balances the Hamiltonian `[A G; −Q −Aᵀ]` of `(A, B, C)`, `G = BBᵀ`, `Q = CᵀC`, by the
@@ -119,49 +116,98 @@ pub fn balance_hamiltonian(
 ) -> bool {
     let n = a.nrows();
     let before = hamiltonian_norm(a, g, q);
-    let (mut a1, mut g1, mut q1) = (a.clone(), g.clone(), q.clone());
-    let mut a1t = a.transpose().to_owned();
-    let mut t = vec![1.0; n];
+    let mut scaling = Scaling::new(a.as_ref());
     for _sweep in 0..HAMILTONIAN_SWEEPS {
         let mut changed = false;
         for i in 0..n {
             // Row i of [A G] and column i of [A; Q] after scaling state i by f: the
             // off-diagonal parts go as 1/f and f, the diagonals g_ii, q_ii as 1/f², f².
-            // G and Q are symmetric: row i of G is its column i.
-            let (mut col, mut row) = off_diagonal_norms(&a1, &a1t, i);
-            col += off_diagonal_sum(q1.col_as_slice(i), i);
-            row += off_diagonal_sum(g1.col_as_slice(i), i);
-            let (gd, qd) = (g1[(i, i)].abs(), q1[(i, i)].abs());
+            // G and Q are symmetric: row i of G is its column i. Scaled, g_ki is
+            // g_ki s_k s_i and q_ki is q_ki t_k t_i.
+            let (t, s) = (&scaling.t, &scaling.s);
+            let [col, row, q_col, g_row] = scaling.sums(i, [(q.col_as_slice(i), t), (g.col_as_slice(i), s)]);
+            let (col, row) = (col + t[i] * q_col, row + s[i] * g_row);
+            let (gd, qd) = (g[(i, i)].abs() * (s[i] * s[i]), q[(i, i)].abs() * (t[i] * t[i]));
             let cc = |f: f64| col * f + qd * f * f;
             let rr = |f: f64| row / f + gd / (f * f);
             let Some(f) = radix_factor(cc, rr, t[i]) else { continue };
             changed = true;
-            t[i] *= f;
-            scale_state(&mut a1, &mut a1t, i, f);
-            for k in 0..n {
-                g1[(i, k)] /= f;
-                q1[(i, k)] *= f;
-            }
-            g1.col_as_slice_mut(i).iter_mut().for_each(|x| *x /= f);
-            q1.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= f);
+            scaling.scale(i, f);
         }
         if !changed {
             break;
         }
     }
+    let Scaling { a: mut a1, t, s, .. } = scaling;
+    scale_similar(&mut a1, &s, &t);
+    let (mut g1, mut q1) = (g.clone(), q.clone());
+    scale_similar(&mut g1, &s, &s);
+    scale_similar(&mut q1, &t, &t);
     if hamiltonian_norm(&a1, &g1, &q1) * min_gain >= before {
         return false;
     }
     (*a, *g, *q) = (a1, g1, q1);
-    for i in 0..n {
-        for k in 0..b.ncols() {
-            b[(i, k)] /= t[i];
-        }
-        for k in 0..c.nrows() {
-            c[(k, i)] *= t[i];
-        }
-    }
+    let (ones_m, ones_p) = (vec![1.0; b.ncols()], vec![1.0; c.nrows()]);
+    scale_similar(b, &s, &ones_m);
+    scale_similar(c, &ones_p, &t);
     true
+}
+
+/// `M ← diag(left) M diag(right)` (powers of two: exact).
+fn scale_similar(m: &mut Mat<f64>, left: &[f64], right: &[f64]) {
+    for (j, &r) in right.iter().enumerate() {
+        m.col_as_slice_mut(j).iter_mut().zip(left).for_each(|(x, &l)| *x = *x * l * r);
+    }
+}
+
+/// The running state scaling of a balancing, `t` and `s = 1/t` (powers of two), over the
+/// unscaled `A` and a copy of `Aᵀ` (whose columns are `A`'s rows, contiguous).
+///
+/// The scaled entries are never stored: `(T⁻¹AT)_ki = a_ki s_k t_i` exactly (products with
+/// powers of two are exact), and a sum of such terms scaled by a common power of two is that
+/// power times the sum, bit for bit, so the sums below are those of the scaled matrices.
+struct Scaling {
+    a: Mat<f64>,
+    at: Mat<f64>,
+    t: Vec<f64>,
+    s: Vec<f64>,
+}
+
+impl Scaling {
+    fn new(a: MatRef<'_, f64>) -> Self {
+        let n = a.nrows();
+        Self { a: a.to_owned(), at: a.transpose().to_owned(), t: vec![1.0; n], s: vec![1.0; n] }
+    }
+
+    /// State `i` scaled by `f` (a power of two).
+    fn scale(&mut self, i: usize, f: f64) {
+        self.t[i] *= f;
+        self.s[i] = 1.0 / self.t[i];
+    }
+
+    /// `[col, row, extra…]`: the off-diagonal 1-norms of column `i` and row `i` of `T⁻¹AT`,
+    /// then `Σ_{k≠i} |x_k| w_k` for each `(x, w)` of `extra`, all in one pass (independent
+    /// sums, each added in the order `k = 0, 1, …`).
+    fn sums<const E: usize, const N: usize>(&self, i: usize, extra: [(&[f64], &[f64]); E]) -> [f64; N] {
+        const { assert!(N == E + 2, "two sums of A and one per extra") };
+        let n = self.t.len();
+        let (col, row) = (&self.a.col_as_slice(i)[..n], &self.at.col_as_slice(i)[..n]);
+        let (t, s) = (&self.t[..n], &self.s[..n]);
+        let extra = extra.map(|(x, w)| (&x[..n], &w[..n]));
+        let mut sums = [0.0; N];
+        for range in [0..i, i + 1..n] {
+            for k in range {
+                sums[0] += col[k].abs() * s[k];
+                sums[1] += row[k].abs() * t[k];
+                for e in 0..E {
+                    sums[e + 2] += extra[e].0[k].abs() * extra[e].1[k];
+                }
+            }
+        }
+        sums[0] *= self.t[i];
+        sums[1] *= self.s[i];
+        sums
+    }
 }
 
 /// Sweeps of [`balance_hamiltonian`] at most: each one costs `O(n²)`, and a few bring `‖H‖`
@@ -171,17 +217,6 @@ const HAMILTONIAN_SWEEPS: usize = 20;
 
 /// Sweeps of the Parlett–Reinsch iteration at most (it stops when no scaling changes).
 const MAX_SWEEPS: usize = 200;
-
-/// `(Σ_{j≠i} |a_ji|, Σ_{j≠i} |a_ij|)`: column and row `i` of `A` off the diagonal, the
-/// row read as column `i` of the copy `at = Aᵀ` (contiguous, summed in the same order).
-fn off_diagonal_norms(a: &Mat<f64>, at: &Mat<f64>, i: usize) -> (f64, f64) {
-    (off_diagonal_sum(a.col_as_slice(i), i), off_diagonal_sum(at.col_as_slice(i), i))
-}
-
-/// `Σ_{k≠i} |x_k|`.
-fn off_diagonal_sum(x: &[f64], i: usize) -> f64 {
-    x[..i].iter().chain(&x[i + 1..]).map(|v| v.abs()).sum()
-}
 
 /// `‖[A G; −Q −Aᵀ]‖_F`.
 fn hamiltonian_norm(a: &Mat<f64>, g: &Mat<f64>, q: &Mat<f64>) -> f64 {
@@ -208,18 +243,6 @@ fn radix_factor(col: impl Fn(f64) -> f64, row: impl Fn(f64) -> f64, t: f64) -> O
         f /= RADIX;
     }
     (col(f) + row(f) < FACTOR * (col(1.0) + row(1.0))).then_some(f)
-}
-
-/// `A ← T⁻¹AT` for `T = I` but `t_i = f`: row `i` divided by `f`, column `i` multiplied;
-/// the same on the copy `at = Aᵀ` (its column `i` divided, its row `i` multiplied).
-fn scale_state(a: &mut Mat<f64>, at: &mut Mat<f64>, i: usize, f: f64) {
-    // f is a power of two: multiplying by 1/f is dividing by f, exactly.
-    for (m, row, col) in [(a, 1.0 / f, f), (at, f, 1.0 / f)] {
-        for j in 0..m.ncols() {
-            m[(i, j)] *= row;
-        }
-        m.col_as_slice_mut(i).iter_mut().for_each(|x| *x *= col);
-    }
 }
 
 #[cfg(test)]
