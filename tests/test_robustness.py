@@ -75,6 +75,17 @@ def test_coordinates_and_beam_at_are_inverse_and_the_grid_has_the_corners():
             [b.youngs_modulus, b.density],
             rtol=1e-14,
         )
+    samples = unc.sample(beam, 50, seed=3) + [beam, unc.beam_at(beam, [1, -1, 0, 1, -1])]
+    many = unc.coordinates_of(beam, samples)
+    assert many.shape == (52, 5) and np.all(np.abs(many) <= 1)
+    fields = ("youngs_modulus", "density", "piezo_youngs_modulus", "piezo_density")
+    for b, delta in zip(samples, many, strict=True):
+        back = unc.beam_at(beam, delta)
+        np.testing.assert_allclose(
+            [getattr(back, f) for f in fields], [getattr(b, f) for f in fields], rtol=1e-14
+        )
+        assert back.damping.zeta == pytest.approx(b.damping.zeta, rel=1e-14)
+    np.testing.assert_array_equal(many[-2:], [[0, 0, 0, 0, 0], [1, -1, 0, 1, -1]])
     corner = unc.beam_at(beam, [1, -1, 1, -1, -1])
     assert corner.youngs_modulus == pytest.approx(1.875e11) and corner.damping.zeta == pytest.approx(0.005)
     grid = sb.Uncertainty({"density": 0.1, "damping": (0.005, 0.02)}).grid(beam, 3)

@@ -455,7 +455,7 @@ def monte_carlo(
     return MonteCarloResult(
         beams=beams,
         fields=unc.fields,
-        coordinates=np.array([unc.coordinates(beam, b) for b in beams]),
+        coordinates=unc.coordinates_of(beam, beams),
         stable=np.array([e.stable for e in evaluations]),
         spectral_abscissa=np.array([e.spectral_abscissa for e in evaluations]),
         norms=np.array([e.norm for e in evaluations]),

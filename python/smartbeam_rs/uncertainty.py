@@ -202,12 +202,23 @@ class Uncertainty:
 
     def coordinates(self, beam: Beam, sample: Beam) -> np.ndarray:
         """The normalised coordinates of ``sample`` in this box about ``beam``."""
-        out = []
-        for r in self.ranges(beam):
-            value = _nominal(sample, r.field)
-            side = (r.high - r.nominal) if value >= r.nominal else (r.nominal - r.low)
-            out.append(0.0 if side == 0 else (value - r.nominal) / side)
-        return np.array(out)
+        return self.coordinates_of(beam, [sample])[0]
+
+    def coordinates_of(self, beam: Beam, samples) -> np.ndarray:
+        r"""The normalised coordinates of each of ``samples``, shape ``(len(samples), p)``:
+        :math:`(v - v_0)/(v_{hi} - v_0)` above the nominal value :math:`v_0`,
+        :math:`(v - v_0)/(v_0 - v_{lo})` below it (0 for a field of zero width)."""
+        ranges = self.ranges(beam)
+        values = np.array([[_nominal(b, r.field) for r in ranges] for b in samples], dtype=float)
+        values = values.reshape(len(samples), len(ranges))
+        nominal = np.array([r.nominal for r in ranges])
+        side = np.where(
+            values >= nominal,
+            np.array([r.high - r.nominal for r in ranges]),
+            np.array([r.nominal - r.low for r in ranges]),
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(side == 0, 0.0, (values - nominal) / np.where(side == 0, 1.0, side))
 
     def sample(self, beam: Beam, n: int, seed: int = 0) -> list[Beam]:
         """``n`` beams, every uncertain field independent and uniform in its range.
