@@ -176,7 +176,14 @@ struct Scaling {
 impl Scaling {
     fn new(a: MatRef<'_, f64>) -> Self {
         let n = a.nrows();
-        Self { a: a.to_owned(), at: a.transpose().to_owned(), t: vec![1.0; n], s: vec![1.0; n] }
+        let a = a.to_owned();
+        let mut at = Mat::zeros(n, n);
+        for j in 0..n {
+            for (i, &x) in a.col_as_slice(j).iter().enumerate() {
+                at.col_as_slice_mut(i)[j] = x;
+            }
+        }
+        Self { a, at, t: vec![1.0; n], s: vec![1.0; n] }
     }
 
     /// State `i` scaled by `f` (a power of two).

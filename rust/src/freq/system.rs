@@ -58,10 +58,21 @@ impl HessenbergSystem {
     /// per-frequency kernel).
     pub(crate) fn from_hessenberg(h: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>) -> Self {
         let n = h.nrows();
-        let neg_h_rows = (0..n * n).map(|k| -h[(k / n, k % n)]).collect();
-        let c_rows = (0..c.nrows() * n).map(|k| c[(k / n, k % n)]).collect();
         let s = row_stride(b.ncols());
-        let b_rows = (0..n * s).map(|k| if k % s < b.ncols() { b[(k / s, k % s)] } else { 0.0 }).collect();
+        let (mut neg_h_rows, mut c_rows, mut b_rows) = (vec![0.0; n * n], vec![0.0; c.nrows() * n], vec![0.0; n * s]);
+        for j in 0..n {
+            for (i, &x) in h.col_as_slice(j).iter().enumerate() {
+                neg_h_rows[i * n + j] = -x;
+            }
+            for (r, &x) in c.col_as_slice(j).iter().enumerate() {
+                c_rows[r * n + j] = x;
+            }
+        }
+        for q in 0..b.ncols() {
+            for (i, &x) in b.col_as_slice(q).iter().enumerate() {
+                b_rows[i * s + q] = x;
+            }
+        }
         HessenbergSystem { h, b, c, d, neg_h_rows, b_rows, c_rows }
     }
 
