@@ -269,9 +269,19 @@ const HAMILTONIAN_BALANCE_GAIN: f64 = 16.0;
 /// skipping them halved the σ_max evaluations (about 40 to 18).
 const RESONANT_DAMPING: f64 = 0.5;
 
-/// A test frequency other than the best is polished by [`Evaluator::refine`] before the
-/// first Hamiltonian test only when its σ_max is at least this fraction of the bound.
+/// In a warm-started search, the runner-up test frequency and the warm start are polished by
+/// [`Evaluator::refine`] before the first Hamiltonian test only when their σ_max is at least
+/// this fraction of the bound. Kept for the optimisers' paths: their searches are sensitive to
+/// the last digits of each norm (with [`COLD_REFINE_FRACTION`] here too, the order-2 search
+/// on the 8-element beam of `bench_hifoo.py` ended 1.330× the full-order γ instead of 1.134×).
 const REFINE_FRACTION: f64 = 0.5;
+
+/// [`REFINE_FRACTION`] for a cold search (every resonance sampled): the runner-up is polished
+/// only when its σ_max is within 3 % of the best one's. Further below, its polished peak rarely
+/// beats the best one's, and the Hamiltonian test finds it when it does (1000 full-order
+/// Monte Carlo loops of the paper: 1054 Hamiltonian tests instead of 1050, norms the same to
+/// 10⁻¹³, 3 % less time than with 0.5).
+const COLD_REFINE_FRACTION: f64 = 0.97;
 
 /// σ_max evaluations (with slopes) on the Hessenberg form, at `jω` or (discrete) `e^{jωT}`.
 struct Evaluator {
@@ -874,16 +884,17 @@ fn level_set(
     match opts.method {
         NormMethod::LevelSet => {
             // The best test frequency is polished; the runner-up and the warm start only
-            // when their σ_max comes within REFINE_FRACTION of the bound so far (a peak
-            // whose σ at the nearby pole is that far below is rare, and the Hamiltonian test
-            // finds it anyway), and each frequency once.
+            // when their σ_max comes within a fraction of the bound so far (REFINE_FRACTION,
+            // COLD_REFINE_FRACTION: a peak whose σ at the nearby pole is that far below is
+            // rare, and the Hamiltonian test finds it anyway), and each frequency once.
             let warm = opts.warm_frequency.and_then(|w| samples.iter().find(|s| s.1 == w).copied());
             let mut polished: Vec<f64> = Vec::with_capacity(3);
+            let fraction = if opts.warm_frequency.is_some() { REFINE_FRACTION } else { COLD_REFINE_FRACTION };
             for (k, (s, w)) in samples.iter().take(2).copied().chain(warm).enumerate() {
                 if reached(lower) {
                     break;
                 }
-                if polished.contains(&w) || (k > 0 && s < REFINE_FRACTION * lower) {
+                if polished.contains(&w) || (k > 0 && s < fraction * lower) {
                     continue;
                 }
                 polished.push(w);
