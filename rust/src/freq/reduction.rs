@@ -39,9 +39,16 @@ pub(super) fn reduce(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f6
         return reduce_dense(a, b, c);
     };
     let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
-    let mut h = Mat::from_fn(n, n, |i, j| a[(order[i], order[j])]);
-    let mut bp = Mat::from_fn(n, m, |i, j| b[(order[i], j)]);
-    let mut cp = Mat::from_fn(p, n, |i, j| c[(i, order[j])]);
+    let (mut h, mut bp, mut cp) = (Mat::zeros(n, n), Mat::zeros(n, m), Mat::zeros(p, n));
+    for (j, &oj) in order.iter().enumerate() {
+        let source = a.col_as_slice(oj);
+        h.col_as_slice_mut(j).iter_mut().zip(&order).for_each(|(x, &oi)| *x = source[oi]);
+        cp.col_as_slice_mut(j).copy_from_slice(c.col_as_slice(oj));
+    }
+    for q in 0..m {
+        let source = b.col_as_slice(q);
+        bp.col_as_slice_mut(q).iter_mut().zip(&order).for_each(|(x, &oi)| *x = source[oi]);
+    }
     for window in bounds.windows(2) {
         let (s, e) = (window[0], window[1]);
         let k = e - s;
@@ -52,28 +59,32 @@ pub(super) fn reduce(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f6
         // and on its columns above it (and of C) from the right.
         let (right, above) = (n - e, s);
         let block = h.as_ref().submatrix(s, s, k, k).to_owned();
-        let rows =
-            Mat::from_fn(k, right + m, |i, j| if j < right { h[(s + i, e + j)] } else { bp[(s + i, j - right)] });
-        let cols = Mat::from_fn(above + p, k, |i, j| if i < above { h[(i, s + j)] } else { cp[(i - above, s + j)] });
+        // Column j of `rows`: rows s..e of column e + j of H, then of column j − right of B.
+        let row_source = |j: usize| if j < right { (e + j, false) } else { (j - right, true) };
+        let mut rows = Mat::zeros(k, right + m);
+        for j in 0..right + m {
+            let (col, in_b) = row_source(j);
+            let source = if in_b { bp.col_as_slice(col) } else { h.col_as_slice(col) };
+            rows.col_as_slice_mut(j).copy_from_slice(&source[s..e]);
+        }
+        // Column j of `cols`: rows 0..s of column s + j of H over column s + j of C.
+        let mut cols = Mat::zeros(above + p, k);
+        for j in 0..k {
+            let target = cols.col_as_slice_mut(j);
+            target[..above].copy_from_slice(&h.col_as_slice(s + j)[..above]);
+            target[above..].copy_from_slice(cp.col_as_slice(s + j));
+        }
         let (block, rows, cols) = reduce_dense(block, rows, cols);
         h.as_mut().submatrix_mut(s, s, k, k).copy_from(&block);
         for j in 0..right + m {
-            for i in 0..k {
-                if j < right {
-                    h[(s + i, e + j)] = rows[(i, j)];
-                } else {
-                    bp[(s + i, j - right)] = rows[(i, j)];
-                }
-            }
+            let (col, in_b) = row_source(j);
+            let target = if in_b { bp.col_as_slice_mut(col) } else { h.col_as_slice_mut(col) };
+            target[s..e].copy_from_slice(rows.col_as_slice(j));
         }
         for j in 0..k {
-            for i in 0..above + p {
-                if i < above {
-                    h[(i, s + j)] = cols[(i, j)];
-                } else {
-                    cp[(i - above, s + j)] = cols[(i, j)];
-                }
-            }
+            let source = cols.col_as_slice(j);
+            h.col_as_slice_mut(s + j)[..above].copy_from_slice(&source[..above]);
+            cp.col_as_slice_mut(s + j).copy_from_slice(&source[above..]);
         }
     }
     (h, bp, cp)
@@ -100,7 +111,14 @@ fn triangular_blocks(a: MatRef<'_, f64>) -> Option<(Vec<usize>, Vec<usize>)> {
     if n < 2 {
         return None;
     }
-    let edge = |i: usize, j: usize| i != j && a[(i, j)] != 0.0;
+    // The pattern row by row, for the first pass's walks along the rows.
+    let mut out_edges = vec![false; n * n];
+    for j in 0..n {
+        for (i, &x) in a.col(j).iter().enumerate() {
+            out_edges[i * n + j] = i != j && x != 0.0;
+        }
+    }
+    let edge = |i: usize, j: usize| out_edges[i * n + j];
     // Pass 1: the states by finishing time of a depth-first search along the edges.
     let mut finished = Vec::with_capacity(n);
     let mut seen = vec![false; n];

@@ -82,11 +82,21 @@ impl HessenbergSystem {
     /// `B' = J C̃ᵀ`, `C' = B̃ᵀ J`, `D' = Dᵀ` give `G'(jω) = G(jω)ᵀ`, so a sweep of the
     /// transposed model solves `p` right-hand sides per frequency instead of `m`.
     pub fn transposed(&self) -> Self {
-        let n = self.n_states();
-        let flip = |i: usize| n - 1 - i;
-        let h = Mat::from_fn(n, n, |i, j| self.h[(flip(j), flip(i))]);
-        let b = Mat::from_fn(n, self.n_outputs(), |i, r| self.c[(r, flip(i))]);
-        let c = Mat::from_fn(self.n_inputs(), n, |q, j| self.b[(flip(j), q)]);
+        let (n, m, p) = (self.n_states(), self.n_inputs(), self.n_outputs());
+        let stride = row_stride(m);
+        let (mut h, mut b, mut c) = (Mat::zeros(n, n), Mat::zeros(n, p), Mat::zeros(m, n));
+        // H'_ij = H_{n−1−j, n−1−i}: column j of H' is row n − 1 − j of H reversed, read from
+        // the row-major −H; likewise B' from the rows of C̃ and C' from those of B̃.
+        for j in 0..n {
+            let row = &self.neg_h_rows[(n - 1 - j) * n..(n - j) * n];
+            h.col_as_slice_mut(j).iter_mut().zip(row.iter().rev()).for_each(|(x, &y)| *x = -y);
+            let b_row = &self.b_rows[(n - 1 - j) * stride..(n - 1 - j) * stride + m];
+            c.col_as_slice_mut(j).copy_from_slice(b_row);
+        }
+        for r in 0..p {
+            let c_row = &self.c_rows[r * n..(r + 1) * n];
+            b.col_as_slice_mut(r).iter_mut().zip(c_row.iter().rev()).for_each(|(x, &y)| *x = y);
+        }
         Self::from_hessenberg(h, b, c, self.d.transpose().to_owned())
     }
 
