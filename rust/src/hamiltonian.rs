@@ -252,20 +252,11 @@ mod tests {
     use crate::testing::Rng;
     use faer::Mat;
 
-    fn random_hamiltonian(rng: &mut Rng, n: usize) -> [Mat<f64>; 3] {
-        let f = rng.mat(n, n);
-        let g0 = rng.mat(n, n);
-        let q0 = rng.mat(n, n);
-        let g = &g0 + g0.transpose();
-        let q = &q0 + q0.transpose();
-        [f, g, q]
-    }
-
     #[test]
     fn squares_match_a_dense_eigenvalue_solve() {
         let mut rng = Rng(77);
         for n in [1usize, 2, 3, 5, 12, 30] {
-            let [f, g, q] = random_hamiltonian(&mut rng, n);
+            let [f, g, q] = rng.hamiltonian_blocks(n);
             let h = Mat::<f64>::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
                 (true, true) => f[(i, j)],
                 (true, false) => g[(i, j - n)],
@@ -296,8 +287,8 @@ mod tests {
         // whose contents from another Hamiltonian must not leak into the next compute.
         let mut rng = Rng(78);
         let n = 9;
-        let [f1, g1, q1] = random_hamiltonian(&mut rng, n);
-        let [f2, g2, q2] = random_hamiltonian(&mut rng, n);
+        let [f1, g1, q1] = rng.hamiltonian_blocks(n);
+        let [f2, g2, q2] = rng.hamiltonian_blocks(n);
         SquareReduced::new(n + 1).recycle();
         let mut spare = SquareReduced::reused(n);
         assert_eq!(spare.n, n);

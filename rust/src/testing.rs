@@ -24,6 +24,14 @@ impl Rng {
     pub(crate) fn mat(&mut self, r: usize, c: usize) -> Mat<f64> {
         Mat::from_fn(r, c, |_, _| self.normal())
     }
+
+    /// The blocks `[F, G, Q]` of a random Hamiltonian `[F G; Q −Fᵀ]` of order `2n`
+    /// (`G`, `Q` symmetric).
+    pub(crate) fn hamiltonian_blocks(&mut self, n: usize) -> [Mat<f64>; 3] {
+        let f = self.mat(n, n);
+        let (g0, q0) = (self.mat(n, n), self.mat(n, n));
+        [f, &g0 + g0.transpose(), &q0 + q0.transpose()]
+    }
 }
 
 /// `T M T⁻¹` for a random `T` whose diagonal is `spread` times its off-diagonal scale

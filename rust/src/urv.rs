@@ -649,12 +649,8 @@ mod tests {
     fn a_recycled_workspace_gives_what_a_fresh_one_gives() {
         let mut rng = Rng(82);
         let n = 11;
-        let hamiltonian_blocks = |rng: &mut Rng| {
-            let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
-            [rng.mat(n, n), &g0 + g0.transpose(), &q0 + q0.transpose()]
-        };
-        let [f1, g1, q1] = hamiltonian_blocks(&mut rng);
-        let [f2, g2, q2] = hamiltonian_blocks(&mut rng);
+        let [f1, g1, q1] = rng.hamiltonian_blocks(n);
+        let [f2, g2, q2] = rng.hamiltonian_blocks(n);
         UrvEigenvalues::new(n + 1).recycle();
         let mut spare = UrvEigenvalues::reused(n);
         assert_eq!(spare.n, n);
@@ -693,9 +689,7 @@ mod tests {
         let mut rng = Rng(5);
         for n in [1usize, 2, 3, 4, 5, 8, 13, 30, 72] {
             for _ in 0..3 {
-                let f = rng.mat(n, n);
-                let (g0, q0) = (rng.mat(n, n), rng.mat(n, n));
-                let (g, q) = (&g0 + g0.transpose(), &q0 + q0.transpose());
+                let [f, g, q] = rng.hamiltonian_blocks(n);
                 let h = hamiltonian(&f, &g, &q);
                 let mut urv = UrvEigenvalues::new(n);
                 urv.compute(f.as_ref(), g.as_ref(), q.as_ref()).unwrap();
