@@ -217,8 +217,7 @@ class Uncertainty:
             np.array([r.high - r.nominal for r in ranges]),
             np.array([r.nominal - r.low for r in ranges]),
         )
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(side == 0, 0.0, (values - nominal) / np.where(side == 0, 1.0, side))
+        return np.where(side == 0, 0.0, (values - nominal) / np.where(side == 0, 1.0, side))
 
     def sample(self, beam: Beam, n: int, seed: int = 0) -> list[Beam]:
         """``n`` beams, every uncertain field independent and uniform in its range.

@@ -280,7 +280,7 @@ const REFINE_FRACTION: f64 = 0.5;
 /// only when its σ_max is within 3 % of the best one's. Further below, its polished peak rarely
 /// beats the best one's, and the Hamiltonian test finds it when it does (1000 full-order
 /// Monte Carlo loops of the paper: 1054 Hamiltonian tests instead of 1050, norms the same to
-/// 10⁻¹³, 3 % less time than with 0.5).
+/// 1.4·10⁻¹³, 3 % less time than with 0.5).
 const COLD_REFINE_FRACTION: f64 = 0.97;
 
 /// σ_max evaluations (with slopes) on the Hessenberg form, at `jω` or (discrete) `e^{jωT}`.
