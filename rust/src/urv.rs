@@ -219,7 +219,12 @@ unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut 
     let len = h.len();
     let split = len / 4 * 4;
     let (hp, fp) = (h.as_ptr(), f.as_ptr());
-    let vp = pairs.map(|(x, y)| [x.as_mut_ptr(), y.as_mut_ptr()]);
+    // Plain loops throughout: a closure does not inherit this function's target features,
+    // and one left out of line costs a call per entry.
+    let mut vp = [[std::ptr::null_mut::<f64>(); 2]; P];
+    for (c, (x, y)) in pairs.into_iter().enumerate() {
+        vp[c] = [x.as_mut_ptr(), y.as_mut_ptr()];
+    }
     // SAFETY (whole body): every offset is below `len`, the common length.
     unsafe {
         // Per column: hᵀx, fᵀx, hᵀy, fᵀy in four lanes each.
@@ -236,7 +241,12 @@ unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut 
             }
             k += 4;
         }
-        let mut d = acc.map(|a| a.map(|v| hsum(v)));
+        let mut d = [[0.0f64; 4]; P];
+        for c in 0..P {
+            for q in 0..4 {
+                d[c][q] = hsum(acc[c][q]);
+            }
+        }
         for r in split..len {
             for c in 0..P {
                 for side in 0..2 {
@@ -247,13 +257,17 @@ unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut 
             }
         }
         // Per column and side: the coefficients (a, b, δ) of h, f and e₀.
-        let coef: [[[f64; 3]; 2]; P] = std::array::from_fn(|c| {
+        let mut coef = [[[0.0f64; 3]; 2]; P];
+        let (mut va, mut vb) = ([[_mm256_setzero_pd(); 2]; P], [[_mm256_setzero_pd(); 2]; P]);
+        for c in 0..P {
             let [x, y] = vp[c];
             let [ax, bx, dx, ay, by, dy] = tr.coefficients([d[c][0], d[c][1], *x], [d[c][2], d[c][3], *y]);
-            [[ax, bx, dx], [ay, by, dy]]
-        });
-        let va = coef.map(|c| c.map(|s| _mm256_set1_pd(s[0])));
-        let vb = coef.map(|c| c.map(|s| _mm256_set1_pd(s[1])));
+            coef[c] = [[ax, bx, dx], [ay, by, dy]];
+            for side in 0..2 {
+                va[c][side] = _mm256_set1_pd(coef[c][side][0]);
+                vb[c][side] = _mm256_set1_pd(coef[c][side][1]);
+            }
+        }
         k = 0;
         while k < split {
             let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
@@ -282,6 +296,16 @@ unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut 
             }
         }
     }
+}
+
+/// Eight entries in two registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn load8(v: &[f64; 8]) -> [std::arch::x86_64::__m256d; 2] {
+    use std::arch::x86_64::*;
+    // SAFETY: both halves of `v` are readable.
+    unsafe { [_mm256_loadu_pd(v.as_ptr()), _mm256_loadu_pd(v.as_ptr().add(4))] }
 }
 
 /// [`right_rows`] on eight rows in AVX2/FMA registers (two vectors per column and side).
@@ -325,8 +349,8 @@ unsafe fn row_block8_avx2(
             let right = [lanes[2 * (2 + half)][lane], lanes[2 * (2 + half) + 1][lane], r0];
             [al[q], bl[q], dl[q], ar[q], br[q], dr[q]] = tr.coefficients(left, right);
         }
-        let load = |v: &[f64; 8]| [_mm256_loadu_pd(v.as_ptr()), _mm256_loadu_pd(v.as_ptr().add(4))];
-        let (al, bl, ar, br) = (load(&al), load(&bl), load(&ar), load(&br));
+        let (al, bl) = (load8(&al), load8(&bl));
+        let (ar, br) = (load8(&ar), load8(&br));
         for k in 0..h.len() {
             let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
             let (cl, cr) = (p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r));

@@ -162,7 +162,8 @@ pub(super) unsafe fn reflect32_cols_avx2(
     // SAFETY (whole body): every pointer is `p + r + j·n` with `r ≤ r1 < n`, `j ≤ k + 2 < n`.
     unsafe {
         let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
-        let [vv2, vv3, tt1, tt2, tt3, ww2, uu1, uu2] = [v2, v3, t1, t2, t3, w2, u1, u2].map(|x| _mm256_set1_pd(x));
+        let (vv2, vv3, tt1, tt2) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3), _mm256_set1_pd(t1), _mm256_set1_pd(t2));
+        let (tt3, ww2, uu1, uu2) = (_mm256_set1_pd(t3), _mm256_set1_pd(w2), _mm256_set1_pd(u1), _mm256_set1_pd(u2));
         let end = r1 + 1;
         let mut r = r0;
         while r + 4 <= end {
@@ -240,7 +241,12 @@ pub(super) fn reflect_column_triples(
         _mm256_permute4x64_pd(sums, 0xAA),
         _mm256_permute4x64_pd(sums, 0xFF),
     ];
-    [0, 1, 2, 3].map(|c| _mm256_sub_pd(x[c], _mm256_mul_pd(s[c], t)))
+    [
+        _mm256_sub_pd(x[0], _mm256_mul_pd(s[0], t)),
+        _mm256_sub_pd(x[1], _mm256_mul_pd(s[1], t)),
+        _mm256_sub_pd(x[2], _mm256_mul_pd(s[2], t)),
+        _mm256_sub_pd(x[3], _mm256_mul_pd(s[3], t)),
+    ]
 }
 
 /// The triples `(x₀, x₁, x₂, 0)` at `at[c]` (rows `k..k+3` of four columns) and what
@@ -263,10 +269,21 @@ unsafe fn load_triples(
     unsafe {
         if whole {
             let first_three = _mm256_castsi256_pd(_mm256_setr_epi64x(-1, -1, -1, 0));
-            let full = at.map(|q| _mm256_loadu_pd(q));
-            (full.map(|v| _mm256_and_pd(v, first_three)), Some(full))
+            let full = [_mm256_loadu_pd(at[0]), _mm256_loadu_pd(at[1]), _mm256_loadu_pd(at[2]), _mm256_loadu_pd(at[3])];
+            let mut triples = full;
+            for v in &mut triples {
+                *v = _mm256_and_pd(*v, first_three);
+            }
+            (triples, Some(full))
         } else {
-            (at.map(|q| _mm256_maskload_pd(q, _mm256_setr_epi64x(-1, -1, -1, 0))), None)
+            let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+            let masked = [
+                _mm256_maskload_pd(at[0], mask),
+                _mm256_maskload_pd(at[1], mask),
+                _mm256_maskload_pd(at[2], mask),
+                _mm256_maskload_pd(at[3], mask),
+            ];
+            (masked, None)
         }
     }
 }
@@ -320,7 +337,7 @@ pub(super) unsafe fn reflect32_rows_avx2(
         let (w_2, u) = (_mm256_setr_pd(0.0, 1.0, w2, 0.0), _mm256_setr_pd(0.0, u1, u1 * w2, 0.0));
         let mut j = j0;
         while j + 4 <= j1 + 1 {
-            let at = [0, 1, 2, 3].map(|c| p.add(k + (j + c) * n));
+            let at = [p.add(k + j * n), p.add(k + (j + 1) * n), p.add(k + (j + 2) * n), p.add(k + (j + 3) * n)];
             let (x, kept) = load_triples(at, k + 3 < n);
             let x = reflect_column_triples(reflect_column_triples(x, w, t), w_2, u);
             store_triples(at, x, kept);
@@ -357,7 +374,7 @@ pub(super) unsafe fn reflect3_rows_avx2(
         let t = _mm256_setr_pd(t1, t2, t3, 0.0);
         let mut j = j0;
         while j + 4 <= j1 + 1 {
-            let at = [0, 1, 2, 3].map(|c| p.add(k + (j + c) * n));
+            let at = [p.add(k + j * n), p.add(k + (j + 1) * n), p.add(k + (j + 2) * n), p.add(k + (j + 3) * n)];
             let (x, kept) = load_triples(at, k + 3 < n);
             store_triples(at, reflect_column_triples(x, w, t), kept);
             j += 4;
