@@ -141,7 +141,8 @@ impl ChainReflector for (Reflector3, Reflector2) {
 #[inline]
 fn reflect3_lanes(r: &mut [std::arch::x86_64::__m256d; 8], q: usize, ([v2, v3], t1): Reflector3) {
     use std::arch::x86_64::*;
-    let [v2v, v3v, t1v, t2v, t3v] = [v2, v3, t1, t1 * v2, t1 * v3].map(|x| _mm256_set1_pd(x));
+    let (v2v, v3v, t1v) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3), _mm256_set1_pd(t1));
+    let (t2v, t3v) = (_mm256_set1_pd(t1 * v2), _mm256_set1_pd(t1 * v3));
     let sum = _mm256_add_pd(_mm256_add_pd(r[q], _mm256_mul_pd(v2v, r[q + 1])), _mm256_mul_pd(v3v, r[q + 2]));
     r[q] = _mm256_sub_pd(r[q], _mm256_mul_pd(sum, t1v));
     r[q + 1] = _mm256_sub_pd(r[q + 1], _mm256_mul_pd(sum, t2v));
@@ -166,7 +167,12 @@ fn transpose4(x: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d
 
 /// [`ChainReflector::apply_scalar`] four columns at a time: rows `k0..k0 + 8` of each
 /// loaded, transposed, every reflector applied, transposed back and stored (the rows no
-/// reflector touches go back unchanged); the columns left over by the scalar loops.
+/// reflector touches go back unchanged). The last one to three columns go through the
+/// registers beside zero columns (`spare`, on the stack: a select per lane, unrolled; a
+/// static buffer behind a loop over the lanes measured 6 % slower), read but never stored:
+/// a column's operations do not depend on the other lanes, so it gets the scalar loop's
+/// all the same (a scalar pass over those columns cost a tenth of the periodic QR on the
+/// paper loop's Hamiltonians).
 ///
 /// # Safety
 /// The CPU must support AVX2; rows `k0..k0 + 8` of columns `j0..=j1` lie inside `hs`.
@@ -183,27 +189,39 @@ unsafe fn apply_avx2<R: ChainReflector>(
     let p = hs.as_mut_ptr();
     let mut j = j0;
     // SAFETY (whole body): every pointer is `p + r + c·n` with `k0 ≤ r < k0 + 8 ≤ n` and
-    // `c ≤ j1 < n`.
+    // `c ≤ j1 < n`, or one of the eight entries of a `spare` row.
+    let spare = [[0.0f64; 8]; 3];
     unsafe {
-        while j + 4 <= j1 + 1 {
-            let at = [0, 1, 2, 3].map(|c| p.add(k0 + (j + c) * n));
-            let top = transpose4(at.map(|x| _mm256_loadu_pd(x)));
-            let bottom = transpose4(at.map(|x| _mm256_loadu_pd(x.add(4))));
+        while j <= j1 {
+            let width = (j1 + 1 - j).min(4);
+            let mut at = [p; 4];
+            for c in 0..4 {
+                at[c] = if c < width { p.add(k0 + (j + c) * n) } else { spare[c - 1].as_ptr().cast_mut() };
+            }
+            let top = transpose4([
+                _mm256_loadu_pd(at[0]),
+                _mm256_loadu_pd(at[1]),
+                _mm256_loadu_pd(at[2]),
+                _mm256_loadu_pd(at[3]),
+            ]);
+            let bottom = transpose4([
+                _mm256_loadu_pd(at[0].add(4)),
+                _mm256_loadu_pd(at[1].add(4)),
+                _mm256_loadu_pd(at[2].add(4)),
+                _mm256_loadu_pd(at[3].add(4)),
+            ]);
             let mut r = [top[0], top[1], top[2], top[3], bottom[0], bottom[1], bottom[2], bottom[3]];
             for (q, &reflector) in reflectors.iter().enumerate() {
                 R::apply_lanes(&mut r, q, reflector);
             }
             let top = transpose4([r[0], r[1], r[2], r[3]]);
             let bottom = transpose4([r[4], r[5], r[6], r[7]]);
-            for c in 0..4 {
+            for c in 0..width {
                 _mm256_storeu_pd(at[c], top[c]);
                 _mm256_storeu_pd(at[c].add(4), bottom[c]);
             }
-            j += 4;
+            j += width;
         }
-    }
-    if j <= j1 {
-        R::apply_scalar(hs, n, k0, (j, j1), reflectors);
     }
 }
 
