@@ -22,6 +22,7 @@ each side; affine everywhere when the range is symmetric about the nominal value
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import itertools
 import math
@@ -229,12 +230,11 @@ class Uncertainty:
         seed = integer("seed", seed, minimum=0)
         ranges = self.ranges(beam)
         u = np.random.default_rng(seed).uniform(size=(n, len(ranges)))
-        return [
-            _replace(
-                beam, {r.field: r.low + ui * (r.high - r.low) for r, ui in zip(ranges, row, strict=True)}
-            )
-            for row in u
-        ]
+        low = np.array([r.low for r in ranges])
+        span = np.array([r.high - r.low for r in ranges])
+        fields = [r.field for r in ranges]
+        # Every value lies in its checked range: the copies skip the per-value checks.
+        return [_inside(beam, dict(zip(fields, row, strict=True))) for row in (low + u * span).tolist()]
 
     def grid(self, beam: Beam, points: int = 3) -> list[Beam]:
         """The beams of a full factorial grid of ``points`` values per field (ends included).
@@ -292,6 +292,15 @@ def _nominal(beam: Beam, field: str) -> float:
             )
         return beam.damping.zeta
     return float(getattr(beam, field))
+
+
+def _inside(beam: Beam, values: dict) -> Beam:
+    """``beam`` with the fields ``values`` (floats), each inside its range of a box that
+    :meth:`Uncertainty.ranges` checked: positive, a damping ratio in (0, 1)."""
+    sample = copy.copy(beam)  # the fields and the cached mesh, as Beam.replace copies them
+    for name, value in values.items():
+        object.__setattr__(sample, name, ModalDamping(value) if name == DAMPING else value)
+    return sample
 
 
 def _replace(beam: Beam, values: dict) -> Beam:
