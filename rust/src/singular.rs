@@ -3,7 +3,8 @@
 //!
 //! ```text
 //!   σ_max(G) = √λ_max(M),   M = GᴴG (p ≥ m) or GGᴴ (p < m),   k = min(p, m),
-//!   T = Qᴴ M Q  (real symmetric tridiagonal, Householder),   λ(T) by implicit QL,
+//!   T = Qᴴ M Q  (real symmetric tridiagonal, Householder),
+//!   λ_max(T) by Laguerre's iteration (σ alone) or by implicit QL (with the vectors),
 //!   G v = σ u,   ‖u‖ = ‖v‖ = 1.
 //! ```
 //!
@@ -27,13 +28,17 @@ const SAFE_MIN: f64 = power_of_two(-480);
 /// Largest singular value (and optionally its vectors) of small complex matrices.
 ///
 /// With `k = min(p, m)`, the `k × k` Gram matrix `M = GᴴG` (or `GGᴴ`) is reduced to a
-/// real symmetric tridiagonal `T = Qᴴ M Q` by Householder reflectors (LAPACK `zhetd2`)
-/// whose eigenvalues come from the implicit QL iteration with Wilkinson shifts
-/// (`tql2`, EISPACK; the rotations are accumulated into `Q` only when vectors are
-/// asked for, which leaves the eigenvalues bit-for-bit the same). Both steps are
-/// backward stable, so `σ_max = √λ_max(M)` has a relative error of a few ulps (Weyl:
-/// the perturbation of `λ_max` is at most `c k ε‖M‖ = c k ε σ_max²`). The vectors
-/// satisfy `G v = σ u`. The scratch space is reused across calls.
+/// real symmetric tridiagonal `T = Qᴴ M Q` by Householder reflectors (LAPACK `zhetd2`).
+/// For `σ_max` alone, `λ_max(T)` comes from Laguerre's iteration on its characteristic
+/// polynomial (`largest_eigenvalue`, a few steps of `O(k)`); with the vectors, every
+/// eigenvalue from the implicit QL iteration with Wilkinson shifts (`tql2`, EISPACK), the
+/// rotations accumulated into `Q`. The two `σ_max` agree to a few ulps (on 1000 full-order
+/// paper loops the norms moved in 4, by at most 3.3e-15; on 1000 order-2 loops in none),
+/// and the QL sweep costs five times Laguerre's steps: each of its rotations waits on a
+/// square root and a division. Every step is backward stable, so `σ_max = √λ_max(M)` has
+/// a relative error of a few ulps (Weyl: the perturbation of `λ_max` is at most
+/// `c k ε‖M‖ = c k ε σ_max²`). The vectors satisfy `G v = σ u`. The scratch space is
+/// reused across calls.
 #[derive(Debug, Clone, Default)]
 pub struct TopSingular {
     gram: Vec<c64>,
@@ -119,14 +124,23 @@ impl TopSingular {
         };
         let (d, e) = (&mut self.d[..], &mut self.e[..]);
         let q = tridiagonalize(k, &mut self.gram, d, e, &mut self.work, q);
-        tridiagonal_ql(k, d, e, q);
+        // σ alone: λ_max by Laguerre's iteration; with the vectors (or where Laguerre has not
+        // settled), every eigenvalue by QL with the rotations accumulated.
+        let lambda = if vectors { None } else { largest_eigenvalue(d, e) };
         let mut top = 0;
-        for i in 1..k {
-            if d[i] > d[top] {
-                top = i;
+        let lambda = match lambda {
+            Some(x) => x,
+            None => {
+                tridiagonal_ql(k, d, e, q);
+                for i in 1..k {
+                    if d[i] > d[top] {
+                        top = i;
+                    }
+                }
+                d[top]
             }
-        }
-        let sigma_scaled = d[top].max(0.0).sqrt();
+        };
+        let sigma_scaled = lambda.max(0.0).sqrt();
         let sigma = sigma_scaled * scale;
         if vectors && sigma_scaled > 0.0 {
             let w = 1.0 / sigma_scaled;
@@ -231,6 +245,73 @@ fn tridiagonalize<'q>(
     }
     q
 }
+
+/// Largest eigenvalue of the real symmetric tridiagonal `(d, e[..k − 1])` by Laguerre's
+/// iteration on `f(x) = det(T − xI)` from Gershgorin's bound above it; `None` if it has not
+/// settled within [`LAGUERRE_STEPS`].
+///
+/// ```text
+///   f = Π qᵢ,  qᵢ = (dᵢ − x) − e²ᵢ₋₁/qᵢ₋₁   (the pivots of T − xI = LDLᵀ),
+///   aᵢ = qᵢ'/qᵢ,  bᵢ = qᵢ''/qᵢ:   G = f'/f = Σ aᵢ,  H = −(ln f)'' = Σ (aᵢ² − bᵢ),
+///   x ← x − k / (G + √((k − 1)(kH − G²))).
+/// ```
+///
+/// `f` has only real roots, so from above the largest the iterates decrease monotonically
+/// to it, cubically for a simple one (Laguerre): a few steps, against a QL sweep of the
+/// whole spectrum whose every rotation waits on a square root and a division. (The sign
+/// before the root is that of `G`: one the rounding leaves just below the root steps back.)
+fn largest_eigenvalue(d: &[f64], e: &[f64]) -> Option<f64> {
+    let k = d.len();
+    if k == 1 {
+        return Some(d[0]);
+    }
+    let mut x = f64::NEG_INFINITY;
+    let mut e2max = 0.0f64;
+    for i in 0..k {
+        let left = if i > 0 { e[i - 1].abs() } else { 0.0 };
+        let right = if i + 1 < k { e[i].abs() } else { 0.0 };
+        x = x.max(d[i] + left + right);
+        e2max = e2max.max(right * right);
+    }
+    // LAPACK dstebz's smallest pivot magnitude.
+    let pivmin = f64::MIN_POSITIVE * e2max.max(1.0);
+    let kf = k as f64;
+    for _ in 0..LAGUERRE_STEPS {
+        let mut q = d[0] - x;
+        if q.abs() < pivmin {
+            q = -pivmin;
+        }
+        let (mut a, mut b) = (-1.0 / q, 0.0);
+        let (mut g, mut h) = (a, a * a);
+        for i in 1..k {
+            let r = e[i - 1] * e[i - 1] / q;
+            let (dq, ddq) = (-1.0 + r * a, r * (b - 2.0 * a * a));
+            q = (d[i] - x) - r;
+            if q.abs() < pivmin {
+                q = -pivmin;
+            }
+            (a, b) = (dq / q, ddq / q);
+            g += a;
+            h += a * a - b;
+        }
+        // The root of the larger |denominator|: from above, G > 0 and the step goes down;
+        // an iterate that rounding left just below the root has G < 0 and steps back up.
+        let spread = ((kf - 1.0) * (kf * h - g * g)).max(0.0).sqrt();
+        let step = kf / if g >= 0.0 { g + spread } else { g - spread };
+        if !step.is_finite() {
+            return Some(x);
+        }
+        let next = x - step;
+        if step.abs() <= 4.0 * f64::EPSILON * x.abs() {
+            return Some(next);
+        }
+        x = next;
+    }
+    None
+}
+
+/// Laguerre steps [`largest_eigenvalue`] takes before it leaves the spectrum to the QL sweep.
+const LAGUERRE_STEPS: usize = 12;
 
 /// Eigenvalues (into `d`) of the real symmetric tridiagonal `(d, e[..k − 1])` by the
 /// implicit QL iteration with Wilkinson shifts (EISPACK `tql2`); each rotation is also
@@ -338,7 +419,63 @@ mod tests {
             );
             assert!((vv.norm_l2() - 1.0).abs() <= 1e-13);
             assert!((g * &vv - &uu * faer::Scale(c64::new(got, 0.0))).norm_l2() <= 1e-13 * want);
-            assert_eq!(top.compute(g.as_ref(), false), got);
+            let alone = top.compute(g.as_ref(), false);
+            assert!((alone - got).abs() <= 8.0 * f64::EPSILON * got, "σ alone {alone} vs {got}");
+        }
+    }
+
+    /// Laguerre's λ_max against the QL sweep's on tridiagonals of orders 1 to 12: random,
+    /// graded over 16 decades, with a double and a nearly double top eigenvalue, with zero
+    /// couplings (a split matrix) and the Gram matrices of random complex matrices.
+    #[test]
+    fn laguerre_finds_the_largest_eigenvalue() {
+        let mut rng = Rng(29);
+        let mut cases: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        for k in 1..=12usize {
+            let d: Vec<f64> = (0..k).map(|_| rng.normal()).collect();
+            let e: Vec<f64> = (0..k).map(|_| rng.normal()).collect();
+            cases.push((d.clone(), e.clone()));
+            let graded: Vec<f64> = (0..k).map(|i| 10f64.powi(-(16 * i as i32) / k as i32)).collect();
+            cases.push((
+                d.iter().zip(&graded).map(|(x, g)| x * g).collect(),
+                e.iter().zip(&graded).map(|(x, g)| x * g).collect(),
+            ));
+            // diag(3, 3, 1, …) (a double top) and 3 + 1e-9 beside 3, uncoupled; the pair split.
+            let mut double = vec![1.0; k];
+            double[0] = 3.0;
+            if k > 1 {
+                double[k - 1] = 3.0;
+            }
+            cases.push((double.clone(), vec![0.0; k]));
+            double[0] += 1e-9;
+            cases.push((double, vec![0.0; k]));
+        }
+        let mut top = TopSingular::default();
+        for trial in 0..40 {
+            let (p, m) = (1 + trial % 9, 1 + (trial / 4) % 9);
+            let g = Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal()));
+            let k = p.min(m);
+            top.compute(g.as_ref(), true);
+            let mut a = top.gram.clone();
+            let (mut d, mut e, mut work) = (vec![0.0; k], vec![0.0; k], vec![c64::new(0.0, 0.0); k]);
+            // The Gram matrix is overwritten by the QL path's tridiagonalization: recompute it.
+            let gram = if p >= m { g.adjoint() * &g } else { &g * g.adjoint() };
+            for i in 0..k {
+                for j in 0..k {
+                    a[i * k + j] = gram[(i, j)];
+                }
+            }
+            tridiagonalize(k, &mut a, &mut d, &mut e, &mut work, None);
+            cases.push((d, e));
+        }
+        for (d, e) in cases {
+            let k = d.len();
+            let laguerre = largest_eigenvalue(&d, &e).expect("settles");
+            let (mut dq, mut eq) = (d.clone(), e.clone());
+            tridiagonal_ql(k, &mut dq, &mut eq, None);
+            let ql = dq.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let scale = d.iter().chain(&e).fold(0.0f64, |s, x| s.max(x.abs()));
+            assert!((laguerre - ql).abs() <= 8.0 * k as f64 * f64::EPSILON * scale, "{d:?} {e:?}: {laguerre} vs {ql}");
         }
     }
 
@@ -404,7 +541,8 @@ mod tests {
             let sc = faer::Scale(c64::new(s, 0.0));
             assert!((g.adjoint() * &u - &v * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
             assert!((&g * &v - &u * sc).norm_l2() <= 1e-12 * s, "trial {trial}");
-            assert_eq!(top.compute(g.as_ref(), false), s);
+            let alone = top.compute(g.as_ref(), false);
+            assert!((alone - s).abs() <= 8.0 * f64::EPSILON * s, "trial {trial}: σ alone {alone} vs {s}");
         }
     }
 }
