@@ -248,9 +248,13 @@ fn recip_scaled(re: f64, im: f64) -> c64 {
 }
 
 /// Whether the fresh row's entry `f` (real) is larger in magnitude than the pivot `c`:
-/// by their squares while both are normal numbers, otherwise by `|f|` and `hypot`.
+/// never for `f = 0` (the zero subdiagonal between the diagonal blocks of a block-triangular
+/// model), by their squares while both are normal numbers, otherwise by `|f|` and `hypot`.
 #[inline(always)]
 fn fresh_row_is_larger(f: f64, c: c64) -> bool {
+    if f == 0.0 {
+        return false;
+    }
     let (f2, c2) = (f * f, c.re * c.re + c.im * c.im);
     if f2.is_normal() && c2.is_normal() {
         f2 > c2
