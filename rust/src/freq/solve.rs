@@ -185,11 +185,14 @@ unsafe fn dot_complex_avx2(ar: &[f64], ai: &[f64], xr: &[f64], xi: &[f64]) -> (f
     use std::arch::x86_64::{__m256d, _mm256_loadu_pd, _mm256_storeu_pd};
     let len = ar.len();
     assert!(ai.len() == len && xr.len() == len && xi.len() == len);
-    let load = |x: &[f64], at: usize| -> __m256d {
-        debug_assert!(at + LANES <= x.len());
-        // SAFETY: `at + LANES ≤ len` at every call below (unaligned load).
+    /// Four entries from `at` (no closure: one does not inherit the target features).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load(x: &[f64], at: usize) -> __m256d {
+        assert!(at + LANES <= x.len());
+        // SAFETY: checked above (unaligned load).
         unsafe { _mm256_loadu_pd(x.as_ptr().add(at)) }
-    };
+    }
     // SAFETY: AVX2 + FMA (this function's target features).
     let (mut sums0, mut sums1) = unsafe { (ComplexSums::zero(), ComplexSums::zero()) };
     // From the end of the row towards its head: in a back substitution the head holds

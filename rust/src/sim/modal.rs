@@ -285,7 +285,9 @@ fn half_step<S: Simd, const FIRST: bool>(simd: S, half: &Half<'_>, out: &mut [f6
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Half, CHUNK, GROUP};
-    use std::arch::x86_64::{_mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_storeu_pd};
+    use std::arch::x86_64::{
+        _mm256_broadcast_sd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+    };
 
     /// [`super::half_step`] with one register per chunk and the inputs broadcast once.
     ///
@@ -305,13 +307,17 @@ mod avx2 {
         // SAFETY: the asserts above keep every load below in bounds; the stores write
         // out[c·CHUNK..(c+1)·CHUNK] with c < chunks = out.len() / CHUNK.
         unsafe {
-            let wv: [_; GROUP] = std::array::from_fn(|j| _mm256_broadcast_sd(&w[j]));
+            // Plain loops and expressions: a closure would not inherit the caller's features.
+            let mut wv = [_mm256_setzero_pd(); GROUP];
+            for (v, x) in wv.iter_mut().zip(w) {
+                *v = _mm256_broadcast_sd(x);
+            }
             for c in 0..chunks {
                 let at = c * CHUNK;
                 let mut acc = if FIRST {
-                    let load = |v: &[f64]| _mm256_loadu_pd(v.as_ptr().add(at));
-                    let a = _mm256_fmadd_pd(_mm256_loadu_pd(d1[c].as_ptr()), load(own), load(f));
-                    _mm256_fmadd_pd(_mm256_loadu_pd(d2[c].as_ptr()), load(partner), a)
+                    let (own, f, partner) = (own.as_ptr().add(at), f.as_ptr().add(at), partner.as_ptr().add(at));
+                    let a = _mm256_fmadd_pd(_mm256_loadu_pd(d1[c].as_ptr()), _mm256_loadu_pd(own), _mm256_loadu_pd(f));
+                    _mm256_fmadd_pd(_mm256_loadu_pd(d2[c].as_ptr()), _mm256_loadu_pd(partner), a)
                 } else {
                     _mm256_loadu_pd(out.as_ptr().add(at))
                 };
