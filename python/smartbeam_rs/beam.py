@@ -382,12 +382,22 @@ class Beam:
         (the uncertainty samples of a Monte Carlo study are such copies).
         """
         if changes and all(name in MATERIAL_FIELDS or name == "damping" for name in changes):
-            beam = copy.copy(self)  # the fields and the cached mesh, without __post_init__
-            for name, value in changes.items():
-                checked = _checked_damping(value) if name == "damping" else positive_number(name, value)
-                object.__setattr__(beam, name, checked)
-            return beam
+            return self._with_checked(
+                {
+                    name: _checked_damping(value) if name == "damping" else positive_number(name, value)
+                    for name, value in changes.items()
+                }
+            )
         return dataclasses.replace(self, **changes)
+
+    def _with_checked(self, values: dict) -> Beam:
+        """A copy with the material constants or the damping ``values``, already checked (a
+        positive float, a damping model): the fields and the cached mesh, which they do not
+        enter, without ``__post_init__``."""
+        beam = copy.copy(self)
+        for name, value in values.items():
+            object.__setattr__(beam, name, value)
+        return beam
 
     @property
     def element_length(self) -> float:

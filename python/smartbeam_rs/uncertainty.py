@@ -22,7 +22,6 @@ each side; affine everywhere when the range is symmetric about the nominal value
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import itertools
 import math
@@ -297,10 +296,7 @@ def _nominal(beam: Beam, field: str) -> float:
 def _inside(beam: Beam, values: dict) -> Beam:
     """``beam`` with the fields ``values`` (floats), each inside its range of a box that
     :meth:`Uncertainty.ranges` checked: positive, a damping ratio in (0, 1)."""
-    sample = copy.copy(beam)  # the fields and the cached mesh, as Beam.replace copies them
-    for name, value in values.items():
-        object.__setattr__(sample, name, ModalDamping(value) if name == DAMPING else value)
-    return sample
+    return beam._with_checked({name: ModalDamping(v) if name == DAMPING else v for name, v in values.items()})
 
 
 def _replace(beam: Beam, values: dict) -> Beam:
