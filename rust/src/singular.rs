@@ -450,21 +450,13 @@ mod tests {
             double[0] += 1e-9;
             cases.push((double, vec![0.0; k]));
         }
-        let mut top = TopSingular::default();
         for trial in 0..40 {
             let (p, m) = (1 + trial % 9, 1 + (trial / 4) % 9);
             let g = Mat::from_fn(p, m, |_, _| c64::new(rng.normal(), rng.normal()));
             let k = p.min(m);
-            top.compute(g.as_ref(), true);
-            let mut a = top.gram.clone();
-            let (mut d, mut e, mut work) = (vec![0.0; k], vec![0.0; k], vec![c64::new(0.0, 0.0); k]);
-            // The Gram matrix is overwritten by the QL path's tridiagonalization: recompute it.
             let gram = if p >= m { g.adjoint() * &g } else { &g * g.adjoint() };
-            for i in 0..k {
-                for j in 0..k {
-                    a[i * k + j] = gram[(i, j)];
-                }
-            }
+            let mut a: Vec<c64> = (0..k * k).map(|t| gram[(t / k, t % k)]).collect();
+            let (mut d, mut e, mut work) = (vec![0.0; k], vec![0.0; k], vec![c64::new(0.0, 0.0); k]);
             tridiagonalize(k, &mut a, &mut d, &mut e, &mut work, None);
             cases.push((d, e));
         }
