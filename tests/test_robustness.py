@@ -140,6 +140,25 @@ def test_monte_carlo_equals_a_plain_loop_over_the_public_api(paper):
     assert "‖T_zw‖∞" in mc.summary()
 
 
+@pytest.mark.parametrize(
+    "total, chunk_size, workers", [(10_000, 250, 2), (1001, 250, 2), (6, 2, 2), (7, 3, 1), (1, 250, 8)]
+)
+def test_chunks_shrink_towards_the_end_on_the_local_pool(total, chunk_size, workers):
+    from smartbeam_rs._executor import chunk_bounds
+
+    bounds = chunk_bounds(total, chunk_size, workers)
+    sizes = np.diff(bounds)
+    assert bounds[0] == 0 and bounds[-1] == total and (sizes > 0).all() and (sizes <= chunk_size).all()
+    if workers == 1:
+        assert (sizes[:-1] == chunk_size).all()
+    else:
+        assert (np.diff(sizes) <= 0).all()  # never a larger chunk after a smaller one
+        # when one worker takes the last chunk, the others hold at most about that much
+        for k in range(len(sizes)):
+            assert sizes[k] <= max(-(-chunk_size // 16), -(-(total - bounds[k]) // (2 * workers)))
+    assert chunk_bounds(0, chunk_size, workers) == [0]
+
+
 def test_monte_carlo_with_loads_and_an_executor(paper, tmp_path):
     from concurrent.futures import ProcessPoolExecutor
 
