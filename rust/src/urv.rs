@@ -35,7 +35,10 @@
 //! The work is `80/3 n³` flops, as for the Hessenberg form of `H`, and the periodic QR on
 //! order `n` costs about a quarter of the QR on order `2n`. Both half-steps run in AVX2/FMA
 //! registers where the CPU has them (plain loops otherwise; the two differ only by the
-//! rounding of the fused multiply-adds).
+//! rounding of the fused multiply-adds). Their work per column (row) is short, so what
+//! waits between reading and writing it is hidden: the left half-step updates one pair of
+//! columns in the loop that reads the next pair, the right one takes twelve rows at a time
+//! and computes their coefficients four rows per instruction.
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas
 
@@ -164,39 +167,68 @@ fn column_pairs<S: Simd, const P: usize>(
     }
 }
 
-/// The right half-step on rows `rows.0..rows.1` of the row pairs at columns
-/// `first_l..` and `first_r..` (`h.len()` each); blocks of eight rows in AVX2/FMA
-/// registers under an AVX2/FMA token.
+/// The right half-step on the rows `start..end` of each range in `ranges` of the row pairs
+/// at columns `first_l..` and `first_r..` (`h.len()` each). Under an AVX2/FMA token the
+/// whole blocks of eight rows of each range go through [`row_block_avx2`] (fused
+/// multiply-adds), the rest through [`plain_rows_avx2`]; otherwise all through plain loops.
 #[allow(clippy::too_many_arguments)]
 fn row_blocks<S: Simd>(
     _simd: S,
     x: &mut [f64],
     ld: usize,
-    (start, end): (usize, usize),
+    ranges: [(usize, usize); 2],
     (first_l, first_r): (usize, usize),
     h: &[f64],
     f: &[f64],
     tr: &Triple,
 ) {
     let len = h.len();
-    assert!(f.len() == len && end <= ld && first_l + len <= first_r && (first_r + len) * ld <= x.len(), "rows");
-    let mut r = start;
+    assert!(
+        f.len() == len
+            && ranges.iter().all(|&(_, end)| end <= ld)
+            && first_l + len <= first_r
+            && (first_r + len) * ld <= x.len(),
+        "rows"
+    );
     #[cfg(target_arch = "x86_64")]
     if S::AVX2_FMA {
-        while r + 8 <= end {
-            // SAFETY: the token as above; rows r..r+8 ≤ end ≤ ld of columns below
-            // first_r + len, checked above.
-            unsafe { row_block8_avx2(x, ld, r, (first_l, first_r), h, f, tr) };
-            r += 8;
+        // The whole blocks of eight rows take the fused kernel (in blocks of twelve while
+        // they last), the rest the plain loops.
+        let whole = ranges.map(|(start, end)| start + (end - start) / 8 * 8);
+        for (&(start, _), stop) in ranges.iter().zip(whole) {
+            let mut r = start;
+            // SAFETY (each call): the token exists only on a CPU with AVX2 and FMA; the rows
+            // lie below end ≤ ld in columns below first_r + len, checked above.
+            while r + 12 <= stop {
+                unsafe { row_block_avx2::<3>(x, ld, r, (first_l, first_r), h, f, tr) };
+                r += 12;
+            }
+            while r + 8 <= stop {
+                unsafe { row_block_avx2::<2>(x, ld, r, (first_l, first_r), h, f, tr) };
+                r += 8;
+            }
+            if r + 4 <= stop {
+                unsafe { row_block_avx2::<1>(x, ld, r, (first_l, first_r), h, f, tr) };
+            }
         }
+        for (start, end) in [(whole[0], ranges[0].1), (whole[1], ranges[1].1)] {
+            for r in (start..end).step_by(4) {
+                // SAFETY: as above (AVX2).
+                unsafe { plain_rows_avx2(x, ld, r, (end - r).min(4), (first_l, first_r), h, f, tr) };
+            }
+        }
+        return;
     }
-    while r + 4 <= end {
-        right_rows::<4>(x, ld, r, (first_l, first_r), h, f, tr);
-        r += 4;
-    }
-    while r < end {
-        right_rows::<1>(x, ld, r, (first_l, first_r), h, f, tr);
-        r += 1;
+    for (start, end) in ranges {
+        let mut r = start;
+        while r + 4 <= end {
+            right_rows::<4>(x, ld, r, (first_l, first_r), h, f, tr);
+            r += 4;
+        }
+        while r < end {
+            right_rows::<1>(x, ld, r, (first_l, first_r), h, f, tr);
+            r += 1;
+        }
     }
 }
 
@@ -298,24 +330,224 @@ unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut 
     }
 }
 
-/// Eight entries in two registers.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-fn load8(v: &[f64; 8]) -> [std::arch::x86_64::__m256d; 2] {
-    use std::arch::x86_64::*;
-    // SAFETY: both halves of `v` are readable.
-    unsafe { [_mm256_loadu_pd(v.as_ptr()), _mm256_loadu_pd(v.as_ptr().add(4))] }
-}
-
-/// [`right_rows`] on eight rows in AVX2/FMA registers (two vectors per column and side).
+/// The left half-step on the columns `columns` of `x` (leading dimension `ld`, rows
+/// `i..i+len` and `n+i..n+i+len` of each), in pairs through AVX2/FMA registers: every
+/// column's operations are those of [`column_pairs_avx2`], but one loop updates a pair while
+/// it reads the next one's dot products, so that the latency of the sums and coefficients of
+/// a pair (the horizontal sums, then [`Triple::coefficients`]) overlaps that work.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA; rows `r..r+8` of columns `first_l..first_l+len`
+/// The CPU must support AVX2 and FMA; every column lies inside `x`, `n + i + len ≤ ld`, and
+/// `h`, `f` have length `len`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn left_columns_avx2(
+    x: &mut [f64],
+    ld: usize,
+    n: usize,
+    i: usize,
+    columns: &[usize],
+    h: &[f64],
+    f: &[f64],
+    tr: &Triple,
+) {
+    let len = h.len();
+    assert!(f.len() == len && n + i + len <= ld && columns.iter().all(|&j| (j + 1) * ld <= x.len()), "columns");
+    let base = x.as_mut_ptr();
+    // SAFETY: column j's sides start at j·ld + i and j·ld + n + i, len entries each, inside x.
+    let sides = |j: usize| unsafe { [base.add(j * ld + i), base.add(j * ld + n + i)] };
+    let pairs: Vec<[[*mut f64; 2]; 2]> = columns.chunks_exact(2).map(|c| [sides(c[0]), sides(c[1])]).collect();
+    let none = [[std::ptr::null_mut(); 2]; 2];
+    let mut coef = [[[0.0; 3]; 2]; 2];
+    if let Some(&first) = pairs.first() {
+        // SAFETY (here and below): the pairs' columns as checked above.
+        let mut sums = unsafe { pair_pass_avx2::<true, false>(h, f, first, none, &coef) };
+        for t in 0..pairs.len() {
+            for c in 0..2 {
+                let [xs, ys] = pairs[t][c];
+                let [ax, bx, dx, ay, by, dy] =
+                    tr.coefficients([sums[c][0], sums[c][1], unsafe { *xs }], [sums[c][2], sums[c][3], unsafe { *ys }]);
+                coef[c] = [[ax, bx, dx], [ay, by, dy]];
+            }
+            sums = match pairs.get(t + 1) {
+                Some(&next) => unsafe { pair_pass_avx2::<true, true>(h, f, next, pairs[t], &coef) },
+                None => unsafe { pair_pass_avx2::<false, true>(h, f, none, pairs[t], &coef) },
+            };
+        }
+    }
+    if let [.., last] = columns {
+        if columns.len() % 2 == 1 {
+            let [xs, ys] = sides(*last);
+            // SAFETY: as above; the two sides of one column do not overlap.
+            let pair = unsafe { (std::slice::from_raw_parts_mut(xs, len), std::slice::from_raw_parts_mut(ys, len)) };
+            unsafe { column_pairs_avx2(h, f, [pair], tr) };
+        }
+    }
+}
+
+/// One pass of [`left_columns_avx2`] over the entries of two column pairs: `read`'s dot
+/// products `[hᵀx, fᵀx, hᵀy, fᵀy]` per column (if `READ`, summed as in
+/// [`column_pairs_avx2`]) and `write`'s update with its coefficients `coef` (if `WRITE`).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; the used sides hold `h.len()` entries each.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
+    h: &[f64],
+    f: &[f64],
+    read: [[*mut f64; 2]; 2],
+    write: [[*mut f64; 2]; 2],
+    coef: &[[[f64; 3]; 2]; 2],
+) -> [[f64; 4]; 2] {
+    use std::arch::x86_64::*;
+    let len = h.len();
+    let split = len / 4 * 4;
+    let (hp, fp) = (h.as_ptr(), f.as_ptr());
+    let mut d = [[0.0f64; 4]; 2];
+    // SAFETY (whole body): every offset is below `len`.
+    unsafe {
+        let mut acc = [[_mm256_setzero_pd(); 4]; 2];
+        let (mut va, mut vb) = ([[_mm256_setzero_pd(); 2]; 2], [[_mm256_setzero_pd(); 2]; 2]);
+        if WRITE {
+            for c in 0..2 {
+                for side in 0..2 {
+                    va[c][side] = _mm256_set1_pd(coef[c][side][0]);
+                    vb[c][side] = _mm256_set1_pd(coef[c][side][1]);
+                }
+            }
+        }
+        let mut k = 0;
+        while k < split {
+            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
+            if READ {
+                for c in 0..2 {
+                    for side in 0..2 {
+                        let v = _mm256_loadu_pd(read[c][side].add(k));
+                        acc[c][2 * side] = _mm256_fmadd_pd(hv, v, acc[c][2 * side]);
+                        acc[c][2 * side + 1] = _mm256_fmadd_pd(fv, v, acc[c][2 * side + 1]);
+                    }
+                }
+            }
+            if WRITE {
+                for c in 0..2 {
+                    for side in 0..2 {
+                        let x = write[c][side].add(k);
+                        _mm256_storeu_pd(
+                            x,
+                            _mm256_fmadd_pd(vb[c][side], fv, _mm256_fmadd_pd(va[c][side], hv, _mm256_loadu_pd(x))),
+                        );
+                    }
+                }
+            }
+            k += 4;
+        }
+        if READ {
+            for c in 0..2 {
+                for q in 0..4 {
+                    d[c][q] = hsum(acc[c][q]);
+                }
+            }
+            for r in split..len {
+                for c in 0..2 {
+                    for side in 0..2 {
+                        let v = *read[c][side].add(r);
+                        d[c][2 * side] = h[r].mul_add(v, d[c][2 * side]);
+                        d[c][2 * side + 1] = f[r].mul_add(v, d[c][2 * side + 1]);
+                    }
+                }
+            }
+        }
+        if WRITE {
+            for r in split..len {
+                for c in 0..2 {
+                    for side in 0..2 {
+                        let x = write[c][side].add(r);
+                        *x = coef[c][side][1].mul_add(f[r], coef[c][side][0].mul_add(h[r], *x));
+                    }
+                }
+            }
+            for c in 0..2 {
+                for side in 0..2 {
+                    *write[c][side] += coef[c][side][2];
+                }
+            }
+        }
+    }
+    d
+}
+
+/// [`right_rows`] on `count ≤ 4` rows in the lanes of one AVX2 register, with its plain
+/// (unfused) arithmetic: lane by lane the same operations, so the same results; the lanes
+/// beyond `count` are neither read nor written.
+///
+/// # Safety
+/// The CPU must support AVX2; rows `r..r+count` of columns `first_l..first_l+len` and
+/// `first_r..first_r+len` lie inside `x`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn plain_rows_avx2(
+    x: &mut [f64],
+    ld: usize,
+    r: usize,
+    count: usize,
+    (first_l, first_r): (usize, usize),
+    h: &[f64],
+    f: &[f64],
+    tr: &Triple,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!((1..=4).contains(&count));
+    let p = x.as_mut_ptr();
+    let mask =
+        _mm256_setr_epi64x(-i64::from(count > 0), -i64::from(count > 1), -i64::from(count > 2), -i64::from(count > 3));
+    // SAFETY (whole body): the unmasked lanes are rows r..r+count of the stated columns.
+    unsafe {
+        let (mut lh, mut lf, mut rh, mut rf) =
+            (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+        for k in 0..h.len() {
+            let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
+            let cl = _mm256_maskload_pd(p.add((first_l + k) * ld + r), mask);
+            let cr = _mm256_maskload_pd(p.add((first_r + k) * ld + r), mask);
+            lh = _mm256_add_pd(lh, _mm256_mul_pd(cl, hk));
+            lf = _mm256_add_pd(lf, _mm256_mul_pd(cl, fk));
+            rh = _mm256_add_pd(rh, _mm256_mul_pd(cr, hk));
+            rf = _mm256_add_pd(rf, _mm256_mul_pd(cr, fk));
+        }
+        let (tau_h, c, s) = (_mm256_set1_pd(-tr.tau_h), _mm256_set1_pd(tr.c), _mm256_set1_pd(tr.s));
+        let (tau_f, hf) = (_mm256_set1_pd(-tr.tau_f), _mm256_set1_pd(tr.hf));
+        let (x0p, y0p) = (p.add(first_l * ld + r), p.add(first_r * ld + r));
+        let (x0, y0) = (_mm256_maskload_pd(x0p, mask), _mm256_maskload_pd(y0p, mask));
+        let (ax, ay) = (_mm256_mul_pd(tau_h, lh), _mm256_mul_pd(tau_h, rh));
+        let (x1, y1) = (_mm256_add_pd(x0, ax), _mm256_add_pd(y0, ay));
+        let x2 = _mm256_add_pd(_mm256_mul_pd(c, x1), _mm256_mul_pd(s, y1));
+        let y2 = _mm256_sub_pd(_mm256_mul_pd(c, y1), _mm256_mul_pd(s, x1));
+        let (dx, dy) = (_mm256_sub_pd(x2, x1), _mm256_sub_pd(y2, y1));
+        let bx = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(lf, _mm256_mul_pd(ax, hf)), dx));
+        let by = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(rf, _mm256_mul_pd(ay, hf)), dy));
+        for k in 0..h.len() {
+            let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
+            for (xp, a, b) in [(p.add((first_l + k) * ld + r), ax, bx), (p.add((first_r + k) * ld + r), ay, by)] {
+                let step = _mm256_add_pd(_mm256_mul_pd(a, hk), _mm256_mul_pd(b, fk));
+                _mm256_maskstore_pd(xp, mask, _mm256_add_pd(_mm256_maskload_pd(xp, mask), step));
+            }
+        }
+        _mm256_maskstore_pd(x0p, mask, _mm256_add_pd(_mm256_maskload_pd(x0p, mask), dx));
+        _mm256_maskstore_pd(y0p, mask, _mm256_add_pd(_mm256_maskload_pd(y0p, mask), dy));
+    }
+}
+
+/// [`right_rows`] on `4V` rows in AVX2/FMA registers (`V` vectors of four rows per column
+/// and side; `4V` accumulators per side hide the latency of the fused multiply-adds).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; rows `r..r+4V` of columns `first_l..first_l+len`
 /// and `first_r..first_r+len` lie inside `x`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn row_block8_avx2(
+unsafe fn row_block_avx2<const V: usize>(
     x: &mut [f64],
     ld: usize,
     r: usize,
@@ -326,45 +558,57 @@ unsafe fn row_block8_avx2(
 ) {
     use std::arch::x86_64::*;
     let p = x.as_mut_ptr();
-    // SAFETY (whole body): the offsets are rows r..r+8 of the stated columns.
+    // SAFETY (whole body): the offsets are rows r..r+4V of the stated columns.
     unsafe {
-        let mut acc = [_mm256_setzero_pd(); 8];
+        // acc[side][v][0] = Σ_k x h_k, acc[side][v][1] = Σ_k x f_k (side 0: the left
+        // columns, 1: the right ones), in the order of k.
+        let mut acc = [[[_mm256_setzero_pd(); 2]; V]; 2];
         for k in 0..h.len() {
             let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
-            let (cl, cr) = (p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r));
-            let v = [_mm256_loadu_pd(cl), _mm256_loadu_pd(cl.add(4)), _mm256_loadu_pd(cr), _mm256_loadu_pd(cr.add(4))];
-            for b in 0..4 {
-                acc[2 * b] = _mm256_fmadd_pd(v[b], hk, acc[2 * b]);
-                acc[2 * b + 1] = _mm256_fmadd_pd(v[b], fk, acc[2 * b + 1]);
+            let columns = [p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r)];
+            for side in 0..2 {
+                for v in 0..V {
+                    let xv = _mm256_loadu_pd(columns[side].add(4 * v));
+                    acc[side][v][0] = _mm256_fmadd_pd(xv, hk, acc[side][v][0]);
+                    acc[side][v][1] = _mm256_fmadd_pd(xv, fk, acc[side][v][1]);
+                }
             }
         }
-        let lanes: [[f64; 4]; 8] = std::mem::transmute(acc);
-        // Per row q: the h- and f-sums of its left (vectors 0, 1) and right (2, 3) halves.
-        let (mut al, mut bl, mut ar, mut br) = ([0.0f64; 8], [0.0f64; 8], [0.0f64; 8], [0.0f64; 8]);
-        let (mut dl, mut dr) = ([0.0f64; 8], [0.0f64; 8]);
-        for q in 0..8 {
-            let (half, lane) = (q / 4, q % 4);
-            let (l0, r0) = (*p.add(first_l * ld + r + q), *p.add(first_r * ld + r + q));
-            let left = [lanes[2 * half][lane], lanes[2 * half + 1][lane], l0];
-            let right = [lanes[2 * (2 + half)][lane], lanes[2 * (2 + half) + 1][lane], r0];
-            [al[q], bl[q], dl[q], ar[q], br[q], dr[q]] = tr.coefficients(left, right);
+        // Per row (lane): the coefficients (a, b) of h, f and δ of its left and right
+        // halves, Triple::coefficients lane by lane (the same operations, unfused).
+        let zero = [_mm256_setzero_pd(); V];
+        let (mut va, mut vb, mut vd) = ([zero; 2], [zero; 2], [zero; 2]);
+        let (tau_h, c, s) = (_mm256_set1_pd(-tr.tau_h), _mm256_set1_pd(tr.c), _mm256_set1_pd(tr.s));
+        let (tau_f, hf) = (_mm256_set1_pd(-tr.tau_f), _mm256_set1_pd(tr.hf));
+        for v in 0..V {
+            let x0 = _mm256_loadu_pd(p.add(first_l * ld + r + 4 * v));
+            let y0 = _mm256_loadu_pd(p.add(first_r * ld + r + 4 * v));
+            let (ax, ay) = (_mm256_mul_pd(tau_h, acc[0][v][0]), _mm256_mul_pd(tau_h, acc[1][v][0]));
+            let (x1, y1) = (_mm256_add_pd(x0, ax), _mm256_add_pd(y0, ay));
+            let x2 = _mm256_add_pd(_mm256_mul_pd(c, x1), _mm256_mul_pd(s, y1));
+            let y2 = _mm256_sub_pd(_mm256_mul_pd(c, y1), _mm256_mul_pd(s, x1));
+            let (dx, dy) = (_mm256_sub_pd(x2, x1), _mm256_sub_pd(y2, y1));
+            let bx = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(acc[0][v][1], _mm256_mul_pd(ax, hf)), dx));
+            let by = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(acc[1][v][1], _mm256_mul_pd(ay, hf)), dy));
+            (va[0][v], vb[0][v], vd[0][v]) = (ax, bx, dx);
+            (va[1][v], vb[1][v], vd[1][v]) = (ay, by, dy);
         }
-        let (al, bl) = (load8(&al), load8(&bl));
-        let (ar, br) = (load8(&ar), load8(&br));
         for k in 0..h.len() {
             let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
-            let (cl, cr) = (p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r));
-            for half in 0..2 {
-                let (xl, xr) = (cl.add(4 * half), cr.add(4 * half));
-                let vl = _mm256_fmadd_pd(bl[half], fk, _mm256_fmadd_pd(al[half], hk, _mm256_loadu_pd(xl)));
-                let vr = _mm256_fmadd_pd(br[half], fk, _mm256_fmadd_pd(ar[half], hk, _mm256_loadu_pd(xr)));
-                _mm256_storeu_pd(xl, vl);
-                _mm256_storeu_pd(xr, vr);
+            let columns = [p.add((first_l + k) * ld + r), p.add((first_r + k) * ld + r)];
+            for side in 0..2 {
+                for v in 0..V {
+                    let xp = columns[side].add(4 * v);
+                    let xv = _mm256_fmadd_pd(vb[side][v], fk, _mm256_fmadd_pd(va[side][v], hk, _mm256_loadu_pd(xp)));
+                    _mm256_storeu_pd(xp, xv);
+                }
             }
         }
-        for q in 0..8 {
-            *p.add(first_l * ld + r + q) += dl[q];
-            *p.add(first_r * ld + r + q) += dr[q];
+        for v in 0..V {
+            for (side, first) in [first_l, first_r].into_iter().enumerate() {
+                let x0 = p.add(first * ld + r + 4 * v);
+                _mm256_storeu_pd(x0, _mm256_add_pd(_mm256_loadu_pd(x0), vd[side][v]));
+            }
         }
     }
 }
@@ -483,8 +727,16 @@ impl UrvEigenvalues {
         x[n + i + i * ld..ld + i * ld].fill(0.0);
         let (hf, _) = dot2(h, f, f);
         let tr = Triple { tau_h, c, s, tau_f, hf };
+        let columns = (i + 1..n).chain(n..ld);
+        #[cfg(target_arch = "x86_64")]
+        if S::AVX2_FMA {
+            let columns: Vec<usize> = columns.collect();
+            // SAFETY: the token exists only on a CPU with AVX2 and FMA; the columns lie in x.
+            unsafe { left_columns_avx2(x, ld, n, i, &columns, h, f, &tr) };
+            return;
+        }
         // Two columns at a time: independent dot products fill the FMA pipelines.
-        let mut columns = (i + 1..n).chain(n..ld);
+        let mut columns = columns;
         while let Some(j) = columns.next() {
             let Some(j2) = columns.next() else {
                 let (upper, lower) = x[j * ld..(j + 1) * ld].split_at_mut(n);
@@ -526,9 +778,7 @@ impl UrvEigenvalues {
         // From the right the rotation is [[c, −s], [s, c]] on (left, right) entry 0.
         let tr = Triple { tau_h, c, s: -s, tau_f, hf };
         // Pivot row excluded (set below): rows 0..n and n+i+1..2n.
-        for (start, end) in [(0, n), (pivot + 1, ld)] {
-            row_blocks(simd, x, ld, (start, end), (first_l, first_r), h, f, &tr);
-        }
+        row_blocks(simd, x, ld, [(0, n), (pivot + 1, ld)], (first_l, first_r), h, f, &tr);
         for k in 0..len {
             x[pivot + (first_l + k) * ld] = 0.0;
             x[pivot + (first_r + k) * ld] = 0.0;
@@ -667,6 +917,75 @@ mod tests {
         }
         simd::dispatch(Check);
         Check.with_simd(simd::Scalar);
+    }
+
+    /// A random column-major `ld × cols` matrix and a random triple.
+    #[cfg(target_arch = "x86_64")]
+    fn random_step(rng: &mut Rng, ld: usize, cols: usize) -> (Vec<f64>, Triple) {
+        let x = (0..ld * cols).map(|_| rng.normal()).collect();
+        (x, Triple { tau_h: 1.3, c: 0.6, s: 0.8, tau_f: 1.1, hf: 0.2 })
+    }
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_pipelined_left_step_is_the_column_kernel_column_by_column_bit_for_bit() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut rng = Rng(83);
+        let (n, i) = (9, 2);
+        let (ld, len) = (2 * n, n - i);
+        for count in 1..=7 {
+            let (x, tr) = random_step(&mut rng, ld, count + 3);
+            let (h, f): (Vec<f64>, Vec<f64>) = (0..len).map(|_| (rng.normal(), rng.normal())).unzip();
+            let columns: Vec<usize> = (0..count).map(|c| c + c / 2).collect();
+            let mut pipelined = x.clone();
+            // SAFETY: AVX2 and FMA detected; the columns lie inside the matrix.
+            unsafe { left_columns_avx2(&mut pipelined, ld, n, i, &columns, &h, &f, &tr) };
+            let mut single = x;
+            for &j in &columns {
+                let (upper, lower) = single[j * ld..(j + 1) * ld].split_at_mut(n);
+                // SAFETY: as above.
+                unsafe { column_pairs_avx2(&h, &f, [(&mut upper[i..], &mut lower[i..])], &tr) };
+            }
+            assert_eq!(pipelined, single, "{count} columns");
+        }
+    }
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn row_kernels_treat_every_row_alike_bit_for_bit() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut rng = Rng(84);
+        let (ld, len) = (24, 5);
+        let (first_l, first_r) = (1, 10);
+        let (x, tr) = random_step(&mut rng, ld, first_r + len);
+        let (h, f): (Vec<f64>, Vec<f64>) = (0..len).map(|_| (rng.normal(), rng.normal())).unzip();
+        // Twelve rows at once, or eight then four, or four at a time: the same.
+        let (mut twelve, mut eight, mut four) = (x.clone(), x.clone(), x.clone());
+        // SAFETY: AVX2 and FMA detected; rows 3..15 < ld of columns below first_r + len.
+        unsafe {
+            row_block_avx2::<3>(&mut twelve, ld, 3, (first_l, first_r), &h, &f, &tr);
+            row_block_avx2::<2>(&mut eight, ld, 3, (first_l, first_r), &h, &f, &tr);
+            row_block_avx2::<1>(&mut eight, ld, 11, (first_l, first_r), &h, &f, &tr);
+            for r in [3, 7, 11] {
+                row_block_avx2::<1>(&mut four, ld, r, (first_l, first_r), &h, &f, &tr);
+            }
+        }
+        assert_eq!(twelve, eight);
+        assert_eq!(twelve, four);
+        // The masked plain lanes are the plain rows, and leave the other rows alone.
+        for count in 1..=4 {
+            let (mut lanes, mut plain) = (x.clone(), x.clone());
+            // SAFETY: AVX2 detected; rows 20..20+count ≤ ld.
+            unsafe { plain_rows_avx2(&mut lanes, ld, 20, count, (first_l, first_r), &h, &f, &tr) };
+            for r in 20..20 + count {
+                right_rows::<1>(&mut plain, ld, r, (first_l, first_r), &h, &f, &tr);
+            }
+            assert_eq!(lanes, plain, "{count} rows");
+        }
     }
 
     #[test]
