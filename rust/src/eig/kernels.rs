@@ -8,7 +8,9 @@
 //!
 //! in scalar loops, or in AVX2 registers (four columns or rows per instruction, with an
 //! AVX2/FMA token of [`crate::simd`]) with the scalar loop's operations in the scalar
-//! loop's order, so both give bit-identical eigenvalues.
+//! loop's order, so both give bit-identical eigenvalues. From the right the AVX2 kernels
+//! take the rows from the bottom up: the rows next to the diagonal, whose new entries the
+//! chase's next reflector is made of, are ready first, while the rows above still stream.
 
 use crate::simd::Simd;
 
@@ -164,9 +166,11 @@ pub(super) unsafe fn reflect32_cols_avx2(
         let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
         let (vv2, vv3, tt1, tt2) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3), _mm256_set1_pd(t1), _mm256_set1_pd(t2));
         let (tt3, ww2, uu1, uu2) = (_mm256_set1_pd(t3), _mm256_set1_pd(w2), _mm256_set1_pd(u1), _mm256_set1_pd(u2));
-        let end = r1 + 1;
-        let mut r = r0;
-        while r + 4 <= end {
+        // From the bottom up: the rows next to the diagonal, which the chase reads next,
+        // come first (every row's operations are independent of the others').
+        let mut r = r1 + 1;
+        while r >= r0 + 4 {
+            r -= 4;
             let (x0, x1, x2) = (_mm256_loadu_pd(c0.add(r)), _mm256_loadu_pd(c1.add(r)), _mm256_loadu_pd(c2.add(r)));
             let sum = _mm256_add_pd(_mm256_add_pd(x0, _mm256_mul_pd(vv2, x1)), _mm256_mul_pd(vv3, x2));
             _mm256_storeu_pd(c0.add(r), _mm256_sub_pd(x0, _mm256_mul_pd(sum, tt1)));
@@ -174,10 +178,9 @@ pub(super) unsafe fn reflect32_cols_avx2(
             let sum = _mm256_add_pd(x1, _mm256_mul_pd(ww2, x2));
             _mm256_storeu_pd(c1.add(r), _mm256_sub_pd(x1, _mm256_mul_pd(sum, uu1)));
             _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, uu2)));
-            r += 4;
         }
-        if r < end {
-            reflect32_cols_scalar(hs, n, k, (r, r1), (z1, z2));
+        if r > r0 {
+            reflect32_cols_scalar(hs, n, k, (r0, r - 1), (z1, z2));
         }
     }
 }
@@ -406,18 +409,18 @@ pub(super) unsafe fn reflect3_cols_avx2(
         let (c0, c1, c2) = (p.add(k * n), p.add((k + 1) * n), p.add((k + 2) * n));
         let (vv2, vv3) = (_mm256_set1_pd(v2), _mm256_set1_pd(v3));
         let (tt1, tt2, tt3) = (_mm256_set1_pd(t1), _mm256_set1_pd(t2), _mm256_set1_pd(t3));
-        let end = r1 + 1;
-        let mut r = r0;
-        while r + 4 <= end {
+        // From the bottom up, as in reflect32_cols_avx2.
+        let mut r = r1 + 1;
+        while r >= r0 + 4 {
+            r -= 4;
             let (x0, x1, x2) = (_mm256_loadu_pd(c0.add(r)), _mm256_loadu_pd(c1.add(r)), _mm256_loadu_pd(c2.add(r)));
             let sum = _mm256_add_pd(_mm256_add_pd(x0, _mm256_mul_pd(vv2, x1)), _mm256_mul_pd(vv3, x2));
             _mm256_storeu_pd(c0.add(r), _mm256_sub_pd(x0, _mm256_mul_pd(sum, tt1)));
             _mm256_storeu_pd(c1.add(r), _mm256_sub_pd(x1, _mm256_mul_pd(sum, tt2)));
             _mm256_storeu_pd(c2.add(r), _mm256_sub_pd(x2, _mm256_mul_pd(sum, tt3)));
-            r += 4;
         }
-        if r < end {
-            reflect3_cols_scalar(hs, n, k, (r, r1), ([v2, v3], t1));
+        if r > r0 {
+            reflect3_cols_scalar(hs, n, k, (r0, r - 1), ([v2, v3], t1));
         }
     }
 }
@@ -441,5 +444,43 @@ pub(super) fn reflect2_cols(hs: &mut [f64], n: usize, k: usize, (r0, r1): (usize
         let sum = c0[r] + v2 * c1[r];
         c0[r] -= sum * t1;
         c1[r] -= sum * t2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_and_scalar_kernels_give_the_same_matrices_on_every_window() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = Rng(91);
+        let n = 14;
+        let hs: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+        let (z1, z2) = (([rng.normal(), rng.normal()], 1.4), (rng.normal(), 0.7));
+        for k in [0, 5, n - 3] {
+            for lo in 0..n {
+                for hi in lo..n {
+                    let run = |avx2: bool, paired: bool| {
+                        let mut m = hs.clone();
+                        // SAFETY: AVX2 detected; k + 2 < n and hi < n.
+                        match (avx2, paired) {
+                            (false, false) => reflect3_cols_scalar(&mut m, n, k, (lo, hi), z1),
+                            (true, false) => unsafe { reflect3_cols_avx2(&mut m, n, k, (lo, hi), z1) },
+                            (false, true) => reflect32_cols_scalar(&mut m, n, k, (lo, hi), (z1, z2)),
+                            (true, true) => unsafe { reflect32_cols_avx2(&mut m, n, k, (lo, hi), (z1, z2)) },
+                        }
+                        m
+                    };
+                    for paired in [false, true] {
+                        assert_eq!(run(true, paired), run(false, paired), "k = {k}, rows {lo}..={hi}");
+                    }
+                }
+            }
+        }
     }
 }
