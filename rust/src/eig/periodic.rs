@@ -148,8 +148,10 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
-            chain_t.reflect(simd, t, n, k, (k + 2, i), (z1, z2));
+            // S's columns first: the next bulge vector is read from them, while T's rows (and
+            // a flush of their chain) are not needed before the next position's T columns.
             apply(simd, &REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
+            chain_t.reflect(simd, t, n, k, (k + 2, i), (z1, z2));
         }
         chain_s.flush(simd, s, n, i);
         chain_t.flush(simd, t, n, i);
