@@ -25,7 +25,6 @@ DOFs (the held ones removed). The assembly itself runs in Rust
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -394,9 +393,8 @@ class Beam:
         """A copy with the material constants or the damping ``values``, already checked (a
         positive float, a damping model): the fields and the cached mesh, which they do not
         enter, without ``__post_init__``."""
-        beam = copy.copy(self)
-        for name, value in values.items():
-            object.__setattr__(beam, name, value)
+        beam = object.__new__(type(self))
+        beam.__dict__.update(self.__dict__, **values)
         return beam
 
     @property
