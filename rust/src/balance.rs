@@ -193,29 +193,47 @@ impl Scaling {
     }
 
     /// `[col, row, extra…]`: the off-diagonal 1-norms of column `i` and row `i` of `T⁻¹AT`,
-    /// then `Σ_{k≠i} |x_k| w_k` for each `(x, w)` of `extra`, all in one pass (independent
-    /// sums, each added in the order `k = 0, 1, …`).
+    /// then `Σ_{k≠i} |x_k| w_k` for each `(x, w)` of `extra`, all in one pass: each sum in
+    /// [`SUM_LANES`] partial sums (entry `k` into lane `k mod SUM_LANES` of its range),
+    /// so that the additions do not wait on one another. The sums only choose the powers
+    /// of two of the scaling (by comparisons with margins of 2 and 5 %), which their
+    /// rounding does not move.
     fn sums<const E: usize, const N: usize>(&self, i: usize, extra: [(&[f64], &[f64]); E]) -> [f64; N] {
         const { assert!(N == E + 2, "two sums of A and one per extra") };
         let n = self.t.len();
         let (col, row) = (&self.a.col_as_slice(i)[..n], &self.at.col_as_slice(i)[..n]);
         let (t, s) = (&self.t[..n], &self.s[..n]);
         let extra = extra.map(|(x, w)| (&x[..n], &w[..n]));
-        let mut sums = [0.0; N];
+        let mut lanes = [[0.0; SUM_LANES]; N];
         for range in [0..i, i + 1..n] {
-            for k in range {
-                sums[0] += col[k].abs() * s[k];
-                sums[1] += row[k].abs() * t[k];
+            let mut k = range.start;
+            while k + SUM_LANES <= range.end {
+                for l in 0..SUM_LANES {
+                    lanes[0][l] += col[k + l].abs() * s[k + l];
+                    lanes[1][l] += row[k + l].abs() * t[k + l];
+                    for e in 0..E {
+                        lanes[e + 2][l] += extra[e].0[k + l].abs() * extra[e].1[k + l];
+                    }
+                }
+                k += SUM_LANES;
+            }
+            for k in k..range.end {
+                lanes[0][0] += col[k].abs() * s[k];
+                lanes[1][0] += row[k].abs() * t[k];
                 for e in 0..E {
-                    sums[e + 2] += extra[e].0[k].abs() * extra[e].1[k];
+                    lanes[e + 2][0] += extra[e].0[k].abs() * extra[e].1[k];
                 }
             }
         }
+        let mut sums = lanes.map(|l| l.iter().sum::<f64>());
         sums[0] *= self.t[i];
         sums[1] *= self.s[i];
         sums
     }
 }
+
+/// Partial sums of [`Scaling::sums`].
+const SUM_LANES: usize = 4;
 
 /// Sweeps of [`balance_hamiltonian`] at most: each one costs `O(n²)`, and a few bring `‖H‖`
 /// near its balanced size (scaling state `i` also moves the other rows' `g_ki`, `q_ki`, so
