@@ -53,6 +53,9 @@ pub struct FreqWorkspace {
 /// Lane count of the unrolled loops (one AVX2 register of `f64`).
 const LANES: usize = 4;
 
+/// Rows of `C̃X` that [`FreqWorkspace::output`] forms together.
+const OUTPUT_ROWS: usize = 4;
+
 /// Row stride of the right-hand sides for `m` inputs: 1, or `m` rounded up to whole
 /// [`LANES`] blocks (zero padding costs less than a scalar remainder loop).
 pub(super) fn row_stride(m: usize) -> usize {
@@ -596,7 +599,35 @@ impl FreqWorkspace {
         self.gr.resize(p * s, 0.0);
         self.gi.resize(p * s, 0.0);
         let (xr, xi) = (&self.xr[..n * s], &self.xi[..n * s]);
-        for r in 0..p {
+        let mut r = 0;
+        if s > 1 {
+            // Four rows at a time: eight independent sums per entry of X instead of two (each
+            // sum still adds its terms in the order of the states, so the values are those of
+            // one row at a time).
+            while r + OUTPUT_ROWS <= p {
+                let c = &c_rows[r * n..(r + OUTPUT_ROWS) * n];
+                for q0 in (0..s).step_by(LANES) {
+                    let (mut ar, mut ai) = ([[0.0; LANES]; OUTPUT_ROWS], [[0.0; LANES]; OUTPUT_ROWS]);
+                    for (k, (yr, yi)) in xr.chunks_exact(s).zip(xi.chunks_exact(s)).enumerate() {
+                        let (yr, yi) = (&yr[q0..q0 + LANES], &yi[q0..q0 + LANES]);
+                        for t in 0..OUTPUT_ROWS {
+                            let ct = c[t * n + k];
+                            for l in 0..LANES {
+                                ar[t][l] += ct * yr[l];
+                                ai[t][l] += ct * yi[l];
+                            }
+                        }
+                    }
+                    for t in 0..OUTPUT_ROWS {
+                        let row = (r + t) * s + q0;
+                        self.gr[row..row + LANES].copy_from_slice(&ar[t]);
+                        self.gi[row..row + LANES].copy_from_slice(&ai[t]);
+                    }
+                }
+                r += OUTPUT_ROWS;
+            }
+        }
+        for r in r..p {
             let c = &c_rows[r * n..(r + 1) * n];
             let (gr, gi) = (&mut self.gr[r * s..(r + 1) * s], &mut self.gi[r * s..(r + 1) * s]);
             if s == 1 {
