@@ -104,36 +104,55 @@ fn reduce_dense(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> (Mat<f64>, Mat<f64>, M
 /// `A_ij ≠ 0`, `i ≠ j`) in topological order: `(order, bounds)` with the states
 /// `order[bounds[k]..bounds[k + 1]]` (ascending) forming block `k` and `A_ij = 0` whenever
 /// `i`'s block comes after `j`'s, so that `A(order, order)` is block upper triangular.
-/// `None` when there is a single block. Kosaraju's two depth-first passes, `O(n²)` on the
-/// dense pattern.
+/// `None` when there is a single block. Kosaraju's two depth-first passes over the pattern
+/// held as bit sets of rows and columns (each step finds the next unvisited neighbour with
+/// a word operation), `O(n²/64)` after the `O(n²)` scan of the entries.
 fn triangular_blocks(a: MatRef<'_, f64>) -> Option<(Vec<usize>, Vec<usize>)> {
     let n = a.nrows();
     if n < 2 {
         return None;
     }
-    // The pattern row by row, for the first pass's walks along the rows.
-    let mut out_edges = vec![false; n * n];
+    // The pattern as bit sets: `out[i]` the states j with an edge i → j (row i), `into[j]`
+    // the states i with an edge i → j (column j), `words` 64-bit words each.
+    let words = n.div_ceil(64);
+    let (mut out, mut into) = (vec![0u64; n * words], vec![0u64; n * words]);
     for j in 0..n {
         for (i, &x) in a.col(j).iter().enumerate() {
-            out_edges[i * n + j] = i != j && x != 0.0;
+            if i != j && x != 0.0 {
+                out[i * words + j / 64] |= 1 << (j % 64);
+                into[j * words + i / 64] |= 1 << (i % 64);
+            }
         }
     }
-    let edge = |i: usize, j: usize| out_edges[i * n + j];
-    // Pass 1: the states by finishing time of a depth-first search along the edges.
+    // The first state at or after `from` in `set` and not in `taken` (word by word).
+    let first = |set: &[u64], taken: &[u64], from: usize| -> Option<usize> {
+        let mut w = from / 64;
+        let mut bits = set.get(w)? & !taken[w] & (!0u64 << (from % 64));
+        loop {
+            if bits != 0 {
+                return Some(w * 64 + bits.trailing_zeros() as usize);
+            }
+            w += 1;
+            bits = set.get(w)? & !taken[w];
+        }
+    };
+    let mark = |set: &mut [u64], k: usize| set[k / 64] |= 1 << (k % 64);
+    // Pass 1: the states by finishing time of a depth-first search along the edges, each
+    // state's successors in ascending order.
     let mut finished = Vec::with_capacity(n);
-    let mut seen = vec![false; n];
+    let mut seen = vec![0u64; words];
     let mut stack: Vec<(usize, usize)> = Vec::with_capacity(n);
     for root in 0..n {
-        if seen[root] {
+        if seen[root / 64] >> (root % 64) & 1 == 1 {
             continue;
         }
-        seen[root] = true;
+        mark(&mut seen, root);
         stack.push((root, 0));
         while let Some(&mut (i, ref mut next)) = stack.last_mut() {
-            match (*next..n).find(|&j| edge(i, j) && !seen[j]) {
+            match first(&out[i * words..(i + 1) * words], &seen, *next) {
                 Some(j) => {
                     *next = j + 1;
-                    seen[j] = true;
+                    mark(&mut seen, j);
                     stack.push((j, 0));
                 }
                 None => {
@@ -143,25 +162,27 @@ fn triangular_blocks(a: MatRef<'_, f64>) -> Option<(Vec<usize>, Vec<usize>)> {
             }
         }
     }
-    // Pass 2: along the reversed edges from the latest finisher; each tree is a component,
-    // and they come out sources first (topological order of the condensation).
-    let mut block = vec![usize::MAX; n];
+    // Pass 2: along the reversed edges from the latest finisher (each state's predecessors
+    // in ascending order); each tree is a component, and they come out sources first
+    // (topological order of the condensation).
+    let mut assigned = vec![0u64; words];
     let mut components: Vec<Vec<usize>> = Vec::new();
+    let mut todo = Vec::with_capacity(n);
     for &root in finished.iter().rev() {
-        if block[root] != usize::MAX {
+        if assigned[root / 64] >> (root % 64) & 1 == 1 {
             continue;
         }
-        let id = components.len();
         let mut members = vec![root];
-        block[root] = id;
-        let mut todo = vec![root];
+        mark(&mut assigned, root);
+        todo.push(root);
         while let Some(j) = todo.pop() {
-            for i in 0..n {
-                if block[i] == usize::MAX && edge(i, j) {
-                    block[i] = id;
-                    members.push(i);
-                    todo.push(i);
-                }
+            let column = &into[j * words..(j + 1) * words];
+            let mut from = 0;
+            while let Some(i) = first(column, &assigned, from) {
+                mark(&mut assigned, i);
+                members.push(i);
+                todo.push(i);
+                from = i + 1;
             }
         }
         members.sort_unstable();
@@ -309,7 +330,15 @@ mod tests {
     #[test]
     fn block_triangular_models_reduce_block_by_block() {
         let mut rng = Rng(31);
-        for sizes in [vec![1usize, 1], vec![3, 1, 2], vec![5, 1, 1, 4, 1], vec![34, 1, 2, 1, 3]] {
+        // Orders past 64 and 128 take several words of the bit sets.
+        for sizes in [
+            vec![1usize, 1],
+            vec![3, 1, 2],
+            vec![5, 1, 1, 4, 1],
+            vec![34, 1, 2, 1, 3],
+            vec![40, 1, 30, 2],
+            vec![70, 1, 60],
+        ] {
             let n: usize = sizes.iter().sum();
             let (m, p) = (3, 2);
             let [dense, b, c, d] = random_stable(&mut rng, n, m, p, 1e-3);
