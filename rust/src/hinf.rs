@@ -490,10 +490,15 @@ impl Hamiltonian {
             // H₁₁ = A, H₁₂ = γ⁻¹ B Bᵀ, H₂₁ = −γ⁻¹ Cᵀ C (symmetrised in place).
             let (s12, s21) = (1.0 / gamma, -1.0 / gamma);
             let (bbt, ctc) = (&self.bbt, &self.ctc);
+            // Entry (i, j) equals entry (j, i) (the sum commutes): formed once, on and above
+            // the diagonal, and mirrored.
             for j in 0..n {
-                for i in 0..n {
-                    g[(i, j)] = 0.5 * (bbt[(i, j)] * s12 + bbt[(j, i)] * s12);
-                    q[(i, j)] = 0.5 * (ctc[(i, j)] * s21 + ctc[(j, i)] * s21);
+                let (bbt_j, ctc_j) = (bbt.col_as_slice(j), ctc.col_as_slice(j));
+                for i in 0..=j {
+                    let gij = 0.5 * (bbt_j[i] * s12 + bbt.col_as_slice(i)[j] * s12);
+                    let qij = 0.5 * (ctc_j[i] * s21 + ctc.col_as_slice(i)[j] * s21);
+                    (g[(i, j)], g[(j, i)]) = (gij, gij);
+                    (q[(i, j)], q[(j, i)]) = (qij, qij);
                 }
             }
         } else {

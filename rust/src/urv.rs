@@ -662,12 +662,19 @@ impl UrvEigenvalues {
         let n = self.n;
         assert!(f.nrows() == n && f.ncols() == n && g.nrows() == n && q.nrows() == n, "shapes");
         let ld = 2 * n;
+        // Column j of H: f's over q's; column n + j: g's over row j of f, negated.
+        let column = |m: MatRef<'_, f64>, j: usize, to: &mut [f64]| match m.col(j).try_as_col_major() {
+            Some(c) => to.copy_from_slice(c.as_slice()),
+            None => to.iter_mut().enumerate().for_each(|(i, t)| *t = m[(i, j)]),
+        };
         for j in 0..n {
-            for i in 0..n {
-                self.x[i + j * ld] = f[(i, j)];
-                self.x[n + i + j * ld] = q[(i, j)];
-                self.x[i + (n + j) * ld] = g[(i, j)];
-                self.x[n + i + (n + j) * ld] = -f[(j, i)];
+            let (upper, lower) = self.x[j * ld..(j + 1) * ld].split_at_mut(n);
+            column(f, j, upper);
+            column(q, j, lower);
+            let (upper, lower) = self.x[(n + j) * ld..(n + j + 1) * ld].split_at_mut(n);
+            column(g, j, upper);
+            for (i, x) in lower.iter_mut().enumerate() {
+                *x = -f[(j, i)];
             }
         }
         self.reduce(simd);
