@@ -155,7 +155,7 @@ fn column_pairs<S: Simd, const P: usize>(
     if S::AVX2_FMA {
         // SAFETY: a token with `AVX2_FMA` exists only on a CPU with AVX2 and FMA; the
         // lengths were checked above.
-        unsafe { column_pairs_avx2(h, f, pairs, tr) };
+        unsafe { columns_avx2(h, f, pairs.map(|(x, y)| [x.as_mut_ptr(), y.as_mut_ptr()]), tr) };
         return;
     }
     for (xs, ys) in pairs {
@@ -240,99 +240,46 @@ fn hsum(v: std::arch::x86_64::__m256d) -> f64 {
     (a[0] + a[1]) + (a[2] + a[3])
 }
 
-/// [`column_pairs`] in AVX2/FMA registers.
+/// [`column_pairs`] in AVX2/FMA registers, on the columns' sides `[x, y]`: their dot products
+/// in one pass of [`columns_pass_avx2`], their coefficients, and their update in another.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA; `h`, `f` and every slice of `pairs` have the same length.
+/// The CPU must support AVX2 and FMA; every side holds `h.len()` (= `f.len()`) entries.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn column_pairs_avx2<const P: usize>(h: &[f64], f: &[f64], pairs: [(&mut [f64], &mut [f64]); P], tr: &Triple) {
-    use std::arch::x86_64::*;
-    let len = h.len();
-    let split = len / 4 * 4;
-    let (hp, fp) = (h.as_ptr(), f.as_ptr());
-    // Plain loops throughout: a closure does not inherit this function's target features,
-    // and one left out of line costs a call per entry.
-    let mut vp = [[std::ptr::null_mut::<f64>(); 2]; P];
-    for (c, (x, y)) in pairs.into_iter().enumerate() {
-        vp[c] = [x.as_mut_ptr(), y.as_mut_ptr()];
+unsafe fn columns_avx2<const P: usize>(h: &[f64], f: &[f64], sides: [[*mut f64; 2]; P], tr: &Triple) {
+    let none = [[std::ptr::null_mut(); 2]; P];
+    // SAFETY (all three): the caller's contract.
+    let sums = unsafe { columns_pass_avx2::<P, true, false>(h, f, sides, none, &[[[0.0; 3]; 2]; P]) };
+    let coef = unsafe { coefficients_of(tr, &sums, &sides) };
+    unsafe { columns_pass_avx2::<P, false, true>(h, f, none, sides, &coef) };
+}
+
+/// The coefficients `[[a, b, δ] of x, [a, b, δ] of y]` of each column from its dot products
+/// `sums` and the leading entries of its sides.
+///
+/// # Safety
+/// Every pointer of `sides` is readable.
+#[cfg(target_arch = "x86_64")]
+unsafe fn coefficients_of<const P: usize>(
+    tr: &Triple,
+    sums: &[[f64; 4]; P],
+    sides: &[[*mut f64; 2]; P],
+) -> [[[f64; 3]; 2]; P] {
+    let mut coef = [[[0.0; 3]; 2]; P];
+    for c in 0..P {
+        let [xs, ys] = sides[c];
+        // SAFETY: the caller's contract.
+        let (x0, y0) = unsafe { (*xs, *ys) };
+        let [ax, bx, dx, ay, by, dy] = tr.coefficients([sums[c][0], sums[c][1], x0], [sums[c][2], sums[c][3], y0]);
+        coef[c] = [[ax, bx, dx], [ay, by, dy]];
     }
-    // SAFETY (whole body): every offset is below `len`, the common length.
-    unsafe {
-        // Per column: hᵀx, fᵀx, hᵀy, fᵀy in four lanes each.
-        let mut acc = [[_mm256_setzero_pd(); 4]; P];
-        let mut k = 0;
-        while k < split {
-            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            for c in 0..P {
-                for side in 0..2 {
-                    let v = _mm256_loadu_pd(vp[c][side].add(k));
-                    acc[c][2 * side] = _mm256_fmadd_pd(hv, v, acc[c][2 * side]);
-                    acc[c][2 * side + 1] = _mm256_fmadd_pd(fv, v, acc[c][2 * side + 1]);
-                }
-            }
-            k += 4;
-        }
-        let mut d = [[0.0f64; 4]; P];
-        for c in 0..P {
-            for q in 0..4 {
-                d[c][q] = hsum(acc[c][q]);
-            }
-        }
-        for r in split..len {
-            for c in 0..P {
-                for side in 0..2 {
-                    let v = *vp[c][side].add(r);
-                    d[c][2 * side] = h[r].mul_add(v, d[c][2 * side]);
-                    d[c][2 * side + 1] = f[r].mul_add(v, d[c][2 * side + 1]);
-                }
-            }
-        }
-        // Per column and side: the coefficients (a, b, δ) of h, f and e₀.
-        let mut coef = [[[0.0f64; 3]; 2]; P];
-        let (mut va, mut vb) = ([[_mm256_setzero_pd(); 2]; P], [[_mm256_setzero_pd(); 2]; P]);
-        for c in 0..P {
-            let [x, y] = vp[c];
-            let [ax, bx, dx, ay, by, dy] = tr.coefficients([d[c][0], d[c][1], *x], [d[c][2], d[c][3], *y]);
-            coef[c] = [[ax, bx, dx], [ay, by, dy]];
-            for side in 0..2 {
-                va[c][side] = _mm256_set1_pd(coef[c][side][0]);
-                vb[c][side] = _mm256_set1_pd(coef[c][side][1]);
-            }
-        }
-        k = 0;
-        while k < split {
-            let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
-            for c in 0..P {
-                for side in 0..2 {
-                    let x = vp[c][side].add(k);
-                    _mm256_storeu_pd(
-                        x,
-                        _mm256_fmadd_pd(vb[c][side], fv, _mm256_fmadd_pd(va[c][side], hv, _mm256_loadu_pd(x))),
-                    );
-                }
-            }
-            k += 4;
-        }
-        for r in split..len {
-            for c in 0..P {
-                for side in 0..2 {
-                    let x = vp[c][side].add(r);
-                    *x = coef[c][side][1].mul_add(f[r], coef[c][side][0].mul_add(h[r], *x));
-                }
-            }
-        }
-        for c in 0..P {
-            for side in 0..2 {
-                *vp[c][side] += coef[c][side][2];
-            }
-        }
-    }
+    coef
 }
 
 /// The left half-step on the columns `columns` of `x` (leading dimension `ld`, rows
 /// `i..i+len` and `n+i..n+i+len` of each), in pairs through AVX2/FMA registers: every
-/// column's operations are those of [`column_pairs_avx2`], but one loop updates a pair while
+/// column's operations are those of [`columns_avx2`], but one loop updates a pair while
 /// it reads the next one's dot products, so that the latency of the sums and coefficients of
 /// a pair (the horizontal sums, then [`Triple::coefficients`]) overlaps that work.
 ///
@@ -362,56 +309,51 @@ unsafe fn left_columns_avx2(
     let mut coef = [[[0.0; 3]; 2]; 2];
     if let Some(&first) = pairs.first() {
         // SAFETY (here and below): the pairs' columns as checked above.
-        let mut sums = unsafe { pair_pass_avx2::<true, false>(h, f, first, none, &coef) };
+        let mut sums = unsafe { columns_pass_avx2::<2, true, false>(h, f, first, none, &coef) };
         for t in 0..pairs.len() {
-            for c in 0..2 {
-                let [xs, ys] = pairs[t][c];
-                let [ax, bx, dx, ay, by, dy] =
-                    tr.coefficients([sums[c][0], sums[c][1], unsafe { *xs }], [sums[c][2], sums[c][3], unsafe { *ys }]);
-                coef[c] = [[ax, bx, dx], [ay, by, dy]];
-            }
+            coef = unsafe { coefficients_of(tr, &sums, &pairs[t]) };
             sums = match pairs.get(t + 1) {
-                Some(&next) => unsafe { pair_pass_avx2::<true, true>(h, f, next, pairs[t], &coef) },
-                None => unsafe { pair_pass_avx2::<false, true>(h, f, none, pairs[t], &coef) },
+                Some(&next) => unsafe { columns_pass_avx2::<2, true, true>(h, f, next, pairs[t], &coef) },
+                None => unsafe { columns_pass_avx2::<2, false, true>(h, f, none, pairs[t], &coef) },
             };
         }
     }
     if let [.., last] = columns {
         if columns.len() % 2 == 1 {
-            let [xs, ys] = sides(*last);
-            // SAFETY: as above; the two sides of one column do not overlap.
-            let pair = unsafe { (std::slice::from_raw_parts_mut(xs, len), std::slice::from_raw_parts_mut(ys, len)) };
-            unsafe { column_pairs_avx2(h, f, [pair], tr) };
+            // SAFETY: as above.
+            unsafe { columns_avx2(h, f, [sides(*last)], tr) };
         }
     }
 }
 
-/// One pass of [`left_columns_avx2`] over the entries of two column pairs: `read`'s dot
-/// products `[hᵀx, fᵀx, hᵀy, fᵀy]` per column (if `READ`, summed as in
-/// [`column_pairs_avx2`]) and `write`'s update with its coefficients `coef` (if `WRITE`).
+/// One pass over the entries of `P` columns (each the pair of sides `x`, `y`): `read`'s dot
+/// products `[hᵀx, fᵀx, hᵀy, fᵀy]` per column (if `READ`; four lanes, horizontal sums
+/// `(v₀ + v₁) + (v₂ + v₃)`, then the tail in order) and `write`'s update
+/// `x ← x + a h + b f`, `x₀ += δ` with its coefficients `coef` (if `WRITE`). One pass can
+/// write some columns while it reads others ([`left_columns_avx2`]).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA; the used sides hold `h.len()` entries each.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
+unsafe fn columns_pass_avx2<const P: usize, const READ: bool, const WRITE: bool>(
     h: &[f64],
     f: &[f64],
-    read: [[*mut f64; 2]; 2],
-    write: [[*mut f64; 2]; 2],
-    coef: &[[[f64; 3]; 2]; 2],
-) -> [[f64; 4]; 2] {
+    read: [[*mut f64; 2]; P],
+    write: [[*mut f64; 2]; P],
+    coef: &[[[f64; 3]; 2]; P],
+) -> [[f64; 4]; P] {
     use std::arch::x86_64::*;
     let len = h.len();
     let split = len / 4 * 4;
     let (hp, fp) = (h.as_ptr(), f.as_ptr());
-    let mut d = [[0.0f64; 4]; 2];
+    let mut d = [[0.0f64; 4]; P];
     // SAFETY (whole body): every offset is below `len`.
     unsafe {
-        let mut acc = [[_mm256_setzero_pd(); 4]; 2];
-        let (mut va, mut vb) = ([[_mm256_setzero_pd(); 2]; 2], [[_mm256_setzero_pd(); 2]; 2]);
+        let mut acc = [[_mm256_setzero_pd(); 4]; P];
+        let (mut va, mut vb) = ([[_mm256_setzero_pd(); 2]; P], [[_mm256_setzero_pd(); 2]; P]);
         if WRITE {
-            for c in 0..2 {
+            for c in 0..P {
                 for side in 0..2 {
                     va[c][side] = _mm256_set1_pd(coef[c][side][0]);
                     vb[c][side] = _mm256_set1_pd(coef[c][side][1]);
@@ -422,7 +364,7 @@ unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
         while k < split {
             let (hv, fv) = (_mm256_loadu_pd(hp.add(k)), _mm256_loadu_pd(fp.add(k)));
             if READ {
-                for c in 0..2 {
+                for c in 0..P {
                     for side in 0..2 {
                         let v = _mm256_loadu_pd(read[c][side].add(k));
                         acc[c][2 * side] = _mm256_fmadd_pd(hv, v, acc[c][2 * side]);
@@ -431,7 +373,7 @@ unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
                 }
             }
             if WRITE {
-                for c in 0..2 {
+                for c in 0..P {
                     for side in 0..2 {
                         let x = write[c][side].add(k);
                         _mm256_storeu_pd(
@@ -444,13 +386,13 @@ unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
             k += 4;
         }
         if READ {
-            for c in 0..2 {
+            for c in 0..P {
                 for q in 0..4 {
                     d[c][q] = hsum(acc[c][q]);
                 }
             }
             for r in split..len {
-                for c in 0..2 {
+                for c in 0..P {
                     for side in 0..2 {
                         let v = *read[c][side].add(r);
                         d[c][2 * side] = h[r].mul_add(v, d[c][2 * side]);
@@ -461,14 +403,14 @@ unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
         }
         if WRITE {
             for r in split..len {
-                for c in 0..2 {
+                for c in 0..P {
                     for side in 0..2 {
                         let x = write[c][side].add(r);
                         *x = coef[c][side][1].mul_add(f[r], coef[c][side][0].mul_add(h[r], *x));
                     }
                 }
             }
-            for c in 0..2 {
+            for c in 0..P {
                 for side in 0..2 {
                     *write[c][side] += coef[c][side][2];
                 }
@@ -476,6 +418,29 @@ unsafe fn pair_pass_avx2<const READ: bool, const WRITE: bool>(
         }
     }
     d
+}
+
+/// [`Triple::coefficients`] on four rows at once, one per lane, with the same unfused
+/// operations: `[a_x, b_x, δ_x, a_y, b_y, δ_y]` from `[hᵀx, fᵀx, x₀]` and `[hᵀy, fᵀy, y₀]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn coefficients_lanes(
+    tr: &Triple,
+    [xh, xf, x0]: [std::arch::x86_64::__m256d; 3],
+    [yh, yf, y0]: [std::arch::x86_64::__m256d; 3],
+) -> [std::arch::x86_64::__m256d; 6] {
+    use std::arch::x86_64::*;
+    let (tau_h, c, s) = (_mm256_set1_pd(-tr.tau_h), _mm256_set1_pd(tr.c), _mm256_set1_pd(tr.s));
+    let (tau_f, hf) = (_mm256_set1_pd(-tr.tau_f), _mm256_set1_pd(tr.hf));
+    let (ax, ay) = (_mm256_mul_pd(tau_h, xh), _mm256_mul_pd(tau_h, yh));
+    let (x1, y1) = (_mm256_add_pd(x0, ax), _mm256_add_pd(y0, ay));
+    let x2 = _mm256_add_pd(_mm256_mul_pd(c, x1), _mm256_mul_pd(s, y1));
+    let y2 = _mm256_sub_pd(_mm256_mul_pd(c, y1), _mm256_mul_pd(s, x1));
+    let (dx, dy) = (_mm256_sub_pd(x2, x1), _mm256_sub_pd(y2, y1));
+    let bx = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(xf, _mm256_mul_pd(ax, hf)), dx));
+    let by = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(yf, _mm256_mul_pd(ay, hf)), dy));
+    [ax, bx, dx, ay, by, dy]
 }
 
 /// [`right_rows`] on `count ≤ 4` rows in the lanes of one AVX2 register, with its plain
@@ -516,17 +481,9 @@ unsafe fn plain_rows_avx2(
             rh = _mm256_add_pd(rh, _mm256_mul_pd(cr, hk));
             rf = _mm256_add_pd(rf, _mm256_mul_pd(cr, fk));
         }
-        let (tau_h, c, s) = (_mm256_set1_pd(-tr.tau_h), _mm256_set1_pd(tr.c), _mm256_set1_pd(tr.s));
-        let (tau_f, hf) = (_mm256_set1_pd(-tr.tau_f), _mm256_set1_pd(tr.hf));
         let (x0p, y0p) = (p.add(first_l * ld + r), p.add(first_r * ld + r));
         let (x0, y0) = (_mm256_maskload_pd(x0p, mask), _mm256_maskload_pd(y0p, mask));
-        let (ax, ay) = (_mm256_mul_pd(tau_h, lh), _mm256_mul_pd(tau_h, rh));
-        let (x1, y1) = (_mm256_add_pd(x0, ax), _mm256_add_pd(y0, ay));
-        let x2 = _mm256_add_pd(_mm256_mul_pd(c, x1), _mm256_mul_pd(s, y1));
-        let y2 = _mm256_sub_pd(_mm256_mul_pd(c, y1), _mm256_mul_pd(s, x1));
-        let (dx, dy) = (_mm256_sub_pd(x2, x1), _mm256_sub_pd(y2, y1));
-        let bx = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(lf, _mm256_mul_pd(ax, hf)), dx));
-        let by = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(rf, _mm256_mul_pd(ay, hf)), dy));
+        let [ax, bx, dx, ay, by, dy] = coefficients_lanes(tr, [lh, lf, x0], [rh, rf, y0]);
         for k in 0..h.len() {
             let (hk, fk) = (_mm256_set1_pd(h[k]), _mm256_set1_pd(f[k]));
             for (xp, a, b) in [(p.add((first_l + k) * ld + r), ax, bx), (p.add((first_r + k) * ld + r), ay, by)] {
@@ -578,18 +535,11 @@ unsafe fn row_block_avx2<const V: usize>(
         // halves, Triple::coefficients lane by lane (the same operations, unfused).
         let zero = [_mm256_setzero_pd(); V];
         let (mut va, mut vb, mut vd) = ([zero; 2], [zero; 2], [zero; 2]);
-        let (tau_h, c, s) = (_mm256_set1_pd(-tr.tau_h), _mm256_set1_pd(tr.c), _mm256_set1_pd(tr.s));
-        let (tau_f, hf) = (_mm256_set1_pd(-tr.tau_f), _mm256_set1_pd(tr.hf));
         for v in 0..V {
             let x0 = _mm256_loadu_pd(p.add(first_l * ld + r + 4 * v));
             let y0 = _mm256_loadu_pd(p.add(first_r * ld + r + 4 * v));
-            let (ax, ay) = (_mm256_mul_pd(tau_h, acc[0][v][0]), _mm256_mul_pd(tau_h, acc[1][v][0]));
-            let (x1, y1) = (_mm256_add_pd(x0, ax), _mm256_add_pd(y0, ay));
-            let x2 = _mm256_add_pd(_mm256_mul_pd(c, x1), _mm256_mul_pd(s, y1));
-            let y2 = _mm256_sub_pd(_mm256_mul_pd(c, y1), _mm256_mul_pd(s, x1));
-            let (dx, dy) = (_mm256_sub_pd(x2, x1), _mm256_sub_pd(y2, y1));
-            let bx = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(acc[0][v][1], _mm256_mul_pd(ax, hf)), dx));
-            let by = _mm256_mul_pd(tau_f, _mm256_add_pd(_mm256_add_pd(acc[1][v][1], _mm256_mul_pd(ay, hf)), dy));
+            let [ax, bx, dx, ay, by, dy] =
+                coefficients_lanes(tr, [acc[0][v][0], acc[0][v][1], x0], [acc[1][v][0], acc[1][v][1], y0]);
             (va[0][v], vb[0][v], vd[0][v]) = (ax, bx, dx);
             (va[1][v], vb[1][v], vd[1][v]) = (ay, by, dy);
         }
@@ -953,7 +903,7 @@ mod tests {
             for &j in &columns {
                 let (upper, lower) = single[j * ld..(j + 1) * ld].split_at_mut(n);
                 // SAFETY: as above.
-                unsafe { column_pairs_avx2(&h, &f, [(&mut upper[i..], &mut lower[i..])], &tr) };
+                unsafe { columns_avx2(&h, &f, [[upper[i..].as_mut_ptr(), lower[i..].as_mut_ptr()]], &tr) };
             }
             assert_eq!(pipelined, single, "{count} columns");
         }
