@@ -599,54 +599,58 @@ impl FreqWorkspace {
         self.gr.resize(p * s, 0.0);
         self.gi.resize(p * s, 0.0);
         let (xr, xi) = (&self.xr[..n * s], &self.xi[..n * s]);
-        let mut r = 0;
-        if s > 1 {
-            // Four rows at a time: eight independent sums per entry of X instead of two (each
-            // sum still adds its terms in the order of the states, so the values are those of
-            // one row at a time).
-            while r + OUTPUT_ROWS <= p {
-                let c = &c_rows[r * n..(r + OUTPUT_ROWS) * n];
-                for q0 in (0..s).step_by(LANES) {
-                    let (mut ar, mut ai) = ([[0.0; LANES]; OUTPUT_ROWS], [[0.0; LANES]; OUTPUT_ROWS]);
-                    for (k, (yr, yi)) in xr.chunks_exact(s).zip(xi.chunks_exact(s)).enumerate() {
-                        let (yr, yi) = (&yr[q0..q0 + LANES], &yi[q0..q0 + LANES]);
-                        for t in 0..OUTPUT_ROWS {
-                            let ct = c[t * n + k];
-                            for l in 0..LANES {
-                                ar[t][l] += ct * yr[l];
-                                ai[t][l] += ct * yi[l];
-                            }
-                        }
-                    }
-                    for t in 0..OUTPUT_ROWS {
-                        let row = (r + t) * s + q0;
-                        self.gr[row..row + LANES].copy_from_slice(&ar[t]);
-                        self.gi[row..row + LANES].copy_from_slice(&ai[t]);
-                    }
+        if s == 1 {
+            for r in 0..p {
+                (self.gr[r], self.gi[r]) = dot_real_complex(&c_rows[r * n..(r + 1) * n], xr, xi);
+            }
+            return;
+        }
+        // Four rows at a time, then one: eight independent sums per entry of X instead of two
+        // (each sum still adds its terms in the order of the states, so the values are those
+        // of one row at a time).
+        let whole = p / OUTPUT_ROWS * OUTPUT_ROWS;
+        for r in (0..whole).step_by(OUTPUT_ROWS) {
+            output_rows::<OUTPUT_ROWS>(
+                n,
+                s,
+                &c_rows[r * n..],
+                (xr, xi),
+                (&mut self.gr[r * s..], &mut self.gi[r * s..]),
+            );
+        }
+        for r in whole..p {
+            output_rows::<1>(n, s, &c_rows[r * n..], (xr, xi), (&mut self.gr[r * s..], &mut self.gi[r * s..]));
+        }
+    }
+}
+
+/// Rows `0..R` of `C̃ X` (`c`: those rows of `C̃`, row-major, `n` each; `X` row-major with
+/// stride `s`, a multiple of [`LANES`]) into `gr`, `gi` (row-major, stride `s`): every entry
+/// a sum over the states in their order, `R` rows' sums side by side.
+#[inline(always)]
+fn output_rows<const R: usize>(
+    n: usize,
+    s: usize,
+    c: &[f64],
+    (xr, xi): (&[f64], &[f64]),
+    (gr, gi): (&mut [f64], &mut [f64]),
+) {
+    for q0 in (0..s).step_by(LANES) {
+        // Local accumulators: the compiler keeps them in (vector) registers.
+        let (mut ar, mut ai) = ([[0.0; LANES]; R], [[0.0; LANES]; R]);
+        for (k, (yr, yi)) in xr.chunks_exact(s).zip(xi.chunks_exact(s)).enumerate() {
+            let (yr, yi) = (&yr[q0..q0 + LANES], &yi[q0..q0 + LANES]);
+            for t in 0..R {
+                let ct = c[t * n + k];
+                for l in 0..LANES {
+                    ar[t][l] += ct * yr[l];
+                    ai[t][l] += ct * yi[l];
                 }
-                r += OUTPUT_ROWS;
             }
         }
-        for r in r..p {
-            let c = &c_rows[r * n..(r + 1) * n];
-            let (gr, gi) = (&mut self.gr[r * s..(r + 1) * s], &mut self.gi[r * s..(r + 1) * s]);
-            if s == 1 {
-                (gr[0], gi[0]) = dot_real_complex(c, xr, xi);
-                continue;
-            }
-            for q0 in (0..s).step_by(LANES) {
-                // Local accumulators: the compiler keeps them in (vector) registers.
-                let (mut ar, mut ai) = ([0.0; LANES], [0.0; LANES]);
-                for ((&c, yr), yi) in c.iter().zip(xr.chunks_exact(s)).zip(xi.chunks_exact(s)) {
-                    let (yr, yi) = (&yr[q0..q0 + LANES], &yi[q0..q0 + LANES]);
-                    for l in 0..LANES {
-                        ar[l] += c * yr[l];
-                        ai[l] += c * yi[l];
-                    }
-                }
-                gr[q0..q0 + LANES].copy_from_slice(&ar);
-                gi[q0..q0 + LANES].copy_from_slice(&ai);
-            }
+        for t in 0..R {
+            gr[t * s + q0..t * s + q0 + LANES].copy_from_slice(&ar[t]);
+            gi[t * s + q0..t * s + q0 + LANES].copy_from_slice(&ai[t]);
         }
     }
 }
