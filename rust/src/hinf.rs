@@ -488,19 +488,8 @@ impl Hamiltonian {
         let (g, q) = (&mut self.g, &mut self.q);
         if self.d_is_zero {
             // H₁₁ = A, H₁₂ = γ⁻¹ B Bᵀ, H₂₁ = −γ⁻¹ Cᵀ C (symmetrised in place).
-            let (s12, s21) = (1.0 / gamma, -1.0 / gamma);
-            let (bbt, ctc) = (&self.bbt, &self.ctc);
-            // Entry (i, j) equals entry (j, i) (the sum commutes): formed once, on and above
-            // the diagonal, and mirrored.
-            for j in 0..n {
-                let (bbt_j, ctc_j) = (bbt.col_as_slice(j), ctc.col_as_slice(j));
-                for i in 0..=j {
-                    let gij = 0.5 * (bbt_j[i] * s12 + bbt.col_as_slice(i)[j] * s12);
-                    let qij = 0.5 * (ctc_j[i] * s21 + ctc.col_as_slice(i)[j] * s21);
-                    (g[(i, j)], g[(j, i)]) = (gij, gij);
-                    (q[(i, j)], q[(j, i)]) = (qij, qij);
-                }
-            }
+            symmetric_part(g, &self.bbt, 1.0 / gamma);
+            symmetric_part(q, &self.ctc, -1.0 / gamma);
         } else {
             let r = Mat::<f64>::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 }) - &self.dtd;
             let llt = r.llt(Side::Lower).map_err(|_| {
@@ -511,12 +500,9 @@ impl Hamiltonian {
             self.h11 = &self.a + &self.b * &w;
             let h12 = &self.b * &v * faer::Scale(gamma);
             let h21 = (&self.ctc + self.dtc.transpose() * &w) * faer::Scale(-1.0 / gamma);
-            for j in 0..n {
-                for i in 0..n {
-                    g[(i, j)] = 0.5 * (h12[(i, j)] + h12[(j, i)]);
-                    q[(i, j)] = 0.5 * (h21[(i, j)] + h21[(j, i)]);
-                }
-            }
+            // Scaling by 1 is exact: 0.5 (h_ij + h_ji).
+            symmetric_part(g, &h12, 1.0);
+            symmetric_part(q, &h21, 1.0);
         }
         let h11 = if self.d_is_zero { self.a.as_ref() } else { self.h11.as_ref() };
         let (g, q) = (&self.g, &self.q);
@@ -573,6 +559,18 @@ impl Hamiltonian {
         // eigen-solve to separate (a near-imaginary quadruple ±a ± jω), see [`best_midpoint`].
         omegas.sort_by(f64::total_cmp);
         Ok(omegas)
+    }
+}
+
+/// `out ← ½ (s M + s Mᵀ)`, entry by entry `½ (m_ij s + m_ji s)` (square, column-major):
+/// formed once on and above the diagonal and mirrored, since the sum commutes.
+fn symmetric_part(out: &mut Mat<f64>, m: &Mat<f64>, s: f64) {
+    for j in 0..m.ncols() {
+        let m_j = m.col_as_slice(j);
+        for i in 0..=j {
+            let x = 0.5 * (m_j[i] * s + m.col_as_slice(i)[j] * s);
+            (out[(i, j)], out[(j, i)]) = (x, x);
+        }
     }
 }
 
