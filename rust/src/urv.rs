@@ -876,11 +876,13 @@ mod tests {
         Check.with_simd(simd::Scalar);
     }
 
-    /// A random column-major `ld × cols` matrix and a random triple.
+    /// A random column-major `ld × cols` matrix, random reflector vectors `h`, `f` of length
+    /// `len`, and a triple.
     #[cfg(target_arch = "x86_64")]
-    fn random_step(rng: &mut Rng, ld: usize, cols: usize) -> (Vec<f64>, Triple) {
+    fn random_step(rng: &mut Rng, ld: usize, cols: usize, len: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Triple) {
         let x = (0..ld * cols).map(|_| rng.normal()).collect();
-        (x, Triple { tau_h: 1.3, c: 0.6, s: 0.8, tau_f: 1.1, hf: 0.2 })
+        let (h, f) = (0..len).map(|_| (rng.normal(), rng.normal())).unzip();
+        (x, h, f, Triple { tau_h: 1.3, c: 0.6, s: 0.8, tau_f: 1.1, hf: 0.2 })
     }
 
     #[test]
@@ -893,8 +895,7 @@ mod tests {
         let (n, i) = (9, 2);
         let (ld, len) = (2 * n, n - i);
         for count in 1..=7 {
-            let (x, tr) = random_step(&mut rng, ld, count + 3);
-            let (h, f): (Vec<f64>, Vec<f64>) = (0..len).map(|_| (rng.normal(), rng.normal())).unzip();
+            let (x, h, f, tr) = random_step(&mut rng, ld, count + 3, len);
             let columns: Vec<usize> = (0..count).map(|c| c + c / 2).collect();
             let mut pipelined = x.clone();
             // SAFETY: AVX2 and FMA detected; the columns lie inside the matrix.
@@ -918,8 +919,7 @@ mod tests {
         let mut rng = Rng(84);
         let (ld, len) = (24, 5);
         let (first_l, first_r) = (1, 10);
-        let (x, tr) = random_step(&mut rng, ld, first_r + len);
-        let (h, f): (Vec<f64>, Vec<f64>) = (0..len).map(|_| (rng.normal(), rng.normal())).unzip();
+        let (x, h, f, tr) = random_step(&mut rng, ld, first_r + len, len);
         // Twelve rows at once, or eight then four, or four at a time: the same.
         let (mut twelve, mut eight, mut four) = (x.clone(), x.clone(), x.clone());
         // SAFETY: AVX2 and FMA detected; rows 3..15 < ld of columns below first_r + len.
