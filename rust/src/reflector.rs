@@ -32,6 +32,16 @@ pub fn householder(v: &mut [f64]) -> (f64, f64) {
     (beta, tau)
 }
 
+/// [`householder`] of the three entries of a bulge, by value: `(β, τ, [v₂, v₃])` with the
+/// same operations, the tail returned in registers (a chase that stores it and reloads the
+/// pair as one vector waits on a failed store-to-load forward at every position).
+#[inline(always)]
+pub fn householder3(v: [f64; 3]) -> (f64, f64, [f64; 2]) {
+    let mut w = v;
+    let (beta, tau) = householder(&mut w);
+    (beta, tau, [w[1], w[2]])
+}
+
 /// `x ← (I − τ v vᵀ) x` for one column `x` of the length of `v`.
 #[inline(always)]
 pub fn reflect_column(x: &mut [f64], v: &[f64], tau: f64) {

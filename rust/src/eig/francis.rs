@@ -7,11 +7,11 @@
 //! ```
 
 use super::chain::LeftChain;
-use super::kernels::{apply_reflector, Reflector3, Side};
+use super::kernels::{apply, apply_reflector, Reflector3, Side, REFLECT3_COLS};
 use super::shifts::{francis_shifts, shift_vector, standard_2x2};
 use super::zero_below_subdiagonal;
 use crate::error::{Error, Result};
-use crate::reflector::householder;
+use crate::reflector::{householder, householder3};
 use crate::simd::{self, Simd, WithSimd};
 use faer::MatRef;
 
@@ -244,7 +244,13 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
                 v[r] = at!(k + r, k - 1);
             }
         }
-        let (beta, tau) = householder(&mut v[..nr]);
+        let (beta, tau, tail) = if nr == 3 {
+            householder3(v)
+        } else {
+            let mut w = [v[0], v[1]];
+            let (beta, tau) = householder(&mut w);
+            (beta, tau, [w[1], 0.0])
+        };
         if k > m {
             at!(k, k - 1) = beta;
             at!(k + 1, k - 1) = 0.0;
@@ -255,11 +261,13 @@ fn double_shift_step<S: Simd>(hs: &mut [f64], n: usize, l: usize, i: usize, sinc
             at!(k, k - 1) *= 1.0 - tau;
         }
         if nr == 3 {
-            chain.reflect(simd, hs, n, k, (k, i), ([v[1], v[2]], tau));
+            chain.reflect(simd, hs, n, k, (k, i), (tail, tau));
+            apply(simd, &REFLECT3_COLS, hs, n, k, (l, (k + 3).min(i)), (tail, tau));
         } else {
-            apply_reflector(simd, hs, n, k, Side::Rows(k, i), &v[..nr], tau);
+            let w = [1.0, tail[0]];
+            apply_reflector(simd, hs, n, k, Side::Rows(k, i), &w, tau);
+            apply_reflector(simd, hs, n, k, Side::Cols(l, i), &w, tau);
         }
-        apply_reflector(simd, hs, n, k, Side::Cols(l, (k + 3).min(i)), &v[..nr], tau);
     }
     chain.flush(simd, hs, n, i);
 }

@@ -9,11 +9,11 @@
 
 use super::chain::LeftChain;
 use super::francis::{francis_iteration, FrancisProblem};
-use super::kernels::{apply, apply_reflector, reflect3_rows_scalar, Reflector3, Side, REFLECT32_COLS};
+use super::kernels::{apply, apply_reflector, reflect3_rows_scalar, Reflector3, Side, REFLECT32_COLS, REFLECT3_COLS};
 use super::shifts::{francis_shifts, shift_vector};
 use super::zero_below_subdiagonal;
 use crate::error::Result;
-use crate::reflector::householder;
+use crate::reflector::{householder, householder3};
 use crate::simd::{self, Simd, WithSimd};
 
 /// Eigenvalues of the product `S T` of an upper Hessenberg `s` and an upper triangular
@@ -114,34 +114,41 @@ impl FrancisProblem for Product<'_> {
                 }
             }
             // Q_k: the bulge of S (rows k..k+nr), and the columns k..k+nr of T.
-            let (beta, tau) = householder(&mut v[..nr]);
-            if k > l {
-                s[k + (k - 1) * n] = beta;
-                for r in 1..nr {
-                    s[k + r + (k - 1) * n] = 0.0;
-                }
-            }
-            let last = k + nr - 1;
-            if nr == 3 {
-                chain_s.reflect(simd, s, n, k, (k, i), ([v[1], v[2]], tau));
-            } else {
-                apply_reflector(simd, s, n, k, Side::Rows(k, i), &v[..nr], tau);
-            }
-            apply_reflector(simd, t, n, k, Side::Cols(l, last), &v[..nr], tau);
-            // Z_k: make T upper triangular again from the left, column k then k + 1.
-            let mut w = [0.0; 3];
-            w[..nr].copy_from_slice(&t[k + k * n..k + nr + k * n]);
-            let (beta, tau) = householder(&mut w[..nr]);
-            t[k + k * n] = beta;
-            t[k + 1 + k * n..k + nr + k * n].fill(0.0);
             if nr == 2 {
-                apply_reflector(simd, t, n, k, Side::Rows(k + 1, i), &w[..2], tau);
-                apply_reflector(simd, s, n, k, Side::Cols(l, i), &w[..2], tau);
+                // The last position: 2×2 reflectors.
+                let mut q = [v[0], v[1]];
+                let (beta, tau) = householder(&mut q);
+                if k > l {
+                    s[k + (k - 1) * n] = beta;
+                    s[k + 1 + (k - 1) * n] = 0.0;
+                }
+                apply_reflector(simd, s, n, k, Side::Rows(k, i), &q, tau);
+                apply_reflector(simd, t, n, k, Side::Cols(l, k + 1), &q, tau);
+                let mut z = [t[k + k * n], t[k + 1 + k * n]];
+                let (beta, tau) = householder(&mut z);
+                t[k + k * n] = beta;
+                t[k + 1 + k * n] = 0.0;
+                apply_reflector(simd, t, n, k, Side::Rows(k + 1, i), &z, tau);
+                apply_reflector(simd, s, n, k, Side::Cols(l, i), &z, tau);
                 continue;
             }
+            // The reflectors stay in registers (`householder3`).
+            let (beta, tau, tail) = householder3(v);
+            if k > l {
+                s[k + (k - 1) * n] = beta;
+                s[k + 1 + (k - 1) * n] = 0.0;
+                s[k + 2 + (k - 1) * n] = 0.0;
+            }
+            chain_s.reflect(simd, s, n, k, (k, i), (tail, tau));
+            apply(simd, &REFLECT3_COLS, t, n, k, (l, k + 2), (tail, tau));
+            // Z_k: make T upper triangular again from the left, column k then k + 1.
+            let (beta, tau, tail) = householder3([t[k + k * n], t[k + 1 + k * n], t[k + 2 + k * n]]);
+            t[k + k * n] = beta;
+            t[k + 1 + k * n] = 0.0;
+            t[k + 2 + k * n] = 0.0;
             // Column k + 1 of T through the 3×3 reflector gives the 2×2 one; both then
             // act together on the rest of T's rows and on S's columns.
-            let z1 = ([w[1], w[2]], tau);
+            let z1 = (tail, tau);
             reflect3_rows_scalar(t, n, k, (k + 1, k + 1), z1);
             let mut w2 = [t[k + 1 + (k + 1) * n], t[k + 2 + (k + 1) * n]];
             let (beta, tau2) = householder(&mut w2);
