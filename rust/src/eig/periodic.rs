@@ -102,13 +102,15 @@ impl FrancisProblem for Product<'_> {
         let (s, t) = (&mut *self.s, &mut *self.t);
         // The left reflectors of S (Q_k) and of T (Z_k) reach the far columns in chains.
         let (mut chain_s, mut chain_t) = (LeftChain::<Reflector3>::new(), LeftChain::new());
+        // Q_k of a 3×3 position, when the previous position already made it.
+        let mut next: Option<(f64, f64, [f64; 2])> = None;
         for k in l..i {
             let nr = 3.min(i - k + 1);
             if nr < 3 {
                 chain_s.flush(simd, s, n, i);
                 chain_t.flush(simd, t, n, i);
             }
-            if k > l {
+            if k > l && next.is_none() {
                 for r in 0..nr {
                     v[r] = s[k + r + (k - 1) * n];
                 }
@@ -132,15 +134,18 @@ impl FrancisProblem for Product<'_> {
                 apply_reflector(simd, s, n, k, Side::Cols(l, i), &z, tau);
                 continue;
             }
-            // The reflectors stay in registers (`householder3`).
-            let (beta, tau, tail) = householder3(v);
+            // The reflectors stay in registers (`householder3`). Each position's work waits
+            // on three of them in turn (a square root and a division each), so the work that
+            // does not feed the next one comes after it: S's rows after Z_k, T's rows after
+            // the next Q (both only reorder operations on disjoint entries: bit-identical).
+            let (beta, tau, tail) = next.take().unwrap_or_else(|| householder3(v));
             if k > l {
                 s[k + (k - 1) * n] = beta;
                 s[k + 1 + (k - 1) * n] = 0.0;
                 s[k + 2 + (k - 1) * n] = 0.0;
             }
-            chain_s.reflect(simd, s, n, k, (k, i), (tail, tau));
-            apply(simd, &REFLECT3_COLS, t, n, k, (l, k + 2), (tail, tau));
+            let q = (tail, tau);
+            apply(simd, &REFLECT3_COLS, t, n, k, (l, k + 2), q);
             // Z_k: make T upper triangular again from the left, column k then k + 1.
             let (beta, tau, tail) = householder3([t[k + k * n], t[k + 1 + k * n], t[k + 2 + k * n]]);
             t[k + k * n] = beta;
@@ -155,9 +160,14 @@ impl FrancisProblem for Product<'_> {
             t[k + 1 + (k + 1) * n] = beta;
             t[k + 2 + (k + 1) * n] = 0.0;
             let z2 = (w2[1], tau2);
+            chain_s.reflect(simd, s, n, k, (k, i), q);
             // S's columns first: the next bulge vector is read from them, while T's rows (and
             // a flush of their chain) are not needed before the next position's T columns.
             apply(simd, &REFLECT32_COLS, s, n, k, (l, (k + 3).min(i)), (z1, z2));
+            if k + 3 <= i {
+                // The next position is 3×3 too: its Q from S's column k, now final.
+                next = Some(householder3([s[k + 1 + k * n], s[k + 2 + k * n], s[k + 3 + k * n]]));
+            }
             chain_t.reflect(simd, t, n, k, (k + 2, i), (z1, z2));
         }
         chain_s.flush(simd, s, n, i);
