@@ -729,7 +729,8 @@ fn continuous_norm(
         _ => resonances,
     };
     tests.extend(opts.warm_frequency);
-    let samples = sample(&mut ev, evaluated.into_iter().chain(opts.warm_frequency).collect(), Some(sigma_d))?;
+    let tested = evaluated.into_iter().chain(opts.warm_frequency).collect();
+    let samples = sample(&mut ev, tested, Some(sigma_d), refine_fraction(opts))?;
     let lower = samples[0].0;
     if rescale {
         // The gain's binary exponent: from `lower`, or, when σ_max underflowed at every
@@ -835,19 +836,61 @@ fn near_warm(tests: &[f64], w: f64) -> Vec<f64> {
 }
 
 /// `(σ_max, ω)` at the test frequencies `tests` (sorted, near-duplicates dropped) and
-/// `at_infinity` = σ_max(D) at `ω = ∞` if given, largest first.
-fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>) -> Result<Vec<(f64, f64)>> {
+/// `at_infinity` = σ_max(D) at `ω = ∞` if given, largest first — wherever σ_max can come
+/// within the fraction `keep` of the largest one; the others are left out.
+///
+/// [`level_set`] reads the best sample and those within its refine fraction of it
+/// ([`refine_fraction`], passed as `keep`). Each response's Frobenius norm bounds its
+/// σ_max, `σ_max(G) ≤ ‖G‖_F`, so the responses are taken first and σ_max only in the order
+/// of their bounds until a bound falls below `keep` times the best σ_max so far (less a
+/// relative `10⁻¹²` for the rounding of both): the samples that matter, and their order,
+/// are those of evaluating σ_max everywhere.
+fn sample(ev: &mut Evaluator, mut tests: Vec<f64>, at_infinity: Option<f64>, keep: f64) -> Result<Vec<(f64, f64)>> {
     tests.sort_by(f64::total_cmp);
     tests.dedup_by(|x, y| (*x - *y).abs() <= 1e-9 * x.abs().max(*y));
-    let mut samples = Vec::with_capacity(tests.len() + 1);
+    let (p, m) = (ev.g.nrows(), ev.g.ncols());
+    let mut responses = Vec::with_capacity(tests.len() * p * m);
+    let mut bounds = Vec::with_capacity(tests.len());
     for &w in &tests {
-        samples.push((ev.sigma(w)?, w));
+        ev.sys.response_in(ev.domain, w, &mut ev.ws, ev.g.as_mut())?;
+        let mut squares = 0.0;
+        for j in 0..m {
+            for &z in ev.g.col_as_slice(j) {
+                squares += z.re * z.re + z.im * z.im;
+            }
+            responses.extend_from_slice(ev.g.col_as_slice(j));
+        }
+        bounds.push(squares.sqrt());
     }
+    let mut order: Vec<usize> = (0..tests.len()).collect();
+    order.sort_by(|&x, &y| bounds[y].total_cmp(&bounds[x]));
+    let mut best = at_infinity.unwrap_or(0.0);
+    let mut exact = vec![None; tests.len()];
+    for c in order {
+        if bounds[c] < keep * (1.0 - 1e-12) * best {
+            break;
+        }
+        let g = MatRef::from_column_major_slice(&responses[c * p * m..(c + 1) * p * m], p, m);
+        let s = ev.top.compute(g, false);
+        exact[c] = Some(s);
+        best = best.max(s);
+    }
+    let mut samples: Vec<(f64, f64)> = tests.iter().zip(&exact).filter_map(|(&w, s)| s.map(|s| (s, w))).collect();
     if let Some(sigma_d) = at_infinity {
         samples.push((sigma_d, f64::INFINITY));
     }
     samples.sort_by(|x, y| y.0.total_cmp(&x.0));
     Ok(samples)
+}
+
+/// The fraction of the bound within which [`level_set`] polishes the runner-up test frequency
+/// and the warm start: [`REFINE_FRACTION`] with a warm start, else [`COLD_REFINE_FRACTION`].
+fn refine_fraction(opts: &NormOptions) -> f64 {
+    if opts.warm_frequency.is_some() {
+        REFINE_FRACTION
+    } else {
+        COLD_REFINE_FRACTION
+    }
 }
 
 /// The level-set or bisection search of the module docs from the [`sample`]s (largest
@@ -892,7 +935,7 @@ fn level_set(
             // rare, and the Hamiltonian test finds it anyway), and each frequency once.
             let warm = opts.warm_frequency.and_then(|w| samples.iter().find(|s| s.1 == w).copied());
             let mut polished: Vec<f64> = Vec::with_capacity(3);
-            let fraction = if opts.warm_frequency.is_some() { REFINE_FRACTION } else { COLD_REFINE_FRACTION };
+            let fraction = refine_fraction(opts);
             for (k, (s, w)) in samples.iter().take(2).copied().chain(warm).enumerate() {
                 if reached(lower) {
                     break;
@@ -1243,6 +1286,37 @@ mod tests {
     use super::*;
     use crate::freq::sigma_max;
     use crate::testing::{in_random_basis, random_stable, Rng};
+
+    /// The samples of `sample` are those of evaluating σ_max at every test frequency: the
+    /// same best sample, and every one within `keep` of it present with the same value, in
+    /// the same order, on random lightly damped models (with and without feedthrough).
+    #[test]
+    fn pruned_samples_are_the_exhaustive_ones_that_matter() {
+        let mut rng = Rng(61);
+        let mut left_out = 0;
+        for (n, m, p, keep) in [(6usize, 2usize, 3usize, 0.97), (20, 4, 3, 0.97), (36, 3, 5, 0.5), (9, 1, 1, 0.97)] {
+            for trial in 0..6 {
+                let [a, b, c, mut d] = random_stable(&mut rng, n, m, p, 1e-3);
+                if trial % 2 == 1 {
+                    d = Mat::from_fn(p, m, |_, _| 0.1 * rng.normal());
+                }
+                let bal = balance_sides(a.as_ref(), b.as_ref(), c.as_ref());
+                let mut ev = Evaluator::of_balanced(&bal, d.as_ref(), Domain::Continuous);
+                let tests: Vec<f64> = (0..25).map(|k| 0.05 * 1.4f64.powi(k)).collect();
+                let sigma_d = feedthrough_gain(d.as_ref()).unwrap();
+                let mut all: Vec<(f64, f64)> = tests.iter().map(|&w| (ev.sigma(w).unwrap(), w)).collect();
+                all.push((sigma_d, f64::INFINITY));
+                all.sort_by(|x, y| y.0.total_cmp(&x.0));
+                let pruned = sample(&mut ev, tests.clone(), Some(sigma_d), keep).unwrap();
+                assert_eq!(pruned[0], all[0], "n = {n}, trial {trial}: the best sample");
+                let wanted: Vec<_> = all.iter().copied().filter(|s| s.0 >= keep * all[0].0).collect();
+                assert_eq!(pruned[..wanted.len()], wanted[..], "n = {n}, trial {trial}");
+                assert!(pruned.iter().all(|s| all.contains(s)), "n = {n}, trial {trial}: exact values");
+                left_out += all.len() - pruned.len();
+            }
+        }
+        assert!(left_out > 100, "the bounds leave samples out ({left_out})");
+    }
 
     fn norm(sys: &[Mat<f64>; 4], method: NormMethod) -> NormResult {
         let opts = NormOptions { method, ..Default::default() };

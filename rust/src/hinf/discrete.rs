@@ -68,7 +68,8 @@
 
 use super::NormGradient;
 use super::{
-    balance_sides, check_options, feedthrough_gain, gradient_at, is_zero, level_set, sample, Evaluator, Hamiltonian,
+    balance_sides, check_options, feedthrough_gain, gradient_at, is_zero, level_set, refine_fraction, sample,
+    Evaluator, Hamiltonian,
 };
 use super::{classify_poles, static_or_empty_norm, NormMethod, NormOptions, NormResult, Stability};
 use crate::balance::Balanced;
@@ -162,7 +163,7 @@ pub fn discrete_hinf_norm(
         Ok(omegas)
     };
     let cayley_sigma_d = feedthrough_gain(cayley.d.as_ref())?;
-    let samples = sample(&mut model.evaluator, tests.clone(), None)?;
+    let samples = sample(&mut model.evaluator, tests.clone(), None, refine_fraction(opts))?;
     let (value, peak, iterations) = level_set(&mut model.evaluator, samples, &tests, crossings, cayley_sigma_d, opts)?;
     Ok(NormResult {
         value,
