@@ -5,8 +5,8 @@
 //! ```
 //!
 //! `P_k` the Householder reflector that zeroes column `k` below the subdiagonal:
-//! unblocked (LAPACK `dgehd2`, AVX2/FMA reflectors) up to order [`UNBLOCKED_MAX`], faer's
-//! blocked reduction beyond.
+//! unblocked (LAPACK `dgehd2`) up to order [`UNBLOCKED_MAX`], faer's blocked reduction
+//! beyond.
 //!
 //! **Block-triangular models** (`reduce`). When the states split into groups that do
 //! not feed back into one another (the strongly connected components of the graph with
@@ -25,8 +25,7 @@
 //! iteration deflates at once) and orthogonally similar to `A`, at `Σ n_k³` instead of
 //! `n³` work.
 
-use crate::reflector::{reflect_columns_left, reflect_columns_right};
-use crate::simd::{self, Simd, WithSimd};
+use crate::reflector::{reflect_column, reflect_columns};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::evd::hessenberg;
 use faer::linalg::householder;
@@ -201,12 +200,9 @@ fn triangular_blocks(a: MatRef<'_, f64>) -> Option<(Vec<usize>, Vec<usize>)> {
     Some((order, bounds))
 }
 
-/// Largest order reduced by [`hessenberg_unblocked`]: its AVX2/FMA reflectors keep the
-/// matrix in cache, and faer's blocked reduction, with its block-reflector set-up and
-/// scratch allocations, pays off only beyond it (random dense matrices with eight inputs
-/// and outputs: 43 against 76 µs at order 52, 104 against 145 at 72, 272 against 299 at
-/// 100, 762 against 715 at 144 — faer's without `B` and `C`).
-pub const UNBLOCKED_MAX: usize = 128;
+/// Largest order reduced by [`hessenberg_unblocked`] (faer's blocked reduction, with
+/// its block-reflector set-up and scratch allocations, pays off only beyond it).
+pub const UNBLOCKED_MAX: usize = 30;
 
 /// Unblocked Householder reduction to upper Hessenberg form (LAPACK `dgehd2`):
 /// `H ← Qᵀ H Q`, `B ← Qᵀ B`, `C ← C Q` with `Q = P₀ P₁ ⋯ P_{n−3}`, `P_k = I − τ w wᵀ`
@@ -215,81 +211,62 @@ pub const UNBLOCKED_MAX: usize = 128;
 /// `h` (n×n), `b` (n×m) and `c` (p×n) are column-major and contiguous; the entries of
 /// `h` below the subdiagonal are set to zero. Each column is scaled by its largest entry
 /// before its norm is formed, so neither underflow nor overflow can hide a reflector.
-/// The reflectors are applied by [`reflect_columns_left`] and [`reflect_columns_right`]
-/// (AVX2/FMA where the CPU has them).
 pub fn hessenberg_unblocked(n: usize, h: &mut [f64], b: &mut [f64], m: usize, c: &mut [f64], p: usize) {
     assert!(h.len() == n * n && b.len() == n * m && c.len() == p * n, "shapes");
-    simd::dispatch(Reduction { n, h, b, m, c, p });
-}
-
-/// [`hessenberg_unblocked`] as a [`WithSimd`] job.
-struct Reduction<'a> {
-    n: usize,
-    h: &'a mut [f64],
-    b: &'a mut [f64],
-    m: usize,
-    c: &'a mut [f64],
-    p: usize,
-}
-
-impl WithSimd for Reduction<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: Simd>(self, simd: S) {
-        let Reduction { n, h, b, m, c, p } = self;
-        let mut v = vec![0.0; n];
-        let mut w = vec![0.0; n.max(p)];
-        for k in 0..n.saturating_sub(2) {
-            let (k1, len) = (k + 1, n - k - 1);
-            let x = &mut h[k * n + k1..(k + 1) * n];
-            let xmax = x.iter().fold(0.0f64, |acc, t| acc.max(t.abs()));
-            if xmax == 0.0 {
-                continue;
-            }
-            let inv = 1.0 / xmax;
-            let alpha = x[0] * inv;
-            let tail: f64 = x[1..].iter().map(|t| (t * inv) * (t * inv)).sum();
-            if tail == 0.0 {
-                continue;
-            }
-            let beta = -(alpha * alpha + tail).sqrt().copysign(alpha);
-            let tau = (beta - alpha) / beta;
-            let scale = inv / (alpha - beta);
-            let v = &mut v[..len];
-            v[0] = 1.0;
-            for i in 1..len {
-                v[i] = x[i] * scale;
-            }
-            x[0] = beta * xmax;
-            x[1..].fill(0.0);
-            // Left: H(k+1.., k+1..) and B(k+1.., :), column by column.
-            reflect_columns_left(simd, h, n, k1, k1..n, v, tau);
-            reflect_columns_left(simd, b, n, k1, 0..m, v, tau);
-            // Right: columns k+1.. of H (all rows) and of C.
-            reflect_columns_right(simd, h, n, k1, n, v, tau, &mut w);
-            reflect_columns_right(simd, c, p, k1, p, v, tau, &mut w);
+    let mut v = vec![0.0; n];
+    let mut w = vec![0.0; n.max(p)];
+    for k in 0..n.saturating_sub(2) {
+        let (k1, len) = (k + 1, n - k - 1);
+        let x = &mut h[k * n + k1..(k + 1) * n];
+        let xmax = x.iter().fold(0.0f64, |acc, t| acc.max(t.abs()));
+        if xmax == 0.0 {
+            continue;
         }
+        let inv = 1.0 / xmax;
+        let alpha = x[0] * inv;
+        let tail: f64 = x[1..].iter().map(|t| (t * inv) * (t * inv)).sum();
+        if tail == 0.0 {
+            continue;
+        }
+        let beta = -(alpha * alpha + tail).sqrt().copysign(alpha);
+        let tau = (beta - alpha) / beta;
+        let scale = inv / (alpha - beta);
+        let v = &mut v[..len];
+        v[0] = 1.0;
+        for i in 1..len {
+            v[i] = x[i] * scale;
+        }
+        x[0] = beta * xmax;
+        x[1..].fill(0.0);
+        // Left: H(k+1.., k+1..) and B(k+1.., :), column by column.
+        for j in k1..n {
+            reflect_column(&mut h[j * n + k1..(j + 1) * n], v, tau);
+        }
+        for q in 0..m {
+            reflect_column(&mut b[q * n + k1..(q + 1) * n], v, tau);
+        }
+        // Right: columns k+1.. of H (all rows) and of C.
+        reflect_columns(h, n, k1, v, tau, &mut w[..n]);
+        reflect_columns(c, p, k1, v, tau, &mut w[..p]);
     }
 }
 
 /// [`hessenberg_unblocked`] on faer matrices: `(Qᵀ A Q, Qᵀ B, C Q)`, in place.
 pub(super) fn reduce_unblocked(mut a: Mat<f64>, mut b: Mat<f64>, mut c: Mat<f64>) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
-    let (mut hs, mut bs, mut cs) = (contiguous(&a), contiguous(&b), contiguous(&c));
+    let mut hs: Vec<f64> = (0..n * n).map(|k| a[(k % n, k / n)]).collect();
+    let mut bs: Vec<f64> = (0..n * m).map(|k| b[(k % n, k / n)]).collect();
+    let mut cs: Vec<f64> = (0..p * n).map(|k| c[(k % p, k / p)]).collect();
     hessenberg_unblocked(n, &mut hs, &mut bs, m, &mut cs, p);
     for (mat, data) in [(&mut a, &hs), (&mut b, &bs), (&mut c, &cs)] {
         let rows = mat.nrows();
         for j in 0..mat.ncols() {
-            mat.col_as_slice_mut(j).copy_from_slice(&data[j * rows..(j + 1) * rows]);
+            for i in 0..rows {
+                mat[(i, j)] = data[i + j * rows];
+            }
         }
     }
     (a, b, c)
-}
-
-/// The entries of `m`, column-major and contiguous.
-fn contiguous(m: &Mat<f64>) -> Vec<f64> {
-    (0..m.ncols()).flat_map(|j| m.col_as_slice(j).iter().copied()).collect()
 }
 
 /// faer's blocked Householder reduction: `(Qᵀ A Q, Qᵀ B, C Q)`.
@@ -439,17 +416,7 @@ mod tests {
     #[test]
     fn unblocked_hessenberg_matches_the_blocked_reduction() {
         let mut rng = Rng(29);
-        for &(n, m, p) in &[
-            (1usize, 1usize, 1usize),
-            (2, 3, 1),
-            (3, 1, 2),
-            (7, 4, 4),
-            (16, 2, 5),
-            (30, 4, 4),
-            (52, 32, 28),
-            (73, 12, 8),
-            (128, 3, 5),
-        ] {
+        for &(n, m, p) in &[(1usize, 1usize, 1usize), (2, 3, 1), (3, 1, 2), (7, 4, 4), (16, 2, 5), (30, 4, 4)] {
             for graded in [false, true] {
                 let [mut a, mut b, mut c, d] = random_stable(&mut rng, n, m, p, 1e-3);
                 if graded {
@@ -460,19 +427,6 @@ mod tests {
                     c = Mat::from_fn(p, n, |i, j| c[(i, j)] * t[j]);
                 }
                 let (hu, bu, cu) = reduce_unblocked(a.clone(), b.clone(), c.clone());
-                if !graded {
-                    // The portable reflectors give the same reduction to rounding.
-                    let (mut hs, mut bs, mut cs) = (contiguous(&a), contiguous(&b), contiguous(&c));
-                    simd::scalar(Reduction { n, h: &mut hs, b: &mut bs, m, c: &mut cs, p });
-                    for (mine, theirs) in [(&hu, &hs), (&bu, &bs), (&cu, &cs)] {
-                        let scale = mine.norm_l2();
-                        let worst = (0..mine.ncols())
-                            .flat_map(|j| (0..mine.nrows()).map(move |i| (i, j)))
-                            .map(|(i, j)| (mine[(i, j)] - theirs[i + j * mine.nrows()]).abs())
-                            .fold(0.0, f64::max);
-                        assert!(worst <= 1e-12 * scale, "n={n}: portable and AVX2 reductions differ by {worst:e}");
-                    }
-                }
                 let (hb, bb, cb) = reduce_blocked(a.clone(), b.clone(), c.clone());
                 for j in 0..n {
                     for i in j + 2..n {
