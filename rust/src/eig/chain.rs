@@ -19,8 +19,10 @@
 use super::kernels::{apply, Reflector2, Reflector3, REFLECT32_ROWS, REFLECT3_ROWS};
 use crate::simd::{Scalar, Simd};
 
-/// Bulge positions whose left reflectors wait for one pass ([`LeftChain`]).
-pub(super) const CHAIN: usize = 4;
+/// Bulge positions whose left reflectors wait for one pass ([`LeftChain`]): six, whose
+/// reflectors reach the eight rows `k₀..k₀+8` a pass loads (four left two of them idle: the
+/// periodic QR of 214 paper-loop Hamiltonians 401–407 → 391–398 µs, the same eigenvalues).
+pub(super) const CHAIN: usize = 6;
 
 /// The left reflectors of at most [`CHAIN`] consecutive bulge positions `k₀, k₀ + 1, …`
 /// whose application to the columns from `k₀ + CHAIN + 3` on waits for
