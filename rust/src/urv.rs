@@ -888,7 +888,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn the_pipelined_left_step_is_the_column_kernel_column_by_column_bit_for_bit() {
-        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        if !simd::avx2_fma_available() {
             return;
         }
         let mut rng = Rng(83);
@@ -913,7 +913,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn row_kernels_treat_every_row_alike_bit_for_bit() {
-        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        if !simd::avx2_fma_available() {
             return;
         }
         let mut rng = Rng(84);
